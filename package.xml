@@ -1,0 +1,32 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>pgnn_ffw_ros</name>
+  <version>0.1.0</version>
+  <description>
+    Physics-guided neural-network feedforward for motion systems (Kon et al., orthogonal
+    projection-based approach): a trainer node, a feedforward node, a simulated Stribeck plant
+    and a fourth-order reference generator.
+  </description>
+  <maintainer email="maintainers@pgnn-ffw-ros.dev">pgnn_ffw_ros maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-torch</exec_depend>
+  <!-- safetensors and rosbags have no rosdep keys: setup.py's install_requires brings them from PyPI. -->
+  <exec_depend>python3-matplotlib</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

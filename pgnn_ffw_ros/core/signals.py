@@ -1,0 +1,243 @@
+"""Discrete derivatives of a reference and the regressor matrix ``M(r)``.
+
+This module holds eq. (3) and eq. (13) of Kon et al.:
+
+* eq. (3): ``y^(n+1)(k) = f_s (y^(n)(k) - y^(n)(k-1))``, with the system at
+  rest before the first sample, so that every derivative is 0 there;
+* eq. (13): the stacked model response ``f_M = M(r) θ`` with
+  ``M(r) = [r̃(1) … r̃(N)]ᵀ ∈ ℝ^{N×N_θ}``.
+
+The basis of the physics model is a list of names (see :data:`BASIS_NAMES`).
+The same names are used in the Python API, on the command line and in model
+files.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from .errors import BasisError, SignalError
+
+__all__ = [
+    "BASIS_NAMES",
+    "DEFAULT_BASIS",
+    "Basis",
+    "discrete_derivatives",
+    "regressor",
+    "check_signal",
+    "check_sample_rate",
+    "check_full_rank",
+]
+
+#: Every basis function the physics model understands, with the highest
+#: derivative of ``r`` it needs.  ``sign(dr)`` models Coulomb friction and
+#: ``1`` a constant offset (Remark 1: any model linear in its parameters).
+BASIS_NAMES: dict[str, int] = {
+    "r": 0,
+    "dr": 1,
+    "d2r": 2,
+    "d3r": 3,
+    "d4r": 4,
+    "sign(dr)": 1,
+    "1": 0,
+}
+
+#: The paper's model, ``θ₀ r + θ₁ r⁽¹⁾ + θ₂ r⁽²⁾`` (Section V).
+DEFAULT_BASIS: tuple[str, ...] = ("r", "dr", "d2r")
+
+_DERIVATIVE_NAMES = ("r", "dr", "d2r", "d3r", "d4r")
+
+
+def check_sample_rate(sample_rate: float) -> float:
+    """Return ``sample_rate`` as a float, or raise if it is not finite and positive."""
+    try:
+        fs = float(sample_rate)
+    except (TypeError, ValueError):
+        raise SignalError(f"sample rate must be a number, got {sample_rate!r}") from None
+    if not np.isfinite(fs) or fs <= 0.0:
+        raise SignalError(f"sample rate must be finite and > 0, got {sample_rate!r}")
+    return fs
+
+
+def check_signal(values, *, name: str = "reference", min_length: int = 1) -> np.ndarray:
+    """Return ``values`` as a 1-D float64 array, or raise :class:`SignalError`.
+
+    The check rejects non-numeric data, other shapes, NaN or inf (naming the
+    first bad sample) and signals shorter than ``min_length``.
+    """
+    try:
+        arr = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise SignalError(f"{name}: values are not numbers") from None
+    if arr.ndim != 1:
+        raise SignalError(f"{name}: expected a 1-D signal, got shape {arr.shape}")
+    if arr.size < min_length:
+        raise SignalError(f"{name}: needs at least {min_length} samples, got {arr.size}")
+    bad = np.flatnonzero(~np.isfinite(arr))
+    if bad.size:
+        raise SignalError(f"{name}: sample {int(bad[0])} is {arr[bad[0]]!r} (NaN or inf are not allowed)")
+    return arr
+
+
+def discrete_derivatives(signal, sample_rate: float, order: int) -> np.ndarray:
+    """Backward-difference derivatives of a signal at rest before its first sample.
+
+    Implements eq. (3) of the paper,
+
+    .. math:: y^{(n+1)}(k) = f_s\\,\\bigl(y^{(n)}(k) - y^{(n)}(k-1)\\bigr),
+
+    with ``y(k) = y(1)`` for ``k < 1`` (the system is at rest before the first
+    sample), so that every derivative is zero at the first sample.
+
+    Parameters
+    ----------
+    signal : array_like, shape (N,)
+        The samples ``y(1) … y(N)``.
+    sample_rate : float
+        ``f_s`` in Hz.
+    order : int
+        Highest derivative wanted, ``0 ≤ order``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (order + 1, N)
+        Row ``n`` holds ``y^(n)``.
+    """
+    y = check_signal(signal, name="signal")
+    fs = check_sample_rate(sample_rate)
+    if int(order) != order or order < 0:
+        raise SignalError(f"derivative order must be a non-negative integer, got {order!r}")
+    out = np.empty((int(order) + 1, y.size))
+    out[0] = y
+    for n in range(1, int(order) + 1):
+        prev = out[n - 1]
+        # prepend=prev[0] encodes "at rest before the first sample": the first
+        # difference is zero for every order.
+        out[n] = fs * np.diff(prev, prepend=prev[0])
+    return out
+
+
+@dataclass(frozen=True)
+class Basis:
+    """The basis functions of the physics model ``M_θ(r) = θᵀ r̃``.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Names from :data:`BASIS_NAMES`, in the order of ``θ``.
+
+    Examples
+    --------
+    >>> Basis.parse("r,dr,d2r").names
+    ('r', 'dr', 'd2r')
+    """
+
+    names: tuple[str, ...] = DEFAULT_BASIS
+
+    def __post_init__(self) -> None:
+        names = tuple(self.names)
+        if not names:
+            raise BasisError("the basis must name at least one function")
+        unknown = [n for n in names if n not in BASIS_NAMES]
+        if unknown:
+            raise BasisError(
+                f"unknown basis function(s) {unknown}; choose from {list(BASIS_NAMES)}"
+            )
+        dupes = sorted({n for n in names if names.count(n) > 1})
+        if dupes:
+            raise BasisError(f"basis names must be unique, repeated: {dupes}")
+        object.__setattr__(self, "names", names)
+
+    @classmethod
+    def parse(cls, spec: "str | Iterable[str] | Basis") -> "Basis":
+        """Build a basis from a comma-separated string, a list of names or a Basis."""
+        if isinstance(spec, Basis):
+            return spec
+        if isinstance(spec, str):
+            items = [s.strip() for s in spec.split(",") if s.strip()]
+        else:
+            items = [str(s).strip() for s in spec]
+        return cls(tuple(items))
+
+    @property
+    def size(self) -> int:
+        """``N_θ``, the number of model parameters."""
+        return len(self.names)
+
+    @property
+    def max_order(self) -> int:
+        """Highest derivative of ``r`` that the basis needs."""
+        return max(BASIS_NAMES[n] for n in self.names)
+
+    @property
+    def network_inputs(self) -> tuple[str, ...]:
+        """The signals ``r̃ = [r, r⁽¹⁾, …]`` fed to the approximator ``C_φ``.
+
+        These are all derivatives up to the highest one the basis uses; the
+        constant and sign functions add nothing a network could not build.
+        """
+        return _DERIVATIVE_NAMES[: self.max_order + 1]
+
+    def __str__(self) -> str:
+        return ",".join(self.names)
+
+
+def _column(name: str, derivatives: np.ndarray) -> np.ndarray:
+    if name == "1":
+        return np.ones(derivatives.shape[1])
+    if name == "sign(dr)":
+        return np.sign(derivatives[1])
+    return derivatives[_DERIVATIVE_NAMES.index(name)]
+
+
+def regressor(reference, sample_rate: float, basis: "Basis | Sequence[str] | str" = DEFAULT_BASIS,
+              *, min_rank_check: bool = False) -> np.ndarray:
+    """The regressor matrix ``M(r)`` of eq. (13).
+
+    .. math:: \\underline f_{\\mathcal M} = M(\\underline r)\\,\\theta,\\qquad
+              M(\\underline r) = [\\tilde r(1)\\;\\dots\\;\\tilde r(N)]^T
+
+    Parameters
+    ----------
+    reference : array_like, shape (N,)
+    sample_rate : float
+    basis : Basis or names
+    min_rank_check : bool, keyword-only
+        If true, raise :class:`SignalError` unless ``N > N_θ`` and ``M`` has
+        full column rank (Assumption 3).
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, N_θ)
+    """
+    basis = Basis.parse(basis)
+    d = discrete_derivatives(reference, sample_rate, basis.max_order)
+    M = np.stack([_column(n, d) for n in basis.names], axis=1)
+    if min_rank_check:
+        check_full_rank(M, basis)
+    return M
+
+
+def check_full_rank(M: np.ndarray, basis: Basis, *, name: str = "reference") -> None:
+    """Raise :class:`SignalError` unless ``M`` (N×N_θ) has ``N > N_θ`` and full column rank."""
+    n, p = M.shape
+    if n <= p:
+        raise SignalError(f"{name}: {n} samples, but the basis {list(basis.names)} needs more than {p}")
+    # Column scaling first: derivatives differ by orders of f_s, which would
+    # make an absolute singular-value threshold meaningless.
+    scale = np.linalg.norm(M, axis=0)
+    zero = np.flatnonzero(scale == 0.0)
+    if zero.size:
+        raise SignalError(
+            f"{name}: basis function {basis.names[zero[0]]!r} is zero over the whole signal, "
+            "so M(r) is rank deficient (Assumption 3); the reference does not excite it"
+        )
+    s = np.linalg.svd(M / scale, compute_uv=False)
+    if s[-1] <= s[0] * max(n, p) * np.finfo(float).eps * 1e3:
+        raise SignalError(
+            f"{name}: M(r) is rank deficient for basis {list(basis.names)} "
+            f"(condition number {s[0] / max(s[-1], 1e-300):.3g}); the reference is not persistently exciting"
+        )

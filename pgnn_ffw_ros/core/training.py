@@ -1,0 +1,290 @@
+"""Training a feedforward filter on a dataset (Section V's procedure).
+
+The paper's recipe: 50 L-BFGS iterations, then Adam until convergence, in
+float64.  Convergence here is a stated rule: Adam stops when the relative
+improvement of the best loss over the last ``window`` iterations falls below
+``tolerance``, or after ``max_iterations``.
+
+* ``model``: ``θ`` is the closed-form least-squares solution (no network).
+* ``pinf``: Theorem 3 splits ``J_P,∞`` into a problem in ``θ`` alone, whose
+  solution is the model-only least squares, and one in ``φ`` alone; so ``θ``
+  is solved in closed form and only ``Q_φ`` is trained.
+* ``ls`` and ``p``: ``θ`` (from zero) and ``φ`` (from the seed) are trained
+  jointly on ``J_LS`` or ``J_P``.
+
+All trajectories are stacked into one batch, so every step is a handful of
+vectorised tensor operations whatever the number of trajectories.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import asdict, dataclass, field, replace
+from typing import Callable, Sequence
+
+import numpy as np
+import torch
+
+from .costs import StackedData, cost_ls, cost_model, cost_p, cost_pinf, outside_region_penalty
+from .datasets import Dataset, preprocess, validate_for_basis
+from .errors import TrainingConfigError
+from .model import ACTIVATIONS, COSTS, Approximator, FeedforwardFilter, network_inputs
+from .projection import ModelSpaceProjector
+from .signals import DEFAULT_BASIS, Basis
+
+__all__ = ["TrainingOptions", "train", "stack_dataset"]
+
+log = logging.getLogger("pgnn_ffw_ros.training")
+
+ProgressCallback = Callable[[str, int, float], None]
+
+
+@dataclass(frozen=True)
+class TrainingOptions:
+    """Options of :func:`train`; every field is keyword-only.
+
+    Parameters
+    ----------
+    cost : {"model", "ls", "p", "pinf"}
+    lam : float
+        ``λ ≥ 0`` of ``J_P`` (the paper: 0.01).
+    hidden : tuple of int
+        Hidden layer widths of ``C_φ`` (the paper: ``(5, 5)``).
+    activation : {"tanh", "relu", "sigmoid"}
+    seed : int
+        Seeds the network initialisation (and the virtual samples of a region).
+    lbfgs_iterations : int
+        L-BFGS iterations before Adam (the paper: 50).
+    adam_lr : float
+    max_iterations : int
+        Upper bound on Adam iterations.
+    tolerance, window : float, int
+        Adam stops once ``(best[i−window] − best[i]) / best[i−window] < tolerance``.
+    lowpass_hz, decimate : float or None, int
+        Preprocessing of measured data, see :func:`~pgnn_ffw_ros.core.datasets.preprocess`.
+    region : str or None
+        Where the nonlinearity may live (issue 4): ``"auto"`` or
+        ``"dr=-0.6:0.6,..."``; ``None`` disables the outside-region penalty.
+    outside_weight : float
+        ``μ`` of the outside-region penalty.
+    outside_samples : int
+        Number of virtual samples outside the region.
+    outside_range : float
+        Unbounded coordinates are sampled within this multiple of the data range.
+    log_every : int
+        Log progress every this many iterations.
+    """
+
+    cost: str = "p"
+    lam: float = 0.01
+    hidden: tuple[int, ...] = (5, 5)
+    activation: str = "tanh"
+    seed: int = 0
+    lbfgs_iterations: int = 50
+    adam_lr: float = 1e-3
+    max_iterations: int = 20000
+    tolerance: float = 1e-4
+    window: int = 500
+    lowpass_hz: float | None = None
+    decimate: int = 1
+    region: str | None = None
+    outside_weight: float = 1.0
+    outside_samples: int = 4096
+    outside_range: float = 3.0
+    log_every: int = 1000
+
+    def __post_init__(self) -> None:
+        if self.cost not in COSTS:
+            raise TrainingConfigError(f"unknown cost {self.cost!r}; choose from {list(COSTS)}")
+        if not (isinstance(self.lam, (int, float)) and math.isfinite(self.lam) and self.lam >= 0):
+            raise TrainingConfigError(f"lam must be a finite number >= 0, got {self.lam!r}")
+        hidden = tuple(int(h) for h in self.hidden)
+        if not hidden or any(h < 1 for h in hidden):
+            raise TrainingConfigError(f"hidden widths must be positive integers, got {self.hidden!r}")
+        object.__setattr__(self, "hidden", hidden)
+        if self.activation not in ACTIVATIONS:
+            raise TrainingConfigError(f"unknown activation {self.activation!r}; choose from {list(ACTIVATIONS)}")
+        for name in ("lbfgs_iterations", "max_iterations", "window", "log_every", "outside_samples", "decimate"):
+            v = getattr(self, name)
+            if int(v) != v or v < (0 if name in ("lbfgs_iterations", "max_iterations") else 1):
+                raise TrainingConfigError(f"{name} must be a {'non-negative' if name in ('lbfgs_iterations', 'max_iterations') else 'positive'} integer, got {v!r}")
+        for name in ("adam_lr", "tolerance", "outside_range"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise TrainingConfigError(f"{name} must be finite and > 0, got {v!r}")
+        if not (math.isfinite(self.outside_weight) and self.outside_weight >= 0):
+            raise TrainingConfigError(f"outside_weight must be finite and >= 0, got {self.outside_weight!r}")
+        if self.region is not None and self.cost not in ("ls", "p"):
+            raise TrainingConfigError(f"a region combines with cost 'ls' or 'p', not {self.cost!r}")
+        if self.lowpass_hz is not None and not (math.isfinite(self.lowpass_hz) and self.lowpass_hz > 0):
+            raise TrainingConfigError(f"lowpass_hz must be > 0, got {self.lowpass_hz!r}")
+
+    def replace(self, **changes) -> "TrainingOptions":
+        return replace(self, **changes)
+
+
+def stack_dataset(dataset: Dataset, basis: Basis) -> StackedData:
+    """Validate the dataset for ``basis`` and stack it into one training batch."""
+    Ms = validate_for_basis(dataset, basis)
+    X = [network_inputs(tr.r, dataset.sample_rate, basis) for tr in dataset.trajectories]
+    return StackedData(
+        M=torch.from_numpy(np.concatenate(Ms)),
+        inputs=torch.from_numpy(np.concatenate(X)),
+        target=torch.from_numpy(np.concatenate([tr.f for tr in dataset.trajectories])),
+        projector=ModelSpaceProjector(Ms),
+    )
+
+
+def _least_squares_theta(data: StackedData) -> np.ndarray:
+    theta, *_ = np.linalg.lstsq(data.M.numpy(), data.target.numpy(), rcond=None)
+    return theta
+
+
+class _Stopper:
+    """The stated convergence rule on the best loss so far."""
+
+    def __init__(self, tolerance: float, window: int):
+        self.tolerance = tolerance
+        self.window = window
+        self.best: list[float] = []
+
+    def update(self, loss: float) -> bool:
+        self.best.append(min(loss, self.best[-1]) if self.best else loss)
+        if len(self.best) <= self.window:
+            return False
+        old = self.best[-1 - self.window]
+        return (old - self.best[-1]) <= self.tolerance * abs(old)
+
+
+def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str]" = DEFAULT_BASIS,
+          options: TrainingOptions | None = None, progress: ProgressCallback | None = None) -> FeedforwardFilter:
+    """Train a feedforward filter on ``dataset``.
+
+    Parameters
+    ----------
+    dataset : Dataset
+    basis : Basis or names, keyword-only
+    options : TrainingOptions, keyword-only
+    progress : callable, keyword-only
+        Called as ``progress(phase, iteration, loss)`` every ``log_every``
+        iterations and at the end of each phase.
+
+    Returns
+    -------
+    FeedforwardFilter
+        With ``metadata["training"]`` holding the statistics and
+        ``metadata["dataset"]`` the fingerprint.
+    """
+    options = options or TrainingOptions()
+    basis = Basis.parse(basis)
+    started = time.perf_counter()
+    raw_fingerprint = dataset.fingerprint()
+    data_set = preprocess(dataset, lowpass_hz=options.lowpass_hz, decimate=options.decimate)
+    data = stack_dataset(data_set, basis)
+    fs = data_set.sample_rate
+
+    def report(phase: str, it: int, loss: float) -> None:
+        log.info("%s iteration %d: loss %.6e", phase, it, loss)
+        if progress is not None:
+            progress(phase, it, loss)
+
+    stats: dict = {"n_trajectories": len(data_set), "n_samples": data.n_samples}
+    theta_ls = _least_squares_theta(data)
+    network = None
+    if options.cost == "model":
+        theta = theta_ls
+        final = float(cost_model(torch.from_numpy(theta), data))
+        stats.update(iterations=0, lbfgs_iterations=0, adam_iterations=0, stop_reason="closed form")
+    else:
+        torch.manual_seed(options.seed)
+        network = Approximator(len(basis.network_inputs), options.hidden, options.activation)
+        network.fit_normalisation(data.inputs.numpy())
+        if options.cost == "pinf":
+            # Theorem 3: θ* of J_P,∞ is the model-only least squares; φ is fit alone.
+            theta_t = torch.from_numpy(theta_ls.copy())
+            trainable = list(network.parameters())
+        else:
+            theta_t = torch.zeros(basis.size, dtype=torch.float64, requires_grad=True)
+            trainable = [theta_t, *network.parameters()]
+        virtual = None
+        if options.region is not None:
+            from .region import RegionSpec, sample_outside
+
+            spec = RegionSpec.parse(options.region, basis)
+            virtual = torch.from_numpy(sample_outside(spec, data.inputs.numpy(), basis,
+                                                      n_samples=options.outside_samples,
+                                                      range_multiple=options.outside_range, seed=options.seed))
+            stats["region"] = str(spec)
+
+        def objective() -> torch.Tensor:
+            out = network(data.inputs)
+            if options.cost == "ls":
+                loss = cost_ls(theta_t, out, data)
+            elif options.cost == "p":
+                loss = cost_p(theta_t, out, data, options.lam)
+            else:
+                loss = cost_pinf(theta_t, out, data)
+            if virtual is not None:
+                loss = loss + outside_region_penalty(network(virtual), options.outside_weight)
+            return loss
+
+        lbfgs_done = 0
+        if options.lbfgs_iterations > 0:
+            opt = torch.optim.LBFGS(trainable, max_iter=options.lbfgs_iterations, history_size=50,
+                                    line_search_fn="strong_wolfe", tolerance_grad=1e-12, tolerance_change=1e-15)
+
+            def closure():
+                opt.zero_grad()
+                loss = objective()
+                loss.backward()
+                return loss
+
+            opt.step(closure)
+            lbfgs_done = int(opt.state[opt._params[0]].get("n_iter", options.lbfgs_iterations))
+            report("lbfgs", lbfgs_done, float(objective().detach()))
+
+        adam = torch.optim.Adam(trainable, lr=options.adam_lr)
+        stopper = _Stopper(options.tolerance, options.window)
+        best_loss = math.inf
+        best_state = [p.detach().clone() for p in trainable]
+        stop_reason = "max_iterations"
+        it = 0
+        for it in range(1, options.max_iterations + 1):
+            adam.zero_grad()
+            loss = objective()
+            value = float(loss.detach())
+            if not math.isfinite(value):
+                stop_reason = "non-finite loss"
+                break
+            if value < best_loss:
+                best_loss = value
+                best_state = [p.detach().clone() for p in trainable]
+            if stopper.update(value):
+                stop_reason = "converged"
+                break
+            loss.backward()
+            adam.step()
+            if it % options.log_every == 0:
+                report("adam", it, value)
+        with torch.no_grad():
+            for p, b in zip(trainable, best_state):
+                p.copy_(b)
+        final = float(objective().detach())
+        report("adam", it, final)
+        theta = theta_t.detach().numpy().copy()
+        stats.update(iterations=lbfgs_done + it, lbfgs_iterations=lbfgs_done, adam_iterations=it,
+                     stop_reason=stop_reason)
+        network.requires_grad_(False)
+
+    stats["final_loss"] = final
+    stats["seconds"] = time.perf_counter() - started
+    meta = {
+        "training": stats,
+        "options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(options).items()},
+        "dataset": {"fingerprint": raw_fingerprint, "source": dataset.source,
+                    "n_trajectories": len(dataset), "sample_rate": dataset.sample_rate},
+    }
+    return FeedforwardFilter(basis=basis, sample_rate=fs, theta=theta, network=network,
+                             cost=options.cost, lam=float(options.lam), metadata=meta)

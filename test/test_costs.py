@@ -1,0 +1,102 @@
+"""The costs of eqs. (7), (16)–(17) and (21): closed forms, Theorem 2's split and gradcheck."""
+
+import numpy as np
+import torch
+
+from pgnn_ffw_ros.core.costs import StackedData, cost_ls, cost_model, cost_p, cost_pinf, outside_region_penalty
+from pgnn_ffw_ros.core.projection import ModelSpaceProjector
+
+
+def _data(seed=0, lengths=(20, 31)):
+    rng = np.random.default_rng(seed)
+    Ms = [rng.standard_normal((n, 3)) for n in lengths]
+    target = rng.standard_normal(sum(lengths))
+    return StackedData(M=torch.from_numpy(np.concatenate(Ms)), inputs=torch.zeros(sum(lengths), 3),
+                       target=torch.from_numpy(target), projector=ModelSpaceProjector(Ms)), Ms, target
+
+
+def test_costs_against_dense_formulas():
+    data, Ms, target = _data()
+    rng = np.random.default_rng(9)
+    theta = rng.standard_normal(3)
+    c = rng.standard_normal(target.size)
+    lam = 0.37
+    th, ct = torch.from_numpy(theta), torch.from_numpy(c)
+    M = np.concatenate(Ms)
+    res = target - M @ theta - c
+    n = target.size
+    np.testing.assert_allclose(float(cost_model(th, data)), np.sum((target - M @ theta) ** 2) / n, rtol=1e-12)
+    np.testing.assert_allclose(float(cost_ls(th, ct, data)), np.sum(res**2) / n, rtol=1e-12)
+    reg, pinf = 0.0, 0.0
+    start = 0
+    for Mj in Ms:
+        k = Mj.shape[0]
+        P1 = Mj @ np.linalg.solve(Mj.T @ Mj, Mj.T)
+        cj = c[start:start + k]
+        reg += np.sum((P1 @ cj) ** 2)
+        pinf += np.sum((target[start:start + k] - Mj @ theta - (cj - P1 @ cj)) ** 2)
+        start += k
+    np.testing.assert_allclose(float(cost_p(th, ct, data, lam)), (np.sum(res**2) + lam * reg) / n, rtol=1e-12)
+    np.testing.assert_allclose(float(cost_pinf(th, ct, data)), pinf / n, rtol=1e-12)
+
+
+def test_theorem_2_split_of_jp():
+    """J_P = J₁ + J₂ + J₃ with J₁ in im U₁, J₂ in im U₂ and J₃ = λ‖Π₁C‖²."""
+    data, Ms, target = _data(1)
+    rng = np.random.default_rng(2)
+    theta, c, lam = rng.standard_normal(3), rng.standard_normal(target.size), 0.01
+    tt, ct, ft = torch.from_numpy(theta), torch.from_numpy(c), torch.from_numpy(target)
+    P = data.projector
+    j1 = (P.onto_model_space(ft) - data.M @ tt - P.onto_model_space(ct)).pow(2).sum()
+    j2 = P.project_out_model_space(ft - ct).pow(2).sum()
+    j3 = lam * P.onto_model_space(ct).pow(2).sum()
+    np.testing.assert_allclose(float(cost_p(tt, ct, data, lam)) * target.size, float(j1 + j2 + j3), rtol=1e-11)
+
+
+def test_pinf_gradient_in_theta_does_not_depend_on_the_network():
+    """Theorem 3: ∂J_P,∞/∂θ is the model-only gradient, whatever Q_φ outputs."""
+    data, _, target = _data(3)
+    theta = torch.zeros(3, dtype=torch.float64, requires_grad=True)
+    grads = []
+    for seed in range(3):
+        q = torch.from_numpy(np.random.default_rng(seed).standard_normal(target.size))
+        theta.grad = None
+        cost_pinf(theta, q, data).backward()
+        grads.append(theta.grad.clone())
+    theta.grad = None
+    cost_model(theta, data).backward()
+    for g in grads:
+        torch.testing.assert_close(g, theta.grad, rtol=1e-10, atol=1e-12)
+
+
+def test_gradcheck_of_every_cost():
+    data, _, target = _data(4, lengths=(9, 12))
+    theta = torch.randn(3, dtype=torch.float64, requires_grad=True)
+    c = torch.randn(target.size, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda t, x: cost_ls(t, x, data), (theta, c))
+    assert torch.autograd.gradcheck(lambda t, x: cost_p(t, x, data, 0.3), (theta, c))
+    assert torch.autograd.gradcheck(lambda t, x: cost_pinf(t, x, data), (theta, c))
+    assert torch.autograd.gradcheck(lambda x: outside_region_penalty(x, 2.0), (c,))
+
+
+def test_gradcheck_through_the_network():
+    from pgnn_ffw_ros.core.model import Approximator
+
+    torch.manual_seed(0)
+    data, _, target = _data(5, lengths=(10, 8))
+    net = Approximator(3, (4, 3), "tanh")
+    inputs = torch.randn(target.size, 3, dtype=torch.float64)
+    params = list(net.parameters())
+
+
+    # gradcheck needs a pure function of the parameters
+    from torch.func import functional_call
+
+    names = [n for n, _ in net.named_parameters()]
+
+    def g(*ps):
+        out = functional_call(net, dict(zip(names, ps)), (inputs,))
+        return cost_p(torch.zeros(3, dtype=torch.float64), out, data, 0.5)
+
+    ps = tuple(p.detach().clone().requires_grad_(True) for p in params)
+    assert torch.autograd.gradcheck(g, ps)

@@ -1,0 +1,105 @@
+"""Dataset files: CSV and rosbag2 round trips, and validation errors that name the place."""
+
+import numpy as np
+import pytest
+
+from pgnn_ffw_ros.core.datasets import (Dataset, Trajectory, preprocess, read_dataset, read_reference_csv,
+                                        validate_for_basis, write_dataset)
+from pgnn_ffw_ros.core.errors import DatasetError
+
+
+def _same(a: Dataset, b: Dataset):
+    assert a.sample_rate == pytest.approx(b.sample_rate, rel=1e-9)
+    assert [t.trajectory_id for t in a.trajectories] == [t.trajectory_id for t in b.trajectories]
+    for x, y in zip(a.trajectories, b.trajectories):
+        np.testing.assert_array_equal(x.r, y.r)
+        np.testing.assert_array_equal(x.f, y.f)
+        np.testing.assert_allclose(x.t, y.t, atol=1e-9)
+
+
+def test_csv_round_trip_is_exact(tmp_path, small_dataset):
+    write_dataset(small_dataset, tmp_path / "d.csv")
+    back = read_dataset(tmp_path / "d.csv")
+    _same(small_dataset, back)
+    assert back.fingerprint() == small_dataset.fingerprint()
+
+
+@pytest.mark.parametrize("fmt", ["mcap", "sqlite3"])
+def test_bag_round_trip(tmp_path, small_dataset, fmt):
+    write_dataset(small_dataset, tmp_path / "bag", format=fmt)
+    assert (tmp_path / "bag" / "metadata.yaml").exists()
+    back = read_dataset(tmp_path / "bag")
+    _same(small_dataset, back)
+
+
+def test_bag_refuses_to_overwrite(tmp_path, small_dataset):
+    write_dataset(small_dataset, tmp_path / "bag", format="mcap")
+    with pytest.raises(DatasetError, match="exists"):
+        write_dataset(small_dataset, tmp_path / "bag", format="mcap")
+
+
+def _write(tmp_path, text):
+    p = tmp_path / "x.csv"
+    p.write_text(text)
+    return p
+
+
+HEADER = "trajectory_id,t,r,f\n"
+
+
+@pytest.mark.parametrize("body,match", [
+    ("a,0,0,0\na,0.1,1,1\na,0.1,2,2\n", r"trajectory 'a'.*not increasing at row 4"),
+    ("a,0,0,0\na,0.1,1,1\na,0.3,2,2\na,0.4,2,2\n", r"trajectory 'a'.*not uniform at row 4"),
+    ("a,0,0,0\na,0.1,nan,1\na,0.2,2,2\n", r"trajectory 'a'.*r is nan at row 3"),
+    ("a,0,0,0\na,0.1,1,inf\na,0.2,2,2\n", r"f is inf at row 3"),
+    ("a,0,0,0\na,0.1,x,1\n", r"row 3, column r: 'x' is not a number"),
+    ("a,0,0,0\na,0.1,1\n", r"row 3 has 3 fields"),
+    ("a,0,0,0\na,0.1,1,1\nb,0,0,0\nb,0.2,1,1\n", r"trajectory 'b' is sampled at 5 Hz but trajectory 'a' at 10 Hz"),
+    ("a,0,0,0\n", r"needs at least 2 samples"),
+    ("", r"holds no trajectories"),
+])
+def test_csv_validation_names_trajectory_and_row(tmp_path, body, match):
+    with pytest.raises(DatasetError, match=match):
+        read_dataset(_write(tmp_path, HEADER + body))
+
+
+def test_missing_column_and_file(tmp_path):
+    with pytest.raises(DatasetError, match=r"missing column\(s\) \['f'\]"):
+        read_dataset(_write(tmp_path, "trajectory_id,t,r\na,0,0\n"))
+    with pytest.raises(DatasetError, match="no such file"):
+        read_dataset(tmp_path / "nope.csv")
+
+
+def test_rank_and_length_checks_name_the_trajectory():
+    fs = 10.0
+    ok = np.sin(np.arange(30) / 3.0)
+    ds = Dataset([Trajectory("good", np.arange(30) / fs, ok, ok),
+                  Trajectory("flat", np.arange(30) / fs, np.zeros(30), np.zeros(30))], fs, source="mem")
+    with pytest.raises(DatasetError, match=r"trajectory 'flat'.*rank deficient"):
+        validate_for_basis(ds, "r,dr,d2r")
+    short = Dataset([Trajectory("tiny", np.arange(3) / fs, ok[:3], ok[:3])], fs, source="mem")
+    with pytest.raises(DatasetError, match=r"trajectory 'tiny': 3 samples.*more than 3"):
+        validate_for_basis(short, "r,dr,d2r")
+
+
+def test_reference_csv_with_and_without_ids(tmp_path):
+    p = tmp_path / "r.csv"
+    p.write_text("t,r\n0,0\n0.5,1\n1.0,2\n")
+    ds = read_reference_csv(p)
+    assert ds.sample_rate == pytest.approx(2.0) and ds.trajectories[0].f is None
+    assert not ds.preprocessing["has_trajectory_id"]
+
+
+def test_preprocess_lowpass_removes_noise_and_decimate_changes_rate(small_dataset):
+    rng = np.random.default_rng(0)
+    noisy = Dataset([Trajectory(t.trajectory_id, t.t, t.r + 1e-4 * rng.standard_normal(t.r.size), t.f)
+                     for t in small_dataset.trajectories], small_dataset.sample_rate)
+    filt = preprocess(noisy, lowpass_hz=20.0)
+    err_noisy = np.std(noisy.trajectories[0].r - small_dataset.trajectories[0].r)
+    err_filt = np.std(filt.trajectories[0].r - small_dataset.trajectories[0].r)
+    assert err_filt < 0.5 * err_noisy
+    dec = preprocess(small_dataset, decimate=2)
+    assert dec.sample_rate == pytest.approx(small_dataset.sample_rate / 2)
+    assert len(dec.trajectories[0]) == (len(small_dataset.trajectories[0]) + 1) // 2
+    with pytest.raises(DatasetError, match="cut-off"):
+        preprocess(small_dataset, lowpass_hz=small_dataset.sample_rate)

@@ -1,0 +1,92 @@
+"""Model files: round trip, atomic writes, no code execution, and clear mismatch errors."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+import torch
+from safetensors.numpy import save
+
+from pgnn_ffw_ros.core.errors import ModelFileError
+from pgnn_ffw_ros.core.model import Approximator, FeedforwardFilter
+from pgnn_ffw_ros.core.model_file import load_model, save_model
+
+
+def _model(cost="p"):
+    torch.manual_seed(0)
+    net = Approximator(3, (5, 5), "tanh", input_mean=[0.1, 0.2, 0.3], input_scale=[1.0, 2.0, 3.0])
+    return FeedforwardFilter(basis="r,dr,d2r", sample_rate=1000.0, theta=[0.0, 1.1, 5.0], network=net, cost=cost,
+                             lam=0.01, metadata={"training": {"final_loss": 1e-5}, "dataset": {"fingerprint": "abc"}})
+
+
+def test_round_trip_gives_identical_output(tmp_path):
+    m = _model()
+    save_model(m, tmp_path / "m.safetensors")
+    back = load_model(tmp_path / "m.safetensors")
+    r = np.sin(np.linspace(0, 4, 300))
+    a, b = m(r), back(r)
+    np.testing.assert_array_equal(a.f, b.f)
+    assert back.cost == "p" and back.lam == 0.01 and back.basis.names == ("r", "dr", "d2r")
+    assert back.metadata["dataset"]["fingerprint"] == "abc"
+    assert back.metadata["package_version"]
+
+
+def test_write_is_atomic_and_leaves_no_temporary(tmp_path, monkeypatch):
+    p = tmp_path / "m.safetensors"
+    save_model(_model(), p)
+    before = p.read_bytes()
+
+    def boom(*a, **k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", boom)
+    with pytest.raises(ModelFileError, match="cannot write"):
+        save_model(_model("ls"), p)
+    assert p.read_bytes() == before  # the old model is intact
+    assert [x.name for x in tmp_path.iterdir()] == ["m.safetensors"]
+
+
+def test_pickle_is_not_a_model(tmp_path):
+    p = tmp_path / "evil.safetensors"
+    p.write_bytes(b"\x80\x04\x95" + b"cos\nsystem\n" * 10)
+    with pytest.raises(ModelFileError, match="not a readable safetensors"):
+        load_model(p)
+
+
+def _rewrite(tmp_path, mutate_header=None, mutate_tensors=None):
+    src = tmp_path / "m.safetensors"
+    save_model(_model(), src)
+    from safetensors import safe_open
+
+    with safe_open(str(src), framework="numpy") as fh:
+        header = json.loads(fh.metadata()["pgnn_ffw"])
+        tensors = {k: fh.get_tensor(k) for k in fh.keys()}
+    if mutate_header:
+        mutate_header(header)
+    if mutate_tensors:
+        mutate_tensors(tensors)
+    out = tmp_path / "bad.safetensors"
+    out.write_bytes(save(tensors, metadata={"pgnn_ffw": json.dumps(header)}))
+    return out
+
+
+def test_version_and_shape_mismatches_are_explained(tmp_path):
+    with pytest.raises(ModelFileError, match="format version 99"):
+        load_model(_rewrite(tmp_path, lambda h: h.update(format_version=99)))
+    with pytest.raises(ModelFileError, match="written by pgnn_ffw_ros 7.0.0"):
+        load_model(_rewrite(tmp_path, lambda h: h.update(package_version="7.0.0")))
+    with pytest.raises(ModelFileError, match=r"theta has shape \(2,\)"):
+        load_model(_rewrite(tmp_path, mutate_tensors=lambda t: t.update(theta=np.zeros(2))))
+    with pytest.raises(ModelFileError, match=r"network.layers.0.weight has shape \(4, 3\)"):
+        load_model(_rewrite(tmp_path, mutate_tensors=lambda t: t.update({"network.layers.0.weight": np.zeros((4, 3))})))
+    with pytest.raises(ModelFileError, match="missing"):
+        load_model(_rewrite(tmp_path, mutate_tensors=lambda t: t.pop("network.layers.2.weight")))
+    with pytest.raises(ModelFileError, match="bad basis"):
+        load_model(_rewrite(tmp_path, lambda h: h.update(basis=["r", "warp"])))
+    with pytest.raises(ModelFileError, match="not a pgnn_ffw_ros model"):
+        p = tmp_path / "plain.safetensors"
+        p.write_bytes(save({"x": np.zeros(2)}))
+        load_model(p)
+    with pytest.raises(ModelFileError, match="no such model file"):
+        load_model(tmp_path / "missing.safetensors")

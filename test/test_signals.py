@@ -1,0 +1,89 @@
+"""Discrete derivatives (eq. 3) and the regressor (eq. 13) against closed forms."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pgnn_ffw_ros.core.errors import BasisError, SignalError
+from pgnn_ffw_ros.core.signals import Basis, check_full_rank, discrete_derivatives, regressor
+
+
+def test_derivatives_of_a_ramp_are_exact_backward_differences():
+    fs = 100.0
+    r = 0.5 * np.arange(10) / fs  # slope 0.5
+    d = discrete_derivatives(r, fs, 2)
+    np.testing.assert_allclose(d[1], [0.0] + [0.5] * 9, rtol=0, atol=1e-12)
+    # the step of velocity at the first sample gives one acceleration spike
+    np.testing.assert_allclose(d[2], [0.0, 50.0] + [0.0] * 8, rtol=0, atol=1e-9)
+
+
+def test_derivatives_are_zero_at_the_first_sample():
+    d = discrete_derivatives([3.0, 4.0, 6.0], 10.0, 4)
+    assert np.all(d[1:, 0] == 0.0)
+
+
+def test_quadratic_has_constant_second_difference():
+    fs = 1000.0
+    k = np.arange(50)
+    r = 3.0 * (k / fs) ** 2
+    d = discrete_derivatives(r, fs, 2)
+    # backward difference of t^2: (2k-1)/fs^2 * fs * 3 ; second difference = 6 for k >= 2
+    np.testing.assert_allclose(d[2, 2:], 6.0, rtol=1e-9)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.floats(-1e3, 1e3), min_size=2, max_size=40), st.floats(1.0, 1e4))
+def test_cumulative_sum_inverts_the_difference(values, fs):
+    r = np.array(values)
+    d = discrete_derivatives(r, fs, 1)
+    np.testing.assert_allclose(r[0] + np.cumsum(d[1]) / fs, r, rtol=1e-9, atol=1e-9 * (1 + np.abs(r).max()))
+
+
+def test_regressor_columns_follow_the_basis():
+    fs = 50.0
+    r = np.sin(np.linspace(0, 3, 40))
+    M = regressor(r, fs, "d2r,sign(dr),1,r")
+    d = discrete_derivatives(r, fs, 2)
+    np.testing.assert_array_equal(M[:, 0], d[2])
+    np.testing.assert_array_equal(M[:, 1], np.sign(d[1]))
+    np.testing.assert_array_equal(M[:, 2], 1.0)
+    np.testing.assert_array_equal(M[:, 3], r)
+
+
+@pytest.mark.parametrize("spec,msg", [("r,foo", "unknown"), ("r,r", "unique"), ("", "at least one")])
+def test_bad_basis_is_rejected(spec, msg):
+    with pytest.raises(BasisError, match=msg):
+        Basis.parse(spec)
+
+
+def test_basis_network_inputs():
+    assert Basis.parse("r,dr,d2r").network_inputs == ("r", "dr", "d2r")
+    assert Basis.parse("1,sign(dr)").network_inputs == ("r", "dr")
+    assert Basis.parse("d4r").network_inputs == ("r", "dr", "d2r", "d3r", "d4r")
+
+
+@pytest.mark.parametrize("bad", [[1.0, np.nan, 2.0], [1.0, np.inf], [[1.0, 2.0]]])
+def test_bad_signals_are_rejected(bad):
+    with pytest.raises(SignalError):
+        discrete_derivatives(bad, 10.0, 1)
+
+
+@pytest.mark.parametrize("fs", [0.0, -1.0, np.nan, "x"])
+def test_bad_sample_rate_is_rejected(fs):
+    with pytest.raises(SignalError, match="sample rate"):
+        discrete_derivatives([1.0, 2.0], fs, 1)
+
+
+def test_rank_checks():
+    basis = Basis()
+    with pytest.raises(SignalError, match="needs more than 3"):
+        check_full_rank(regressor([0.0, 1.0, 2.0], 10.0, basis), basis)
+    with pytest.raises(SignalError, match="zero over the whole signal"):
+        check_full_rank(regressor(np.zeros(10), 10.0, basis), basis)
+    ramp = np.linspace(0, 1, 20)  # dr constant after the first sample, d2r a single spike: still full rank
+    check_full_rank(regressor(ramp, 10.0, basis), basis)
+    # "1" and "r" are collinear on a constant, non-zero signal
+    with pytest.raises(SignalError, match="rank deficient"):
+        b = Basis.parse("r,1")
+        check_full_rank(regressor(np.full(10, 2.0), 10.0, b), b)
