@@ -3,7 +3,7 @@
 import numpy as np
 import torch
 
-from pgnn_ffw_ros.core.costs import StackedData, cost_ls, cost_model, cost_p, cost_pinf, outside_region_penalty
+from pgnn_ffw_ros.core.costs import StackedData, cost_ls, cost_model, cost_p, cost_pinf
 from pgnn_ffw_ros.core.projection import ModelSpaceProjector
 
 
@@ -76,7 +76,6 @@ def test_gradcheck_of_every_cost():
     assert torch.autograd.gradcheck(lambda t, x: cost_ls(t, x, data), (theta, c))
     assert torch.autograd.gradcheck(lambda t, x: cost_p(t, x, data, 0.3), (theta, c))
     assert torch.autograd.gradcheck(lambda t, x: cost_pinf(t, x, data), (theta, c))
-    assert torch.autograd.gradcheck(lambda x: outside_region_penalty(x, 2.0), (c,))
 
 
 def test_gradcheck_through_the_network():

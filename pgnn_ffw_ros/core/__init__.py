@@ -8,9 +8,8 @@ module              what
 ``signals``         discrete derivatives (eq. 3), basis, regressor ``M(r)`` (eq. 13)
 ``model``           ``M_θ`` (eq. 9), ``C_φ`` (Definition 2), the filter (eq. 11)
 ``projection``      ``Π₁ = U₁U₁ᵀ``, ``Π₂ = I − U₁U₁ᵀ`` (Lemma 1), linear in N
-``costs``           ``J_LS`` (7), ``J_P`` (16–17), ``J_P,∞`` (21), outside-region penalty
+``costs``           ``J_LS`` (7), ``J_P`` (16–17), ``J_P,∞`` (21)
 ``training``        L-BFGS then Adam with a stated convergence rule
-``region``          virtual samples outside the region ``X`` (issue 4)
 ``plant``           the Stribeck plant (eq. 23): exact inverse and forward simulation
 ``references``      fourth-order references (make4)
 ``datasets``        CSV and rosbag2 datasets, validation, filtering

@@ -135,7 +135,7 @@ class FeedforwardFilter:
     lam : float
         ``λ`` of ``J_P`` (ignored by the other costs).
     metadata : dict
-        Training statistics, dataset fingerprint, region options …
+        Training statistics, dataset fingerprint, training options.
     """
 
     basis: Basis

@@ -1,7 +1,7 @@
 """Training a feedforward filter on a dataset (Section V's procedure).
 
 The paper's recipe: 50 L-BFGS iterations, then Adam until convergence, in
-float64.  Convergence here is a stated rule: Adam stops when the relative
+float64; then (an addition, ``polish_iterations``) a short L-BFGS polish.  Convergence here is a stated rule: Adam stops when the relative
 improvement of the best loss over the last ``window`` iterations falls below
 ``tolerance``, or after ``max_iterations``.
 
@@ -27,7 +27,7 @@ from typing import Callable, Sequence
 import numpy as np
 import torch
 
-from .costs import StackedData, cost_ls, cost_model, cost_p, cost_pinf, outside_region_penalty
+from .costs import StackedData, cost_ls, cost_model, cost_p, cost_pinf
 from .datasets import Dataset, preprocess, validate_for_basis
 from .errors import TrainingConfigError
 from .model import ACTIVATIONS, COSTS, Approximator, FeedforwardFilter, network_inputs
@@ -54,9 +54,11 @@ class TrainingOptions:
         Hidden layer widths of ``C_φ`` (the paper: ``(5, 5)``).
     activation : {"tanh", "relu", "sigmoid"}
     seed : int
-        Seeds the network initialisation (and the virtual samples of a region).
+        Seeds the network initialisation.
     lbfgs_iterations : int
         L-BFGS iterations before Adam (the paper: 50).
+    polish_iterations : int
+        L-BFGS iterations after Adam (not in the paper; 0 turns it off).
     adam_lr : float
     max_iterations : int
         Upper bound on Adam iterations.
@@ -64,15 +66,6 @@ class TrainingOptions:
         Adam stops once ``(best[i−window] − best[i]) / best[i−window] < tolerance``.
     lowpass_hz, decimate : float or None, int
         Preprocessing of measured data, see :func:`~pgnn_ffw_ros.core.datasets.preprocess`.
-    region : str or None
-        Where the nonlinearity may live (issue 4): ``"auto"`` or
-        ``"dr=-0.6:0.6,..."``; ``None`` disables the outside-region penalty.
-    outside_weight : float
-        ``μ`` of the outside-region penalty.
-    outside_samples : int
-        Number of virtual samples outside the region.
-    outside_range : float
-        Unbounded coordinates are sampled within this multiple of the data range.
     log_every : int
         Log progress every this many iterations.
     """
@@ -83,16 +76,13 @@ class TrainingOptions:
     activation: str = "tanh"
     seed: int = 0
     lbfgs_iterations: int = 50
-    adam_lr: float = 1e-3
-    max_iterations: int = 20000
-    tolerance: float = 1e-4
+    polish_iterations: int = 50
+    adam_lr: float = 1e-2
+    max_iterations: int = 10000
+    tolerance: float = 1e-2
     window: int = 500
     lowpass_hz: float | None = None
     decimate: int = 1
-    region: str | None = None
-    outside_weight: float = 1.0
-    outside_samples: int = 4096
-    outside_range: float = 3.0
     log_every: int = 1000
 
     def __post_init__(self) -> None:
@@ -106,18 +96,14 @@ class TrainingOptions:
         object.__setattr__(self, "hidden", hidden)
         if self.activation not in ACTIVATIONS:
             raise TrainingConfigError(f"unknown activation {self.activation!r}; choose from {list(ACTIVATIONS)}")
-        for name in ("lbfgs_iterations", "max_iterations", "window", "log_every", "outside_samples", "decimate"):
+        for name in ("lbfgs_iterations", "polish_iterations", "max_iterations", "window", "log_every", "decimate"):
             v = getattr(self, name)
-            if int(v) != v or v < (0 if name in ("lbfgs_iterations", "max_iterations") else 1):
-                raise TrainingConfigError(f"{name} must be a {'non-negative' if name in ('lbfgs_iterations', 'max_iterations') else 'positive'} integer, got {v!r}")
-        for name in ("adam_lr", "tolerance", "outside_range"):
+            if int(v) != v or v < (0 if name in ("lbfgs_iterations", "polish_iterations", "max_iterations") else 1):
+                raise TrainingConfigError(f"{name} must be a {'non-negative' if name in ('lbfgs_iterations', 'polish_iterations', 'max_iterations') else 'positive'} integer, got {v!r}")
+        for name in ("adam_lr", "tolerance"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise TrainingConfigError(f"{name} must be finite and > 0, got {v!r}")
-        if not (math.isfinite(self.outside_weight) and self.outside_weight >= 0):
-            raise TrainingConfigError(f"outside_weight must be finite and >= 0, got {self.outside_weight!r}")
-        if self.region is not None and self.cost not in ("ls", "p"):
-            raise TrainingConfigError(f"a region combines with cost 'ls' or 'p', not {self.cost!r}")
         if self.lowpass_hz is not None and not (math.isfinite(self.lowpass_hz) and self.lowpass_hz > 0):
             raise TrainingConfigError(f"lowpass_hz must be > 0, got {self.lowpass_hz!r}")
 
@@ -208,16 +194,6 @@ def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str]" = DEFAULT_BA
         else:
             theta_t = torch.zeros(basis.size, dtype=torch.float64, requires_grad=True)
             trainable = [theta_t, *network.parameters()]
-        virtual = None
-        if options.region is not None:
-            from .region import RegionSpec, sample_outside
-
-            spec = RegionSpec.parse(options.region, basis)
-            virtual = torch.from_numpy(sample_outside(spec, data.inputs.numpy(), basis,
-                                                      n_samples=options.outside_samples,
-                                                      range_multiple=options.outside_range, seed=options.seed))
-            stats["region"] = str(spec)
-
         def objective() -> torch.Tensor:
             out = network(data.inputs)
             if options.cost == "ls":
@@ -226,14 +202,13 @@ def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str]" = DEFAULT_BA
                 loss = cost_p(theta_t, out, data, options.lam)
             else:
                 loss = cost_pinf(theta_t, out, data)
-            if virtual is not None:
-                loss = loss + outside_region_penalty(network(virtual), options.outside_weight)
             return loss
 
-        lbfgs_done = 0
-        if options.lbfgs_iterations > 0:
-            opt = torch.optim.LBFGS(trainable, max_iter=options.lbfgs_iterations, history_size=50,
-                                    line_search_fn="strong_wolfe", tolerance_grad=1e-12, tolerance_change=1e-15)
+        def run_lbfgs(iterations: int, phase: str) -> int:
+            if iterations <= 0:
+                return 0
+            opt = torch.optim.LBFGS(trainable, max_iter=iterations, history_size=50,
+                                    line_search_fn="strong_wolfe", tolerance_grad=0.0, tolerance_change=0.0)
 
             def closure():
                 opt.zero_grad()
@@ -242,8 +217,11 @@ def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str]" = DEFAULT_BA
                 return loss
 
             opt.step(closure)
-            lbfgs_done = int(opt.state[opt._params[0]].get("n_iter", options.lbfgs_iterations))
-            report("lbfgs", lbfgs_done, float(objective().detach()))
+            done = int(opt.state[trainable[0]].get("n_iter", iterations))
+            report(phase, done, float(objective().detach()))
+            return done
+
+        lbfgs_done = run_lbfgs(options.lbfgs_iterations, "lbfgs")
 
         adam = torch.optim.Adam(trainable, lr=options.adam_lr)
         stopper = _Stopper(options.tolerance, options.window)
@@ -271,11 +249,20 @@ def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str]" = DEFAULT_BA
         with torch.no_grad():
             for p, b in zip(trainable, best_state):
                 p.copy_(b)
+        report("adam", it, best_loss)
+        # Adam settles to within its step size of the optimum; a short
+        # quasi-Newton polish removes that noise floor (θ to 1e-6 and better
+        # where the optimum is sharp, e.g. Corollary 1's linear plant).
+        polish_done = run_lbfgs(options.polish_iterations, "polish")
         final = float(objective().detach())
-        report("adam", it, final)
+        if not math.isfinite(final) or final > best_loss:
+            with torch.no_grad():
+                for p, b in zip(trainable, best_state):
+                    p.copy_(b)
+            final = float(objective().detach())
         theta = theta_t.detach().numpy().copy()
-        stats.update(iterations=lbfgs_done + it, lbfgs_iterations=lbfgs_done, adam_iterations=it,
-                     stop_reason=stop_reason)
+        stats.update(iterations=lbfgs_done + it + polish_done, lbfgs_iterations=lbfgs_done, adam_iterations=it,
+                     polish_iterations=polish_done, stop_reason=stop_reason)
         network.requires_grad_(False)
 
     stats["final_loss"] = final

@@ -1,0 +1,236 @@
+"""``pgnn-ffw reproduce``: the simulation study of Section V, with seeds and a λ sweep.
+
+For the paper's dataset and its two test references it trains the four
+parametrisations (``model``, ``ls``, ``p`` with λ = 0.01, ``pinf``) over
+several seeds, and writes
+
+* ``report.md`` and ``results.json``: θ* of each method, the relative error
+  ``‖f − f̂‖/‖f̂‖`` on the similar and dissimilar reference (mean and spread
+  over seeds) and ``‖f_C‖/‖f‖`` on each;
+* ``fig3_friction.png``: the friction curve (the paper's Fig. 3);
+* ``fig4_feedforward.png``: optimal against generated feedforward with
+  ``f_M`` and ``f_C``, similar (top) and dissimilar (bottom), one column per
+  method (the paper's Fig. 4);
+* ``lambda_sweep.png``: θ and the errors against λ on a log grid.
+
+Runs go to a process pool (one torch thread each), so both cores work.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .core.plant import StribeckPlant
+from .core.training import TrainingOptions, train
+from .scenario import DISSIMILAR, SIMILAR, paper_dataset, reference
+
+__all__ = ["run_study", "METHODS", "evaluate_on_references"]
+
+#: (key, cost, λ, label) of the study's columns.
+METHODS = [
+    ("model", "model", 0.0, "M_θ, J_LS"),
+    ("ls", "ls", 0.0, "F, J_LS"),
+    ("p", "p", 0.01, "F, J_P (λ=0.01)"),
+    ("pinf", "pinf", 0.0, "F, J_P,∞"),
+]
+LAMBDA_GRID = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0)
+
+
+def test_references(plant: StribeckPlant | None = None, sample_rate: float = 1000.0) -> dict:
+    """``{name: (t, r, f̂)}`` of the similar and dissimilar reference."""
+    plant = plant or StribeckPlant()
+    out = {}
+    for name, bounds in (("similar", SIMILAR), ("dissimilar", DISSIMILAR)):
+        t, r = reference(bounds, sample_rate)
+        out[name] = (t, r, plant.inverse(r, sample_rate))
+    return out
+
+
+def evaluate_on_references(model, refs: dict, *, keep_signals: bool = False) -> dict:
+    """Relative error and ``‖f_C‖/‖f‖`` of a filter on each reference."""
+    res = {}
+    for name, (t, r, f_hat) in refs.items():
+        out = model(r)
+        entry = {"relative_error": float(np.linalg.norm(out.f - f_hat) / np.linalg.norm(f_hat)),
+                 "rms_error": float(np.sqrt(np.mean((out.f - f_hat) ** 2))),
+                 "fc_ratio": float(np.linalg.norm(out.f_C) / np.linalg.norm(out.f))}
+        if keep_signals:
+            entry["signals"] = {"t": t, "f_hat": f_hat, "f": out.f, "f_M": out.f_M, "f_C": out.f_C}
+        res[name] = entry
+    return res
+
+
+@dataclass(frozen=True)
+class _Job:
+    key: str
+    cost: str
+    lam: float
+    seed: int
+    max_iterations: int
+    keep_signals: bool
+
+
+def _run_job(job: _Job) -> dict:
+    import torch
+
+    torch.set_num_threads(1)
+    ds = paper_dataset()
+    model = train(ds, options=TrainingOptions(cost=job.cost, lam=job.lam, seed=job.seed,
+                                              max_iterations=job.max_iterations))
+    st = model.metadata["training"]
+    return {"key": job.key, "cost": job.cost, "lam": job.lam, "seed": job.seed, "theta": model.theta.tolist(),
+            "seconds": st["seconds"], "iterations": st["iterations"], "final_loss": st["final_loss"],
+            "stop_reason": st["stop_reason"],
+            "eval": evaluate_on_references(model, test_references(), keep_signals=job.keep_signals)}
+
+
+def _run_all(jobs: list[_Job], workers: int) -> list[dict]:
+    if workers <= 1:
+        return [_run_job(j) for j in jobs]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(_run_job, jobs))
+
+
+def _summary(results: list[dict], theta_model: np.ndarray) -> dict:
+    out = {}
+    for key, _, lam, label in METHODS:
+        rs = [r for r in results if r["key"] == key]
+        thetas = np.array([r["theta"] for r in rs])
+        entry = {"label": label, "lam": lam, "seeds": [r["seed"] for r in rs],
+                 "theta_seed0": rs[0]["theta"], "theta_mean": thetas.mean(0).tolist(), "theta_std": thetas.std(0).tolist(),
+                 "theta_rel_dev_from_model": [float(np.linalg.norm(t - theta_model) / np.linalg.norm(theta_model)) for t in thetas],
+                 "seconds_mean": float(np.mean([r["seconds"] for r in rs])),
+                 "iterations": [r["iterations"] for r in rs]}
+        for ref in ("similar", "dissimilar"):
+            errs = np.array([r["eval"][ref]["relative_error"] for r in rs])
+            fcs = np.array([r["eval"][ref]["fc_ratio"] for r in rs])
+            entry[ref] = {"relative_error_mean": float(errs.mean()), "relative_error_std": float(errs.std()),
+                          "relative_error_min": float(errs.min()), "relative_error_max": float(errs.max()),
+                          "fc_ratio_mean": float(fcs.mean()), "fc_ratio_std": float(fcs.std())}
+        out[key] = entry
+    return out
+
+
+def _markdown(summary: dict, sweep: list[dict], n_seeds: int) -> str:
+    fmt = lambda v: "[" + ", ".join(f"{x:.4f}" for x in v) + "]"  # noqa: E731
+    lines = [f"### Section V reproduced ({n_seeds} seed{'s' if n_seeds > 1 else ''}; mean ± std over seeds)", "",
+             "| method | θ* (seed 0) [r, dr, d2r] | ‖Δθ‖/‖θ_model‖ (max over seeds) | rel. error, similar | rel. error, dissimilar | ‖f_C‖/‖f‖ similar | ‖f_C‖/‖f‖ dissimilar |",
+             "|---|---|---|---|---|---|---|"]
+    for key, e in summary.items():
+        s, d = e["similar"], e["dissimilar"]
+        lines.append(
+            f"| {e['label']} | {fmt(e['theta_seed0'])} | {max(e['theta_rel_dev_from_model']):.2%} | "
+            f"{s['relative_error_mean']:.2e} ± {s['relative_error_std']:.1e} | {d['relative_error_mean']:.2e} ± {d['relative_error_std']:.1e} | "
+            f"{s['fc_ratio_mean']:.3f} | {d['fc_ratio_mean']:.3f} |")
+    lines += ["", "True linear coefficients of the plant: a = [0, 1, 5].", "",
+              "### λ sweep of J_P (seed 0)", "", "| λ | θ* | rel. error, similar | rel. error, dissimilar |", "|---|---|---|---|"]
+    for r in sweep:
+        lines.append(f"| {r['lam']:g} | {fmt(r['theta'])} | {r['eval']['similar']['relative_error']:.2e} | "
+                     f"{r['eval']['dissimilar']['relative_error']:.2e} |")
+    return "\n".join(lines) + "\n"
+
+
+def _figures(out: Path, seed0: dict, sweep: list[dict], theta_model) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files = []
+    plant = StribeckPlant()
+    v = np.linspace(-0.7, 0.7, 1001)
+    fig, ax = plt.subplots(figsize=(6, 3))
+    ax.plot(v, plant.friction(v), "b", lw=2, label="friction $c_1\\dot y + g(\\dot y)$")
+    ax.plot(v, plant.viscous_damping * v, "g--", lw=2, label="viscous $c_1 \\dot y$")
+    ax.plot(v, plant.nonlinearity(v), "r:", lw=2, label="nonlinearity $g(\\dot y)$")
+    for x in (-0.6, 0.6):
+        ax.axvline(x, color="k", ls="-.", lw=1)
+    ax.set_xlabel("velocity $y^{(1)}$ [m/s]")
+    ax.set_ylabel("friction force [N]")
+    ax.grid(True)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "fig3_friction.png", dpi=120)
+    plt.close(fig)
+    files.append("fig3_friction.png")
+
+    fig, axes = plt.subplots(2, len(METHODS), figsize=(4 * len(METHODS), 6), sharey="row")
+    for col, (key, _, _, label) in enumerate(METHODS):
+        for row, ref in enumerate(("similar", "dissimilar")):
+            s = seed0[key]["eval"][ref]["signals"]
+            ax = axes[row, col]
+            ax.plot(s["t"], s["f_hat"], color=(0, 0.72, 0), lw=2, label="optimal $\\hat f$")
+            ax.plot(s["t"], s["f"], "b", lw=0.9, label="generated $f$")
+            ax.plot(s["t"], s["f_M"], color=(0.5, 0, 0.5), ls=":", lw=1.5, label="$f_M$")
+            ax.plot(s["t"], s["f_C"], color=(0.85, 0.33, 0.1), ls="--", lw=1.5, label="$f_C$")
+            ax.grid(True)
+            if row == 0:
+                ax.set_title(label)
+            if row == 1:
+                ax.set_xlabel("time [s]")
+            if col == 0:
+                ax.set_ylabel(f"feedforward [N]\n{ref} reference")
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "fig4_feedforward.png", dpi=110)
+    plt.close(fig)
+    files.append("fig4_feedforward.png")
+
+    lams = np.array([r["lam"] for r in sweep])
+    thetas = np.array([r["theta"] for r in sweep])
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.5))
+    for i, name in enumerate(("θ₀ (r)", "θ₁ (dr)", "θ₂ (d2r)")):
+        a1.semilogx(lams, thetas[:, i], "o-", label=name)
+        a1.axhline(theta_model[i], color=f"C{i}", ls=":", lw=1)
+    a1.set_xlabel("λ")
+    a1.set_ylabel("θ* (dotted: model-only)")
+    a1.grid(True)
+    a1.legend(fontsize=7)
+    for ref, style in (("similar", "o-"), ("dissimilar", "s-")):
+        a2.loglog(lams, [r["eval"][ref]["relative_error"] for r in sweep], style, label=ref)
+    a2.set_xlabel("λ")
+    a2.set_ylabel("‖f − f̂‖/‖f̂‖")
+    a2.grid(True, which="both")
+    a2.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "lambda_sweep.png", dpi=110)
+    plt.close(fig)
+    files.append("lambda_sweep.png")
+    return files
+
+
+def run_study(out_dir: "str | os.PathLike", *, seeds: int = 5, quick: bool = False, workers: int | None = None) -> str:
+    """Run the study, write its files into ``out_dir`` and return the Markdown report."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    max_it = 300 if quick else TrainingOptions.max_iterations
+    lam_grid = (1e-3, 1e-1, 10.0) if quick else LAMBDA_GRID
+    workers = workers or min(2, os.cpu_count() or 1)
+    jobs = [_Job("model", "model", 0.0, 0, max_it, True)]
+    for key, cost, lam, _ in METHODS[1:]:
+        jobs += [_Job(key, cost, lam, s, max_it, s == 0) for s in range(seeds)]
+    jobs += [_Job("sweep", "p", lam, 0, max_it, False) for lam in lam_grid]
+    results = _run_all(jobs, workers)
+    main = [r for r in results if r["key"] != "sweep"]
+    # the model-only fit has no seed: one run stands for every seed
+    model_run = next(r for r in main if r["key"] == "model")
+    main += [dict(model_run, seed=s) for s in range(1, seeds)]
+    sweep = sorted((r for r in results if r["key"] == "sweep"), key=lambda r: r["lam"])
+    theta_model = np.array(model_run["theta"])
+    summary = _summary(main, theta_model)
+    seed0 = {r["key"]: r for r in main if r["seed"] == 0}
+    figures = _figures(out, seed0, sweep, theta_model)
+    report = _markdown(summary, sweep, seeds)
+    (out / "report.md").write_text(report)
+    strip = lambda r: {k: v for k, v in r.items() if k != "eval"} | {  # noqa: E731
+        "eval": {ref: {k: v for k, v in e.items() if k != "signals"} for ref, e in r["eval"].items()}}
+    (out / "results.json").write_text(json.dumps(
+        {"summary": summary, "runs": [strip(r) for r in main], "lambda_sweep": [strip(r) for r in sweep],
+         "figures": figures, "quick": quick}, indent=2))
+    return report

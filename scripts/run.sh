@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# Sets up (idempotently) a virtual environment with everything from PyPI, then
+#   scripts/run.sh main [DIR]   runs the main job (pgnn-ffw demo, results in DIR, default results/)
+#   scripts/run.sh test [ARGS]  runs the whole test suite (pytest ARGS)
+# The pins live in requirements/constraints.txt: torch 2.13.0 is the CPU wheel
+# on this machine's disk (any other version pulls a CUDA build of several GB).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+VENV="${PGNN_VENV:-.venv}"
+PY="${PYTHON:-python3}"
+if [ ! -x "$VENV/bin/python" ]; then
+  "$PY" -m venv "$VENV"
+fi
+stamp="$VENV/.pgnn-installed"
+want="$(cat setup.py requirements/*.txt | sha256sum | cut -c1-16)"
+if [ "$(cat "$stamp" 2>/dev/null || true)" != "$want" ]; then
+  "$VENV/bin/pip" install -q --disable-pip-version-check \
+    -c requirements/constraints.txt \
+    -r requirements/ros-pypi.txt -r requirements/test.txt -e .
+  echo "$want" > "$stamp"
+fi
+export PATH="$PWD/$VENV/bin:$PATH"
+cmd="${1:-test}"; shift || true
+case "$cmd" in
+  main) exec "$VENV/bin/pgnn-ffw" demo --out "${1:-results}" ;;
+  reproduce) exec "$VENV/bin/pgnn-ffw" reproduce --out "${1:-results/reproduce}" ;;
+  test) exec "$VENV/bin/python" -m pytest "$@" ;;
+  *) echo "usage: scripts/run.sh main [DIR] | reproduce [DIR] | test [PYTEST ARGS]" >&2; exit 2 ;;
+esac
