@@ -42,7 +42,7 @@ METHODS = [
 LAMBDA_GRID = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0)
 
 
-def test_references(plant: StribeckPlant | None = None, sample_rate: float = 1000.0) -> dict:
+def reference_signals(plant: StribeckPlant | None = None, sample_rate: float = 1000.0) -> dict:
     """``{name: (t, r, f̂)}`` of the similar and dissimilar reference."""
     plant = plant or StribeckPlant()
     out = {}
@@ -87,7 +87,7 @@ def _run_job(job: _Job) -> dict:
     return {"key": job.key, "cost": job.cost, "lam": job.lam, "seed": job.seed, "theta": model.theta.tolist(),
             "seconds": st["seconds"], "iterations": st["iterations"], "final_loss": st["final_loss"],
             "stop_reason": st["stop_reason"],
-            "eval": evaluate_on_references(model, test_references(), keep_signals=job.keep_signals)}
+            "eval": evaluate_on_references(model, reference_signals(), keep_signals=job.keep_signals)}
 
 
 def _run_all(jobs: list[_Job], workers: int) -> list[dict]:

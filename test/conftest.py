@@ -11,7 +11,6 @@ import pytest
 if "PGNN_TEST_DOMAIN_ID" not in os.environ:
     os.environ["PGNN_TEST_DOMAIN_ID"] = str(random.SystemRandom().randint(20, 100))
 os.environ["ROS_DOMAIN_ID"] = os.environ["PGNN_TEST_DOMAIN_ID"]
-os.environ.setdefault("ROS_LOCALHOST_ONLY", "1")
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 
@@ -36,3 +35,25 @@ def small_dataset():
         r = back_and_forth(p, v, 2.0, 20.0, 300.0, fs, dwell=0.05)
         trajs.append(Trajectory(str(j), np.arange(r.size) / fs, r, plant.inverse(r, fs)))
     return Dataset(trajs, fs, source="small")
+
+
+@pytest.fixture(scope="session")
+def trained_models(tmp_path_factory, paper_data):
+    """A model-only and a J_P filter on the paper's dataset (seed 0), as model files."""
+    from pgnn_ffw_ros.core.model_file import save_model
+    from pgnn_ffw_ros.core.training import TrainingOptions, train
+
+    d = tmp_path_factory.mktemp("models")
+    out = {}
+    for cost in ("model", "p"):
+        out[cost] = save_model(train(paper_data, options=TrainingOptions(cost=cost, seed=0)), d / f"{cost}.safetensors")
+    return out
+
+
+@pytest.fixture(scope="session")
+def small_csv(tmp_path_factory, small_dataset):
+    from pgnn_ffw_ros.core.datasets import write_dataset
+
+    p = tmp_path_factory.mktemp("data") / "small.csv"
+    write_dataset(small_dataset, p)
+    return p

@@ -65,3 +65,12 @@ def test_bad_parameters(kw):
 def test_implicit_step_must_be_solvable():
     with pytest.raises(PlantError, match="no unique solution"):
         StribeckPlant(mass=0.001, stribeck_damping=1e4).simulate(np.ones(3), 1.0)
+
+
+def test_simulation_in_pieces_equals_one_run(reference):
+    p = StribeckPlant()
+    f = p.inverse(reference, FS)
+    whole = p.simulate(f, FS)
+    y1, v1 = p.simulate(f[:700], FS, return_velocity=True)
+    y2 = p.simulate(f[700:], FS, initial_position=y1[-1], initial_velocity=v1[-1])
+    np.testing.assert_allclose(np.concatenate([y1, y2]), whole, rtol=0, atol=1e-12)

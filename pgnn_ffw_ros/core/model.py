@@ -181,10 +181,11 @@ class FeedforwardFilter:
         Raises
         ------
         SignalError
-            For NaN/inf samples, too few samples or a rank-deficient ``M(r)``
-            when projecting.
+            For NaN/inf samples, ``N ≤ N_θ`` samples, or a rank-deficient
+            ``M(r)`` when projecting.
         """
-        r = check_signal(reference, name="reference", min_length=1)
+        # N > N_θ as in Assumption 3: a shorter "trajectory" is not a reference.
+        r = check_signal(reference, name="reference", min_length=self.basis.size + 1)
         M = regressor(r, self.sample_rate, self.basis)
         f_M = M @ self.theta
         if self.network is None:

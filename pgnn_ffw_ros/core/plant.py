@@ -104,7 +104,8 @@ class StribeckPlant:
             )
         return lin
 
-    def simulate(self, force, sample_rate: float, *, initial_position: float = 0.0) -> np.ndarray:
+    def simulate(self, force, sample_rate: float, *, initial_position: float = 0.0,
+                 initial_velocity: float = 0.0, return_velocity: bool = False):
         """Forward simulation of eq. (23) from a force sequence.
 
         The discrete ODE is implicit in ``y(k)``: with ``v = ẏ(k)``,
@@ -113,13 +114,14 @@ class StribeckPlant:
 
         .. math:: (m f_s + c_1 + k_s/f_s)\\, v + g(v) = f(k) - k_s y(k-1) + m f_s\\,\\dot y(k-1)
 
-        by Newton's method, with Brent's method as the fall-back.  The plant is
-        at rest at ``initial_position`` before the first sample.
+        by Newton's method, with Brent's method as the fall-back.  Before the
+        first sample the plant is at ``initial_position`` with discrete velocity
+        ``initial_velocity`` (0: at rest), so a stream can be simulated in pieces.
 
         Returns
         -------
         numpy.ndarray, shape (N,)
-            The output ``y``.
+            The output ``y``; with ``return_velocity`` also ``ẏ`` (eq. 3).
         """
         f = check_signal(force, name="force")
         fs = check_sample_rate(sample_rate)
@@ -129,8 +131,9 @@ class StribeckPlant:
         m_fs = self.mass * fs
         ks = self.stiffness
         y = np.empty(f.size)
+        vel = np.empty(f.size)
         y_prev = float(initial_position)
-        v_prev = 0.0
+        v_prev = float(initial_velocity)
 
         def h(v: float, rhs: float) -> float:
             return lin * v + dc * v * float(_sech(alpha * v)) - rhs
@@ -153,4 +156,5 @@ class StribeckPlant:
             y_prev = y_prev + v / fs
             v_prev = v
             y[k] = y_prev
-        return y
+            vel[k] = v
+        return (y, vel) if return_velocity else y

@@ -79,7 +79,7 @@ def trajectory_to_array(msg: JointTrajectory, *, field: str = "positions") -> tu
     bad = np.argwhere(~np.isfinite(values))
     if bad.size:
         k, j = bad[0]
-        raise MessageError(f"point {k}, joint {msg.joint_names[j]!r}: {field} is {values[k, j]!r} (NaN and inf are not allowed)")
+        raise MessageError(f"point {k}, joint {msg.joint_names[j]!r}: {field} is {float(values[k, j])!r} (NaN and inf are not allowed)")
     dt = np.diff(t)
     if np.any(dt <= 0):
         k = int(np.flatnonzero(dt <= 0)[0]) + 1
@@ -132,7 +132,7 @@ def samples_to_array(msg: Float64MultiArray, *, n_joints: int | None = None) -> 
     bad = np.argwhere(~np.isfinite(values))
     if bad.size:
         k, c = bad[0]
-        raise MessageError(f"sample {k}, joint column {c}: value is {values[k, c]!r} (NaN and inf are not allowed)")
+        raise MessageError(f"sample {k}, joint column {c}: value is {float(values[k, c])!r} (NaN and inf are not allowed)")
     return values.copy()
 
 
@@ -149,10 +149,10 @@ def array_to_samples(values: np.ndarray) -> Float64MultiArray:
     return msg
 
 
-def diagnostic(node_name: str, level: int, message: str, values: dict | None = None) -> DiagnosticArray:
+def diagnostic(node_name: str, level: bytes, message: str, values: dict | None = None) -> DiagnosticArray:
     """A DiagnosticArray with one status for ``node_name``."""
     status = DiagnosticStatus()
-    status.level = bytes([level]) if isinstance(DiagnosticStatus.OK, bytes) else level
+    status.level = level  # DiagnosticStatus.OK, WARN or ERROR (bytes)
     status.name = node_name
     status.hardware_id = node_name
     status.message = message[:1000]

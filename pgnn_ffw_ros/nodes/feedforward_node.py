@@ -154,8 +154,9 @@ class FeedforwardNode(Node):
             self._paths = wanted
             self._single = "*" in wanted
         desc = ", ".join(f"{j}: {m.cost} θ={np.round(m.theta, 6).tolist()}" for j, m in loaded.items())
-        self.get_logger().info(f"serving {desc}")
-        return True, f"loaded {len(loaded)} model(s): {desc}"
+        msg = f"loaded {len(loaded)} model(s): {desc}"
+        self._report(DiagnosticStatus.OK, msg, {f"model_path[{j}]": p for j, p in wanted.items()})
+        return True, msg
 
     def _on_reload(self, request, response):
         ok, msg = self._load_all(self._param_dict())
@@ -172,7 +173,10 @@ class FeedforwardNode(Node):
                 self.set_parameters([rclpy.parameter.Parameter("model_path", value=path)])
         else:
             ok, text = self._load_all(p, only_path=path if not p["model_path"] else None)
-        (self.get_logger().info if ok else self.get_logger().error)(f"model_updated {path!r}: {text}")
+        if ok:
+            self.get_logger().info(f"model_updated {path!r}: {text}")
+        else:
+            self.get_logger().error(f"model_updated {path!r}: {text}")
 
     def model_for(self, joint: str):
         with self._lock:
@@ -182,7 +186,10 @@ class FeedforwardNode(Node):
 
     # ------------------------------------------------------------ computing
     def _report(self, level, message: str, values: dict | None = None):
-        (self.get_logger().error if level == DiagnosticStatus.ERROR else self.get_logger().info)(message)
+        if level == DiagnosticStatus.ERROR:
+            self.get_logger().error(message)
+        else:
+            self.get_logger().info(message)
         self._diag.publish(diagnostic(self.get_name(), level, message, values))
 
     def compute(self, joint_names, r: np.ndarray, sample_rate: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -1,0 +1,59 @@
+"""Helpers for headless rclpy tests: a private Context, executors and deadline loops."""
+
+from __future__ import annotations
+
+import time
+import uuid
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+
+
+class RosHarness:
+    """Nodes composed in one executor on a private Context, in a unique namespace."""
+
+    def __init__(self):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.namespace = "/t" + uuid.uuid4().hex[:10]
+        self.nodes = []
+
+    def add(self, node_cls, *, parameters: dict | None = None, name: str | None = None):
+        from rclpy.parameter import Parameter
+
+        overrides = [Parameter(k, value=v) for k, v in (parameters or {}).items()]
+        kw = {"context": self.context, "namespace": self.namespace, "parameter_overrides": overrides}
+        node = node_cls(name, **kw) if name else node_cls(**kw)
+        self.executor.add_node(node)
+        self.nodes.append(node)
+        return node
+
+    def node(self, name: str):
+        node = rclpy.create_node(name, context=self.context, namespace=self.namespace)
+        self.executor.add_node(node)
+        self.nodes.append(node)
+        return node
+
+    def spin_until(self, predicate, timeout: float = 20.0, what: str = "condition") -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return
+            self.executor.spin_once(timeout_sec=0.05)
+        raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+    def spin_for(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def wait_for_subscribers(self, publisher, count: int = 1, timeout: float = 10.0):
+        self.spin_until(lambda: publisher.get_subscription_count() >= count, timeout, f"{count} subscriber(s) on {publisher.topic_name}")
+
+    def close(self):
+        for n in self.nodes:
+            self.executor.remove_node(n)
+            n.destroy_node()
+        self.executor.shutdown()
+        rclpy.try_shutdown(context=self.context)
