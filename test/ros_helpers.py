@@ -12,11 +12,11 @@ from rclpy.executors import SingleThreadedExecutor
 class RosHarness:
     """Nodes composed in one executor on a private Context, in a unique namespace."""
 
-    def __init__(self):
+    def __init__(self, namespace: str | None = None):
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
-        self.namespace = "/t" + uuid.uuid4().hex[:10]
+        self.namespace = namespace or "/t" + uuid.uuid4().hex[:10]
         self.nodes = []
 
     def add(self, node_cls, *, parameters: dict | None = None, name: str | None = None):

@@ -83,14 +83,15 @@ def test_installed_cli_runs(ros_env):
 def test_installed_nodes_as_processes(ros_env, trained_models, tmp_path):
     """reference → feedforward → plant → tracking error, each node its own installed process."""
     params = str(ROOT / "config" / "pipeline.yaml")
-    ros = RosHarness()
+    # Default names and namespace, so the params file's sections apply; the
+    # session's private ROS_DOMAIN_ID keeps other traffic out.
+    ros = RosHarness(namespace="/")
     procs = []
     try:
-        ns = ros.namespace
-        procs.append(NodeProcess("feedforward_node", "--params-file", params, "-r", f"__ns:={ns}",
+        procs.append(NodeProcess("feedforward_node", "--params-file", params,
                                  "-p", f"model_path:={trained_models['p']}", env=ros_env,
                                  log_path=tmp_path / "ff.log"))
-        procs.append(NodeProcess("plant_node", "--params-file", params, "-r", f"__ns:={ns}", env=ros_env,
+        procs.append(NodeProcess("plant_node", "--params-file", params, env=ros_env,
                                  log_path=tmp_path / "plant.log"))
         tester = ros.node("tester")
         pub = tester.create_publisher(JointTrajectory, "reference", 10)
@@ -105,7 +106,9 @@ def test_installed_nodes_as_processes(ros_env, trained_models, tmp_path):
         ros.spin_until(lambda: errors, 60, "tracking_error from the plant process")
         e = samples_to_array(errors[0])
         assert e.shape == (r.size, 1)
-        assert np.sqrt(np.mean(e**2)) < 1e-3  # the J_P filter tracks the similar reference closely
+        # the J_P filter as trained (config: project_network_output false) tracks closely;
+        # the projected filter would give 1.6e-3 m
+        assert np.sqrt(np.mean(e**2)) < 5e-4
         for p in procs:
             assert p.alive(), p.log_path.read_text()
     finally:
@@ -126,7 +129,8 @@ def test_bad_parameters_stop_the_process_with_a_reason(ros_env, tmp_path):
 
 
 def test_launch_description_builds(install_tree):
-    launch = pytest.importorskip("launch", reason="launch is not on PyPI; checked on a full ROS install")
+    pytest.importorskip("launch_ros", reason="launch is not on PyPI; checked on a full ROS install")
+    import launch
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("pipeline_launch", ROOT / "launch" / "pipeline_launch.py")
