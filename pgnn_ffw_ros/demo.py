@@ -46,7 +46,7 @@ class _Client:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.executors import SingleThreadedExecutor
-        from std_msgs.msg import Float64MultiArray, String
+        from std_msgs.msg import String
         from trajectory_msgs.msg import JointTrajectory
 
         from .nodes.feedforward_node import MODEL_UPDATED_QOS

@@ -14,9 +14,13 @@ fi
 stamp="$VENV/.pgnn-installed"
 want="$(cat setup.py requirements/*.txt | sha256sum | cut -c1-16)"
 if [ "$(cat "$stamp" 2>/dev/null || true)" != "$want" ]; then
-  "$VENV/bin/pip" install -q --disable-pip-version-check \
-    -c requirements/constraints.txt \
-    -r requirements/ros-pypi.txt -r requirements/test.txt -e .
+  echo "installing into $VENV (log: $VENV/pip-install.log) ..." >&2
+  if ! "$VENV/bin/pip" install --disable-pip-version-check \
+      -c requirements/constraints.txt \
+      -r requirements/ros-pypi.txt -r requirements/test.txt -e . > "$VENV/pip-install.log" 2>&1; then
+    grep -v "^WARNING: Location" "$VENV/pip-install.log" | tail -40 >&2
+    exit 1
+  fi
   echo "$want" > "$stamp"
 fi
 export PATH="$PWD/$VENV/bin:$PATH"

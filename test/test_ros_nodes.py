@@ -1,6 +1,5 @@
 """In-process integration: the nodes composed in one executor on a private Context."""
 
-import array
 
 import numpy as np
 import pytest
@@ -117,7 +116,7 @@ def test_samples_fast_path_keeps_pairing_after_a_rejection(ros, trained_models):
     bad[5] = np.inf
     pub.publish(array_to_samples(bad[:, None]))
     pub.publish(array_to_samples(r[:, None]))
-    ros.spin_until(lambda: len(plant.results) == 1, 30, "the valid samples reference")
+    ros.spin_until(lambda: len(plant.results) == 1 and len(out.msgs) == 2, 30, "the valid samples reference")
     assert [samples_to_array(m).shape[0] for m in out.msgs] == [0, r.size]
     # paired with the right reference: the model-only filter tracks it to its usual accuracy, not garbage
     model = load_model(trained_models["model"])
@@ -177,7 +176,7 @@ def test_multi_joint_models(ros, trained_models):
 
 def test_streaming_plays_setpoints_and_plant_steps(ros, trained_models):
     ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"]), "stream_rate_hz": 500.0})
-    plant = ros.add(PlantNode)
+    ros.add(PlantNode)
     tester = ros.node("tester")
     pub = tester.create_publisher(JointTrajectory, "reference", 10)
     from sensor_msgs.msg import JointState

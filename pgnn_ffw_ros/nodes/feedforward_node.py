@@ -22,16 +22,17 @@ streams in order never shifts.
 
 from __future__ import annotations
 
+import sys
+
 import array
 import threading
 from collections import deque
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult, FloatingPointRange
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from std_srvs.srv import Trigger
@@ -39,7 +40,8 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..core.errors import PGNNError
 from ..core.model_file import load_model
-from .conversions import (MessageError, array_to_samples, array_to_trajectory, diagnostic, samples_to_array,
+from .common import report, run_node
+from .conversions import (MessageError, array_to_samples, array_to_trajectory, samples_to_array,
                           trajectory_to_array)
 
 __all__ = ["FeedforwardNode", "main", "MODEL_UPDATED_QOS"]
@@ -51,6 +53,8 @@ _RATE_RTOL = 1e-6
 
 
 class FeedforwardNode(Node):
+    default_name = "feedforward_node"
+
     """Serves a trained filter per joint on reference messages."""
 
     def __init__(self, node_name: str = "feedforward_node", **kwargs):
@@ -170,7 +174,7 @@ class FeedforwardNode(Node):
             # a new file for the single joint: switch to it if it loads
             ok, text = self._load_all(dict(p, model_path=path))
             if ok:
-                self.set_parameters([rclpy.parameter.Parameter("model_path", value=path)])
+                self.set_parameters([Parameter("model_path", value=path)])
         else:
             ok, text = self._load_all(p, only_path=path if not p["model_path"] else None)
         if ok:
@@ -186,11 +190,7 @@ class FeedforwardNode(Node):
 
     # ------------------------------------------------------------ computing
     def _report(self, level, message: str, values: dict | None = None):
-        if level == DiagnosticStatus.ERROR:
-            self.get_logger().error(message)
-        else:
-            self.get_logger().info(message)
-        self._diag.publish(diagnostic(self.get_name(), level, message, values))
+        report(self, self._diag, level, message, values)
 
     def compute(self, joint_names, r: np.ndarray, sample_rate: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(f, f_M, f_C)`` (samples × joints) for references ``r`` (samples × joints)."""
@@ -285,22 +285,8 @@ class FeedforwardNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = FeedforwardNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except PGNNError as exc:
-        print(f"feedforward_node: {exc}")
-        return 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(FeedforwardNode, args)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

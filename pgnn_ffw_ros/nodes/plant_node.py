@@ -19,15 +19,15 @@ pairing of later ones.
 
 from __future__ import annotations
 
+import sys
+
 import threading
 import time
 from collections import deque
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -36,6 +36,7 @@ from trajectory_msgs.msg import JointTrajectory
 from ..core.errors import PGNNError
 from ..core.plant import StribeckPlant
 from ..core.signals import discrete_derivatives
+from .common import report, run_node
 from .conversions import (MessageError, array_to_samples, array_to_trajectory, diagnostic, samples_to_array,
                           trajectory_to_array)
 
@@ -55,6 +56,8 @@ def tracking_summary(e: np.ndarray) -> dict:
 
 
 class PlantNode(Node):
+    default_name = "plant_node"
+
     """Simulates the response to feedforward setpoints and reports the tracking error."""
 
     def __init__(self, node_name: str = "plant_node", **kwargs):
@@ -107,11 +110,7 @@ class PlantNode(Node):
 
     # -------------------------------------------------------------- helpers
     def _report(self, level, message: str, values: dict | None = None):
-        if level == DiagnosticStatus.ERROR:
-            self.get_logger().error(message)
-        else:
-            self.get_logger().info(message)
-        self._diag.publish(diagnostic(self.get_name(), level, message, values))
+        report(self, self._diag, level, message, values)
 
     def _simulate(self, r: np.ndarray, f: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarray]:
         plant = self.plant()
@@ -260,18 +259,8 @@ class PlantNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PlantNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return run_node(PlantNode, args)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -9,16 +9,17 @@ return move, as in the paper's dataset.
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, Header
 from trajectory_msgs.msg import JointTrajectory
 
 from ..core.errors import PGNNError
 from ..core.references import back_and_forth, point_to_point
+from .common import run_node
 from .conversions import array_to_samples, array_to_trajectory
 
 __all__ = ["ReferenceNode", "main"]
@@ -27,6 +28,8 @@ _BOUNDS = ("max_velocity", "max_acceleration", "max_jerk", "max_snap", "sample_r
 
 
 class ReferenceNode(Node):
+    default_name = "reference_node"
+
     def __init__(self, node_name: str = "reference_node", **kwargs):
         super().__init__(node_name, **kwargs)
         positive = [FloatingPointRange(from_value=1e-12, to_value=1e12)]
@@ -91,20 +94,8 @@ class ReferenceNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ReferenceNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except PGNNError as exc:
-        print(f"reference_node: {exc}")
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return run_node(ReferenceNode, args)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

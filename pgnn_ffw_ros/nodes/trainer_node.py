@@ -14,13 +14,13 @@ log.  When done, the model is written atomically and its path published on
 
 from __future__ import annotations
 
+import sys
+
 import threading
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -30,13 +30,15 @@ from ..core.errors import PGNNError
 from ..core.model_file import save_model
 from ..core.signals import Basis
 from ..core.training import TrainingOptions, train
-from .conversions import diagnostic
+from .common import report, run_node
 from .feedforward_node import MODEL_UPDATED_QOS
 
 __all__ = ["TrainerNode", "main"]
 
 
 class TrainerNode(Node):
+    default_name = "trainer_node"
+
     def __init__(self, node_name: str = "trainer_node", **kwargs):
         super().__init__(node_name, **kwargs)
         d = TrainingOptions()
@@ -123,35 +125,19 @@ class TrainerNode(Node):
             save_model(model, model_path)
         except (PGNNError, OSError) as exc:
             self.last_result = {"success": False, "message": str(exc)}
-            log.error(f"training failed: {exc}")
-            self._diag.publish(diagnostic(self.get_name(), DiagnosticStatus.ERROR, f"training failed: {exc}"))
+            report(self, self._diag, DiagnosticStatus.ERROR, f"training failed: {exc}")
             return
         st = model.metadata["training"]
         msg = (f"trained {opts.cost} in {st['seconds']:.1f} s, final loss {st['final_loss']:.6g}, "
                f"θ = {model.theta_by_name}; wrote {model_path}")
         self.last_result = {"success": True, "message": msg, "theta": model.theta_by_name, "model_path": model_path}
-        log.info(msg)
-        self._diag.publish(diagnostic(self.get_name(), DiagnosticStatus.OK, msg))
+        report(self, self._diag, DiagnosticStatus.OK, msg)
         self._pub_updated.publish(String(data=model_path))
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = TrainerNode()
-        executor = MultiThreadedExecutor(num_threads=2)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except PGNNError as exc:
-        print(f"trainer_node: {exc}")
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return run_node(TrainerNode, args, threads=2)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
