@@ -32,7 +32,7 @@ trainer_node:
     activation: "tanh"
     seed: 0
     lbfgs_iterations: 50
-    max_iterations: 10000
+    max_iterations: 2000
     tolerance: 0.01
     window: 500
     adam_lr: 0.01

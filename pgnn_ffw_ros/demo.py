@@ -99,7 +99,8 @@ def run_demo(out_dir: "str | os.PathLike", *, quick: bool = False) -> int:
     out = Path(out_dir).resolve()
     (out / "logs").mkdir(parents=True, exist_ok=True)
     domain = _private_domain()
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
+    # One torch thread per process: the two trainers share the two cores.
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1")
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     print(f"pgnn-ffw demo: ROS_DOMAIN_ID={domain}, results in {out}")
 

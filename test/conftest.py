@@ -46,7 +46,7 @@ def trained_models(tmp_path_factory, paper_data):
     d = tmp_path_factory.mktemp("models")
     out = {}
     for cost in ("model", "p"):
-        opts = TrainingOptions(cost=cost, seed=0, max_iterations=2000)  # CI budget, see test_paper_claims
+        opts = TrainingOptions(cost=cost, seed=0)
         out[cost] = save_model(train(paper_data, options=opts), d / f"{cost}.safetensors")
     return out
 

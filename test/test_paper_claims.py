@@ -26,10 +26,8 @@ def _job(args):
     torch.set_num_threads(1)
     cost, seed, linear = args
     plant = LINEAR if linear else StribeckPlant()
-    # CI budget: at most 2000 Adam iterations (the default rule runs to ~4000, 2x the time);
-    # the README's figures come from `pgnn-ffw reproduce` with the defaults.
     model = train(paper_dataset(plant=plant), options=TrainingOptions(cost=cost, lam=0.01 if cost == "p" else 0.0,
-                                                                         seed=seed, max_iterations=2000))
+                                                                         seed=seed))
     return args, model.theta, evaluate_on_references(model, reference_signals(plant))
 
 

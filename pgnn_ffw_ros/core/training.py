@@ -61,7 +61,8 @@ class TrainingOptions:
         L-BFGS iterations after Adam (not in the paper; 0 turns it off).
     adam_lr : float
     max_iterations : int
-        Upper bound on Adam iterations.
+        Upper bound on Adam iterations (2000: on the paper's dataset the
+        tolerance rule alone runs to ~4000 for ~1% more loss reduction).
     tolerance, window : float, int
         Adam stops once ``(best[i−window] − best[i]) / best[i−window] < tolerance``.
     lowpass_hz, decimate : float or None, int
@@ -78,7 +79,7 @@ class TrainingOptions:
     lbfgs_iterations: int = 50
     polish_iterations: int = 50
     adam_lr: float = 1e-2
-    max_iterations: int = 10000
+    max_iterations: int = 2000
     tolerance: float = 1e-2
     window: int = 500
     lowpass_hz: float | None = None
