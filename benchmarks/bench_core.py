@@ -62,7 +62,8 @@ def main():
         model(r, project_network_output=True)
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
-        print(f"filter with projection, N = {n:>9,}: {t * 1e3:8.1f} ms, peak traced memory {peak / 1e6:7.1f} MB "
+        # tracemalloc sees numpy's allocations, not torch's own allocator
+        print(f"filter with projection, N = {n:>9,}: {t * 1e3:8.1f} ms, peak numpy memory {peak / 1e6:7.1f} MB "
               f"({peak / n:.0f} B/sample)")
 
     t = time.perf_counter()

@@ -97,9 +97,9 @@ class Approximator(nn.Module):
 
     def forward(self, inputs: torch.Tensor) -> torch.Tensor:
         """Network output for each row of ``inputs`` (N×n_inputs), shape ``(N,)``."""
-        # Feature-major (width × N) products: with widths of 3-5 and N ~ 1e5,
-        # MKL's float64 GEMM is an order of magnitude faster this way round
-        # than on (N × width) activations (measured in benchmarks/).
+        # Feature-major (width × N) products: with widths of 3-5 and N ~ 5e4,
+        # one float64 GEMM is ~17x faster this way round than on (N × width)
+        # activations; the whole J_P step gains ~15% (benchmarks/bench_core.py).
         h = ((inputs - self.input_mean) / self.input_scale).T
         for layer in self.layers:
             if isinstance(layer, nn.Linear):
