@@ -1,0 +1,56 @@
+"""Message ↔ array conversions: round trips and the errors a bad message gets."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension  # noqa: E402
+
+from pgnn_ffw_ros.nodes.conversions import (MessageError, array_to_samples, array_to_trajectory,  # noqa: E402
+                                            samples_to_array, trajectory_to_array)
+
+
+def _traj(values, t, joints=("a",)):
+    return array_to_trajectory(Header(), list(joints), np.asarray(t), positions=np.asarray(values, dtype=float))
+
+
+def test_trajectory_round_trip_and_rate():
+    v = np.random.default_rng(0).standard_normal((50, 2))
+    t, back, fs = trajectory_to_array(_traj(v, np.arange(50) / 250.0, ("a", "b")))
+    np.testing.assert_array_equal(back, v)
+    assert fs == pytest.approx(250.0, rel=1e-9)
+
+
+@pytest.mark.parametrize("values,t,joints,match", [
+    ([[1.0]], [0.0], ("a",), "at least 2"),
+    ([[1.0], [2.0], [3.0]], [0.0, 0.1, 0.1], ("a",), "not increasing at point 2"),
+    ([[1.0], [2.0], [3.0], [4.0]], [0.0, 0.1, 0.2, 0.35], ("a",), "not uniform at point 3"),
+    ([[1.0], [np.nan]], [0.0, 0.1], ("a",), "point 1, joint 'a'"),
+    ([[1.0], [2.0]], [0.0, 0.1], (), "names no joints"),
+    ([[1.0, 1.0], [2.0, 2.0]], [0.0, 0.1], ("a", "a"), "repeat"),
+])
+def test_bad_trajectories(values, t, joints, match):
+    with pytest.raises(MessageError, match=match):
+        trajectory_to_array(_traj(values, t, joints))
+
+
+def test_samples_round_trip_and_layout_errors():
+    v = np.arange(12.0).reshape(6, 2)
+    np.testing.assert_array_equal(samples_to_array(array_to_samples(v)), v)
+    msg = array_to_samples(v)
+    msg.layout.dim[0].label = "rows"
+    with pytest.raises(MessageError, match="layout must have dims"):
+        samples_to_array(msg)
+    msg = array_to_samples(v)
+    msg.data = msg.data[:-1]
+    with pytest.raises(MessageError, match="data holds 11 values"):
+        samples_to_array(msg)
+    with pytest.raises(MessageError, match="2 joint column"):
+        samples_to_array(array_to_samples(v), n_joints=3)
+    bad = Float64MultiArray()
+    bad.layout.dim = [MultiArrayDimension(label="samples", size=1, stride=1),
+                      MultiArrayDimension(label="joints", size=1, stride=1)]
+    bad.data = [float("inf")]
+    with pytest.raises(MessageError, match="inf"):
+        samples_to_array(bad)
