@@ -38,6 +38,9 @@ trainer_node:
     adam_lr: 0.01
     lowpass_hz: 0.0
     decimate: 1
+    region: ""                    # issue 4: "" off, "auto", or e.g. "dr=-0.6:0.6"
+    outside_weight: 1.0
+    outside_samples: 4096
     train_on_start: false
 
 reference_node:

@@ -109,6 +109,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cost", choices=COSTS, default="p")
     p.add_argument("--lam", type=_nonneg_float, default=0.01)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--region", default=None,
+                   help="auto | SIGNAL=LO:HI[,...]: penalise the network outside this region (with --cost ls or p)")
+    p.add_argument("--outside-weight", type=_nonneg_float, default=TrainingOptions.outside_weight)
+    p.add_argument("--outside-samples", type=_positive_int, default=TrainingOptions.outside_samples)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     add_training_arguments(p)
 
@@ -198,6 +202,7 @@ def _options_from_args(args, cost: str | None = None) -> TrainingOptions:
         cost=cost or args.cost, lam=args.lam, hidden=args.hidden, activation=args.activation, seed=args.seed,
         lbfgs_iterations=args.lbfgs_iterations, max_iterations=args.max_iterations, tolerance=args.tolerance,
         window=args.window, adam_lr=args.adam_lr, lowpass_hz=args.lowpass_hz, decimate=args.decimate,
+        region=args.region, outside_weight=args.outside_weight, outside_samples=args.outside_samples,
     )
 
 
@@ -211,6 +216,8 @@ def _cmd_train(args) -> int:
     summary = {"theta": model.theta_by_name, "cost": model.cost, "lam": model.lam, "final_loss": st["final_loss"],
                "iterations": st["iterations"], "seconds": st["seconds"], "stop_reason": st["stop_reason"],
                "model": str(args.out), "sample_rate": model.sample_rate, "basis": list(model.basis.names)}
+    if "region" in st:
+        summary.update(region=st["region"], outside_weight=options.outside_weight)
     if args.json:
         print(json.dumps(summary))
     else:

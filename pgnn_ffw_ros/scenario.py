@@ -15,7 +15,8 @@ from .core.datasets import Dataset, Trajectory
 from .core.plant import StribeckPlant
 from .core.references import back_and_forth
 
-__all__ = ["ReferenceBounds", "PAPER_SAMPLE_RATE", "SIMILAR", "DISSIMILAR", "paper_dataset", "reference"]
+__all__ = ["ReferenceBounds", "PAPER_SAMPLE_RATE", "SIMILAR", "DISSIMILAR", "INSIDE_X_RANGES", "paper_dataset",
+           "reference"]
 
 #: The paper's figures run 5.366 s and 0.461 s with 1 ms resolution.
 PAPER_SAMPLE_RATE = 1000.0
@@ -44,6 +45,17 @@ DISSIMILAR = ReferenceBounds(distance=2.5, velocity=5.0, acceleration=100.0, jer
 _DATA_RANGES = {
     "distance": (0.5, 1.5),
     "velocity": (0.3, 1.0),
+    "acceleration": (0.5, 3.0),
+    "jerk": (5.0, 30.0),
+    "snap": (50.0, 500.0),
+}
+
+
+#: Issue 4's second dataset: short, slow moves whose velocities stay mostly
+#: inside the friction region X = {|dr| < 0.6}, where the BLA is visibly biased.
+INSIDE_X_RANGES = {
+    "distance": (0.2, 0.6),
+    "velocity": (0.1, 0.5),
     "acceleration": (0.5, 3.0),
     "jerk": (5.0, 30.0),
     "snap": (50.0, 500.0),

@@ -12,6 +12,9 @@ name          cost                                                        paper
 ``p``         ``J_LS + λ Σ_j ‖Π₁(r_j) C_φ(r_j)‖²``                          eqs. (16)–(17)
 ``pinf``      ``Σ_j ‖f̂_j − M(r_j)θ − Π₂(r_j) Q_φ(r_j)‖²``                  eq. (21)
 ============  ==========================================================  ========
+
+:func:`outside_region_penalty` adds issue 4's term, ``μ · mean_v C_φ(x_v)²`` at
+virtual samples outside the region where the nonlinearity may live.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ __all__ = [
     "cost_ls",
     "cost_p",
     "cost_pinf",
+    "outside_region_penalty",
 ]
 
 
@@ -85,3 +89,14 @@ def cost_pinf(theta: torch.Tensor, network_output: torch.Tensor, data: StackedDa
     """
     projected = data.projector.project_out_model_space(network_output)
     return (data.target - data.M @ theta - projected).pow(2).mean()
+
+
+def outside_region_penalty(virtual_output: torch.Tensor, weight: float) -> torch.Tensor:
+    """``μ · mean_v C_φ(x_v)²`` over virtual samples ``x_v`` outside the region ``X`` (issue 4).
+
+    The mean (not the sum) makes ``μ`` independent of how many data and
+    virtual samples there are: with the data term also a mean over samples,
+    ``μ = 1`` weighs a unit of network output outside ``X`` like a unit of fit
+    error inside.
+    """
+    return weight * virtual_output.pow(2).mean()

@@ -27,7 +27,7 @@ from typing import Callable, Sequence
 import numpy as np
 import torch
 
-from .costs import StackedData, cost_ls, cost_model, cost_p, cost_pinf
+from .costs import StackedData, cost_ls, cost_model, cost_p, cost_pinf, outside_region_penalty
 from .datasets import Dataset, preprocess, validate_for_basis
 from .errors import TrainingConfigError
 from .model import ACTIVATIONS, COSTS, Approximator, FeedforwardFilter, network_inputs
@@ -67,6 +67,16 @@ class TrainingOptions:
         Adam stops once ``(best[i−window] − best[i]) / best[i−window] < tolerance``.
     lowpass_hz, decimate : float or None, int
         Preprocessing of measured data, see :func:`~pgnn_ffw_ros.core.datasets.preprocess`.
+    region : str or None
+        Issue 4: where the nonlinearity may live, ``"auto"`` or
+        ``"dr=-0.6:0.6,..."`` (see :mod:`~pgnn_ffw_ros.core.region`); the
+        network is penalised outside it.  ``None`` (default) turns it off.
+    outside_weight : float
+        ``μ`` of the outside-region penalty.
+    outside_samples : int
+        Number of virtual samples, drawn once from ``seed``.
+    outside_range : float
+        Coordinates are sampled within this multiple of the data range.
     log_every : int
         Log progress every this many iterations.
     """
@@ -84,6 +94,10 @@ class TrainingOptions:
     window: int = 500
     lowpass_hz: float | None = None
     decimate: int = 1
+    region: str | None = None
+    outside_weight: float = 1.0
+    outside_samples: int = 4096
+    outside_range: float = 3.0
     log_every: int = 1000
 
     def __post_init__(self) -> None:
@@ -97,14 +111,19 @@ class TrainingOptions:
         object.__setattr__(self, "hidden", hidden)
         if self.activation not in ACTIVATIONS:
             raise TrainingConfigError(f"unknown activation {self.activation!r}; choose from {list(ACTIVATIONS)}")
-        for name in ("lbfgs_iterations", "polish_iterations", "max_iterations", "window", "log_every", "decimate"):
+        for name in ("lbfgs_iterations", "polish_iterations", "max_iterations", "window", "log_every", "decimate", "outside_samples"):
             v = getattr(self, name)
             if int(v) != v or v < (0 if name in ("lbfgs_iterations", "polish_iterations", "max_iterations") else 1):
                 raise TrainingConfigError(f"{name} must be a {'non-negative' if name in ('lbfgs_iterations', 'polish_iterations', 'max_iterations') else 'positive'} integer, got {v!r}")
-        for name in ("adam_lr", "tolerance"):
+        for name in ("adam_lr", "tolerance", "outside_range"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise TrainingConfigError(f"{name} must be finite and > 0, got {v!r}")
+        if not (isinstance(self.outside_weight, (int, float)) and math.isfinite(self.outside_weight)
+                and self.outside_weight >= 0):
+            raise TrainingConfigError(f"outside_weight must be finite and >= 0, got {self.outside_weight!r}")
+        if self.region is not None and self.cost not in ("ls", "p"):
+            raise TrainingConfigError(f"a region combines with cost 'ls' or 'p', not {self.cost!r}")
         if self.lowpass_hz is not None and not (math.isfinite(self.lowpass_hz) and self.lowpass_hz > 0):
             raise TrainingConfigError(f"lowpass_hz must be > 0, got {self.lowpass_hz!r}")
 
@@ -195,6 +214,16 @@ def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str]" = DEFAULT_BA
         else:
             theta_t = torch.zeros(basis.size, dtype=torch.float64, requires_grad=True)
             trainable = [theta_t, *network.parameters()]
+        virtual = None
+        if options.region is not None:
+            from .region import RegionSpec, sample_outside
+
+            spec = RegionSpec.parse(options.region, basis)
+            virtual = torch.from_numpy(sample_outside(
+                spec, data.inputs.numpy(), basis, n_samples=options.outside_samples,
+                range_multiple=options.outside_range, seed=options.seed))
+            stats["region"] = str(spec)
+
         def objective() -> torch.Tensor:
             out = network(data.inputs)
             if options.cost == "ls":
@@ -203,6 +232,8 @@ def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str]" = DEFAULT_BA
                 loss = cost_p(theta_t, out, data, options.lam)
             else:
                 loss = cost_pinf(theta_t, out, data)
+            if virtual is not None:
+                loss = loss + outside_region_penalty(network(virtual), options.outside_weight)
             return loss
 
         def run_lbfgs(iterations: int, phase: str) -> int:

@@ -1,0 +1,109 @@
+"""The region ``X`` where the nonlinearity may live, and virtual samples outside it.
+
+Assumption 1 of the paper says ``g_y(r̃) = 0`` for ``r̃ ∉ X``; the paper only
+uses the model part of it.  This module (issue 4) turns the rest into data:
+virtual inputs ``x_v ∉ X`` at which the training penalises the network output,
+``μ · mean_v C_φ(x_v)²``, so that ``C_φ`` is zero where the system is linear.
+
+A region is stated as
+
+* ``"auto"``: the box spanned by the data; ``C_φ`` must vanish beyond it (the
+  paper's "outside the training dataset");
+* ``"dr=-0.6:0.6,d2r=-5:5"``: bounds on chosen network-input signals (names
+  from the basis' network inputs).  A virtual sample lies outside ``X`` when
+  at least one bounded coordinate is outside its interval.
+
+Every coordinate is drawn within ``range_multiple`` times the data's range
+about the data's centre; bounded coordinates are then pushed outside their
+interval as needed.  The draw is a ``numpy.random.default_rng(seed)``, so
+training stays reproducible.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import TrainingConfigError
+from .signals import Basis
+
+__all__ = ["RegionSpec", "sample_outside"]
+
+
+@dataclass(frozen=True)
+class RegionSpec:
+    """``auto``, or ``{signal: (lo, hi)}`` bounds on network-input signals."""
+
+    auto: bool
+    bounds: tuple[tuple[str, float, float], ...] = ()
+
+    @classmethod
+    def parse(cls, text: "str | RegionSpec", basis: Basis) -> "RegionSpec":
+        if isinstance(text, RegionSpec):
+            return text
+        spec = str(text).strip()
+        if spec == "auto":
+            return cls(auto=True)
+        inputs = basis.network_inputs
+        bounds = []
+        for item in filter(None, (s.strip() for s in spec.split(","))):
+            name, sep, rng = item.partition("=")
+            lo_s, sep2, hi_s = rng.partition(":")
+            if not sep or not sep2:
+                raise TrainingConfigError(f"region item {item!r} is not SIGNAL=LO:HI (or use 'auto')")
+            name = name.strip()
+            if name not in inputs:
+                raise TrainingConfigError(f"region signal {name!r} is not a network input; choose from {list(inputs)}")
+            try:
+                lo, hi = float(lo_s), float(hi_s)
+            except ValueError:
+                raise TrainingConfigError(f"region bounds in {item!r} are not numbers") from None
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise TrainingConfigError(f"region bounds in {item!r} need finite LO < HI")
+            if any(b[0] == name for b in bounds):
+                raise TrainingConfigError(f"region bounds {name!r} twice")
+            bounds.append((name, lo, hi))
+        if not bounds:
+            raise TrainingConfigError("the region is empty: give 'auto' or SIGNAL=LO:HI[,...]")
+        return cls(auto=False, bounds=tuple(bounds))
+
+    def __str__(self) -> str:
+        return "auto" if self.auto else ",".join(f"{n}={lo:g}:{hi:g}" for n, lo, hi in self.bounds)
+
+
+def sample_outside(spec: RegionSpec, data_inputs: np.ndarray, basis: Basis, *, n_samples: int,
+                   range_multiple: float = 3.0, seed: int = 0) -> np.ndarray:
+    """``n_samples`` virtual network inputs (n × n_in) outside the region.
+
+    Each coordinate is uniform in ``centre ± range_multiple · half-range`` of
+    the data.  For ``auto`` the region is the data's box; otherwise the
+    bounded coordinates.  A sample inside the region gets one bounded
+    coordinate (chosen at random) redrawn outside its interval, within the
+    sampling range, so that exactly ``n_samples`` samples are kept.
+    """
+    x = np.asarray(data_inputs, dtype=np.float64)
+    lo_d, hi_d = x.min(axis=0), x.max(axis=0)
+    centre, half = (lo_d + hi_d) / 2, np.maximum((hi_d - lo_d) / 2, 1e-9)
+    s_lo, s_hi = centre - range_multiple * half, centre + range_multiple * half
+    names = basis.network_inputs
+    if spec.auto:
+        bounded = [(i, lo_d[i], hi_d[i]) for i in range(len(names))]
+    else:
+        bounded = [(names.index(n), lo, hi) for n, lo, hi in spec.bounds]
+    for i, lo, hi in bounded:
+        s_lo[i], s_hi[i] = min(s_lo[i], lo - (hi - lo)), max(s_hi[i], hi + (hi - lo))
+    rng = np.random.default_rng(seed)
+    v = rng.uniform(s_lo, s_hi, size=(int(n_samples), len(names)))
+    idx = np.array([b[0] for b in bounded])
+    lo_b = np.array([b[1] for b in bounded])
+    hi_b = np.array([b[2] for b in bounded])
+    inside = np.all((v[:, idx] >= lo_b) & (v[:, idx] <= hi_b), axis=1)
+    for k in np.flatnonzero(inside):
+        j = rng.integers(len(bounded))
+        i = idx[j]
+        below, above = lo_b[j] - s_lo[i], s_hi[i] - hi_b[j]
+        u = rng.uniform(0.0, below + above)
+        v[k, i] = s_lo[i] + u if u < below else hi_b[j] + (u - below)
+    return v
