@@ -11,7 +11,9 @@ several seeds, and writes
 * ``fig4_feedforward.png``: optimal against generated feedforward with
   ``f_M`` and ``f_C``, similar (top) and dissimilar (bottom), one column per
   method (the paper's Fig. 4);
-* ``lambda_sweep.png``: θ and the errors against λ on a log grid.
+* ``lambda_sweep.png``: θ and the errors against λ on a log grid;
+* issue 4: the outside-region method as a fifth column, and a second study on
+  data mostly inside ``X`` (``inside_x.png``, θ against the true ``a``).
 
 Runs go to a process pool (one torch thread each), so both cores work.
 """
@@ -28,17 +30,22 @@ import numpy as np
 
 from .core.plant import StribeckPlant
 from .core.training import TrainingOptions, train
-from .scenario import DISSIMILAR, SIMILAR, paper_dataset, reference
+from .scenario import DISSIMILAR, INSIDE_X_RANGES, SIMILAR, paper_dataset, reference
 
 __all__ = ["run_study", "METHODS", "evaluate_on_references"]
 
-#: (key, cost, λ, label) of the study's columns.
+#: The region of issue 4's method: the friction lives at low speed.
+REGION = "dr=-0.6:0.6"
+#: (key, cost, λ, label, region) of the study's columns.
 METHODS = [
-    ("model", "model", 0.0, "M_θ, J_LS"),
-    ("ls", "ls", 0.0, "F, J_LS"),
-    ("p", "p", 0.01, "F, J_P (λ=0.01)"),
-    ("pinf", "pinf", 0.0, "F, J_P,∞"),
+    ("model", "model", 0.0, "M_θ, J_LS", None),
+    ("ls", "ls", 0.0, "F, J_LS", None),
+    ("p", "p", 0.01, "F, J_P (λ=0.01)", None),
+    ("pinf", "pinf", 0.0, "F, J_P,∞", None),
+    ("region", "p", 0.01, f"F, J_P + region {REGION}", REGION),
 ]
+#: Issue 4's second study, on data mostly inside X: the methods compared there.
+INSIDE_METHODS = [m for m in METHODS if m[0] in ("model", "ls", "p", "region")]
 LAMBDA_GRID = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0)
 
 
@@ -74,17 +81,20 @@ class _Job:
     seed: int
     max_iterations: int
     keep_signals: bool
+    region: str | None = None
+    dataset: str = "paper"  # or "inside": issue 4's data mostly inside X
 
 
 def _run_job(job: _Job) -> dict:
     import torch
 
     torch.set_num_threads(1)
-    ds = paper_dataset()
-    model = train(ds, options=TrainingOptions(cost=job.cost, lam=job.lam, seed=job.seed,
+    ds = paper_dataset(ranges=INSIDE_X_RANGES if job.dataset == "inside" else None)
+    model = train(ds, options=TrainingOptions(cost=job.cost, lam=job.lam, seed=job.seed, region=job.region,
                                               max_iterations=job.max_iterations))
     st = model.metadata["training"]
-    return {"key": job.key, "cost": job.cost, "lam": job.lam, "seed": job.seed, "theta": model.theta.tolist(),
+    return {"key": job.key, "dataset": job.dataset, "cost": job.cost, "lam": job.lam, "seed": job.seed,
+            "theta": model.theta.tolist(),
             "seconds": st["seconds"], "iterations": st["iterations"], "final_loss": st["final_loss"],
             "stop_reason": st["stop_reason"],
             "eval": evaluate_on_references(model, reference_signals(), keep_signals=job.keep_signals)}
@@ -97,14 +107,16 @@ def _run_all(jobs: list[_Job], workers: int) -> list[dict]:
         return list(pool.map(_run_job, jobs))
 
 
-def _summary(results: list[dict], theta_model: np.ndarray) -> dict:
+def _summary(results: list[dict], theta_model: np.ndarray, methods=METHODS) -> dict:
     out = {}
-    for key, _, lam, label in METHODS:
+    true_a = StribeckPlant().linear_coefficients
+    for key, _, lam, label, _region in methods:
         rs = [r for r in results if r["key"] == key]
         thetas = np.array([r["theta"] for r in rs])
         entry = {"label": label, "lam": lam, "seeds": [r["seed"] for r in rs],
                  "theta_seed0": rs[0]["theta"], "theta_mean": thetas.mean(0).tolist(), "theta_std": thetas.std(0).tolist(),
                  "theta_rel_dev_from_model": [float(np.linalg.norm(t - theta_model) / np.linalg.norm(theta_model)) for t in thetas],
+                 "theta_rel_dev_from_true": [float(np.linalg.norm(t - true_a) / np.linalg.norm(true_a)) for t in thetas],
                  "seconds_mean": float(np.mean([r["seconds"] for r in rs])),
                  "iterations": [r["iterations"] for r in rs]}
         for ref in ("similar", "dissimilar"):
@@ -115,6 +127,21 @@ def _summary(results: list[dict], theta_model: np.ndarray) -> dict:
                           "fc_ratio_mean": float(fcs.mean()), "fc_ratio_std": float(fcs.std())}
         out[key] = entry
     return out
+
+
+def _inside_markdown(summary: dict, n_seeds: int) -> str:
+    fmt = lambda v: "[" + ", ".join(f"{x:.4f}" for x in v) + "]"  # noqa: E731
+    lines = [f"### Issue 4: data mostly inside X = {{|dr| < 0.6}} ({n_seeds} seeds; mean ± std)", "",
+             "| method | θ* (seed 0) | ‖θ−a‖/‖a‖ (mean, max) | rel. error, similar | rel. error, dissimilar | seconds |",
+             "|---|---|---|---|---|---|"]
+    for e in summary.values():
+        dev = e["theta_rel_dev_from_true"]
+        s, d = e["similar"], e["dissimilar"]
+        lines.append(f"| {e['label']} | {fmt(e['theta_seed0'])} | {np.mean(dev):.2%}, {max(dev):.2%} | "
+                     f"{s['relative_error_mean']:.2e} ± {s['relative_error_std']:.1e} | "
+                     f"{d['relative_error_mean']:.2e} ± {d['relative_error_std']:.1e} | {e['seconds_mean']:.1f} |")
+    lines += ["", "True linear coefficients a = [0, 1, 5]; the model-only θ is the (biased) BLA over these data."]
+    return "\n".join(lines) + "\n"
 
 
 def _markdown(summary: dict, sweep: list[dict], n_seeds: int) -> str:
@@ -161,7 +188,7 @@ def _figures(out: Path, seed0: dict, sweep: list[dict], theta_model) -> list[str
     files.append("fig3_friction.png")
 
     fig, axes = plt.subplots(2, len(METHODS), figsize=(4 * len(METHODS), 6), sharey="row")
-    for col, (key, _, _, label) in enumerate(METHODS):
+    for col, (key, _, _, label, _region) in enumerate(METHODS):
         for row, ref in enumerate(("similar", "dissimilar")):
             s = seed0[key]["eval"][ref]["signals"]
             ax = axes[row, col]
@@ -205,6 +232,34 @@ def _figures(out: Path, seed0: dict, sweep: list[dict], theta_model) -> list[str
     return files
 
 
+def _inside_figure(out: Path, summary: dict) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = [e["label"] for e in summary.values()]
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 3.8))
+    x = np.arange(len(labels))
+    dev = [e["theta_rel_dev_from_true"] for e in summary.values()]
+    a1.bar(x, [np.mean(d) for d in dev], yerr=[np.std(d) for d in dev], color="C0")
+    a1.set_ylabel("‖θ − a‖/‖a‖ (mean ± std)")
+    for ax, ref in ((a2, "dissimilar"),):
+        means = [e[ref]["relative_error_mean"] for e in summary.values()]
+        stds = [e[ref]["relative_error_std"] for e in summary.values()]
+        ax.bar(x, means, yerr=stds, color="C1")
+        ax.set_yscale("log")
+        ax.set_ylabel(f"rel. error, {ref} (mean ± std)")
+    for ax in (a1, a2):
+        ax.set_xticks(x, labels, rotation=15, fontsize=7)
+        ax.grid(True, axis="y")
+    fig.suptitle("Issue 4: data mostly inside X (|dr| < 0.6)")
+    fig.tight_layout()
+    fig.savefig(out / "inside_x.png", dpi=110)
+    plt.close(fig)
+    return "inside_x.png"
+
+
 def run_study(out_dir: "str | os.PathLike", *, seeds: int = 5, quick: bool = False, workers: int | None = None) -> str:
     """Run the study, write its files into ``out_dir`` and return the Markdown report."""
     out = Path(out_dir)
@@ -213,10 +268,18 @@ def run_study(out_dir: "str | os.PathLike", *, seeds: int = 5, quick: bool = Fal
     lam_grid = (1e-3, 1e-1, 10.0) if quick else LAMBDA_GRID
     workers = workers or min(2, os.cpu_count() or 1)
     jobs = [_Job("model", "model", 0.0, 0, max_it, True)]
-    for key, cost, lam, _ in METHODS[1:]:
-        jobs += [_Job(key, cost, lam, s, max_it, s == 0) for s in range(seeds)]
+    for key, cost, lam, _, region in METHODS[1:]:
+        jobs += [_Job(key, cost, lam, s, max_it, s == 0, region) for s in range(seeds)]
     jobs += [_Job("sweep", "p", lam, 0, max_it, False) for lam in lam_grid]
+    jobs += [_Job("model", "model", 0.0, 0, max_it, False, None, "inside")]
+    for key, cost, lam, _, region in INSIDE_METHODS[1:]:
+        jobs += [_Job(key, cost, lam, s, max_it, False, region, "inside") for s in range(seeds)]
     results = _run_all(jobs, workers)
+    inside = [r for r in results if r["dataset"] == "inside"]
+    results = [r for r in results if r["dataset"] == "paper"]
+    inside_model = next(r for r in inside if r["key"] == "model")
+    inside += [dict(inside_model, seed=s) for s in range(1, seeds)]
+    inside_summary = _summary(inside, np.array(inside_model["theta"]), INSIDE_METHODS)
     main = [r for r in results if r["key"] != "sweep"]
     # the model-only fit has no seed: one run stands for every seed
     model_run = next(r for r in main if r["key"] == "model")
@@ -226,11 +289,13 @@ def run_study(out_dir: "str | os.PathLike", *, seeds: int = 5, quick: bool = Fal
     summary = _summary(main, theta_model)
     seed0 = {r["key"]: r for r in main if r["seed"] == 0}
     figures = _figures(out, seed0, sweep, theta_model)
-    report = _markdown(summary, sweep, seeds)
+    report = _markdown(summary, sweep, seeds) + "\n" + _inside_markdown(inside_summary, seeds)
+    figures.append(_inside_figure(out, inside_summary))
     (out / "report.md").write_text(report)
     strip = lambda r: {k: v for k, v in r.items() if k != "eval"} | {  # noqa: E731
         "eval": {ref: {k: v for k, v in e.items() if k != "signals"} for ref, e in r["eval"].items()}}
     (out / "results.json").write_text(json.dumps(
         {"summary": summary, "runs": [strip(r) for r in main], "lambda_sweep": [strip(r) for r in sweep],
+         "inside_x": {"summary": inside_summary, "runs": [strip(r) for r in inside]},
          "figures": figures, "quick": quick}, indent=2))
     return report
