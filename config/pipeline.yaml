@@ -41,6 +41,7 @@ trainer_node:
     region: ""                    # issue 4: "" off, "auto", or e.g. "dr=-0.6:0.6"
     outside_weight: 1.0
     outside_samples: 4096
+    theta_init: "least_squares"   # or "zero"
     train_on_start: false
 
 reference_node:

@@ -23,7 +23,7 @@ from .core.errors import PGNNError
 from .core.model import ACTIVATIONS, COSTS, FeedforwardFilter
 from .core.model_file import load_model, save_model
 from .core.signals import DEFAULT_BASIS, Basis
-from .core.training import TrainingOptions, train
+from .core.training import THETA_INITS, TrainingOptions, train
 
 __all__ = ["main", "build_parser", "evaluate_model", "predict_dataset"]
 
@@ -90,6 +90,8 @@ def add_training_arguments(p: argparse.ArgumentParser) -> None:
                    help="Adam stops when the best loss improves by less than this fraction over --window iterations")
     p.add_argument("--window", type=_positive_int, default=TrainingOptions.window)
     p.add_argument("--adam-lr", type=_positive_float, default=TrainingOptions.adam_lr)
+    p.add_argument("--theta-init", choices=THETA_INITS, default=TrainingOptions.theta_init,
+                   help="start θ at the model-only least squares (default) or at zero")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -203,6 +205,7 @@ def _options_from_args(args, cost: str | None = None) -> TrainingOptions:
         lbfgs_iterations=args.lbfgs_iterations, max_iterations=args.max_iterations, tolerance=args.tolerance,
         window=args.window, adam_lr=args.adam_lr, lowpass_hz=args.lowpass_hz, decimate=args.decimate,
         region=args.region, outside_weight=args.outside_weight, outside_samples=args.outside_samples,
+        theta_init=args.theta_init,
     )
 
 

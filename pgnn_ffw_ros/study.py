@@ -12,8 +12,10 @@ several seeds, and writes
   ``f_M`` and ``f_C``, similar (top) and dissimilar (bottom), one column per
   method (the paper's Fig. 4);
 * ``lambda_sweep.png``: θ and the errors against λ on a log grid;
-* issue 4: the outside-region method as a fifth column, and a second study on
-  data mostly inside ``X`` (``inside_x.png``, θ against the true ``a``).
+* issue 4: the outside-region method as a fifth column, a second study on
+  data mostly inside ``X`` (``inside_x.png``, θ against the true ``a``), and
+  the hard case, the same data from plants with a spring ``k_s``
+  (``hard_case.png``, the stiffness and viscous estimates against the truth).
 
 Runs go to a process pool (one torch thread each), so both cores work.
 """
@@ -46,6 +48,11 @@ METHODS = [
 ]
 #: Issue 4's second study, on data mostly inside X: the methods compared there.
 INSIDE_METHODS = [m for m in METHODS if m[0] in ("model", "ls", "p", "region")]
+#: Issue 4's hard case: springs to ground [N/m], and the methods compared (with
+#: the ``auto`` region, which also bounds r and d2r, beside the ``dr`` region).
+SPRINGS = (10.0, 100.0, 1000.0)
+HARD_METHODS = [m for m in METHODS if m[0] in ("model", "p", "region")] + [
+    ("auto", "p", 0.01, "F, J_P + region auto", "auto")]
 LAMBDA_GRID = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0)
 
 
@@ -83,21 +90,23 @@ class _Job:
     keep_signals: bool
     region: str | None = None
     dataset: str = "paper"  # or "inside": issue 4's data mostly inside X
+    stiffness: float = 0.0  # k_s of the plant (issue 4's hard case)
 
 
 def _run_job(job: _Job) -> dict:
     import torch
 
     torch.set_num_threads(1)
-    ds = paper_dataset(ranges=INSIDE_X_RANGES if job.dataset == "inside" else None)
+    plant = StribeckPlant(stiffness=job.stiffness)
+    ds = paper_dataset(plant=plant, ranges=INSIDE_X_RANGES if job.dataset == "inside" else None)
     model = train(ds, options=TrainingOptions(cost=job.cost, lam=job.lam, seed=job.seed, region=job.region,
                                               max_iterations=job.max_iterations))
     st = model.metadata["training"]
-    return {"key": job.key, "dataset": job.dataset, "cost": job.cost, "lam": job.lam, "seed": job.seed,
-            "theta": model.theta.tolist(),
+    return {"key": job.key, "dataset": job.dataset, "stiffness": job.stiffness, "cost": job.cost, "lam": job.lam,
+            "seed": job.seed, "theta": model.theta.tolist(),
             "seconds": st["seconds"], "iterations": st["iterations"], "final_loss": st["final_loss"],
             "stop_reason": st["stop_reason"],
-            "eval": evaluate_on_references(model, reference_signals(), keep_signals=job.keep_signals)}
+            "eval": evaluate_on_references(model, reference_signals(plant), keep_signals=job.keep_signals)}
 
 
 def _run_all(jobs: list[_Job], workers: int) -> list[dict]:
@@ -107,9 +116,9 @@ def _run_all(jobs: list[_Job], workers: int) -> list[dict]:
         return list(pool.map(_run_job, jobs))
 
 
-def _summary(results: list[dict], theta_model: np.ndarray, methods=METHODS) -> dict:
+def _summary(results: list[dict], theta_model: np.ndarray, methods=METHODS, stiffness: float = 0.0) -> dict:
     out = {}
-    true_a = StribeckPlant().linear_coefficients
+    true_a = StribeckPlant(stiffness=stiffness).linear_coefficients
     for key, _, lam, label, _region in methods:
         rs = [r for r in results if r["key"] == key]
         thetas = np.array([r["theta"] for r in rs])
@@ -117,6 +126,9 @@ def _summary(results: list[dict], theta_model: np.ndarray, methods=METHODS) -> d
                  "theta_seed0": rs[0]["theta"], "theta_mean": thetas.mean(0).tolist(), "theta_std": thetas.std(0).tolist(),
                  "theta_rel_dev_from_model": [float(np.linalg.norm(t - theta_model) / np.linalg.norm(theta_model)) for t in thetas],
                  "theta_rel_dev_from_true": [float(np.linalg.norm(t - true_a) / np.linalg.norm(true_a)) for t in thetas],
+                 # per coefficient: |θ_i − a_i| / |a_i| (absolute where a_i = 0)
+                 "theta_coef_error": [(np.abs(t - true_a) / np.where(true_a == 0, 1.0, np.abs(true_a))).tolist()
+                                      for t in thetas],
                  "seconds_mean": float(np.mean([r["seconds"] for r in rs])),
                  "iterations": [r["iterations"] for r in rs]}
         for ref in ("similar", "dissimilar"):
@@ -260,6 +272,56 @@ def _inside_figure(out: Path, summary: dict) -> str:
     return "inside_x.png"
 
 
+def _hard_markdown(hard: dict, n_seeds: int) -> str:
+    lines = [f"### Issue 4, the hard case: a spring k_s on the data mostly inside X ({n_seeds} seeds)", "",
+             "a = [k_s, c₁, m] = [k_s, 1, 5]. Coefficient errors are |θ_i − a_i|/|a_i|, mean (max) over seeds.", "",
+             "| k_s [N/m] | method | θ* (mean) | stiffness error | viscous error | mass error | "
+             "rel. error, similar | rel. error, dissimilar |",
+             "|---|---|---|---|---|---|---|---|"]
+    for ks, summary in hard.items():
+        for e in summary.values():
+            err = np.array(e["theta_coef_error"])
+            cell = lambda i: f"{err[:, i].mean():.2%} ({err[:, i].max():.2%})"  # noqa: E731
+            th = ", ".join(f"{x:.4g}" for x in e["theta_mean"])
+            s, d = e["similar"], e["dissimilar"]
+            lines.append(f"| {ks:g} | {e['label']} | [{th}] | {cell(0)} | {cell(1)} | {cell(2)} | "
+                         f"{s['relative_error_mean']:.2e} ± {s['relative_error_std']:.1e} | "
+                         f"{d['relative_error_mean']:.2e} ± {d['relative_error_std']:.1e} |")
+    return "\n".join(lines) + "\n"
+
+
+def _hard_figure(out: Path, hard: dict) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    springs = list(hard)
+    keys = list(next(iter(hard.values())))
+    fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
+    width = 0.8 / len(keys)
+    x = np.arange(len(springs))
+    for k, key in enumerate(keys):
+        label = hard[springs[0]][key]["label"]
+        err = [np.array(hard[ks][key]["theta_coef_error"]) for ks in springs]
+        dis = [hard[ks][key]["dissimilar"] for ks in springs]
+        for ax, vals, sd in ((axes[0], [e[:, 0].mean() for e in err], [e[:, 0].std() for e in err]),
+                             (axes[1], [e[:, 1].mean() for e in err], [e[:, 1].std() for e in err]),
+                             (axes[2], [d["relative_error_mean"] for d in dis], [d["relative_error_std"] for d in dis])):
+            ax.bar(x + (k - (len(keys) - 1) / 2) * width, np.maximum(vals, 1e-7), width, yerr=sd, label=label)
+    for ax, title in zip(axes, ("stiffness |θ₀ − k_s|/k_s", "viscous |θ₁ − c₁|/c₁", "rel. error, dissimilar")):
+        ax.set_yscale("log")
+        ax.set_xticks(x, [f"k_s = {ks:g}" for ks in springs])
+        ax.set_title(title, fontsize=9)
+        ax.grid(True, axis="y", which="both")
+    axes[0].legend(fontsize=7)
+    fig.suptitle("Issue 4, hard case: Stribeck plant with a spring, data mostly inside X (mean ± std over seeds)")
+    fig.tight_layout()
+    fig.savefig(out / "hard_case.png", dpi=110)
+    plt.close(fig)
+    return "hard_case.png"
+
+
 def run_study(out_dir: "str | os.PathLike", *, seeds: int = 5, quick: bool = False, workers: int | None = None) -> str:
     """Run the study, write its files into ``out_dir`` and return the Markdown report."""
     out = Path(out_dir)
@@ -274,7 +336,20 @@ def run_study(out_dir: "str | os.PathLike", *, seeds: int = 5, quick: bool = Fal
     jobs += [_Job("model", "model", 0.0, 0, max_it, False, None, "inside")]
     for key, cost, lam, _, region in INSIDE_METHODS[1:]:
         jobs += [_Job(key, cost, lam, s, max_it, False, region, "inside") for s in range(seeds)]
+    springs = SPRINGS[:1] if quick else SPRINGS
+    for ks in springs:
+        jobs += [_Job("model", "model", 0.0, 0, max_it, False, None, "inside", ks)]
+        for key, cost, lam, _, region in HARD_METHODS[1:]:
+            jobs += [_Job(key, cost, lam, s, max_it, False, region, "inside", ks) for s in range(seeds)]
     results = _run_all(jobs, workers)
+    hard_runs = [r for r in results if r["stiffness"] != 0.0]
+    results = [r for r in results if r["stiffness"] == 0.0]
+    hard = {}
+    for ks in springs:
+        runs = [r for r in hard_runs if r["stiffness"] == ks]
+        model_ks = next(r for r in runs if r["key"] == "model")
+        runs += [dict(model_ks, seed=s) for s in range(1, seeds)]
+        hard[ks] = _summary(runs, np.array(model_ks["theta"]), HARD_METHODS, stiffness=ks)
     inside = [r for r in results if r["dataset"] == "inside"]
     results = [r for r in results if r["dataset"] == "paper"]
     inside_model = next(r for r in inside if r["key"] == "model")
@@ -289,13 +364,15 @@ def run_study(out_dir: "str | os.PathLike", *, seeds: int = 5, quick: bool = Fal
     summary = _summary(main, theta_model)
     seed0 = {r["key"]: r for r in main if r["seed"] == 0}
     figures = _figures(out, seed0, sweep, theta_model)
-    report = _markdown(summary, sweep, seeds) + "\n" + _inside_markdown(inside_summary, seeds)
-    figures.append(_inside_figure(out, inside_summary))
+    report = (_markdown(summary, sweep, seeds) + "\n" + _inside_markdown(inside_summary, seeds) + "\n"
+              + _hard_markdown(hard, seeds))
+    figures += [_inside_figure(out, inside_summary), _hard_figure(out, hard)]
     (out / "report.md").write_text(report)
     strip = lambda r: {k: v for k, v in r.items() if k != "eval"} | {  # noqa: E731
         "eval": {ref: {k: v for k, v in e.items() if k != "signals"} for ref, e in r["eval"].items()}}
     (out / "results.json").write_text(json.dumps(
         {"summary": summary, "runs": [strip(r) for r in main], "lambda_sweep": [strip(r) for r in sweep],
          "inside_x": {"summary": inside_summary, "runs": [strip(r) for r in inside]},
+         "hard_case": {"summary": {str(ks): v for ks, v in hard.items()}, "runs": [strip(r) for r in hard_runs]},
          "figures": figures, "quick": quick}, indent=2))
     return report

@@ -86,6 +86,7 @@ def test_evaluate_reports_per_trajectory_and_overall(workdir, capsys):
     (["train", "--dataset", "d", "--out", "x", "--cost", "magic"], 2, "invalid choice"),
     (["train", "--dataset", "d", "--out", "x", "--lam", "-1"], 2, "must be finite and >= 0"),
     (["train", "--dataset", "d", "--out", "x", "--hidden", "5,a"], 2, "comma-separated"),
+    (["train", "--dataset", "d", "--out", "x", "--theta-init", "random"], 2, "invalid choice"),
     (["predict", "--model", "missing.safetensors", "--reference", "r.csv", "--out", "o.csv"], 1, "no such model file"),
     (["frobnicate"], 2, "invalid choice"),
     ([], 2, "required"),

@@ -1,6 +1,7 @@
-"""Issue 4 on its second dataset (velocities mostly inside X), over 5 seeds: what is measured so far.
+"""Issue 4 on its second dataset (velocities mostly inside X), over 5 seeds.
 
-J_P with the region dr=-0.6:0.6 against the model-only, J_LS and J_P filters.
+J_P with the region dr=-0.6:0.6 against the model-only, J_LS and J_P filters,
+and the hard case: the same data from a plant with a spring k_s = 100 N/m.
 """
 
 from concurrent.futures import ProcessPoolExecutor
@@ -17,6 +18,8 @@ pytestmark = pytest.mark.slow
 SEEDS = range(5)
 REGION = "dr=-0.6:0.6"
 A = StribeckPlant().linear_coefficients
+SPRING = 100.0
+A_SPRING = StribeckPlant(stiffness=SPRING).linear_coefficients
 
 
 def _job(args):
@@ -25,11 +28,12 @@ def _job(args):
     import torch
 
     torch.set_num_threads(1)
-    key, seed, linear = args
-    plant = StribeckPlant(stribeck_damping=1.0) if linear else StribeckPlant()
-    cost = {"region": "p"}.get(key, key)
+    key, seed, linear, *spring = args
+    plant = StribeckPlant(stribeck_damping=1.0) if linear else StribeckPlant(stiffness=spring[0] if spring else 0.0)
+    cost = {"region": "p", "p0": "p"}.get(key, key)
     opts = TrainingOptions(cost=cost, seed=seed, lam=0.01 if cost == "p" else 0.0,
-                           region=REGION if key == "region" else None)
+                           region=REGION if key == "region" else None,
+                           theta_init="zero" if key == "p0" else "least_squares")
     t = time.perf_counter()
     model = train(paper_dataset(plant=plant, ranges=INSIDE_X_RANGES), options=opts)
     return args, model.theta, evaluate_on_references(model, reference_signals(plant)), time.perf_counter() - t
@@ -39,6 +43,7 @@ def _job(args):
 def runs():
     jobs = [("model", 0, False), ("region", 0, True)]
     jobs += [(k, s, False) for k in ("region", "p", "ls") for s in SEEDS]
+    jobs += [("model", 0, False, SPRING)] + [(k, s, False, SPRING) for k in ("region", "p", "p0") for s in SEEDS]
     with ProcessPoolExecutor(max_workers=2) as pool:
         return {args: rest for args, *rest in pool.map(_job, jobs)}
 
@@ -76,3 +81,30 @@ def test_training_time_is_reported(runs):
     t = {k: float(np.mean([runs[(k, s, False)][2] for s in SEEDS])) for k in ("p", "region")}
     print(f"\nmean training time: J_P {t['p']:.1f} s, J_P + region {t['region']:.1f} s (ratio {t['region'] / t['p']:.2f})")
     assert t["region"] > 0
+
+
+def _coef_errors(runs, key):
+    seeds = [0] if key == "model" else SEEDS
+    return np.array([np.abs(runs[(key, s, False, SPRING)][0] - A_SPRING) / A_SPRING for s in seeds])
+
+
+def test_hard_case_the_region_recovers_the_spring_and_the_damping(runs):
+    err = {k: _coef_errors(runs, k) for k in ("model", "p", "region")}
+    print(f"\nk_s = {SPRING:g}: |θ_i − a_i|/|a_i| (max over seeds) " + "; ".join(
+        f"{k}: {np.round(e.max(0), 4).tolist()}" for k, e in err.items()))
+    assert err["region"][:, 0].max() < 0.01  # the stiffness
+    assert err["region"][:, 1].max() < 0.10  # the viscous damping
+    dev = [float(np.linalg.norm(runs[("region", s, False, SPRING)][0] - A_SPRING) / np.linalg.norm(A_SPRING))
+           for s in SEEDS]
+    assert max(dev) < 0.05
+    # the stiffness is well excited, so even the BLA finds it; the damping stays biased without the region
+    assert err["model"][0, 0] < 0.01 and err["model"][0, 1] > 0.3 and err["p"][:, 1].min() > 0.3
+
+
+def test_hard_case_starting_theta_at_zero_loses_the_spring(runs):
+    """Why the default starts θ at the least squares: from zero, J_P misses a stiff spring in some seeds."""
+    k_zero = _coef_errors(runs, "p0")[:, 0]
+    k_ls = _coef_errors(runs, "p")[:, 0]
+    print(f"\nk_s = {SPRING:g}, J_P stiffness error per seed: θ from zero {np.round(k_zero, 4).tolist()}, "
+          f"from the least squares {np.round(k_ls, 4).tolist()}")
+    assert k_zero.max() > 5 * k_ls.max()

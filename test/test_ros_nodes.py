@@ -154,6 +154,10 @@ def test_parameters_are_validated(ros, trained_models):
     trainer = ros.add(TrainerNode)
     res = trainer.set_parameters([Parameter("cost", value="magic")])
     assert not res[0].successful and "unknown cost" in res[0].reason
+    res = trainer.set_parameters([Parameter("theta_init", value="random")])
+    assert not res[0].successful and "theta_init" in res[0].reason
+    res = trainer.set_parameters([Parameter("region", value="speed=0:1")])
+    assert not res[0].successful and "not a network input" in res[0].reason
 
 
 def test_multi_joint_models(ros, trained_models):
@@ -195,7 +199,8 @@ def test_streaming_plays_setpoints_and_plant_steps(ros, trained_models):
 
 def test_trainer_node_trains_without_blocking_and_announces(ros, tmp_path, small_csv):
     trainer = ros.add(TrainerNode, parameters={"dataset_path": str(small_csv), "model_path": str(tmp_path / "m.safetensors"),
-                                               "cost": "p", "max_iterations": 100})
+                                               "cost": "p", "max_iterations": 100, "region": "dr=-0.6:0.6",
+                                               "outside_weight": 2.0})
     tester = ros.node("tester")
     got = []
     tester.create_subscription(String, "model_updated", got.append, MODEL_UPDATED_QOS)
@@ -211,7 +216,11 @@ def test_trainer_node_trains_without_blocking_and_announces(ros, tmp_path, small
         assert not fut2.result().success
     ros.spin_until(lambda: got, 120, "model_updated")
     assert got[0].data == str(tmp_path / "m.safetensors")
-    assert load_model(got[0].data).cost == "p"
+    model = load_model(got[0].data)
+    assert model.cost == "p"
+    # issue 4's options reach the model file
+    assert model.metadata["training"]["region"] == "dr=-0.6:0.6"
+    assert model.metadata["options"]["outside_weight"] == 2.0
 
 
 def test_reference_node_publishes_make4_reference(ros):

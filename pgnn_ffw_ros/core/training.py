@@ -34,7 +34,10 @@ from .model import ACTIVATIONS, COSTS, Approximator, FeedforwardFilter, network_
 from .projection import ModelSpaceProjector
 from .signals import DEFAULT_BASIS, Basis
 
-__all__ = ["TrainingOptions", "train", "stack_dataset"]
+__all__ = ["TrainingOptions", "train", "stack_dataset", "THETA_INITS"]
+
+#: Starts of θ for the costs ``ls`` and ``p``, see :class:`TrainingOptions`.
+THETA_INITS = ("least_squares", "zero")
 
 log = logging.getLogger("pgnn_ffw_ros.training")
 
@@ -77,6 +80,13 @@ class TrainingOptions:
         Number of virtual samples, drawn once from ``seed``.
     outside_range : float
         Coordinates are sampled within this multiple of the data range.
+    theta_init : {"least_squares", "zero"}
+        Where ``θ`` starts for ``ls`` and ``p``.  ``"least_squares"`` (default)
+        starts at the model-only fit, the BLA, near which ``J_P``'s optimum
+        lies.  ``"zero"`` starts at 0: Adam moves θ by about ``adam_lr`` per
+        step, so a large coefficient (a stiff spring, or f in mN) is not
+        reached within the budget and the network absorbs the rest (issue 4's
+        hard case: at k_s = 100 N/m, θ₀ ended 12–61% off).
     log_every : int
         Log progress every this many iterations.
     """
@@ -98,6 +108,7 @@ class TrainingOptions:
     outside_weight: float = 1.0
     outside_samples: int = 4096
     outside_range: float = 3.0
+    theta_init: str = "least_squares"
     log_every: int = 1000
 
     def __post_init__(self) -> None:
@@ -122,6 +133,8 @@ class TrainingOptions:
         if not (isinstance(self.outside_weight, (int, float)) and math.isfinite(self.outside_weight)
                 and self.outside_weight >= 0):
             raise TrainingConfigError(f"outside_weight must be finite and >= 0, got {self.outside_weight!r}")
+        if self.theta_init not in THETA_INITS:
+            raise TrainingConfigError(f"unknown theta_init {self.theta_init!r}; choose from {list(THETA_INITS)}")
         if self.region is not None and self.cost not in ("ls", "p"):
             raise TrainingConfigError(f"a region combines with cost 'ls' or 'p', not {self.cost!r}")
         if self.lowpass_hz is not None and not (math.isfinite(self.lowpass_hz) and self.lowpass_hz > 0):
@@ -212,7 +225,8 @@ def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str]" = DEFAULT_BA
             theta_t = torch.from_numpy(theta_ls.copy())
             trainable = list(network.parameters())
         else:
-            theta_t = torch.zeros(basis.size, dtype=torch.float64, requires_grad=True)
+            theta_t = (torch.from_numpy(theta_ls.copy()) if options.theta_init == "least_squares"
+                       else torch.zeros(basis.size, dtype=torch.float64)).requires_grad_(True)
             trainable = [theta_t, *network.parameters()]
         virtual = None
         if options.region is not None:

@@ -1,0 +1,49 @@
+"""`pgnn-ffw reproduce --quick`: every table, figure and JSON section is written and consistent."""
+
+import json
+
+import numpy as np
+import pytest
+
+from pgnn_ffw_ros.study import HARD_METHODS, INSIDE_METHODS, METHODS, SPRINGS, run_study
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    report = run_study(out, seeds=1, quick=True)
+    return out, report, json.loads((out / "results.json").read_text())
+
+
+def test_every_figure_is_written(study):
+    out, _, res = study
+    assert res["figures"] == ["fig3_friction.png", "fig4_feedforward.png", "lambda_sweep.png", "inside_x.png",
+                              "hard_case.png"]
+    for name in res["figures"]:
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_report_has_every_method_of_each_study(study):
+    _, report, res = study
+    assert list(res["summary"]) == [m[0] for m in METHODS]
+    assert list(res["inside_x"]["summary"]) == [m[0] for m in INSIDE_METHODS]
+    assert list(res["hard_case"]["summary"]) == [str(SPRINGS[0])]  # quick: the first spring only
+    assert list(res["hard_case"]["summary"][str(SPRINGS[0])]) == [m[0] for m in HARD_METHODS]
+    for _, _, _, label, _ in METHODS + HARD_METHODS:
+        assert label in report
+
+
+def test_the_numbers_are_those_of_the_runs(study):
+    _, _, res = study
+    # the model-only θ is the closed-form least squares: reported θ and deviation agree
+    model = res["summary"]["model"]
+    assert model["theta_rel_dev_from_model"] == [0.0]
+    hard = res["hard_case"]["summary"][str(SPRINGS[0])]
+    a = np.array([SPRINGS[0], 1.0, 5.0])
+    for entry in hard.values():
+        theta = np.array(entry["theta_mean"])
+        assert entry["theta_coef_error"][0] == pytest.approx((np.abs(theta - a) / a).tolist(), rel=1e-12)
+    for run in res["hard_case"]["runs"]:
+        assert run["stiffness"] == SPRINGS[0] and run["dataset"] == "inside"
