@@ -42,6 +42,7 @@ trainer_node:
     outside_weight: 1.0
     outside_samples: 4096
     theta_init: "least_squares"   # or "zero"
+    output_layer_solve: true
     train_on_start: false
 
 reference_node:

@@ -92,6 +92,8 @@ def add_training_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--adam-lr", type=_positive_float, default=TrainingOptions.adam_lr)
     p.add_argument("--theta-init", choices=THETA_INITS, default=TrainingOptions.theta_init,
                    help="start θ at the model-only least squares (default) or at zero")
+    p.add_argument("--no-output-layer-solve", dest="output_layer_solve", action="store_false",
+                   help="skip the final closed-form solve of θ and the output layer")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -205,7 +207,7 @@ def _options_from_args(args, cost: str | None = None) -> TrainingOptions:
         lbfgs_iterations=args.lbfgs_iterations, max_iterations=args.max_iterations, tolerance=args.tolerance,
         window=args.window, adam_lr=args.adam_lr, lowpass_hz=args.lowpass_hz, decimate=args.decimate,
         region=args.region, outside_weight=args.outside_weight, outside_samples=args.outside_samples,
-        theta_init=args.theta_init,
+        theta_init=args.theta_init, output_layer_solve=args.output_layer_solve,
     )
 
 

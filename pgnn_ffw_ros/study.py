@@ -26,6 +26,7 @@ import json
 import os
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from typing import NamedTuple
 from pathlib import Path
 
 import numpy as np
@@ -34,25 +35,42 @@ from .core.plant import StribeckPlant
 from .core.training import TrainingOptions, train
 from .scenario import DISSIMILAR, INSIDE_X_RANGES, SIMILAR, paper_dataset, reference
 
-__all__ = ["run_study", "METHODS", "evaluate_on_references"]
+__all__ = ["run_study", "Method", "METHODS", "evaluate_on_references"]
 
 #: The region of issue 4's method: the friction lives at low speed.
 REGION = "dr=-0.6:0.6"
-#: (key, cost, λ, label, region) of the study's columns.
+
+
+class Method(NamedTuple):
+    """One column of the study."""
+
+    key: str
+    cost: str
+    lam: float
+    label: str
+    region: str | None = None
+    theta_init: str = "least_squares"
+    output_layer_solve: bool = True
+
+
 METHODS = [
-    ("model", "model", 0.0, "M_θ, J_LS", None),
-    ("ls", "ls", 0.0, "F, J_LS", None),
-    ("p", "p", 0.01, "F, J_P (λ=0.01)", None),
-    ("pinf", "pinf", 0.0, "F, J_P,∞", None),
-    ("region", "p", 0.01, f"F, J_P + region {REGION}", REGION),
+    Method("model", "model", 0.0, "M_θ, J_LS"),
+    Method("ls", "ls", 0.0, "F, J_LS"),
+    # the same cost from θ = 0: J_LS's θ then depends on the network's initialisation (the non-uniqueness)
+    Method("ls0", "ls", 0.0, "F, J_LS, θ from 0", theta_init="zero"),
+    Method("p", "p", 0.01, "F, J_P (λ=0.01)"),
+    Method("pinf", "pinf", 0.0, "F, J_P,∞"),
+    Method("region", "p", 0.01, f"F, J_P + region {REGION}", REGION),
 ]
 #: Issue 4's second study, on data mostly inside X: the methods compared there.
-INSIDE_METHODS = [m for m in METHODS if m[0] in ("model", "ls", "p", "region")]
-#: Issue 4's hard case: springs to ground [N/m], and the methods compared (with
-#: the ``auto`` region, which also bounds r and d2r, beside the ``dr`` region).
+INSIDE_METHODS = [m for m in METHODS if m.key in ("model", "ls", "p", "region")]
+#: Issue 4's hard case: springs to ground [N/m], and the methods compared: the
+#: ``auto`` region (which also bounds r and d2r) beside the ``dr`` region, and
+#: J_P trained the plain way (θ from 0, no closed-form step), which loses stiff springs.
 SPRINGS = (10.0, 100.0, 1000.0)
-HARD_METHODS = [m for m in METHODS if m[0] in ("model", "p", "region")] + [
-    ("auto", "p", 0.01, "F, J_P + region auto", "auto")]
+HARD_METHODS = [m for m in METHODS if m.key in ("model", "p", "region")] + [
+    Method("auto", "p", 0.01, "F, J_P + region auto", "auto"),
+    Method("p0", "p", 0.01, "F, J_P, θ from 0, iterations only", theta_init="zero", output_layer_solve=False)]
 LAMBDA_GRID = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0)
 
 
@@ -82,13 +100,10 @@ def evaluate_on_references(model, refs: dict, *, keep_signals: bool = False) -> 
 
 @dataclass(frozen=True)
 class _Job:
-    key: str
-    cost: str
-    lam: float
+    method: Method
     seed: int
     max_iterations: int
-    keep_signals: bool
-    region: str | None = None
+    keep_signals: bool = False
     dataset: str = "paper"  # or "inside": issue 4's data mostly inside X
     stiffness: float = 0.0  # k_s of the plant (issue 4's hard case)
 
@@ -99,10 +114,12 @@ def _run_job(job: _Job) -> dict:
     torch.set_num_threads(1)
     plant = StribeckPlant(stiffness=job.stiffness)
     ds = paper_dataset(plant=plant, ranges=INSIDE_X_RANGES if job.dataset == "inside" else None)
-    model = train(ds, options=TrainingOptions(cost=job.cost, lam=job.lam, seed=job.seed, region=job.region,
-                                              max_iterations=job.max_iterations))
+    m = job.method
+    model = train(ds, options=TrainingOptions(cost=m.cost, lam=m.lam, seed=job.seed, region=m.region,
+                                              max_iterations=job.max_iterations, theta_init=m.theta_init,
+                                              output_layer_solve=m.output_layer_solve))
     st = model.metadata["training"]
-    return {"key": job.key, "dataset": job.dataset, "stiffness": job.stiffness, "cost": job.cost, "lam": job.lam,
+    return {"key": m.key, "dataset": job.dataset, "stiffness": job.stiffness, "cost": m.cost, "lam": m.lam,
             "seed": job.seed, "theta": model.theta.tolist(),
             "seconds": st["seconds"], "iterations": st["iterations"], "final_loss": st["final_loss"],
             "stop_reason": st["stop_reason"],
@@ -119,7 +136,7 @@ def _run_all(jobs: list[_Job], workers: int) -> list[dict]:
 def _summary(results: list[dict], theta_model: np.ndarray, methods=METHODS, stiffness: float = 0.0) -> dict:
     out = {}
     true_a = StribeckPlant(stiffness=stiffness).linear_coefficients
-    for key, _, lam, label, _region in methods:
+    for key, _, lam, label, *_ in methods:
         rs = [r for r in results if r["key"] == key]
         thetas = np.array([r["theta"] for r in rs])
         entry = {"label": label, "lam": lam, "seeds": [r["seed"] for r in rs],
@@ -200,7 +217,7 @@ def _figures(out: Path, seed0: dict, sweep: list[dict], theta_model) -> list[str
     files.append("fig3_friction.png")
 
     fig, axes = plt.subplots(2, len(METHODS), figsize=(4 * len(METHODS), 6), sharey="row")
-    for col, (key, _, _, label, _region) in enumerate(METHODS):
+    for col, (key, _, _, label, *_) in enumerate(METHODS):
         for row, ref in enumerate(("similar", "dissimilar")):
             s = seed0[key]["eval"][ref]["signals"]
             ax = axes[row, col]
@@ -329,18 +346,15 @@ def run_study(out_dir: "str | os.PathLike", *, seeds: int = 5, quick: bool = Fal
     max_it = 300 if quick else TrainingOptions.max_iterations
     lam_grid = (1e-3, 1e-1, 10.0) if quick else LAMBDA_GRID
     workers = workers or min(2, os.cpu_count() or 1)
-    jobs = [_Job("model", "model", 0.0, 0, max_it, True)]
-    for key, cost, lam, _, region in METHODS[1:]:
-        jobs += [_Job(key, cost, lam, s, max_it, s == 0, region) for s in range(seeds)]
-    jobs += [_Job("sweep", "p", lam, 0, max_it, False) for lam in lam_grid]
-    jobs += [_Job("model", "model", 0.0, 0, max_it, False, None, "inside")]
-    for key, cost, lam, _, region in INSIDE_METHODS[1:]:
-        jobs += [_Job(key, cost, lam, s, max_it, False, region, "inside") for s in range(seeds)]
+    jobs = [_Job(METHODS[0], 0, max_it, keep_signals=True)]
+    jobs += [_Job(m, s, max_it, keep_signals=s == 0) for m in METHODS[1:] for s in range(seeds)]
+    jobs += [_Job(Method("sweep", "p", lam, "λ sweep"), 0, max_it) for lam in lam_grid]
+    jobs += [_Job(INSIDE_METHODS[0], 0, max_it, dataset="inside")]
+    jobs += [_Job(m, s, max_it, dataset="inside") for m in INSIDE_METHODS[1:] for s in range(seeds)]
     springs = SPRINGS[:1] if quick else SPRINGS
     for ks in springs:
-        jobs += [_Job("model", "model", 0.0, 0, max_it, False, None, "inside", ks)]
-        for key, cost, lam, _, region in HARD_METHODS[1:]:
-            jobs += [_Job(key, cost, lam, s, max_it, False, region, "inside", ks) for s in range(seeds)]
+        jobs += [_Job(HARD_METHODS[0], 0, max_it, dataset="inside", stiffness=ks)]
+        jobs += [_Job(m, s, max_it, dataset="inside", stiffness=ks) for m in HARD_METHODS[1:] for s in range(seeds)]
     results = _run_all(jobs, workers)
     hard_runs = [r for r in results if r["stiffness"] != 0.0]
     results = [r for r in results if r["stiffness"] == 0.0]

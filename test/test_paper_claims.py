@@ -66,8 +66,9 @@ def test_corollary_1_linear_plant(runs):
     print(f"\nlinear plant: θ = {theta.tolist()}, ‖θ−a‖/‖a‖ = {_dev(theta, a):.2e}, "
           f"‖f_C‖/‖f‖ = {ev['similar']['fc_ratio']:.2e} (similar), {ev['dissimilar']['fc_ratio']:.2e} (dissimilar)")
     assert ev["similar"]["fc_ratio"] < 1e-3 and ev["dissimilar"]["fc_ratio"] < 1e-3
-    # Measured ~8e-6 with the default initialisation; see the README for why not 1e-6.
-    assert _dev(theta, a) < 1e-4
+    # Adam and L-BFGS alone stop near 1e-5 (the Π₁ direction of J_P is flat,
+    # curvature λ); the closed-form output-layer step reaches round-off.
+    assert _dev(theta, a) < 1e-6
 
 
 def test_jp_fits_the_similar_reference_ten_times_better_than_the_model(runs):

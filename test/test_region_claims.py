@@ -33,7 +33,8 @@ def _job(args):
     cost = {"region": "p", "p0": "p"}.get(key, key)
     opts = TrainingOptions(cost=cost, seed=seed, lam=0.01 if cost == "p" else 0.0,
                            region=REGION if key == "region" else None,
-                           theta_init="zero" if key == "p0" else "least_squares")
+                           # p0: the plain iterative pipeline, from θ = 0 and without the closed-form step
+                           theta_init="zero" if key == "p0" else "least_squares", output_layer_solve=key != "p0")
     t = time.perf_counter()
     model = train(paper_dataset(plant=plant, ranges=INSIDE_X_RANGES), options=opts)
     return args, model.theta, evaluate_on_references(model, reference_signals(plant)), time.perf_counter() - t
@@ -102,9 +103,14 @@ def test_hard_case_the_region_recovers_the_spring_and_the_damping(runs):
 
 
 def test_hard_case_starting_theta_at_zero_loses_the_spring(runs):
-    """Why the default starts θ at the least squares: from zero, J_P misses a stiff spring in some seeds."""
+    """Why training starts θ at the least squares: from zero, the iterations miss a stiff spring.
+
+    Adam moves θ by about its learning rate per step, and the network takes up
+    the spring force meanwhile.  (The closed-form output-layer step alone also
+    repairs most of it; the README gives both figures.)
+    """
     k_zero = _coef_errors(runs, "p0")[:, 0]
     k_ls = _coef_errors(runs, "p")[:, 0]
-    print(f"\nk_s = {SPRING:g}, J_P stiffness error per seed: θ from zero {np.round(k_zero, 4).tolist()}, "
-          f"from the least squares {np.round(k_ls, 4).tolist()}")
+    print(f"\nk_s = {SPRING:g}, J_P stiffness error per seed: θ from zero, no closed-form step "
+          f"{np.round(k_zero, 4).tolist()}; defaults {np.round(k_ls, 4).tolist()}")
     assert k_zero.max() > 5 * k_ls.max()

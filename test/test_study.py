@@ -27,12 +27,12 @@ def test_every_figure_is_written(study):
 
 def test_the_report_has_every_method_of_each_study(study):
     _, report, res = study
-    assert list(res["summary"]) == [m[0] for m in METHODS]
-    assert list(res["inside_x"]["summary"]) == [m[0] for m in INSIDE_METHODS]
+    assert list(res["summary"]) == [m.key for m in METHODS]
+    assert list(res["inside_x"]["summary"]) == [m.key for m in INSIDE_METHODS]
     assert list(res["hard_case"]["summary"]) == [str(SPRINGS[0])]  # quick: the first spring only
-    assert list(res["hard_case"]["summary"][str(SPRINGS[0])]) == [m[0] for m in HARD_METHODS]
-    for _, _, _, label, _ in METHODS + HARD_METHODS:
-        assert label in report
+    assert list(res["hard_case"]["summary"][str(SPRINGS[0])]) == [m.key for m in HARD_METHODS]
+    for m in METHODS + HARD_METHODS:
+        assert m.label in report
 
 
 def test_the_numbers_are_those_of_the_runs(study):

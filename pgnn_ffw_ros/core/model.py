@@ -95,18 +95,28 @@ class Approximator(nn.Module):
         self.input_mean.copy_(torch.from_numpy(x.mean(axis=0)))
         self.input_scale.copy_(torch.from_numpy(std))
 
-    def forward(self, inputs: torch.Tensor) -> torch.Tensor:
-        """Network output for each row of ``inputs`` (N×n_inputs), shape ``(N,)``."""
+    @property
+    def output_layer(self) -> nn.Linear:
+        """``W_L``, the last layer: linear and without bias."""
+        return self.layers[-1]
+
+    def last_hidden(self, inputs: torch.Tensor) -> torch.Tensor:
+        """The last hidden layer's activations, feature-major: shape ``(width, N)``.
+
+        ``C_φ(r̃) = W_L h(r̃)``, so for fixed hidden layers the network output is
+        linear in ``W_L`` (used by the closed-form output-layer step of training).
+        """
         # Feature-major (width × N) products: with widths of 3-5 and N ~ 5e4,
         # one float64 GEMM is ~17x faster this way round than on (N × width)
         # activations; the whole J_P step gains ~15% (benchmarks/bench_core.py).
         h = ((inputs - self.input_mean) / self.input_scale).T
-        for layer in self.layers:
-            if isinstance(layer, nn.Linear):
-                h = layer.weight @ h if layer.bias is None else torch.addmm(layer.bias.unsqueeze(1), layer.weight, h)
-            else:
-                h = layer(h)
-        return h.squeeze(0)
+        for layer in list(self.layers)[:-1]:
+            h = torch.addmm(layer.bias.unsqueeze(1), layer.weight, h) if isinstance(layer, nn.Linear) else layer(h)
+        return h
+
+    def forward(self, inputs: torch.Tensor) -> torch.Tensor:
+        """Network output for each row of ``inputs`` (N×n_inputs), shape ``(N,)``."""
+        return (self.output_layer.weight @ self.last_hidden(inputs)).squeeze(0)
 
 
 @dataclass(frozen=True)

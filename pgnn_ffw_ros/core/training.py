@@ -34,7 +34,7 @@ from .model import ACTIVATIONS, COSTS, Approximator, FeedforwardFilter, network_
 from .projection import ModelSpaceProjector
 from .signals import DEFAULT_BASIS, Basis
 
-__all__ = ["TrainingOptions", "train", "stack_dataset", "THETA_INITS"]
+__all__ = ["TrainingOptions", "train", "stack_dataset", "solve_theta_and_output_layer", "THETA_INITS"]
 
 #: Starts of θ for the costs ``ls`` and ``p``, see :class:`TrainingOptions`.
 THETA_INITS = ("least_squares", "zero")
@@ -80,6 +80,10 @@ class TrainingOptions:
         Number of virtual samples, drawn once from ``seed``.
     outside_range : float
         Coordinates are sampled within this multiple of the data range.
+    output_layer_solve : bool
+        After the polish, set ``θ`` and the output layer to the exact
+        minimiser of the cost for the trained hidden layers (a linear least
+        squares, see :func:`solve_theta_and_output_layer`; not in the paper).
     theta_init : {"least_squares", "zero"}
         Where ``θ`` starts for ``ls`` and ``p``.  ``"least_squares"`` (default)
         starts at the model-only fit, the BLA, near which ``J_P``'s optimum
@@ -109,6 +113,7 @@ class TrainingOptions:
     outside_samples: int = 4096
     outside_range: float = 3.0
     theta_init: str = "least_squares"
+    output_layer_solve: bool = True
     log_every: int = 1000
 
     def __post_init__(self) -> None:
@@ -133,6 +138,8 @@ class TrainingOptions:
         if not (isinstance(self.outside_weight, (int, float)) and math.isfinite(self.outside_weight)
                 and self.outside_weight >= 0):
             raise TrainingConfigError(f"outside_weight must be finite and >= 0, got {self.outside_weight!r}")
+        if not isinstance(self.output_layer_solve, bool):
+            raise TrainingConfigError(f"output_layer_solve must be true or false, got {self.output_layer_solve!r}")
         if self.theta_init not in THETA_INITS:
             raise TrainingConfigError(f"unknown theta_init {self.theta_init!r}; choose from {list(THETA_INITS)}")
         if self.region is not None and self.cost not in ("ls", "p"):
@@ -159,6 +166,47 @@ def stack_dataset(dataset: Dataset, basis: Basis) -> StackedData:
 def _least_squares_theta(data: StackedData) -> np.ndarray:
     theta, *_ = np.linalg.lstsq(data.M.numpy(), data.target.numpy(), rcond=None)
     return theta
+
+
+def solve_theta_and_output_layer(network: Approximator, theta: np.ndarray, data: StackedData, options: "TrainingOptions",
+                                 virtual: torch.Tensor | None = None) -> tuple[np.ndarray, np.ndarray]:
+    r"""The exact minimiser of the training cost over ``(θ, W_L)`` for fixed hidden layers.
+
+    With ``C_φ = H w`` (``H``: the last hidden layer on the data, ``w = W_Lᵀ``;
+    no output bias), every cost is a linear least-squares problem in
+    ``(θ, w)``.  For ``J_LS`` and ``J_P`` (with the outside-region term of
+    issue 4)
+
+    .. math:: \min_{\theta, w}\; \lVert \hat f - M\theta - Hw \rVert^2
+              + \lambda \textstyle\sum_j \lVert U_1(r_j)^\top H_j w \rVert^2
+              + \mu \tfrac{N}{N_v} \lVert H_v w \rVert^2
+
+    (``‖Π₁x‖ = ‖U₁ᵀx‖``; λ = 0 for ``J_LS``).  For ``J_P,∞``, θ stays at its
+    closed form (Theorem 3) and ``w = argmin ‖f̂ − Mθ − Π₂ H w‖²``.  Gradient
+    methods reach this optimum only slowly where it is flat: on a linear plant
+    the network output must go to exactly 0 (Corollary 1).
+    """
+    with torch.no_grad():
+        H = network.last_hidden(data.inputs).T  # N × width
+        width = H.shape[1]
+        M, y = data.M.numpy(), data.target.numpy()
+        n_theta = M.shape[1]
+        if options.cost == "pinf":
+            p2h = np.stack([data.projector.project_out_model_space(H[:, i]).numpy() for i in range(width)], axis=1)
+            w = np.linalg.lstsq(p2h, y - M @ theta, rcond=None)[0]
+            return theta, w
+        rows, rhs = [np.hstack([M, H.numpy()])], [y]
+        if options.cost == "p" and options.lam > 0:
+            coef = np.stack([data.projector.coefficients(H[:, i]).numpy().ravel() for i in range(width)], axis=1)
+            rows.append(np.hstack([np.zeros((coef.shape[0], n_theta)), math.sqrt(options.lam) * coef]))
+            rhs.append(np.zeros(coef.shape[0]))
+        if virtual is not None:
+            hv = network.last_hidden(virtual).T.numpy()
+            scale = math.sqrt(options.outside_weight * data.n_samples / hv.shape[0])
+            rows.append(np.hstack([np.zeros((hv.shape[0], n_theta)), scale * hv]))
+            rhs.append(np.zeros(hv.shape[0]))
+        sol = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0]
+        return sol[:n_theta], sol[n_theta:]
 
 
 class _Stopper:
@@ -297,8 +345,7 @@ def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str]" = DEFAULT_BA
                 p.copy_(b)
         report("adam", it, best_loss)
         # Adam settles to within its step size of the optimum; a short
-        # quasi-Newton polish removes that noise floor (θ to 1e-6 and better
-        # where the optimum is sharp, e.g. Corollary 1's linear plant).
+        # quasi-Newton polish removes most of that noise floor.
         polish_done = run_lbfgs(options.polish_iterations, "polish")
         final = float(objective().detach())
         if not math.isfinite(final) or final > best_loss:
@@ -306,6 +353,22 @@ def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str]" = DEFAULT_BA
                 for p, b in zip(trainable, best_state):
                     p.copy_(b)
             final = float(objective().detach())
+        if options.output_layer_solve:
+            # The flat directions the iterations leave (on a linear plant, the
+            # last 1e-5 of θ) are solved exactly for the trained hidden layers.
+            saved = [p.detach().clone() for p in trainable]
+            theta_new, w = solve_theta_and_output_layer(network, theta_t.detach().numpy(), data, options, virtual)
+            with torch.no_grad():
+                theta_t.copy_(torch.from_numpy(theta_new))
+                network.output_layer.weight.copy_(torch.from_numpy(w).unsqueeze(0))
+            solved = float(objective().detach())
+            if solved <= final:
+                final = solved
+            else:  # round-off only: keep the better point
+                with torch.no_grad():
+                    for p, b in zip(trainable, saved):
+                        p.copy_(b)
+            report("output-layer solve", 1, final)
         theta = theta_t.detach().numpy().copy()
         stats.update(iterations=lbfgs_done + it + polish_done, lbfgs_iterations=lbfgs_done, adam_iterations=it,
                      polish_iterations=polish_done, stop_reason=stop_reason)

@@ -66,6 +66,8 @@ class TrainerNode(Node):
         self.declare_parameter("outside_samples", d.outside_samples, ParameterDescriptor(integer_range=pos_int))
         self.declare_parameter("theta_init", d.theta_init,
                                ParameterDescriptor(description="least_squares | zero: where θ starts"))
+        self.declare_parameter("output_layer_solve", d.output_layer_solve,
+                               ParameterDescriptor(description="final closed-form solve of θ and the output layer"))
         self.declare_parameter("train_on_start", False)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -81,7 +83,7 @@ class TrainerNode(Node):
         v = {n: self.get_parameter(n).value for n in (
             "cost", "lam", "basis", "hidden_layers", "activation", "seed", "lbfgs_iterations", "max_iterations",
             "tolerance", "window", "adam_lr", "lowpass_hz", "decimate", "region", "outside_weight", "outside_samples",
-            "theta_init")}
+            "theta_init", "output_layer_solve")}
         v.update(overrides or {})
         opts = TrainingOptions(cost=v["cost"], lam=float(v["lam"]), hidden=tuple(v["hidden_layers"]),
                                activation=v["activation"], seed=int(v["seed"]),
@@ -89,7 +91,8 @@ class TrainerNode(Node):
                                tolerance=float(v["tolerance"]), window=int(v["window"]), adam_lr=float(v["adam_lr"]),
                                lowpass_hz=float(v["lowpass_hz"]) or None, decimate=int(v["decimate"]),
                                region=v["region"] or None, outside_weight=float(v["outside_weight"]),
-                               outside_samples=int(v["outside_samples"]), theta_init=v["theta_init"])
+                               outside_samples=int(v["outside_samples"]), theta_init=v["theta_init"],
+                               output_layer_solve=bool(v["output_layer_solve"]))
         basis = Basis.parse(v["basis"])
         if opts.region is not None:
             from ..core.region import RegionSpec
