@@ -4,11 +4,10 @@ feedforward_node:
     model_path: ""                # one model for a single joint, or ...
     joint_names: [""]             # ... one model per joint, with model_paths
     model_paths: [""]
-    # Π₂ on every model's network output (a J_P,∞ model is always projected).  The
-    # node's declared default is true; this config turns it off because projecting a
-    # J_P or J_LS model (trained jointly with θ) degrades it: on the paper's similar
-    # reference the J_P filter's RMS tracking error rose from 1.7e-4 m to 1.6e-3 m.
-    project_network_output: false
+    # Π₂ on every model's network output (a J_P,∞ model is always projected).
+    # Measured with the paper's J_P filter (seed 0): open-loop tracking RMS on the
+    # similar reference 3.4e-4 m projected, 3.8e-4 m as trained (README).
+    project_network_output: true
     stream_rate_hz: 0.0           # > 0: play setpoints on 'commands'
 
 plant_node:

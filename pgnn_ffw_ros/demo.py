@@ -129,7 +129,7 @@ def run_demo(out_dir: "str | os.PathLike", *, quick: bool = False) -> int:
 
         # 2. the pipeline: feedforward and plant as separate processes
         ff = NodeProcess("feedforward_node", "-p", f"model_path:={paths['model']}",
-                         "-p", "project_network_output:=false", env=env, log_path=out / "logs" / "feedforward_node.log")
+                         env=env, log_path=out / "logs" / "feedforward_node.log")
         plant = NodeProcess("plant_node", env=env, log_path=out / "logs" / "plant_node.log")
         procs += [ff, plant]
         client.spin_until(lambda: client.pub_ref.get_subscription_count() >= 2, 30, "feedforward and plant nodes",

@@ -14,6 +14,8 @@ rclpy = pytest.importorskip("rclpy")
 from std_msgs.msg import Float64MultiArray, Header  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
+from pgnn_ffw_ros.core.model_file import load_model  # noqa: E402
+from pgnn_ffw_ros.core.plant import StribeckPlant  # noqa: E402
 from pgnn_ffw_ros.launcher import NodeProcess, find_executable, package_prefix  # noqa: E402
 from pgnn_ffw_ros.nodes.conversions import array_to_trajectory, samples_to_array  # noqa: E402
 from pgnn_ffw_ros.scenario import SIMILAR, reference  # noqa: E402
@@ -106,9 +108,11 @@ def test_installed_nodes_as_processes(ros_env, trained_models, tmp_path):
         ros.spin_until(lambda: errors, 60, "tracking_error from the plant process")
         e = samples_to_array(errors[0])
         assert e.shape == (r.size, 1)
-        # the J_P filter as trained (config: project_network_output false) tracks closely;
-        # the projected filter would give 1.6e-3 m
-        assert np.sqrt(np.mean(e**2)) < 5e-4
+        # the J_P filter, projected as config/pipeline.yaml says, tracks within 0.1x of the
+        # model-only filter (issue 3's criterion; measured 9.1e-4 m against 1.4e-2 m)
+        model_only = load_model(trained_models["model"])
+        y_model = StribeckPlant().simulate(model_only(r).f, 1000.0)
+        assert np.sqrt(np.mean(e**2)) <= 0.1 * np.sqrt(np.mean((r - y_model) ** 2))
         for p in procs:
             assert p.alive(), p.log_path.read_text()
     finally:

@@ -50,9 +50,8 @@ def _errors(diags: Collector, node_name: str):
 
 
 def test_end_to_end_hot_reload_and_setpoints_equal_predict(ros, trained_models):
-    # The filters as trained (projecting a J_P network output costs 10x in tracking: README).
-    ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"]),
-                                              "project_network_output": False})
+    # the node's defaults: every network output projected with Π₂
+    ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"])})
     plant = ros.add(PlantNode)
     tester = ros.node("tester")
     pub = tester.create_publisher(JointTrajectory, "reference", 10)
@@ -73,8 +72,8 @@ def test_end_to_end_hot_reload_and_setpoints_equal_predict(ros, trained_models):
     assert rms_p <= 0.1 * rms_model, (rms_model, rms_p)
     assert [m.header.stamp.sec for m in out.msgs] == [1, 2]
 
-    # the published setpoints are what `pgnn-ffw predict` computes (same projection setting)
-    expected = load_model(trained_models["p"])(r, project_network_output=False).f
+    # the published setpoints are what `pgnn-ffw predict --project-network-output true` computes
+    expected = load_model(trained_models["p"])(r, project_network_output=True).f
     _, effort, fs = trajectory_to_array(out.msgs[1], field="effort")
     np.testing.assert_allclose(effort[:, 0], expected, rtol=0, atol=1e-12)
     assert fs == pytest.approx(1000.0)
