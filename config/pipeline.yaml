@@ -5,8 +5,8 @@ feedforward_node:
     joint_names: [""]             # ... one model per joint, with model_paths
     model_paths: [""]
     # Π₂ on every model's network output (a J_P,∞ model is always projected).
-    # Measured with the paper's J_P filter (seed 0): open-loop tracking RMS on the
-    # similar reference 3.4e-4 m projected, 3.8e-4 m as trained (README).
+    # Measured with the paper's J_P filter (seed 0): projection changed open-loop
+    # tracking on the similar reference by 0.9x to 2x (README); it hurts J_LS models.
     project_network_output: true
     stream_rate_hz: 0.0           # > 0: play setpoints on 'commands'
 
