@@ -133,10 +133,17 @@ def _run_all(jobs: list[_Job], workers: int) -> list[dict]:
         return list(pool.map(_run_job, jobs))
 
 
+def _with_model_for_every_seed(runs: list[dict], seeds: int) -> tuple[list[dict], np.ndarray]:
+    """The model-only fit has no seed: its one run stands for every seed.  Also returns its θ."""
+    model = next(r for r in runs if r["key"] == "model")
+    return runs + [dict(model, seed=s) for s in range(1, seeds)], np.array(model["theta"])
+
+
 def _summary(results: list[dict], theta_model: np.ndarray, methods=METHODS, stiffness: float = 0.0) -> dict:
     out = {}
     true_a = StribeckPlant(stiffness=stiffness).linear_coefficients
-    for key, _, lam, label, *_ in methods:
+    for method in methods:
+        key, lam, label = method.key, method.lam, method.label
         rs = [r for r in results if r["key"] == key]
         thetas = np.array([r["theta"] for r in rs])
         entry = {"label": label, "lam": lam, "seeds": [r["seed"] for r in rs],
@@ -217,7 +224,7 @@ def _figures(out: Path, seed0: dict, sweep: list[dict], theta_model) -> list[str
     files.append("fig3_friction.png")
 
     fig, axes = plt.subplots(2, len(METHODS), figsize=(4 * len(METHODS), 6), sharey="row")
-    for col, (key, _, _, label, *_) in enumerate(METHODS):
+    for col, (key, label) in enumerate((m.key, m.label) for m in METHODS):
         for row, ref in enumerate(("similar", "dissimilar")):
             s = seed0[key]["eval"][ref]["signals"]
             ax = axes[row, col]
@@ -360,21 +367,13 @@ def run_study(out_dir: "str | os.PathLike", *, seeds: int = 5, quick: bool = Fal
     results = [r for r in results if r["stiffness"] == 0.0]
     hard = {}
     for ks in springs:
-        runs = [r for r in hard_runs if r["stiffness"] == ks]
-        model_ks = next(r for r in runs if r["key"] == "model")
-        runs += [dict(model_ks, seed=s) for s in range(1, seeds)]
-        hard[ks] = _summary(runs, np.array(model_ks["theta"]), HARD_METHODS, stiffness=ks)
-    inside = [r for r in results if r["dataset"] == "inside"]
+        runs, theta_ks = _with_model_for_every_seed([r for r in hard_runs if r["stiffness"] == ks], seeds)
+        hard[ks] = _summary(runs, theta_ks, HARD_METHODS, stiffness=ks)
+    inside, theta_inside = _with_model_for_every_seed([r for r in results if r["dataset"] == "inside"], seeds)
+    inside_summary = _summary(inside, theta_inside, INSIDE_METHODS)
     results = [r for r in results if r["dataset"] == "paper"]
-    inside_model = next(r for r in inside if r["key"] == "model")
-    inside += [dict(inside_model, seed=s) for s in range(1, seeds)]
-    inside_summary = _summary(inside, np.array(inside_model["theta"]), INSIDE_METHODS)
-    main = [r for r in results if r["key"] != "sweep"]
-    # the model-only fit has no seed: one run stands for every seed
-    model_run = next(r for r in main if r["key"] == "model")
-    main += [dict(model_run, seed=s) for s in range(1, seeds)]
+    main, theta_model = _with_model_for_every_seed([r for r in results if r["key"] != "sweep"], seeds)
     sweep = sorted((r for r in results if r["key"] == "sweep"), key=lambda r: r["lam"])
-    theta_model = np.array(model_run["theta"])
     summary = _summary(main, theta_model)
     seed0 = {r["key"]: r for r in main if r["seed"] == 0}
     figures = _figures(out, seed0, sweep, theta_model)

@@ -11,6 +11,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -110,7 +112,7 @@ class Approximator(nn.Module):
         # one float64 GEMM is ~17x faster this way round than on (N × width)
         # activations; the whole J_P step gains ~15% (benchmarks/bench_core.py).
         h = ((inputs - self.input_mean) / self.input_scale).T
-        for layer in list(self.layers)[:-1]:
+        for layer in itertools.islice(self.layers, len(self.layers) - 1):  # no list per call: this is the hot path
             h = torch.addmm(layer.bias.unsqueeze(1), layer.weight, h) if isinstance(layer, nn.Linear) else layer(h)
         return h
 

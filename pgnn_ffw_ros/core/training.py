@@ -90,7 +90,8 @@ class TrainingOptions:
         lies.  ``"zero"`` starts at 0: Adam moves θ by about ``adam_lr`` per
         step, so a large coefficient (a stiff spring, or f in mN) is not
         reached within the budget and the network absorbs the rest (issue 4's
-        hard case: at k_s = 100 N/m, θ₀ ended 12–61% off).
+        hard case: at k_s = 100 N/m and without the output-layer step, θ₀
+        ended 0.5–17% off over 5 seeds).
     log_every : int
         Log progress every this many iterations.
     """
