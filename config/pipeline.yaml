@@ -42,6 +42,7 @@ trainer_node:
     outside_samples: 4096
     theta_init: "least_squares"   # or "zero"
     output_layer_solve: true
+    fixed_theta: ""               # "" trains θ; e.g. "0,1,5" holds it (one value per basis function)
     train_on_start: false
 
 reference_node:

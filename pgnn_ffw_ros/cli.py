@@ -23,7 +23,7 @@ from .core.errors import PGNNError
 from .core.model import ACTIVATIONS, COSTS, FeedforwardFilter
 from .core.model_file import load_model, save_model
 from .core.signals import DEFAULT_BASIS, Basis
-from .core.training import THETA_INITS, TrainingOptions, train
+from .core.training import THETA_INITS, TrainingOptions, parse_fixed_theta, train
 
 __all__ = ["main", "build_parser", "evaluate_model", "predict_dataset"]
 
@@ -117,6 +117,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="auto | SIGNAL=LO:HI[,...]: penalise the network outside this region (with --cost ls or p)")
     p.add_argument("--outside-weight", type=_nonneg_float, default=TrainingOptions.outside_weight)
     p.add_argument("--outside-samples", type=_positive_int, default=TrainingOptions.outside_samples)
+    p.add_argument("--fixed-theta", default="", metavar="T0,T1,...",
+                   help="hold θ at these values (one per basis function) and train only the network (--cost ls or p)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     add_training_arguments(p)
 
@@ -208,6 +210,7 @@ def _options_from_args(args, cost: str | None = None) -> TrainingOptions:
         window=args.window, adam_lr=args.adam_lr, lowpass_hz=args.lowpass_hz, decimate=args.decimate,
         region=args.region, outside_weight=args.outside_weight, outside_samples=args.outside_samples,
         theta_init=args.theta_init, output_layer_solve=args.output_layer_solve,
+        fixed_theta=parse_fixed_theta(getattr(args, "fixed_theta", "")),
     )
 
 
@@ -223,6 +226,8 @@ def _cmd_train(args) -> int:
                "model": str(args.out), "sample_rate": model.sample_rate, "basis": list(model.basis.names)}
     if "region" in st:
         summary.update(region=st["region"], outside_weight=options.outside_weight)
+    if options.fixed_theta is not None:
+        summary["fixed_theta"] = list(options.fixed_theta)
     if args.json:
         print(json.dumps(summary))
     else:

@@ -15,7 +15,9 @@ several seeds, and writes
 * issue 4: the outside-region method as a fifth column, a second study on
   data mostly inside ``X`` (``inside_x.png``, θ against the true ``a``), and
   the hard case, the same data from plants with a spring ``k_s``
-  (``hard_case.png``, the stiffness and viscous estimates against the truth).
+  (``hard_case.png``, the stiffness and viscous estimates against the truth);
+* ``theta_profile.png``: how sharply ``J_LS`` and ``J_P`` determine each
+  coefficient of ``θ`` (:mod:`~pgnn_ffw_ros.core.identifiability`).
 
 Runs go to a process pool (one torch thread each), so both cores work.
 """
@@ -31,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .core.identifiability import theta_profile
 from .core.plant import StribeckPlant
 from .core.training import TrainingOptions, train
 from .scenario import DISSIMILAR, INSIDE_X_RANGES, SIMILAR, paper_dataset, reference
@@ -51,13 +54,23 @@ class Method(NamedTuple):
     region: str | None = None
     theta_init: str = "least_squares"
     output_layer_solve: bool = True
+    polish_iterations: int = TrainingOptions.polish_iterations
+    max_iterations: int | None = None  # None: the study's budget
 
+
+#: "Adam until convergence" (the paper's words) left to the tolerance rule: on
+#: this dataset J_LS converges at 6000-15000 iterations.
+PAPER_MAX_ITERATIONS = 20000
 
 METHODS = [
     Method("model", "model", 0.0, "M_θ, J_LS"),
     Method("ls", "ls", 0.0, "F, J_LS"),
     # the same cost from θ = 0: J_LS's θ then depends on the network's initialisation (the non-uniqueness)
     Method("ls0", "ls", 0.0, "F, J_LS, θ from 0", theta_init="zero"),
+    # J_LS exactly as Section V states it: θ from 0, 50 L-BFGS iterations, then Adam until convergence
+    # (no polish, no closed-form step): does the library's procedure hide the paper's non-uniqueness?
+    Method("ls_paper", "ls", 0.0, "F, J_LS, the paper's procedure", theta_init="zero", output_layer_solve=False,
+           polish_iterations=0, max_iterations=PAPER_MAX_ITERATIONS),
     Method("p", "p", 0.01, "F, J_P (λ=0.01)"),
     Method("pinf", "pinf", 0.0, "F, J_P,∞"),
     Method("region", "p", 0.01, f"F, J_P + region {REGION}", REGION),
@@ -72,6 +85,11 @@ HARD_METHODS = [m for m in METHODS if m.key in ("model", "p", "region")] + [
     Method("auto", "p", 0.01, "F, J_P + region auto", "auto"),
     Method("p0", "p", 0.01, "F, J_P, θ from 0, iterations only", theta_init="zero", output_layer_solve=False)]
 LAMBDA_GRID = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0)
+#: The columns of Fig. 4 (the paper-procedure J_LS looks like J_LS from 0).
+FIGURE_METHODS = [m for m in METHODS if m.key != "ls_paper"]
+#: Offsets δ of the θ profile, as fractions of ‖θ_model‖, and the costs profiled.
+PROFILE_OFFSETS = (-0.2, -0.1, 0.1, 0.2)
+PROFILE_COSTS = (("ls", 0.0, "J_LS"), ("p", 0.01, "J_P (λ=0.01)"))
 
 
 def reference_signals(plant: StribeckPlant | None = None, sample_rate: float = 1000.0) -> dict:
@@ -108,16 +126,23 @@ class _Job:
     stiffness: float = 0.0  # k_s of the plant (issue 4's hard case)
 
 
-def _run_job(job: _Job) -> dict:
+def _one_thread() -> None:
+    # One torch thread per worker: the pool already uses every core, and results
+    # are reproducible at a fixed thread count.
     import torch
 
     torch.set_num_threads(1)
+
+
+def _run_job(job: _Job) -> dict:
+    _one_thread()
     plant = StribeckPlant(stiffness=job.stiffness)
     ds = paper_dataset(plant=plant, ranges=INSIDE_X_RANGES if job.dataset == "inside" else None)
     m = job.method
     model = train(ds, options=TrainingOptions(cost=m.cost, lam=m.lam, seed=job.seed, region=m.region,
                                               max_iterations=job.max_iterations, theta_init=m.theta_init,
-                                              output_layer_solve=m.output_layer_solve))
+                                              output_layer_solve=m.output_layer_solve,
+                                              polish_iterations=m.polish_iterations))
     st = model.metadata["training"]
     return {"key": m.key, "dataset": job.dataset, "stiffness": job.stiffness, "cost": m.cost, "lam": m.lam,
             "seed": job.seed, "theta": model.theta.tolist(),
@@ -129,8 +154,71 @@ def _run_job(job: _Job) -> dict:
 def _run_all(jobs: list[_Job], workers: int) -> list[dict]:
     if workers <= 1:
         return [_run_job(j) for j in jobs]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with ProcessPoolExecutor(max_workers=workers, initializer=_one_thread) as pool:
         return list(pool.map(_run_job, jobs))
+
+
+def _profiles(max_iterations: int, offsets, workers: int) -> list:
+    """The θ profile of each cost in :data:`PROFILE_COSTS` on the paper's dataset (seed 0)."""
+    ds = paper_dataset()
+    out = []
+    with ProcessPoolExecutor(max_workers=workers, initializer=_one_thread) as pool:
+        for cost, lam, _ in PROFILE_COSTS:
+            options = TrainingOptions(cost=cost, lam=lam, max_iterations=max_iterations)
+            out.append(theta_profile(ds, options=options, offsets=offsets,
+                                     map=pool.map if workers > 1 else map))
+    return out
+
+
+def _profile_markdown(profiles: list) -> str:
+    offsets = profiles[0].offsets
+    lines = ["### How sharply each cost determines θ: its profile (seed 0)", "",
+             "θ is held at θ_model + δ‖θ_model‖e_i and only the network is trained. Each cell is the cost "
+             "reached there divided by the cost reached at θ_model; in brackets for J_P, its closed-form "
+             "floor λ/(1+λ)·mean‖Π₁(f̂ − Mθ)‖² on the same scale, which no network can go below.", "",
+             "| cost | coefficient | " + " | ".join(f"δ = {d:+.0%}" for d in offsets) + " |",
+             "|---|---|" + "---|" * len(offsets)]
+    for prof, (_, _, label) in zip(profiles, PROFILE_COSTS):
+        for i, name in enumerate(prof.basis_names):
+            cells = []
+            for k in range(len(offsets)):
+                cell = f"{prof.rise[i, k]:.3g}×"
+                if prof.lam > 0:
+                    cell += f" ({prof.floors[i, k] / prof.center_loss:.3g}×)"
+                cells.append(cell)
+            lines.append(f"| {label} | {name} | " + " | ".join(cells) + " |")
+    lines += ["", "Cost reached at θ_model: " + "; ".join(
+        f"{label} {p.center_loss:.3e}" + (f" (floor {p.center_floor:.3e})" if p.lam > 0 else "")
+        for p, (_, _, label) in zip(profiles, PROFILE_COSTS)) + "."]
+    return "\n".join(lines) + "\n"
+
+
+def _profile_figure(out: Path, profiles: list) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = profiles[0].basis_names
+    fig, axes = plt.subplots(1, len(names), figsize=(4 * len(names), 3.4), sharey=True)
+    for i, (ax, name) in enumerate(zip(axes, names)):
+        for k, (prof, (_, _, label)) in enumerate(zip(profiles, PROFILE_COSTS)):
+            order = np.argsort(np.concatenate([prof.offsets, [0.0]]))
+            x = 100 * np.concatenate([prof.offsets, [0.0]])[order]
+            ax.semilogy(x, np.concatenate([prof.losses[i], [prof.center_loss]])[order], "o-", color=f"C{k}", label=label)
+            if prof.lam > 0:
+                ax.semilogy(x, np.concatenate([prof.floors[i], [prof.center_floor]])[order], "x:", color=f"C{k}",
+                            label=f"{label}: closed-form floor")
+        ax.set_title(f"θ held off along {name}", fontsize=9)
+        ax.set_xlabel("δ = Δθ / ‖θ_model‖ [%]")
+        ax.grid(True, which="both")
+    axes[0].set_ylabel("cost reached with θ held")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "theta_profile.png", dpi=110)
+    plt.close(fig)
+    return "theta_profile.png"
+
 
 
 def _with_model_for_every_seed(runs: list[dict], seeds: int) -> tuple[list[dict], np.ndarray]:
@@ -223,8 +311,8 @@ def _figures(out: Path, seed0: dict, sweep: list[dict], theta_model) -> list[str
     plt.close(fig)
     files.append("fig3_friction.png")
 
-    fig, axes = plt.subplots(2, len(METHODS), figsize=(4 * len(METHODS), 6), sharey="row")
-    for col, (key, label) in enumerate((m.key, m.label) for m in METHODS):
+    fig, axes = plt.subplots(2, len(FIGURE_METHODS), figsize=(4 * len(FIGURE_METHODS), 6), sharey="row")
+    for col, (key, label) in enumerate((m.key, m.label) for m in FIGURE_METHODS):
         for row, ref in enumerate(("similar", "dissimilar")):
             s = seed0[key]["eval"][ref]["signals"]
             ax = axes[row, col]
@@ -354,7 +442,8 @@ def run_study(out_dir: "str | os.PathLike", *, seeds: int = 5, quick: bool = Fal
     lam_grid = (1e-3, 1e-1, 10.0) if quick else LAMBDA_GRID
     workers = workers or min(2, os.cpu_count() or 1)
     jobs = [_Job(METHODS[0], 0, max_it, keep_signals=True)]
-    jobs += [_Job(m, s, max_it, keep_signals=s == 0) for m in METHODS[1:] for s in range(seeds)]
+    jobs += [_Job(m, s, max_it if quick else (m.max_iterations or max_it), keep_signals=s == 0)
+             for m in METHODS[1:] for s in range(seeds)]
     jobs += [_Job(Method("sweep", "p", lam, "λ sweep"), 0, max_it) for lam in lam_grid]
     jobs += [_Job(INSIDE_METHODS[0], 0, max_it, dataset="inside")]
     jobs += [_Job(m, s, max_it, dataset="inside") for m in INSIDE_METHODS[1:] for s in range(seeds)]
@@ -363,6 +452,7 @@ def run_study(out_dir: "str | os.PathLike", *, seeds: int = 5, quick: bool = Fal
         jobs += [_Job(HARD_METHODS[0], 0, max_it, dataset="inside", stiffness=ks)]
         jobs += [_Job(m, s, max_it, dataset="inside", stiffness=ks) for m in HARD_METHODS[1:] for s in range(seeds)]
     results = _run_all(jobs, workers)
+    profiles = _profiles(max_it, PROFILE_OFFSETS[1:3] if quick else PROFILE_OFFSETS, workers)
     hard_runs = [r for r in results if r["stiffness"] != 0.0]
     results = [r for r in results if r["stiffness"] == 0.0]
     hard = {}
@@ -377,9 +467,9 @@ def run_study(out_dir: "str | os.PathLike", *, seeds: int = 5, quick: bool = Fal
     summary = _summary(main, theta_model)
     seed0 = {r["key"]: r for r in main if r["seed"] == 0}
     figures = _figures(out, seed0, sweep, theta_model)
-    report = (_markdown(summary, sweep, seeds) + "\n" + _inside_markdown(inside_summary, seeds) + "\n"
-              + _hard_markdown(hard, seeds))
-    figures += [_inside_figure(out, inside_summary), _hard_figure(out, hard)]
+    report = (_markdown(summary, sweep, seeds) + "\n" + _profile_markdown(profiles) + "\n"
+              + _inside_markdown(inside_summary, seeds) + "\n" + _hard_markdown(hard, seeds))
+    figures += [_profile_figure(out, profiles), _inside_figure(out, inside_summary), _hard_figure(out, hard)]
     (out / "report.md").write_text(report)
     strip = lambda r: {k: v for k, v in r.items() if k != "eval"} | {  # noqa: E731
         "eval": {ref: {k: v for k, v in e.items() if k != "signals"} for ref, e in r["eval"].items()}}
@@ -387,5 +477,6 @@ def run_study(out_dir: "str | os.PathLike", *, seeds: int = 5, quick: bool = Fal
         {"summary": summary, "runs": [strip(r) for r in main], "lambda_sweep": [strip(r) for r in sweep],
          "inside_x": {"summary": inside_summary, "runs": [strip(r) for r in inside]},
          "hard_case": {"summary": {str(ks): v for ks, v in hard.items()}, "runs": [strip(r) for r in hard_runs]},
+         "theta_profile": [p.as_dict() for p in profiles],
          "figures": figures, "quick": quick}, indent=2))
     return report

@@ -71,6 +71,12 @@ def test_train_json_and_predict_columns(workdir, capsys):
     np.testing.assert_allclose(data[:, 1], data[:, 2] + data[:, 3], atol=1e-12)
 
 
+def test_train_with_a_held_theta(workdir, capsys):
+    summary = _train(workdir, capsys, "--cost", "ls", "--fixed-theta", "0,1,5", out="held.safetensors")
+    assert summary["theta"] == {"r": 0.0, "dr": 1.0, "d2r": 5.0} and summary["fixed_theta"] == [0.0, 1.0, 5.0]
+    assert load_model(workdir / "held.safetensors").theta.tolist() == [0.0, 1.0, 5.0]
+
+
 def test_evaluate_reports_per_trajectory_and_overall(workdir, capsys):
     _train(workdir, capsys, "--cost", "model", out="model.safetensors")
     assert main(["evaluate", "--model", str(workdir / "model.safetensors"), "--dataset", str(workdir / "data.csv"),
@@ -87,6 +93,8 @@ def test_evaluate_reports_per_trajectory_and_overall(workdir, capsys):
     (["train", "--dataset", "d", "--out", "x", "--lam", "-1"], 2, "must be finite and >= 0"),
     (["train", "--dataset", "d", "--out", "x", "--hidden", "5,a"], 2, "comma-separated"),
     (["train", "--dataset", "d", "--out", "x", "--theta-init", "random"], 2, "invalid choice"),
+    (["train", "--dataset", "d", "--out", "x", "--fixed-theta", "1,x,2"], 1, "comma-separated list of numbers"),
+    (["train", "--dataset", "d", "--out", "x", "--cost", "pinf", "--fixed-theta", "1,2,3"], 1, "fixed_theta combines"),
     (["predict", "--model", "missing.safetensors", "--reference", "r.csv", "--out", "o.csv"], 1, "no such model file"),
     (["frobnicate"], 2, "invalid choice"),
     ([], 2, "required"),

@@ -10,6 +10,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 import pytest
 
+from pgnn_ffw_ros.core.identifiability import theta_profile
 from pgnn_ffw_ros.core.plant import StribeckPlant
 from pgnn_ffw_ros.core.training import TrainingOptions, train
 from pgnn_ffw_ros.scenario import paper_dataset
@@ -20,10 +21,14 @@ SEEDS = range(5)
 LINEAR = StribeckPlant(stribeck_damping=1.0)
 
 
-def _job(args):
+def _one_thread():
     import torch
 
     torch.set_num_threads(1)
+
+
+def _job(args):
+    _one_thread()
     cost, seed, linear = args
     plant = LINEAR if linear else StribeckPlant()
     init = "zero" if cost.endswith("0") else "least_squares"
@@ -33,12 +38,25 @@ def _job(args):
 
 
 @pytest.fixture(scope="module")
-def runs():
+def pool():
+    with ProcessPoolExecutor(max_workers=2, initializer=_one_thread) as executor:
+        yield executor
+
+
+@pytest.fixture(scope="module")
+def runs(pool):
     """Keys ``(cost, seed, linear)``; a cost ending in 0 (``p0``, ``ls0``) starts θ at zero."""
     jobs = [("model", 0, False), ("pinf", 0, False), ("p", 0, True)]
     jobs += [(c, s, False) for c in ("p", "p0", "ls0") for s in SEEDS]
-    with ProcessPoolExecutor(max_workers=2) as pool:
-        return {args: (theta, ev) for args, theta, ev in pool.map(_job, jobs)}
+    return {args: (theta, ev) for args, theta, ev in pool.map(_job, jobs)}
+
+
+@pytest.fixture(scope="module")
+def profiles(pool):
+    """The θ profiles of J_LS and J_P at ±10% of ‖θ_model‖ (seed 0, the library's defaults)."""
+    return {cost: theta_profile(paper_dataset(), options=TrainingOptions(cost=cost, lam=lam), offsets=(-0.1, 0.1),
+                                map=pool.map)
+            for cost, lam in (("ls", 0.0), ("p", 0.01))}
 
 
 def _dev(theta, ref):
@@ -54,10 +72,22 @@ def test_jp_theta_is_unique_and_jls_theta_is_not(runs):
     dev = {c: [_dev(runs[(c, s, False)][0], theta_model) for s in SEEDS] for c in ("p", "p0", "ls0")}
     print("\n‖Δθ‖/‖θ_model‖ over seeds: " + "; ".join(f"{c}: {np.round(v, 4).tolist()}" for c, v in dev.items()))
     assert max(dev["p"]) < 0.02 and max(dev["p0"]) < 0.02
-    # The issue asks for > 10% in some seed; we measure at most 5.6% (README).
-    # What does hold, and shows the non-uniqueness, is that from the same start
-    # (θ = 0) J_LS's θ depends far more on the network's initialisation than J_P's.
+    # The issue asks for > 10% in some seed; J_LS's seeds reach at most 8.2% here
+    # (README). What does hold is that from the same start (θ = 0) J_LS's θ
+    # depends far more on the network's initialisation than J_P's.
     assert max(dev["ls0"]) > 5 * max(dev["p0"])
+
+
+def test_jp_pins_each_coefficient_far_more_sharply_than_jls(profiles):
+    """Held 10% of ‖θ‖ off along any coefficient, J_P's cost rises more than twice as much as J_LS's.
+
+    And J_P never goes below its closed-form floor λ/(1+λ)·mean‖Π₁(f̂ − Mθ)‖².
+    """
+    ls, p = profiles["ls"], profiles["p"]
+    print(f"\nθ profile at δ = ±10%, cost / cost at θ_model:\n  J_LS {np.round(ls.rise, 2).tolist()}"
+          f"\n  J_P  {np.round(p.rise, 2).tolist()}\n  J_P floor {np.round(p.floors / p.center_loss, 2).tolist()}")
+    assert np.all(p.losses >= p.floors)
+    assert np.all(p.rise > 2 * ls.rise)
 
 
 def test_corollary_1_linear_plant(runs):

@@ -62,6 +62,20 @@ def test_region_recovers_the_true_physics(runs):
     assert min(dev["p"]) > 0.05 and dev["model"][0] > 0.05  # the biased BLA
 
 
+def test_on_these_data_jls_theta_is_not_unique_and_jp_theta_is(runs):
+    """Issue 2's pair of claims, on data that sit mostly where the friction is nonlinear.
+
+    On the paper-scenario data (test_paper_claims.py) J_LS's θ stays within 8.2%;
+    here, where the network's output overlaps the model's much more, it moves further.
+    """
+    theta_model = runs[("model", 0, False)][0]
+    dev = {k: [float(np.linalg.norm(runs[(k, s, False)][0] - theta_model) / np.linalg.norm(theta_model)) for s in SEEDS]
+           for k in ("ls", "p")}
+    print("\ninside-X data, ‖Δθ‖/‖θ_model‖: " + "; ".join(f"{k}: {np.round(v, 4).tolist()}" for k, v in dev.items()))
+    assert max(dev["p"]) < 0.02
+    assert max(dev["ls"]) > 0.10
+
+
 def test_region_extrapolates_better_than_every_other_method(runs):
     means = {k: float(_err(runs, k, "dissimilar").mean()) for k in ("model", "ls", "p", "region")}
     print("\ndissimilar, mean relative error: " + ", ".join(f"{k} {v:.2e}" for k, v in means.items()))

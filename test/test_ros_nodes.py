@@ -155,6 +155,12 @@ def test_parameters_are_validated(ros, trained_models):
     assert not res[0].successful and "unknown cost" in res[0].reason
     res = trainer.set_parameters([Parameter("theta_init", value="random")])
     assert not res[0].successful and "theta_init" in res[0].reason
+    res = trainer.set_parameters([Parameter("fixed_theta", value="0,1")])
+    assert not res[0].successful and "fixed_theta has 2 entries" in res[0].reason
+    res = trainer.set_parameters([Parameter("fixed_theta", value="0,one,5")])
+    assert not res[0].successful and "comma-separated" in res[0].reason
+    assert trainer.set_parameters([Parameter("fixed_theta", value="0,1,5")])[0].successful
+    assert trainer.options()[0].fixed_theta == (0.0, 1.0, 5.0)
     res = trainer.set_parameters([Parameter("region", value="speed=0:1")])
     assert not res[0].successful and "not a network input" in res[0].reason
 

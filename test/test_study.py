@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from pgnn_ffw_ros.study import HARD_METHODS, INSIDE_METHODS, METHODS, SPRINGS, run_study
+from pgnn_ffw_ros.study import HARD_METHODS, INSIDE_METHODS, METHODS, PROFILE_COSTS, SPRINGS, run_study
 
 pytestmark = pytest.mark.slow
 
@@ -19,8 +19,8 @@ def study(tmp_path_factory):
 
 def test_every_figure_is_written(study):
     out, _, res = study
-    assert res["figures"] == ["fig3_friction.png", "fig4_feedforward.png", "lambda_sweep.png", "inside_x.png",
-                              "hard_case.png"]
+    assert res["figures"] == ["fig3_friction.png", "fig4_feedforward.png", "lambda_sweep.png", "theta_profile.png",
+                              "inside_x.png", "hard_case.png"]
     for name in res["figures"]:
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -47,3 +47,16 @@ def test_the_numbers_are_those_of_the_runs(study):
         assert entry["theta_coef_error"][0] == pytest.approx((np.abs(theta - a) / a).tolist(), rel=1e-12)
     for run in res["hard_case"]["runs"]:
         assert run["stiffness"] == SPRINGS[0] and run["dataset"] == "inside"
+
+
+def test_the_theta_profile_is_reported_for_each_cost(study):
+    _, report, res = study
+    profiles = res["theta_profile"]
+    assert [(p["cost"], p["lam"]) for p in profiles] == [(c, lam) for c, lam, _ in PROFILE_COSTS]
+    theta_model = res["summary"]["model"]["theta_seed0"]
+    for p in profiles:
+        assert p["center"] == pytest.approx(theta_model, rel=1e-12)
+        assert np.array(p["losses"]).shape == (3, len(p["offsets"]))
+        assert np.all(np.array(p["losses"]) >= np.array(p["floors"]))
+        np.testing.assert_allclose(p["rise"], np.array(p["losses"]) / p["center_loss"], rtol=1e-12)
+    assert "its profile" in report and "J_P (λ=0.01) | d2r |" in report

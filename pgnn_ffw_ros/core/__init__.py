@@ -10,6 +10,7 @@ module              what
 ``projection``      ``Π₁ = U₁U₁ᵀ``, ``Π₂ = I − U₁U₁ᵀ`` (Lemma 1), linear in N
 ``costs``           ``J_LS`` (7), ``J_P`` (16–17), ``J_P,∞`` (21)
 ``training``        L-BFGS then Adam with a stated convergence rule
+``identifiability`` the profile of a cost along θ; J_P's closed-form floor
 ``plant``           the Stribeck plant (eq. 23): exact inverse and forward simulation
 ``references``      fourth-order references (make4)
 ``datasets``        CSV and rosbag2 datasets, validation, filtering
@@ -28,6 +29,7 @@ from .errors import (
     SignalError,
     TrainingConfigError,
 )
+from .identifiability import ThetaProfile, jp_cost_floor, theta_profile
 from .model import Approximator, FeedforwardFilter, FeedforwardOutput
 from .model_file import load_model, save_model
 from .plant import StribeckPlant
@@ -40,7 +42,7 @@ __all__ = [
     "Approximator", "BASIS_NAMES", "Basis", "BasisError", "DEFAULT_BASIS", "Dataset", "DatasetError",
     "FeedforwardFilter", "FeedforwardOutput", "FourthOrderProfile", "ModelFileError", "ModelSpaceProjector",
     "PGNNError", "PlantError", "ReferenceProfileError", "SignalError", "StribeckPlant", "TrainingConfigError",
-    "TrainingOptions", "Trajectory", "discrete_derivatives", "load_model", "make4", "point_to_point",
-    "preprocess", "read_dataset", "read_reference_csv", "regressor", "sample_profile", "save_model", "train",
-    "write_dataset",
+    "ThetaProfile", "TrainingOptions", "Trajectory", "discrete_derivatives", "jp_cost_floor", "load_model", "make4",
+    "point_to_point", "preprocess", "read_dataset", "read_reference_csv", "regressor", "sample_profile", "save_model",
+    "theta_profile", "train", "write_dataset",
 ]

@@ -9,8 +9,10 @@ improvement of the best loss over the last ``window`` iterations falls below
 * ``pinf``: Theorem 3 splits ``J_P,∞`` into a problem in ``θ`` alone, whose
   solution is the model-only least squares, and one in ``φ`` alone; so ``θ``
   is solved in closed form and only ``Q_φ`` is trained.
-* ``ls`` and ``p``: ``θ`` (from zero) and ``φ`` (from the seed) are trained
-  jointly on ``J_LS`` or ``J_P``.
+* ``ls`` and ``p``: ``θ`` (from the model-only fit, or from zero) and ``φ``
+  (from the seed) are trained jointly on ``J_LS`` or ``J_P``; or, with
+  ``fixed_theta``, ``θ`` is held and only ``φ`` is trained (the profile of
+  :mod:`~pgnn_ffw_ros.core.identifiability`).
 
 All trajectories are stacked into one batch, so every step is a handful of
 vectorised tensor operations whatever the number of trajectories.
@@ -34,7 +36,8 @@ from .model import ACTIVATIONS, COSTS, Approximator, FeedforwardFilter, network_
 from .projection import ModelSpaceProjector
 from .signals import DEFAULT_BASIS, Basis
 
-__all__ = ["TrainingOptions", "train", "stack_dataset", "solve_theta_and_output_layer", "THETA_INITS"]
+__all__ = ["TrainingOptions", "train", "stack_dataset", "solve_theta_and_output_layer", "THETA_INITS",
+           "parse_fixed_theta", "check_options_for_basis"]
 
 #: Starts of θ for the costs ``ls`` and ``p``, see :class:`TrainingOptions`.
 THETA_INITS = ("least_squares", "zero")
@@ -92,6 +95,11 @@ class TrainingOptions:
         reached within the budget and the network absorbs the rest (issue 4's
         hard case: at k_s = 100 N/m and without the output-layer step, θ₀
         ended 0.5–17% off over 5 seeds).
+    fixed_theta : tuple of float or None
+        For ``ls`` and ``p``: hold ``θ`` at this value and train only ``φ``
+        (for a coefficient known from a datasheet, or to profile the cost
+        along ``θ``, see :func:`~pgnn_ffw_ros.core.identifiability.theta_profile`).
+        ``None`` (default) trains ``θ``.
     log_every : int
         Log progress every this many iterations.
     """
@@ -115,6 +123,7 @@ class TrainingOptions:
     outside_range: float = 3.0
     theta_init: str = "least_squares"
     output_layer_solve: bool = True
+    fixed_theta: tuple[float, ...] | None = None
     log_every: int = 1000
 
     def __post_init__(self) -> None:
@@ -145,11 +154,38 @@ class TrainingOptions:
             raise TrainingConfigError(f"unknown theta_init {self.theta_init!r}; choose from {list(THETA_INITS)}")
         if self.region is not None and self.cost not in ("ls", "p"):
             raise TrainingConfigError(f"a region combines with cost 'ls' or 'p', not {self.cost!r}")
+        if self.fixed_theta is not None:
+            if self.cost not in ("ls", "p"):
+                raise TrainingConfigError(f"fixed_theta combines with cost 'ls' or 'p', not {self.cost!r}")
+            try:
+                fixed = tuple(float(v) for v in self.fixed_theta)
+            except (TypeError, ValueError):
+                raise TrainingConfigError(f"fixed_theta must be a list of numbers, got {self.fixed_theta!r}") from None
+            if not fixed or not all(math.isfinite(v) for v in fixed):
+                raise TrainingConfigError(f"fixed_theta must be a non-empty list of finite numbers, got {self.fixed_theta!r}")
+            object.__setattr__(self, "fixed_theta", fixed)
         if self.lowpass_hz is not None and not (math.isfinite(self.lowpass_hz) and self.lowpass_hz > 0):
             raise TrainingConfigError(f"lowpass_hz must be > 0, got {self.lowpass_hz!r}")
 
     def replace(self, **changes) -> "TrainingOptions":
         return replace(self, **changes)
+
+
+def parse_fixed_theta(text: str) -> tuple[float, ...] | None:
+    """``"0,1.03,5"`` → ``(0.0, 1.03, 5.0)``; ``""`` → ``None`` (θ is trained), as the CLI and the trainer node take it."""
+    if not text.strip():
+        return None
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise TrainingConfigError(f"fixed_theta {text!r} is not a comma-separated list of numbers") from None
+
+
+def check_options_for_basis(options: TrainingOptions, basis: Basis) -> None:
+    """The checks of ``options`` that need the basis: ``fixed_theta`` has one value per basis function."""
+    if options.fixed_theta is not None and len(options.fixed_theta) != basis.size:
+        raise TrainingConfigError(f"fixed_theta has {len(options.fixed_theta)} entries but the basis "
+                                  f"{list(basis.names)} has {basis.size}")
 
 
 def stack_dataset(dataset: Dataset, basis: Basis) -> StackedData:
@@ -183,7 +219,8 @@ def solve_theta_and_output_layer(network: Approximator, theta: np.ndarray, data:
               + \mu \tfrac{N}{N_v} \lVert H_v w \rVert^2
 
     (``‖Π₁x‖ = ‖U₁ᵀx‖``; λ = 0 for ``J_LS``).  For ``J_P,∞``, θ stays at its
-    closed form (Theorem 3) and ``w = argmin ‖f̂ − Mθ − Π₂ H w‖²``.  Gradient
+    closed form (Theorem 3) and ``w = argmin ‖f̂ − Mθ − Π₂ H w‖²``.  With
+    ``options.fixed_theta`` θ is held too, and only ``w`` is solved.  Gradient
     methods reach this optimum only slowly where it is flat: on a linear plant
     the network output must go to exactly 0 (Corollary 1).
     """
@@ -191,12 +228,15 @@ def solve_theta_and_output_layer(network: Approximator, theta: np.ndarray, data:
         H = network.last_hidden(data.inputs).T  # N × width
         width = H.shape[1]
         M, y = data.M.numpy(), data.target.numpy()
-        n_theta = M.shape[1]
         if options.cost == "pinf":
             p2h = np.stack([data.projector.project_out_model_space(H[:, i]).numpy() for i in range(width)], axis=1)
             w = np.linalg.lstsq(p2h, y - M @ theta, rcond=None)[0]
             return theta, w
-        rows, rhs = [np.hstack([M, H.numpy()])], [y]
+        # Columns: [M, H] when θ is solved, [H] alone when it is held (rhs f̂ − Mθ).
+        solve_theta = options.fixed_theta is None
+        n_theta = M.shape[1] if solve_theta else 0
+        rows = [np.hstack([M, H.numpy()]) if solve_theta else H.numpy()]
+        rhs = [y if solve_theta else y - M @ theta]
         if options.cost == "p" and options.lam > 0:
             coef = np.stack([data.projector.coefficients(H[:, i]).numpy().ravel() for i in range(width)], axis=1)
             rows.append(np.hstack([np.zeros((coef.shape[0], n_theta)), math.sqrt(options.lam) * coef]))
@@ -207,7 +247,7 @@ def solve_theta_and_output_layer(network: Approximator, theta: np.ndarray, data:
             rows.append(np.hstack([np.zeros((hv.shape[0], n_theta)), scale * hv]))
             rhs.append(np.zeros(hv.shape[0]))
         sol = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0]
-        return sol[:n_theta], sol[n_theta:]
+        return (sol[:n_theta] if solve_theta else theta), sol[n_theta:]
 
 
 class _Stopper:
@@ -247,6 +287,7 @@ def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str]" = DEFAULT_BA
     """
     options = options or TrainingOptions()
     basis = Basis.parse(basis)
+    check_options_for_basis(options, basis)
     started = time.perf_counter()
     raw_fingerprint = dataset.fingerprint()
     data_set = preprocess(dataset, lowpass_hz=options.lowpass_hz, decimate=options.decimate)
@@ -272,6 +313,9 @@ def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str]" = DEFAULT_BA
         if options.cost == "pinf":
             # Theorem 3: θ* of J_P,∞ is the model-only least squares; φ is fit alone.
             theta_t = torch.from_numpy(theta_ls.copy())
+            trainable = list(network.parameters())
+        elif options.fixed_theta is not None:
+            theta_t = torch.tensor(options.fixed_theta, dtype=torch.float64)
             trainable = list(network.parameters())
         else:
             theta_t = (torch.from_numpy(theta_ls.copy()) if options.theta_init == "least_squares"

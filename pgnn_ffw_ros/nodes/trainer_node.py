@@ -3,8 +3,10 @@
 Parameters mirror ``pgnn-ffw train``: ``dataset_path`` (CSV or rosbag2),
 ``model_path``, ``cost``, ``lam``, ``basis``, ``hidden_layers``,
 ``activation``, ``seed``, ``lbfgs_iterations``, ``max_iterations``,
-``tolerance``, ``window``, ``adam_lr``, ``lowpass_hz`` (0: off), ``decimate``
-and ``train_on_start``.
+``tolerance``, ``window``, ``adam_lr``, ``lowpass_hz`` (0: off), ``decimate``,
+``region`` ('' off), ``outside_weight``, ``outside_samples``, ``theta_init``,
+``output_layer_solve``, ``fixed_theta`` ('': θ is trained) and
+``train_on_start``.
 
 The service ``~/train`` (std_srvs/Trigger) starts a training in a worker
 thread and answers at once, so the node keeps spinning; progress goes to the
@@ -29,7 +31,7 @@ from ..core.datasets import read_dataset
 from ..core.errors import PGNNError
 from ..core.model_file import save_model
 from ..core.signals import Basis
-from ..core.training import TrainingOptions, train
+from ..core.training import TrainingOptions, check_options_for_basis, parse_fixed_theta, train
 from .common import report, run_node
 from .feedforward_node import MODEL_UPDATED_QOS
 
@@ -68,6 +70,8 @@ class TrainerNode(Node):
                                ParameterDescriptor(description="least_squares | zero: where θ starts"))
         self.declare_parameter("output_layer_solve", d.output_layer_solve,
                                ParameterDescriptor(description="final closed-form solve of θ and the output layer"))
+        self.declare_parameter("fixed_theta", "", ParameterDescriptor(
+            description="'' (θ is trained), or one comma-separated value per basis function to hold θ at"))
         self.declare_parameter("train_on_start", False)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -83,7 +87,7 @@ class TrainerNode(Node):
         v = {n: self.get_parameter(n).value for n in (
             "cost", "lam", "basis", "hidden_layers", "activation", "seed", "lbfgs_iterations", "max_iterations",
             "tolerance", "window", "adam_lr", "lowpass_hz", "decimate", "region", "outside_weight", "outside_samples",
-            "theta_init", "output_layer_solve")}
+            "theta_init", "output_layer_solve", "fixed_theta")}
         v.update(overrides or {})
         opts = TrainingOptions(cost=v["cost"], lam=float(v["lam"]), hidden=tuple(v["hidden_layers"]),
                                activation=v["activation"], seed=int(v["seed"]),
@@ -92,8 +96,10 @@ class TrainerNode(Node):
                                lowpass_hz=float(v["lowpass_hz"]) or None, decimate=int(v["decimate"]),
                                region=v["region"] or None, outside_weight=float(v["outside_weight"]),
                                outside_samples=int(v["outside_samples"]), theta_init=v["theta_init"],
-                               output_layer_solve=bool(v["output_layer_solve"]))
+                               output_layer_solve=bool(v["output_layer_solve"]),
+                               fixed_theta=parse_fixed_theta(v["fixed_theta"]))
         basis = Basis.parse(v["basis"])
+        check_options_for_basis(opts, basis)
         if opts.region is not None:
             from ..core.region import RegionSpec
 
