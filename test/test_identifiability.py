@@ -43,6 +43,7 @@ def test_the_output_layer_solve_keeps_a_held_theta_and_improves_the_network(smal
     (dict(fixed_theta=(1.0, float("nan"), 1.0)), "finite"),
     (dict(fixed_theta=()), "non-empty"),
     (dict(fixed_theta=("a", 1.0)), "list of numbers"),
+    (dict(fixed_theta="105"), "list of numbers"),
 ])
 def test_bad_fixed_theta_is_refused(kwargs, match):
     with pytest.raises(TrainingConfigError, match=match):

@@ -158,6 +158,8 @@ class TrainingOptions:
             if self.cost not in ("ls", "p"):
                 raise TrainingConfigError(f"fixed_theta combines with cost 'ls' or 'p', not {self.cost!r}")
             try:
+                if isinstance(self.fixed_theta, (str, bytes)):  # "105" would iterate into (1, 0, 5)
+                    raise TypeError
                 fixed = tuple(float(v) for v in self.fixed_theta)
             except (TypeError, ValueError):
                 raise TrainingConfigError(f"fixed_theta must be a list of numbers, got {self.fixed_theta!r}") from None
