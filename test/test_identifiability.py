@@ -28,13 +28,25 @@ def test_a_held_theta_does_not_move(small_dataset, cost):
     assert model.metadata["options"]["fixed_theta"] == list(held)
 
 
-def test_the_output_layer_solve_keeps_a_held_theta_and_improves_the_network(small_dataset):
+def test_the_output_layer_solve_keeps_a_held_theta_and_is_the_optimum_in_w(small_dataset):
+    """With θ held, the closed-form step solves W_L alone: θ stays, and ∂J_P/∂W_L = 0 (not so before it)."""
     held = (0.5, 2.0, 4.0)
-    base = dict(cost="p", fixed_theta=held, **SHORT)
-    without = train(small_dataset, options=TrainingOptions(output_layer_solve=False, **base))
+    base = dict(cost="p", lam=0.01, fixed_theta=held, **SHORT)
+    data = stack_dataset(small_dataset, BASIS)
+
+    def grad_w(model):
+        w = model.network.output_layer.weight
+        w.requires_grad_(True)
+        loss = cost_p(torch.tensor(held, dtype=torch.float64), model.network(data.inputs), data, 0.01)
+        (g,) = torch.autograd.grad(loss, w)
+        return float(g.abs().max()), float(loss)
+
+    g_without, loss_without = grad_w(train(small_dataset, options=TrainingOptions(output_layer_solve=False, **base)))
     solved = train(small_dataset, options=TrainingOptions(**base))
+    g_solved, loss_solved = grad_w(solved)
     assert solved.theta.tolist() == list(held)
-    assert solved.metadata["training"]["final_loss"] <= without.metadata["training"]["final_loss"]
+    assert g_solved < 1e-10 < g_without
+    assert loss_solved < loss_without
 
 
 @pytest.mark.parametrize("kwargs, match", [
@@ -89,6 +101,13 @@ def test_theta_profile_holds_theta_on_each_axis(small_dataset):
     assert profile.losses.shape == profile.floors.shape == (3, 2)
     center = train(small_dataset, options=TrainingOptions(cost="model")).theta
     np.testing.assert_allclose(profile.center, center, rtol=1e-12)
+    # Axis 1 at δ = +0.2: θ_c + 0.2‖θ_c‖e_1, trained with θ held there, gives the same cost and floor.
+    point = center.copy()
+    point[1] += 0.2 * np.linalg.norm(center)
+    held = train(small_dataset, options=TrainingOptions(cost="p", lam=0.01, fixed_theta=tuple(point), **SHORT))
+    assert profile.losses[1, 1] == pytest.approx(held.metadata["training"]["final_loss"], rel=1e-12)
+    assert profile.floors[1, 1] == pytest.approx(jp_cost_floor(small_dataset, point, lam=0.01), rel=1e-12)
+    assert profile.center_floor == pytest.approx(jp_cost_floor(small_dataset, center, lam=0.01), rel=1e-12)
     # The trained cost can never go below the closed-form floor.
     assert np.all(profile.losses >= profile.floors)
     assert np.all(profile.floors > 0)

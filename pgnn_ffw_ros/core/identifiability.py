@@ -32,6 +32,7 @@ from typing import Callable, Iterable, Sequence
 import numpy as np
 import torch
 
+from .costs import StackedData
 from .datasets import Dataset, preprocess
 from .errors import TrainingConfigError
 from .signals import DEFAULT_BASIS, Basis
@@ -47,10 +48,13 @@ def jp_cost_floor(dataset: Dataset, theta, *, lam: float, basis: "Basis | str | 
               \sum_j \lVert \Pi_1(r_j)\,(\hat f_j - M(r_j)\theta) \rVert^2
     """
     basis = Basis.parse(basis)
-    data = stack_dataset(dataset, basis)
     theta = np.asarray(theta, dtype=np.float64)
     if theta.shape != (basis.size,):
         raise TrainingConfigError(f"theta has shape {theta.shape}; the basis {list(basis.names)} needs ({basis.size},)")
+    return _floor(stack_dataset(dataset, basis), theta, lam)
+
+
+def _floor(data: StackedData, theta: np.ndarray, lam: float) -> float:
     residual = data.target.numpy() - data.M.numpy() @ theta
     in_model_space = data.projector.coefficients(torch.from_numpy(residual)).numpy()  # U₁ᵀe per trajectory
     return float(lam / (1.0 + lam) * np.sum(in_model_space ** 2) / data.n_samples)
@@ -149,7 +153,8 @@ def theta_profile(dataset: Dataset, *, basis: "Basis | str | Sequence[str]" = DE
     jobs = [(dataset, basis, options.replace(fixed_theta=tuple(p))) for p in points]
     losses = np.array(list(map(_held_loss, jobs)))
     lam = options.lam if options.cost == "p" else 0.0
-    floors = np.array([jp_cost_floor(dataset, p, lam=lam, basis=basis) if lam > 0 else 0.0 for p in points])
+    data = stack_dataset(dataset, basis)  # once: each stacking validates and factorises every trajectory
+    floors = np.array([_floor(data, p, lam) if lam > 0 else 0.0 for p in points])
     shape = (basis.size, offsets.size)
     return ThetaProfile(basis_names=tuple(basis.names), cost=options.cost, lam=float(lam), center=center,
                         offsets=offsets, center_loss=float(losses[0]), losses=losses[1:].reshape(shape),

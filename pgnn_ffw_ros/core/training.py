@@ -34,6 +34,7 @@ from .datasets import Dataset, preprocess, validate_for_basis
 from .errors import TrainingConfigError
 from .model import ACTIVATIONS, COSTS, Approximator, FeedforwardFilter, network_inputs
 from .projection import ModelSpaceProjector
+from .region import RegionSpec, sample_outside
 from .signals import DEFAULT_BASIS, Basis
 
 __all__ = ["TrainingOptions", "train", "stack_dataset", "solve_theta_and_output_layer", "THETA_INITS",
@@ -184,10 +185,16 @@ def parse_fixed_theta(text: str) -> tuple[float, ...] | None:
 
 
 def check_options_for_basis(options: TrainingOptions, basis: Basis) -> None:
-    """The checks of ``options`` that need the basis: ``fixed_theta`` has one value per basis function."""
+    """The checks of ``options`` that need the basis.
+
+    ``fixed_theta`` has one value per basis function, and ``region`` names only
+    network inputs of the basis (:class:`~pgnn_ffw_ros.core.region.RegionSpec`).
+    """
     if options.fixed_theta is not None and len(options.fixed_theta) != basis.size:
         raise TrainingConfigError(f"fixed_theta has {len(options.fixed_theta)} entries but the basis "
                                   f"{list(basis.names)} has {basis.size}")
+    if options.region is not None:
+        RegionSpec.parse(options.region, basis)
 
 
 def stack_dataset(dataset: Dataset, basis: Basis) -> StackedData:
@@ -325,8 +332,6 @@ def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str]" = DEFAULT_BA
             trainable = [theta_t, *network.parameters()]
         virtual = None
         if options.region is not None:
-            from .region import RegionSpec, sample_outside
-
             spec = RegionSpec.parse(options.region, basis)
             virtual = torch.from_numpy(sample_outside(
                 spec, data.inputs.numpy(), basis, n_samples=options.outside_samples,

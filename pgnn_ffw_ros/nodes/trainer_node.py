@@ -100,10 +100,6 @@ class TrainerNode(Node):
                                fixed_theta=parse_fixed_theta(v["fixed_theta"]))
         basis = Basis.parse(v["basis"])
         check_options_for_basis(opts, basis)
-        if opts.region is not None:
-            from ..core.region import RegionSpec
-
-            RegionSpec.parse(opts.region, basis)
         return opts, basis
 
     def _on_set_parameters(self, params) -> SetParametersResult:
