@@ -7,15 +7,19 @@ Versions are not pinned here: the pins for this machine's PyPI install live
 in ``requirements/constraints.txt``, so an apt-installed Jazzy works too.
 """
 
+import re
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
 package_name = "pgnn_ffw_ros"
+# package.xml is the one place of the version (ROS reads it from there too).
+version = re.search(r"<version>\s*([^<\s]+)\s*</version>", (Path(__file__).parent / "package.xml").read_text()).group(1)
 
 setup(
     name=package_name,
-    version="0.1.0",
+    version=version,
     packages=find_packages(exclude=["test", "test.*", "benchmarks"]),
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
@@ -38,6 +42,7 @@ setup(
             "plant_node = pgnn_ffw_ros.nodes.plant_node:main",
             "trainer_node = pgnn_ffw_ros.nodes.trainer_node:main",
             "reference_node = pgnn_ffw_ros.nodes.reference_node:main",
+            "recorder_node = pgnn_ffw_ros.nodes.recorder_node:main",
         ],
     },
 )

@@ -1,7 +1,13 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """The ``pgnn-ffw`` command line: a thin adapter over :mod:`pgnn_ffw_ros.core`.
 
-Every bad argument or input ends in one line on stderr and a non-zero exit
-status (2 for usage, 1 for bad data), never a traceback.
+The training and dataset options are generated from their dataclasses
+(:mod:`~pgnn_ffw_ros.core.options`), so the command line, ``trainer_node`` and
+``config/pipeline.yaml`` offer the same options with the same defaults.
+Every bad argument or input ends in one line on stderr and the exit status of
+the error contract (:mod:`~pgnn_ffw_ros.core.errors`): 2 for usage, 1 for bad
+data, never a traceback.
 """
 
 from __future__ import annotations
@@ -10,22 +16,22 @@ import argparse
 import csv
 import json
 import logging
-import math
 import sys
 from pathlib import Path
 from typing import Sequence
 
-import numpy as np
-
 from ._version import __version__
-from .core.datasets import DATASET_FORMATS, Dataset, read_dataset, read_reference_csv, write_dataset, write_reference_csv
-from .core.errors import PGNNError
-from .core.model import ACTIVATIONS, COSTS, FeedforwardFilter
+from .core.data import DATASET_FORMATS, DatasetOptions, read_dataset, read_reference_csv, write_dataset, \
+    write_reference_csv
+from .core.errors import INTERNAL_ERROR_STATUS, INTERRUPTED_STATUS, USAGE_ERROR_STATUS, OptionError, PGNNError
+from .core.evaluation import evaluate_model, predict_dataset
+from .core.files import atomic_write
+from .core.model import DEFAULT_PROJECTION, PROJECTION_CHOICES
 from .core.model_file import load_model, save_model
-from .core.signals import DEFAULT_BASIS, Basis
-from .core.training import THETA_INITS, TrainingOptions, parse_fixed_theta, train
+from .core.options import specs_of
+from .core.training import TrainingOptions, train
 
-__all__ = ["main", "build_parser", "evaluate_model", "predict_dataset"]
+__all__ = ["main", "build_parser", "add_options", "options_from_args"]
 
 
 class UsageError(Exception):
@@ -37,63 +43,36 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def _positive_float(text: str) -> float:
+def add_options(parser: argparse.ArgumentParser, cls, *, title: str) -> None:
+    """One argument per option of the dataclass ``cls``; absent ones keep the dataclass default."""
+    group = parser.add_argument_group(title)
+    for spec in specs_of(cls):
+        if "cli" not in spec.adapters:
+            continue
+        default = spec.to_ros(spec.default)
+        help_text = f"{spec.describe()} (default: {default if default != '' else 'off'})".replace("%", "%%")
+        if spec.kind == "bool":
+            group.add_argument(spec.flag, dest=spec.name, action=argparse.BooleanOptionalAction,
+                               default=argparse.SUPPRESS, help=help_text)
+        else:
+            group.add_argument(spec.flag, dest=spec.name, type=spec.from_text, default=argparse.SUPPRESS,
+                               metavar=spec.name.upper(), help=help_text)
+
+
+def options_from_args(args: argparse.Namespace, cls, **fixed):
+    """The dataclass ``cls`` from the parsed arguments; an invalid value names its flag."""
+    specs = [s for s in specs_of(cls) if "cli" in s.adapters]
+    kwargs = {s.name: getattr(args, s.name) for s in specs if hasattr(args, s.name)}
+    kwargs.update(fixed)
     try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"{text!r} must be finite and > 0")
-    return v
-
-
-def _nonneg_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"{text!r} must be finite and >= 0")
-    return v
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} must be >= 1")
-    return v
-
-
-def _widths(text: str) -> tuple[int, ...]:
-    try:
-        out = tuple(int(w) for w in text.split(",") if w.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of integers") from None
-    if not out or any(w < 1 for w in out):
-        raise argparse.ArgumentTypeError(f"{text!r}: widths must be positive integers")
-    return out
-
-
-def add_training_arguments(p: argparse.ArgumentParser) -> None:
-    """The training options shared by ``train`` and ``reproduce``."""
-    p.add_argument("--basis", default=",".join(DEFAULT_BASIS), help="comma-separated basis (default r,dr,d2r)")
-    p.add_argument("--hidden", type=_widths, default=(5, 5), help="hidden layer widths (default 5,5)")
-    p.add_argument("--activation", choices=list(ACTIVATIONS), default="tanh")
-    p.add_argument("--lowpass-hz", type=_positive_float, default=None, help="zero-phase Butterworth cut-off")
-    p.add_argument("--decimate", type=_positive_int, default=1, help="keep every K-th sample")
-    p.add_argument("--lbfgs-iterations", type=int, default=TrainingOptions.lbfgs_iterations)
-    p.add_argument("--max-iterations", type=int, default=TrainingOptions.max_iterations, help="Adam iteration limit")
-    p.add_argument("--tolerance", type=_positive_float, default=TrainingOptions.tolerance,
-                   help="Adam stops when the best loss improves by less than this fraction over --window iterations")
-    p.add_argument("--window", type=_positive_int, default=TrainingOptions.window)
-    p.add_argument("--adam-lr", type=_positive_float, default=TrainingOptions.adam_lr)
-    p.add_argument("--theta-init", choices=THETA_INITS, default=TrainingOptions.theta_init,
-                   help="start θ at the model-only least squares (default) or at zero")
-    p.add_argument("--no-output-layer-solve", dest="output_layer_solve", action="store_false",
-                   help="skip the final closed-form solve of θ and the output layer")
+        return cls(**kwargs)
+    except OptionError as exc:
+        spec = next((s for s in specs if s.name == exc.option), None)
+        if spec is None:
+            raise
+        message = str(exc)
+        message = message[len(spec.name) + 1:] if message.startswith(spec.name + " ") else message
+        raise OptionError(f"{spec.flag}: {message}", option=spec.name) from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -108,77 +87,43 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
 
     p = sub.add_parser("train", help="train a feedforward filter")
-    p.add_argument("--dataset", required=True, type=Path)
+    p.add_argument("--dataset", required=True, type=Path, help="CSV file or rosbag2 directory")
     p.add_argument("--out", required=True, type=Path)
-    p.add_argument("--cost", choices=COSTS, default="p")
-    p.add_argument("--lam", type=_nonneg_float, default=0.01)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--region", default=None,
-                   help="auto | SIGNAL=LO:HI[,...]: penalise the network outside this region (with --cost ls or p)")
-    p.add_argument("--outside-weight", type=_nonneg_float, default=TrainingOptions.outside_weight)
-    p.add_argument("--outside-samples", type=_positive_int, default=TrainingOptions.outside_samples)
-    p.add_argument("--fixed-theta", default="", metavar="T0,T1,...",
-                   help="hold θ at these values (one per basis function) and train only the network (--cost ls or p)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    add_training_arguments(p)
+    add_options(p, TrainingOptions, title="training options")
+    add_options(p, DatasetOptions, title="dataset options")
 
     p = sub.add_parser("predict", help="feedforward for references in a t,r CSV")
     p.add_argument("--model", required=True, type=Path)
     p.add_argument("--reference", required=True, type=Path)
     p.add_argument("--out", required=True, type=Path)
-    p.add_argument("--project-network-output", choices=("auto", "true", "false"), default="auto",
-                   help="apply Π₂ to the network output: auto = only for a pinf model (default)")
+    p.add_argument("--project-network-output", choices=PROJECTION_CHOICES, default=DEFAULT_PROJECTION,
+                   help="apply Π₂ to the network output; auto follows the model (a pinf model is always "
+                        f"projected; default {DEFAULT_PROJECTION}, as feedforward_node)")
 
     p = sub.add_parser("evaluate", help="errors of a model on a dataset")
     p.add_argument("--model", required=True, type=Path)
     p.add_argument("--dataset", required=True, type=Path)
+    p.add_argument("--project-network-output", choices=PROJECTION_CHOICES, default=DEFAULT_PROJECTION)
     p.add_argument("--json", action="store_true")
+    add_options(p, DatasetOptions, title="dataset options")
+
+    p = sub.add_parser("record", help="record topics into a rosbag2 (MCAP) bag, as `ros2 bag record` does")
+    p.add_argument("--out", required=True, type=Path, help="the bag to create")
+    p.add_argument("--topics", default="joint_states", help="comma-separated topics (default joint_states)")
+    p.add_argument("--duration", type=float, default=0.0, help="seconds; 0 (default): until Ctrl-C or SIGTERM")
+    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
 
     p = sub.add_parser("reproduce", help="the paper's simulation study (Section V)")
     p.add_argument("--out", required=True, type=Path)
-    p.add_argument("--seeds", type=_positive_int, default=5, help="seeds for the spread (default 5)")
+    p.add_argument("--seeds", type=int, default=5, help="seeds for the spread (default 5)")
     p.add_argument("--quick", action="store_true", help="fewer Adam iterations and λ values (a smoke run)")
 
-    p = sub.add_parser("demo", help="the paper's scenario end to end on ROS 2")
+    p = sub.add_parser("demo", help="record → train → deploy on ROS 2, in closed loop (the main job)")
     p.add_argument("--out", required=True, type=Path)
-    p.add_argument("--quick", action="store_true", help="fewer Adam iterations (a smoke run)")
+    p.add_argument("--quick", action="store_true", help="a shorter excitation and fewer iterations (a smoke run)")
+    p.add_argument("--open-loop", action="store_true", help="the open-loop comparison on the paper's dataset")
     return parser
-
-
-def _project_flag(text: str) -> bool | None:
-    return {"auto": None, "true": True, "false": False}[text]
-
-
-def _check_rate(model: FeedforwardFilter, sample_rate: float, source: str) -> None:
-    if abs(sample_rate - model.sample_rate) > 1e-6 * model.sample_rate:
-        raise PGNNError(f"{source} is sampled at {sample_rate:.9g} Hz but the model was trained at {model.sample_rate:.9g} Hz")
-
-
-def predict_dataset(model: FeedforwardFilter, references: Dataset, *, project_network_output: bool | None = None):
-    """Run the filter on every reference; yields ``(trajectory, FeedforwardOutput)``."""
-    _check_rate(model, references.sample_rate, references.source)
-    for tr in references.trajectories:
-        try:
-            yield tr, model(tr.r, project_network_output=project_network_output)
-        except PGNNError as exc:
-            raise PGNNError(f"{references.source}: trajectory {tr.trajectory_id!r}: {exc}") from None
-
-
-def _errors(f: np.ndarray, f_hat: np.ndarray) -> dict:
-    e = f - f_hat
-    norm = float(np.linalg.norm(f_hat))
-    return {"rms": float(np.sqrt(np.mean(e**2))), "max": float(np.max(np.abs(e))),
-            "relative": float(np.linalg.norm(e) / norm) if norm > 0 else float("nan"), "n_samples": int(e.size)}
-
-
-def evaluate_model(model: FeedforwardFilter, dataset: Dataset) -> dict:
-    """RMS, maximum and relative error ``‖f − f̂‖/‖f̂‖`` per trajectory and overall."""
-    per, fs, fhs = {}, [], []
-    for tr, out in predict_dataset(model, dataset):
-        per[tr.trajectory_id] = _errors(out.f, tr.f)
-        fs.append(out.f)
-        fhs.append(tr.f)
-    return {"trajectories": per, "overall": _errors(np.concatenate(fs), np.concatenate(fhs))}
 
 
 def _cmd_dataset(args) -> int:
@@ -203,33 +148,26 @@ def _cmd_dataset(args) -> int:
     return 0
 
 
-def _options_from_args(args, cost: str | None = None) -> TrainingOptions:
-    return TrainingOptions(
-        cost=cost or args.cost, lam=args.lam, hidden=args.hidden, activation=args.activation, seed=args.seed,
-        lbfgs_iterations=args.lbfgs_iterations, max_iterations=args.max_iterations, tolerance=args.tolerance,
-        window=args.window, adam_lr=args.adam_lr, lowpass_hz=args.lowpass_hz, decimate=args.decimate,
-        region=args.region, outside_weight=args.outside_weight, outside_samples=args.outside_samples,
-        theta_init=args.theta_init, output_layer_solve=args.output_layer_solve,
-        fixed_theta=parse_fixed_theta(getattr(args, "fixed_theta", "")),
-    )
-
-
 def _cmd_train(args) -> int:
-    basis = Basis.parse(args.basis)
-    options = _options_from_args(args)
-    ds = read_dataset(args.dataset)
-    model = train(ds, basis=basis, options=options)
+    options = options_from_args(args, TrainingOptions)
+    data_options = options_from_args(args, DatasetOptions)
+    ds = read_dataset(args.dataset, options=data_options)
+    for note in ds.preprocessing.get("notes", []):
+        print(f"pgnn-ffw: {args.dataset}: {note}", file=sys.stderr)
+    model = train(ds, options=options)
     save_model(model, args.out)
     st = model.metadata["training"]
     summary = {"theta": model.theta_by_name, "cost": model.cost, "lam": model.lam, "final_loss": st["final_loss"],
                "iterations": st["iterations"], "seconds": st["seconds"], "stop_reason": st["stop_reason"],
-               "model": str(args.out), "sample_rate": model.sample_rate, "basis": list(model.basis.names)}
-    if "region" in st:
-        summary.update(region=st["region"], outside_weight=options.outside_weight)
+               "model": str(args.out), "sample_rate": model.sample_rate, "basis": list(model.basis.names),
+               "network_inputs": list(model.network_input_names), "n_trajectories": st["n_trajectories"]}
+    for key in ("region", "selection", "projection"):
+        if key in st or key in model.metadata:
+            summary[key] = st.get(key, model.metadata.get(key))
     if options.fixed_theta is not None:
         summary["fixed_theta"] = list(options.fixed_theta)
     if args.json:
-        print(json.dumps(summary))
+        print(json.dumps(summary, allow_nan=False))
     else:
         theta = ", ".join(f"{k}={v:.6g}" for k, v in summary["theta"].items())
         print(f"trained {model.cost} in {st['seconds']:.1f} s ({st['iterations']} iterations, {st['stop_reason']}): "
@@ -242,50 +180,60 @@ def _cmd_predict(args) -> int:
     refs = read_reference_csv(args.reference)
     with_id = refs.preprocessing.get("has_trajectory_id", False)
     rows = []
-    for tr, out in predict_dataset(model, refs, project_network_output=_project_flag(args.project_network_output)):
+    for tr, out in predict_dataset(model, refs, project_network_output=args.project_network_output):
         for k in range(len(tr)):
             row = [repr(float(tr.t[k])), repr(float(out.f[k])), repr(float(out.f_M[k])), repr(float(out.f_C[k]))]
             rows.append(([tr.trajectory_id] if with_id else []) + row)
-    from .core.datasets import _atomic_text
 
     def write(fh):
         w = csv.writer(fh)
         w.writerow((["trajectory_id"] if with_id else []) + ["t", "f", "f_M", "f_C"])
         w.writerows(rows)
 
-    _atomic_text(args.out, write)
+    atomic_write(args.out, write, error=PGNNError)
     return 0
 
 
 def _cmd_evaluate(args) -> int:
     model = load_model(args.model)
-    ds = read_dataset(args.dataset)
-    res = evaluate_model(model, ds)
+    ds = read_dataset(args.dataset, options=options_from_args(args, DatasetOptions))
+    res = evaluate_model(model, ds, project_network_output=args.project_network_output)
     if args.json:
-        print(json.dumps(res))
+        print(json.dumps(res, allow_nan=False))
     else:
-        print(f"{'trajectory':>12} {'rms':>12} {'max':>12} {'relative':>10}")
+        print(f"{'trajectory':>12} {'rms':>12} {'max_abs':>12} {'relative':>10}")
         for tid, e in list(res["trajectories"].items()) + [("overall", res["overall"])]:
-            print(f"{tid:>12} {e['rms']:12.6g} {e['max']:12.6g} {e['relative']:10.4g}")
+            rel = f"{e['relative']:10.4g}" if e["relative"] is not None else f"{'n/a':>10}"
+            print(f"{tid:>12} {e['rms']:12.6g} {e['max_abs']:12.6g} {rel}")
+    return 0
+
+
+def _cmd_record(args) -> int:
+    from .nodes.recorder_node import record
+
+    topics = [t.strip() for t in args.topics.split(",") if t.strip()]
+    counts = record(str(args.out), topics, duration=args.duration, storage=args.storage, args=[])
+    print(f"wrote {args.out}: " + ", ".join(f"{t}: {n}" for t, n in counts.items()))
     return 0
 
 
 def _cmd_reproduce(args) -> int:
     from .study import run_study
 
-    report = run_study(args.out, seeds=args.seeds, quick=args.quick)
-    print(report)
+    if args.seeds < 1:
+        raise OptionError("--seeds must be >= 1", option="seeds")
+    print(run_study(args.out, seeds=args.seeds, quick=args.quick))
     return 0
 
 
 def _cmd_demo(args) -> int:
     from .demo import run_demo
 
-    return run_demo(args.out, quick=args.quick)
+    return run_demo(args.out, quick=args.quick, open_loop=args.open_loop)
 
 
 _COMMANDS = {"dataset": _cmd_dataset, "train": _cmd_train, "predict": _cmd_predict, "evaluate": _cmd_evaluate,
-             "reproduce": _cmd_reproduce, "demo": _cmd_demo}
+             "record": _cmd_record, "reproduce": _cmd_reproduce, "demo": _cmd_demo}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -295,19 +243,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except UsageError as exc:
         print(f"pgnn-ffw: error: {exc}", file=sys.stderr)
-        return 2
+        return USAGE_ERROR_STATUS
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(name)s: %(message)s")
     try:
         return _COMMANDS[args.command](args)
     except PGNNError as exc:
         print(f"pgnn-ffw: error: {exc}", file=sys.stderr)
-        return 1
-    except OSError as exc:
-        print(f"pgnn-ffw: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
-        return 1
+        return exc.exit_status
     except KeyboardInterrupt:
         print("pgnn-ffw: interrupted", file=sys.stderr)
-        return 130
+        return INTERRUPTED_STATUS
+    except Exception as exc:  # a bug; one line, and the status that says so
+        print(f"pgnn-ffw: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return INTERNAL_ERROR_STATUS
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -24,7 +24,7 @@ def paper_data():
 @pytest.fixture(scope="session")
 def small_dataset():
     """Three short references of the paper's plant: quick to train on."""
-    from pgnn_ffw_ros.core.datasets import Dataset, Trajectory
+    from pgnn_ffw_ros.core.data import Dataset, Trajectory
     from pgnn_ffw_ros.core.plant import StribeckPlant
     from pgnn_ffw_ros.core.references import back_and_forth
 
@@ -53,7 +53,7 @@ def trained_models(tmp_path_factory, paper_data):
 
 @pytest.fixture(scope="session")
 def small_csv(tmp_path_factory, small_dataset):
-    from pgnn_ffw_ros.core.datasets import write_dataset
+    from pgnn_ffw_ros.core.data import write_dataset
 
     p = tmp_path_factory.mktemp("data") / "small.csv"
     write_dataset(small_dataset, p)

@@ -1,4 +1,4 @@
-"""The pgnn-ffw command line: outputs, JSON, and one-line errors with a non-zero exit."""
+"""The pgnn-ffw command line: outputs, JSON, and one-line errors with the exit status of the contract."""
 
 import csv
 import json
@@ -8,9 +8,12 @@ import sys
 import numpy as np
 import pytest
 
-from pgnn_ffw_ros.cli import main
-from pgnn_ffw_ros.core.datasets import read_dataset, write_dataset
+from pgnn_ffw_ros.cli import build_parser, main
+from pgnn_ffw_ros.core.data import DatasetOptions, read_dataset, read_reference_csv, write_dataset
 from pgnn_ffw_ros.core.model_file import load_model
+from pgnn_ffw_ros.core.options import specs_of
+from pgnn_ffw_ros.core.signals import discrete_derivatives
+from pgnn_ffw_ros.core.training import TrainingOptions
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +25,7 @@ def workdir(tmp_path_factory, small_dataset):
 
 def _train(workdir, capsys, *extra, out="m.safetensors"):
     rc = main(["train", "--dataset", str(workdir / "data.csv"), "--out", str(workdir / out), "--json",
-               "--max-iterations", "200", *extra])
+               "--lbfgs-iterations", "20", *extra])
     captured = capsys.readouterr()
     assert rc == 0, captured.err
     return json.loads(captured.out)
@@ -36,9 +39,6 @@ def test_dataset_command_writes_data_and_two_references(tmp_path, capsys):
         with open(tmp_path / f"paper_{name}.csv") as fh:
             assert next(csv.reader(fh)) == ["t", "r"]
     # the dissimilar reference is faster and longer than anything in the data
-    from pgnn_ffw_ros.core.datasets import read_reference_csv
-    from pgnn_ffw_ros.core.signals import discrete_derivatives
-
     vmax = lambda r: np.abs(discrete_derivatives(r, 1000.0, 1)[1]).max()  # noqa: E731
     dis = read_reference_csv(tmp_path / "paper_dissimilar.csv").trajectories[0].r
     assert vmax(dis) > 2 * max(vmax(t.r) for t in ds.trajectories)
@@ -50,9 +50,20 @@ def test_dataset_command_writes_bags(tmp_path, capsys):
     assert len(read_dataset(tmp_path / "bag")) == 9
 
 
+def test_every_training_and_dataset_option_is_a_flag():
+    """The command line is generated from the dataclasses: each option has its flag, with its default."""
+    train = build_parser()._subparsers._group_actions[0].choices["train"]
+    flags = {a.dest: a for a in train._actions}
+    for cls in (TrainingOptions, DatasetOptions):
+        for spec in specs_of(cls):
+            assert spec.name in flags, spec.name
+            assert spec.flag in flags[spec.name].option_strings
+            assert str(spec.to_ros(spec.default) if spec.to_ros(spec.default) != "" else "off") in flags[spec.name].help
+
+
 def test_train_json_and_predict_columns(workdir, capsys):
     summary = _train(workdir, capsys, "--cost", "p", "--lam", "0.01")
-    for key in ("theta", "cost", "lam", "final_loss", "iterations", "seconds"):
+    for key in ("theta", "cost", "lam", "final_loss", "iterations", "seconds", "network_inputs"):
         assert key in summary
     assert set(summary["theta"]) == {"r", "dr", "d2r"} and summary["cost"] == "p"
     ref = workdir / "ref.csv"
@@ -66,7 +77,12 @@ def test_train_json_and_predict_columns(workdir, capsys):
     assert rows[0] == ["trajectory_id", "t", "f", "f_M", "f_C"]
     assert len(rows) == 1 + len(tr)
     data = np.array([[float(x) for x in row[1:]] for row in rows[1:]])
-    expected = load_model(workdir / "m.safetensors")(tr.r)
+    # the default projection is the node's, so the CLI and feedforward_node give the same setpoints
+    from pgnn_ffw_ros.core.model import DEFAULT_PROJECTION
+    from pgnn_ffw_ros.nodes.feedforward_node import FeedforwardParameters
+
+    assert FeedforwardParameters().project_network_output == DEFAULT_PROJECTION
+    expected = load_model(workdir / "m.safetensors")(tr.r, project_network_output=DEFAULT_PROJECTION)
     np.testing.assert_allclose(data[:, 1], expected.f, rtol=0, atol=1e-12)
     np.testing.assert_allclose(data[:, 1], data[:, 2] + data[:, 3], atol=1e-12)
 
@@ -77,6 +93,13 @@ def test_train_with_a_held_theta(workdir, capsys):
     assert load_model(workdir / "held.safetensors").theta.tolist() == [0.0, 1.0, 5.0]
 
 
+def test_off_is_spelled_the_same_way_everywhere(workdir, capsys):
+    """``0`` or ``off`` turns an optional number off, ``""`` or ``off`` an optional text: None in the core."""
+    summary = _train(workdir, capsys, "--lowpass-hz", "off", "--region", "off", out="off.safetensors")
+    opts = load_model(workdir / "off.safetensors").metadata["options"]
+    assert opts["lowpass_hz"] is None and opts["region"] is None and summary["cost"] == "p"
+
+
 def test_evaluate_reports_per_trajectory_and_overall(workdir, capsys):
     _train(workdir, capsys, "--cost", "model", out="model.safetensors")
     assert main(["evaluate", "--model", str(workdir / "model.safetensors"), "--dataset", str(workdir / "data.csv"),
@@ -84,31 +107,53 @@ def test_evaluate_reports_per_trajectory_and_overall(workdir, capsys):
     res = json.loads(capsys.readouterr().out)
     assert set(res["trajectories"]) == {"0", "1", "2"}
     for e in list(res["trajectories"].values()) + [res["overall"]]:
-        assert e["rms"] > 0 and e["max"] >= e["rms"] and 0 < e["relative"] < 1
+        assert e["rms"] > 0 and e["max_abs"] >= e["rms"] and 0 < e["relative"] < 1
+
+
+def test_evaluate_json_is_valid_when_an_input_is_all_zero(workdir, tmp_path, capsys):
+    """A trajectory whose f is all zero has no relative error: JSON null, never a bare NaN."""
+    _train(workdir, capsys, "--cost", "model", out="model.safetensors")
+    ds = read_dataset(workdir / "data.csv")
+    ds.trajectories[0].f = np.zeros_like(ds.trajectories[0].f)
+    write_dataset(ds, tmp_path / "zero.csv")
+    assert main(["evaluate", "--model", str(workdir / "model.safetensors"), "--dataset", str(tmp_path / "zero.csv"),
+                 "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)  # json.loads refuses NaN: it would raise
+    assert res["trajectories"]["0"]["relative"] is None
 
 
 @pytest.mark.parametrize("argv,code,needle", [
     (["train", "--dataset", "nope.csv", "--out", "x"], 1, "no such file"),
-    (["train", "--dataset", "d", "--out", "x", "--cost", "magic"], 2, "invalid choice"),
-    (["train", "--dataset", "d", "--out", "x", "--lam", "-1"], 2, "must be finite and >= 0"),
-    (["train", "--dataset", "d", "--out", "x", "--hidden", "5,a"], 2, "comma-separated"),
-    (["train", "--dataset", "d", "--out", "x", "--theta-init", "random"], 2, "invalid choice"),
-    (["train", "--dataset", "d", "--out", "x", "--fixed-theta", "1,x,2"], 1, "comma-separated list of numbers"),
-    (["train", "--dataset", "d", "--out", "x", "--cost", "pinf", "--fixed-theta", "1,2,3"], 1, "fixed_theta combines"),
+    (["train", "--dataset", "d", "--out", "x", "--cost", "magic"], 2, "--cost: must be one of"),
+    (["train", "--dataset", "d", "--out", "x", "--lam", "-1"], 2, "--lam: must be >= 0"),
+    (["train", "--dataset", "d", "--out", "x", "--hidden", "5,a"], 2, "--hidden: must be an integer"),
+    (["train", "--dataset", "d", "--out", "x", "--hidden", "100000,100000"], 2, "--hidden: must be <= 1024"),
+    (["train", "--dataset", "d", "--out", "x", "--basis", "r,zz"], 2, "--basis: must be one of"),
+    (["train", "--dataset", "d", "--out", "x", "--seed", "2**70"], 2, "--seed: must be an integer"),
+    (["train", "--dataset", "d", "--out", "x", "--seed", str(2**70)], 2, "--seed: must be <="),
+    (["train", "--dataset", "d", "--out", "x", "--seed", "-1", "--region", "auto"], 2, "--seed: must be >= 0"),
+    (["train", "--dataset", "d", "--out", "x", "--theta-init", "random"], 2, "--theta-init: must be one of"),
+    (["train", "--dataset", "d", "--out", "x", "--fixed-theta", "1,x,2"], 2, "--fixed-theta: must be a number"),
+    (["train", "--dataset", "d", "--out", "x", "--cost", "pinf", "--fixed-theta", "1,2,3"], 2,
+     "--fixed-theta: combines with cost"),
+    (["train", "--dataset", "d", "--out", "x", "--tolerance", "0"], 2, "--tolerance: must be > 0"),
+    (["train", "--dataset", "d", "--out", "x", "--max-gap", "0.5"], 2, "--max-gap: must be > 1"),
     (["predict", "--model", "missing.safetensors", "--reference", "r.csv", "--out", "o.csv"], 1, "no such model file"),
+    (["predict", "--model", "m", "--reference", "r", "--out", "o", "--project-network-output", "maybe"], 2,
+     "invalid choice"),
     (["frobnicate"], 2, "invalid choice"),
     ([], 2, "required"),
 ])
 def test_bad_arguments_give_one_line_errors(tmp_path, monkeypatch, capsys, argv, code, needle):
+    """Usage errors exit with 2, data errors with 1 (core/errors.py), in one line."""
     monkeypatch.chdir(tmp_path)
+    (tmp_path / "d").write_text("trajectory_id,t,r,f\n")
     assert main(argv) == code
     err = capsys.readouterr().err.strip()
     assert needle in err and len(err.splitlines()) == 1 and "Traceback" not in err
 
 
-def test_bad_basis_and_rate_mismatch(workdir, tmp_path, capsys):
-    assert main(["train", "--dataset", str(workdir / "data.csv"), "--out", str(tmp_path / "m"), "--basis", "r,zz"]) == 1
-    assert "unknown basis" in capsys.readouterr().err
+def test_rate_mismatch_and_unwritable_output(workdir, tmp_path, capsys):
     _train(workdir, capsys, "--cost", "model", out="model.safetensors")
     ref = tmp_path / "slow.csv"
     ref.write_text("t,r\n" + "".join(f"{k * 0.01},{np.sin(k / 10)}\n" for k in range(50)))
@@ -116,6 +161,10 @@ def test_bad_basis_and_rate_mismatch(workdir, tmp_path, capsys):
                  "--out", str(tmp_path / "o.csv")]) == 1
     err = capsys.readouterr().err
     assert "100 Hz" in err and "200 Hz" in err
+    assert main(["predict", "--model", str(workdir / "model.safetensors"), "--reference", str(workdir / "ref.csv"),
+                 "--out", str(tmp_path / "no_dir" / "o.csv")]) == 1
+    err = capsys.readouterr().err
+    assert "no_dir/o.csv" in err and ".tmp" not in err  # the error names --out, not the temporary
 
 
 def test_module_entry_point_runs(tmp_path):

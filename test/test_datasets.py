@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pgnn_ffw_ros.core.datasets import (Dataset, Trajectory, preprocess, read_dataset, read_reference_csv,
+from pgnn_ffw_ros.core.data import (Dataset, Trajectory, preprocess, read_dataset, read_reference_csv,
                                         validate_for_basis, write_dataset)
 from pgnn_ffw_ros.core.errors import DatasetError
 
@@ -50,8 +50,8 @@ HEADER = "trajectory_id,t,r,f\n"
 @pytest.mark.parametrize("body,match", [
     ("a,0,0,0\na,0.1,1,1\na,0.1,2,2\n", r"trajectory 'a'.*not increasing at row 4"),
     ("a,0,0,0\na,0.1,1,1\na,0.3,2,2\na,0.4,2,2\n", r"trajectory 'a'.*not uniform at row 4"),
-    ("a,0,0,0\na,0.1,nan,1\na,0.2,2,2\n", r"trajectory 'a'.*r is nan at row 3"),
-    ("a,0,0,0\na,0.1,1,inf\na,0.2,2,2\n", r"f is inf at row 3"),
+    ("a,0,0,0\na,0.1,nan,1\na,0.2,2,2\n", r"trajectory 'a': r: row 3 is nan"),
+    ("a,0,0,0\na,0.1,1,inf\na,0.2,2,2\n", r"f: row 3 is inf"),
     ("a,0,0,0\na,0.1,x,1\n", r"row 3, column r: 'x' is not a number"),
     ("a,0,0,0\na,0.1,1\n", r"row 3 has 3 fields"),
     ("a,0,0,0\na,0.1,1,1\nb,0,0,0\nb,0.2,1,1\n", r"trajectory 'b' is sampled at 5 Hz but trajectory 'a' at 10 Hz"),

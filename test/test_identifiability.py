@@ -1,4 +1,7 @@
-"""Training with θ held, the closed-form floor of J_P, and the θ profile (fast, small dataset)."""
+"""Training with θ held, the closed-form floor of J_P, and the θ profile (fast, small dataset).
+
+That the closed-form step solves W_L alone with θ held is in test_training.py, for every cost.
+"""
 
 import numpy as np
 import pytest
@@ -11,7 +14,7 @@ from pgnn_ffw_ros.core.signals import Basis
 from pgnn_ffw_ros.core.training import TrainingOptions, stack_dataset, train
 
 BASIS = Basis.parse("r,dr,d2r")
-SHORT = dict(lbfgs_iterations=5, polish_iterations=0, max_iterations=20)
+SHORT = dict(lbfgs_iterations=5)
 
 
 def _projector_by_svd(M):
@@ -28,34 +31,13 @@ def test_a_held_theta_does_not_move(small_dataset, cost):
     assert model.metadata["options"]["fixed_theta"] == list(held)
 
 
-def test_the_output_layer_solve_keeps_a_held_theta_and_is_the_optimum_in_w(small_dataset):
-    """With θ held, the closed-form step solves W_L alone: θ stays, and ∂J_P/∂W_L = 0 (not so before it)."""
-    held = (0.5, 2.0, 4.0)
-    base = dict(cost="p", lam=0.01, fixed_theta=held, **SHORT)
-    data = stack_dataset(small_dataset, BASIS)
-
-    def grad_w(model):
-        w = model.network.output_layer.weight
-        w.requires_grad_(True)
-        loss = cost_p(torch.tensor(held, dtype=torch.float64), model.network(data.inputs), data, 0.01)
-        (g,) = torch.autograd.grad(loss, w)
-        return float(g.abs().max()), float(loss)
-
-    g_without, loss_without = grad_w(train(small_dataset, options=TrainingOptions(output_layer_solve=False, **base)))
-    solved = train(small_dataset, options=TrainingOptions(**base))
-    g_solved, loss_solved = grad_w(solved)
-    assert solved.theta.tolist() == list(held)
-    assert g_solved < 1e-10 < g_without
-    assert loss_solved < loss_without
-
-
 @pytest.mark.parametrize("kwargs, match", [
     (dict(cost="model", fixed_theta=(1.0, 1.0, 1.0)), "fixed_theta combines"),
     (dict(cost="pinf", fixed_theta=(1.0, 1.0, 1.0)), "fixed_theta combines"),
     (dict(fixed_theta=(1.0, float("nan"), 1.0)), "finite"),
-    (dict(fixed_theta=()), "non-empty"),
-    (dict(fixed_theta=("a", 1.0)), "list of numbers"),
-    (dict(fixed_theta="105"), "list of numbers"),
+    (dict(fixed_theta=()), "at least one value"),
+    (dict(fixed_theta=("a", 1.0)), "must be a number"),
+    (dict(fixed_theta="105"), "fixed_theta has 1 entries"),  # text is a comma-separated list
 ])
 def test_bad_fixed_theta_is_refused(kwargs, match):
     with pytest.raises(TrainingConfigError, match=match):

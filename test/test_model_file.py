@@ -82,7 +82,7 @@ def test_version_and_shape_mismatches_are_explained(tmp_path):
         load_model(_rewrite(tmp_path, mutate_tensors=lambda t: t.update({"network.layers.0.weight": np.zeros((4, 3))})))
     with pytest.raises(ModelFileError, match="missing"):
         load_model(_rewrite(tmp_path, mutate_tensors=lambda t: t.pop("network.layers.2.weight")))
-    with pytest.raises(ModelFileError, match="bad basis"):
+    with pytest.raises(ModelFileError, match="header field basis"):
         load_model(_rewrite(tmp_path, lambda h: h.update(basis=["r", "warp"])))
     with pytest.raises(ModelFileError, match="not a pgnn_ffw_ros model"):
         p = tmp_path / "plain.safetensors"

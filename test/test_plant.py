@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pgnn_ffw_ros.core.errors import PlantError
+from pgnn_ffw_ros.core.errors import OptionError, PlantError
 from pgnn_ffw_ros.core.plant import StribeckPlant
 from pgnn_ffw_ros.core.references import back_and_forth
 from pgnn_ffw_ros.core.signals import discrete_derivatives
@@ -58,12 +58,12 @@ def test_friction_curve_limits():
 
 @pytest.mark.parametrize("kw", [{"mass": 0.0}, {"mass": float("nan")}, {"stribeck_alpha": -1.0}])
 def test_bad_parameters(kw):
-    with pytest.raises(PlantError):
+    with pytest.raises(OptionError):
         StribeckPlant(**kw)
 
 
 def test_implicit_step_must_be_solvable():
-    with pytest.raises(PlantError, match="no unique solution"):
+    with pytest.raises(OptionError, match="no unique solution"):
         StribeckPlant(mass=0.001, stribeck_damping=1e4).simulate(np.ones(3), 1.0)
 
 

@@ -1,31 +1,36 @@
-"""Where training starts θ, the closed-form output-layer step, and their options (fast, small dataset)."""
+"""Training: where θ starts, the closed-form step of every cost, variable projection, and failures."""
 
 import numpy as np
 import pytest
 import torch
 
-from pgnn_ffw_ros.core.errors import TrainingConfigError
-from pgnn_ffw_ros.core.costs import cost_ls, cost_p, cost_pinf, outside_region_penalty
+from pgnn_ffw_ros.core.costs import COSTS, cost_spec, outside_region_penalty
+from pgnn_ffw_ros.core.data import Dataset, Trajectory
+from pgnn_ffw_ros.core.errors import DatasetError, TrainingConfigError, TrainingError
 from pgnn_ffw_ros.core.plant import StribeckPlant
 from pgnn_ffw_ros.core.region import RegionSpec, sample_outside
-from pgnn_ffw_ros.core.signals import Basis
-from pgnn_ffw_ros.core.training import TrainingOptions, stack_dataset, train
+from pgnn_ffw_ros.core.training import (TrainingOptions, _NormalEquations, least_squares_theta,
+                                        solve_theta_and_output_layer, stack_dataset, train)
 
-BASIS = Basis.parse("r,dr,d2r")
+INPUTS = ("r", "dr", "d2r")
 
-# One Adam step is taken, but the best state seen is the start: θ comes back as it began.
-NO_STEPS = dict(lbfgs_iterations=0, polish_iterations=0, max_iterations=1, output_layer_solve=False)
+# No iteration at all: θ comes back where it started.
+NO_STEPS = dict(lbfgs_iterations=0, polish_iterations=0, max_iterations=0, output_layer_solve=False)
+# Every cost with a network, with each option it allows.
+NETWORK_CASES = [(name, extra) for name, spec in COSTS.items() if spec.uses_network
+                 for extra in ([{}] + ([{"region": "dr=-0.6:0.6"}] if "region" in spec.allows else [])
+                               + ([{"fixed_theta": (0.0, 1.0, 5.0)}] if "fixed_theta" in spec.allows else []))]
 
 
-def _least_squares(dataset):
-    data = stack_dataset(dataset, BASIS)
-    return np.linalg.lstsq(data.M.numpy(), data.target.numpy(), rcond=None)[0]
+def _ids(case):
+    return case[0] + "".join(f"-{k}" for k in case[1])
 
 
 @pytest.mark.parametrize("cost", ["ls", "p"])
 def test_theta_starts_at_the_model_only_least_squares(small_dataset, cost):
     model = train(small_dataset, options=TrainingOptions(cost=cost, **NO_STEPS))
-    np.testing.assert_allclose(model.theta, _least_squares(small_dataset), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(model.theta, least_squares_theta(stack_dataset(small_dataset, "r,dr,d2r")),
+                               rtol=1e-10, atol=1e-12)
 
 
 def test_theta_can_start_at_zero(small_dataset):
@@ -39,41 +44,99 @@ def test_unknown_theta_init_is_refused():
         TrainingOptions(theta_init="random")
 
 
-@pytest.mark.parametrize("cost,region", [("ls", None), ("p", None), ("p", "dr=-0.6:0.6"), ("pinf", None)])
-def test_output_layer_solve_is_the_exact_optimum(small_dataset, cost, region):
-    """After the solve, the cost's gradient in θ and W_L vanishes (in θ only where θ is free)."""
-    opts = TrainingOptions(cost=cost, lam=0.01 if cost == "p" else 0.0, region=region, seed=3,
-                           lbfgs_iterations=5, max_iterations=20, polish_iterations=0)
-    model = train(small_dataset, options=opts)
-    data = stack_dataset(small_dataset, BASIS)
+def test_training_does_not_touch_the_callers_random_state(small_dataset):
+    torch.manual_seed(123)
+    before = torch.random.get_rng_state()
+    a = train(small_dataset, options=TrainingOptions(seed=4, lbfgs_iterations=3))
+    assert torch.equal(torch.random.get_rng_state(), before)
+    b = train(small_dataset, options=TrainingOptions(seed=4, lbfgs_iterations=3))
+    np.testing.assert_array_equal(a.theta, b.theta)  # the seed alone decides
+
+
+def _loss_and_grads(model, data, opts, cost):
     net = model.network.requires_grad_(True)
     theta = torch.tensor(model.theta, requires_grad=True)
-    out = net(data.inputs)
-    loss = {"ls": lambda: cost_ls(theta, out, data), "p": lambda: cost_p(theta, out, data, 0.01),
-            "pinf": lambda: cost_pinf(theta, out, data)}[cost]()
-    if region:
-        virtual = torch.from_numpy(sample_outside(RegionSpec.parse(region, BASIS), data.inputs.numpy(), BASIS,
+    loss = cost_spec(cost).loss(theta, net(data.inputs), data, opts.lam)
+    if opts.region:
+        virtual = torch.from_numpy(sample_outside(RegionSpec.parse(opts.region, INPUTS), data.inputs.numpy(), INPUTS,
                                                   n_samples=opts.outside_samples, seed=opts.seed))
         loss = loss + outside_region_penalty(net(virtual), opts.outside_weight)
-    g_theta, g_w = torch.autograd.grad(loss, [theta, net.output_layer.weight])
+    return torch.autograd.grad(loss, [theta, net.output_layer.weight], allow_unused=True)
+
+
+@pytest.mark.parametrize("case", NETWORK_CASES, ids=_ids)
+def test_closed_form_step_is_the_exact_optimum_of_every_cost(small_dataset, case):
+    """The rows the closed-form step derives from a cost's spec agree with the cost's own loss.
+
+    After the step the gradient in W_L vanishes, and in θ where the cost trains
+    it; before the step it did not (the step is not trivially at rest).
+    """
+    cost, extra = case
+    opts = TrainingOptions(cost=cost, lam=0.01 if cost == "p" else 0.0, seed=3, lbfgs_iterations=5,
+                           variable_projection=False, **extra)
+    data = stack_dataset(small_dataset, "r,dr,d2r")
     scale = float(data.target.pow(2).mean())
+    solved = train(small_dataset, options=opts)
+    g_theta, g_w = _loss_and_grads(solved, data, opts, cost)
     assert float(g_w.abs().max()) < 1e-10 * scale
-    if cost != "pinf":
+    if cost_spec(cost).trains_theta and "fixed_theta" not in extra:
         assert float(g_theta.abs().max()) < 1e-10 * scale
-    # and a non-trivial step: the gradient before the solve was not already zero
-    before = train(small_dataset, options=opts.replace(output_layer_solve=False))
-    assert before.metadata["training"]["final_loss"] > model.metadata["training"]["final_loss"]
+    _, g_w_before = _loss_and_grads(train(small_dataset, options=opts.replace(output_layer_solve=False)), data,
+                                    opts, cost)
+    assert float(g_w_before.abs().max()) > 1e-6 * scale
+
+
+@pytest.mark.parametrize("case", NETWORK_CASES, ids=_ids)
+def test_normal_equations_agree_with_the_exact_solve(small_dataset, case):
+    """Variable projection's fast solve gives what the exact least squares gives, for every cost and option."""
+    cost, extra = case
+    opts = TrainingOptions(cost=cost, lam=0.3 if cost == "p" else 0.0, seed=1, outside_weight=2.0, **extra, **NO_STEPS)
+    model = train(small_dataset, options=opts)
+    data = stack_dataset(small_dataset, "r,dr,d2r")
+    virtual = None
+    if opts.region:
+        virtual = torch.from_numpy(sample_outside(RegionSpec.parse(opts.region, INPUTS), data.inputs.numpy(), INPUTS,
+                                                  n_samples=opts.outside_samples, seed=opts.seed))
+    theta0 = torch.tensor(opts.fixed_theta, dtype=torch.float64) if opts.fixed_theta else torch.from_numpy(least_squares_theta(data))
+    exact_theta, exact_w = solve_theta_and_output_layer(model.network, theta0.numpy(), data, opts, virtual)
+    with torch.no_grad():
+        h = model.network.last_hidden(data.inputs)
+        hv = model.network.last_hidden(virtual) if virtual is not None else None
+        theta, w = _NormalEquations(cost_spec(cost), opts, data).solve(h, hv, theta0)
+    np.testing.assert_allclose(w.numpy(), exact_w, rtol=1e-6, atol=1e-8 * np.abs(exact_w).max())
+    np.testing.assert_allclose(theta.numpy(), exact_theta, rtol=1e-8, atol=1e-10)
+
+
+def test_variable_projection_reaches_a_lower_cost_than_plain_lbfgs_in_the_same_iterations(small_dataset):
+    plain = train(small_dataset, options=TrainingOptions(lbfgs_iterations=40, variable_projection=False, seed=2))
+    projected = train(small_dataset, options=TrainingOptions(lbfgs_iterations=40, seed=2))
+    assert projected.metadata["training"]["final_loss"] < plain.metadata["training"]["final_loss"]
 
 
 def test_corollary_1_exactly_on_a_linear_plant(small_dataset):
     """Linear plant: J_P gives θ = a and C_φ = 0 on the data, to round-off, after a short training."""
-    from pgnn_ffw_ros.core.datasets import Dataset, Trajectory
-
     plant = StribeckPlant(stribeck_damping=1.0)
     fs = small_dataset.sample_rate
-    linear = Dataset([Trajectory(t.trajectory_id, t.t, t.r, plant.inverse(t.r, fs)) for t in small_dataset.trajectories], fs)
-    model = train(linear, options=TrainingOptions(cost="p", max_iterations=50))
+    linear = Dataset([Trajectory(t.trajectory_id, t.t, t.r, plant.inverse(t.r, fs))
+                      for t in small_dataset.trajectories], fs)
+    model = train(linear, options=TrainingOptions(cost="p", lbfgs_iterations=30))
     a = plant.linear_coefficients
     assert np.linalg.norm(model.theta - a) / np.linalg.norm(a) < 1e-9
     out = model(small_dataset.trajectories[0].r)
     assert np.linalg.norm(out.f_C) / np.linalg.norm(out.f) < 1e-9
+
+
+def test_the_papers_procedure_is_still_available(small_dataset):
+    """L-BFGS 50, Adam to the tolerance rule, no variable projection: the options of Section V."""
+    opts = TrainingOptions(lbfgs_iterations=50, variable_projection=False, max_iterations=120, polish_iterations=10)
+    st = train(small_dataset, options=opts).metadata["training"]
+    assert st["lbfgs_iterations"] == 50 and st["adam_iterations"] == 120 and st["polish_iterations"] == 10
+
+
+def test_a_non_finite_loss_fails_the_training(small_dataset):
+    with pytest.raises(TrainingError, match="not finite"):
+        train(small_dataset, options=TrainingOptions(lam=1e308, lbfgs_iterations=3))
+    huge = Dataset([Trajectory(t.trajectory_id, t.t, t.r, t.f * 1e308) for t in small_dataset.trajectories],
+                   small_dataset.sample_rate, source="mem")
+    with pytest.raises(DatasetError, match=r"trajectory '0': f: sample \d+ is (inf|-inf|.*overflow)"):
+        train(huge, options=TrainingOptions(lbfgs_iterations=3))

@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """How well a cost determines ``θ``: its profile along each coefficient.
 
 Section III of the paper argues that ``J_LS`` leaves ``θ`` non-unique,
@@ -33,10 +35,10 @@ import numpy as np
 import torch
 
 from .costs import StackedData
-from .datasets import Dataset, preprocess
+from .data import Dataset, preprocess
 from .errors import TrainingConfigError
 from .signals import DEFAULT_BASIS, Basis
-from .training import TrainingOptions, stack_dataset, train
+from .training import TrainingOptions, least_squares_theta, stack_dataset, train
 
 __all__ = ["ThetaProfile", "theta_profile", "jp_cost_floor"]
 
@@ -50,7 +52,8 @@ def jp_cost_floor(dataset: Dataset, theta, *, lam: float, basis: "Basis | str | 
     basis = Basis.parse(basis)
     theta = np.asarray(theta, dtype=np.float64)
     if theta.shape != (basis.size,):
-        raise TrainingConfigError(f"theta has shape {theta.shape}; the basis {list(basis.names)} needs ({basis.size},)")
+        raise TrainingConfigError(f"theta has shape {theta.shape}; the basis {list(basis.names)} needs ({basis.size},)",
+                                  option="theta")
     return _floor(stack_dataset(dataset, basis), theta, lam)
 
 
@@ -105,11 +108,11 @@ class ThetaProfile:
 
 
 def _held_loss(args) -> float:
-    dataset, basis, options = args
-    return float(train(dataset, basis=basis, options=options).metadata["training"]["final_loss"])
+    dataset, options = args
+    return float(train(dataset, options=options).metadata["training"]["final_loss"])
 
 
-def theta_profile(dataset: Dataset, *, basis: "Basis | str | Sequence[str]" = DEFAULT_BASIS,
+def theta_profile(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" = None,
                   options: TrainingOptions | None = None, offsets: Iterable[float] = (-0.1, 0.1),
                   map: Callable = map) -> ThetaProfile:
     """Profile the cost of ``options`` (``ls`` or ``p``) along each coefficient of ``θ``.
@@ -118,6 +121,7 @@ def theta_profile(dataset: Dataset, *, basis: "Basis | str | Sequence[str]" = DE
     ----------
     dataset : Dataset
     basis : Basis or names, keyword-only
+        Overrides ``options.basis``.
     options : TrainingOptions, keyword-only
         The cost and the training; ``fixed_theta`` is set here.
     offsets : iterable of float, keyword-only
@@ -131,16 +135,19 @@ def theta_profile(dataset: Dataset, *, basis: "Basis | str | Sequence[str]" = DE
     ThetaProfile
     """
     options = options or TrainingOptions()
+    if basis is not None:
+        options = options.replace(basis=Basis.parse(basis).names)
     if options.cost not in ("ls", "p"):
-        raise TrainingConfigError(f"a θ profile needs cost 'ls' or 'p', not {options.cost!r}")
-    basis = Basis.parse(basis)
+        raise TrainingConfigError(f"a θ profile needs cost 'ls' or 'p', not {options.cost!r}", option="cost")
+    basis = options.basis_spec
     offsets = np.asarray(list(offsets), dtype=np.float64)
     if offsets.size == 0 or not np.all(np.isfinite(offsets)) or np.any(offsets == 0):
-        raise TrainingConfigError(f"offsets must be finite and nonzero, got {offsets.tolist()}")
+        raise TrainingConfigError(f"offsets must be finite and nonzero, got {offsets.tolist()}", option="offsets")
     # Preprocess once, so that the trainings, θ_c and the floors all see the same data.
     dataset = preprocess(dataset, lowpass_hz=options.lowpass_hz, decimate=options.decimate)
     options = options.replace(lowpass_hz=None, decimate=1)
-    center = train(dataset, basis=basis, options=TrainingOptions(cost="model")).theta
+    data = stack_dataset(dataset, basis)  # once: each stacking validates and factorises every trajectory
+    center = least_squares_theta(data)
     step = float(np.linalg.norm(center))
     if step == 0:
         raise TrainingConfigError("the model-only θ is zero: there is no scale to profile along")
@@ -150,10 +157,9 @@ def theta_profile(dataset: Dataset, *, basis: "Basis | str | Sequence[str]" = DE
             theta = center.copy()
             theta[axis] += d * step
             points.append(theta)
-    jobs = [(dataset, basis, options.replace(fixed_theta=tuple(p))) for p in points]
+    jobs = [(dataset, options.replace(fixed_theta=tuple(p))) for p in points]
     losses = np.array(list(map(_held_loss, jobs)))
     lam = options.lam if options.cost == "p" else 0.0
-    data = stack_dataset(dataset, basis)  # once: each stacking validates and factorises every trajectory
     floors = np.array([_floor(data, p, lam) if lam > 0 else 0.0 for p in points])
     shape = (basis.size, offsets.size)
     return ThetaProfile(basis_names=tuple(basis.names), cost=options.cost, lam=float(lam), center=center,

@@ -1,8 +1,10 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """The feedforward filter ``F_θ,φ = M_θ + C_φ`` (eqs. 8–11).
 
 * :class:`Approximator` is ``C_φ`` of Definition 2: a feedforward network on
-  ``r̃`` whose last layer has no bias, with the input normalisation fitted on
-  the dataset kept inside it as buffers.
+  chosen signals of ``r̃`` whose last layer has no bias, with the input
+  normalisation fitted on the dataset kept inside it as buffers.
 * :class:`FeedforwardFilter` combines it with ``θ`` of the physics model
   ``M_θ(r) = θᵀ r̃`` (eq. 9) and evaluates the whole filter on a finite
   reference, optionally projecting the network output with ``Π₂(r)``
@@ -12,7 +14,7 @@
 from __future__ import annotations
 
 import itertools
-
+import math
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -20,13 +22,19 @@ import numpy as np
 import torch
 from torch import nn
 
-from .errors import TrainingConfigError
+from .costs import cost_spec
+from .errors import SignalError, TrainingConfigError
 from .projection import ModelSpaceProjector
-from .signals import Basis, check_full_rank, check_sample_rate, check_signal, discrete_derivatives, regressor
+from .signals import (DERIVATIVE_NAMES, Basis, check_full_rank, check_sample_rate, check_signal, derivative_order,
+                      discrete_derivatives, regressor)
+from .timebase import check_rate
 
 __all__ = [
     "ACTIVATIONS",
-    "COSTS",
+    "MAX_HIDDEN_LAYERS",
+    "MAX_LAYER_WIDTH",
+    "PROJECTION_CHOICES",
+    "DEFAULT_PROJECTION",
     "Approximator",
     "FeedforwardFilter",
     "FeedforwardOutput",
@@ -35,29 +43,57 @@ __all__ = [
 
 #: Activation functions ``σ`` of Definition 2.
 ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU, "sigmoid": nn.Sigmoid}
+#: Bounds on the architecture: far above any feedforward network, far below what exhausts memory.
+MAX_HIDDEN_LAYERS = 16
+MAX_LAYER_WIDTH = 1024
+#: Whether inference projects the network output with Π₂(r): ``auto`` follows the model
+#: (always for a J_P,∞ model; otherwise its recorded recommendation, else no).
+PROJECTION_CHOICES = ("auto", "true", "false")
+#: The one default of the node and the command line.
+DEFAULT_PROJECTION = "true"
 
-#: The parametrisations and their costs: ``model`` (M_θ alone with J_LS),
-#: ``ls`` (J_LS, eq. 7), ``p`` (J_P, eq. 16), ``pinf`` (J_P,∞, eq. 21).
-COSTS = ("model", "ls", "p", "pinf")
+
+def network_inputs(reference, sample_rate: float, names: Sequence[str]) -> np.ndarray:
+    """The network's input signals (``names`` from :data:`DERIVATIVE_NAMES`) for every sample: ``(N, len(names))``.
+
+    The array is a transposed (Fortran-ordered) view: the network normalises it
+    and transposes it back, so its feature-major products read contiguous rows.
+    """
+    order = max(derivative_order(n) for n in names)
+    d = discrete_derivatives(reference, sample_rate, order)
+    return d[[derivative_order(n) for n in names]].T
 
 
-def network_inputs(reference, sample_rate: float, basis: Basis) -> np.ndarray:
-    """``r̃(k)`` for every sample, the input of ``C_φ``: shape ``(N, len(basis.network_inputs))``."""
-    return discrete_derivatives(reference, sample_rate, basis.max_order).T
+def _linear(n_in: int, n_out: int, *, bias: bool, generator: torch.Generator | None) -> nn.Linear:
+    """``nn.Linear``'s own initialisation, drawn from ``generator`` instead of the global random state."""
+    if generator is None:
+        return nn.Linear(n_in, n_out, bias=bias, dtype=torch.float64)
+    with torch.random.fork_rng(devices=[]):  # the constructor's own draw must not touch the caller's state
+        layer = nn.Linear(n_in, n_out, bias=bias, dtype=torch.float64)
+    nn.init.kaiming_uniform_(layer.weight, a=math.sqrt(5), generator=generator)
+    if bias:
+        bound = 1.0 / math.sqrt(n_in)
+        nn.init.uniform_(layer.bias, -bound, bound, generator=generator)
+    return layer
 
 
 class Approximator(nn.Module):
-    """``C_φ(r̃) = W_L σ(W_{L-1} ⋯ σ(W_0 z + b_0) ⋯ + b_{L-1})`` with ``z = (r̃ − μ)/s``.
+    """``C_φ(x) = W_L σ(W_{L-1} ⋯ σ(W_0 z + b_0) ⋯ + b_{L-1})`` with ``z = (x − μ)/s``.
 
     Parameters
     ----------
     n_inputs : int
-        Length of ``r̃``.
+        Number of input signals.
     hidden : sequence of int
         Widths of the hidden layers (the paper: ``(5, 5)``).
     activation : {"tanh", "relu", "sigmoid"}
     input_mean, input_scale : array_like, optional
         The normalisation ``μ, s``, fitted on the dataset (default 0 and 1).
+    input_names : sequence of str, optional
+        Which signals of ``r̃`` the inputs are (default ``r, dr, …`` in order).
+    generator : torch.Generator, optional
+        Draws the initial weights (``nn.Linear``'s scheme) without touching the
+        global random state.
 
     Notes
     -----
@@ -66,22 +102,30 @@ class Approximator(nn.Module):
     """
 
     def __init__(self, n_inputs: int, hidden: Sequence[int] = (5, 5), activation: str = "tanh",
-                 input_mean=None, input_scale=None):
+                 input_mean=None, input_scale=None, *, input_names: Sequence[str] | None = None,
+                 generator: torch.Generator | None = None):
         super().__init__()
         hidden = tuple(int(h) for h in hidden)
-        if not hidden or any(h < 1 for h in hidden):
-            raise TrainingConfigError(f"hidden layer widths must be positive integers, got {hidden}")
+        if not hidden or len(hidden) > MAX_HIDDEN_LAYERS or any(not 1 <= h <= MAX_LAYER_WIDTH for h in hidden):
+            raise TrainingConfigError(f"hidden needs 1 to {MAX_HIDDEN_LAYERS} widths, each 1 to {MAX_LAYER_WIDTH}, "
+                                      f"got {hidden}", option="hidden")
         if activation not in ACTIVATIONS:
-            raise TrainingConfigError(f"unknown activation {activation!r}; choose from {list(ACTIVATIONS)}")
+            raise TrainingConfigError(f"unknown activation {activation!r}; choose from {list(ACTIVATIONS)}",
+                                      option="activation")
+        names = tuple(input_names) if input_names is not None else DERIVATIVE_NAMES[:int(n_inputs)]
+        if len(names) != int(n_inputs) or any(n not in DERIVATIVE_NAMES for n in names):
+            raise TrainingConfigError(f"network inputs {list(names)} do not match n_inputs {n_inputs}",
+                                      option="network_inputs")
         self.n_inputs = int(n_inputs)
+        self.input_names = names
         self.hidden = hidden
         self.activation = activation
         layers: list[nn.Module] = []
         width = self.n_inputs
         for h in hidden:
-            layers += [nn.Linear(width, h, dtype=torch.float64), ACTIVATIONS[activation]()]
+            layers += [_linear(width, h, bias=True, generator=generator), ACTIVATIONS[activation]()]
             width = h
-        layers.append(nn.Linear(width, 1, bias=False, dtype=torch.float64))
+        layers.append(_linear(width, 1, bias=False, generator=generator))
         self.layers = nn.Sequential(*layers)
         mean = torch.zeros(self.n_inputs, dtype=torch.float64) if input_mean is None else torch.as_tensor(input_mean, dtype=torch.float64)
         scale = torch.ones(self.n_inputs, dtype=torch.float64) if input_scale is None else torch.as_tensor(input_scale, dtype=torch.float64)
@@ -102,23 +146,34 @@ class Approximator(nn.Module):
         """``W_L``, the last layer: linear and without bias."""
         return self.layers[-1]
 
-    def last_hidden(self, inputs: torch.Tensor) -> torch.Tensor:
-        """The last hidden layer's activations, feature-major: shape ``(width, N)``.
-
-        ``C_φ(r̃) = W_L h(r̃)``, so for fixed hidden layers the network output is
-        linear in ``W_L`` (used by the closed-form output-layer step of training).
-        """
+    def hidden_of_normalised(self, z: torch.Tensor) -> torch.Tensor:
+        """The last hidden layer on normalised, feature-major inputs ``z`` (n_inputs × N): ``(width, N)``."""
+        h = z
         # Feature-major (width × N) products: with widths of 3-5 and N ~ 5e4,
-        # one float64 GEMM is ~17x faster this way round than on (N × width)
-        # activations; the whole J_P step gains ~15% (benchmarks/bench_core.py).
-        h = ((inputs - self.input_mean) / self.input_scale).T
+        # one float64 GEMM is ~17x faster this way round than on (N × width).
         for layer in itertools.islice(self.layers, len(self.layers) - 1):  # no list per call: this is the hot path
             h = torch.addmm(layer.bias.unsqueeze(1), layer.weight, h) if isinstance(layer, nn.Linear) else layer(h)
         return h
 
+    def normalise(self, inputs: torch.Tensor) -> torch.Tensor:
+        """``z = (x − μ)/s`` of sample-major inputs (N × n_inputs), feature-major and contiguous: ``(n_inputs, N)``."""
+        return ((inputs - self.input_mean) / self.input_scale).T.contiguous()
+
+    def last_hidden(self, inputs: torch.Tensor) -> torch.Tensor:
+        """The last hidden layer's activations, feature-major: shape ``(width, N)``.
+
+        ``C_φ(x) = W_L h(x)``, so for fixed hidden layers the network output is
+        linear in ``W_L`` (used by the closed-form output-layer step of training).
+        """
+        return self.hidden_of_normalised(((inputs - self.input_mean) / self.input_scale).T)
+
     def forward(self, inputs: torch.Tensor) -> torch.Tensor:
         """Network output for each row of ``inputs`` (N×n_inputs), shape ``(N,)``."""
         return (self.output_layer.weight @ self.last_hidden(inputs)).squeeze(0)
+
+    def forward_normalised(self, z: torch.Tensor) -> torch.Tensor:
+        """The output for inputs already normalised by :meth:`normalise` (training normalises its data once)."""
+        return (self.output_layer.weight @ self.hidden_of_normalised(z)).squeeze(0)
 
 
 @dataclass(frozen=True)
@@ -143,11 +198,12 @@ class FeedforwardFilter:
     network : Approximator or None
         ``None`` for the model-only parametrisation.
     cost : str
-        One of :data:`COSTS`.
+        One of :data:`~pgnn_ffw_ros.core.costs.COSTS`.
     lam : float
         ``λ`` of ``J_P`` (ignored by the other costs).
     metadata : dict
-        Training statistics, dataset fingerprint, training options.
+        Training statistics, dataset fingerprint, training options, and the
+        recommendation on projection (``metadata["projection"]["project"]``).
     """
 
     basis: Basis
@@ -166,49 +222,81 @@ class FeedforwardFilter:
             raise TrainingConfigError(
                 f"theta has {self.theta.size} entries but the basis {list(self.basis.names)} has {self.basis.size}"
             )
-        if self.cost not in COSTS:
-            raise TrainingConfigError(f"unknown cost {self.cost!r}; choose from {list(COSTS)}")
-        if (self.network is None) != (self.cost == "model"):
-            raise TrainingConfigError("a network is needed for every cost except 'model', and only then")
+        spec = cost_spec(self.cost)
+        if (self.network is not None) != spec.uses_network:
+            raise TrainingConfigError(f"cost {self.cost!r} {'needs' if spec.uses_network else 'has no'} network")
 
     @property
     def theta_by_name(self) -> dict[str, float]:
         """``θ`` as a map from basis name to value."""
         return {n: float(v) for n, v in zip(self.basis.names, self.theta)}
 
-    def projects_by_default(self) -> bool:
-        """A ``J_P,∞`` network was trained as ``Q_φ`` and is only meaningful projected."""
-        return self.cost == "pinf"
+    @property
+    def network_input_names(self) -> tuple[str, ...]:
+        """The signals the network sees (empty for the model-only filter)."""
+        return self.network.input_names if self.network is not None else ()
 
-    def __call__(self, reference, *, project_network_output: bool | None = None) -> FeedforwardOutput:
+    def projects(self, project_network_output: "bool | str | None" = None) -> bool:
+        """Whether a call projects the network output with ``Π₂(r)``.
+
+        ``True``/``"true"`` and ``False``/``"false"`` decide, except that a
+        ``J_P,∞`` model is always projected; ``None``/``"auto"`` follows the
+        model: ``J_P,∞``, else the recommendation recorded at training.
+        """
+        if self.network is None:
+            return False
+        if cost_spec(self.cost).projects_network:
+            return True
+        choice = {"true": True, "false": False, "auto": None}.get(project_network_output, project_network_output)
+        if choice is None:
+            return bool((self.metadata.get("projection") or {}).get("project", False))
+        return bool(choice)
+
+    def __call__(self, reference, *, sample_rate: float | None = None,
+                 project_network_output: "bool | str | None" = None) -> FeedforwardOutput:
         """Feedforward for one whole finite reference.
 
         .. math:: f = M(\\underline r)\\theta + \\Pi_2(\\underline r)^{p}\\,C_\\phi(\\underline r)
 
-        where the projection ``Π₂`` is applied (``p = 1``) if
-        ``project_network_output`` is true, or, when it is ``None``, if the
-        model was trained with ``J_P,∞`` (eq. 21).  A ``J_P,∞`` model is
-        always projected.
+        where the projection ``Π₂`` is applied (``p = 1``) as :meth:`projects` says.
+
+        Parameters
+        ----------
+        reference : array_like, shape (N,)
+        sample_rate : float, optional
+            The reference's rate; it must equal the model's ``f_s``.
+        project_network_output : bool or {"auto", "true", "false"}, optional
 
         Raises
         ------
         SignalError
-            For NaN/inf samples, ``N ≤ N_θ`` samples, or a rank-deficient
-            ``M(r)`` when projecting.
+            For another sample rate, NaN/inf samples, ``N ≤ N_θ`` samples, a
+            rank-deficient ``M(r)`` when projecting, or a non-finite output
+            (a reference or a model so large that the filter overflows).
         """
+        if sample_rate is not None:
+            check_rate(check_sample_rate(sample_rate), self.sample_rate, what="the reference",
+                       expected_what="the model was trained", error=SignalError)
         # N > N_θ as in Assumption 3: a shorter "trajectory" is not a reference.
         r = check_signal(reference, name="reference", min_length=self.basis.size + 1)
         M = regressor(r, self.sample_rate, self.basis)
-        f_M = M @ self.theta
+        with np.errstate(over="ignore", invalid="ignore"):
+            f_M = M @ self.theta
         if self.network is None:
             f_C = np.zeros_like(f_M)
         else:
-            project = self.projects_by_default() or bool(project_network_output)
-            x = torch.from_numpy(network_inputs(r, self.sample_rate, self.basis))
+            x = torch.from_numpy(network_inputs(r, self.sample_rate, self.network.input_names))
             with torch.no_grad():
                 c = self.network(x)
-                if project:
+                if self.projects(project_network_output):
                     check_full_rank(M, self.basis)
                     c = ModelSpaceProjector([M]).project_out_model_space(c)
             f_C = c.numpy()
-        return FeedforwardOutput(f=f_M + f_C, f_M=f_M, f_C=f_C)
+        with np.errstate(over="ignore", invalid="ignore"):
+            f = f_M + f_C
+        bad = np.flatnonzero(~np.isfinite(f))
+        if bad.size:
+            raise SignalError(f"the filter's output is not finite at sample {int(bad[0])} (f_M = {f_M[bad[0]]!r}, "
+                              f"f_C = {f_C[bad[0]]!r}): the model or the reference overflows")
+        return FeedforwardOutput(f=f, f_M=f_M, f_C=f_C)
+

@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """The mass-damper plant with Stribeck-like friction of Section V (eq. 23).
 
 .. math:: m\\,y^{(2)}(k) + c_1 y^{(1)}(k)
@@ -5,27 +7,29 @@
           + k_s\\,y(k) = f(k)
 
 with the discrete derivatives of eq. (3).  ``k_s`` (``stiffness``) is 0 in the
-paper; it gives the spring of issue 4's hard case.  The linear part has
-coefficients ``a = [k_s, c_1, m]`` on the basis ``r, dr, d2r`` and the
-nonlinearity is ``g(ẏ) = (c_2 − c_1) ẏ / cosh(α ẏ)``.  With ``c_2 = c_1`` the
-plant is linear, through the same code.
+paper; it gives the spring of the hard case.  The linear part has coefficients
+``a = [k_s, c_1, m]`` on the basis ``r, dr, d2r`` and the nonlinearity is
+``g(ẏ) = (c_2 − c_1) ẏ / cosh(α ẏ)``.  With ``c_2 = c_1`` the plant is linear,
+through the same code.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.optimize import brentq
 
-from .errors import PlantError
+from .errors import OptionError, PlantError
+from .options import option, validate_fields
 from .signals import check_sample_rate, check_signal, discrete_derivatives
 
-__all__ = ["StribeckPlant"]
+__all__ = ["StribeckPlant", "DIVERGENCE_LIMIT"]
 
 # min over x of d/dx [x sech x] = sech x (1 − x tanh x), reached near x ≈ 1.5434.
 _MIN_SLOPE_XSECHX = -0.22371
+#: A simulation whose position or velocity exceeds this [m, m/s] has diverged.
+DIVERGENCE_LIMIT = 1e9
 
 
 def _sech(x):
@@ -36,37 +40,19 @@ def _sech(x):
 
 @dataclass(frozen=True)
 class StribeckPlant:
-    """Parameters of eq. (23); the defaults are the paper's ``m=5, c₁=1, c₂=20, α=20``.
+    """Parameters of eq. (23); the defaults are the paper's ``m=5, c₁=1, c₂=20, α=20``."""
 
-    Parameters
-    ----------
-    mass : float
-        ``m`` [kg], > 0.
-    viscous_damping : float
-        ``c₁`` [N s/m], the damping at high speed.
-    stribeck_damping : float
-        ``c₂`` [N s/m], the damping at zero speed.
-    stribeck_alpha : float
-        ``α`` [s/m], how fast the damping falls from ``c₂`` to ``c₁``; ≥ 0.
-    stiffness : float
-        ``k_s`` [N/m], a spring to ground (0 in the paper).
-    """
-
-    mass: float = 5.0
-    viscous_damping: float = 1.0
-    stribeck_damping: float = 20.0
-    stribeck_alpha: float = 20.0
-    stiffness: float = 0.0
+    mass: float = option(5.0, "m [kg]", "float", low=0.0, low_open=True)
+    viscous_damping: float = option(1.0, "c₁ [N s/m], the damping at high speed", "float")
+    stribeck_damping: float = option(20.0, "c₂ [N s/m], the damping at zero speed", "float")
+    stribeck_alpha: float = option(20.0, "α [s/m], how fast the damping falls from c₂ to c₁", "float", low=0.0)
+    stiffness: float = option(0.0, "k_s [N/m], a spring to ground (0 in the paper)", "float")
 
     def __post_init__(self) -> None:
-        for name in ("mass", "viscous_damping", "stribeck_damping", "stribeck_alpha", "stiffness"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise PlantError(f"{name} must be a finite number, got {v!r}")
-        if self.mass <= 0:
-            raise PlantError(f"mass must be > 0, got {self.mass}")
-        if self.stribeck_alpha < 0:
-            raise PlantError(f"stribeck_alpha must be >= 0, got {self.stribeck_alpha}")
+        validate_fields(self, OptionError)
+
+    def replace(self, **changes) -> "StribeckPlant":
+        return replace(self, **changes)
 
     @property
     def linear_coefficients(self) -> np.ndarray:
@@ -92,69 +78,102 @@ class StribeckPlant:
         d = discrete_derivatives(reference, sample_rate, 2)
         return self.linear_coefficients @ d + self.nonlinearity(d[1])
 
-    def _check_solvable(self, fs: float) -> float:
-        """The slope of the per-step equation in ``ẏ(k)``; it must stay > 0 for a unique solution."""
+    def check_solvable(self, sample_rate: float) -> float:
+        """The least slope of the per-step equation in ``ẏ(k)``; it must be > 0 for a unique solution.
+
+        Raises
+        ------
+        OptionError
+            When the parameters make the implicit step ambiguous at this rate.
+        """
+        fs = check_sample_rate(sample_rate)
         lin = self.mass * fs + self.viscous_damping + self.stiffness / fs
         dc = self.stribeck_damping - self.viscous_damping
         worst = dc * _MIN_SLOPE_XSECHX if dc > 0 else dc
         if lin + worst <= 0:
-            raise PlantError(
+            raise OptionError(
                 f"the implicit step has no unique solution at f_s = {fs} Hz: "
                 f"m f_s + c₁ + k_s/f_s = {lin:.6g} does not dominate the friction slope {worst:.6g}"
             )
-        return lin
+        return lin + worst
 
-    def simulate(self, force, sample_rate: float, *, initial_position: float = 0.0,
-                 initial_velocity: float = 0.0, return_velocity: bool = False):
-        """Forward simulation of eq. (23) from a force sequence.
+    def stepper(self, sample_rate: float):
+        """A function ``step(force, y_prev, v_prev) -> (y, v)`` advancing eq. (23) by one sample.
 
-        The discrete ODE is implicit in ``y(k)``: with ``v = ẏ(k)``,
-        ``y(k) = y(k−1) + v/f_s`` and ``ÿ(k) = f_s (v − ẏ(k−1))``, each step
-        solves the scalar equation
+        The discrete ODE is implicit: with ``v = ẏ(k)``, ``y(k) = y(k−1) + v/f_s``
+        and ``ÿ(k) = f_s (v − ẏ(k−1))``, each step solves the scalar equation
 
         .. math:: (m f_s + c_1 + k_s/f_s)\\, v + g(v) = f(k) - k_s y(k-1) + m f_s\\,\\dot y(k-1)
 
-        by Newton's method, with Brent's method as the fall-back.  Before the
-        first sample the plant is at ``initial_position`` with discrete velocity
-        ``initial_velocity`` (0: at rest), so a stream can be simulated in pieces.
+        by Newton's method safeguarded with bisection: its left side is strictly
+        increasing (:meth:`check_solvable`), so the root is bracketed by
+        ``|v| ≤ |rhs| / min slope`` and the iteration always converges.  Plain
+        floats throughout: this runs once per sample.
+        """
+        min_slope = self.check_solvable(sample_rate)
+        fs = float(sample_rate)
+        inv_fs = 1.0 / fs
+        lin = self.mass * fs + self.viscous_damping + self.stiffness / fs
+        dc = self.stribeck_damping - self.viscous_damping
+        alpha, m_fs, ks = self.stribeck_alpha, self.mass * fs, self.stiffness
+        exp, fabs = math.exp, math.fabs
+
+        def step(force: float, y_prev: float, v_prev: float) -> tuple[float, float]:
+            rhs = force - ks * y_prev + m_fs * v_prev
+            bound = fabs(rhs) / min_slope * (1.0 + 1e-12) + 1e-300
+            lo, hi, v = -bound, bound, v_prev
+            if not lo < v < hi:
+                v = 0.0
+            for _ in range(100):
+                a = alpha * v
+                e = exp(-fabs(a))
+                e2 = e * e
+                s = 2.0 * e / (1.0 + e2)
+                th = (1.0 - e2) / (1.0 + e2)
+                res = lin * v + dc * v * s - rhs
+                if res > 0.0:
+                    hi = v
+                else:
+                    lo = v
+                new = v - res / (lin + dc * s * (1.0 - fabs(a) * th))
+                if not lo <= new <= hi:
+                    new = 0.5 * (lo + hi)  # Newton left the bracket: bisect
+                if fabs(new - v) <= 1e-15 * (1.0 + fabs(new)):
+                    v = new
+                    break
+                v = new
+            y = y_prev + v * inv_fs
+            if not (fabs(y) <= DIVERGENCE_LIMIT and fabs(v) <= DIVERGENCE_LIMIT):
+                raise PlantError(f"the simulation diverged (|y| = {fabs(y):.3g} m, |ẏ| = {fabs(v):.3g} m/s "
+                                 f"beyond {DIVERGENCE_LIMIT:g}); check the input and, in closed loop, the gains")
+            return y, v
+
+        return step
+
+    def simulate(self, force, sample_rate: float, *, initial_position: float = 0.0,
+                 initial_velocity: float = 0.0, return_velocity: bool = False):
+        """Forward simulation of eq. (23) from a force sequence (open loop).
+
+        Before the first sample the plant is at ``initial_position`` with
+        discrete velocity ``initial_velocity`` (0: at rest), so a stream can be
+        simulated in pieces.
 
         Returns
         -------
         numpy.ndarray, shape (N,)
             The output ``y``; with ``return_velocity`` also ``ẏ`` (eq. 3).
+
+        Raises
+        ------
+        PlantError
+            When the simulation diverges.
         """
         f = check_signal(force, name="force")
-        fs = check_sample_rate(sample_rate)
-        lin = self._check_solvable(fs)
-        dc = self.stribeck_damping - self.viscous_damping
-        alpha = self.stribeck_alpha
-        m_fs = self.mass * fs
-        ks = self.stiffness
-        y = np.empty(f.size)
-        vel = np.empty(f.size)
-        y_prev = float(initial_position)
-        v_prev = float(initial_velocity)
-
-        def h(v: float, rhs: float) -> float:
-            return lin * v + dc * v * float(_sech(alpha * v)) - rhs
-
-        for k in range(f.size):
-            rhs = float(f[k]) - ks * y_prev + m_fs * v_prev
-            v = v_prev
-            for _ in range(30):
-                s = float(_sech(alpha * v))
-                res = lin * v + dc * v * s - rhs
-                slope = lin + dc * s * (1.0 - alpha * v * math.tanh(alpha * v))
-                step = res / slope
-                v -= step
-                if abs(step) <= 1e-15 * max(1.0, abs(v)):
-                    break
-            else:
-                # |g(v)| <= |c₂ − c₁| |v|, so the root lies within this bracket.
-                bound = abs(rhs) / (lin - abs(dc)) if lin > abs(dc) else abs(rhs) / lin * 10 + 1.0
-                v = brentq(h, -bound - 1.0, bound + 1.0, args=(rhs,), xtol=1e-15, rtol=4 * np.finfo(float).eps)
-            y_prev = y_prev + v / fs
-            v_prev = v
-            y[k] = y_prev
-            vel[k] = v
+        step = self.stepper(sample_rate)
+        y_prev, v_prev = float(initial_position), float(initial_velocity)
+        ys, vs = [0.0] * f.size, [0.0] * f.size
+        for k, fk in enumerate(f.tolist()):
+            y_prev, v_prev = step(fk, y_prev, v_prev)
+            ys[k], vs[k] = y_prev, v_prev
+        y, vel = np.array(ys), np.array(vs)
         return (y, vel) if return_velocity else y

@@ -1,7 +1,10 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """The region ``X`` where the nonlinearity may live, and virtual samples outside it.
 
 Assumption 1 of the paper says ``g_y(r̃) = 0`` for ``r̃ ∉ X``; the paper only
-uses the model part of it.  This module (issue 4) turns the rest into data:
+uses the model part of it (and names the rest future work).  The outside-region
+penalty turns the rest into data:
 virtual inputs ``x_v ∉ X`` at which the training penalises the network output,
 ``μ · mean_v C_φ(x_v)²``, so that ``C_φ`` is zero where the system is linear.
 
@@ -9,8 +12,7 @@ A region is stated as
 
 * ``"auto"``: the box spanned by the data; ``C_φ`` must vanish beyond it (the
   paper's "outside the training dataset");
-* ``"dr=-0.6:0.6,d2r=-5:5"``: bounds on chosen network-input signals (names
-  from the basis' network inputs).  A virtual sample lies outside ``X`` when
+* ``"dr=-0.6:0.6,d2r=-5:5"``: bounds on chosen network-input signals.  A virtual sample lies outside ``X`` when
   at least one bounded coordinate is outside its interval.
 
 Every coordinate is drawn within ``range_multiple`` times the data's range
@@ -27,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import TrainingConfigError
-from .signals import Basis
+from typing import Sequence
 
 __all__ = ["RegionSpec", "sample_outside"]
 
@@ -40,40 +42,42 @@ class RegionSpec:
     bounds: tuple[tuple[str, float, float], ...] = ()
 
     @classmethod
-    def parse(cls, text: "str | RegionSpec", basis: Basis) -> "RegionSpec":
+    def parse(cls, text: "str | RegionSpec", inputs: Sequence[str]) -> "RegionSpec":
+        """Parse ``auto`` or ``SIGNAL=LO:HI[,...]`` with signals among the network ``inputs``."""
         if isinstance(text, RegionSpec):
             return text
         spec = str(text).strip()
         if spec == "auto":
             return cls(auto=True)
-        inputs = basis.network_inputs
+        inputs = tuple(inputs)
         bounds = []
         for item in filter(None, (s.strip() for s in spec.split(","))):
             name, sep, rng = item.partition("=")
             lo_s, sep2, hi_s = rng.partition(":")
             if not sep or not sep2:
-                raise TrainingConfigError(f"region item {item!r} is not SIGNAL=LO:HI (or use 'auto')")
+                raise TrainingConfigError(f"region item {item!r} is not SIGNAL=LO:HI (or use 'auto')", option="region")
             name = name.strip()
             if name not in inputs:
-                raise TrainingConfigError(f"region signal {name!r} is not a network input; choose from {list(inputs)}")
+                raise TrainingConfigError(f"region signal {name!r} is not a network input; choose from {list(inputs)}",
+                                          option="region")
             try:
                 lo, hi = float(lo_s), float(hi_s)
             except ValueError:
-                raise TrainingConfigError(f"region bounds in {item!r} are not numbers") from None
+                raise TrainingConfigError(f"region bounds in {item!r} are not numbers", option="region") from None
             if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-                raise TrainingConfigError(f"region bounds in {item!r} need finite LO < HI")
+                raise TrainingConfigError(f"region bounds in {item!r} need finite LO < HI", option="region")
             if any(b[0] == name for b in bounds):
-                raise TrainingConfigError(f"region bounds {name!r} twice")
+                raise TrainingConfigError(f"region bounds {name!r} twice", option="region")
             bounds.append((name, lo, hi))
         if not bounds:
-            raise TrainingConfigError("the region is empty: give 'auto' or SIGNAL=LO:HI[,...]")
+            raise TrainingConfigError("the region is empty: give 'auto' or SIGNAL=LO:HI[,...]", option="region")
         return cls(auto=False, bounds=tuple(bounds))
 
     def __str__(self) -> str:
         return "auto" if self.auto else ",".join(f"{n}={lo:g}:{hi:g}" for n, lo, hi in self.bounds)
 
 
-def sample_outside(spec: RegionSpec, data_inputs: np.ndarray, basis: Basis, *, n_samples: int,
+def sample_outside(spec: RegionSpec, data_inputs: np.ndarray, inputs: Sequence[str], *, n_samples: int,
                    range_multiple: float = 3.0, seed: int = 0) -> np.ndarray:
     """``n_samples`` virtual network inputs (n × n_in) outside the region.
 
@@ -87,7 +91,7 @@ def sample_outside(spec: RegionSpec, data_inputs: np.ndarray, basis: Basis, *, n
     lo_d, hi_d = x.min(axis=0), x.max(axis=0)
     centre, half = (lo_d + hi_d) / 2, np.maximum((hi_d - lo_d) / 2, 1e-9)
     s_lo, s_hi = centre - range_multiple * half, centre + range_multiple * half
-    names = basis.network_inputs
+    names = tuple(inputs)
     if spec.auto:
         bounded = [(i, lo_d[i], hi_d[i]) for i in range(len(names))]
     else:

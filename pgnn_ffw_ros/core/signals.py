@@ -19,6 +19,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from .checks import as_float, finite_array
 from .errors import BasisError, SignalError
 
 __all__ = [
@@ -30,6 +31,8 @@ __all__ = [
     "check_signal",
     "check_sample_rate",
     "check_full_rank",
+    "DERIVATIVE_NAMES",
+    "derivative_order",
 ]
 
 #: Every basis function the physics model understands, with the highest
@@ -48,38 +51,28 @@ BASIS_NAMES: dict[str, int] = {
 #: The paper's model, ``θ₀ r + θ₁ r⁽¹⁾ + θ₂ r⁽²⁾`` (Section V).
 DEFAULT_BASIS: tuple[str, ...] = ("r", "dr", "d2r")
 
-_DERIVATIVE_NAMES = ("r", "dr", "d2r", "d3r", "d4r")
+#: The signals ``r, r⁽¹⁾, …, r⁽⁴⁾``: the possible inputs of the network ``C_φ``.
+DERIVATIVE_NAMES: tuple[str, ...] = ("r", "dr", "d2r", "d3r", "d4r")
+
+
+def derivative_order(name: str) -> int:
+    """The order of the derivative named ``name`` (``"d2r"`` → 2)."""
+    return DERIVATIVE_NAMES.index(name)
 
 
 def check_sample_rate(sample_rate: float) -> float:
     """Return ``sample_rate`` as a float, or raise if it is not finite and positive."""
-    try:
-        fs = float(sample_rate)
-    except (TypeError, ValueError):
-        raise SignalError(f"sample rate must be a number, got {sample_rate!r}") from None
-    if not np.isfinite(fs) or fs <= 0.0:
-        raise SignalError(f"sample rate must be finite and > 0, got {sample_rate!r}")
-    return fs
+    return as_float(sample_rate, "sample rate", low=0.0, low_open=True, error=SignalError)
 
 
 def check_signal(values, *, name: str = "reference", min_length: int = 1) -> np.ndarray:
     """Return ``values`` as a 1-D float64 array, or raise :class:`SignalError`.
 
-    The check rejects non-numeric data, other shapes, NaN or inf (naming the
-    first bad sample) and signals shorter than ``min_length``.
+    The check rejects non-numeric data, other shapes, NaN, inf and magnitudes
+    that would overflow the derivatives (naming the first bad sample), and
+    signals shorter than ``min_length``.
     """
-    try:
-        arr = np.asarray(values, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise SignalError(f"{name}: values are not numbers") from None
-    if arr.ndim != 1:
-        raise SignalError(f"{name}: expected a 1-D signal, got shape {arr.shape}")
-    if arr.size < min_length:
-        raise SignalError(f"{name}: needs at least {min_length} samples, got {arr.size}")
-    bad = np.flatnonzero(~np.isfinite(arr))
-    if bad.size:
-        raise SignalError(f"{name}: sample {int(bad[0])} is {arr[bad[0]]!r} (NaN or inf are not allowed)")
-    return arr
+    return finite_array(values, name, ndim=1, min_length=min_length)
 
 
 def discrete_derivatives(signal, sample_rate: float, order: int) -> np.ndarray:
@@ -158,8 +151,10 @@ class Basis:
             return spec
         if isinstance(spec, str):
             items = [s.strip() for s in spec.split(",") if s.strip()]
+        elif isinstance(spec, (list, tuple)) and all(isinstance(s, str) for s in spec):
+            items = [s.strip() for s in spec]
         else:
-            items = [str(s).strip() for s in spec]
+            raise BasisError(f"a basis is a comma-separated string or a list of names, got {spec!r}")
         return cls(tuple(items))
 
     @property
@@ -179,7 +174,7 @@ class Basis:
         These are all derivatives up to the highest one the basis uses; the
         constant and sign functions add nothing a network could not build.
         """
-        return _DERIVATIVE_NAMES[: self.max_order + 1]
+        return DERIVATIVE_NAMES[: self.max_order + 1]
 
     def __str__(self) -> str:
         return ",".join(self.names)
@@ -190,7 +185,7 @@ def _column(name: str, derivatives: np.ndarray) -> np.ndarray:
         return np.ones(derivatives.shape[1])
     if name == "sign(dr)":
         return np.sign(derivatives[1])
-    return derivatives[_DERIVATIVE_NAMES.index(name)]
+    return derivatives[DERIVATIVE_NAMES.index(name)]
 
 
 def regressor(reference, sample_rate: float, basis: "Basis | Sequence[str] | str" = DEFAULT_BASIS,
@@ -228,14 +223,22 @@ def check_full_rank(M: np.ndarray, basis: Basis, *, name: str = "reference") -> 
         raise SignalError(f"{name}: {n} samples, but the basis {list(basis.names)} needs more than {p}")
     # Column scaling first: derivatives differ by orders of f_s, which would
     # make an absolute singular-value threshold meaningless.
-    scale = np.linalg.norm(M, axis=0)
+    with np.errstate(over="ignore", invalid="ignore"):
+        scale = np.linalg.norm(M, axis=0)
+    if not np.all(np.isfinite(scale)):
+        i = int(np.flatnonzero(~np.isfinite(scale))[0])
+        raise SignalError(f"{name}: basis function {basis.names[i]!r} overflows (its values are too large to "
+                          "square and sum); rescale the signal")
     zero = np.flatnonzero(scale == 0.0)
     if zero.size:
         raise SignalError(
             f"{name}: basis function {basis.names[zero[0]]!r} is zero over the whole signal, "
             "so M(r) is rank deficient (Assumption 3); the reference does not excite it"
         )
-    s = np.linalg.svd(M / scale, compute_uv=False)
+    try:
+        s = np.linalg.svd(M / scale, compute_uv=False)
+    except np.linalg.LinAlgError:
+        raise SignalError(f"{name}: the singular values of M(r) could not be computed") from None
     if s[-1] <= s[0] * max(n, p) * np.finfo(float).eps * 1e3:
         raise SignalError(
             f"{name}: M(r) is rank deficient for basis {list(basis.names)} "

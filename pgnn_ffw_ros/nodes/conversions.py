@@ -1,11 +1,16 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """Conversions between ROS messages and the arrays of the numerical core.
 
 Two message shapes carry whole references and setpoint sequences:
 
 * ``trajectory_msgs/JointTrajectory`` with uniform ``time_from_start`` (the
-  convention of ros2_control and MoveIt): one point per sample, positions or
-  effort per joint.
-* ``std_msgs/Float64MultiArray``, the fast path: row-major, samples × joints,
+  convention of ros2_control and MoveIt): one point per sample, positions,
+  velocities, accelerations or effort per joint.  Its array form is
+  :class:`~pgnn_ffw_ros.nodes.trajectory_codec.DecodedTrajectory`, whether it
+  came from the numpy codec or, here, from rclpy's objects; both go through
+  :func:`reference_values`.
+* ``std_msgs/Float64MultiArray``, the samples path: row-major, samples × joints,
   with ``layout.dim[0].label == "samples"`` and ``layout.dim[1].label ==
   "joints"``.  It carries no time, so its sample rate is the model's.
 """
@@ -13,126 +18,143 @@ Two message shapes carry whole references and setpoint sequences:
 from __future__ import annotations
 
 import array
-import math
 
 import numpy as np
 from builtin_interfaces.msg import Duration
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from ..core.checks import finite_array
 from ..core.errors import SignalError
+from ..core.timebase import NANOSECOND, nanoseconds_to_sec_nanosec, uniform_sample_rate
+from .trajectory_codec import FIELDS, CodecError, DecodedTrajectory
 
 __all__ = [
     "MessageError",
+    "decoded_from_message",
+    "decoded_from_arrays",
+    "message_from_decoded",
+    "reference_values",
     "trajectory_to_array",
     "array_to_trajectory",
     "samples_to_array",
     "array_to_samples",
-    "duration_to_seconds",
-    "diagnostic",
+    "components_message",
 ]
-
-# Two samples closer than this fraction of the step count as uniform.
-_UNIFORM_RTOL = 1e-6
 
 
 class MessageError(SignalError):
     """A message that cannot be turned into a reference."""
 
 
-def duration_to_seconds(d) -> float:
-    return d.sec + 1e-9 * d.nanosec
-
-
-def seconds_to_duration(t: float) -> Duration:
-    sec = math.floor(t)
-    nsec = int(round((t - sec) * 1e9))
-    if nsec >= 1_000_000_000:
-        sec, nsec = sec + 1, nsec - 1_000_000_000
-    return Duration(sec=int(sec), nanosec=nsec)
-
-
-def trajectory_to_array(msg: JointTrajectory, *, field: str = "positions") -> tuple[np.ndarray, np.ndarray, float]:
-    """``(t, values, f_s)`` of a JointTrajectory: ``values`` is samples × joints.
-
-    Raises :class:`MessageError` for no joints, fewer than 2 points, a point
-    with the wrong number of values, non-increasing or non-uniform
-    ``time_from_start``, or NaN/inf values (naming the point and joint).
-    """
-    n_joints = len(msg.joint_names)
-    if n_joints == 0:
-        raise MessageError("the trajectory names no joints")
-    if len(set(msg.joint_names)) != n_joints:
-        raise MessageError(f"joint names repeat: {list(msg.joint_names)}")
+def decoded_from_message(msg: JointTrajectory) -> DecodedTrajectory:
+    """A JointTrajectory object in array form (one Python step per point: the fallback path)."""
     n = len(msg.points)
-    if n < 2:
-        raise MessageError(f"the trajectory has {n} point(s); at least 2 are needed to know its sample rate")
-    values = np.empty((n, n_joints))
-    t = np.empty(n)
+    counts = [len(getattr(msg.points[0], f)) if n else 0 for f in FIELDS]
+    values = [np.empty((n, c)) for c in counts]
+    sec, nsec = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
     for k, p in enumerate(msg.points):
-        v = getattr(p, field)
-        if len(v) != n_joints:
-            raise MessageError(f"point {k} has {len(v)} {field} for {n_joints} joint(s)")
-        values[k] = v
-        t[k] = duration_to_seconds(p.time_from_start)
-    bad = np.argwhere(~np.isfinite(values))
-    if bad.size:
-        k, j = bad[0]
-        raise MessageError(f"point {k}, joint {msg.joint_names[j]!r}: {field} is {float(values[k, j])!r} (NaN and inf are not allowed)")
-    dt = np.diff(t)
-    if np.any(dt <= 0):
-        k = int(np.flatnonzero(dt <= 0)[0]) + 1
-        raise MessageError(f"time_from_start is not increasing at point {k}")
-    step = float(np.median(dt))
-    off = np.flatnonzero(np.abs(dt - step) > _UNIFORM_RTOL * step + 2e-9)
-    if off.size:
-        k = int(off[0]) + 1
-        raise MessageError(f"time_from_start is not uniform at point {k} (step {dt[k - 1]:.9g} s, expected {step:.9g} s)")
-    return t, values, (n - 1) / float(t[-1] - t[0])
+        for i, f in enumerate(FIELDS):
+            v = getattr(p, f)
+            if len(v) != counts[i]:
+                raise CodecError(f"ragged trajectory: point {k} has {len(v)} {f}, point 0 has {counts[i]}")
+            if counts[i]:
+                values[i][k] = v
+        sec[k], nsec[k] = p.time_from_start.sec, p.time_from_start.nanosec
+    return DecodedTrajectory(msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id,
+                             list(msg.joint_names), sec, nsec, *values)
 
 
-def array_to_trajectory(header, joint_names, t: np.ndarray, *, effort: np.ndarray | None = None,
-                        positions: np.ndarray | None = None, time_from_start=None) -> JointTrajectory:
-    """A JointTrajectory with one point per row of ``effort``/``positions`` (samples × joints).
-
-    ``time_from_start`` may give the original Duration messages so that they
-    are copied exactly instead of being rebuilt from ``t``.
-    """
+def message_from_decoded(d: DecodedTrajectory) -> JointTrajectory:
+    """A JointTrajectory object from the array form (the fallback path)."""
     msg = JointTrajectory()
-    msg.header = header
-    msg.joint_names = list(joint_names)
-    pts = []
-    for k in range(len(t)):
+    msg.header.stamp.sec, msg.header.stamp.nanosec = int(d.stamp_sec), int(d.stamp_nanosec)
+    msg.header.frame_id = d.frame_id
+    msg.joint_names = list(d.joint_names)
+    arrays = [getattr(d, f) for f in FIELDS]
+    points = []
+    for k in range(d.n_points):
         p = JointTrajectoryPoint()
-        if effort is not None:
-            p.effort = array.array("d", effort[k].tobytes())
-        if positions is not None:
-            p.positions = array.array("d", positions[k].tobytes())
-        p.time_from_start = time_from_start[k] if time_from_start is not None else seconds_to_duration(float(t[k]))
-        pts.append(p)
-    msg.points = pts
+        for f, a in zip(FIELDS, arrays):
+            if a.shape[1]:
+                setattr(p, f, array.array("d", a[k].tobytes()))
+        p.time_from_start = Duration(sec=int(d.sec[k]), nanosec=int(d.nanosec[k]))
+        points.append(p)
+    msg.points = points
     return msg
 
 
-def samples_to_array(msg: Float64MultiArray, *, n_joints: int | None = None) -> np.ndarray:
+def reference_values(d: DecodedTrajectory, *, field: str = "positions",
+                     max_samples: int | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+    """``(t, values, f_s)`` of a trajectory: ``values`` is samples × joints of ``field``.
+
+    Raises :class:`MessageError` for no or repeated joints, fewer than 2 points,
+    more than ``max_samples``, a point with the wrong number of values,
+    non-increasing or non-uniform ``time_from_start``, or NaN/inf values
+    (naming the point and joint).
+    """
+    names = list(d.joint_names)
+    if not names:
+        raise MessageError("the trajectory names no joints")
+    if len(set(names)) != len(names):
+        raise MessageError(f"joint names repeat: {names[:8]}")
+    n = d.n_points
+    if n < 2:
+        raise MessageError(f"the trajectory has {n} point(s); at least 2 are needed to know its sample rate")
+    if max_samples is not None and n > max_samples:
+        raise MessageError(f"the trajectory has {n} points, more than max_samples = {max_samples}")
+    values = getattr(d, field)
+    if values.shape[1] != len(names):
+        raise MessageError(f"point 0 has {values.shape[1]} {field} for {len(names)} joint(s)")
+    finite_array(values, field, ndim=2, error=MessageError,
+                 where=lambda i: f"point {i // len(names)}, joint {names[i % len(names)]!r}")
+    t = d.time_from_start
+    fs = uniform_sample_rate(t, name="time_from_start", where=lambda i: f"point {i}", resolution=2 * NANOSECOND,
+                             error=MessageError)
+    return t, values, fs
+
+
+def trajectory_to_array(msg: JointTrajectory, *, field: str = "positions") -> tuple[np.ndarray, np.ndarray, float]:
+    """``(t, values, f_s)`` of a JointTrajectory object (see :func:`reference_values`)."""
+    return reference_values(decoded_from_message(msg), field=field)
+
+
+def array_to_trajectory(header, joint_names, t: np.ndarray, **fields) -> JointTrajectory:
+    """A JointTrajectory with one point per row of the given fields (samples × joints arrays)."""
+    return message_from_decoded(decoded_from_arrays(header.stamp.sec, header.stamp.nanosec, header.frame_id,
+                                                    joint_names, t, **fields))
+
+
+def decoded_from_arrays(stamp_sec: int, stamp_nanosec: int, frame_id: str, joint_names, t: np.ndarray,
+                        **fields) -> DecodedTrajectory:
+    """The array form of a trajectory with times ``t`` [s] and fields given as samples × joints arrays."""
+    sec, nsec = nanoseconds_to_sec_nanosec(np.rint(np.asarray(t, dtype=np.float64) * 1e9).astype(np.int64))
+    n = sec.size
+    arrays = {f: np.asarray(fields[f], dtype=np.float64) if fields.get(f) is not None else np.empty((n, 0))
+              for f in FIELDS}
+    return DecodedTrajectory(int(stamp_sec), int(stamp_nanosec), frame_id, list(joint_names), sec, nsec, **arrays)
+
+
+def samples_to_array(msg: Float64MultiArray, *, n_joints: int | None = None,
+                     max_samples: int | None = None) -> np.ndarray:
     """The samples × joints array of a Float64MultiArray in the documented layout."""
     dims = msg.layout.dim
     if len(dims) != 2 or dims[0].label != "samples" or dims[1].label != "joints":
-        labels = [d.label for d in dims]
+        labels = [d.label for d in dims][:4]
         raise MessageError(f"layout must have dims ['samples', 'joints'], got {labels}")
     n, j = int(dims[0].size), int(dims[1].size)
     if n_joints is not None and j != n_joints:
         raise MessageError(f"the message has {j} joint column(s), expected {n_joints}")
-    data = np.frombuffer(msg.data, dtype=np.float64) if isinstance(msg.data, array.array) else np.asarray(msg.data, dtype=np.float64)
+    if max_samples is not None and n > max_samples:
+        raise MessageError(f"the message has {n} samples, more than max_samples = {max_samples}")
+    data = np.frombuffer(msg.data, dtype=np.float64) if isinstance(msg.data, array.array) \
+        else np.asarray(msg.data, dtype=np.float64)
     off = int(msg.layout.data_offset)
     if data.size != off + n * j:
         raise MessageError(f"layout says {n} × {j} samples (offset {off}) but data holds {data.size} values")
     values = data[off:].reshape(n, j)
-    bad = np.argwhere(~np.isfinite(values))
-    if bad.size:
-        k, c = bad[0]
-        raise MessageError(f"sample {k}, joint column {c}: value is {float(values[k, c])!r} (NaN and inf are not allowed)")
+    finite_array(values, "samples", ndim=2, error=MessageError,
+                 where=lambda i: f"sample {i // max(j, 1)}, joint column {i % max(j, 1)}")
     return values.copy()
 
 
@@ -149,14 +171,12 @@ def array_to_samples(values: np.ndarray) -> Float64MultiArray:
     return msg
 
 
-def diagnostic(node_name: str, level: bytes, message: str, values: dict | None = None) -> DiagnosticArray:
-    """A DiagnosticArray with one status for ``node_name``."""
-    status = DiagnosticStatus()
-    status.level = level  # DiagnosticStatus.OK, WARN or ERROR (bytes)
-    status.name = node_name
-    status.hardware_id = node_name
-    status.message = message[:1000]
-    status.values = [KeyValue(key=str(k), value=str(v)) for k, v in (values or {}).items()]
-    arr = DiagnosticArray()
-    arr.status = [status]
-    return arr
+def components_message(f_m: np.ndarray, f_c: np.ndarray) -> Float64MultiArray:
+    """``f_M, f_C`` as components × samples × joints."""
+    n, j = f_m.shape
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label="components", size=2, stride=2 * n * j),
+                      MultiArrayDimension(label="samples", size=n, stride=n * j),
+                      MultiArrayDimension(label="joints", size=j, stride=j)]
+    msg.data = array.array("d", np.concatenate([f_m.ravel(), f_c.ravel()]).tobytes())
+    return msg

@@ -1,287 +1,338 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """feedforward_node: whole reference trajectories in, force setpoints out.
 
 For each reference it computes, for the whole finite reference,
-``f = M(r)θ + Π₂(r) C_φ(r)`` (projected; always for a ``J_P,∞`` model, and for
-any model while ``project_network_output`` is true) or ``M(r)θ + C_φ(r)``,
-exactly as ``pgnn-ffw predict`` does: both call the same core function.
+``f = M(r)θ + Π₂(r) C_φ(r)`` (projected, as ``project_network_output`` and the
+model say) or ``M(r)θ + C_φ(r)``, exactly as ``pgnn-ffw predict`` does: both
+call the same core function.
 
-Topics (relative, so they can be remapped):
+Topics (relative, so they can be remapped; QoS in :mod:`~pgnn_ffw_ros.nodes.qos`):
 
 * in: ``reference`` (JointTrajectory, positions), ``reference_samples``
   (Float64MultiArray, samples × joints), ``model_updated`` (String, a model
-  path; transient_local)
-* out: ``feedforward`` (JointTrajectory, effort = f), ``feedforward_samples``
-  (Float64MultiArray), ``feedforward_components`` (Float64MultiArray,
-  components × samples × joints with components ``f_M, f_C``), ``commands``
-  (Float64MultiArray, one value per joint, when streaming), ``/diagnostics``
+  path; accepted only under ``model_directory``)
+* out: ``feedforward`` (JointTrajectory: the reference's positions, the
+  velocities and accelerations of eq. (3) that the model uses, and effort =
+  ``f``; one message is all that a JointTrajectoryController or the plant node
+  needs), ``feedforward_samples`` (Float64MultiArray), ``feedforward_components``
+  (components × samples × joints: ``f_M, f_C``), ``commands``
+  (Float64MultiArray, one value per joint, when streaming), ``model_loaded``
+  (String), ``/diagnostics`` (events, and a status every second)
+* service ``~/reload_model`` (std_srvs/Trigger)
 
-A rejected ``reference_samples`` message is answered with an *empty*
-``feedforward_samples`` (0 samples), so that a consumer pairing the two
-streams in order never shifts.
+JointTrajectory messages are decoded and encoded with numpy
+(:mod:`~pgnn_ffw_ros.nodes.trajectory_codec`); a message the codec cannot read
+falls back to rclpy's objects.  A rejected ``reference_samples`` message is
+answered with an *empty* ``feedforward_samples`` (0 samples), so that a consumer
+pairing the two streams in order never shifts.
 """
 
 from __future__ import annotations
 
 import sys
-
-import array
 import threading
-from collections import deque
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult, FloatingPointRange
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from ..core.errors import PGNNError
+from ..core.checks import DEFAULT_MAX_SAMPLES
+from ..core.errors import OptionError, PGNNError
+from ..core.model import DEFAULT_PROJECTION, PROJECTION_CHOICES
 from ..core.model_file import load_model
-from .common import report, run_node
-from .conversions import (MessageError, array_to_samples, array_to_trajectory, samples_to_array,
-                          trajectory_to_array)
+from ..core.options import option, validate_fields
+from ..core.signals import discrete_derivatives
+from .common import guarded, run_node
+from .conversions import (MessageError, array_to_samples, components_message, decoded_from_message,
+                          message_from_decoded, reference_values, samples_to_array)
+from .pacing import Pacer
+from .parameters import check_update, declare_options, read_options
+from .qos import ANNOUNCE_QOS, OUTPUT_QOS, REFERENCE_QOS, STREAM_QOS
+from .status import ERROR, OK, WARN, Counters, StatusReporter
+from .trajectory_codec import DecodedTrajectory, UnsupportedEncoding, decode_joint_trajectory, encode_joint_trajectory
 
-__all__ = ["FeedforwardNode", "main", "MODEL_UPDATED_QOS"]
+__all__ = ["FeedforwardNode", "FeedforwardParameters", "main"]
 
-#: Late joiners still get the last model path.
-MODEL_UPDATED_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                               reliability=ReliabilityPolicy.RELIABLE)
-_RATE_RTOL = 1e-6
+
+@dataclass(frozen=True)
+class FeedforwardParameters:
+    """The parameters of feedforward_node."""
+
+    model_path: str | None = option(None, "model file for a single joint (any joint name is accepted)", "text", off="")
+    joint_names: tuple[str, ...] = option((), "joints, one model each (with model_paths)", "texts")
+    model_paths: tuple[str, ...] = option((), "one model file per entry of joint_names", "texts")
+    project_network_output: str = option(DEFAULT_PROJECTION, "apply Π₂(r) to the network output; auto follows the "
+                                                             "model (a J_P,∞ model is always projected)",
+                                         "choice", choices=PROJECTION_CHOICES)
+    stream_rate_hz: float = option(0.0, "> 0: also play setpoints out on 'commands', one sample per tick",
+                                   "float", low=0.0, high=100_000.0)
+    max_samples: int = option(DEFAULT_MAX_SAMPLES, "refuse references with more samples", "int", low=2,
+                              high=10**9)
+    model_directory: str | None = option(None, "model_updated may name only files under this directory (default: "
+                                                "the directory of the configured model)", "text", off="")
+    late_after_sec: float = option(0.5, "a reference answered later than this after it was sent is reported late",
+                                   "float", low=0.0, low_open=True)
+    use_codec: bool = option(True, "decode and encode JointTrajectory with numpy; false: rclpy's per-point objects",
+                             "bool")
+
+    def __post_init__(self) -> None:
+        validate_fields(self, OptionError)
+        if self.model_path and (self.joint_names or self.model_paths):
+            raise OptionError("set either model_path or joint_names with model_paths, not both", option="model_path")
+        if len(self.joint_names) != len(self.model_paths):
+            raise OptionError(f"joint_names has {len(self.joint_names)} entries but model_paths has "
+                              f"{len(self.model_paths)}", option="joint_names")
+        if len(set(self.joint_names)) != len(self.joint_names):
+            raise OptionError(f"joint_names repeat: {list(self.joint_names)}", option="joint_names")
+
+    @property
+    def wanted(self) -> dict[str, str]:
+        """Joint → model path; ``"*"`` for the single-joint model."""
+        return {"*": self.model_path} if self.model_path else dict(zip(self.joint_names, self.model_paths))
+
+    def allowed_directory(self) -> Path | None:
+        if self.model_directory:
+            return Path(self.model_directory).resolve()
+        paths = list(self.wanted.values())
+        return Path(paths[0]).resolve().parent if paths else None
 
 
 class FeedforwardNode(Node):
-    default_name = "feedforward_node"
-
     """Serves a trained filter per joint on reference messages."""
+
+    default_name = "feedforward_node"
 
     def __init__(self, node_name: str = "feedforward_node", **kwargs):
         super().__init__(node_name, **kwargs)
-        self.declare_parameter("model_path", "", ParameterDescriptor(
-            description="model file for a single joint (any joint name is accepted)"))
-        self.declare_parameter("joint_names", [""], ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING_ARRAY, description="joints, one model each (with model_paths)"))
-        self.declare_parameter("model_paths", [""], ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING_ARRAY, description="one model file per entry of joint_names"))
-        self.declare_parameter("project_network_output", True, ParameterDescriptor(
-            description="apply Π₂(r) to every model's network output (a J_P,∞ model is always projected)"))
-        self.declare_parameter("stream_rate_hz", 0.0, ParameterDescriptor(
-            description="> 0: also play setpoints out on 'commands', one sample per tick",
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=100000.0)]))
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        declare_options(self, FeedforwardParameters)
+        self.params = read_options(self, FeedforwardParameters)
+        self.add_on_set_parameters_callback(lambda ps: check_update(ps, lambda o: read_options(
+            self, FeedforwardParameters, o)))
         self.add_post_set_parameters_callback(self._after_set_parameters)
-
         self._lock = threading.Lock()
         self._models: dict[str, object] = {}
         self._paths: dict[str, str] = {}
-        self._single = True
-        self._stream: deque = deque()
-        self._stream_timer = None
-        self._diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self._pub_traj = self.create_publisher(JointTrajectory, "feedforward", 10)
-        self._pub_samples = self.create_publisher(Float64MultiArray, "feedforward_samples", 10)
-        self._pub_components = self.create_publisher(Float64MultiArray, "feedforward_components", 10)
-        self._pub_commands = self.create_publisher(Float64MultiArray, "commands", 10)
-        self.create_subscription(JointTrajectory, "reference", self._on_trajectory, 10)
-        self.create_subscription(Float64MultiArray, "reference_samples", self._on_samples, 10)
-        self.create_subscription(String, "model_updated", self._on_model_updated, MODEL_UPDATED_QOS)
+        self.counts = Counters("received", "answered", "rejected", "late", "fallback")
+        self.status = StatusReporter(self, self._summary)
+        self._pub_traj = self.create_publisher(JointTrajectory, "feedforward", OUTPUT_QOS)
+        self._pub_samples = self.create_publisher(Float64MultiArray, "feedforward_samples", OUTPUT_QOS)
+        self._pub_components = self.create_publisher(Float64MultiArray, "feedforward_components", OUTPUT_QOS)
+        self._pub_commands = self.create_publisher(Float64MultiArray, "commands", STREAM_QOS)
+        self._pub_loaded = self.create_publisher(String, "model_loaded", ANNOUNCE_QOS)
+        self.create_subscription(JointTrajectory, "reference", self._on_reference, REFERENCE_QOS, raw=True)
+        self.create_subscription(Float64MultiArray, "reference_samples", self._on_samples, REFERENCE_QOS)
+        self.create_subscription(String, "model_updated", self._on_model_updated, ANNOUNCE_QOS)
         self.create_service(Trigger, "~/reload_model", self._on_reload)
-        self.n_answered = 0
-        self.n_rejected = 0
+        self._pacer: Pacer | None = None
+        self._configure_stream(self.params.stream_rate_hz)
+        if self.params.wanted:
+            try:
+                self.load(self.params)
+            except PGNNError:
+                pass  # reported; the node serves once a model loads (model_updated, ~/reload_model)
 
-        problem = self._check_model_params(self._param_dict())
-        if problem:
-            raise PGNNError(f"bad parameters: {problem}")
-        ok, msg = self._load_all(self._param_dict())
-        if not ok:
-            self.get_logger().error(msg)
-        self._configure_stream(float(self.get_parameter("stream_rate_hz").value))
-
-    # ----------------------------------------------------------- parameters
-    def _param_dict(self, overrides=None) -> dict:
-        d = {n: self.get_parameter(n).value for n in ("model_path", "joint_names", "model_paths", "stream_rate_hz")}
-        d.update(overrides or {})
-        return d
-
-    @staticmethod
-    def _clean(names) -> list[str]:
-        return [n for n in (names or []) if n]
-
-    def _check_model_params(self, p: dict) -> str | None:
-        single = bool(p["model_path"])
-        joints, paths = self._clean(p["joint_names"]), self._clean(p["model_paths"])
-        if single and (joints or paths):
-            return "set either model_path or joint_names with model_paths, not both"
-        if len(joints) != len(paths):
-            return f"joint_names has {len(joints)} entries but model_paths has {len(paths)}"
-        if len(set(joints)) != len(joints):
-            return f"joint_names repeat: {joints}"
-        if p["stream_rate_hz"] < 0:
-            return "stream_rate_hz must be >= 0"
-        return None
-
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        overrides = {p.name: p.value for p in params}
-        problem = self._check_model_params(self._param_dict(overrides))
-        if problem:
-            return SetParametersResult(successful=False, reason=problem)
-        return SetParametersResult(successful=True)
+    # ---------------------------------------------------------------- state
+    def _summary(self):
+        counts = self.counts.snapshot()
+        with self._lock:
+            paths = dict(self._paths)
+            models = dict(self._models)
+        values = {**counts, "project_network_output": self.params.project_network_output}
+        values.update({f"model[{j}]": p for j, p in paths.items()})
+        if self._pacer is not None:
+            values.update(stream_queued=self._pacer.queued, stream_missed=self._pacer.missed)
+        if not models:
+            configured = ", ".join(self.params.wanted.values()) or "none"
+            return WARN, f"no model loaded (configured: {configured}); waiting for model_updated or ~/reload_model", \
+                values
+        desc = "; ".join(f"{j}: {m.cost}" for j, m in models.items())
+        return OK, f"serving {len(models)} model(s) ({desc})", values
 
     def _after_set_parameters(self, params) -> None:
-        for p in params:
-            if p.name == "stream_rate_hz":
-                self._configure_stream(float(p.value))
+        old = self.params
+        self.params = read_options(self, FeedforwardParameters)
+        if self.params.stream_rate_hz != old.stream_rate_hz:
+            self._configure_stream(self.params.stream_rate_hz)
+
+    def model_for(self, joint: str):
+        with self._lock:
+            return self._models.get("*") or self._models.get(joint)
 
     # --------------------------------------------------------------- models
-    def _load_all(self, p: dict, *, only_path: str | None = None) -> tuple[bool, str]:
-        """Load every configured model; on any failure keep the previous set."""
-        if p["model_path"]:
-            wanted = {"*": p["model_path"]}
-        else:
-            wanted = dict(zip(self._clean(p["joint_names"]), self._clean(p["model_paths"])))
+    def load(self, params: FeedforwardParameters, *, only_path: str | None = None) -> str:
+        """Load every configured model; on any failure keep the previous set (and raise)."""
+        wanted = params.wanted
         if not wanted:
-            return False, "no model configured: set model_path, or joint_names with model_paths"
+            raise OptionError("no model configured: set model_path, or joint_names with model_paths")
         if only_path is not None and only_path not in wanted.values():
-            return False, f"model_updated names {only_path!r}, which no joint of this node uses"
+            raise OptionError(f"model_updated names {only_path!r}, which no joint of this node uses")
         loaded = {}
         for joint, path in wanted.items():
             try:
                 loaded[joint] = load_model(path)
             except PGNNError as exc:
-                msg = f"model for joint {joint!r} failed to load, keeping the previous model: {exc}"
-                self._report(DiagnosticStatus.ERROR, msg)
-                return False, msg
+                self.status.event(ERROR, f"model for joint {joint!r} failed to load, keeping the previous model: {exc}")
+                raise
         with self._lock:
-            self._models = loaded
-            self._paths = wanted
-            self._single = "*" in wanted
+            self._models, self._paths = loaded, dict(wanted)
         desc = ", ".join(f"{j}: {m.cost} θ={np.round(m.theta, 6).tolist()}" for j, m in loaded.items())
-        msg = f"loaded {len(loaded)} model(s): {desc}"
-        self._report(DiagnosticStatus.OK, msg, {f"model_path[{j}]": p for j, p in wanted.items()})
-        return True, msg
+        message = f"loaded {len(loaded)} model(s): {desc}"
+        self.status.event(OK, message, {f"model_path[{j}]": p for j, p in wanted.items()})
+        self._pub_loaded.publish(String(data=",".join(wanted.values())))
+        return message
 
     def _on_reload(self, request, response):
-        ok, msg = self._load_all(self._param_dict())
-        response.success, response.message = ok, msg
+        try:
+            response.success, response.message = True, self.load(self.params)
+        except PGNNError as exc:
+            response.success, response.message = False, str(exc)
+        except Exception as exc:  # never leave a service call unanswered
+            response.success, response.message = False, f"internal error: {type(exc).__name__}: {exc}"
         return response
 
+    def _report_update(self, exc: Exception) -> None:
+        self.status.event(ERROR, f"model_updated refused: {exc}")
+
+    @guarded(_report_update)
     def _on_model_updated(self, msg: String):
         path = msg.data
-        p = self._param_dict()
-        if p["model_path"] and path != p["model_path"]:
-            # a new file for the single joint: switch to it if it loads
-            ok, text = self._load_all(dict(p, model_path=path))
-            if ok:
-                self.set_parameters([Parameter("model_path", value=path)])
+        allowed = self.params.allowed_directory()
+        resolved = Path(path).resolve()
+        if allowed is None or not resolved.is_relative_to(allowed):
+            raise OptionError(f"{path!r} is not under the allowed model directory {str(allowed)!r} "
+                              "(parameter model_directory)")
+        if self.params.model_path and path != self.params.model_path:
+            params = replace(self.params, model_path=path)
+            self.load(params)  # raises, keeping the old model, if the new file is bad
+            self.set_parameters([Parameter("model_path", value=path)])
         else:
-            ok, text = self._load_all(p, only_path=path if not p["model_path"] else None)
-        if ok:
-            self.get_logger().info(f"model_updated {path!r}: {text}")
-        else:
-            self.get_logger().error(f"model_updated {path!r}: {text}")
-
-    def model_for(self, joint: str):
-        with self._lock:
-            if self._single:
-                return self._models.get("*")
-            return self._models.get(joint)
+            self.load(self.params, only_path=None if self.params.model_path else path)
 
     # ------------------------------------------------------------ computing
-    def _report(self, level, message: str, values: dict | None = None):
-        report(self, self._diag, level, message, values)
-
-    def compute(self, joint_names, r: np.ndarray, sample_rate: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def compute(self, joint_names, r: np.ndarray, sample_rate: float | None):
         """``(f, f_M, f_C)`` (samples × joints) for references ``r`` (samples × joints)."""
         with self._lock:
-            single = self._single
-            if not self._models:
-                raise MessageError("no model is loaded")
+            single, models, configured = "*" in self._models, dict(self._models), sorted(self._paths)
+        if not models:
+            raise MessageError("no model is loaded")
         if single and len(joint_names) != 1:
-            raise MessageError(f"model_path serves one joint, the reference has {len(joint_names)}: {list(joint_names)}")
-        project = bool(self.get_parameter("project_network_output").value)
+            raise MessageError(f"model_path serves one joint, the reference has {len(joint_names)}: "
+                               f"{list(joint_names)[:8]}")
+        project = self.params.project_network_output
         f, f_m, f_c = (np.empty_like(r) for _ in range(3))
         for j, joint in enumerate(joint_names):
-            model = self.model_for(joint)
+            model = models.get("*") or models.get(joint)
             if model is None:
-                raise MessageError(f"no model for joint {joint!r}; configured joints are {sorted(self._paths)}")
-            if sample_rate is not None and abs(sample_rate - model.sample_rate) > _RATE_RTOL * model.sample_rate:
-                raise MessageError(f"joint {joint!r}: the reference is sampled at {sample_rate:.9g} Hz but its model "
-                                   f"was trained at {model.sample_rate:.9g} Hz")
+                raise MessageError(f"no model for joint {joint!r}; configured joints are {configured}")
             try:
-                out = model(r[:, j], project_network_output=project)
+                out = model(r[:, j], sample_rate=sample_rate, project_network_output=project)
             except PGNNError as exc:
                 raise MessageError(f"joint {joint!r}: {exc}") from None
             f[:, j], f_m[:, j], f_c[:, j] = out.f, out.f_M, out.f_C
         return f, f_m, f_c
 
-    def _reject(self, source: str, exc: Exception):
-        self.n_rejected += 1
-        self._report(DiagnosticStatus.ERROR, f"rejected {source}: {exc}", {"source": source})
+    def _reject(self, source: str, exc: Exception) -> None:
+        self.counts.add("rejected")
+        kind = "" if isinstance(exc, PGNNError) else f"internal error: {type(exc).__name__}: "
+        self.status.event(ERROR, f"rejected {source}: {kind}{exc}", {"source": source})
 
-    def _on_trajectory(self, msg: JointTrajectory):
-        stamp = f"{msg.header.stamp.sec}.{msg.header.stamp.nanosec:09d}"
+    def _check_latency(self, source: str, info) -> None:
+        sent = (info or {}).get("source_timestamp") if isinstance(info, dict) else None
+        if sent:
+            age = time.time() - sent * 1e-9
+            if age > self.params.late_after_sec:
+                self.counts.add("late")
+                self.status.event(WARN, f"{source} answered {age:.3f} s after it was sent "
+                                        f"(late_after_sec = {self.params.late_after_sec:g})", {"source": source})
+
+    def _decode(self, data: bytes) -> DecodedTrajectory:
+        if self.params.use_codec:
+            try:
+                return decode_joint_trajectory(data, max_points=self.params.max_samples)
+            except UnsupportedEncoding:
+                self.counts.add("fallback")
         try:
-            t, r, fs = trajectory_to_array(msg, field="positions")
-            f, f_m, f_c = self.compute(msg.joint_names, r, fs)
-        except PGNNError as exc:
-            self._reject(f"reference (stamp {stamp})", exc)
+            msg = deserialize_message(data, JointTrajectory)
+        except Exception as exc:
+            raise MessageError(f"cannot deserialize the JointTrajectory ({type(exc).__name__})") from None
+        return decoded_from_message(msg)
+
+    def _on_reference(self, data: bytes, info):  # two arguments: rclpy then passes the message info
+        self.counts.add("received")
+        source = "reference"
+        try:
+            d = self._decode(data)
+            source = f"reference (stamp {d.stamp_sec}.{d.stamp_nanosec:09d})"
+            t, r, fs = reference_values(d, field="positions", max_samples=self.params.max_samples)
+            f, f_m, f_c = self.compute(d.joint_names, r, fs)
+            deriv = [discrete_derivatives(r[:, j], fs, 2) for j in range(r.shape[1])]
+            vel = np.stack([x[1] for x in deriv], axis=1)
+            acc = np.stack([x[2] for x in deriv], axis=1)
+            out = DecodedTrajectory(d.stamp_sec, d.stamp_nanosec, d.frame_id, d.joint_names, d.sec, d.nanosec,
+                                    positions=r, velocities=vel, accelerations=acc, effort=f)
+            self._pub_traj.publish(self._encode(out))
+        except Exception as exc:
+            self._reject(source, exc)
             return
-        out = array_to_trajectory(msg.header, msg.joint_names, t, effort=f, positions=r,
-                                  time_from_start=[p.time_from_start for p in msg.points])
-        self._pub_traj.publish(out)
-        self._publish_components(f_m, f_c)
-        self._enqueue_stream(f)
-        self.n_answered += 1
+        self._answered(source, info, f, f_m, f_c)
 
-    def _on_samples(self, msg: Float64MultiArray):
+    def _encode(self, d: DecodedTrajectory):
+        if self.params.use_codec:
+            return encode_joint_trajectory(stamp_sec=d.stamp_sec, stamp_nanosec=d.stamp_nanosec, frame_id=d.frame_id,
+                                           joint_names=d.joint_names, sec=d.sec, nanosec=d.nanosec,
+                                           positions=d.positions, velocities=d.velocities,
+                                           accelerations=d.accelerations, effort=d.effort)
+        return message_from_decoded(d)
+
+    def _on_samples(self, msg: Float64MultiArray, info):
+        self.counts.add("received")
         with self._lock:
-            joints = ["joint"] if self._single else list(self._paths)
+            joints = ["joint"] if "*" in self._models or not self._paths else list(self._paths)
         try:
-            r = samples_to_array(msg, n_joints=len(joints))
+            r = samples_to_array(msg, n_joints=len(joints), max_samples=self.params.max_samples)
             f, f_m, f_c = self.compute(joints, r, None)
-        except PGNNError as exc:
+            self._pub_samples.publish(array_to_samples(f))
+        except Exception as exc:
             self._reject("reference_samples", exc)
             # an empty answer keeps in-order pairing of the two streams aligned
             self._pub_samples.publish(array_to_samples(np.empty((0, len(joints)))))
             return
-        self._pub_samples.publish(array_to_samples(f))
-        self._publish_components(f_m, f_c)
-        self._enqueue_stream(f)
-        self.n_answered += 1
+        self._answered("reference_samples", info, f, f_m, f_c)
 
-    def _publish_components(self, f_m: np.ndarray, f_c: np.ndarray):
-        n, j = f_m.shape
-        msg = Float64MultiArray()
-        msg.layout.dim = [MultiArrayDimension(label="components", size=2, stride=2 * n * j),
-                          MultiArrayDimension(label="samples", size=n, stride=n * j),
-                          MultiArrayDimension(label="joints", size=j, stride=j)]
-        msg.data = array.array("d", np.concatenate([f_m.ravel(), f_c.ravel()]).tobytes())
-        self._pub_components.publish(msg)
+    def _answered(self, source: str, info, f, f_m, f_c) -> None:
+        self._pub_components.publish(components_message(f_m, f_c))
+        self.counts.add("answered")
+        if self._pacer is not None and not self._pacer.extend(f):
+            self.status.event(ERROR, f"{source}: the stream queue is full ({self._pacer.queued} samples queued); "
+                                     "its setpoints were not streamed")
+        self._check_latency(source, info)
 
     # ------------------------------------------------------------ streaming
-    def _configure_stream(self, rate: float):
-        if self._stream_timer is not None:
-            self.destroy_timer(self._stream_timer)
-            self._stream_timer = None
+    def _configure_stream(self, rate: float) -> None:
+        if self._pacer is not None:
+            self._pacer.stop()
+            self._pacer = None
         if rate > 0:
-            self._stream_timer = self.create_timer(1.0 / rate, self._on_stream_tick)
+            self._pacer = Pacer(self._publish_command, rate, max_queued=self.params.max_samples, name="stream")
 
-    def _enqueue_stream(self, f: np.ndarray):
-        if self._stream_timer is not None:
-            with self._lock:
-                self._stream.extend(f)
-
-    def _on_stream_tick(self):
-        with self._lock:
-            if not self._stream:
-                return
-            row = self._stream.popleft()
+    def _publish_command(self, row: np.ndarray) -> None:
         msg = Float64MultiArray()
         msg.layout.dim = [MultiArrayDimension(label="joints", size=len(row), stride=len(row))]
         msg.data = [float(x) for x in row]
         self._pub_commands.publish(msg)
+
+    def destroy_node(self):
+        if self._pacer is not None:
+            self._pacer.stop()
+        return super().destroy_node()
 
 
 def main(args=None):

@@ -1,41 +1,64 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """trainer_node: trains a filter from a recorded dataset and announces the model.
 
-Parameters mirror ``pgnn-ffw train``: ``dataset_path`` (CSV or rosbag2),
-``model_path``, ``cost``, ``lam``, ``basis``, ``hidden_layers``,
-``activation``, ``seed``, ``lbfgs_iterations``, ``max_iterations``,
-``tolerance``, ``window``, ``adam_lr``, ``lowpass_hz`` (0: off), ``decimate``,
-``region`` ('' off), ``outside_weight``, ``outside_samples``, ``theta_init``,
-``output_layer_solve``, ``fixed_theta`` ('': θ is trained) and
-``train_on_start``.
+Its parameters are the training options of ``pgnn-ffw train``
+(:class:`~pgnn_ffw_ros.core.training_options.TrainingOptions`, same names), the
+dataset options (:class:`~pgnn_ffw_ros.core.data.DatasetOptions`, prefixed
+``dataset_``), and ``dataset_path``, ``model_path``, ``train_on_start`` and
+``train_on_recording``.
 
-The service ``~/train`` (std_srvs/Trigger) starts a training in a worker
-thread and answers at once, so the node keeps spinning; progress goes to the
-log.  When done, the model is written atomically and its path published on
-``model_updated`` (transient_local), and a status goes to ``/diagnostics``.
+* service ``~/train`` (std_srvs/Trigger) starts a training in a worker thread
+  and answers at once, so the node keeps spinning; progress goes to the log;
+* service ``~/status`` (std_srvs/Trigger) answers with the state of the last
+  training: ``success`` is whether it succeeded, ``message`` a JSON object
+  (``state``: idle, running, succeeded or failed; ``message``; ``theta``);
+* with ``train_on_recording``, a bag path announced on ``recording_done`` (the
+  recorder's) becomes the dataset and is trained on at once.
+
+When a training succeeds, the model is written atomically, its path published
+on ``model_updated`` and a status goes to ``/diagnostics``.  When it fails, for
+whatever reason, the failure goes to ``/diagnostics`` as an ERROR, to the log,
+and to ``~/status``; nothing is written.
 """
 
 from __future__ import annotations
 
+import json
 import sys
-
 import threading
+from dataclasses import dataclass
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from ..core.datasets import read_dataset
-from ..core.errors import PGNNError
+from ..core.data import DatasetOptions, read_dataset
+from ..core.errors import OptionError, PGNNError
 from ..core.model_file import save_model
-from ..core.signals import Basis
-from ..core.training import TrainingOptions, check_options_for_basis, parse_fixed_theta, train
-from .common import report, run_node
-from .feedforward_node import MODEL_UPDATED_QOS
+from ..core.options import option, validate_fields
+from ..core.training import TrainingOptions, train
+from .common import run_node
+from .parameters import check_update, declare_options, read_options
+from .qos import ANNOUNCE_QOS
+from .status import ERROR, OK, WARN, StatusReporter
 
-__all__ = ["TrainerNode", "main"]
+__all__ = ["TrainerNode", "TrainerParameters", "main"]
+
+
+@dataclass(frozen=True)
+class TrainerParameters:
+    """The parameters of trainer_node beyond the training and dataset options."""
+
+    dataset_path: str | None = option(None, "the dataset: a CSV file or a rosbag2 directory (opened read-only)",
+                                      "text", off="")
+    model_path: str = option("model.safetensors", "where the trained model is written (atomically)", "text")
+    train_on_start: bool = option(False, "train once at start-up", "bool")
+    train_on_recording: bool = option(False, "train on each bag announced on recording_done", "bool")
+
+    def __post_init__(self) -> None:
+        validate_fields(self, OptionError)
 
 
 class TrainerNode(Node):
@@ -43,95 +66,73 @@ class TrainerNode(Node):
 
     def __init__(self, node_name: str = "trainer_node", **kwargs):
         super().__init__(node_name, **kwargs)
-        d = TrainingOptions()
-        nonneg = [FloatingPointRange(from_value=0.0, to_value=1e12)]
-        pos_int = [IntegerRange(from_value=1, to_value=10**9)]
-        self.declare_parameter("dataset_path", "", ParameterDescriptor(description="CSV file or rosbag2 directory"))
-        self.declare_parameter("model_path", "model.safetensors")
-        self.declare_parameter("cost", d.cost, ParameterDescriptor(description="model | ls | p | pinf"))
-        self.declare_parameter("lam", d.lam, ParameterDescriptor(floating_point_range=nonneg))
-        self.declare_parameter("basis", "r,dr,d2r")
-        self.declare_parameter("hidden_layers", list(d.hidden))
-        self.declare_parameter("activation", d.activation, ParameterDescriptor(description="tanh | relu | sigmoid"))
-        self.declare_parameter("seed", d.seed)
-        self.declare_parameter("lbfgs_iterations", d.lbfgs_iterations,
-                               ParameterDescriptor(integer_range=[IntegerRange(from_value=0, to_value=10**9)]))
-        self.declare_parameter("max_iterations", d.max_iterations,
-                               ParameterDescriptor(integer_range=[IntegerRange(from_value=0, to_value=10**9)]))
-        self.declare_parameter("tolerance", d.tolerance, ParameterDescriptor(floating_point_range=nonneg))
-        self.declare_parameter("window", d.window, ParameterDescriptor(integer_range=pos_int))
-        self.declare_parameter("adam_lr", d.adam_lr, ParameterDescriptor(floating_point_range=nonneg))
-        self.declare_parameter("lowpass_hz", 0.0, ParameterDescriptor(description="0: off", floating_point_range=nonneg))
-        self.declare_parameter("decimate", 1, ParameterDescriptor(integer_range=pos_int))
-        self.declare_parameter("region", "", ParameterDescriptor(description="'' (off), auto, or SIGNAL=LO:HI[,...]"))
-        self.declare_parameter("outside_weight", d.outside_weight, ParameterDescriptor(floating_point_range=nonneg))
-        self.declare_parameter("outside_samples", d.outside_samples, ParameterDescriptor(integer_range=pos_int))
-        self.declare_parameter("theta_init", d.theta_init,
-                               ParameterDescriptor(description="least_squares | zero: where θ starts"))
-        self.declare_parameter("output_layer_solve", d.output_layer_solve,
-                               ParameterDescriptor(description="final closed-form solve of θ and the output layer"))
-        self.declare_parameter("fixed_theta", "", ParameterDescriptor(
-            description="'' (θ is trained), or one comma-separated value per basis function to hold θ at"))
-        self.declare_parameter("train_on_start", False)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self._pub_updated = self.create_publisher(String, "model_updated", MODEL_UPDATED_QOS)
-        self.create_service(Trigger, "~/train", self._on_train, callback_group=MutuallyExclusiveCallbackGroup())
+        for cls in (TrainingOptions, DatasetOptions, TrainerParameters):
+            declare_options(self, cls)
+        self.configuration()  # refuse bad launch parameters at once
+        self.add_on_set_parameters_callback(lambda ps: check_update(ps, self.configuration))
+        self.status = StatusReporter(self, self._summary)
+        self._pub_updated = self.create_publisher(String, "model_updated", ANNOUNCE_QOS)
+        group = MutuallyExclusiveCallbackGroup()
+        self.create_service(Trigger, "~/train", self._on_train, callback_group=group)
+        self.create_service(Trigger, "~/status", self._on_status, callback_group=group)
+        self._lock = threading.Lock()
         self._worker: threading.Thread | None = None
-        self.last_result: dict | None = None
-        self.options()  # refuse bad launch parameters at once
-        if self.get_parameter("train_on_start").value:
+        self.last_result: dict = {"state": "idle", "message": "no training has run"}
+        params = self.configuration()[2]
+        if params.train_on_recording:
+            self.create_subscription(String, "recording_done", self._on_recording, ANNOUNCE_QOS)
+        if params.train_on_start:
             self.start_training()
 
-    def options(self, overrides: dict | None = None) -> tuple[TrainingOptions, Basis]:
-        v = {n: self.get_parameter(n).value for n in (
-            "cost", "lam", "basis", "hidden_layers", "activation", "seed", "lbfgs_iterations", "max_iterations",
-            "tolerance", "window", "adam_lr", "lowpass_hz", "decimate", "region", "outside_weight", "outside_samples",
-            "theta_init", "output_layer_solve", "fixed_theta")}
-        v.update(overrides or {})
-        opts = TrainingOptions(cost=v["cost"], lam=float(v["lam"]), hidden=tuple(v["hidden_layers"]),
-                               activation=v["activation"], seed=int(v["seed"]),
-                               lbfgs_iterations=int(v["lbfgs_iterations"]), max_iterations=int(v["max_iterations"]),
-                               tolerance=float(v["tolerance"]), window=int(v["window"]), adam_lr=float(v["adam_lr"]),
-                               lowpass_hz=float(v["lowpass_hz"]) or None, decimate=int(v["decimate"]),
-                               region=v["region"] or None, outside_weight=float(v["outside_weight"]),
-                               outside_samples=int(v["outside_samples"]), theta_init=v["theta_init"],
-                               output_layer_solve=bool(v["output_layer_solve"]),
-                               fixed_theta=parse_fixed_theta(v["fixed_theta"]))
-        basis = Basis.parse(v["basis"])
-        check_options_for_basis(opts, basis)
-        return opts, basis
+    def configuration(self, overrides: dict | None = None) -> tuple[TrainingOptions, DatasetOptions,
+                                                                   TrainerParameters]:
+        """The training options, dataset options and node parameters, validated by the core."""
+        return (read_options(self, TrainingOptions, overrides), read_options(self, DatasetOptions, overrides),
+                read_options(self, TrainerParameters, overrides))
 
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        try:
-            self.options({p.name: p.value for p in params})
-        except PGNNError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        return SetParametersResult(successful=True)
+    def _summary(self):
+        state = self.last_result["state"]
+        level = ERROR if state == "failed" else WARN if state == "idle" and not self._dataset_path() else OK
+        return level, f"training {state}: {self.last_result['message'][:300]}", {"state": state}
+
+    def _dataset_path(self) -> str | None:
+        return self.configuration()[2].dataset_path
 
     def busy(self) -> bool:
         return self._worker is not None and self._worker.is_alive()
 
-    def start_training(self) -> tuple[bool, str]:
-        if self.busy():
-            return False, "a training is already running"
-        try:
-            opts, basis = self.options()
-        except PGNNError as exc:
-            return False, str(exc)
-        dataset_path = self.get_parameter("dataset_path").value
-        model_path = self.get_parameter("model_path").value
-        if not dataset_path:
-            return False, "dataset_path is not set"
-        self._worker = threading.Thread(target=self._run, args=(dataset_path, model_path, opts, basis), daemon=True)
-        self._worker.start()
-        return True, f"training {opts.cost} on {dataset_path} started"
+    def start_training(self, dataset_path: str | None = None) -> tuple[bool, str]:
+        """Start a training in the worker thread; ``(started, reason)``."""
+        with self._lock:
+            if self.busy():
+                return False, "a training is already running"
+            try:
+                opts, data_opts, params = self.configuration()
+            except PGNNError as exc:
+                return False, str(exc)
+            path = dataset_path or params.dataset_path
+            if not path:
+                return False, "dataset_path is not set"
+            self.last_result = {"state": "running", "message": f"training {opts.cost} on {path}"}
+            self._worker = threading.Thread(target=self._run, args=(path, params.model_path, opts, data_opts),
+                                            name="training", daemon=True)
+            self._worker.start()
+        return True, f"training {opts.cost} on {path} started"
 
     def _on_train(self, request, response):
         response.success, response.message = self.start_training()
         return response
 
-    def _run(self, dataset_path: str, model_path: str, opts: TrainingOptions, basis: Basis):
+    def _on_status(self, request, response):
+        response.success = self.last_result["state"] == "succeeded"
+        response.message = json.dumps(self.last_result)
+        return response
+
+    def _on_recording(self, msg: String):
+        started, reason = self.start_training(msg.data)
+        self.status.event(OK if started else WARN, f"recording_done {msg.data!r}: {reason}")
+
+    def _run(self, dataset_path: str, model_path: str, opts: TrainingOptions, data_opts: DatasetOptions):
         log = self.get_logger()
 
         def progress(phase, it, loss):
@@ -139,17 +140,22 @@ class TrainerNode(Node):
 
         try:
             log.info(f"training {opts.cost} (λ={opts.lam}) on {dataset_path}")
-            model = train(read_dataset(dataset_path), basis=basis, options=opts, progress=progress)
+            dataset = read_dataset(dataset_path, options=data_opts)
+            for note in dataset.preprocessing.get("notes", []):
+                log.info(f"{dataset_path}: {note}")
+            model = train(dataset, options=opts, progress=progress)
             save_model(model, model_path)
-        except (PGNNError, OSError) as exc:
-            self.last_result = {"success": False, "message": str(exc)}
-            report(self, self._diag, DiagnosticStatus.ERROR, f"training failed: {exc}")
+        except Exception as exc:  # every failure is reported, whatever its type
+            kind = "" if isinstance(exc, PGNNError) else f"internal error: {type(exc).__name__}: "
+            self.last_result = {"state": "failed", "message": f"{kind}{exc}", "dataset": dataset_path}
+            self.status.event(ERROR, f"training failed: {kind}{exc}")
             return
         st = model.metadata["training"]
         msg = (f"trained {opts.cost} in {st['seconds']:.1f} s, final loss {st['final_loss']:.6g}, "
                f"θ = {model.theta_by_name}; wrote {model_path}")
-        self.last_result = {"success": True, "message": msg, "theta": model.theta_by_name, "model_path": model_path}
-        report(self, self._diag, DiagnosticStatus.OK, msg)
+        self.last_result = {"state": "succeeded", "message": msg, "theta": model.theta_by_name,
+                            "model_path": model_path, "dataset": dataset_path}
+        self.status.event(OK, msg)
         self._pub_updated.publish(String(data=model_path))
 
 

@@ -1,0 +1,305 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
+"""rosbag2 datasets (MCAP or sqlite3, through ``rosbags``: no ROS install needed), in two layouts.
+
+* **Recording** (what a ros2_control machine logs): ``sensor_msgs/msg/JointState``
+  on a topic (default ``joint_states``), one message per control sample.  One
+  joint's measured position is ``r`` and its effort ``f``; the samples are cut
+  into trajectories by :func:`~pgnn_ffw_ros.core.data.recording.segment_recording`.
+* **Pairs** (what ``pgnn-ffw dataset --format mcap`` writes): each trajectory is
+  a ``trajectory_msgs/msg/JointTrajectory`` on ``reference`` (one point per
+  sample, ``positions[0] = r``) and one on ``input`` (``effort[0] = f``),
+  paired by ``header.stamp``; ``header.frame_id`` holds the trajectory id.
+
+:func:`read_bag_dataset` finds out which layout a bag holds and says so in its
+errors.  :class:`BagWriter` writes serialized messages as they come (the
+recorder), and closes the bag so that ``ros2 bag info`` and this reader read it.
+"""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import DatasetError
+from .dataset import Dataset, Trajectory
+from .recording import DatasetOptions, segment_recording
+from .validation import assemble
+
+__all__ = ["read_bag_dataset", "write_pairs_bag", "write_recording_bag", "BagWriter", "JOINT_STATE", "TRAJECTORY",
+           "STORAGES"]
+
+JOINT_STATE = "sensor_msgs/msg/JointState"
+TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
+STORAGES = ("mcap", "sqlite3")
+_REFERENCE, _INPUT = "reference", "input"
+
+
+@functools.lru_cache(maxsize=1)
+def _typestore():
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def _open_reader(path: Path):
+    from rosbags.rosbag2 import Reader
+
+    if path.is_dir() and not (path / "metadata.yaml").exists():
+        raise DatasetError(f"{path}: no metadata.yaml, so not a complete rosbag2 bag (a recorder that was killed "
+                           "before closing the bag leaves this; `ros2 bag reindex` may recover it)")
+    try:
+        reader = Reader(path)
+        reader.open()
+    except Exception as exc:  # rosbags raises several unrelated types for unreadable bags
+        raise DatasetError(f"{path}: cannot read as rosbag2 ({type(exc).__name__}: {exc})") from None
+    return reader
+
+
+def _decode(raw, msgtype: str, where: str):
+    try:
+        return _typestore().deserialize_cdr(raw, msgtype)
+    except Exception as exc:  # a corrupt payload: SerdeError, struct.error, IndexError, ...
+        raise DatasetError(f"{where}: cannot decode the {msgtype} message ({type(exc).__name__})") from None
+
+
+def _messages(reader, connections, path: Path):
+    try:
+        yield from reader.messages(connections=connections)
+    except DatasetError:
+        raise
+    except Exception as exc:
+        raise DatasetError(f"{path}: the bag is damaged ({type(exc).__name__}: {exc})") from None
+
+
+def _topics(reader) -> dict[str, list]:
+    out: dict[str, list] = {}
+    for c in reader.connections:
+        out.setdefault(c.topic.lstrip("/"), []).append(c)
+    return out
+
+
+def read_bag_dataset(path: Path, options: DatasetOptions | None = None) -> Dataset:
+    """Read a bag in either layout (see the module docstring)."""
+    options = options or DatasetOptions()
+    reader = _open_reader(path)
+    try:
+        topics = _topics(reader)
+        wanted = options.topic.lstrip("/")
+        listing = ", ".join(f"{t} ({c[0].msgtype})" for t, c in sorted(topics.items())) or "none"
+        if wanted in topics:
+            return _read_recording(reader, path, topics[wanted], options)
+        if _REFERENCE in topics and _INPUT in topics:
+            return _read_pairs(reader, path, topics[_REFERENCE] + topics[_INPUT])
+        raise DatasetError(f"{path}: holds neither a JointState recording on {wanted!r} nor JointTrajectory pairs "
+                           f"on {_REFERENCE!r} and {_INPUT!r}; its topics: {listing}")
+    finally:
+        reader.close()
+
+
+# --------------------------------------------------------------- recording
+
+def _joint_index(msg, joint: str | None, where: str) -> int:
+    names = list(msg.name)
+    if joint is None:
+        if len(names) != 1:
+            raise DatasetError(f"{where}: the messages name {len(names)} joints {names[:8]}; choose one with --joint "
+                               "(parameter dataset_joint)")
+        return 0
+    try:
+        return names.index(joint)
+    except ValueError:
+        raise DatasetError(f"{where}: no joint {joint!r} in the message; it names {names[:8]}") from None
+
+
+def _read_recording(reader, path: Path, connections, options: DatasetOptions) -> Dataset:
+    for c in connections:
+        if c.msgtype != JOINT_STATE:
+            raise DatasetError(f"{path}: topic {c.topic!r} has type {c.msgtype}, expected {JOINT_STATE}")
+    topic = connections[0].topic
+    stamps, pos, vel, eff = [], [], [], []
+    joint_name = options.joint
+    for k, (conn, t_log, raw) in enumerate(_messages(reader, connections, path)):
+        where = f"{path}: topic {topic!r}, message {k} (bag time {t_log * 1e-9:.6f} s)"
+        msg = _decode(raw, JOINT_STATE, where)
+        j = _joint_index(msg, options.joint, where)
+        joint_name = msg.name[j]
+        if len(msg.position) <= j:
+            raise DatasetError(f"{where}: joint {joint_name!r} has no position")
+        if len(msg.effort) <= j:
+            raise DatasetError(f"{where}: joint {joint_name!r} has no effort; a recording for training needs "
+                               "position and effort")
+        stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        stamps.append(stamp if stamp > 0 else int(t_log))  # an unstamped message: its bag time
+        pos.append(msg.position[j])
+        vel.append(msg.velocity[j] if len(msg.velocity) > j else np.nan)
+        eff.append(msg.effort[j])
+    if not stamps:
+        raise DatasetError(f"{path}: topic {topic!r} holds no messages")
+    stamps_a = np.array(stamps, dtype=np.int64)
+    pos_a, vel_a, eff_a = (np.array(x, dtype=np.float64) for x in (pos, vel, eff))
+    name = f"{path}: joint {joint_name!r} on {topic!r}"
+    seg = segment_recording(stamps_a, pos_a, eff_a, vel_a, options=options, name=name)
+    t0 = stamps_a[0]
+    trajs = []
+    for a, b in seg.segments:
+        start = (stamps_a[a] - t0) * 1e-9
+        t = start + np.arange(b - a) / seg.sample_rate
+        trajs.append(Trajectory(f"{joint_name}@{start:.3f}s", t, pos_a[a:b].copy(), eff_a[a:b].copy()))
+    ds = assemble(trajs, source=str(path), row_of=None, need_input=True)
+    ds.preprocessing.update(layout="recording", topic=topic, joint=joint_name, notes=seg.notes,
+                            sample_rate_from_stamps=seg.sample_rate)
+    return ds
+
+
+# ------------------------------------------------------------------- pairs
+
+def _times(points) -> np.ndarray:
+    return np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in points])
+
+
+def _single_values(points, field_name: str, name: str) -> np.ndarray:
+    out = np.empty(len(points))
+    for i, p in enumerate(points):
+        vals = getattr(p, field_name)
+        if len(vals) != 1:
+            raise DatasetError(f"{name}: point {i} has {len(vals)} {field_name}, expected 1 (one joint)")
+        out[i] = vals[0]
+    return out
+
+
+def _read_pairs(reader, path: Path, connections) -> Dataset:
+    for c in connections:
+        if c.msgtype != TRAJECTORY:
+            raise DatasetError(f"{path}: topic {c.topic!r} has type {c.msgtype}, expected {TRAJECTORY} "
+                               "(the reference/input layout)")
+    found: dict[str, dict[int, object]] = {_REFERENCE: {}, _INPUT: {}}
+    for k, (conn, t_log, raw) in enumerate(_messages(reader, connections, path)):
+        topic = conn.topic.lstrip("/")
+        msg = _decode(raw, TRAJECTORY, f"{path}: topic {conn.topic!r}, message {k}")
+        key = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if key in found[topic]:
+            raise DatasetError(f"{path}: two messages on {conn.topic!r} share header.stamp {key} ns")
+        found[topic][key] = msg
+    refs, inputs = found[_REFERENCE], found[_INPUT]
+    if not refs:
+        raise DatasetError(f"{path}: no JointTrajectory messages on topic {_REFERENCE!r}")
+    trajs = []
+    for j, key in enumerate(sorted(refs)):
+        ref = refs[key]
+        tid = ref.header.frame_id or str(j)
+        name = f"{path}: trajectory {tid!r} (stamp {key} ns)"
+        if key not in inputs:
+            raise DatasetError(f"{name}: no message on {_INPUT!r} with the same header.stamp")
+        inp = inputs[key]
+        if len(inp.points) != len(ref.points):
+            raise DatasetError(f"{name}: {len(ref.points)} reference points but {len(inp.points)} input points")
+        t = _times(ref.points)
+        off = np.flatnonzero(np.abs(_times(inp.points) - t) > 1e-9)
+        if off.size:
+            raise DatasetError(f"{name}: point {int(off[0])} has a different time_from_start in 'input'")
+        trajs.append(Trajectory(tid, t, _single_values(ref.points, "positions", name),
+                                _single_values(inp.points, "effort", name)))
+    extra = sorted(set(inputs) - set(refs))
+    if extra:
+        raise DatasetError(f"{path}: input message with header.stamp {extra[0]} ns has no reference")
+    ds = assemble(trajs, source=str(path), row_of=None, need_input=True, resolution=2e-9)
+    ds.preprocessing["layout"] = "pairs"
+    return ds
+
+
+# ----------------------------------------------------------------- writing
+
+class BagWriter:
+    """A new rosbag2 bag that takes serialized (CDR) messages as they come; :meth:`close` finishes it.
+
+    Until :meth:`close` has run, the bag has no ``metadata.yaml`` and this
+    package's reader refuses it with that reason.
+    """
+
+    def __init__(self, path: "str | Path", *, storage: str = "mcap"):
+        from rosbags.rosbag2 import StoragePlugin, Writer
+
+        self.path = Path(path)
+        if storage not in STORAGES:
+            raise DatasetError(f"unknown bag storage {storage!r}; choose from {list(STORAGES)}")
+        if self.path.exists():
+            raise DatasetError(f"{self.path}: exists already; a bag is always written new")
+        if not self.path.parent.is_dir():
+            raise DatasetError(f"{self.path}: directory {self.path.parent} does not exist")
+        plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+        self._writer = Writer(self.path, version=9, storage_plugin=plugin)
+        try:
+            self._writer.open()
+        except Exception as exc:
+            raise DatasetError(f"{self.path}: cannot create the bag ({exc})") from None
+        self._connections: dict[str, object] = {}
+        self.counts: dict[str, int] = {}
+        self.closed = False
+
+    def add_topic(self, topic: str, msgtype: str) -> None:
+        self._connections[topic] = self._writer.add_connection(topic, msgtype, typestore=_typestore())
+        self.counts[topic] = 0
+
+    def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
+        self._writer.write(self._connections[topic], int(stamp_ns), data)
+        self.counts[topic] += 1
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            self._writer.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _trajectory_msg(stamp_ns: int, frame_id: str, t: np.ndarray, values: np.ndarray, field_name: str):
+    T = _typestore().types
+    Time, Duration = T["builtin_interfaces/msg/Time"], T["builtin_interfaces/msg/Duration"]
+    Header, Point, Msg = T["std_msgs/msg/Header"], T["trajectory_msgs/msg/JointTrajectoryPoint"], T[TRAJECTORY]
+    empty = np.empty(0, dtype=np.float64)
+    points = []
+    for ti, vi in zip(t - t[0], values):
+        total = int(round(float(ti) * 1e9))
+        kw = {"positions": empty, "velocities": empty, "accelerations": empty, "effort": empty,
+              field_name: np.array([vi], dtype=np.float64)}
+        points.append(Point(**kw, time_from_start=Duration(sec=total // 1_000_000_000, nanosec=total % 1_000_000_000)))
+    header = Header(stamp=Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000), frame_id=frame_id)
+    return Msg(header=header, joint_names=["joint"], points=points)
+
+
+def write_pairs_bag(dataset: Dataset, path: Path, storage: str) -> None:
+    """Write ``dataset`` in the pairs layout as a new bag."""
+    ts = _typestore()
+    with BagWriter(path, storage=storage) as bag:
+        bag.add_topic(_REFERENCE, TRAJECTORY)
+        bag.add_topic(_INPUT, TRAJECTORY)
+        for j, tr in enumerate(dataset.trajectories):
+            stamp = (j + 1) * 1_000_000_000  # one second apart, so stamps are unique and ordered
+            for topic, values, field_name in ((_REFERENCE, tr.r, "positions"), (_INPUT, tr.f, "effort")):
+                msg = _trajectory_msg(stamp, tr.trajectory_id, tr.t, values, field_name)
+                bag.write(topic, stamp, ts.serialize_cdr(msg, TRAJECTORY))
+
+
+def write_recording_bag(path: Path, stamps_ns, names, position, velocity, effort, *, topic: str = "joint_states",
+                        storage: str = "mcap") -> None:
+    """Write a JointState recording (samples × joints arrays) as a new bag, one message per sample."""
+    ts = _typestore()
+    T = ts.types
+    Time, Header, Msg = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"], T[JOINT_STATE]
+    arrays = [np.atleast_2d(np.asarray(a, dtype=np.float64).T).T if a is not None else None
+              for a in (position, velocity, effort)]
+    with BagWriter(path, storage=storage) as bag:
+        bag.add_topic(topic, JOINT_STATE)
+        for k, stamp in enumerate(np.asarray(stamps_ns, dtype=np.int64)):
+            stamp = int(stamp)
+            header = Header(stamp=Time(sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000), frame_id="")
+            row = [a[k] if a is not None else np.empty(0) for a in arrays]
+            msg = Msg(header=header, name=list(names), position=row[0], velocity=row[1], effort=row[2])
+            bag.write(topic, stamp, ts.serialize_cdr(msg, JOINT_STATE))

@@ -1,0 +1,267 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
+"""CSV datasets: a header and one row per sample, read column-wise into float64 arrays.
+
+The default columns are ``trajectory_id,t,r,f``; ``columns`` maps these roles
+to other names (``r=measured_position,f=force`` for a machine's log).  Without
+a ``trajectory_id`` column the file is one trajectory, ``"0"``.
+
+Reading keeps about 40 bytes per row: the numbers go straight into arrays
+(``numpy.loadtxt``), and the ids are kept as runs of equal ids.  Files the fast
+path cannot take (quoted ids, blank lines, a bad field) are read again by the
+``csv`` module, row by row, which names the row and column of the first problem.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from ..errors import DatasetError, OptionError
+from ..files import atomic_write
+from .dataset import Dataset, Trajectory
+from .validation import assemble
+
+__all__ = ["read_csv_dataset", "read_reference_csv", "write_csv_dataset", "write_reference_csv", "parse_columns",
+           "ROLES"]
+
+#: The roles a column can play, and their default names.
+ROLES = ("trajectory_id", "t", "r", "f")
+_CHUNK = 100_000
+# A field as long as a whole file is not a number; the csv module's own limit, stated here.
+_FIELD_LIMIT = 1 << 17
+
+
+def parse_columns(text: str | None) -> dict[str, str]:
+    """``"r=measured_position,f=force"`` → the column name of every role (defaults for the rest)."""
+    names = {role: role for role in ROLES}
+    for item in filter(None, (s.strip() for s in (text or "").split(","))):
+        role, sep, column = item.partition("=")
+        role, column = role.strip(), column.strip()
+        if not sep or role not in ROLES or not column:
+            raise OptionError(f"columns item {item!r} is not ROLE=COLUMN with ROLE one of {list(ROLES)}",
+                              option="columns")
+        names[role] = column
+    return names
+
+
+@dataclass
+class _Table:
+    """The columns of a CSV file: numbers as arrays, ids as runs, and the file line of each row."""
+
+    numbers: dict[str, np.ndarray]
+    runs: list[tuple[str, int, int]]  # (id, first row, one past the last row)
+    lines: np.ndarray | None  # file line of each row; None: row i is on line i + 2
+
+
+def _open(path: Path):
+    try:
+        return open(path, newline="", encoding="utf-8-sig")
+    except IsADirectoryError:
+        raise DatasetError(f"{path}: is a directory, expected a CSV file") from None
+    except OSError as exc:
+        raise DatasetError(f"{path}: cannot open ({exc.strerror or exc})") from None
+
+
+def _header(path: Path, roles: dict[str, str], required: Sequence[str]) -> tuple[list[str], dict[str, int]]:
+    with _open(path) as fh:
+        try:
+            first = fh.readline(_FIELD_LIMIT)
+        except UnicodeDecodeError as exc:
+            raise DatasetError(f"{path}: line 1 is not UTF-8 text ({exc.reason})") from None
+    if not first.strip():
+        raise DatasetError(f"{path}: the file is empty")
+    try:
+        header = [h.strip() for h in next(csv.reader([first]))]
+    except csv.Error as exc:
+        raise DatasetError(f"{path}: line 1: {exc}") from None
+    missing = [roles[r] for r in required if roles[r] not in header]
+    if missing:
+        raise DatasetError(f"{path}: missing column(s) {missing}; the header is {header}")
+    index = {role: header.index(name) for role, name in roles.items() if name in header}
+    return header, index
+
+
+def _id_runs(path: Path, id_col: int | None, n_columns: int) -> list[tuple[str, int, int]] | None:
+    """Runs of equal ids by splitting lines on commas; ``None`` if the file needs the csv module."""
+    runs: list[tuple[str, int, int]] = []
+    current, start, k = None, 0, 0
+    trailing_blank = False
+    with _open(path) as fh:
+        next(fh)
+        for line in fh:
+            if not line.strip():
+                trailing_blank = True  # loadtxt skips it; row numbers stay right only if nothing follows
+                continue
+            if trailing_blank or '"' in line or line.count(",") != n_columns - 1:
+                return None
+            tid = "0" if id_col is None else line.split(",", id_col + 1)[id_col].strip()
+            if tid != current:
+                if current is not None:
+                    runs.append((current, start, k))
+                current, start = tid, k
+            k += 1
+    if current is not None:
+        runs.append((current, start, k))
+    return runs
+
+
+def _fast_table(path: Path, header, index, roles) -> _Table | None:
+    numeric = [r for r in ("t", "r", "f") if r in index]
+    try:
+        runs = _id_runs(path, index.get("trajectory_id"), len(header))
+        if runs is None:
+            return None
+        n_rows = runs[-1][2] if runs else 0
+        if n_rows == 0:
+            return _Table({r: np.empty(0) for r in numeric}, [], None)
+        data = np.loadtxt(path, delimiter=",", skiprows=1, usecols=[index[r] for r in numeric], comments=None,
+                          dtype=np.float64, ndmin=2, encoding="utf-8-sig")
+    except (ValueError, UnicodeDecodeError, OSError):
+        return None
+    if data.shape[0] != n_rows or any(not tid for tid, _, _ in runs):
+        return None
+    return _Table({r: np.ascontiguousarray(data[:, i]) for i, r in enumerate(numeric)}, runs, None)
+
+
+def _number_error(path: Path, column: str, values, lines) -> DatasetError:
+    for text, line in zip(values, lines):
+        try:
+            float(text)
+        except ValueError:
+            return DatasetError(f"{path}: row {line}, column {column}: {text[:40]!r} is not a number")
+    return DatasetError(f"{path}: column {column} holds a value that is not a number")
+
+
+def _slow_table(path: Path, header, index, roles) -> _Table:
+    """Row by row with the csv module, in chunks: exact messages for every kind of bad row."""
+    numeric = [r for r in ("t", "r", "f") if r in index]
+    parts = {r: [] for r in numeric}
+    lines_all, runs = [], []
+    current, start, k = None, 0, 0
+    with _open(path) as fh:
+        reader = csv.reader(fh)
+        try:
+            next(reader)
+            while True:
+                chunk = list(itertools.islice(reader, _CHUNK))
+                if not chunk:
+                    break
+                first_line = reader.line_num - len(chunk) + 1
+                rows, lines = [], []
+                for j, row in enumerate(chunk):
+                    if not row or all(not c.strip() for c in row):
+                        continue
+                    if len(row) != len(header):
+                        raise DatasetError(f"{path}: row {first_line + j} has {len(row)} fields, "
+                                           f"the header has {len(header)}")
+                    rows.append(row)
+                    lines.append(first_line + j)
+                if not rows:
+                    continue
+                cols = list(zip(*rows))
+                for r in numeric:
+                    try:
+                        parts[r].append(np.array(cols[index[r]], dtype=np.float64))
+                    except ValueError:
+                        raise _number_error(path, roles[r], cols[index[r]], lines) from None
+                ids = cols[index["trajectory_id"]] if "trajectory_id" in index else ("0",) * len(rows)
+                for tid, line in zip(ids, lines):
+                    tid = tid.strip()
+                    if not tid:
+                        raise DatasetError(f"{path}: row {line} has an empty {roles['trajectory_id']}")
+                    if tid != current:
+                        if current is not None:
+                            runs.append((current, start, k))
+                        current, start = tid, k
+                    k += 1
+                lines_all.append(np.array(lines, dtype=np.int64))
+        except csv.Error as exc:
+            raise DatasetError(f"{path}: line {reader.line_num}: {exc}") from None
+        except UnicodeDecodeError as exc:
+            raise DatasetError(f"{path}: line {reader.line_num + 1} is not UTF-8 text ({exc.reason})") from None
+    if current is not None:
+        runs.append((current, start, k))
+    numbers = {r: np.concatenate(p) if p else np.empty(0) for r, p in parts.items()}
+    return _Table(numbers, runs, np.concatenate(lines_all) if lines_all else np.empty(0, dtype=np.int64))
+
+
+def _read_table(path: Path, roles: dict[str, str], required: Sequence[str]) -> tuple[_Table, dict[str, int]]:
+    header, index = _header(path, roles, required)
+    old_limit = csv.field_size_limit()
+    csv.field_size_limit(_FIELD_LIMIT)
+    try:
+        table = _fast_table(path, header, index, roles) or _slow_table(path, header, index, roles)
+    finally:
+        csv.field_size_limit(old_limit)
+    return table, index
+
+
+def _trajectories(path: Path, table: _Table, need_f: bool) -> tuple[list[Trajectory], dict]:
+    """Group the rows into trajectories by id, in order of first appearance."""
+    order: dict[str, list[tuple[int, int]]] = {}
+    for tid, a, b in table.runs:
+        order.setdefault(tid, []).append((a, b))
+    trajs, row_of = [], {}
+    for tid, spans in order.items():
+        idx = np.concatenate([np.arange(a, b) for a, b in spans]) if len(spans) > 1 else None
+        pick = (lambda x, a=spans[0][0], b=spans[0][1]: x[a:b]) if idx is None else (lambda x, idx=idx: x[idx])
+        f = pick(table.numbers["f"]) if need_f else None
+        trajs.append(Trajectory(tid, pick(table.numbers["t"]), pick(table.numbers["r"]), f))
+        rows = idx if idx is not None else np.arange(spans[0][0], spans[0][1])
+        line_of = (lambda i, rows=rows: f"row {int(rows[i]) + 2}") if table.lines is None else \
+            (lambda i, rows=rows, lines=table.lines: f"row {int(lines[rows[i]])}")
+        row_of[tid] = line_of
+    return trajs, row_of
+
+
+def read_csv_dataset(path: "str | os.PathLike", *, columns: str | None = None) -> Dataset:
+    """Read and validate a CSV dataset (``trajectory_id,t,r,f`` unless ``columns`` says otherwise)."""
+    path = Path(path)
+    roles = parse_columns(columns)
+    table, index = _read_table(path, roles, ("t", "r", "f"))
+    trajs, row_of = _trajectories(path, table, need_f=True)
+    return assemble(trajs, source=str(path), row_of=row_of, need_input=True)
+
+
+def read_reference_csv(path: "str | os.PathLike", *, columns: str | None = None) -> Dataset:
+    """Read references to run the filter on: a CSV with ``t,r`` and optionally ``trajectory_id``.
+
+    Returns a :class:`Dataset` whose trajectories have ``f = None``.
+    """
+    path = Path(path)
+    roles = parse_columns(columns)
+    table, index = _read_table(path, roles, ("t", "r"))
+    trajs, row_of = _trajectories(path, table, need_f=False)
+    ds = assemble(trajs, source=str(path), row_of=row_of, need_input=False)
+    ds.preprocessing["has_trajectory_id"] = "trajectory_id" in index
+    return ds
+
+
+def write_reference_csv(path: "str | os.PathLike", t, r, *, trajectory_id: str | None = None) -> None:
+    """Write one reference as a ``t,r`` CSV (with ``trajectory_id`` if given), atomically."""
+    def write(fh):
+        w = csv.writer(fh)
+        w.writerow((["trajectory_id"] if trajectory_id is not None else []) + ["t", "r"])
+        for ti, ri in zip(np.asarray(t), np.asarray(r)):
+            w.writerow(([trajectory_id] if trajectory_id is not None else []) + [repr(float(ti)), repr(float(ri))])
+
+    atomic_write(path, write, error=DatasetError)
+
+
+def write_csv_dataset(dataset: Dataset, path: "str | os.PathLike") -> None:
+    """Write a dataset as ``trajectory_id,t,r,f`` rows, atomically (full float64 precision)."""
+    def write(fh):
+        w = csv.writer(fh)
+        w.writerow(["trajectory_id", "t", "r", "f"])
+        for tr in dataset.trajectories:
+            for row in zip(tr.t, tr.r, tr.f):
+                w.writerow([tr.trajectory_id] + [repr(float(x)) for x in row])
+
+    atomic_write(path, write, error=DatasetError)

@@ -1,0 +1,113 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
+"""Writing and reading files safely: atomic replacement, stale temporaries, bounded reads.
+
+A reader never sees half a file: :func:`atomic_write` writes a temporary file
+beside the target (``.NAME.tmpPID``), ``fsync``\\ s it and renames it over the
+target.  A process killed during the write leaves its temporary behind; the
+next write to the same target removes the temporaries of processes that no
+longer exist.  Errors name the target, never the temporary.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Callable
+
+from .errors import PGNNError
+
+__all__ = ["atomic_write", "remove_stale_temporaries", "read_bytes_limited"]
+
+
+def _temporary(path: Path, pid: int) -> Path:
+    return path.with_name(f".{path.name}.tmp{pid}")
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+def remove_stale_temporaries(path: "str | os.PathLike") -> list[Path]:
+    """Delete ``.NAME.tmpPID`` files beside ``path`` whose process is gone; returns what was removed."""
+    path = Path(path)
+    prefix = f".{path.name}.tmp"
+    removed = []
+    try:
+        entries = list(path.parent.iterdir())
+    except OSError:
+        return removed
+    for entry in entries:
+        suffix = entry.name[len(prefix):]
+        if not entry.name.startswith(prefix) or not suffix.isdigit():
+            continue
+        pid = int(suffix)
+        if pid == os.getpid() or _pid_alive(pid):
+            continue
+        try:
+            entry.unlink()
+            removed.append(entry)
+        except OSError:
+            pass
+    return removed
+
+
+def atomic_write(path: "str | os.PathLike", write: Callable, *, binary: bool = False,
+                 error: type[PGNNError] = PGNNError) -> Path:
+    """Create or replace ``path`` with what ``write(file)`` writes, atomically.
+
+    Raises ``error`` naming ``path`` when the directory is missing or the
+    write fails (a full disk, no permission); the old file is then intact.
+    """
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise error(f"{path}: directory {path.parent} does not exist")
+    if path.is_dir():
+        raise error(f"{path}: is a directory")
+    remove_stale_temporaries(path)
+    tmp = _temporary(path, os.getpid())
+    try:
+        with open(tmp, "wb" if binary else "w", **({} if binary else {"newline": "", "encoding": "utf-8"})) as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise error(f"{path}: cannot write ({exc.strerror or exc})") from None
+    finally:
+        if tmp.exists():
+            try:
+                tmp.unlink()
+            except OSError:
+                pass
+    return path
+
+
+def read_bytes_limited(path: "str | os.PathLike", *, limit: int, what: str, error: type[PGNNError]) -> bytes:
+    """The whole content of ``path`` read into memory (never memory-mapped), refusing files over ``limit`` bytes.
+
+    Reading a copy means a file rewritten in place while it is read gives a
+    parse error later, never a fault in a memory map (SIGBUS).
+    """
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
+            if size > limit:
+                raise error(f"{path}: {size} bytes, larger than the {limit}-byte limit for a {what}")
+            data = fh.read(limit + 1)
+    except FileNotFoundError:
+        raise error(f"{path}: no such {what}") from None
+    except IsADirectoryError:
+        raise error(f"{path}: is a directory, not a {what}") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if len(data) > limit:
+        raise error(f"{path}: larger than the {limit}-byte limit for a {what}")
+    return data

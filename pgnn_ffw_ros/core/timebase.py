@@ -1,0 +1,114 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
+"""Time in one place: uniform sampling, sample-rate agreement, and ROS ``(sec, nanosec)`` times.
+
+Every reference and every trajectory of a dataset is sampled uniformly (eq. 3
+needs a fixed ``f_s``).  :func:`uniform_sample_rate` is the one check of that,
+used for CSV files, bags and messages alike.  Its tolerance is relative to the
+sample period, plus the resolution of the time stamps themselves: epoch times
+near 1.7e9 s in float64 resolve only 0.24 µs, so a fixed tolerance relative to
+``|t|`` would hide a dropped sample.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import DatasetError, PGNNError
+
+__all__ = [
+    "UNIFORM_RTOL",
+    "RATE_RTOL",
+    "NANOSECOND",
+    "uniform_sample_rate",
+    "rates_match",
+    "check_rate",
+    "seconds_to_sec_nanosec",
+    "sec_nanosec_to_seconds",
+    "nanoseconds",
+    "nanoseconds_to_sec_nanosec",
+    "is_integer_multiple",
+]
+
+#: Allowed deviation of one step from the median step, as a fraction of the period.
+UNIFORM_RTOL = 1e-6
+#: Two sample rates are the same when they differ by less than this fraction.
+RATE_RTOL = 1e-6
+#: The resolution of ROS times (``builtin_interfaces`` Time and Duration).
+NANOSECOND = 1e-9
+
+
+def uniform_sample_rate(t, *, name: str, where=lambda i: f"sample {i}", resolution: float | None = None,
+                        error: type[PGNNError] = DatasetError) -> float:
+    """``f_s = (N − 1) / (t_{N−1} − t_0)`` of strictly increasing, uniform times.
+
+    A step may deviate from the median step by ``UNIFORM_RTOL`` of it plus the
+    stamps' ``resolution`` (default: 8 float64 ulps of the largest ``|t|``).
+
+    Raises ``error`` naming ``where(i)``, the first sample that breaks the rule.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    if t.size < 2:
+        raise error(f"{name}: needs at least 2 samples to know its sample rate, got {t.size}")
+    rel = t - t[0]
+    dt = np.diff(rel)
+    bad = np.flatnonzero(~(dt > 0))
+    if bad.size:
+        i = int(bad[0]) + 1
+        raise error(f"{name}: time is not increasing at {where(i)} (t = {float(t[i])!r} after {float(t[i - 1])!r})")
+    # The median step is robust to the one bad step the message should point at.
+    step = float(np.median(dt))
+    if resolution is None:
+        resolution = 8.0 * float(np.spacing(max(abs(float(t[0])), abs(float(t[-1])))))
+    off = np.flatnonzero(np.abs(dt - step) > UNIFORM_RTOL * step + resolution)
+    if off.size:
+        i = int(off[0]) + 1
+        raise error(f"{name}: sampling is not uniform at {where(i)} "
+                    f"(step {float(dt[i - 1]):.9g} s, expected {step:.9g} s)")
+    # f_s from the whole span: more accurate than one rounded step.
+    return (t.size - 1) / float(rel[-1])
+
+
+def rates_match(a: float, b: float) -> bool:
+    """Whether two sample rates are the same within :data:`RATE_RTOL`."""
+    return abs(a - b) <= RATE_RTOL * max(abs(a), abs(b))
+
+
+def check_rate(actual: float, expected: float, *, what: str, expected_what: str,
+               error: type[PGNNError]) -> None:
+    """Raise ``error`` unless ``actual`` matches ``expected`` (:func:`rates_match`), naming both."""
+    if not rates_match(actual, expected):
+        raise error(f"{what} is sampled at {actual:.9g} Hz but {expected_what} at {expected:.9g} Hz")
+
+
+def seconds_to_sec_nanosec(t: float) -> tuple[int, int]:
+    """``t`` [s] as ``(sec, nanosec)`` with ``0 ≤ nanosec < 1e9``, rounded to the nanosecond."""
+    total = int(round(float(t) * 1e9))
+    sec, nsec = divmod(total, 1_000_000_000)
+    return int(sec), int(nsec)
+
+
+def sec_nanosec_to_seconds(sec, nanosec):
+    """``sec + 1e-9 · nanosec``, for scalars or arrays."""
+    if isinstance(sec, np.ndarray) or isinstance(nanosec, np.ndarray):
+        return np.asarray(sec, dtype=np.float64) + NANOSECOND * np.asarray(nanosec, dtype=np.float64)
+    return float(sec) + NANOSECOND * float(nanosec)
+
+
+def nanoseconds_to_sec_nanosec(total_ns):
+    """Integer nanoseconds (scalar or array) as ``(sec, nanosec)`` with ``0 ≤ nanosec < 1e9``."""
+    return divmod(total_ns, 1_000_000_000) if not isinstance(total_ns, np.ndarray) else \
+        np.divmod(total_ns, np.int64(1_000_000_000))
+
+
+def nanoseconds(sec: int, nanosec: int) -> int:
+    """A ROS time as integer nanoseconds."""
+    return int(sec) * 1_000_000_000 + int(nanosec)
+
+
+def is_integer_multiple(x: float, step: float, tolerance: float) -> bool:
+    """Whether ``x`` is within ``tolerance`` (a fraction of ``step``) of a whole number of steps."""
+    q = x / step
+    return abs(q - round(q)) <= tolerance and round(q) >= 1 and math.isfinite(q)

@@ -1,0 +1,125 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
+"""Playing samples out at a fixed rate from a dedicated thread, with absolute deadlines.
+
+An rclpy timer fires from the executor, between callbacks and behind the GIL,
+and its period drifts with the time each tick takes (benchmarks/bench_stream.py
+measures it).  :class:`Pacer` instead computes every deadline from the start,
+``t_k = t_0 + k / rate``, sleeps until shortly before it and spins the last
+stretch, so a late tick never delays the next ones.  A tick that falls more than
+a whole period behind is counted as missed; the samples are still sent, in
+order, none skipped.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from typing import Callable
+
+__all__ = ["Pacer", "sleep_until", "paced"]
+
+# Sleep until this long before a deadline, then spin: sleep overshoots by ~0.1 ms.
+_SPIN = 3e-4
+
+
+def sleep_until(deadline: float) -> None:
+    """Sleep until ``time.perf_counter()`` reaches ``deadline``: a coarse sleep, then a short spin."""
+    while True:
+        left = deadline - time.perf_counter()
+        if left <= 0:
+            return
+        if left > _SPIN:
+            time.sleep(left - _SPIN)
+
+
+def paced(n: int, rate: float, emit: Callable[[int], None], *, stop: threading.Event | None = None) -> int:
+    """Call ``emit(k)`` for ``k = 0 … n−1`` on the grid ``t_0 + k / rate`` (``rate`` 0: at once).
+
+    Returns the number of ticks that started more than a period late.  Stops
+    early when ``stop`` is set.
+    """
+    period = 1.0 / rate if rate > 0 else 0.0
+    start, missed = time.perf_counter(), 0
+    for k in range(n):
+        if stop is not None and stop.is_set():
+            break
+        if period:
+            deadline = start + k * period
+            if time.perf_counter() - deadline > period:
+                missed += 1
+            sleep_until(deadline)
+        emit(k)
+    return missed
+
+
+class Pacer:
+    """Calls ``emit(item)`` for each queued item at ``rate`` Hz (``rate`` 0: as fast as possible).
+
+    Items are queued with :meth:`extend`; the thread starts on the first one and
+    keeps the grid while the queue is not empty.  ``max_queued`` bounds the
+    queue: :meth:`extend` refuses what does not fit (returns False).
+    """
+
+    def __init__(self, emit: Callable, rate: float, *, max_queued: int, name: str = "pacer"):
+        self._emit = emit
+        self.rate = float(rate)
+        self.max_queued = int(max_queued)
+        self._queue: deque = deque()
+        self._cond = threading.Condition()
+        self._stop = False
+        self.missed = 0
+        self.sent = 0
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    def extend(self, items) -> bool:
+        items = list(items)
+        with self._cond:
+            if len(self._queue) + len(items) > self.max_queued:
+                return False
+            self._queue.extend(items)
+            self._cond.notify()
+        return True
+
+    @property
+    def queued(self) -> int:
+        with self._cond:
+            return len(self._queue)
+
+    def stop(self, timeout: float = 2.0) -> None:
+        with self._cond:
+            self._stop = True
+            self._cond.notify()
+        self._thread.join(timeout)
+
+    def _next(self):
+        with self._cond:
+            while not self._queue and not self._stop:
+                self._cond.wait()
+            return None if self._stop else self._queue.popleft()
+
+    def _run(self) -> None:
+        period = 1.0 / self.rate if self.rate > 0 else 0.0
+        start, k = None, 0
+        while True:
+            item = self._next()
+            if item is None:
+                return
+            now = time.perf_counter()
+            if start is None or (period and now - (start + k * period) > period):
+                if start is not None:
+                    self.missed += int((now - (start + k * period)) / period)
+                start, k = now, 0  # a fresh grid after an idle queue or a missed tick
+            if period:
+                sleep_until(start + k * period)
+            try:
+                self._emit(item)
+            except Exception:  # the context is shutting down
+                return
+            self.sent += 1
+            k += 1
+            with self._cond:
+                if not self._queue:
+                    start = None  # idle: the next item starts a new grid

@@ -1,0 +1,180 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
+"""recorder_node: records topics into a standard rosbag2 (MCAP) bag without ``ros2 bag``.
+
+Where ROS is installed, ``ros2 bag record joint_states`` does the same.  This
+node exists because PyPI has no ``ros2 bag``: it subscribes to each topic as
+serialized messages and writes them unchanged with ``rosbags``
+(:class:`~pgnn_ffw_ros.core.data.BagWriter`), so the bag has the standard layout
+(``metadata.yaml``) and ``ros2 bag info`` reads it.
+
+It stops at ``duration`` seconds, on SIGINT/SIGTERM, or (``stop_after_idle_sec``)
+once messages stopped coming for that long, and closes the bag in every case.
+On closing it announces the bag's path on ``recording_done`` (for the trainer's
+``train_on_recording``).  A recorder killed with SIGKILL leaves a bag without
+``metadata.yaml``, which the dataset reader refuses with that reason.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import threading
+import time
+from dataclasses import dataclass
+
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from ..core.data import BagWriter
+from ..core.errors import DatasetError, OptionError
+from ..core.options import option, validate_fields
+from .common import run_node
+from .parameters import declare_options, read_options
+from .qos import ANNOUNCE_QOS, STREAM_QOS
+from .status import ERROR, OK, WARN, StatusReporter
+
+__all__ = ["RecorderNode", "RecorderParameters", "main", "message_class"]
+
+
+@dataclass(frozen=True)
+class RecorderParameters:
+    """The parameters of recorder_node."""
+
+    out: str = option("recording", "the bag to create, a directory that must not exist (strftime fields such as "
+                                    "%Y%m%d_%H%M%S are filled in)", "text")
+    topics: tuple[str, ...] = option(("joint_states",), "topics to record (relative names resolve in the node's "
+                                                        "namespace)", "texts")
+    storage: str = option("mcap", "bag storage", "choice", choices=("mcap", "sqlite3"))
+    duration: float = option(0.0, "stop after this many seconds (0: until stopped)", "float", low=0.0)
+    stop_after_idle_sec: float = option(0.0, "stop once no message came for this long after the first one (0: off)",
+                                        "float", low=0.0)
+
+    def __post_init__(self) -> None:
+        validate_fields(self, OptionError)
+        if not self.topics:
+            raise OptionError("topics must name at least one topic", option="topics")
+
+
+def message_class(type_name: str):
+    """The message class of ``pkg/msg/Type``."""
+    pkg, _, name = type_name.partition("/msg/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+class RecorderNode(Node):
+    default_name = "recorder_node"
+
+    def __init__(self, node_name: str = "recorder_node", **kwargs):
+        super().__init__(node_name, **kwargs)
+        declare_options(self, RecorderParameters)
+        self.params = read_options(self, RecorderParameters)
+        self.bag = BagWriter(time.strftime(self.params.out), storage=self.params.storage)
+        self._lock = threading.Lock()
+        self._started = time.monotonic()
+        self._last_message: float | None = None
+        self._subscribed: dict[str, str] = {}
+        self.finished = threading.Event()
+        self.status = StatusReporter(self, self._summary)
+        self._pub_done = self.create_publisher(String, "recording_done", ANNOUNCE_QOS)
+        self._timer = self.create_timer(0.05, self._tick)
+
+    def _summary(self):
+        counts = dict(self.bag.counts)
+        missing = [t for t in self.params.topics if self.resolve_topic_name(t) not in self._subscribed]
+        level = WARN if missing else OK
+        return level, f"recording {sum(counts.values())} message(s) into {self.bag.path}" + (
+            f"; waiting for topic(s) {missing}" if missing else ""), counts
+
+    def _tick(self) -> None:
+        """Subscribe to topics as they appear (their type comes from the graph), and stop when it is time."""
+        types = dict(self.get_topic_names_and_types())
+        for topic in self.params.topics:
+            name = self.resolve_topic_name(topic)
+            if name in self._subscribed or name not in types:
+                continue
+            type_name = types[name][0]
+            try:
+                cls = message_class(type_name)
+            except (ImportError, AttributeError):
+                self.status.event(ERROR, f"cannot record {name}: message type {type_name} is not installed")
+                self._subscribed[name] = type_name
+                continue
+            with self._lock:
+                self.bag.add_topic(name, type_name)
+            self.create_subscription(cls, name, lambda data, n=name: self._write(n, data), STREAM_QOS, raw=True)
+            self._subscribed[name] = type_name
+            self.status.event(OK, f"recording {name} ({type_name})")
+        now = time.monotonic()
+        p = self.params
+        if (p.duration and now - self._started >= p.duration) or (
+                p.stop_after_idle_sec and self._last_message is not None
+                and now - self._last_message >= p.stop_after_idle_sec):
+            self.finish()
+
+    def _write(self, topic: str, data: bytes) -> None:
+        with self._lock:
+            if self.bag.closed:
+                return
+            self.bag.write(topic, time.time_ns(), data)
+            self._last_message = time.monotonic()
+
+    def finish(self) -> None:
+        """Close the bag (once) and announce it."""
+        with self._lock:
+            if self.bag.closed:
+                return
+            self.bag.close()
+        self._timer.cancel()
+        total = sum(self.bag.counts.values())
+        self.status.event(OK, f"closed {self.bag.path}: {total} message(s) {dict(self.bag.counts)}")
+        self._pub_done.publish(String(data=str(self.bag.path)))
+        self.finished.set()
+
+    def destroy_node(self):
+        with self._lock:
+            self.bag.close()
+        return super().destroy_node()
+
+
+def record(out: str, topics, *, duration: float = 0.0, storage: str = "mcap", args=None) -> dict[str, int]:
+    """Record ``topics`` into the bag ``out`` until ``duration`` or a signal; returns the message counts.
+
+    The command line's ``pgnn-ffw record``: the bag is closed whatever ends the recording.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from .common import ignore_signals
+
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = RecorderNode(parameter_overrides=[Parameter("out", value=str(out)),
+                                                 Parameter("topics", value=list(topics)),
+                                                 Parameter("duration", value=float(duration)),
+                                                 Parameter("storage", value=storage)])
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not node.finished.is_set():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        ignore_signals()
+        counts = {}
+        if node is not None:
+            node.bag.close()
+            counts = dict(node.bag.counts)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return counts
+
+
+def main(args=None):
+    return run_node(RecorderNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,274 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
+"""``trajectory_msgs/JointTrajectory`` to and from its serialized (CDR) form with numpy, without per-point objects.
+
+rclpy builds one Python object per trajectory point, which costs more than the
+filter itself on a long reference.  The serialized layout is fixed, so both
+directions can be done on arrays (this module imports no ROS package):
+
+* a 4-byte encapsulation header (``00 01 00 00``: CDR, little endian);
+* the header: ``int32 sec, uint32 nanosec``, ``frame_id`` (``uint32`` length
+  with the NUL, the bytes);
+* ``joint_names``: a ``uint32`` count, then each string;
+* ``points``: a ``uint32`` count, then per point four float64 sequences
+  (``positions, velocities, accelerations, effort``: a ``uint32`` count, then
+  the values aligned to 8 bytes) and ``time_from_start`` (``int32, uint32``).
+
+Alignment is relative to the byte after the encapsulation header; an empty
+sequence has no padding.  With the same counts in every point, the alignment of
+a point's start repeats with a period of one or two points, so every field of
+every point sits at an offset computed with ``arange``.  Points whose counts
+differ (ragged) are refused, naming the first one.  A message in another
+encoding (big endian, XCDR2) raises :class:`UnsupportedEncoding`, for the
+caller to fall back to rclpy's own deserialisation.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.errors import SignalError
+
+__all__ = ["CodecError", "UnsupportedEncoding", "DecodedTrajectory", "decode_joint_trajectory",
+           "encode_joint_trajectory", "FIELDS"]
+
+FIELDS = ("positions", "velocities", "accelerations", "effort")
+_ENCAPSULATION = b"\x00\x01\x00\x00"
+_MAX_NAME = 1 << 16
+
+
+class CodecError(SignalError):
+    """A serialized JointTrajectory that is malformed, truncated or ragged."""
+
+
+class UnsupportedEncoding(Exception):
+    """A valid message in an encoding this codec does not read (the caller falls back to rclpy)."""
+
+
+@dataclass
+class DecodedTrajectory:
+    """A JointTrajectory as arrays: values are ``points × joints`` (or ``points × 0`` where a field is empty)."""
+
+    stamp_sec: int
+    stamp_nanosec: int
+    frame_id: str
+    joint_names: list[str]
+    sec: np.ndarray
+    nanosec: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    effort: np.ndarray
+
+    @property
+    def n_points(self) -> int:
+        return int(self.sec.size)
+
+    @property
+    def time_from_start(self) -> np.ndarray:
+        """``time_from_start`` of every point [s]."""
+        return self.sec.astype(np.float64) + 1e-9 * self.nanosec.astype(np.float64)
+
+
+def _align(offset: int, n: int) -> int:
+    return (offset + n - 1) // n * n
+
+
+def _point_layout(counts: tuple[int, ...], start: int) -> tuple[list[tuple[int, int]], int, int]:
+    """For a point starting at payload offset ``start``: per field (count offset, data offset), the
+    ``time_from_start`` offset, and the point's size; offsets relative to ``start``."""
+    o = start
+    fields = []
+    for c in counts:
+        o = _align(o, 4)
+        count_at = o
+        o += 4
+        if c:
+            o = _align(o, 8)
+        fields.append((count_at - start, o - start))
+        o += 8 * c
+    o = _align(o, 4)
+    return fields, o - start, o + 8 - start
+
+
+def _point_starts(first: int, n: int, counts: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Start offset and alignment class (0 or 4) of every point, and the layout of each class."""
+    layouts = {a: _point_layout(counts, a) for a in (0, 4)}
+    size = {a: layouts[a][2] for a in (0, 4)}
+    a0 = first % 8
+    a1 = (a0 + size[a0]) % 8
+    if n == 0:
+        return np.empty(0, np.int64), np.empty(0, np.int64), layouts
+    if a1 == a0:  # every point has the first point's alignment
+        starts = first + size[a0] * np.arange(n, dtype=np.int64)
+        cls = np.full(n, a0, dtype=np.int64)
+    elif (a1 + size[a1]) % 8 == a1:  # the first point differs, then steady
+        starts = np.concatenate([[first], first + size[a0] + size[a1] * np.arange(n - 1, dtype=np.int64)])
+        cls = np.concatenate([[a0], np.full(n - 1, a1, dtype=np.int64)])
+    else:  # alternating
+        period = size[a0] + size[a1]
+        k = np.arange(n, dtype=np.int64)
+        starts = first + (k // 2) * period + (k % 2) * size[a0]
+        cls = np.where(k % 2 == 0, a0, a1)
+    return starts.astype(np.int64), cls, layouts
+
+
+class _Reader:
+    """Bounds-checked reads of the header part (a handful of values)."""
+
+    def __init__(self, data: bytes):
+        self.data, self.o = data, 4  # payload offsets are relative to byte 4
+
+    def need(self, n: int, what: str) -> None:
+        if self.o + n > len(self.data):
+            raise CodecError(f"the message is truncated in {what}")
+
+    def u32(self, what: str) -> int:
+        self.o = 4 + _align(self.o - 4, 4)
+        self.need(4, what)
+        (v,) = struct.unpack_from("<I", self.data, self.o)
+        self.o += 4
+        return v
+
+    def i32(self, what: str) -> int:
+        v = self.u32(what)
+        return v - (1 << 32) if v >= 1 << 31 else v
+
+    def string(self, what: str) -> str:
+        n = self.u32(what)
+        if n > _MAX_NAME:
+            raise CodecError(f"{what} is {n} bytes long, more than {_MAX_NAME}")
+        self.need(n, what)
+        raw = self.data[self.o:self.o + n]
+        self.o += n
+        try:
+            return raw[:-1].decode("utf-8") if n else ""
+        except UnicodeDecodeError:
+            raise CodecError(f"{what} is not UTF-8 text") from None
+
+
+def decode_joint_trajectory(data: bytes, *, max_points: int | None = None) -> DecodedTrajectory:
+    """Decode a serialized JointTrajectory (see the module docstring).
+
+    Raises
+    ------
+    UnsupportedEncoding
+        For an encapsulation other than little-endian CDR.
+    CodecError
+        For a truncated or malformed message, ragged points, or more than ``max_points`` points.
+    """
+    data = bytes(data)
+    if len(data) < 4:
+        raise CodecError(f"the message has {len(data)} bytes, fewer than its encapsulation header")
+    if data[:2] != _ENCAPSULATION[:2]:
+        raise UnsupportedEncoding(f"encapsulation {data[:4].hex()}")
+    rd = _Reader(data)
+    stamp_sec, stamp_nsec = rd.i32("header.stamp"), rd.u32("header.stamp")
+    frame_id = rd.string("header.frame_id")
+    n_joints = rd.u32("joint_names")
+    if n_joints > (len(data) - rd.o) // 4:
+        raise CodecError(f"joint_names claims {n_joints} names, more than the message can hold")
+    names = [rd.string(f"joint_names[{i}]") for i in range(n_joints)]
+    n = rd.u32("points")
+    if n > (len(data) - rd.o) // 20 + 1:
+        raise CodecError(f"points claims {n} points, more than the message can hold")
+    if max_points is not None and n > max_points:
+        raise CodecError(f"the trajectory has {n} points, more than max_samples = {max_points}")
+    first = rd.o - 4
+    counts = _first_counts(data, first, n)
+    starts, cls, layouts = _point_starts(first, n, counts)
+    out = _gather(data, starts, cls, layouts, counts)
+    return DecodedTrajectory(stamp_sec, stamp_nsec, frame_id, names, *out)
+
+
+def _first_counts(data: bytes, first: int, n: int) -> tuple[int, ...]:
+    """The four sequence lengths of the first point (the layout every point must have)."""
+    if n == 0:
+        return (0, 0, 0, 0)
+    counts, o = [], first
+    for name in FIELDS:
+        o = _align(o, 4)
+        if 4 + o + 4 > len(data):
+            raise CodecError(f"the message is truncated in point 0 {name}")
+        (c,) = struct.unpack_from("<I", data, 4 + o)
+        if c > (len(data) - o) // 8:
+            raise CodecError(f"point 0 claims {c} {name}, more than the message can hold")
+        o += 4
+        if c:
+            o = _align(o, 8) + 8 * c
+        counts.append(c)
+    return tuple(counts)
+
+
+def _gather(data: bytes, starts: np.ndarray, cls: np.ndarray, layouts: dict, counts: tuple[int, ...]):
+    n = starts.size
+    end = int(starts[-1] + layouts[int(cls[-1])][2]) if n else 0
+    if 4 + end > len(data):
+        raise CodecError(f"the message is truncated: {n} points of {list(counts)} values need {4 + end} bytes, "
+                         f"it has {len(data)}")
+    words = np.frombuffer(data, dtype="<u4", count=len(data) // 4)
+    doubles = np.frombuffer(data, dtype="<f8", offset=4, count=(len(data) - 4) // 8)
+    rel = {f: np.where(cls == 0, layouts[0][0][i][0], layouts[4][0][i][0]) for i, f in enumerate(FIELDS)}
+    values = []
+    for i, (name, c) in enumerate(zip(FIELDS, counts)):
+        found = words[(4 + starts + rel[name]) // 4]
+        bad = np.flatnonzero(found != c)
+        if bad.size:
+            k = int(bad[0])
+            raise CodecError(f"ragged trajectory: point {k} has {int(found[k])} {name}, point 0 has {c}")
+        data_at = starts + np.where(cls == 0, layouts[0][0][i][1], layouts[4][0][i][1])
+        values.append(doubles[(data_at // 8)[:, None] + np.arange(c)] if c else np.empty((n, 0)))
+    tfs = starts + np.where(cls == 0, layouts[0][1], layouts[4][1])
+    sec = words[(4 + tfs) // 4].view("<i4").astype(np.int64)
+    nanosec = words[(4 + tfs) // 4 + 1].astype(np.int64)
+    return (sec, nanosec, *values)
+
+
+def _encode_string(out: bytearray, text: str) -> None:
+    raw = text.encode("utf-8") + b"\0"
+    out += b"\0" * (_align(len(out) - 4, 4) - (len(out) - 4))
+    out += struct.pack("<I", len(raw)) + raw
+
+
+def encode_joint_trajectory(*, stamp_sec: int, stamp_nanosec: int, frame_id: str, joint_names, sec, nanosec,
+                            positions=None, velocities=None, accelerations=None, effort=None) -> bytes:
+    """Serialize a JointTrajectory whose points all carry the same fields (``points × joints`` arrays)."""
+    sec = np.asarray(sec, dtype=np.int64)
+    nanosec = np.asarray(nanosec, dtype=np.int64)
+    n = sec.size
+    arrays = []
+    for name, a in zip(FIELDS, (positions, velocities, accelerations, effort)):
+        a = np.empty((n, 0)) if a is None else np.asarray(a, dtype=np.float64)
+        if a.ndim != 2 or a.shape[0] != n:
+            raise CodecError(f"{name} must be points × joints with {n} points, got shape {a.shape}")
+        arrays.append(a)
+    head = bytearray(_ENCAPSULATION)
+    head += struct.pack("<iI", int(stamp_sec), int(stamp_nanosec))
+    _encode_string(head, frame_id)
+    head += b"\0" * (_align(len(head) - 4, 4) - (len(head) - 4))
+    head += struct.pack("<I", len(joint_names))
+    for name in joint_names:
+        _encode_string(head, name)
+    head += b"\0" * (_align(len(head) - 4, 4) - (len(head) - 4))
+    head += struct.pack("<I", n)
+    counts = tuple(a.shape[1] for a in arrays)
+    first = len(head) - 4
+    starts, cls, layouts = _point_starts(first, n, counts)
+    end = int(starts[-1] + layouts[int(cls[-1])][2]) if n else first
+    buf = np.zeros(4 + end, dtype=np.uint8)
+    buf[:len(head)] = np.frombuffer(bytes(head), dtype=np.uint8)
+    words = buf[:(buf.size // 4) * 4].view("<u4")
+    doubles = buf[4:4 + ((buf.size - 4) // 8) * 8].view("<f8")
+    for i, (a, c) in enumerate(zip(arrays, counts)):
+        count_at = starts + np.where(cls == 0, layouts[0][0][i][0], layouts[4][0][i][0])
+        words[(4 + count_at) // 4] = c
+        if c:
+            data_at = starts + np.where(cls == 0, layouts[0][0][i][1], layouts[4][0][i][1])
+            doubles[(data_at // 8)[:, None] + np.arange(c)] = a
+    tfs = starts + np.where(cls == 0, layouts[0][1], layouts[4][1])
+    words[(4 + tfs) // 4] = (sec & 0xFFFFFFFF).astype(np.uint32)
+    words[(4 + tfs) // 4 + 1] = nanosec.astype(np.uint32)
+    return buf.tobytes()

@@ -1,0 +1,104 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
+"""What the study compares: its methods, its scenarios and its grids."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+from ..core.plant import StribeckPlant
+from ..core.training_options import TrainingOptions
+from ..scenario import DISSIMILAR, INSIDE_X_RANGES, SIMILAR, MoveBounds, paper_dataset, reference
+
+__all__ = ["Method", "METHODS", "INSIDE_METHODS", "HARD_METHODS", "SPRINGS", "LAMBDA_GRID", "FIGURE_METHODS",
+           "PROFILE_OFFSETS", "PROFILE_COSTS", "REGION", "PAPER_MAX_ITERATIONS", "StudyScenario", "PAPER_SCENARIO"]
+
+#: The region of the outside-region method: the friction lives at low speed.
+REGION = "dr=-0.6:0.6"
+#: "Adam until convergence" (the paper's words) left to the tolerance rule: on
+#: this dataset J_LS converges at 6000-15000 iterations.
+PAPER_MAX_ITERATIONS = 20000
+
+
+class Method(NamedTuple):
+    """One column of the study: a label and the training options that differ from the defaults."""
+
+    key: str
+    cost: str
+    lam: float
+    label: str
+    region: str | None = None
+    theta_init: str = "least_squares"
+    output_layer_solve: bool = True
+    polish_iterations: int = TrainingOptions.polish_iterations
+    max_iterations: int | None = None  # None: the study's budget
+
+    def options(self, *, seed: int, max_iterations: int) -> TrainingOptions:
+        """The training options of this method for one seed."""
+        return TrainingOptions(cost=self.cost, lam=self.lam, seed=seed, region=self.region,
+                               max_iterations=self.max_iterations or max_iterations, theta_init=self.theta_init,
+                               output_layer_solve=self.output_layer_solve, polish_iterations=self.polish_iterations)
+
+
+METHODS = [
+    Method("model", "model", 0.0, "M_θ, J_LS"),
+    Method("ls", "ls", 0.0, "F, J_LS"),
+    # the same cost from θ = 0: J_LS's θ then depends on the network's initialisation (the non-uniqueness)
+    Method("ls0", "ls", 0.0, "F, J_LS, θ from 0", theta_init="zero"),
+    # J_LS exactly as Section V states it: θ from 0, 50 L-BFGS iterations, then Adam until convergence
+    # (no polish, no closed-form step): does the library's procedure hide the paper's non-uniqueness?
+    Method("ls_paper", "ls", 0.0, "F, J_LS, the paper's procedure", theta_init="zero", output_layer_solve=False,
+           polish_iterations=0, max_iterations=PAPER_MAX_ITERATIONS),
+    Method("p", "p", 0.01, "F, J_P (λ=0.01)"),
+    Method("pinf", "pinf", 0.0, "F, J_P,∞"),
+    Method("region", "p", 0.01, f"F, J_P + region {REGION}", REGION),
+]
+#: The methods compared on the data mostly inside X.
+INSIDE_METHODS = [m for m in METHODS if m.key in ("model", "ls", "p", "region")]
+#: The hard case: springs to ground [N/m], and the methods compared: the ``auto``
+#: region beside the ``dr`` region, and J_P trained the plain way (θ from 0, no
+#: closed-form step), which loses stiff springs.
+SPRINGS = (10.0, 100.0, 1000.0)
+HARD_METHODS = [m for m in METHODS if m.key in ("model", "p", "region")] + [
+    Method("auto", "p", 0.01, "F, J_P + region auto", "auto"),
+    Method("p0", "p", 0.01, "F, J_P, θ from 0, iterations only", theta_init="zero", output_layer_solve=False)]
+LAMBDA_GRID = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0)
+#: The columns of Fig. 4 (the paper-procedure J_LS looks like J_LS from 0).
+FIGURE_METHODS = [m for m in METHODS if m.key != "ls_paper"]
+#: Offsets δ of the θ profile, as fractions of ‖θ_model‖, and the costs profiled.
+PROFILE_OFFSETS = (-0.2, -0.1, 0.1, 0.2)
+PROFILE_COSTS = (("ls", 0.0, "J_LS"), ("p", 0.01, "J_P (λ=0.01)"))
+
+
+@dataclass(frozen=True)
+class StudyScenario:
+    """The data of the study: how many references, at what rate, and the two test references."""
+
+    n_references: int = 9
+    sample_rate: float = 1000.0
+    similar: MoveBounds = SIMILAR
+    dissimilar: MoveBounds = DISSIMILAR
+    inside_ranges: dict = field(default_factory=lambda: dict(INSIDE_X_RANGES))
+
+    def dataset(self, dataset: str = "paper", *, stiffness: float = 0.0, linear: bool = False):
+        """The dataset ``paper`` (the scenario's ranges) or ``inside`` (mostly inside X), from the plant."""
+        plant = self.plant(stiffness=stiffness, linear=linear)
+        ranges = self.inside_ranges if dataset == "inside" else None
+        return paper_dataset(plant=plant, n=self.n_references, sample_rate=self.sample_rate, ranges=ranges)
+
+    @staticmethod
+    def plant(*, stiffness: float = 0.0, linear: bool = False) -> StribeckPlant:
+        return StribeckPlant(stiffness=stiffness, stribeck_damping=1.0 if linear else 20.0)
+
+    def references(self, plant: StribeckPlant) -> dict:
+        """``{name: (t, r, f̂)}`` of the similar and dissimilar reference."""
+        out = {}
+        for name, bounds in (("similar", self.similar), ("dissimilar", self.dissimilar)):
+            t, r = reference(bounds, self.sample_rate)
+            out[name] = (t, r, plant.inverse(r, self.sample_rate))
+        return out
+
+
+#: The paper's scenario (Section V as stated in scenario.py).
+PAPER_SCENARIO = StudyScenario()
