@@ -64,13 +64,14 @@ trainer_node:
     activation: "tanh"
     network_inputs: ""              # "": every derivative the basis uses
     seed: 0
-    lbfgs_iterations: 50
-    polish_iterations: 50
+    lbfgs_iterations: 300
+    variable_projection: true
+    polish_iterations: 0
     adam_lr: 0.01
-    max_iterations: 2000
+    max_iterations: 0
     tolerance: 0.01
     window: 500
-    lowpass_hz: 100.0               # twice-differentiated 1 µm encoder steps are noise (0: off)
+    lowpass_hz: 50.0                # twice-differentiated 1 µm encoder steps are noise above it (0: off)
     decimate: 1
     region: ""                      # "", auto, or e.g. "dr=-0.6:0.6"
     outside_weight: 1.0

@@ -1,16 +1,24 @@
-"""``pgnn-ffw demo``: the paper's scenario end to end on ROS 2.
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
+"""``pgnn-ffw demo``: record → train → deploy on a closed-loop axis, each node its own process.
 
-1. writes the paper's dataset;
-2. trains the model-only, ``J_LS`` and ``J_P`` filters through ``trainer_node``
-   processes (the installed executables);
-3. starts ``feedforward_node`` and ``plant_node`` as separate processes;
-4. for each filter: hot-reloads it into the feedforward node via
-   ``model_updated``, publishes the similar and the dissimilar reference and
-   collects the plant's tracking error;
-5. prints a table of RMS and max |e| and writes ``tracking.png`` (r, y, e).
+1. **Excite.** reference_node plays the excitation (the paper's 9-reference
+   design) through plant_node in closed loop (feedback only, a 1 µm encoder),
+   while recorder_node records ``joint_states`` to a bag.
+2. **Train.** Three trainer_node processes train the model-only filter, J_LS
+   and J_P from the bag (``r`` := measured position, ``f`` := applied effort,
+   50 Hz zero-phase low-pass).
+3. **Deploy.** feedforward_node serves each filter in turn; the similar and
+   dissimilar test references run through the same closed loop, and once with
+   feedback alone.
+4. **Report.** ``tracking.md``/``tracking.json``: RMS and max |e| and the
+   feedback's share of the effort, for feedback only, FB + M_θ, FB + J_LS and
+   FB + J_P; ``tracking.png``: the tracking errors.
 
-Everything runs under a private, random ``ROS_DOMAIN_ID`` so it never
-disturbs other ROS traffic, and every process it starts is ended.
+With ``open_loop`` it runs the comparison of the paper's setting instead: the
+filters trained on the paper's dataset of optimal inputs, the plant open loop.
+Everything runs under a private, random ``ROS_DOMAIN_ID``, and every process it
+starts is ended.
 """
 
 from __future__ import annotations
@@ -20,27 +28,50 @@ import os
 import random
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .core.datasets import write_dataset
+from .core.control import pd_gains
+from .core.data import write_dataset
+from .core.plant import StribeckPlant
+from .core.signals import discrete_derivatives
 from .launcher import NodeProcess
 from .scenario import DISSIMILAR, SIMILAR, paper_dataset, reference
 
-__all__ = ["run_demo", "FILTERS"]
+__all__ = ["run_demo", "FILTERS", "DemoSettings"]
 
-FILTERS = [("model", "M_θ (model only)"), ("ls", "F with J_LS"), ("p", "F with J_P (λ=0.01)")]
+#: The filters compared, by cost, with their labels.
+FILTERS = [("model", "FB + M_θ (model only)"), ("ls", "FB + J_LS"), ("p", "FB + J_P (λ=0.01)")]
+FEEDBACK_ONLY = ("feedback", "feedback only")
+REFERENCES = {"similar": SIMILAR, "dissimilar": DISSIMILAR}
+
+
+@dataclass(frozen=True)
+class DemoSettings:
+    """What the demo runs; ``quick`` makes a smoke run of the same workflow."""
+
+    moves: int = 9
+    realtime_factor: float = 5.0  # the excitation is paced at this many times real time
+    encoder_resolution: float = 1e-6
+    lowpass_hz: float = 50.0  # 100 Hz leaves the twice-differentiated 1 µm steps in d2r (README)
+    bandwidth_hz: float = 5.0
+    training: tuple[str, ...] = ()
+    timeouts: dict = field(default_factory=lambda: {"excite": 300, "train": 600, "deploy": 120})
+
+    @classmethod
+    def quick(cls) -> "DemoSettings":
+        return cls(moves=4, realtime_factor=8.0, training=("lbfgs_iterations:=120",))
 
 
 def _private_domain() -> int:
     taken = os.environ.get("ROS_DOMAIN_ID")
-    choices = [d for d in range(1, 101) if str(d) != taken]
-    return random.SystemRandom().choice(choices)
+    return random.SystemRandom().choice([d for d in range(1, 101) if str(d) != taken])
 
 
 class _Client:
-    """The demo's own in-process node: publishes references and listens to results."""
+    """The demo's own in-process node: publishes references and model paths, listens to results."""
 
     def __init__(self, domain_id: int):
         import rclpy
@@ -49,7 +80,7 @@ class _Client:
         from std_msgs.msg import String
         from trajectory_msgs.msg import JointTrajectory
 
-        from .nodes.feedforward_node import MODEL_UPDATED_QOS
+        from .nodes.qos import ANNOUNCE_QOS, OUTPUT_QOS
 
         self.rclpy = rclpy
         self.context = rclpy.Context()
@@ -57,15 +88,22 @@ class _Client:
         self.node = rclpy.create_node("pgnn_demo_client", context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.diags: list = []
-        self.models: list[str] = []
-        self.responses: dict[int, object] = {}
-        self.errors: list = []
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: self.diags.extend(m.status), 50)
-        self.node.create_subscription(String, "model_updated", lambda m: self.models.append(m.data), MODEL_UPDATED_QOS)
-        self.node.create_subscription(JointTrajectory, "response", lambda m: self.responses.__setitem__(m.header.stamp.sec, m), 10)
-        self.pub_ref = self.node.create_publisher(JointTrajectory, "reference", 10)
-        self.pub_model = self.node.create_publisher(String, "model_updated", MODEL_UPDATED_QOS)
+        self.statuses: list = []
+        self.announced: dict[str, list[str]] = {"model_updated": [], "model_loaded": [], "recording_done": []}
+        self.responses: dict[int, bytes] = {}
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: self.statuses.extend(m.status), 100)
+        for topic, got in self.announced.items():
+            self.node.create_subscription(String, topic, lambda m, got=got: got.append(m.data), ANNOUNCE_QOS)
+        self.node.create_subscription(JointTrajectory, "response", self._on_response, OUTPUT_QOS, raw=True)
+        self.pub_reference = self.node.create_publisher(JointTrajectory, "reference", OUTPUT_QOS)
+        self.pub_command = self.node.create_publisher(JointTrajectory, "feedforward", OUTPUT_QOS)
+        self.pub_model = self.node.create_publisher(String, "model_updated", ANNOUNCE_QOS)
+
+    def _on_response(self, data: bytes) -> None:
+        from .nodes.trajectory_codec import decode_joint_trajectory
+
+        d = decode_joint_trajectory(data)
+        self.responses[d.stamp_sec] = d.positions[:, 0]
 
     def spin_until(self, predicate, timeout: float, what: str, procs=()):
         deadline = time.monotonic() + timeout
@@ -78,6 +116,17 @@ class _Client:
             self.executor.spin_once(timeout_sec=0.05)
         raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
 
+    def report_of(self, stamp: int) -> dict | None:
+        """The plant's tracking report of the trajectory stamped ``stamp`` seconds (its key-value pairs)."""
+        from diagnostic_msgs.msg import DiagnosticStatus
+
+        source = f"trajectory stamp {stamp}.000000000"
+        for s in self.statuses:
+            values = {kv.key: kv.value for kv in s.values}
+            if s.level == DiagnosticStatus.OK and values.get("source") == source:
+                return values
+        return None
+
     def close(self):
         self.executor.remove_node(self.node)
         self.node.destroy_node()
@@ -85,124 +134,198 @@ class _Client:
         self.rclpy.try_shutdown(context=self.context)
 
 
-def _diag_values(status) -> dict:
-    return {kv.key: kv.value for kv in status.values}
+def _trajectory(r: np.ndarray, stamp: int, *, effort: bool) -> bytes:
+    """A reference message: positions only (for feedforward_node), or with velocities and no effort (feedback only)."""
+    from .nodes.trajectory_codec import encode_joint_trajectory
+
+    n = r.size
+    ns = np.arange(n, dtype=np.int64) * 1_000_000
+    extra = {} if effort else {"velocities": discrete_derivatives(r, 1000.0, 1)[1][:, None]}
+    return encode_joint_trajectory(stamp_sec=stamp, stamp_nanosec=0, frame_id="", joint_names=["joint"],
+                                   sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000, positions=r[:, None], **extra)
 
 
-def run_demo(out_dir: "str | os.PathLike", *, quick: bool = False) -> int:
+class _Run:
+    """The processes and the client of one demo run."""
+
+    def __init__(self, out: Path, settings: DemoSettings, open_loop: bool):
+        self.out, self.settings, self.open_loop = out, settings, open_loop
+        self.domain = _private_domain()
+        # One torch thread per process: the trainers share the two cores.
+        self.env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain), PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1")
+        self.env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        self.procs: list[NodeProcess] = []
+        self.client = _Client(self.domain)
+        self.phases: dict[str, float] = {}
+
+    def start(self, exe: str, *params: str, name: str | None = None) -> NodeProcess:
+        args = [a for p in params for a in ("-p", p)]
+        if name:
+            args = ["-r", f"__node:={name}", *args]
+        proc = NodeProcess(exe, *args, env=self.env, log_path=self.out / "logs" / f"{name or exe}.log", cwd=self.out)
+        self.procs.append(proc)
+        return proc
+
+    def stop(self, procs) -> None:
+        for p in procs:
+            p.stop()
+            self.procs.remove(p)
+
+    def close(self) -> None:
+        for p in list(self.procs):
+            p.stop()
+        self.client.close()
+
+    def plant_parameters(self) -> list[str]:
+        if self.open_loop:
+            return ["realtime_factor:=0.0"]
+        gains = pd_gains(StribeckPlant().mass, self.settings.bandwidth_hz)
+        return [f"kp:={gains.kp!r}", f"kd:={gains.kd!r}", f"encoder_resolution:={self.settings.encoder_resolution!r}",
+                f"realtime_factor:={self.settings.realtime_factor!r}"]
+
+
+def _excite(run: _Run) -> Path:
+    """Phase 1: the excitation through the closed loop, recorded; returns the bag."""
+    c, t0 = run.client, time.monotonic()
+    bag = run.out / "recording"
+    recorder = run.start("recorder_node", f"out:={bag}", "stop_after_idle_sec:=1.0")
+    c.spin_until(lambda: c.node.count_publishers("recording_done") >= 1, 60, "the recorder", run.procs)
+    reference = run.start("reference_node", "mode:=excitation", "wait_for_recorder:=true", "start_delay:=0.5",
+                          f"excitation_moves:={run.settings.moves}")
+    c.spin_until(lambda: c.announced["recording_done"], run.settings.timeouts["excite"], "the recording", run.procs)
+    run.stop([recorder, reference])
+    run.phases["excite"] = time.monotonic() - t0
+    return bag
+
+
+def _train(run: _Run, dataset: Path) -> dict[str, Path]:
+    """Phase 2: one trainer_node process per filter, two at a time; returns the model files."""
+    c, t0 = run.client, time.monotonic()
+    paths = {cost: run.out / f"filter_{cost}.safetensors" for cost, _ in FILTERS}
+    trainers = []
+    for cost, _ in FILTERS:
+        paths[cost].unlink(missing_ok=True)
+        params = [f"dataset_path:={dataset}", f"model_path:={paths[cost]}", f"cost:={cost}", "train_on_start:=true",
+                  *run.settings.training]
+        if not run.open_loop:
+            params.append(f"lowpass_hz:={run.settings.lowpass_hz!r}")
+        trainers.append(run.start("trainer_node", *params, name=f"trainer_{cost}"))
+    c.spin_until(lambda: all(str(p) in c.announced["model_updated"] for p in paths.values()),
+                 run.settings.timeouts["train"], "three trained filters", trainers)
+    run.stop(trainers)
+    run.phases["train"] = time.monotonic() - t0
+    return paths
+
+
+def _track(run: _Run, stamp: int, r: np.ndarray, *, through_feedforward: bool) -> dict:
+    c = run.client
+    (c.pub_reference if through_feedforward else c.pub_command).publish(_trajectory(r, stamp, effort=through_feedforward))
+    c.spin_until(lambda: c.report_of(stamp) is not None and stamp in c.responses,
+                 run.settings.timeouts["deploy"] + r.size / 1000.0, f"the tracking of reference {stamp}", run.procs)
+    values = c.report_of(stamp)
+    return {"rms": float(values["rms"]), "max_abs": float(values["max_abs"]),
+            "feedback_share": float(values["feedback_share"]), "saturated": int(values["saturated"]),
+            "e": r - c.responses[stamp], "r": r}
+
+
+def _deploy(run: _Run, paths: dict[str, Path]) -> dict:
+    """Phase 3: every filter (and feedback alone) on the similar and dissimilar references, in closed loop."""
+    c, t0 = run.client, time.monotonic()
+    ff = run.start("feedforward_node", f"model_directory:={run.out}")
+    c.spin_until(lambda: c.pub_reference.get_subscription_count() >= 1 and c.pub_command.get_subscription_count() >= 1,
+                 60, "the feedforward and plant nodes", run.procs)
+    refs = {name: reference(bounds)[1] for name, bounds in REFERENCES.items()}
+    results, stamp = {}, 100
+    configs = ([] if run.open_loop else [FEEDBACK_ONLY]) + FILTERS
+    for key, _ in configs:
+        if key != FEEDBACK_ONLY[0]:
+            before = len(c.announced["model_loaded"])
+            c.pub_model.publish(__import__("std_msgs.msg", fromlist=["String"]).String(data=str(paths[key])))
+            c.spin_until(lambda: len(c.announced["model_loaded"]) > before and
+                         c.announced["model_loaded"][-1] == str(paths[key]), 30, f"the {key} filter loaded", run.procs)
+        for name, r in refs.items():
+            stamp += 1
+            results.setdefault(key, {})[name] = _track(run, stamp, r, through_feedforward=key != FEEDBACK_ONLY[0])
+    run.stop([ff])
+    run.phases["deploy"] = time.monotonic() - t0
+    return results
+
+
+def _write_report(out: Path, results: dict, run: _Run, total: float) -> str:
+    labels = dict(([] if run.open_loop else [FEEDBACK_ONLY]) + FILTERS)
+    lines = ["| configuration | similar: RMS e [m] | similar: max abs e [m] | similar: feedback share "
+             "| dissimilar: RMS e [m] | dissimilar: max abs e [m] | dissimilar: feedback share |",
+             "|---|---|---|---|---|---|---|"]
+    for key, label in labels.items():
+        s, d = results[key]["similar"], results[key]["dissimilar"]
+        lines.append(f"| {label} | {s['rms']:.3e} | {s['max_abs']:.3e} | {s['feedback_share']:.4f} "
+                     f"| {d['rms']:.3e} | {d['max_abs']:.3e} | {d['feedback_share']:.4f} |")
+    table = "\n".join(lines)
+    (out / "tracking.md").write_text(table + "\n")
+    summary = {key: {ref: {m: v[m] for m in ("rms", "max_abs", "feedback_share", "saturated")}
+                     for ref, v in res.items()} for key, res in results.items()}
+    (out / "tracking.json").write_text(json.dumps(
+        {"closed_loop": not run.open_loop, "results": summary, "phases_sec": run.phases, "total_sec": total,
+         "settings": {k: v for k, v in vars(run.settings).items() if k != "timeouts"}}, indent=2))
+    _figure(out / "tracking.png", results, labels)
+    return table
+
+
+def run_demo(out_dir: "str | os.PathLike", *, quick: bool = False, open_loop: bool = False,
+             settings: DemoSettings | None = None) -> int:
     """Run the demo; returns the exit status."""
-    from std_msgs.msg import Header, String
-
-    from .nodes.conversions import array_to_trajectory, trajectory_to_array
-
     started = time.monotonic()
+    settings = settings or (DemoSettings.quick() if quick else DemoSettings())
     out = Path(out_dir).resolve()
     (out / "logs").mkdir(parents=True, exist_ok=True)
-    domain = _private_domain()
-    # One torch thread per process: the two trainers share the two cores.
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1")
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    print(f"pgnn-ffw demo: ROS_DOMAIN_ID={domain}, results in {out}")
-
-    data_path = out / "paper_dataset.csv"
-    write_dataset(paper_dataset(), data_path)
-    procs: list[NodeProcess] = []
-    client = _Client(domain)
+    run = _Run(out, settings, open_loop)
+    print(f"pgnn-ffw demo ({'open' if open_loop else 'closed'} loop): ROS_DOMAIN_ID={run.domain}, results in {out}")
     try:
-        # 1. train the three filters through trainer_node processes (two at a time on two cores)
-        paths = {key: out / f"filter_{key}.safetensors" for key, _ in FILTERS}
-        for p in paths.values():
-            p.unlink(missing_ok=True)
-        max_it = ["-p", "max_iterations:=300"] if quick else []
-        for key, _ in FILTERS:
-            procs.append(NodeProcess(
-                "trainer_node", "-r", f"__node:=trainer_{key}", "-p", f"dataset_path:={data_path}",
-                "-p", f"model_path:={paths[key]}", "-p", f"cost:={key}", "-p", "train_on_start:=true",
-                "-p", "lam:=0.01", *max_it, env=env, log_path=out / "logs" / f"trainer_{key}.log"))
-        client.spin_until(lambda: all(str(p) in client.models for p in paths.values()), 600, "three trained filters",
-                          procs=procs)
-        for p in procs:
-            p.stop()
-        procs.clear()
-        t_train = time.monotonic() - started
-        print(f"trained {len(paths)} filters through trainer_node in {t_train:.0f} s")
-
-        # 2. the pipeline: feedforward and plant as separate processes
-        ff = NodeProcess("feedforward_node", "-p", f"model_path:={paths['model']}",
-                         env=env, log_path=out / "logs" / "feedforward_node.log")
-        plant = NodeProcess("plant_node", env=env, log_path=out / "logs" / "plant_node.log")
-        procs += [ff, plant]
-        client.spin_until(lambda: client.pub_ref.get_subscription_count() >= 2, 30, "feedforward and plant nodes",
-                          procs=procs)
-
-        refs = {"similar": reference(SIMILAR)[1], "dissimilar": reference(DISSIMILAR)[1]}
-        results: dict = {}
-        stamp = 0
-        for key, label in FILTERS:
-            n_before = len(client.diags)
-            client.pub_model.publish(String(data=str(paths[key])))
-            client.spin_until(lambda: any(s.name == "feedforward_node" and s.level == b"\x00"
-                                          and str(paths[key]) in _diag_values(s).values()
-                                          for s in client.diags[n_before:]), 30, f"{key} filter loaded", procs=procs)
-            for ref_name, r in refs.items():
-                stamp += 1
-                header = Header()
-                header.stamp.sec = stamp
-                client.pub_ref.publish(array_to_trajectory(header, ["joint"], np.arange(r.size) / 1000.0, positions=r[:, None]))
-                source = f"reference stamp {stamp}.000000000"
-                found = []
-
-                def done():
-                    found[:] = [s for s in client.diags if s.name == "plant_node" and _diag_values(s).get("source") == source]
-                    return bool(found) and stamp in client.responses
-
-                client.spin_until(done, 60, f"tracking error of {key} on the {ref_name} reference", procs=procs)
-                v = _diag_values(found[0])
-                _, y, _ = trajectory_to_array(client.responses[stamp], field="positions")
-                results.setdefault(key, {})[ref_name] = {"rms": float(v["rms"]), "max_abs": float(v["max_abs"]),
-                                                          "y": y[:, 0], "r": r}
+        run.start("plant_node", *run.plant_parameters())
+        if open_loop:
+            dataset = out / "paper_dataset.csv"
+            write_dataset(paper_dataset(), dataset)
+        else:
+            (out / "recording").exists() and _remove_tree(out / "recording")
+            dataset = _excite(run)
+            print(f"excited and recorded {dataset} in {run.phases['excite']:.0f} s")
+        paths = _train(run, dataset)
+        print(f"trained {len(paths)} filters through trainer_node in {run.phases['train']:.0f} s")
+        results = _deploy(run, paths)
     finally:
-        for p in procs:
-            p.stop()
-        client.close()
-
-    lines = ["| filter | similar: RMS e [m] | similar: max abs e [m] | dissimilar: RMS e [m] | dissimilar: max abs e [m] |",
-             "|---|---|---|---|---|"]
-    for key, label in FILTERS:
-        s, d = results[key]["similar"], results[key]["dissimilar"]
-        lines.append(f"| {label} | {s['rms']:.3e} | {s['max_abs']:.3e} | {d['rms']:.3e} | {d['max_abs']:.3e} |")
-    table = "\n".join(lines)
-    print(table)
-    (out / "tracking.md").write_text(table + "\n")
-    (out / "tracking.json").write_text(json.dumps(
-        {k: {ref: {m: v[m] for m in ("rms", "max_abs")} for ref, v in res.items()} for k, res in results.items()}, indent=2))
-    _figure(out / "tracking.png", results)
-    print(f"wrote {out / 'tracking.png'}; demo took {time.monotonic() - started:.0f} s")
+        run.close()
+    total = time.monotonic() - started
+    print(_write_report(out, results, run, total))
+    print(f"wrote {out / 'tracking.png'}; the demo took {total:.0f} s ({', '.join(f'{k} {v:.0f} s' for k, v in run.phases.items())})")
     return 0
 
 
-def _figure(path: Path, results: dict) -> None:
+def _remove_tree(path: Path) -> None:
+    import shutil
+
+    shutil.rmtree(path)
+
+
+def _figure(path: Path, results: dict, labels: dict) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, 2, figsize=(11, 6))
-    for row, ref_name in enumerate(("similar", "dissimilar")):
+    fig, axes = plt.subplots(2, 2, figsize=(12, 6.5))
+    for row, ref_name in enumerate(REFERENCES):
         any_res = next(iter(results.values()))[ref_name]
         t = np.arange(any_res["r"].size) / 1000.0
-        axes[row, 0].plot(t, any_res["r"], "k", lw=2, label="r")
-        for i, (key, label) in enumerate(FILTERS):
-            res = results[key][ref_name]
-            axes[row, 0].plot(t, res["y"], color=f"C{i}", lw=1, ls="--", label=f"y, {label}")
-            axes[row, 1].plot(t, res["r"] - res["y"], color=f"C{i}", lw=1, label=label)
-        axes[row, 0].set_ylabel(f"{ref_name}\nposition [m]")
-        axes[row, 1].set_ylabel("e = r − y [m]")
+        axes[row, 0].plot(t, any_res["r"], "k", lw=1.5)
+        axes[row, 0].set_ylabel(f"{ref_name}\nr [m]")
+        for i, (key, label) in enumerate(labels.items()):
+            e = np.abs(results[key][ref_name]["e"])
+            axes[row, 1].semilogy(t, np.maximum(e, 1e-12), color=f"C{i}", lw=0.8, label=label)
+        axes[row, 1].set_ylabel("|e| = |r − y| [m]")
         for ax in axes[row]:
-            ax.grid(True)
-    axes[1, 0].set_xlabel("time [s]")
-    axes[1, 1].set_xlabel("time [s]")
-    axes[0, 0].legend(fontsize=7)
+            ax.grid(True, which="both")
+    for ax in axes[1]:
+        ax.set_xlabel("time [s]")
     axes[0, 1].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """Finding and running the package's installed executables, as ``ros2 run`` would.
 
 ``ros2 run PKG EXE`` looks up ``PKG`` in the ament index on
@@ -50,13 +52,14 @@ def find_executable(name: str, env: dict | None = None) -> Path:
 class NodeProcess:
     """One node started as its own process; ended with SIGINT (then SIGKILL) on :meth:`stop`."""
 
-    def __init__(self, executable: str, *ros_args: str, env: dict | None = None, log_path: Path | None = None):
+    def __init__(self, executable: str, *ros_args: str, env: dict | None = None, log_path: Path | None = None,
+                 cwd: Path | None = None):
         self.executable = find_executable(executable, env)
         self.log_path = log_path
         self._log = open(log_path, "w") if log_path else subprocess.DEVNULL
         cmd = [str(self.executable), "--ros-args", *ros_args]
         self.proc = subprocess.Popen(cmd, env=env, stdout=self._log, stderr=subprocess.STDOUT,
-                                     start_new_session=True)
+                                     start_new_session=True, cwd=cwd)
 
     def alive(self) -> bool:
         return self.proc.poll() is None

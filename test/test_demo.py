@@ -1,6 +1,7 @@
-"""The main job, `pgnn-ffw demo`, in its quick form: separate node processes end to end."""
+"""The main job, `pgnn-ffw demo`: record → train → deploy in closed loop, each node its own process."""
 
 import json
+import time
 
 import pytest
 
@@ -11,15 +12,36 @@ from pgnn_ffw_ros.cli import main  # noqa: E402
 pytestmark = pytest.mark.ros
 
 
-def test_demo_quick_runs_end_to_end(tmp_path, capsys):
-    assert main(["demo", "--out", str(tmp_path), "--quick"]) == 0
-    out = capsys.readouterr().out
-    assert "ROS_DOMAIN_ID=" in out and "| F with J_P" in out
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    t = time.monotonic()
+    assert main(["demo", "--out", str(out)]) == 0
+    return out, time.monotonic() - t, json.loads((out / "tracking.json").read_text())
+
+
+def test_jp_feedforward_tracks_far_better_than_the_model_and_than_feedback_alone(demo):
+    """Issue 9's thresholds, set from an independent implementation of this loop (0.013x and 0.0013x there)."""
+    _, _, res = demo
+    sim = {k: v["similar"] for k, v in res["results"].items()}
+    assert sim["p"]["rms"] <= 0.05 * sim["model"]["rms"], sim
+    assert sim["p"]["rms"] <= 0.005 * sim["feedback"]["rms"], sim
+    # the feedback's share of the effort shows the feedforward doing the work
+    assert sim["feedback"]["feedback_share"] == pytest.approx(1.0)
+    assert sim["p"]["feedback_share"] < sim["model"]["feedback_share"] < 0.1
+
+
+def test_the_workflow_stays_under_three_minutes_and_records_its_phases(demo):
+    out, seconds, res = demo
+    assert seconds < 180 and set(res["phases_sec"]) == {"excite", "train", "deploy"}
+    assert (out / "recording" / "metadata.yaml").exists() and (out / "tracking.png").stat().st_size > 10_000
+    for log in (out / "logs").glob("*.log"):
+        text = log.read_text()
+        assert "Traceback" not in text and "[ERROR]" not in text, (log.name, text[-2000:])
+
+
+def test_the_open_loop_comparison_stays_available(tmp_path):
+    assert main(["demo", "--out", str(tmp_path), "--open-loop", "--quick"]) == 0
     res = json.loads((tmp_path / "tracking.json").read_text())
-    assert set(res) == {"model", "ls", "p"}
-    for by_ref in res.values():
-        for e in by_ref.values():
-            assert 0 < e["rms"] <= e["max_abs"]
-    assert (tmp_path / "tracking.png").stat().st_size > 10_000
-    for log in (tmp_path / "logs").glob("*.log"):
-        assert "Traceback" not in log.read_text(), log.name
+    assert not res["closed_loop"] and set(res["results"]) == {"model", "ls", "p"}
+    assert res["results"]["p"]["similar"]["rms"] <= 0.1 * res["results"]["model"]["similar"]["rms"]

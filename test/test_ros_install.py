@@ -2,8 +2,10 @@
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -11,11 +13,14 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from std_msgs.msg import Float64MultiArray, Header  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
+from pgnn_ffw_ros.core.control import FeedbackGains, simulate_loop  # noqa: E402
 from pgnn_ffw_ros.core.model_file import load_model  # noqa: E402
 from pgnn_ffw_ros.core.plant import StribeckPlant  # noqa: E402
+from pgnn_ffw_ros.core.signals import discrete_derivatives  # noqa: E402
 from pgnn_ffw_ros.launcher import NodeProcess, find_executable, package_prefix  # noqa: E402
 from pgnn_ffw_ros.nodes.conversions import array_to_trajectory, samples_to_array  # noqa: E402
 from pgnn_ffw_ros.scenario import SIMILAR, reference  # noqa: E402
@@ -24,7 +29,9 @@ from ros_helpers import RosHarness  # noqa: E402
 
 pytestmark = pytest.mark.ros
 ROOT = Path(__file__).resolve().parents[1]
-EXECUTABLES = ("feedforward_node", "plant_node", "trainer_node", "reference_node", "pgnn-ffw")
+PARAMS = str(ROOT / "config" / "pipeline.yaml")
+NODES = ("feedforward_node", "plant_node", "trainer_node", "reference_node", "recorder_node")
+EXECUTABLES = NODES + ("pgnn-ffw",)
 
 
 @pytest.fixture(scope="session")
@@ -52,6 +59,7 @@ def ros_env(install_tree):
     env["AMENT_PREFIX_PATH"] = os.pathsep.join(filter(None, [str(prefix), env.get("AMENT_PREFIX_PATH", "")]))
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(site), env.get("PYTHONPATH", "")]))
     env["PYTHONUNBUFFERED"] = "1"
+    env["OMP_NUM_THREADS"] = "1"
     return env
 
 
@@ -83,24 +91,21 @@ def test_installed_cli_runs(ros_env):
 
 
 def test_installed_nodes_as_processes(ros_env, trained_models, tmp_path):
-    """reference → feedforward → plant → tracking error, each node its own installed process."""
-    params = str(ROOT / "config" / "pipeline.yaml")
-    # Default names and namespace, so the params file's sections apply; the
-    # session's private ROS_DOMAIN_ID keeps other traffic out.
-    ros = RosHarness(namespace="/")
+    """reference → feedforward → plant (closed loop, as config/pipeline.yaml sets it), each its own process."""
+    ros = RosHarness(namespace="/")  # the default names, so the params file's sections apply
     procs = []
     try:
-        procs.append(NodeProcess("feedforward_node", "--params-file", params,
-                                 "-p", f"model_path:={trained_models['p']}", env=ros_env,
-                                 log_path=tmp_path / "ff.log"))
-        procs.append(NodeProcess("plant_node", "--params-file", params, env=ros_env,
+        procs.append(NodeProcess("feedforward_node", "--params-file", PARAMS, "-p", f"model_path:={trained_models['p']}",
+                                 env=ros_env, log_path=tmp_path / "ff.log"))
+        procs.append(NodeProcess("plant_node", "--params-file", PARAMS, "-p", "realtime_factor:=0.0", env=ros_env,
                                  log_path=tmp_path / "plant.log"))
         tester = ros.node("tester")
         pub = tester.create_publisher(JointTrajectory, "reference", 10)
         errors = []
         tester.create_subscription(Float64MultiArray, "tracking_error", errors.append, 10)
-        ros.wait_for_subscribers(pub, 2, timeout=60)
-        ros.spin_until(lambda: tester.count_publishers("tracking_error") >= 1, 30, "plant publisher")
+        ros.wait_for_subscribers(pub, 1, timeout=60)
+        ros.spin_until(lambda: tester.count_subscribers("feedforward") >= 1 and
+                       tester.count_publishers("tracking_error") >= 1, 60, "plant process")
         _, r = reference(SIMILAR)
         header = Header()
         header.stamp.sec = 42
@@ -108,31 +113,115 @@ def test_installed_nodes_as_processes(ros_env, trained_models, tmp_path):
         ros.spin_until(lambda: errors, 60, "tracking_error from the plant process")
         e = samples_to_array(errors[0])
         assert e.shape == (r.size, 1)
-        # the J_P filter, projected as config/pipeline.yaml says, tracks within 0.1x of the
-        # model-only filter (issue 3's criterion; measured 9.1e-4 m against 1.4e-2 m)
-        model_only = load_model(trained_models["model"])
-        y_model = StribeckPlant().simulate(model_only(r).f, 1000.0)
-        assert np.sqrt(np.mean(e**2)) <= 0.1 * np.sqrt(np.mean((r - y_model) ** 2))
+        # FB + J_P tracks far better than FB + M_θ through the same loop
+        gains = FeedbackGains(kp=4934.802200544679, kd=219.9114857512855)
+        d = discrete_derivatives(r, 1000.0, 1)
+        model_only = simulate_loop(StribeckPlant(), r, d[1], load_model(trained_models["model"])(r).f, 1000.0,
+                                   gains=gains)
+        assert np.sqrt(np.mean(e ** 2)) <= 0.1 * model_only.report()["rms"]
         for p in procs:
             assert p.alive(), p.log_path.read_text()
     finally:
         codes = [p.stop() for p in procs]
         ros.close()
-    assert all(c in (0, -2, 130) for c in codes), codes  # ended cleanly by SIGINT
+    assert all(c == 0 for c in codes), codes  # ended cleanly by SIGINT
 
 
-def test_bad_parameters_stop_the_process_with_a_reason(ros_env, tmp_path):
-    proc = NodeProcess("feedforward_node", "-p", "model_path:=x", "-p", "joint_names:=[a]", "-p", "model_paths:=[b]",
-                       env=ros_env, log_path=tmp_path / "ff.log")
+BAD_PARAMETERS = [
+    ("trainer_node", ["lam:=-1.0"], "parameter lam must be >= 0"),
+    ("trainer_node", ["decimate:=0"], "parameter decimate must be >= 1"),
+    ("trainer_node", ["seed:=-1", "region:=auto"], "parameter seed must be >= 0"),
+    ("feedforward_node", ["stream_rate_hz:=-1.0"], "parameter stream_rate_hz must be >= 0"),
+    ("feedforward_node", ["project_network_output:=maybe"], "parameter project_network_output must be one of"),
+    ("feedforward_node", ["model_path:=x", "joint_names:=[a]", "model_paths:=[b]"], "not both"),
+    ("plant_node", ["mass:=0.0"], "parameter mass must be > 0"),
+    ("plant_node", ["mass:=abc"], "parameter mass must be a number"),
+    ("reference_node", ["max_velocity:=1e-9"], "max_samples"),
+]
+
+
+def test_bad_parameters_stop_the_process_with_one_line(ros_env, tmp_path):
+    """Out-of-range or mistyped parameters: exit status 2 and one line naming the parameter."""
+    procs = []
+    for k, (exe, params, _) in enumerate(BAD_PARAMETERS):
+        args = [a for p in params for a in ("-p", p)]
+        procs.append(NodeProcess(exe, *args, env=ros_env, log_path=tmp_path / f"{k}.log"))
     try:
-        proc.proc.wait(30)
+        for p in procs:
+            p.proc.wait(60)
     finally:
-        proc.stop()
-    assert proc.proc.returncode != 0
-    assert "not both" in (tmp_path / "ff.log").read_text()
+        for p in procs:
+            p.stop()
+    for k, (p, (exe, params, needle)) in enumerate(zip(procs, BAD_PARAMETERS)):
+        log = (tmp_path / f"{k}.log").read_text()
+        lines = [line for line in log.splitlines() if line.strip()]
+        assert p.proc.returncode == 2, (exe, params, log)
+        assert needle in log and "Traceback" not in log, (exe, params, log)
+        assert len(lines) == 1 and lines[0].startswith(f"{exe}: "), log
 
 
-def test_launch_description_builds(install_tree):
+def test_a_second_sigint_during_shutdown_ends_every_node_cleanly(ros_env, tmp_path):
+    """`ros2 launch` forwards the terminal's SIGINT, so each node gets two: exit 0, no traceback."""
+    procs = [NodeProcess(exe, "--params-file", PARAMS, "-p", "out:=" + str(tmp_path / "bag"), env=ros_env,
+                         log_path=tmp_path / f"{exe}.log", cwd=tmp_path) for exe in NODES]
+    ros = RosHarness(namespace="/")
+    try:
+        seen = set()
+        node = ros.node("watch")
+        node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: seen.update(s.name for s in m.status), 50)
+        ros.spin_until(lambda: {n for n in NODES if any(s.endswith(n) for s in seen)} == set(NODES), 60,
+                       "every node's status")
+        for p in procs:
+            os.killpg(p.proc.pid, signal.SIGINT)
+        time.sleep(0.05)  # the second signal arrives while the nodes are shutting down
+        for p in procs:
+            if p.alive():
+                os.killpg(p.proc.pid, signal.SIGINT)
+        codes = [p.proc.wait(30) for p in procs]
+    finally:
+        for p in procs:
+            p.stop()
+        ros.close()
+    for exe, code in zip(NODES, codes):
+        log = (tmp_path / f"{exe}.log").read_text()
+        assert code == 0 and "Traceback" not in log, (exe, code, log)
+    assert (tmp_path / "bag" / "metadata.yaml").exists()  # the recorder closed its bag
+
+
+def test_the_live_loop_of_the_launch_file_as_processes(ros_env, tmp_path):
+    """excite → record → train → load → serve, with the nodes and parameters of pipeline_launch.py.
+
+    Where launch_ros is importable, test_launch_file_runs_the_live_loop runs the launch file itself; here
+    the same nodes start as processes with the same parameters file.  Overrides make it quicker: a shorter
+    excitation, played faster than real time.
+    """
+    fast = ["-p", "realtime_factor:=4.0", "-p", "excitation_moves:=4", "-p", "stop_after_idle_sec:=1.0"]
+    procs = [NodeProcess(exe, "--params-file", PARAMS, *fast, env=ros_env, log_path=tmp_path / f"{exe}.log",
+                         cwd=tmp_path) for exe in NODES]
+    ros = RosHarness(namespace="/")
+    statuses = []
+    try:
+        node = ros.node("watch")
+        node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: statuses.extend(m.status), 200)
+        reports = lambda: [s for s in statuses if s.name.endswith("plant_node") and "tracking of" in s.message]  # noqa
+        ros.spin_until(lambda: len(reports()) >= 3, 170, "the excitation and two test moves tracked",
+                       )
+    finally:
+        for p in procs:
+            p.stop()
+        ros.close()
+    logs = {exe: (tmp_path / f"{exe}.log").read_text() for exe in NODES}
+    errors = [s.message for s in statuses if s.level == DiagnosticStatus.ERROR]
+    assert not errors, errors
+    for exe, log in logs.items():
+        assert "Traceback" not in log and "[ERROR]" not in log, (exe, log[-2000:])
+    shares = [float({kv.key: kv.value for kv in s.values}["feedback_share"]) for s in reports()]
+    assert shares[0] == pytest.approx(1.0)  # the excitation: feedback only
+    assert max(shares[1:]) < 0.2  # the test moves: the learnt feedforward does most of the work
+    assert (tmp_path / "pgnn_model.safetensors").exists() and list(tmp_path.glob("pgnn_recording_*/metadata.yaml"))
+
+
+def test_launch_file_runs_the_live_loop(install_tree):
     pytest.importorskip("launch_ros", reason="launch is not on PyPI; checked on a full ROS install")
     import launch
     import importlib.util
@@ -140,4 +229,6 @@ def test_launch_description_builds(install_tree):
     spec = importlib.util.spec_from_file_location("pipeline_launch", ROOT / "launch" / "pipeline_launch.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    assert isinstance(mod.generate_launch_description(), launch.LaunchDescription)
+    description = mod.generate_launch_description()
+    assert isinstance(description, launch.LaunchDescription)
+    assert {a.node_executable for a in description.entities if hasattr(a, "node_executable")} == set(NODES)

@@ -1,21 +1,28 @@
-"""In-process integration: the nodes composed in one executor on a private Context."""
+"""In-process integration: the nodes composed in one executor on a private Context, in a unique namespace."""
 
+import json
 
 import numpy as np
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray, Header, String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
+from pgnn_ffw_ros.core.control import FeedbackGains, simulate_loop  # noqa: E402
 from pgnn_ffw_ros.core.model_file import load_model  # noqa: E402
-from pgnn_ffw_ros.nodes.conversions import array_to_samples, array_to_trajectory, samples_to_array, trajectory_to_array  # noqa: E402
-from pgnn_ffw_ros.nodes.feedforward_node import MODEL_UPDATED_QOS, FeedforwardNode  # noqa: E402
+from pgnn_ffw_ros.core.plant import StribeckPlant  # noqa: E402
+from pgnn_ffw_ros.core.signals import discrete_derivatives  # noqa: E402
+from pgnn_ffw_ros.nodes.conversions import (array_to_samples, array_to_trajectory, samples_to_array,  # noqa: E402
+                                            trajectory_to_array)
+from pgnn_ffw_ros.nodes.feedforward_node import FeedforwardNode  # noqa: E402
 from pgnn_ffw_ros.nodes.plant_node import PlantNode  # noqa: E402
+from pgnn_ffw_ros.nodes.qos import ANNOUNCE_QOS, STREAM_QOS  # noqa: E402
 from pgnn_ffw_ros.nodes.reference_node import ReferenceNode  # noqa: E402
 from pgnn_ffw_ros.nodes.trainer_node import TrainerNode  # noqa: E402
 from pgnn_ffw_ros.scenario import SIMILAR, reference  # noqa: E402
@@ -23,6 +30,8 @@ from pgnn_ffw_ros.scenario import SIMILAR, reference  # noqa: E402
 from ros_helpers import RosHarness  # noqa: E402
 
 pytestmark = pytest.mark.ros
+PD = {"kp": 4934.8, "kd": 219.9}  # the 5 Hz PD of config/pipeline.yaml
+FAST = {"realtime_factor": 0.0}
 
 
 @pytest.fixture
@@ -44,44 +53,47 @@ class Collector:
         self.sub = ros.node("collector_" + topic.strip("/").replace("/", "_")).create_subscription(
             msg_type, topic, self.msgs.append, qos)
 
+    def statuses(self, node_name: str, level: bytes | None = None):
+        return [s for m in self.msgs for s in m.status if s.name.endswith(node_name)
+                and (level is None or s.level == level)]
 
-def _errors(diags: Collector, node_name: str):
-    return [s.message for m in diags.msgs for s in m.status if s.name == node_name and s.level == b"\x02"]
 
-
-def test_end_to_end_hot_reload_and_setpoints_equal_predict(ros, trained_models):
-    # the node's defaults: every network output projected with Π₂
+def test_closed_loop_end_to_end_with_a_hot_reload(ros, trained_models):
+    """reference → feedforward (positions, velocities, accelerations, effort) → plant in closed loop, by itself."""
     ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"])})
-    plant = ros.add(PlantNode)
+    plant = ros.add(PlantNode, parameters={**PD, **FAST})
     tester = ros.node("tester")
     pub = tester.create_publisher(JointTrajectory, "reference", 10)
-    pub_model = tester.create_publisher(String, "model_updated", MODEL_UPDATED_QOS)
+    pub_model = tester.create_publisher(String, "model_updated", ANNOUNCE_QOS)
     out = Collector(ros, JointTrajectory, "feedforward")
-    ros.wait_for_subscribers(pub, 2)
+    ros.wait_for_subscribers(pub, 1)
     _, r = reference(SIMILAR)
-
     pub.publish(_traj(r, 1000.0, 1))
-    ros.spin_until(lambda: len(plant.results) == 1, 30, "tracking error of the model-only filter")
-    # hot reload between two references: neither may be lost
-    pub_model.publish(String(data=str(trained_models["p"])))
+    ros.spin_until(lambda: len(plant.results) == 1, 30, "tracking of the model-only filter")
+    pub_model.publish(String(data=str(trained_models["p"])))  # same directory as the configured model: allowed
     ros.spin_until(lambda: ff.model_for("joint").cost == "p", 10, "reload to the J_P model")
     pub.publish(_traj(r, 1000.0, 2))
-    ros.spin_until(lambda: len(plant.results) == 2, 30, "tracking error of the J_P filter")
-    ros.spin_until(lambda: len(out.msgs) == 2, 10, "both feedforward messages")
-    rms_model, rms_p = plant.results[0]["rms"], plant.results[1]["rms"]
-    assert rms_p <= 0.1 * rms_model, (rms_model, rms_p)
+    ros.spin_until(lambda: len(plant.results) == 2 and len(out.msgs) == 2, 30, "tracking of the J_P filter")
+    first, second = plant.results[0], plant.results[1]
+    assert second["rms"] <= 0.5 * first["rms"] and second["feedback_share"] < first["feedback_share"]
     assert [m.header.stamp.sec for m in out.msgs] == [1, 2]
-
-    # the published setpoints are what `pgnn-ffw predict --project-network-output true` computes
-    expected = load_model(trained_models["p"])(r, project_network_output=True).f
-    _, effort, fs = trajectory_to_array(out.msgs[1], field="effort")
+    # one message carries everything: the reference, its derivatives (eq. 3) and the setpoints of predict
+    msg = out.msgs[1]
+    _, pos, fs = trajectory_to_array(msg, field="positions")
+    d = discrete_derivatives(r, 1000.0, 2)
+    np.testing.assert_array_equal(pos[:, 0], r)
+    np.testing.assert_allclose([p.velocities[0] for p in msg.points], d[1], atol=1e-12)
+    np.testing.assert_allclose([p.accelerations[0] for p in msg.points], d[2], atol=1e-12)
+    _, effort, _ = trajectory_to_array(msg, field="effort")
+    expected = load_model(trained_models["p"])(r, project_network_output=ff.params.project_network_output).f
     np.testing.assert_allclose(effort[:, 0], expected, rtol=0, atol=1e-12)
-    assert fs == pytest.approx(1000.0)
-    assert [p.time_from_start for p in out.msgs[1].points] == [p.time_from_start for p in _traj(r, 1000.0, 2).points]
+    # the plant ran exactly the core's loop on that message
+    loop = simulate_loop(StribeckPlant(), r, d[1], expected, 1000.0, gains=FeedbackGains(**PD))
+    assert second["rms"] == pytest.approx(loop.report()["rms"], rel=1e-12)
 
 
-def test_bad_references_are_rejected_and_the_next_one_is_served(ros, trained_models):
-    ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"])})
+def test_bad_references_are_rejected_counted_and_the_next_one_is_served(ros, trained_models):
+    ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"]), "max_samples": 6000})
     tester = ros.node("tester")
     pub = tester.create_publisher(JointTrajectory, "reference", 10)
     out = Collector(ros, JointTrajectory, "feedforward")
@@ -90,22 +102,47 @@ def test_bad_references_are_rejected_and_the_next_one_is_served(ros, trained_mod
     _, r = reference(SIMILAR)
     bad_nan = r.copy()
     bad_nan[100] = np.nan
+    ragged = _traj(r[:50], 1000.0, 5)
+    ragged.points[7].positions = [1.0, 2.0]
     pub.publish(_traj(bad_nan, 1000.0, 1))
     pub.publish(_traj(r[::2], 500.0, 2))            # wrong sample rate
     pub.publish(_traj(r[:3], 1000.0, 3))            # too few samples for the basis
-    pub.publish(_traj(r, 1000.0, 4))
-    ros.spin_until(lambda: len(out.msgs) == 1 and len(_errors(diags, ff.get_name())) >= 3, 20, "3 rejections and 1 answer")
-    errs = _errors(diags, ff.get_name())
+    pub.publish(_traj(np.concatenate([r, r]), 1000.0, 4))  # more than max_samples
+    pub.publish(ragged)
+    pub.publish(_traj(r, 1000.0, 6))
+    ros.spin_until(lambda: len(out.msgs) == 1 and len(diags.statuses("feedforward_node", DiagnosticStatus.ERROR)) >= 5,
+                   20, "5 rejections and 1 answer")
+    errs = [s.message for s in diags.statuses("feedforward_node", DiagnosticStatus.ERROR)]
     assert "nan" in errs[0].lower() and "point 100" in errs[0]
     assert "500 Hz" in errs[1] and "1000 Hz" in errs[1]
     assert "at least 4 samples, got 3" in errs[2]
-    assert out.msgs[0].header.stamp.sec == 4
-    assert ff.n_rejected == 3 and ff.n_answered == 1
+    assert "max_samples = 6000" in errs[3]
+    assert "ragged trajectory: point 7" in errs[4]
+    assert out.msgs[0].header.stamp.sec == 6
+    assert ff.counts.snapshot() == {"received": 6, "answered": 1, "rejected": 5, "late": 0, "fallback": 0}
 
 
-def test_samples_fast_path_keeps_pairing_after_a_rejection(ros, trained_models):
+def test_the_object_path_gives_the_same_setpoints_as_the_codec(ros, trained_models):
+    codec = ros.add(FeedforwardNode, name="ff_codec", parameters={"model_path": str(trained_models["p"])})
+    objects = ros.add(FeedforwardNode, name="ff_objects", parameters={"model_path": str(trained_models["p"]),
+                                                                      "use_codec": False})
+    tester = ros.node("tester")
+    pub = tester.create_publisher(JointTrajectory, "reference", 10)
+    out = Collector(ros, JointTrajectory, "feedforward")
+    ros.wait_for_subscribers(pub, 2)
+    _, r = reference(SIMILAR)
+    pub.publish(_traj(r, 1000.0, 9))
+    ros.spin_until(lambda: len(out.msgs) == 2, 20, "both answers")
+    a, b = out.msgs
+    for field in ("positions", "velocities", "accelerations", "effort"):
+        assert [list(getattr(p, field)) for p in a.points] == [list(getattr(p, field)) for p in b.points], field
+    assert [p.time_from_start for p in a.points] == [p.time_from_start for p in b.points]
+    assert codec.counts["answered"] == objects.counts["answered"] == 1
+
+
+def test_samples_path_keeps_pairing_after_a_rejection(ros, trained_models):
     ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"])})
-    plant = ros.add(PlantNode)
+    plant = ros.add(PlantNode, parameters=FAST)
     tester = ros.node("tester")
     pub = tester.create_publisher(Float64MultiArray, "reference_samples", 10)
     out = Collector(ros, Float64MultiArray, "feedforward_samples")
@@ -117,11 +154,8 @@ def test_samples_fast_path_keeps_pairing_after_a_rejection(ros, trained_models):
     pub.publish(array_to_samples(r[:, None]))
     ros.spin_until(lambda: len(plant.results) == 1 and len(out.msgs) == 2, 30, "the valid samples reference")
     assert [samples_to_array(m).shape[0] for m in out.msgs] == [0, r.size]
-    # paired with the right reference: the model-only filter tracks it to its usual accuracy, not garbage
-    model = load_model(trained_models["model"])
-    from pgnn_ffw_ros.core.plant import StribeckPlant
-
-    y = StribeckPlant().simulate(model(r).f, 1000.0, initial_position=r[0])
+    # paired with the right reference: the open-loop plant tracks it to the model's usual accuracy
+    y = StribeckPlant().simulate(load_model(trained_models["model"])(r).f, 1000.0, initial_position=r[0])
     assert plant.results[0]["rms"] == pytest.approx(float(np.sqrt(np.mean((r - y) ** 2))), rel=1e-9)
 
 
@@ -135,34 +169,65 @@ def test_reload_failure_keeps_the_previous_model(ros, trained_models, tmp_path):
     assert ff.set_parameters([Parameter("model_path", value=str(broken))])[0].successful
     fut = client.call_async(Trigger.Request())
     ros.spin_until(fut.done, 10, "reload_model response")
-    assert not fut.result().success and "keeping the previous model" in fut.result().message
+    assert not fut.result().success and "not a readable safetensors" in fut.result().message
     assert ff.model_for("joint").cost == "model"
 
 
-def test_parameters_are_validated(ros, trained_models):
+def test_model_updated_outside_the_allowed_directory_is_refused(ros, trained_models, tmp_path):
+    """Any participant can publish model_updated: it may name only files under model_directory."""
+    ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"])})
+    tester = ros.node("tester")
+    pub = tester.create_publisher(String, "model_updated", ANNOUNCE_QOS)
+    diags = Collector(ros, DiagnosticArray, "/diagnostics")
+    elsewhere = tmp_path / "p.safetensors"
+    elsewhere.write_bytes(trained_models["p"].read_bytes())
+    ros.wait_for_subscribers(pub, 1)
+    pub.publish(String(data=str(elsewhere)))
+    ros.spin_until(lambda: diags.statuses("feedforward_node", DiagnosticStatus.ERROR), 10, "the refusal")
+    assert "not under the allowed model directory" in diags.statuses("feedforward_node", DiagnosticStatus.ERROR)[0].message
+    assert ff.model_for("joint").cost == "model"
+
+
+def test_a_node_without_a_model_says_so_every_second(ros, tmp_path):
+    ros.add(FeedforwardNode, parameters={"model_path": str(tmp_path / "missing.safetensors")})
+    diags = Collector(ros, DiagnosticArray, "/diagnostics")
+    ros.spin_until(lambda: len(diags.statuses("feedforward_node", DiagnosticStatus.WARN)) >= 2, 5,
+                   "two periodic statuses")
+    status = diags.statuses("feedforward_node", DiagnosticStatus.WARN)[-1]
+    values = {kv.key: kv.value for kv in status.values}
+    assert "no model loaded" in status.message and "no such model file" in values["last_error"]
+    assert values["received"] == "0" and values["rejected"] == "0"
+
+
+def test_parameters_are_validated_by_the_core(ros, trained_models):
     ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"])})
     res = ff.set_parameters([Parameter("joint_names", value=["a"]), Parameter("model_paths", value=["x"])])
     assert not res[0].successful and "not both" in res[0].reason
     res = ff.set_parameters([Parameter("stream_rate_hz", value=-1.0)])
-    assert not res[0].successful
+    assert not res[0].successful and "parameter stream_rate_hz must be >= 0" in res[0].reason
+    res = ff.set_parameters([Parameter("project_network_output", value="maybe")])
+    assert not res[0].successful and "must be one of" in res[0].reason
     plant = ros.add(PlantNode)
     assert not plant.set_parameters([Parameter("mass", value=-1.0)])[0].successful
+    assert plant.set_parameters([Parameter("mass", value=6)])[0].successful  # an integer is a valid double
+    assert plant.plant.mass == 6.0
     ref = ros.add(ReferenceNode, parameters={"start_delay": 100.0})
     res = ref.set_parameters([Parameter("format", value="video")])
     assert not res[0].successful and "format" in res[0].reason
+    res = ref.set_parameters([Parameter("max_velocity", value=1e-9)])
+    assert not res[0].successful and "max_samples" in res[0].reason  # would be 7 TiB of samples
     trainer = ros.add(TrainerNode)
-    res = trainer.set_parameters([Parameter("cost", value="magic")])
-    assert not res[0].successful and "unknown cost" in res[0].reason
-    res = trainer.set_parameters([Parameter("theta_init", value="random")])
-    assert not res[0].successful and "theta_init" in res[0].reason
-    res = trainer.set_parameters([Parameter("fixed_theta", value="0,1")])
-    assert not res[0].successful and "fixed_theta has 2 entries" in res[0].reason
-    res = trainer.set_parameters([Parameter("fixed_theta", value="0,one,5")])
-    assert not res[0].successful and "comma-separated" in res[0].reason
+    for name, value, needle in [("cost", "magic", "must be one of"), ("theta_init", "random", "theta_init"),
+                                ("fixed_theta", "0,1", "fixed_theta has 2 entries"),
+                                ("fixed_theta", "0,one,5", "must be a number"), ("seed", -1, "seed must be >= 0"),
+                                ("tolerance", 0.0, "tolerance must be > 0"), ("adam_lr", 0.0, "adam_lr must be > 0"),
+                                ("region", "speed=0:1", "not a network input"), ("lam", "abc", "must be a number")]:
+        res = trainer.set_parameters([Parameter(name, value=value)])
+        assert not res[0].successful and needle in res[0].reason, (name, res[0].reason)
     assert trainer.set_parameters([Parameter("fixed_theta", value="0,1,5")])[0].successful
-    assert trainer.options()[0].fixed_theta == (0.0, 1.0, 5.0)
-    res = trainer.set_parameters([Parameter("region", value="speed=0:1")])
-    assert not res[0].successful and "not a network input" in res[0].reason
+    assert trainer.configuration()[0].fixed_theta == (0.0, 1.0, 5.0)
+    assert trainer.set_parameters([Parameter("lowpass_hz", value=0.0)])[0].successful  # 0 is off
+    assert trainer.configuration()[0].lowpass_hz is None
 
 
 def test_multi_joint_models(ros, trained_models):
@@ -179,60 +244,87 @@ def test_multi_joint_models(ros, trained_models):
     pub.publish(array_to_trajectory(header, ["y", "x"], np.arange(r.size) / 1000.0, positions=both))
     ros.spin_until(lambda: len(out.msgs) == 1, 20, "two-joint feedforward")
     _, effort, _ = trajectory_to_array(out.msgs[0], field="effort")
-    np.testing.assert_allclose(effort[:, 0], load_model(trained_models["p"])(r, project_network_output=True).f, atol=1e-12)
+    np.testing.assert_allclose(effort[:, 0], load_model(trained_models["p"])(r, project_network_output=True).f,
+                               atol=1e-12)
     np.testing.assert_allclose(effort[:, 1], load_model(trained_models["model"])(0.5 * r).f, atol=1e-12)
 
 
 def test_streaming_plays_setpoints_and_plant_steps(ros, trained_models):
     ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"]), "stream_rate_hz": 500.0})
-    ros.add(PlantNode)
+    ros.add(PlantNode, parameters=FAST)
     tester = ros.node("tester")
     pub = tester.create_publisher(JointTrajectory, "reference", 10)
-    from sensor_msgs.msg import JointState
-
-    cmds = Collector(ros, Float64MultiArray, "commands")
-    states = Collector(ros, JointState, "joint_states")
-    ros.wait_for_subscribers(pub, 2)
+    cmds = Collector(ros, Float64MultiArray, "commands", STREAM_QOS)
+    ros.wait_for_subscribers(pub, 1)
     _, r = reference(SIMILAR)
     pub.publish(_traj(r[:300], 1000.0, 1))
-    ros.spin_until(lambda: len(states.msgs) >= 50, 20, "50 streamed joint states")
+    ros.spin_until(lambda: len(cmds.msgs) >= 50, 20, "50 streamed commands")
     assert len(cmds.msgs[0].data) == 1
     expected = load_model(trained_models["model"])(r[:300]).f
     np.testing.assert_allclose([m.data[0] for m in cmds.msgs[:50]], expected[:50], atol=1e-12)
-    assert np.isfinite(states.msgs[-1].position[0])
 
 
-def test_trainer_node_trains_without_blocking_and_announces(ros, tmp_path, small_csv):
+def test_the_plant_records_one_joint_state_per_control_sample(ros):
+    """The excitation runs with feedback only; joint_states has one stamped sample per control cycle."""
+    plant = ros.add(PlantNode, parameters={**PD, **FAST, "encoder_resolution": 1e-6})
+    ros.add(ReferenceNode, parameters={"mode": "excitation", "excitation_moves": 1, "start_delay": 0.1})
+    states = Collector(ros, JointState, "joint_states", STREAM_QOS)
+    ros.spin_until(lambda: len(plant.results) == 1, 30, "the excitation's report")
+    n = plant.results[0]["n_samples"]
+    ros.spin_until(lambda: len(states.msgs) == n, 10, "every joint state")
+    stamps = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in states.msgs])
+    np.testing.assert_array_equal(np.diff(stamps), 1_000_000)  # 1 ms apart: the simulated sample time
+    pos = np.array([m.position[0] for m in states.msgs])
+    np.testing.assert_allclose(pos / 1e-6, np.round(pos / 1e-6), atol=1e-6)  # quantised to the encoder
+    assert plant.results[0]["feedback_share"] == pytest.approx(1.0)  # no feedforward: all feedback
+    assert 0 < plant.results[0]["rms"] < 0.05
+
+
+def test_trainer_trains_without_blocking_announces_and_reports(ros, tmp_path, small_csv):
     trainer = ros.add(TrainerNode, parameters={"dataset_path": str(small_csv), "model_path": str(tmp_path / "m.safetensors"),
-                                               "cost": "p", "max_iterations": 100, "region": "dr=-0.6:0.6",
+                                               "cost": "p", "lbfgs_iterations": 20, "region": "dr=-0.6:0.6",
                                                "outside_weight": 2.0})
     tester = ros.node("tester")
     got = []
-    tester.create_subscription(String, "model_updated", got.append, MODEL_UPDATED_QOS)
-    client = tester.create_client(Trigger, f"{ros.namespace}/trainer_node/train")
-    assert client.wait_for_service(timeout_sec=10)
-    fut = client.call_async(Trigger.Request())
+    tester.create_subscription(String, "model_updated", got.append, ANNOUNCE_QOS)
+    train = tester.create_client(Trigger, f"{ros.namespace}/trainer_node/train")
+    status = tester.create_client(Trigger, f"{ros.namespace}/trainer_node/status")
+    assert train.wait_for_service(timeout_sec=10)
+    fut = train.call_async(Trigger.Request())
     ros.spin_until(fut.done, 10, "train response")
     assert fut.result().success and "started" in fut.result().message
-    # answered while the worker trains; a second request is refused while busy
-    fut2 = client.call_async(Trigger.Request())
-    ros.spin_until(fut2.done, 10, "second train response")
-    if trainer.busy():
-        assert not fut2.result().success
     ros.spin_until(lambda: got, 120, "model_updated")
     assert got[0].data == str(tmp_path / "m.safetensors")
     model = load_model(got[0].data)
-    assert model.cost == "p"
-    # issue 4's options reach the model file
-    assert model.metadata["training"]["region"] == "dr=-0.6:0.6"
+    assert model.cost == "p" and model.metadata["training"]["region"] == "dr=-0.6:0.6"
     assert model.metadata["options"]["outside_weight"] == 2.0
+    fut = status.call_async(Trigger.Request())
+    ros.spin_until(fut.done, 10, "status response")
+    assert fut.result().success and json.loads(fut.result().message)["state"] == "succeeded"
+    assert not trainer.busy()
+
+
+def test_a_failing_training_is_reported_and_the_node_lives_on(ros, tmp_path):
+    garbage = tmp_path / "garbage.csv"
+    garbage.write_bytes(bytes(range(256)) * 40)
+    ros.add(TrainerNode, parameters={"dataset_path": str(garbage), "model_path": str(tmp_path / "m.safetensors"),
+                                     "train_on_start": True})
+    tester = ros.node("tester")
+    diags = Collector(ros, DiagnosticArray, "/diagnostics")
+    status = tester.create_client(Trigger, f"{ros.namespace}/trainer_node/status")
+    ros.spin_until(lambda: diags.statuses("trainer_node", DiagnosticStatus.ERROR), 20, "the failure")
+    assert "not UTF-8 text" in diags.statuses("trainer_node", DiagnosticStatus.ERROR)[0].message
+    assert status.wait_for_service(timeout_sec=10)
+    fut = status.call_async(Trigger.Request())
+    ros.spin_until(fut.done, 10, "status response")
+    state = json.loads(fut.result().message)
+    assert not fut.result().success and state["state"] == "failed" and "not UTF-8" in state["message"]
+    assert not (tmp_path / "m.safetensors").exists()
 
 
 def test_reference_node_publishes_make4_reference(ros):
     ref = ros.add(ReferenceNode, parameters={"start_delay": 0.2, "format": "samples"})
     got = Collector(ros, Float64MultiArray, "reference_samples")
     ros.spin_until(lambda: got.msgs, 10, "a reference")
-    r = samples_to_array(got.msgs[0])[:, 0]
-    _, expected = reference(SIMILAR)
-    np.testing.assert_array_equal(r, expected)
+    np.testing.assert_array_equal(samples_to_array(got.msgs[0])[:, 0], reference(SIMILAR)[1])
     assert ref.sent == 1

@@ -1,15 +1,19 @@
 # Copyright 2026 pgnn_ffw_ros maintainers
 # SPDX-License-Identifier: Apache-2.0
-"""The plant in closed loop, as ros2_control runs an axis: feedback, feedforward and measurement.
+r"""The plant in closed loop, as ros2_control runs an axis: feedback, feedforward and measurement.
 
 JointTrajectoryController with an ``effort`` command interface and trajectory
-feedforward computes, every control sample ``k``,
+feedforward reads the state, compares it with the desired state of the same
+instant, and writes ``u``, which acts until the next cycle.  In the indexing of
+eq. (23), where ``f(k)`` is the force that produces ``y(k)``, the latest
+measurement when ``u(k)`` is computed is that of sample ``k − 1`` (one sample of
+computation delay), so
 
-.. math:: u(k) = f_{ff}(k) + k_p\\,(r(k) - y_m(k-1)) + k_d\\,(\\dot r(k) - \\dot y_m(k-1))
-          + k_i \\sum_{i \\le k} (r(i) - y_m(i-1)) / f_s
+.. math:: u(k) = f_{ff}(k) + k_p\,e(k-1) + k_d\,(\dot r(k-1) - \dot y_m(k-1))
+          + k_i \sum_{i < k} e(i) / f_s, \qquad e(i) = r(i) - y_m(i)
 
-from the measurement of the previous sample (one sample of computation delay),
-and saturates ``u`` at ``±effort_limit``.  The plant (eq. 23) then moves under
+saturated at ``±effort_limit``.  A perfect feedforward (``y = r``) then leaves
+the feedback at zero.  The plant (eq. 23) then moves under
 ``u``.  The measurement is what an encoder gives: ``y_m = q(y + n_y)`` with
 ``q`` the quantisation to ``encoder_resolution``, ``ẏ_m`` its backward
 difference, and the recorded effort ``u + n_u``.  With all gains 0 the loop is
@@ -90,6 +94,8 @@ class LoopState:
     y_measured: float = 0.0
     v_measured: float = 0.0
     integral: float = 0.0
+    reference: float | None = None  # the desired state of the last sample (None: at rest where the next one starts)
+    reference_velocity: float = 0.0
 
     @classmethod
     def at_rest(cls, position: float, measurement: MeasurementModel) -> "LoopState":
@@ -168,10 +174,12 @@ def simulate_loop(plant: StribeckPlant, positions, velocities, effort, sample_ra
     out = {k: [0.0] * n for k in ("y", "v", "ym", "vm", "u", "ufb")}
     y, v, y_m, v_m, integral, saturated = st.y, st.v, st.y_measured, st.v_measured, st.integral, 0
     r_l, rd_l, ff_l = r.tolist(), rd.tolist(), ff.tolist()
+    r_prev, rd_prev = (st.reference, st.reference_velocity) if st.reference is not None else (r_l[0], 0.0)
     for k in range(n):
-        e = r_l[k] - y_m
+        e = r_prev - y_m  # the desired and the measured state of the same instant, k − 1
         integral += e / fs
-        u_fb = kp * e + kd * (rd_l[k] - v_m) + ki * integral
+        u_fb = kp * e + kd * (rd_prev - v_m) + ki * integral
+        r_prev, rd_prev = r_l[k], rd_l[k]
         u = ff_l[k] + u_fb
         if u > limit or u < -limit:
             u = limit if u > 0 else -limit
@@ -185,4 +193,4 @@ def simulate_loop(plant: StribeckPlant, positions, velocities, effort, sample_ra
     return LoopResult(reference=r, y=np.array(out["y"]), v=np.array(out["v"]), y_measured=np.array(out["ym"]),
                       v_measured=np.array(out["vm"]), u=u_arr, u_feedback=np.array(out["ufb"]),
                       effort_measured=u_arr + noise_u if noise_u is not None else u_arr.copy(),
-                      saturated=saturated, state=LoopState(y, v, y_m, v_m, integral))
+                      saturated=saturated, state=LoopState(y, v, y_m, v_m, integral, r_prev, rd_prev))

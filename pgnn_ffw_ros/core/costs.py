@@ -86,10 +86,10 @@ def cost_ls(theta: torch.Tensor, network_output: torch.Tensor, data: StackedData
 
 
 def cost_p(theta: torch.Tensor, network_output: torch.Tensor, data: StackedData, lam: float) -> torch.Tensor:
-    """``J_P / N`` of eqs. (16)–(17).
+    r"""``J_P / N`` of eqs. (16)–(17).
 
-    .. math:: J_P = \\sum_j \\lVert \\hat f_j - M(r_j)\\theta - C_\\phi(r_j)\\rVert^2
-              + \\lambda \\lVert \\Pi_1(r_j) C_\\phi(r_j) \\rVert^2
+    .. math:: J_P = \sum_j \lVert \hat f_j - M(r_j)\theta - C_\phi(r_j)\rVert^2
+              + \lambda \lVert \Pi_1(r_j) C_\phi(r_j) \rVert^2
     """
     fit = (data.target - data.M @ theta - network_output).pow(2).sum()
     reg = data.projector.model_space_energy(network_output)
@@ -97,9 +97,9 @@ def cost_p(theta: torch.Tensor, network_output: torch.Tensor, data: StackedData,
 
 
 def cost_pinf(theta: torch.Tensor, network_output: torch.Tensor, data: StackedData) -> torch.Tensor:
-    """``J_P,∞ / N`` of eq. (21), where ``network_output`` is ``Q_φ``.
+    r"""``J_P,∞ / N`` of eq. (21), where ``network_output`` is ``Q_φ``.
 
-    .. math:: J_{P,\\infty} = \\sum_j \\lVert \\hat f_j - M(r_j)\\theta - \\Pi_2(r_j) Q_\\phi(r_j)\\rVert^2
+    .. math:: J_{P,\infty} = \sum_j \lVert \hat f_j - M(r_j)\theta - \Pi_2(r_j) Q_\phi(r_j)\rVert^2
     """
     projected = data.projector.project_out_model_space(network_output)
     return (data.target - data.M @ theta - projected).pow(2).mean()

@@ -1,9 +1,9 @@
 # Copyright 2026 pgnn_ffw_ros maintainers
 # SPDX-License-Identifier: Apache-2.0
-"""Writing and reading files safely: atomic replacement, stale temporaries, bounded reads.
+r"""Writing and reading files safely: atomic replacement, stale temporaries, bounded reads.
 
 A reader never sees half a file: :func:`atomic_write` writes a temporary file
-beside the target (``.NAME.tmpPID``), ``fsync``\\ s it and renames it over the
+beside the target (``.NAME.tmpPID``), ``fsync``\ s it and renames it over the
 target.  A process killed during the write leaves its temporary behind; the
 next write to the same target removes the temporaries of processes that no
 longer exist.  Errors name the target, never the temporary.

@@ -1,6 +1,6 @@
 # Copyright 2026 pgnn_ffw_ros maintainers
 # SPDX-License-Identifier: Apache-2.0
-"""How well a cost determines ``θ``: its profile along each coefficient.
+r"""How well a cost determines ``θ``: its profile along each coefficient.
 
 Section III of the paper argues that ``J_LS`` leaves ``θ`` non-unique,
 because ``C_φ`` can absorb part of the model's output ``M(r)θ``, and that
@@ -14,9 +14,9 @@ that coefficient; a steep one means they do.
 For ``J_P`` the profile has a closed-form floor.  Per trajectory, with
 ``e = f̂ − Mθ`` and ``x = Π₁C_φ``,
 
-.. math:: \\lVert e - C_\\phi\\rVert^2 + \\lambda\\lVert \\Pi_1 C_\\phi\\rVert^2
-          \\ge \\lVert \\Pi_1 e - x\\rVert^2 + \\lambda \\lVert x\\rVert^2
-          \\ge \\tfrac{\\lambda}{1+\\lambda}\\lVert \\Pi_1 e\\rVert^2,
+.. math:: \lVert e - C_\phi\rVert^2 + \lambda\lVert \Pi_1 C_\phi\rVert^2
+          \ge \lVert \Pi_1 e - x\rVert^2 + \lambda \lVert x\rVert^2
+          \ge \tfrac{\lambda}{1+\lambda}\lVert \Pi_1 e\rVert^2,
 
 so ``J_P(θ, φ) ≥ λ/(1+λ) · Σ_j ‖Π₁(r_j)(f̂_j − M(r_j)θ)‖² / N`` for every
 network: a quadratic bowl in ``θ`` that no ``φ`` can flatten.  ``J_LS`` has

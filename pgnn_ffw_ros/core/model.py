@@ -254,9 +254,9 @@ class FeedforwardFilter:
 
     def __call__(self, reference, *, sample_rate: float | None = None,
                  project_network_output: "bool | str | None" = None) -> FeedforwardOutput:
-        """Feedforward for one whole finite reference.
+        r"""Feedforward for one whole finite reference.
 
-        .. math:: f = M(\\underline r)\\theta + \\Pi_2(\\underline r)^{p}\\,C_\\phi(\\underline r)
+        .. math:: f = M(\underline r)\theta + \Pi_2(\underline r)^{p}\,C_\phi(\underline r)
 
         where the projection ``Π₂`` is applied (``p = 1``) as :meth:`projects` says.
 

@@ -206,7 +206,7 @@ def _items(value, spec: OptionSpec, error) -> list:
 
 
 def option(default, help: str, kind: str, **spec) -> Any:
-    """A dataclass field declared as an option (see :class:`OptionSpec` for ``spec``)."""
+    """Declare a dataclass field as an option (see :class:`OptionSpec` for ``spec``)."""
     if kind not in KINDS:
         raise ValueError(f"unknown option kind {kind!r}")
     return field(default=default, metadata={_KEY: dict(kind=kind, help=help, **spec)})

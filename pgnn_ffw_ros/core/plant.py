@@ -1,10 +1,10 @@
 # Copyright 2026 pgnn_ffw_ros maintainers
 # SPDX-License-Identifier: Apache-2.0
-"""The mass-damper plant with Stribeck-like friction of Section V (eq. 23).
+r"""The mass-damper plant with Stribeck-like friction of Section V (eq. 23).
 
-.. math:: m\\,y^{(2)}(k) + c_1 y^{(1)}(k)
-          + \\frac{c_2 - c_1}{\\cosh(\\alpha\\,y^{(1)}(k))}\\,y^{(1)}(k)
-          + k_s\\,y(k) = f(k)
+.. math:: m\,y^{(2)}(k) + c_1 y^{(1)}(k)
+          + \frac{c_2 - c_1}{\cosh(\alpha\,y^{(1)}(k))}\,y^{(1)}(k)
+          + k_s\,y(k) = f(k)
 
 with the discrete derivatives of eq. (3).  ``k_s`` (``stiffness``) is 0 in the
 paper; it gives the spring of the hard case.  The linear part has coefficients
@@ -98,12 +98,12 @@ class StribeckPlant:
         return lin + worst
 
     def stepper(self, sample_rate: float):
-        """A function ``step(force, y_prev, v_prev) -> (y, v)`` advancing eq. (23) by one sample.
+        r"""A function ``step(force, y_prev, v_prev) -> (y, v)`` advancing eq. (23) by one sample.
 
         The discrete ODE is implicit: with ``v = ẏ(k)``, ``y(k) = y(k−1) + v/f_s``
         and ``ÿ(k) = f_s (v − ẏ(k−1))``, each step solves the scalar equation
 
-        .. math:: (m f_s + c_1 + k_s/f_s)\\, v + g(v) = f(k) - k_s y(k-1) + m f_s\\,\\dot y(k-1)
+        .. math:: (m f_s + c_1 + k_s/f_s)\, v + g(v) = f(k) - k_s y(k-1) + m f_s\,\dot y(k-1)
 
         by Newton's method safeguarded with bisection: its left side is strictly
         increasing (:meth:`check_solvable`), so the root is bracketed by

@@ -76,11 +76,11 @@ def check_signal(values, *, name: str = "reference", min_length: int = 1) -> np.
 
 
 def discrete_derivatives(signal, sample_rate: float, order: int) -> np.ndarray:
-    """Backward-difference derivatives of a signal at rest before its first sample.
+    r"""Backward-difference derivatives of a signal at rest before its first sample.
 
     Implements eq. (3) of the paper,
 
-    .. math:: y^{(n+1)}(k) = f_s\\,\\bigl(y^{(n)}(k) - y^{(n)}(k-1)\\bigr),
+    .. math:: y^{(n+1)}(k) = f_s\,\bigl(y^{(n)}(k) - y^{(n)}(k-1)\bigr),
 
     with ``y(k) = y(1)`` for ``k < 1`` (the system is at rest before the first
     sample), so that every derivative is zero at the first sample.
@@ -190,10 +190,10 @@ def _column(name: str, derivatives: np.ndarray) -> np.ndarray:
 
 def regressor(reference, sample_rate: float, basis: "Basis | Sequence[str] | str" = DEFAULT_BASIS,
               *, min_rank_check: bool = False) -> np.ndarray:
-    """The regressor matrix ``M(r)`` of eq. (13).
+    r"""The regressor matrix ``M(r)`` of eq. (13).
 
-    .. math:: \\underline f_{\\mathcal M} = M(\\underline r)\\,\\theta,\\qquad
-              M(\\underline r) = [\\tilde r(1)\\;\\dots\\;\\tilde r(N)]^T
+    .. math:: \underline f_{\mathcal M} = M(\underline r)\,\theta,\qquad
+              M(\underline r) = [\tilde r(1)\;\dots\;\tilde r(N)]^T
 
     Parameters
     ----------

@@ -209,12 +209,12 @@ class FeedforwardNode(Node):
         if allowed is None or not resolved.is_relative_to(allowed):
             raise OptionError(f"{path!r} is not under the allowed model directory {str(allowed)!r} "
                               "(parameter model_directory)")
-        if self.params.model_path and path != self.params.model_path:
-            params = replace(self.params, model_path=path)
-            self.load(params)  # raises, keeping the old model, if the new file is bad
+        single = not self.params.joint_names  # a single-joint node, configured or still waiting for its model
+        if single and path != self.params.model_path:
+            self.load(replace(self.params, model_path=path))  # raises, keeping the old model, if the file is bad
             self.set_parameters([Parameter("model_path", value=path)])
         else:
-            self.load(self.params, only_path=None if self.params.model_path else path)
+            self.load(self.params, only_path=None if single else path)
 
     # ------------------------------------------------------------ computing
     def compute(self, joint_names, r: np.ndarray, sample_rate: float | None):

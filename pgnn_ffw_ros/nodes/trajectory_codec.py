@@ -78,8 +78,11 @@ def _align(offset: int, n: int) -> int:
 
 
 def _point_layout(counts: tuple[int, ...], start: int) -> tuple[list[tuple[int, int]], int, int]:
-    """For a point starting at payload offset ``start``: per field (count offset, data offset), the
-    ``time_from_start`` offset, and the point's size; offsets relative to ``start``."""
+    """The layout of a point that starts at payload offset ``start``.
+
+    Returns, relative to ``start``: per field (count offset, data offset), the
+    ``time_from_start`` offset, and the point's size.
+    """
     o = start
     fields = []
     for c in counts:

@@ -46,8 +46,10 @@ class Job:
 
 
 def one_thread() -> None:
-    """One torch thread per worker: the pool already uses every core, and results are reproducible at a
-    fixed thread count."""
+    """Use one torch thread in this worker.
+
+    The pool already uses every core, and results are reproducible at a fixed thread count.
+    """
     import torch
 
     torch.set_num_threads(1)

@@ -116,13 +116,22 @@ def _grid_breaks(stamps_ns: np.ndarray, options: DatasetOptions, name: str) -> t
 
 
 def _rests(velocity: np.ndarray, effort: np.ndarray, min_len: int) -> list[tuple[int, int]]:
-    """``[start, stop)`` of the runs of at least ``min_len`` samples where velocity and effort are at noise level."""
+    """``[start, stop)`` of the runs of at least ``min_len`` samples where velocity and effort are at noise level.
+
+    Velocity is at noise level sample by sample.  Effort is judged on the middle
+    half of the run, where a feedback loop has settled: it must stay within twice
+    its noise level of its median (a constant load, such as gravity, is a rest;
+    a force that changes while the axis stands still, such as a push against a
+    stop, is not).
+    """
     still = np.abs(velocity) <= noise_level(velocity)
     edges = np.flatnonzero(np.diff(np.concatenate([[0], still.astype(np.int8), [0]])))
-    f_noise = 1.5 * noise_level(effort)
+    f_noise = 2.0 * noise_level(effort)
     out = []
     for a, b in zip(edges[::2], edges[1::2]):
-        if b - a >= min_len and np.max(np.abs(effort[a:b] - np.median(effort[a:b]))) <= f_noise:
+        quarter = (b - a) // 4
+        middle = effort[a + quarter:b - quarter]
+        if b - a >= min_len and np.max(np.abs(middle - np.median(middle))) <= f_noise:
             out.append((int(a), int(b)))
     return out
 
