@@ -12,7 +12,7 @@ feedforward_node:
     model_path: ""                  # none yet: the trainer announces one on model_updated
     joint_names: [""]               # or one model per joint, with model_paths
     model_paths: [""]
-    project_network_output: "true"  # Π₂(r) on the network output: auto | true | false
+    project_network_output: "auto"  # Π₂(r) on the network output as the model recommends: auto | true | false
     stream_rate_hz: 0.0             # > 0: also play setpoints on 'commands'
     max_samples: 2000000
     model_directory: "."            # model_updated may name files only under here (the trainer writes here)
@@ -26,6 +26,8 @@ plant_node:
     stribeck_damping: 20.0
     stribeck_alpha: 20.0
     stiffness: 0.0
+    cogging_amplitude: 0.0
+    cogging_period: 0.01
     # A PD at about 5 Hz on the 5 kg mass: kp = m ω², kd = 2·0.7·m·ω, ω = 2π·5 (core/control.py: pd_gains).
     kp: 4934.802200544679
     ki: 0.0
@@ -80,6 +82,7 @@ trainer_node:
     theta_init: "least_squares"
     output_layer_solve: true
     fixed_theta: ""                 # "" trains θ; e.g. "0,1,5" holds it
+    validation_folds: 2             # held-out folds that recommend projecting or not
     log_every: 1000
     dataset_columns: ""
     dataset_topic: "joint_states"

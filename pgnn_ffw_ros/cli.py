@@ -156,14 +156,18 @@ def _cmd_train(args) -> int:
         print(f"pgnn-ffw: {args.dataset}: {note}", file=sys.stderr)
     model = train(ds, options=options)
     save_model(model, args.out)
+    for line in _selection_lines(model):
+        print(f"pgnn-ffw: {line}", file=sys.stderr)
     st = model.metadata["training"]
     summary = {"theta": model.theta_by_name, "cost": model.cost, "lam": model.lam, "final_loss": st["final_loss"],
                "iterations": st["iterations"], "seconds": st["seconds"], "stop_reason": st["stop_reason"],
                "model": str(args.out), "sample_rate": model.sample_rate, "basis": list(model.basis.names),
                "network_inputs": list(model.network_input_names), "n_trajectories": st["n_trajectories"]}
-    for key in ("region", "selection", "projection"):
-        if key in st or key in model.metadata:
-            summary[key] = st.get(key, model.metadata.get(key))
+    if "region" in st:
+        summary["region"] = st["region"]
+    for key in ("selection", "projection"):
+        if key in model.metadata:
+            summary[key] = model.metadata[key]
     if options.fixed_theta is not None:
         summary["fixed_theta"] = list(options.fixed_theta)
     if args.json:
@@ -173,6 +177,19 @@ def _cmd_train(args) -> int:
         print(f"trained {model.cost} in {st['seconds']:.1f} s ({st['iterations']} iterations, {st['stop_reason']}): "
               f"final loss {st['final_loss']:.6g}; theta: {theta}; wrote {args.out}")
     return 0
+
+
+def _selection_lines(model) -> list[str]:
+    """What the data chose, one line each (only where a choice was left to them)."""
+    chosen = model.metadata.get("selection", {})
+    lines = []
+    if "region" in chosen:
+        r = chosen["region"]
+        lines.append(r.get("note") or f"region auto bounded {r['chosen']}: {r['region']} (scores {r['scores']})")
+    if "lam" in chosen:
+        lines.append(f"lam auto chose λ = {chosen['lam']['chosen']:g} ({chosen['lam']['folds']}-fold, "
+                     "one-standard-error rule)")
+    return lines
 
 
 def _cmd_predict(args) -> int:

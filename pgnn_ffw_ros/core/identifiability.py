@@ -38,7 +38,7 @@ from .costs import StackedData
 from .data import Dataset, preprocess
 from .errors import TrainingConfigError
 from .signals import DEFAULT_BASIS, Basis
-from .training import TrainingOptions, least_squares_theta, stack_dataset, train
+from .training import TrainingOptions, least_squares_theta, stack_dataset, train_once
 
 __all__ = ["ThetaProfile", "theta_profile", "jp_cost_floor"]
 
@@ -109,7 +109,7 @@ class ThetaProfile:
 
 def _held_loss(args) -> float:
     dataset, options = args
-    return float(train(dataset, options=options).metadata["training"]["final_loss"])
+    return float(train_once(dataset, options=options).metadata["training"]["final_loss"])
 
 
 def theta_profile(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" = None,

@@ -50,7 +50,7 @@ MAX_LAYER_WIDTH = 1024
 #: (always for a J_P,∞ model; otherwise its recorded recommendation, else no).
 PROJECTION_CHOICES = ("auto", "true", "false")
 #: The one default of the node and the command line.
-DEFAULT_PROJECTION = "true"
+DEFAULT_PROJECTION = "auto"
 
 
 def network_inputs(reference, sample_rate: float, names: Sequence[str]) -> np.ndarray:

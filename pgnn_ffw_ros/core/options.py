@@ -156,6 +156,8 @@ class OptionSpec:
             return AUTO
         if isinstance(value, str) and self.kind in ("ints", "floats", "names"):
             return self.from_text(value)
+        if self.kind == "texts" and isinstance(value, (list, tuple)):
+            return tuple(v for v in value if v != "")  # [""] is how ROS spells an empty list
         return value
 
     def to_ros(self, value):

@@ -6,11 +6,13 @@ r"""The mass-damper plant with Stribeck-like friction of Section V (eq. 23).
           + \frac{c_2 - c_1}{\cosh(\alpha\,y^{(1)}(k))}\,y^{(1)}(k)
           + k_s\,y(k) = f(k)
 
-with the discrete derivatives of eq. (3).  ``k_s`` (``stiffness``) is 0 in the
-paper; it gives the spring of the hard case.  The linear part has coefficients
-``a = [k_s, c_1, m]`` on the basis ``r, dr, d2r`` and the nonlinearity is
-``g(ẏ) = (c_2 − c_1) ẏ / cosh(α ẏ)``.  With ``c_2 = c_1`` the plant is linear,
-through the same code.
+with the discrete derivatives of eq. (3), plus an optional cogging force
+``A sin(2π y / P)`` (``cogging_amplitude``, ``cogging_period``; 0 in the paper), a
+nonlinearity of position rather than velocity.  ``k_s`` (``stiffness``) is 0 in
+the paper; it gives the spring of the hard case.  The linear part has
+coefficients ``a = [k_s, c_1, m]`` on the basis ``r, dr, d2r`` and the
+nonlinearity is ``g(y, ẏ) = (c_2 − c_1) ẏ / cosh(α ẏ) + A sin(2π y / P)``.  With
+``c_2 = c_1`` and ``A = 0`` the plant is linear, through the same code.
 """
 
 from __future__ import annotations
@@ -47,6 +49,8 @@ class StribeckPlant:
     stribeck_damping: float = option(20.0, "c₂ [N s/m], the damping at zero speed", "float")
     stribeck_alpha: float = option(20.0, "α [s/m], how fast the damping falls from c₂ to c₁", "float", low=0.0)
     stiffness: float = option(0.0, "k_s [N/m], a spring to ground (0 in the paper)", "float")
+    cogging_amplitude: float = option(0.0, "A [N] of a cogging force A sin(2π y / P) (0 in the paper)", "float")
+    cogging_period: float = option(0.01, "P [m], the period of the cogging force", "float", low=0.0, low_open=True)
 
     def __post_init__(self) -> None:
         validate_fields(self, OptionError)
@@ -59,10 +63,13 @@ class StribeckPlant:
         """``a = [k_s, c₁, m]``, the linear dynamics on the basis ``r, dr, d2r``."""
         return np.array([self.stiffness, self.viscous_damping, self.mass])
 
-    def nonlinearity(self, velocity) -> np.ndarray:
-        """``g(ẏ) = (c₂ − c₁) ẏ / cosh(α ẏ)``, the part of the friction the linear model misses."""
+    def nonlinearity(self, velocity, position=None) -> np.ndarray:
+        """``g(y, ẏ) = (c₂ − c₁) ẏ / cosh(α ẏ) + A sin(2π y / P)``: what the linear model misses."""
         v = np.asarray(velocity, dtype=np.float64)
-        return (self.stribeck_damping - self.viscous_damping) * v * _sech(self.stribeck_alpha * v)
+        out = (self.stribeck_damping - self.viscous_damping) * v * _sech(self.stribeck_alpha * v)
+        if self.cogging_amplitude and position is not None:
+            out = out + self.cogging_amplitude * np.sin(2 * np.pi * np.asarray(position) / self.cogging_period)
+        return out
 
     def friction(self, velocity) -> np.ndarray:
         """Total friction force ``c₁ ẏ + g(ẏ)`` (Fig. 3)."""
@@ -76,7 +83,7 @@ class StribeckPlant:
         (Remark 1), so ``f̂`` is eq. (23) evaluated at ``y = r``.
         """
         d = discrete_derivatives(reference, sample_rate, 2)
-        return self.linear_coefficients @ d + self.nonlinearity(d[1])
+        return self.linear_coefficients @ d + self.nonlinearity(d[1], d[0])
 
     def check_solvable(self, sample_rate: float) -> float:
         """The least slope of the per-step equation in ``ẏ(k)``; it must be > 0 for a unique solution.
@@ -89,7 +96,8 @@ class StribeckPlant:
         fs = check_sample_rate(sample_rate)
         lin = self.mass * fs + self.viscous_damping + self.stiffness / fs
         dc = self.stribeck_damping - self.viscous_damping
-        worst = dc * _MIN_SLOPE_XSECHX if dc > 0 else dc
+        worst = (dc * _MIN_SLOPE_XSECHX if dc > 0 else dc) - abs(self.cogging_amplitude) * 2 * math.pi / (
+            self.cogging_period * fs)
         if lin + worst <= 0:
             raise OptionError(
                 f"the implicit step has no unique solution at f_s = {fs} Hz: "
@@ -116,11 +124,12 @@ class StribeckPlant:
         lin = self.mass * fs + self.viscous_damping + self.stiffness / fs
         dc = self.stribeck_damping - self.viscous_damping
         alpha, m_fs, ks = self.stribeck_alpha, self.mass * fs, self.stiffness
-        exp, fabs = math.exp, math.fabs
+        cog, k_cog = self.cogging_amplitude, 2 * math.pi / self.cogging_period
+        exp, fabs, sin, cos = math.exp, math.fabs, math.sin, math.cos
 
         def step(force: float, y_prev: float, v_prev: float) -> tuple[float, float]:
             rhs = force - ks * y_prev + m_fs * v_prev
-            bound = fabs(rhs) / min_slope * (1.0 + 1e-12) + 1e-300
+            bound = (fabs(rhs) + fabs(cog)) / min_slope * (1.0 + 1e-12) + 1e-300
             lo, hi, v = -bound, bound, v_prev
             if not lo < v < hi:
                 v = 0.0
@@ -131,11 +140,16 @@ class StribeckPlant:
                 s = 2.0 * e / (1.0 + e2)
                 th = (1.0 - e2) / (1.0 + e2)
                 res = lin * v + dc * v * s - rhs
+                slope = lin + dc * s * (1.0 - fabs(a) * th)
+                if cog:
+                    phase = k_cog * (y_prev + v * inv_fs)
+                    res += cog * sin(phase)
+                    slope += cog * k_cog * inv_fs * cos(phase)
                 if res > 0.0:
                     hi = v
                 else:
                     lo = v
-                new = v - res / (lin + dc * s * (1.0 - fabs(a) * th))
+                new = v - res / slope
                 if not lo <= new <= hi:
                     new = 0.5 * (lo + hi)  # Newton left the bracket: bisect
                 if fabs(new - v) <= 1e-15 * (1.0 + fabs(new)):

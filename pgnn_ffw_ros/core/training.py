@@ -40,14 +40,15 @@ import torch
 from .costs import CostSpec, StackedData, cost_spec, outside_region_penalty
 from .data import Dataset, preprocess, validate_for_basis
 from .checks import finite_array
-from .errors import DatasetError, TrainingError
+from .errors import DatasetError, TrainingConfigError, TrainingError
+from .options import AUTO
 from .model import Approximator, FeedforwardFilter, network_inputs
 from .projection import ModelSpaceProjector
 from .region import RegionSpec, sample_outside
 from .signals import Basis
 from .training_options import THETA_INITS, TrainingOptions
 
-__all__ = ["TrainingOptions", "THETA_INITS", "train", "stack_dataset", "least_squares_theta",
+__all__ = ["TrainingOptions", "THETA_INITS", "train", "train_once", "stack_dataset", "least_squares_theta",
            "solve_theta_and_output_layer"]
 
 log = logging.getLogger("pgnn_ffw_ros.training")
@@ -277,19 +278,25 @@ class _Problem:
                 p.copy_(saved)
 
 
-def _initial_parameters(spec: CostSpec, options: TrainingOptions, data: StackedData,
-                        theta_ls: np.ndarray) -> _Problem:
-    """Phase 1: θ as the cost and options say, the network from the seed, the virtual samples."""
+def _initial_parameters(spec: CostSpec, options: TrainingOptions, data: StackedData, theta_ls: np.ndarray,
+                        warm_start: FeedforwardFilter | None = None) -> _Problem:
+    """Phase 1: θ as the cost and options say, the network from the seed (or ``warm_start``), the virtual samples."""
     generator = torch.Generator().manual_seed(options.seed)
     names = options.input_names
     network = Approximator(len(names), options.hidden, options.activation, input_names=names, generator=generator)
     network.fit_normalisation(data.inputs.numpy())
+    if warm_start is not None:
+        weights = {k: v for k, v in warm_start.network.state_dict().items() if not k.startswith("input_")}
+        network.load_state_dict(weights, strict=False)
+        network.requires_grad_(True)
     if not spec.trains_theta:  # Theorem 3: θ* of J_P,∞ is the model-only least squares; φ is fit alone
         theta, trainable = torch.from_numpy(theta_ls.copy()), list(network.parameters())
     elif options.fixed_theta is not None:
         theta, trainable = torch.tensor(options.fixed_theta, dtype=torch.float64), list(network.parameters())
     else:
         start = theta_ls.copy() if options.theta_init == "least_squares" else np.zeros(theta_ls.size)
+        if warm_start is not None:
+            start = warm_start.theta.copy()
         theta = torch.from_numpy(start).requires_grad_(True)
         trainable = [theta, *network.parameters()]
     problem = _Problem(spec, options, data, network, theta, trainable)
@@ -380,8 +387,8 @@ def _closed_form(problem: _Problem, final: float, report) -> float:
 
 
 def _train_network(spec: CostSpec, options: TrainingOptions, data: StackedData, theta_ls: np.ndarray,
-                   report) -> tuple[np.ndarray, Approximator, float, dict]:
-    problem = _initial_parameters(spec, options, data, theta_ls)
+                   report, warm_start: FeedforwardFilter | None = None) -> tuple[np.ndarray, Approximator, float, dict]:
+    problem = _initial_parameters(spec, options, data, theta_ls, warm_start)
     lbfgs_done = _lbfgs(problem, options.lbfgs_iterations, "lbfgs", report)
     adam_done, best_loss, stop_reason = _adam(problem, report)
     best_state = problem.snapshot()
@@ -423,8 +430,56 @@ def _metadata(dataset: Dataset, prepared: Dataset, options: TrainingOptions, sta
 
 
 def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" = None,
-          options: TrainingOptions | None = None, progress: ProgressCallback | None = None) -> FeedforwardFilter:
-    """Train a feedforward filter on ``dataset``.
+          options: TrainingOptions | None = None, progress: ProgressCallback | None = None,
+          map: Callable = map) -> FeedforwardFilter:
+    """Train a feedforward filter on ``dataset``, making the choices the options leave to the data.
+
+    ``region auto`` and ``lam auto`` are resolved first, and a filter with a
+    network gets a recommendation on projection (``validation_folds``), all by
+    holding out whole trajectories (:mod:`~pgnn_ffw_ros.core.selection`); then
+    :func:`train_once` trains on all the data.  ``map`` runs the K-fold
+    trainings of ``lam auto`` (a process pool's ``map`` uses every core).  The
+    choices and their evidence are in ``metadata["selection"]`` and
+    ``metadata["projection"]``.
+    """
+    from . import selection
+
+    options = options or TrainingOptions()
+    if basis is not None:
+        options = options.replace(basis=Basis.parse(basis).names)
+    spec = cost_spec(options.cost)
+    prepared = preprocess(dataset, lowpass_hz=options.lowpass_hz, decimate=options.decimate)
+    plain = options.replace(lowpass_hz=None, decimate=1)  # the choices see the data as the filter does
+    chosen: dict = {}
+    if options.region == AUTO:
+        region, chosen["region"] = selection.choose_region(prepared, plain)
+        options, plain = options.replace(region=region), plain.replace(region=region)
+    if options.lam == AUTO:
+        lam, chosen["lam"] = selection.choose_lambda(prepared, plain, map=map)
+        options, plain = options.replace(lam=lam), plain.replace(lam=lam)
+    model = train_once(dataset, options=options, progress=progress)
+    if chosen:
+        model.metadata["selection"] = chosen
+    if spec.uses_network and not spec.projects_network and options.validation_folds > 0:
+        sweep = chosen.get("lam")
+        if sweep is not None:  # the K-fold models of the sweep already hold the answer
+            i = sweep["grid"].index(sweep["chosen"])
+            unprojected, projected = sweep["mean_error"][i], sweep["mean_error_projected"][i]
+            model.metadata["projection"] = {"project": projected < unprojected, "error_projected": projected,
+                                            "error_unprojected": unprojected, "folds": sweep["folds"],
+                                            "method": "the lam auto folds at the chosen λ"}
+        else:
+            model.metadata["projection"] = selection.recommend_projection(prepared, plain)
+    return model
+
+
+def train_once(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" = None,
+               options: TrainingOptions | None = None, progress: ProgressCallback | None = None,
+               warm_start: FeedforwardFilter | None = None) -> FeedforwardFilter:
+    """Train a feedforward filter on ``dataset`` with the options as they are (phases 1–7).
+
+    ``region`` ``auto`` here is the data's box on every coordinate, and ``lam``
+    must be a number; :func:`train` makes those choices from the data.
 
     Parameters
     ----------
@@ -435,6 +490,8 @@ def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" = Non
     progress : callable, keyword-only
         Called as ``progress(phase, iteration, loss)`` every ``log_every``
         iterations and at the end of each phase.
+    warm_start : FeedforwardFilter, keyword-only
+        Start θ and the network's weights from this filter (same architecture).
 
     Returns
     -------
@@ -452,6 +509,8 @@ def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" = Non
     options = options or TrainingOptions()
     if basis is not None:
         options = options.replace(basis=Basis.parse(basis).names)
+    if options.lam == AUTO:
+        raise TrainingConfigError("train_once needs a number for lam; train() chooses it from the data", option="lam")
     started = time.perf_counter()
     spec = cost_spec(options.cost)
     prepared = preprocess(dataset, lowpass_hz=options.lowpass_hz, decimate=options.decimate)
@@ -469,7 +528,7 @@ def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" = Non
         final = float(spec.loss(torch.from_numpy(theta), None, data, options.lam))
         stats = dict(iterations=0, lbfgs_iterations=0, adam_iterations=0, stop_reason="closed form")
     else:
-        theta, network, final, stats = _train_network(spec, options, data, theta_ls, report)
+        theta, network, final, stats = _train_network(spec, options, data, theta_ls, report, warm_start)
     _check_finite(theta, network, final)
     stats = {"n_trajectories": len(prepared), "n_samples": data.n_samples, **stats, "final_loss": final,
              "seconds": time.perf_counter() - started}

@@ -48,7 +48,8 @@ class TrainingOptions:
                                     "names", choices=lambda: tuple(BASIS_NAMES))
     cost: str = option("p", "the parametrisation and its cost: model (M_θ alone), ls (J_LS), p (J_P), pinf (J_P,∞)",
                        "choice", choices=lambda: COST_NAMES)
-    lam: float = option(0.01, "λ of J_P (the paper: 0.01)", "float", low=0.0)
+    lam: float | str = option(0.01, "λ of J_P (the paper: 0.01); auto: K-fold validation over trajectories",
+                              "float", low=0.0, auto=True)
     hidden: tuple[int, ...] = option((5, 5), "hidden layer widths of C_φ (the paper: 5,5)", "ints", low=1,
                                      high=MAX_LAYER_WIDTH, max_items=MAX_HIDDEN_LAYERS)
     activation: str = option("tanh", "the activation σ of C_φ", "choice", choices=lambda: tuple(ACTIVATIONS))
@@ -83,6 +84,9 @@ class TrainingOptions:
     fixed_theta: tuple[float, ...] | None = option(
         None, "hold θ at these values, one per basis function, and train only the network (cost ls or p)", "floats",
         off="")
+    validation_folds: int = option(2, "folds of held-out trajectories that decide whether inference projects the "
+                                      "network output (project_network_output auto); 0: no recommendation", "int",
+                                   low=0, high=100)
     log_every: int = option(1000, "log progress every this many iterations", "int", low=1, high=10**9)
 
     def __post_init__(self) -> None:
@@ -102,6 +106,10 @@ class TrainingOptions:
         inputs = self.input_names
         if len(set(inputs)) != len(inputs):
             raise TrainingConfigError(f"network_inputs repeat a signal: {list(inputs)}", option="network_inputs")
+        lacking = [n for n in inputs if n not in basis.network_inputs]
+        if lacking:
+            raise TrainingConfigError(f"network_inputs {lacking} are not signals of the basis {list(basis.names)}, "
+                                      f"which has {list(basis.network_inputs)}", option="network_inputs")
         if self.region is not None:
             RegionSpec.parse(self.region, inputs)
 

@@ -38,7 +38,8 @@ class Method(NamedTuple):
         """The training options of this method for one seed."""
         return TrainingOptions(cost=self.cost, lam=self.lam, seed=seed, region=self.region,
                                max_iterations=self.max_iterations or max_iterations, theta_init=self.theta_init,
-                               output_layer_solve=self.output_layer_solve, polish_iterations=self.polish_iterations)
+                               output_layer_solve=self.output_layer_solve, polish_iterations=self.polish_iterations,
+                               validation_folds=0)
 
 
 METHODS = [

@@ -22,7 +22,7 @@ def evaluate_on_references(model, refs: dict, *, keep_signals: bool = False) -> 
     """Feedforward errors (:func:`~pgnn_ffw_ros.core.evaluation.error_metrics`) and ``‖f_C‖/‖f‖`` on each reference."""
     res = {}
     for name, (t, r, f_hat) in refs.items():
-        out = model(r)
+        out = model(r, project_network_output=False)  # the filter as trained (a J_P,∞ filter is always projected)
         entry = error_metrics(out.f - f_hat, f_hat)
         entry["fc_ratio"] = float(np.linalg.norm(out.f_C) / np.linalg.norm(out.f))
         if keep_signals:

@@ -1,0 +1,172 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
+"""Choices made from the data: λ, the coordinates of the region, and whether to project at inference.
+
+Each choice holds out whole trajectories, as a new reference is a whole new
+trajectory (Π₂(r) depends on all of it):
+
+* **λ** (``lam auto``): K-fold over trajectories, ``K = min(5, N_D)``; J_P is
+  trained for every λ of :data:`LAMBDA_GRID` on each fold's training part,
+  warm-started along the grid from large to small λ, and scored by the relative
+  error ``‖f − f̂‖ / ‖f̂‖`` on its held-out part.  The chosen λ is the largest
+  whose mean error is within one standard error of the best (the
+  one-standard-error rule: the most regularised model that the data cannot
+  tell from the best).  Then J_P is trained on all data with it.
+* **the region** (``region auto``): J_P is trained once without the penalty, and
+  each network input scores its influence on the output,
+  ``s_i = mean_k |∂C_φ/∂x_i| · std(x_i)`` (a change of one standard deviation,
+  in output units).  Coordinates with ``s_i ≥`` :data:`REGION_SCORE_THRESHOLD`
+  ``· max_j s_j`` are bounded, to the data's range on them; the others are
+  free.  If the network does nothing (``max_j s_j <`` :data:`REGION_NOISE_FLOOR`
+  ``· std(f̂)``), no coordinate is bounded and the training goes on without the
+  penalty, saying so.
+* **projection** (``project_network_output auto``): on ``validation_folds``
+  folds the filter is evaluated on its held-out trajectories with and without
+  ``Π₂(r)``; the model file records both errors and recommends the smaller.
+
+What was chosen, and why, goes into ``metadata["selection"]`` and
+``metadata["projection"]``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+import torch
+
+from .data import Dataset
+from .errors import TrainingConfigError
+from .options import AUTO
+from .region import RegionSpec
+from .training_options import TrainingOptions
+
+__all__ = ["LAMBDA_GRID", "REGION_SCORE_THRESHOLD", "REGION_NOISE_FLOOR", "trajectory_folds", "validation_error",
+           "choose_lambda", "choose_region", "recommend_projection", "region_scores"]
+
+#: λ swept by ``lam auto``: one per decade, 1e-4 … 1e2.
+LAMBDA_GRID = (1e2, 1e1, 1.0, 1e-1, 1e-2, 1e-3, 1e-4)
+#: A coordinate is bounded when its score reaches this fraction of the largest.
+REGION_SCORE_THRESHOLD = 0.05
+#: Below this fraction of std(f̂), the network's largest score is round-off: nothing to bound.
+REGION_NOISE_FLOOR = 1e-6
+#: Iterations of each warm-started λ after the first, as a fraction of ``lbfgs_iterations``.
+_WARM_FRACTION = 1 / 3
+
+
+def trajectory_folds(n_trajectories: int, k: int) -> list[tuple[list[int], list[int]]]:
+    """``k`` (training, held-out) splits of whole trajectories; trajectory ``j`` is held out in fold ``j mod k``."""
+    return [([j for j in range(n_trajectories) if j % k != fold], [j for j in range(n_trajectories) if j % k == fold])
+            for fold in range(k)]
+
+
+def validation_error(model, held_out: Dataset, *, project: bool) -> float:
+    """``‖f − f̂‖ / ‖f̂‖`` over the held-out trajectories, the filter projected or not."""
+    err = norm = 0.0
+    for tr in held_out.trajectories:
+        f = model(tr.r, sample_rate=held_out.sample_rate, project_network_output=project).f
+        err += float(np.sum((f - tr.f) ** 2))
+        norm += float(np.sum(tr.f ** 2))
+    return math.sqrt(err / norm) if norm > 0 else math.sqrt(err)
+
+
+def _require_folds(dataset: Dataset, what: str) -> int:
+    if len(dataset) < 2:
+        raise TrainingConfigError(f"{what} holds out whole trajectories, and the dataset has {len(dataset)}; it needs "
+                                  "at least 2 (a recording is cut at rests: see --split-at-rest)", option="lam")
+    return min(5, len(dataset))
+
+
+def _lambda_path(args) -> list[tuple[float, float, float]]:
+    """One fold: J_P along the λ grid, warm-started; (λ, error unprojected, error projected) per λ."""
+    dataset, train_idx, val_idx, options = args
+    from .training import train_once
+
+    torch.set_num_threads(1)
+    train_part, held_out = dataset.subset(train_idx), dataset.subset(val_idx)
+    out, previous = [], None
+    warm_iterations = max(1, int(round(options.lbfgs_iterations * _WARM_FRACTION)))
+    for lam in LAMBDA_GRID:
+        opts = options.replace(lam=lam, lbfgs_iterations=options.lbfgs_iterations if previous is None
+                               else warm_iterations)
+        previous = train_once(train_part, options=opts, warm_start=previous)
+        out.append((lam, validation_error(previous, held_out, project=False),
+                    validation_error(previous, held_out, project=True)))
+    return out
+
+
+def choose_lambda(dataset: Dataset, options: TrainingOptions, *, map: Callable = map) -> tuple[float, dict]:
+    """λ by K-fold validation and the one-standard-error rule; returns λ and the record of the sweep."""
+    k = _require_folds(dataset, "lam auto")
+    folds = trajectory_folds(len(dataset), k)
+    base = options.replace(lam=0.01, validation_folds=0)
+    paths = list(map(_lambda_path, [(dataset, tr, va, base) for tr, va in folds]))
+    errors = np.array([[e for _, e, _ in path] for path in paths])  # folds × λ
+    projected = np.array([[p for _, _, p in path] for path in paths])
+    mean = errors.mean(axis=0)
+    se = errors.std(axis=0, ddof=1) / math.sqrt(k) if k > 1 else np.zeros_like(mean)
+    best = int(np.argmin(mean))
+    within = [i for i in range(len(LAMBDA_GRID)) if mean[i] <= mean[best] + se[best]]
+    chosen = max(within, key=lambda i: LAMBDA_GRID[i])
+    record = {"grid": list(LAMBDA_GRID), "folds": k, "mean_error": mean.tolist(), "standard_error": se.tolist(),
+              "mean_error_projected": projected.mean(axis=0).tolist(), "best": LAMBDA_GRID[best],
+              "chosen": LAMBDA_GRID[chosen], "rule": "one-standard-error: the largest λ within one standard error "
+                                                     "of the lowest mean validation error"}
+    return float(LAMBDA_GRID[chosen]), record
+
+
+def region_scores(model, dataset: Dataset) -> np.ndarray:
+    """``s_i = mean_k |∂C_φ/∂x_i(x_k)| · std(x_i)`` over every sample of the dataset, per network input."""
+    from .model import network_inputs
+
+    x = torch.from_numpy(np.concatenate([network_inputs(tr.r, dataset.sample_rate, model.network_input_names)
+                                         for tr in dataset.trajectories])).requires_grad_(True)
+    (grad,) = torch.autograd.grad(model.network(x).sum(), x)
+    return grad.abs().mean(dim=0).numpy() * x.detach().numpy().std(axis=0)
+
+
+def choose_region(dataset: Dataset, options: TrainingOptions) -> tuple[str | None, dict]:
+    """The region of ``region auto``: a box on the coordinates the nonlinearity depends on (module docstring)."""
+    from .model import network_inputs
+    from .training import train_once
+
+    probe = train_once(dataset, options=options.replace(region=None, lam=0.01 if options.lam == AUTO else options.lam,
+                                                        validation_folds=0))
+    names = probe.network_input_names
+    scores = region_scores(probe, dataset)
+    f_std = float(np.std(np.concatenate([tr.f for tr in dataset.trajectories])))
+    record = {"scores": dict(zip(names, scores.tolist())), "threshold": REGION_SCORE_THRESHOLD,
+              "rule": f"bound the coordinates scoring >= {REGION_SCORE_THRESHOLD:g} x the largest score, "
+                      "score = mean |dC/dx_i| * std(x_i)"}
+    if scores.max() < REGION_NOISE_FLOOR * max(f_std, 1e-300):
+        record.update(chosen=[], note="no coordinate passes: the network's output is round-off on these data, so "
+                                      "it trains without the outside-region penalty")
+        return None, record
+    chosen = [n for n, s in zip(names, scores) if s >= REGION_SCORE_THRESHOLD * scores.max()]
+    x = np.concatenate([network_inputs(tr.r, dataset.sample_rate, names) for tr in dataset.trajectories])
+    bounds = []
+    for name in chosen:
+        column = x[:, names.index(name)]
+        bounds.append((name, float(column.min()), float(column.max())))
+    region = str(RegionSpec(auto=False, bounds=tuple(bounds)))
+    record.update(chosen=chosen, region=region)
+    return region, record
+
+
+def recommend_projection(dataset: Dataset, options: TrainingOptions) -> dict:
+    """Held-out errors with and without Π₂(r) on ``validation_folds`` folds, and which is smaller."""
+    from .training import train_once
+
+    k = min(options.validation_folds, len(dataset))
+    if k < 2:
+        return {"project": False, "note": f"{len(dataset)} trajectory(ies): nothing to hold out, so no "
+                                          "recommendation; auto does not project"}
+    errs = {False: [], True: []}
+    for train_idx, val_idx in trajectory_folds(len(dataset), k):
+        model = train_once(dataset.subset(train_idx), options=options.replace(validation_folds=0))
+        for project in (False, True):
+            errs[project].append(validation_error(model, dataset.subset(val_idx), project=project))
+    unprojected, projected = float(np.mean(errs[False])), float(np.mean(errs[True]))
+    return {"project": projected < unprojected, "error_projected": projected, "error_unprojected": unprojected,
+            "folds": k, "method": "held-out trajectories, mean relative error ‖f − f̂‖/‖f̂‖"}

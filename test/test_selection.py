@@ -1,0 +1,110 @@
+"""Choices made from the data: the network's inputs, the region's coordinates, λ, and projection at inference."""
+
+import json
+
+import numpy as np
+import pytest
+
+from pgnn_ffw_ros.cli import main
+from pgnn_ffw_ros.core.data import Dataset, Trajectory, write_dataset
+from pgnn_ffw_ros.core.errors import TrainingConfigError
+from pgnn_ffw_ros.core.model_file import load_model, save_model
+from pgnn_ffw_ros.core.plant import StribeckPlant
+from pgnn_ffw_ros.core.references import back_and_forth
+from pgnn_ffw_ros.core.selection import LAMBDA_GRID, trajectory_folds
+from pgnn_ffw_ros.core.training import TrainingOptions, train
+
+QUICK = dict(lbfgs_iterations=40)
+
+
+def _dataset(plant, moves=((0.3, 0.4), (0.5, 0.8), (0.4, 0.6), (0.25, 0.3)), fs=200.0):
+    trajs = []
+    for j, (p, v) in enumerate(moves):
+        r = back_and_forth(p, v, 2.0, 20.0, 300.0, fs, dwell=0.05)
+        trajs.append(Trajectory(str(j), np.arange(r.size) / fs, r, plant.inverse(r, fs)))
+    return Dataset(trajs, fs, source="small")
+
+
+def test_a_network_on_dr_alone_ignores_an_offset_of_r(small_dataset, tmp_path):
+    model = train(small_dataset, options=TrainingOptions(network_inputs=("dr",), **QUICK))
+    save_model(model, tmp_path / "m.safetensors")
+    back = load_model(tmp_path / "m.safetensors")
+    assert back.network_input_names == ("dr",)  # recorded, so inference uses the same inputs
+    r = small_dataset.trajectories[1].r
+    a, b = back(r, project_network_output=False), back(r + 3.7, project_network_output=False)
+    np.testing.assert_allclose(b.f_C, a.f_C, rtol=0, atol=1e-9)  # dr of r + c differs by round-off only
+    np.testing.assert_allclose(b.f_M - a.f_M, 3.7 * back.theta[0], rtol=0, atol=1e-9)
+
+
+def test_network_inputs_must_be_signals_of_the_basis():
+    with pytest.raises(TrainingConfigError, match=r"network_inputs \['d3r'\] are not signals of the basis"):
+        TrainingOptions(network_inputs=("dr", "d3r"))
+
+
+def test_region_auto_bounds_velocity_for_friction_and_position_too_for_cogging():
+    friction = train(_dataset(StribeckPlant()), options=TrainingOptions(region="auto", **QUICK))
+    record = friction.metadata["selection"]["region"]
+    assert record["chosen"] == ["dr"] and friction.metadata["training"]["region"].startswith("dr=")
+    assert record["scores"]["dr"] > 20 * max(record["scores"]["r"], record["scores"]["d2r"])
+    cogging = train(_dataset(StribeckPlant(cogging_amplitude=0.5, cogging_period=0.2)),
+                    options=TrainingOptions(region="auto", **QUICK))
+    assert {"r", "dr"} <= set(cogging.metadata["selection"]["region"]["chosen"])
+
+
+def test_region_auto_with_nothing_to_bound_trains_without_the_penalty_and_says_so(tmp_path, capsys):
+    linear = _dataset(StribeckPlant(stribeck_damping=1.0))
+    model = train(linear, options=TrainingOptions(region="auto", **QUICK))
+    record = model.metadata["selection"]["region"]
+    assert record["chosen"] == [] and "without the outside-region penalty" in record["note"]
+    assert "region" not in model.metadata["training"] and model.metadata["options"]["region"] is None
+    write_dataset(linear, tmp_path / "linear.csv")
+    assert main(["train", "--dataset", str(tmp_path / "linear.csv"), "--out", str(tmp_path / "m.safetensors"),
+                 "--region", "auto", "--lbfgs-iterations", "20"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "without the outside-region penalty" in err[0]
+
+
+def test_lam_auto_chooses_by_the_one_standard_error_rule_and_records_the_sweep(tmp_path, capsys):
+    data = _dataset(StribeckPlant())
+    model = train(data, options=TrainingOptions(lam="auto", **QUICK))
+    sweep = model.metadata["selection"]["lam"]
+    mean, se = np.array(sweep["mean_error"]), np.array(sweep["standard_error"])
+    best = int(np.argmin(mean))
+    within = [lam for lam, m in zip(LAMBDA_GRID, mean) if m <= mean[best] + se[best]]
+    assert model.lam == sweep["chosen"] == max(within) and sweep["folds"] == 4 and "one-standard-error" in sweep["rule"]
+    assert model.metadata["projection"]["method"] == "the lam auto folds at the chosen λ"
+    write_dataset(data, tmp_path / "d.csv")
+    assert main(["train", "--dataset", str(tmp_path / "d.csv"), "--out", str(tmp_path / "m.safetensors"), "--json",
+                 "--lam", "auto", "--lbfgs-iterations", "20"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert isinstance(summary["lam"], float) and summary["lam"] == summary["selection"]["lam"]["chosen"]
+
+
+def test_lam_auto_needs_two_trajectories(tmp_path, capsys):
+    one = _dataset(StribeckPlant(), moves=((0.4, 0.5),))
+    with pytest.raises(TrainingConfigError, match="holds out whole trajectories, and the dataset has 1"):
+        train(one, options=TrainingOptions(lam="auto", **QUICK))
+    write_dataset(one, tmp_path / "one.csv")
+    assert main(["train", "--dataset", str(tmp_path / "one.csv"), "--out", str(tmp_path / "m"), "--lam", "auto"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "at least 2" in err
+
+
+def test_projection_auto_follows_the_recommendation_recorded_at_training(tmp_path):
+    model = train(_dataset(StribeckPlant()), options=TrainingOptions(**QUICK))
+    rec = model.metadata["projection"]
+    assert rec["project"] == (rec["error_projected"] < rec["error_unprojected"]) and rec["folds"] == 2
+    save_model(model, tmp_path / "m.safetensors")
+    back = load_model(tmp_path / "m.safetensors")
+    r = _dataset(StribeckPlant()).trajectories[2].r
+    auto = back(r, project_network_output="auto").f
+    np.testing.assert_array_equal(auto, back(r, project_network_output=rec["project"]).f)
+    pinf = train(_dataset(StribeckPlant()), options=TrainingOptions(cost="pinf", **QUICK))
+    assert pinf.projects("auto") and pinf.projects(False) and "projection" not in pinf.metadata
+
+
+def test_folds_hold_out_whole_trajectories():
+    folds = trajectory_folds(7, 3)
+    assert [sorted(v) for _, v in folds] == [[0, 3, 6], [1, 4], [2, 5]]
+    for tr, va in folds:
+        assert not set(tr) & set(va) and sorted(tr + va) == list(range(7))
