@@ -26,6 +26,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
         ("share/" + package_name + "/launch", glob("launch/*_launch.py")),
+        ("share/" + package_name + "/data/emps", glob("data/emps/*")),
     ],
     install_requires=["setuptools", "numpy", "scipy", "torch>=2.1", "safetensors", "rosbags>=0.10", "matplotlib"],
     extras_require={"test": ["pytest", "hypothesis"]},

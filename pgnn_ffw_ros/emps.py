@@ -1,0 +1,79 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
+"""The EMPS benchmark record (Janot, Gautier and Brunot, 2019): a real ball-screw axis in closed loop.
+
+``data/emps/emps_estimation.csv`` holds the measured position and the applied
+force at 1 kHz.  Read as a dataset, ``r`` is the measured position and ``f``
+the force: by Definition 1 of the paper the input that produced the measured
+output satisfies ``aᵀỹ + g(ỹ) = f``, whatever controller produced it.
+:data:`PUBLISHED` is the benchmark's IDIM-LS model on the basis
+``d2r, dr, sign(dr), 1``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .core.data import Dataset, DatasetOptions, Trajectory, read_dataset
+
+__all__ = ["EMPS_CSV", "EMPS_COLUMNS", "EMPS_BASIS", "EMPS_LOWPASS_HZ", "PUBLISHED", "emps_dataset", "first_part",
+           "relative_force_error"]
+
+def _find_csv() -> Path:
+    """The record in the source tree, or where setup.py installs it (``share/pgnn_ffw_ros/data/emps``)."""
+    import os
+    import sys
+
+    here = Path(__file__).resolve().parents[1] / "data" / "emps" / "emps_estimation.csv"
+    prefixes = [sys.prefix, *os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)]
+    for candidate in [here] + [Path(p) / "share/pgnn_ffw_ros/data/emps/emps_estimation.csv" for p in prefixes if p]:
+        if candidate.is_file():
+            return candidate
+    return here
+
+
+EMPS_CSV = _find_csv()
+#: The record's columns in the roles of a dataset.
+EMPS_COLUMNS = "r=measured_position,f=force"
+#: The benchmark's model: force = M q̈ + Fv q̇ + Fc sign(q̇) + offset.
+EMPS_BASIS = ("d2r", "dr", "sign(dr)", "1")
+#: The benchmark's filter: a 4th-order Butterworth, forward and backward.
+EMPS_LOWPASS_HZ = 100.0
+#: The published IDIM-LS coefficients, in the order of :data:`EMPS_BASIS`.
+PUBLISHED = {"d2r": 95.1089, "dr": 203.5034, "sign(dr)": 20.3935, "1": -3.1648}
+
+
+def emps_dataset(path: "str | Path" = EMPS_CSV) -> Dataset:
+    """The record as a one-trajectory dataset (``r`` measured position, ``f`` force)."""
+    return read_dataset(path, options=DatasetOptions(columns=EMPS_COLUMNS))
+
+
+def first_part(dataset: Dataset, fraction: float = 0.8) -> Dataset:
+    """The first ``fraction`` of each trajectory: the training part of a split in time."""
+    trajs = []
+    for tr in dataset.trajectories:
+        k = int(round(fraction * len(tr)))
+        trajs.append(Trajectory(tr.trajectory_id, tr.t[:k], tr.r[:k], tr.f[:k]))
+    return Dataset(trajs, dataset.sample_rate, source=f"{dataset.source} [first {fraction:.0%}]")
+
+
+def relative_force_error(model, dataset: Dataset, *, since: float = 0.0,
+                         lowpass_hz: float | None = EMPS_LOWPASS_HZ) -> float:
+    """``‖f − f̂‖/‖f̂‖`` of a filter on the (filtered) record, over the samples from the fraction ``since`` on.
+
+    The filter runs over the whole record and only its error after ``since`` is
+    counted: its output at a sample depends on the measured positions up to
+    that sample alone (backward differences), so the samples after the training
+    part are unseen data, and no segment starts with a derivative's warm-up.
+    """
+    from .core.data import preprocess
+
+    err = norm = 0.0
+    for tr in preprocess(dataset, lowpass_hz=lowpass_hz).trajectories:
+        k = int(round(since * len(tr)))
+        f = model(tr.r, sample_rate=dataset.sample_rate, project_network_output=False).f
+        err += float(np.sum((f[k:] - tr.f[k:]) ** 2))
+        norm += float(np.sum(tr.f[k:] ** 2))
+    return float(np.sqrt(err / norm))
