@@ -1,0 +1,138 @@
+"""Faults, with real processes: a writer killed mid-write, a feedforward node restarted under traffic,
+a plant driven to diverge."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from std_msgs.msg import Header  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+from pgnn_ffw_ros.core.files import atomic_write  # noqa: E402
+from pgnn_ffw_ros.core.model_file import load_model, save_model  # noqa: E402
+from pgnn_ffw_ros.core.errors import PGNNError  # noqa: E402
+from pgnn_ffw_ros.launcher import NodeProcess  # noqa: E402
+from pgnn_ffw_ros.nodes.conversions import array_to_trajectory  # noqa: E402
+from pgnn_ffw_ros.nodes.plant_node import PlantNode  # noqa: E402
+from pgnn_ffw_ros.scenario import SIMILAR, reference  # noqa: E402
+
+from ros_helpers import RosHarness  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+WRITER = """
+import sys, time
+from pgnn_ffw_ros.core.errors import PGNNError
+from pgnn_ffw_ros.core.files import atomic_write
+target, a, b = sys.argv[1:4]
+blobs = [open(a, "rb").read(), open(b, "rb").read()]
+
+def slowly(blob):  # a write that takes a while, so that the kill lands inside it
+    def write(fh):
+        for i in range(0, len(blob), 256):
+            fh.write(blob[i:i + 256])
+            fh.flush()
+            time.sleep(0.001)
+    return write
+
+print("ready", flush=True)
+k = 0
+while True:  # as trainer_node writes its model: a temporary, fsync, then rename
+    atomic_write(target, slowly(blobs[k % 2]), binary=True, error=PGNNError)
+    k += 1
+"""
+
+
+def test_a_writer_killed_fifty_times_leaves_the_old_or_the_new_model(tmp_path, trained_models):
+    target = tmp_path / "model.safetensors"
+    target.write_bytes(trained_models["model"].read_bytes())
+    rng = np.random.default_rng(0)
+    seen, mid_write = set(), 0
+    for _ in range(50):
+        proc = subprocess.Popen([sys.executable, "-c", WRITER, str(target), str(trained_models["model"]),
+                                 str(trained_models["p"])], stdout=subprocess.PIPE, text=True)
+        assert proc.stdout.readline().strip() == "ready"
+        time.sleep(rng.uniform(0.0, 0.03))  # kill at a random point of a write
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        seen.add(load_model(target).cost)  # always a whole model, old or new
+        mid_write += any(".tmp" in p.name for p in tmp_path.iterdir())
+    assert seen <= {"model", "p"}
+    print(f"\n{mid_write} of 50 kills landed during a write")
+    assert mid_write >= 25
+    atomic_write(target, lambda fh: fh.write(trained_models["p"].read_bytes()), binary=True, error=PGNNError)
+    assert not [p for p in tmp_path.iterdir() if ".tmp" in p.name]  # the next write removes them all
+    assert load_model(target).cost == "p"
+
+
+def test_the_plant_recovers_when_the_feedforward_node_restarts_under_traffic(tmp_path, trained_models):
+    env = dict(os.environ, PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1")
+    plant = NodeProcess("plant_node", "-p", "realtime_factor:=0.0", env=env, log_path=tmp_path / "plant.log")
+    ff = NodeProcess("feedforward_node", "-p", f"model_path:={trained_models['model']}", env=env,
+                     log_path=tmp_path / "ff1.log")
+    ros = RosHarness(namespace="/")
+    reports = []
+    try:
+        node = ros.node("client")
+        node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: reports.extend(
+            s for s in m.status if s.name.endswith("plant_node") and "tracking of" in s.message), 100)
+        pub = node.create_publisher(JointTrajectory, "reference", 10)
+        _, r = reference(SIMILAR)
+        r = r[:1500]
+        stamp = [0]
+
+        def send_until(condition, timeout):
+            deadline, next_send = time.monotonic() + timeout, 0.0
+            while time.monotonic() < deadline and not condition():
+                if time.monotonic() >= next_send:  # a reference every 0.2 s, like a planner would
+                    stamp[0] += 1
+                    header = Header()
+                    header.stamp.sec = stamp[0]
+                    pub.publish(array_to_trajectory(header, ["joint"], np.arange(r.size) / 1000.0, positions=r[:, None]))
+                    next_send = time.monotonic() + 0.2
+                ros.executor.spin_once(timeout_sec=0.02)
+            assert condition(), "timed out"
+
+        send_until(lambda: len(reports) >= 3, 60)
+        ff.proc.send_signal(signal.SIGKILL)
+        ff.proc.wait()
+        before = len(reports)
+        ff = NodeProcess("feedforward_node", "-p", f"model_path:={trained_models['model']}", env=env,
+                         log_path=tmp_path / "ff2.log")
+        send_until(lambda: len(reports) >= before + 3, 60)
+        assert plant.alive()  # the plant went on without a restart of its own
+    finally:
+        ff.stop()
+        plant.stop()
+        ros.close()
+
+
+def test_forces_that_diverge_the_plant_give_an_error_and_no_response(tmp_path):
+    ros = RosHarness()
+    try:
+        plant = ros.add(PlantNode, parameters={"realtime_factor": 0.0, "kp": 1e8, "kd": 1e6})
+        client = ros.node("client")
+        errors, responses = [], []
+        client.create_subscription(DiagnosticArray, "/diagnostics", lambda m: errors.extend(
+            s.message for s in m.status if s.level == DiagnosticStatus.ERROR), 10)
+        client.create_subscription(JointTrajectory, "response", responses.append, 10)
+        pub = client.create_publisher(JointTrajectory, "feedforward", 10)
+        ros.wait_for_subscribers(pub, 1)
+        _, r = reference(SIMILAR)
+        header = Header()
+        header.stamp.sec = 1
+        pub.publish(array_to_trajectory(header, ["joint"], np.arange(r.size) / 1000.0, positions=r[:, None]))
+        ros.spin_until(lambda: errors, 20, "the divergence error")
+        assert "diverged" in errors[0] and not responses and plant.counts["rejected"] == 1
+        ros.spin_for(0.3)
+        assert not responses
+    finally:
+        ros.close()

@@ -1,0 +1,143 @@
+"""Datasets from JointState recordings: cutting a machine's log into moves, and every bad bag refused in one line."""
+
+import shutil
+
+import numpy as np
+import pytest
+
+from pgnn_ffw_ros.core.control import MeasurementModel, pd_gains, simulate_loop
+from pgnn_ffw_ros.core.data import BagWriter, DatasetOptions, read_dataset, write_dataset, write_recording_bag
+from pgnn_ffw_ros.core.data.bag_format import JOINT_STATE, TRAJECTORY, _typestore
+from pgnn_ffw_ros.core.errors import DatasetError
+from pgnn_ffw_ros.core.plant import StribeckPlant
+from pgnn_ffw_ros.core.references import ExcitationOptions, excitation
+from pgnn_ffw_ros.core.signals import discrete_derivatives
+
+FS = 1000.0
+T0 = 1_797_000_000 * 1_000_000_000  # an epoch stamp, as joint_state_broadcaster writes it
+
+
+@pytest.fixture(scope="module")
+def machine():
+    """Three excitation moves through the closed loop with a 1 µm encoder: what a machine records."""
+    x = excitation(ExcitationOptions(moves=3, seed=5), FS)
+    loop = simulate_loop(StribeckPlant(), x, discrete_derivatives(x, FS, 1)[1], np.zeros_like(x), FS,
+                         gains=pd_gains(5.0, 5.0), measurement=MeasurementModel(encoder_resolution=1e-6))
+    return x, loop
+
+
+def _bag(tmp_path, machine, *, stamps=None, names=("joint",), effort=True, topic="joint_states", name="bag"):
+    x, loop = machine
+    n = x.size
+    stamps = T0 + np.arange(n, dtype=np.int64) * 1_000_000 if stamps is None else stamps
+    cols = len(names)
+    pos = np.tile(loop.y_measured[:, None], (1, cols))
+    write_recording_bag(tmp_path / name, stamps, list(names), pos, np.tile(loop.v_measured[:, None], (1, cols)),
+                        np.tile(loop.effort_measured[:, None], (1, cols)) if effort else None, topic=topic)
+    return tmp_path / name
+
+
+def test_a_recording_is_cut_into_its_moves_at_the_rests(tmp_path, machine):
+    ds = read_dataset(_bag(tmp_path, machine))
+    assert len(ds) == 3 and ds.sample_rate == pytest.approx(FS)
+    assert ds.preprocessing["layout"] == "recording" and ds.preprocessing["joint"] == "joint"
+    x, loop = machine
+    for tr in ds.trajectories:  # each move starts and ends at rest, with half a rest kept on either side
+        assert np.ptp(tr.r[:50]) < 2e-5 and np.ptp(tr.r[-50:]) < 2e-5 and tr.trajectory_id.startswith("joint@")
+    assert sum(len(tr) for tr in ds.trajectories) < x.size  # the long rests are left out
+    whole = read_dataset(tmp_path / "bag", options=DatasetOptions(split_at_rest=None))
+    assert len(whole) == 1 and len(whole.trajectories[0]) == x.size
+
+
+def test_the_topic_matches_with_or_without_its_slash(tmp_path, machine):
+    assert len(read_dataset(_bag(tmp_path, machine, topic="/joint_states"))) == 3
+
+
+def test_jittered_stamps_are_accepted_and_gaps_and_missing_samples_split(tmp_path, machine):
+    x, _ = machine
+    n = x.size
+    rng = np.random.default_rng(0)
+    stamps = T0 + np.arange(n, dtype=np.int64) * 1_000_000 + rng.integers(-50_000, 50_000, n)  # ±5% of a period
+    assert len(read_dataset(_bag(tmp_path, machine, stamps=stamps, name="jitter"))) == 3
+    holed = T0 + np.arange(n, dtype=np.int64) * 1_000_000
+    holed[2000:] += 1_000_000  # one missing sample inside the first move
+    ds = read_dataset(_bag(tmp_path, machine, stamps=holed, name="hole"))
+    assert len(ds) == 4 and any("1 missing sample" in note for note in ds.preprocessing["notes"])
+
+
+def test_multi_joint_recordings_need_a_joint(tmp_path, machine):
+    bag = _bag(tmp_path, machine, names=("a", "b"))
+    with pytest.raises(DatasetError, match=r"name 2 joints \['a', 'b'\]; choose one with --joint"):
+        read_dataset(bag)
+    assert read_dataset(bag, options=DatasetOptions(joint="b")).preprocessing["joint"] == "b"
+    with pytest.raises(DatasetError, match=r"no joint 'c' in the message; it names \['a', 'b'\]"):
+        read_dataset(bag, options=DatasetOptions(joint="c"))
+
+
+@pytest.mark.parametrize("case,needle", [
+    ("no effort", "joint 'joint' has no effort"),
+    ("backwards", "the stamps go backwards or repeat at t = "),
+    ("off grid", "lies 50% of a period off the uniform grid"),
+    ("too short", "no segment long enough"),
+])
+def test_bad_recordings_are_refused_naming_the_place(tmp_path, machine, case, needle):
+    x, _ = machine
+    stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000
+    if case == "backwards":
+        stamps[500] = stamps[498]
+    if case == "off grid":
+        stamps[700:] += 500_000
+    options = DatasetOptions(min_samples=10**8) if case == "too short" else None
+    bag = _bag(tmp_path, machine, stamps=stamps, effort=case != "no effort")
+    with pytest.raises(DatasetError, match=needle):
+        read_dataset(bag, options=options)
+
+
+def test_a_bag_without_the_topic_says_what_it_holds(tmp_path, machine):
+    bag = _bag(tmp_path, machine, topic="other_states")
+    with pytest.raises(DatasetError, match=r"neither a JointState recording on 'joint_states' nor JointTrajectory pairs"
+                                           r".*other_states \(sensor_msgs/msg/JointState\)"):
+        read_dataset(bag)
+    assert len(read_dataset(bag, options=DatasetOptions(topic="other_states"))) == 3
+
+
+def test_another_message_type_on_the_topic_is_refused(tmp_path):
+    ts = _typestore()
+    with BagWriter(tmp_path / "bag") as bag:
+        bag.add_topic("joint_states", TRAJECTORY)
+        bag.write("joint_states", 1, ts.serialize_cdr(ts.types[TRAJECTORY](
+            header=ts.types["std_msgs/msg/Header"](stamp=ts.types["builtin_interfaces/msg/Time"](sec=0, nanosec=0),
+                                                   frame_id=""), joint_names=[], points=[]), TRAJECTORY))
+    with pytest.raises(DatasetError, match="topic 'joint_states' has type trajectory_msgs/msg/JointTrajectory"):
+        read_dataset(tmp_path / "bag")
+
+
+def test_a_corrupt_payload_is_a_dataset_error(tmp_path):
+    with BagWriter(tmp_path / "bag") as bag:
+        bag.add_topic("joint_states", JOINT_STATE)
+        bag.write("joint_states", 1, b"\x00\x01\x00\x00garbage")
+        bag.write("joint_states", 2, b"")
+    with pytest.raises(DatasetError, match="message 0 .* cannot decode the sensor_msgs/msg/JointState message"):
+        read_dataset(tmp_path / "bag")
+
+
+def test_a_bag_its_recorder_never_closed_is_refused_with_that_reason(tmp_path, machine):
+    bag = _bag(tmp_path, machine)
+    (bag / "metadata.yaml").unlink()  # what SIGKILL leaves: the data, not the metadata
+    with pytest.raises(DatasetError, match="no metadata.yaml.*killed before closing the bag"):
+        read_dataset(bag)
+
+
+def test_the_pairs_layout_still_reads_and_only_its_topics(tmp_path, small_dataset):
+    write_dataset(small_dataset, tmp_path / "pairs", format="mcap")
+    ds = read_dataset(tmp_path / "pairs")
+    assert ds.preprocessing["layout"] == "pairs" and len(ds) == 3
+    shutil.rmtree(tmp_path / "pairs")
+
+
+def test_a_machines_recording_trains_a_filter(tmp_path, machine):
+    """r := measured position, f := applied effort (Definition 1): the model recovers the plant's mass."""
+    from pgnn_ffw_ros.core.training import TrainingOptions, train
+
+    model = train(read_dataset(_bag(tmp_path, machine)), options=TrainingOptions(cost="model", lowpass_hz=50.0))
+    assert model.theta_by_name["d2r"] == pytest.approx(5.0, rel=0.02)

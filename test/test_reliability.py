@@ -1,0 +1,322 @@
+"""Reliability: every file and value a user can hand the core is accepted with finite output or refused
+with the package's own error, for whole classes of input (hypothesis), and each defect found once stays fixed."""
+
+import json
+import os
+import struct
+import threading
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from safetensors.numpy import save
+
+from pgnn_ffw_ros.cli import main
+from pgnn_ffw_ros.core.data import Dataset, Trajectory, read_dataset, write_dataset
+from pgnn_ffw_ros.core.errors import DatasetError, ModelFileError, PGNNError, SignalError
+from pgnn_ffw_ros.core.files import atomic_write
+from pgnn_ffw_ros.core.model import Approximator, FeedforwardFilter
+from pgnn_ffw_ros.core.model_file import load_model, save_model
+
+EXAMPLES = int(os.environ.get("PGNN_HYPOTHESIS_EXAMPLES", "1000"))
+SETTINGS = settings(max_examples=EXAMPLES, deadline=None,
+                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+
+
+def _model(cost="p", theta=(0.0, 1.1, 5.0)):
+    net = Approximator(3, (5, 5), "tanh", input_mean=[0.1, 0.2, 0.3], input_scale=[1.0, 2.0, 3.0],
+                       generator=torch.Generator().manual_seed(0))
+    return FeedforwardFilter(basis="r,dr,d2r", sample_rate=1000.0, theta=theta, network=net, cost=cost, lam=0.01)
+
+
+def _parts(path):
+    data = path.read_bytes()
+    (n,) = struct.unpack("<Q", data[:8])
+    entries = json.loads(data[8:8 + n])
+    header = json.loads(entries["__metadata__"]["pgnn_ffw"])
+    tensors = {}
+    from safetensors.numpy import load
+
+    tensors = load(data)
+    return header, tensors
+
+
+@pytest.fixture(scope="module")
+def good_model(tmp_path_factory):
+    p = tmp_path_factory.mktemp("good") / "m.safetensors"
+    save_model(_model(), p)
+    return p
+
+
+def _write(tmp_path, header, tensors, name="bad.safetensors"):
+    p = tmp_path / name
+    p.write_bytes(save(tensors, metadata={"pgnn_ffw": json.dumps(header) if not isinstance(header, str) else header}))
+    return p
+
+
+# ----------------------------------------------------------------- model files
+
+@pytest.mark.parametrize("change,needle", [
+    (lambda h, t: t.update(theta=np.array([0.0, np.nan, 5.0])), "tensor theta holds nan"),
+    (lambda h, t: t.update(theta=np.array([0.0, np.inf, 5.0])), "tensor theta holds inf"),
+    (lambda h, t: t.update({"network.layers.0.weight": np.full((5, 3), -np.inf)}), "every value must be finite"),
+    (lambda h, t: t.update(theta=np.array([0, 1, 5], dtype=np.int64)), "dtype I64"),
+    (lambda h, t: t.update(theta=np.array([0, 1, 5], dtype=np.float16)), "dtype F16"),
+    (lambda h, t: t.update({"network.input_scale": np.zeros(3)}), "input_scale has a value <= 0"),
+    (lambda h, t: h.update(lam="abc"), "header field lam has the wrong type"),
+    (lambda h, t: h["network"].update(hidden=["x"]), "header field network.hidden must list"),
+    (lambda h, t: h.update(basis=5), "header field basis has the wrong type"),
+    (lambda h, t: h["network"].update(n_inputs=-1), "header field network.n_inputs must be 1 to 5"),
+    (lambda h, t: h["network"].update(hidden=[100000, 100000]), "network.hidden must list 1 to 16 widths"),
+    (lambda h, t: h["network"].update(hidden=[1024] * 16), "network tensors do not match the architecture"),
+    (lambda h, t: h.update(cost="magic"), "header field cost must be one of"),
+    (lambda h, t: h.update(sample_rate=-1.0), "header field sample_rate must be finite and > 0"),
+    (lambda h, t: h.update(metadata={"projection": "yes"}), "metadata.projection must be an object"),
+])
+def test_every_bad_model_field_is_refused_naming_it(good_model, tmp_path, change, needle):
+    header, tensors = _parts(good_model)
+    change(header, tensors)
+    with pytest.raises(ModelFileError, match=needle.replace("(", r"\(")):
+        load_model(_write(tmp_path, header, tensors))
+
+
+@pytest.mark.parametrize("metadata", ['[1, 2]', '"a string"', "not json {", "null"])
+def test_a_header_that_is_not_an_object_is_refused(good_model, tmp_path, metadata):
+    _, tensors = _parts(good_model)
+    with pytest.raises(ModelFileError):
+        load_model(_write(tmp_path, metadata, tensors))
+
+
+def test_the_architecture_is_checked_against_the_tensors_before_anything_is_built(good_model, tmp_path, monkeypatch):
+    """A small file that declares a huge network is refused without allocating it."""
+    header, tensors = _parts(good_model)
+    header["network"]["hidden"] = [1024] * 16
+    bad = _write(tmp_path, header, tensors)
+    built = []
+    monkeypatch.setattr(Approximator, "__init__", lambda *a, **k: built.append(1) or 1 / 0)
+    with pytest.raises(ModelFileError, match="do not match the architecture"):
+        load_model(bad)
+    assert not built and bad.stat().st_size < 10_000
+
+
+def test_a_model_is_read_into_memory_not_mapped(good_model, monkeypatch):
+    """safetensors' safe_open memory-maps: a file rewritten during a load would fault (SIGBUS)."""
+    import safetensors
+
+    monkeypatch.setattr(safetensors, "safe_open", lambda *a, **k: 1 / 0)
+    assert load_model(good_model).cost == "p"
+
+
+def test_a_model_rewritten_in_place_while_loading_gives_a_model_or_a_clean_error(good_model, tmp_path):
+    good = good_model.read_bytes()
+    target = tmp_path / "live.safetensors"
+    target.write_bytes(good)
+    stop = threading.Event()
+
+    def rewrite():  # as `cp` does: truncate, then write in chunks
+        while not stop.is_set():
+            with open(target, "r+b") as fh:
+                fh.truncate(0)
+                for i in range(0, len(good), 700):
+                    fh.write(good[i:i + 700])
+                    fh.flush()
+
+    writer = threading.Thread(target=rewrite)
+    writer.start()
+    outcomes = {"model": 0, "error": 0}
+    try:
+        for _ in range(300):
+            try:
+                load_model(target)
+                outcomes["model"] += 1
+            except ModelFileError:
+                outcomes["error"] += 1
+    finally:
+        stop.set()
+        writer.join()
+    assert outcomes["model"] + outcomes["error"] == 300
+
+
+def test_a_finite_but_huge_model_gives_a_rejected_reference_not_inf(tmp_path, capsys):
+    model = _model(theta=(1e308, 1.0, 5.0))
+    save_model(model, tmp_path / "huge.safetensors")
+    r = 1.5 + np.sin(np.linspace(0, 3, 200))  # θ₀ r overflows where r > 1
+    with pytest.raises(SignalError, match="not finite"):
+        load_model(tmp_path / "huge.safetensors")(r)
+    (tmp_path / "r.csv").write_text("t,r\n" + "".join(f"{k / 1000},{float(x)!r}\n" for k, x in enumerate(r)))
+    assert main(["predict", "--model", str(tmp_path / "huge.safetensors"), "--reference", str(tmp_path / "r.csv"),
+                 "--out", str(tmp_path / "o.csv")]) == 1
+    assert "not finite" in capsys.readouterr().err and not (tmp_path / "o.csv").exists()
+
+
+@SETTINGS
+@given(st.binary(max_size=600))
+def test_random_bytes_are_never_a_crash_of_the_model_loader(tmp_path_factory, data):
+    p = tmp_path_factory.getbasetemp() / "random.safetensors"
+    p.write_bytes(data)
+    with pytest.raises(ModelFileError):
+        load_model(p)
+
+
+_json = st.recursive(st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False) | st.text(max_size=8),
+                     lambda c: st.lists(c, max_size=4) | st.dictionaries(st.text(max_size=8), c, max_size=4),
+                     max_leaves=12)
+
+
+@SETTINGS
+@given(st.dictionaries(st.sampled_from(["format_version", "package_version", "basis", "sample_rate", "cost", "lam",
+                                        "network", "metadata", "x"]), _json, max_size=9), st.booleans())
+def test_random_json_headers_are_accepted_whole_or_refused(good_model, tmp_path_factory, fields, keep_valid):
+    header, tensors = _parts(good_model)
+    header = dict(header, **fields) if keep_valid else fields
+    p = tmp_path_factory.getbasetemp() / "header.safetensors"
+    p.write_bytes(save(tensors, metadata={"pgnn_ffw": json.dumps(header)}))
+    try:
+        model = load_model(p)
+    except ModelFileError:
+        return
+    out = model(np.sin(np.linspace(0, 3, 100)), project_network_output=False)
+    assert np.all(np.isfinite(out.f))
+
+
+# ---------------------------------------------------------------------- CSV
+
+HEADER = "trajectory_id,t,r,f\n"
+
+
+@pytest.mark.parametrize("content,needle", [
+    (b"\xff\xfe" + "trajectory_id,t,r,f\n0,0,0,0\n".encode("utf-16-le"), "not UTF-8 text"),
+    (bytes(range(256)) * 8, "not UTF-8 text"),
+    ((HEADER + "0,0," + "1" * 200_000 + ",0\n").encode(), "row 2"),
+    ((HEADER + "0,0,0\x00,0\n").encode(), "row 2"),
+    ((HEADER + '0,0,"' + "1" * 200_000 + '",0\n').encode(), "line 2"),
+])
+def test_unreadable_csv_gives_one_line_from_every_command(tmp_path, capsys, content, needle):
+    p = tmp_path / "bad.csv"
+    p.write_bytes(content)
+    for argv in (["train", "--dataset", str(p), "--out", str(tmp_path / "m")],
+                 ["evaluate", "--model", str(tmp_path / "m"), "--dataset", str(p)],
+                 ["predict", "--model", str(tmp_path / "m"), "--reference", str(p), "--out", str(tmp_path / "o")]):
+        code = main(argv)
+        err = capsys.readouterr().err.strip()
+        assert code == 1 and len(err.splitlines()) == 1 and "Traceback" not in err, (argv, err)
+    with pytest.raises(DatasetError, match=needle):
+        read_dataset(p)
+
+
+def test_a_utf8_bom_is_accepted(tmp_path, small_dataset):
+    write_dataset(small_dataset, tmp_path / "d.csv")
+    bom = tmp_path / "bom.csv"
+    bom.write_bytes(b"\xef\xbb\xbf" + (tmp_path / "d.csv").read_bytes())
+    assert read_dataset(bom).fingerprint() == small_dataset.fingerprint()
+
+
+@pytest.mark.parametrize("steps,needle", [
+    (np.r_[np.arange(500), np.arange(501, 1000)], "not uniform at row 502"),
+    (np.arange(1000) + np.where(np.arange(1000) == 400, 0.4, 0.0), "not uniform at row 402"),
+])
+def test_non_uniform_epoch_time_is_detected(tmp_path, steps, needle):
+    """At t ≈ 1.7e9 s a tolerance relative to |t| would be 1.7 ms, more than the 1 ms step."""
+    t = 1.7e9 + steps * 1e-3
+    rows = "".join(f"a,{float(x)!r},{float(np.sin(k / 50))!r},{float(np.cos(k / 50))!r}\n" for k, x in enumerate(t))
+    (tmp_path / "e.csv").write_text(HEADER + rows)
+    with pytest.raises(DatasetError, match=needle):
+        read_dataset(tmp_path / "e.csv")
+    ok = 1.7e9 + np.arange(1000) * 1e-3
+    (tmp_path / "ok.csv").write_text(HEADER + "".join(f"a,{float(x)!r},{k!r},0\n" for k, x in enumerate(ok)))
+    assert read_dataset(tmp_path / "ok.csv").sample_rate == pytest.approx(1000.0, rel=1e-6)
+
+
+def test_huge_values_are_refused_before_they_overflow(tmp_path, small_dataset, capsys):
+    ds = read_dataset_copy = Dataset([Trajectory(t.trajectory_id, t.t, t.r * (1e308 if k == 1 else 1.0), t.f)
+                                      for k, t in enumerate(small_dataset.trajectories)], small_dataset.sample_rate)
+    write_dataset(read_dataset_copy, tmp_path / "huge.csv")
+    assert main(["train", "--dataset", str(tmp_path / "huge.csv"), "--out", str(tmp_path / "m")]) == 1
+    err = capsys.readouterr().err
+    assert "trajectory '1'" in err and "overflow" in err and not (tmp_path / "m").exists()
+    assert ds is read_dataset_copy
+
+
+def test_a_non_finite_loss_writes_no_model(tmp_path, small_csv, capsys):
+    assert main(["train", "--dataset", str(small_csv), "--out", str(tmp_path / "m"), "--lam", "1e308"]) == 1
+    assert "not finite" in capsys.readouterr().err and not (tmp_path / "m").exists()
+
+
+_cell = st.one_of(st.floats(allow_nan=True, allow_infinity=True).map(repr), st.integers().map(str),
+                  st.text(alphabet=st.characters(blacklist_categories=("Cs",)), max_size=6))
+
+
+@SETTINGS
+@given(st.lists(st.lists(_cell, min_size=0, max_size=5), max_size=30), st.booleans())
+def test_random_csv_rows_are_a_dataset_or_a_dataset_error(tmp_path_factory, rows, numeric_ids):
+    p = tmp_path_factory.getbasetemp() / "rows.csv"
+    with open(p, "w", encoding="utf-8", newline="") as fh:
+        fh.write(HEADER)
+        for k, row in enumerate(rows):
+            if numeric_ids and len(row) == 4:
+                row = [str(k % 3)] + row[1:]
+            fh.write(",".join(c.replace("\n", " ").replace("\r", " ") for c in row) + "\n")
+    try:
+        ds = read_dataset(p)
+    except DatasetError:
+        return
+    for tr in ds.trajectories:
+        assert np.all(np.isfinite(tr.r)) and np.all(np.isfinite(tr.f)) and np.all(np.isfinite(tr.t))
+
+
+# ------------------------------------------------------------------- filter
+
+@SETTINGS
+@given(theta=st.lists(st.floats(-1e6, 1e6), min_size=3, max_size=3), scale=st.floats(1e-6, 1e6),
+       r=st.lists(st.floats(-1e90, 1e90), min_size=0, max_size=50), fs=st.floats(1e-3, 1e6),
+       project=st.sampled_from([False, True, "auto"]), seed=st.integers(0, 2**32 - 1))
+def test_finite_in_finite_out(theta, scale, r, fs, project, seed):
+    """Any valid model and reference: finite setpoints, or the reference is refused."""
+    net = Approximator(3, (4,), "tanh", input_scale=[scale] * 3, generator=torch.Generator().manual_seed(seed))
+    model = FeedforwardFilter(basis="r,dr,d2r", sample_rate=fs, theta=theta, network=net, cost="p")
+    try:
+        out = model(np.array(r), project_network_output=project)
+    except SignalError:
+        return
+    assert np.all(np.isfinite(out.f))
+
+
+# ---------------------------------------------------------------------- files
+
+def test_a_write_that_fails_leaves_the_old_file_and_no_temporary(tmp_path, monkeypatch):
+    p = tmp_path / "m.safetensors"
+    save_model(_model(), p)
+    before = p.read_bytes()
+
+    def boom(*a, **k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", boom)
+    with pytest.raises(ModelFileError, match="m.safetensors: cannot write"):
+        save_model(_model("ls"), p)
+    assert p.read_bytes() == before and [x.name for x in tmp_path.iterdir()] == ["m.safetensors"]
+
+
+def test_stale_temporaries_of_dead_processes_are_removed_on_the_next_write(tmp_path):
+    p = tmp_path / "m.bin"
+    dead = tmp_path / ".m.bin.tmp999999999"  # no such process
+    dead.write_bytes(b"half a model")
+    atomic_write(p, lambda fh: fh.write(b"new"), binary=True, error=PGNNError)
+    assert p.read_bytes() == b"new" and not dead.exists()
+
+
+def test_read_only_inputs_are_enough(tmp_path, small_dataset):
+    """Datasets and models are opened read-only: read-only files in a read-only directory work."""
+    d = tmp_path / "ro"
+    d.mkdir()
+    write_dataset(small_dataset, d / "d.csv")
+    save_model(_model(), d / "m.safetensors")
+    for f in d.iterdir():
+        f.chmod(0o444)
+    d.chmod(0o555)
+    try:
+        assert len(read_dataset(d / "d.csv")) == 3 and load_model(d / "m.safetensors").cost == "p"
+    finally:
+        d.chmod(0o755)
