@@ -53,7 +53,7 @@ class DemoSettings:
     """What the demo runs; ``quick`` makes a smoke run of the same workflow."""
 
     moves: int = 9
-    realtime_factor: float = 5.0  # the excitation is paced at this many times real time
+    realtime_factor: float = 2.0  # the excitation is paced at this many times real time
     encoder_resolution: float = 1e-6
     lowpass_hz: float = 50.0  # 100 Hz leaves the twice-differentiated 1 µm steps in d2r (README)
     bandwidth_hz: float = 5.0
@@ -62,7 +62,7 @@ class DemoSettings:
 
     @classmethod
     def quick(cls) -> "DemoSettings":
-        return cls(moves=4, realtime_factor=8.0, training=("lbfgs_iterations:=120",))
+        return cls(moves=4, realtime_factor=4.0, training=("lbfgs_iterations:=120",))
 
 
 def _private_domain() -> int:
@@ -194,8 +194,29 @@ def _excite(run: _Run) -> Path:
                           f"excitation_moves:={run.settings.moves}")
     c.spin_until(lambda: c.announced["recording_done"], run.settings.timeouts["excite"], "the recording", run.procs)
     run.stop([recorder, reference])
+    seen = len(c.statuses)  # the plant's next status counts every joint state it published
+    c.spin_until(lambda: _plant_count(c, since=seen) is not None, 10, "the plant's status", run.procs)
+    sent, got = _plant_count(c, since=seen), _recorded_count(bag)
+    if got != sent:
+        raise RuntimeError(f"the recording holds {got} of the {sent} joint states the plant published")
     run.phases["excite"] = time.monotonic() - t0
     return bag
+
+
+def _plant_count(client: _Client, *, since: int = 0) -> int | None:
+    """How many joint states the plant has published, from its latest status after ``since``."""
+    for s in reversed(client.statuses[since:]):
+        values = {kv.key: kv.value for kv in s.values}
+        if s.name.endswith("plant_node") and "joint_states" in values:
+            return int(values["joint_states"])
+    return None
+
+
+def _recorded_count(bag: Path) -> int:
+    import yaml
+
+    with open(bag / "metadata.yaml") as fh:
+        return int(yaml.safe_load(fh)["rosbag2_bagfile_information"]["message_count"])
 
 
 def _train(run: _Run, dataset: Path) -> dict[str, Path]:

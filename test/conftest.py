@@ -58,3 +58,36 @@ def small_csv(tmp_path_factory, small_dataset):
     p = tmp_path_factory.mktemp("data") / "small.csv"
     write_dataset(small_dataset, p)
     return p
+
+
+@pytest.fixture(scope="session")
+def claims():
+    """Every configuration the claims tests assert on, trained once, in a pool of two one-thread workers.
+
+    Keyed by (method key, dataset, stiffness, linear, seed); the θ profiles of J_LS and J_P under
+    "profiles".  The jobs are the study's own (pgnn_ffw_ros.study.runner), so the claims are about what
+    `pgnn-ffw reproduce` reports.
+    """
+    from concurrent.futures import ProcessPoolExecutor
+
+    from pgnn_ffw_ros.study import HARD_METHODS, INSIDE_METHODS, METHODS, Job, run_jobs
+    from pgnn_ffw_ros.study.runner import one_thread, run_profiles
+
+    by_key = {m.key: m for m in METHODS + INSIDE_METHODS + HARD_METHODS}
+    seeds = range(5)
+    jobs = [Job(by_key["model"], 0), Job(by_key["pinf"], 0), Job(by_key["p"], 0, linear=True)]
+    jobs += [Job(by_key[k], s) for k in ("p", "ls") for s in seeds]
+    jobs += [Job(by_key["model"], 0, dataset="inside"), Job(by_key["region"], 0, dataset="inside", linear=True)]
+    jobs += [Job(by_key[k], s, dataset="inside") for k in ("region", "p", "ls") for s in seeds]
+    jobs += [Job(by_key["model"], 0, dataset="inside", stiffness=100.0)]
+    jobs += [Job(by_key[k], s, dataset="inside", stiffness=100.0) for k in ("region", "p", "p0") for s in seeds]
+    jobs += [Job(by_key["auto"], s, dataset="inside", stiffness=ks) for ks in (10.0, 100.0, 1000.0) for s in seeds]
+    jobs += [Job(by_key["model"], 0, dataset="inside", stiffness=ks) for ks in (10.0, 1000.0)]
+    with ProcessPoolExecutor(max_workers=2, initializer=one_thread) as pool:
+        runs = run_jobs(jobs, 2, pool=pool)
+        profiles = {cost: prof for (cost, _, _), prof in zip(
+            (("ls", 0.0, ""), ("p", 0.01, "")),
+            run_profiles((("ls", 0.0, ""), ("p", 0.01, "")), quick=False, offsets=(-0.1, 0.1), workers=2, pool=pool))}
+    out = {(r["key"], r["dataset"], r["stiffness"], r["linear"], r["seed"]): r for r in runs}
+    out["profiles"] = profiles
+    return out

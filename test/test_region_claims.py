@@ -1,130 +1,97 @@
-"""Issue 4 on its second dataset (velocities mostly inside X), over 5 seeds.
-
-J_P with the region dr=-0.6:0.6 against the model-only, J_LS and J_P filters,
-and the hard case: the same data from a plant with a spring k_s = 100 N/m.
-"""
-
-from concurrent.futures import ProcessPoolExecutor
+"""The outside-region penalty on data mostly inside X, over 5 seeds, with the hard case (a spring), on runs
+made once (the `claims` fixture); and region auto choosing its coordinates."""
 
 import numpy as np
 import pytest
 
 from pgnn_ffw_ros.core.plant import StribeckPlant
-from pgnn_ffw_ros.core.training import TrainingOptions, train
-from pgnn_ffw_ros.scenario import INSIDE_X_RANGES, paper_dataset
-from pgnn_ffw_ros.study import evaluate_on_references, reference_signals
 
 pytestmark = pytest.mark.slow
 SEEDS = range(5)
-REGION = "dr=-0.6:0.6"
 A = StribeckPlant().linear_coefficients
-SPRING = 100.0
-A_SPRING = StribeckPlant(stiffness=SPRING).linear_coefficients
 
 
-def _job(args):
-    import time
-
-    import torch
-
-    torch.set_num_threads(1)
-    key, seed, linear, *spring = args
-    plant = StribeckPlant(stribeck_damping=1.0) if linear else StribeckPlant(stiffness=spring[0] if spring else 0.0)
-    cost = {"region": "p", "p0": "p"}.get(key, key)
-    opts = TrainingOptions(cost=cost, seed=seed, lam=0.01 if cost == "p" else 0.0,
-                           region=REGION if key == "region" else None,
-                           # p0: the plain iterative pipeline, from θ = 0 and without the closed-form step
-                           theta_init="zero" if key == "p0" else "least_squares", output_layer_solve=key != "p0")
-    t = time.perf_counter()
-    model = train(paper_dataset(plant=plant, ranges=INSIDE_X_RANGES), options=opts)
-    return args, model.theta, evaluate_on_references(model, reference_signals(plant)), time.perf_counter() - t
+def _run(claims, key, seed=0, stiffness=0.0, linear=False):
+    return claims[(key, "inside", stiffness, linear, seed)]
 
 
-@pytest.fixture(scope="module")
-def runs():
-    jobs = [("model", 0, False), ("region", 0, True)]
-    jobs += [(k, s, False) for k in ("region", "p", "ls") for s in SEEDS]
-    jobs += [("model", 0, False, SPRING)] + [(k, s, False, SPRING) for k in ("region", "p", "p0") for s in SEEDS]
-    with ProcessPoolExecutor(max_workers=2) as pool:
-        return {args: rest for args, *rest in pool.map(_job, jobs)}
+def _dev(theta, ref):
+    return float(np.linalg.norm(np.array(theta) - ref) / np.linalg.norm(ref))
 
 
-def _err(runs, key, ref):
+def _err(claims, key, ref):
     seeds = [0] if key == "model" else SEEDS
-    return np.array([runs[(key, s, False)][1][ref]["relative_error"] for s in seeds])
+    return np.array([_run(claims, key, s)["eval"][ref]["relative"] for s in seeds])
 
 
-def test_region_recovers_the_true_physics(runs):
-    dev = {k: [float(np.linalg.norm(runs[(k, s, False)][0] - A) / np.linalg.norm(A)) for s in ([0] if k == "model" else SEEDS)]
+def test_the_region_recovers_the_true_physics(claims):
+    dev = {k: [_dev(_run(claims, k, s)["theta"], A) for s in ([0] if k == "model" else SEEDS)]
            for k in ("model", "p", "region")}
     print("\n‖θ − a‖/‖a‖: " + "; ".join(f"{k}: {np.round(v, 4).tolist()}" for k, v in dev.items()))
     assert max(dev["region"]) < 0.05
     assert min(dev["p"]) > 0.05 and dev["model"][0] > 0.05  # the biased BLA
 
 
-def test_on_these_data_jls_theta_is_not_unique_and_jp_theta_is(runs):
-    """Issue 2's pair of claims, on data that sit mostly where the friction is nonlinear.
-
-    On the paper-scenario data (test_paper_claims.py) J_LS's θ stays within 8.2%;
-    here, where the network's output overlaps the model's much more, it moves further.
-    """
-    theta_model = runs[("model", 0, False)][0]
-    dev = {k: [float(np.linalg.norm(runs[(k, s, False)][0] - theta_model) / np.linalg.norm(theta_model)) for s in SEEDS]
-           for k in ("ls", "p")}
+def test_on_these_data_jls_theta_is_not_unique_and_jp_theta_is(claims):
+    theta_model = np.array(_run(claims, "model")["theta"])
+    dev = {k: [_dev(_run(claims, k, s)["theta"], theta_model) for s in SEEDS] for k in ("ls", "p")}
     print("\ninside-X data, ‖Δθ‖/‖θ_model‖: " + "; ".join(f"{k}: {np.round(v, 4).tolist()}" for k, v in dev.items()))
     assert max(dev["p"]) < 0.02
     assert max(dev["ls"]) > 0.10
 
 
-def test_region_extrapolates_better_than_every_other_method(runs):
-    means = {k: float(_err(runs, k, "dissimilar").mean()) for k in ("model", "ls", "p", "region")}
+def test_the_region_extrapolates_better_than_every_other_method(claims):
+    means = {k: float(_err(claims, k, "dissimilar").mean()) for k in ("model", "ls", "p", "region")}
     print("\ndissimilar, mean relative error: " + ", ".join(f"{k} {v:.2e}" for k, v in means.items()))
     for k in ("model", "ls", "p"):
         assert means["region"] < means[k]
 
 
-def test_region_still_fits_the_similar_reference(runs):
-    assert _err(runs, "region", "similar").max() <= 0.1 * _err(runs, "model", "similar")[0]
+def test_the_region_still_fits_the_similar_reference(claims):
+    assert _err(claims, "region", "similar").max() <= 0.1 * _err(claims, "model", "similar")[0]
 
 
-def test_region_changes_nothing_on_a_linear_plant(runs):
-    ev = runs[("region", 0, True)][1]
+def test_the_region_changes_nothing_on_a_linear_plant(claims):
+    ev = _run(claims, "region", linear=True)["eval"]
     assert ev["similar"]["fc_ratio"] < 1e-3 and ev["dissimilar"]["fc_ratio"] < 1e-3
 
 
-def test_training_time_is_reported(runs):
-    t = {k: float(np.mean([runs[(k, s, False)][2] for s in SEEDS])) for k in ("p", "region")}
-    print(f"\nmean training time: J_P {t['p']:.1f} s, J_P + region {t['region']:.1f} s (ratio {t['region'] / t['p']:.2f})")
-    assert t["region"] > 0
+def test_the_region_costs_at_most_twice_the_training_time(claims):
+    t = {k: float(np.mean([_run(claims, k, s)["seconds"] for s in SEEDS])) for k in ("p", "region")}
+    print(f"\nmean training time: J_P {t['p']:.2f} s, J_P + region {t['region']:.2f} s")
+    assert t["region"] <= 2 * t["p"]
 
 
-def _coef_errors(runs, key):
-    seeds = [0] if key == "model" else SEEDS
-    return np.array([np.abs(runs[(key, s, False, SPRING)][0] - A_SPRING) / A_SPRING for s in seeds])
+def _coef_errors(claims, key, stiffness=100.0, seeds=SEEDS):
+    a = StribeckPlant(stiffness=stiffness).linear_coefficients
+    seeds = [0] if key == "model" else seeds
+    return np.array([np.abs(np.array(_run(claims, key, s, stiffness)["theta"]) - a) / a for s in seeds])
 
 
-def test_hard_case_the_region_recovers_the_spring_and_the_damping(runs):
-    err = {k: _coef_errors(runs, k) for k in ("model", "p", "region")}
-    print(f"\nk_s = {SPRING:g}: |θ_i − a_i|/|a_i| (max over seeds) " + "; ".join(
+def test_hard_case_the_region_recovers_the_spring_and_the_damping(claims):
+    err = {k: _coef_errors(claims, k) for k in ("model", "p", "region")}
+    print("\nk_s = 100: |θ_i − a_i|/|a_i| (max over seeds) " + "; ".join(
         f"{k}: {np.round(e.max(0), 4).tolist()}" for k, e in err.items()))
-    assert err["region"][:, 0].max() < 0.01  # the stiffness
-    assert err["region"][:, 1].max() < 0.10  # the viscous damping
-    dev = [float(np.linalg.norm(runs[("region", s, False, SPRING)][0] - A_SPRING) / np.linalg.norm(A_SPRING))
-           for s in SEEDS]
-    assert max(dev) < 0.05
+    assert err["region"][:, 0].max() < 0.01 and err["region"][:, 1].max() < 0.10
+    a = StribeckPlant(stiffness=100.0).linear_coefficients
+    assert max(_dev(_run(claims, "region", s, 100.0)["theta"], a) for s in SEEDS) < 0.05
     # the stiffness is well excited, so even the BLA finds it; the damping stays biased without the region
     assert err["model"][0, 0] < 0.01 and err["model"][0, 1] > 0.3 and err["p"][:, 1].min() > 0.3
 
 
-def test_hard_case_starting_theta_at_zero_loses_the_spring(runs):
-    """Why training starts θ at the least squares: from zero, the iterations miss a stiff spring.
+def test_hard_case_plain_iterations_from_zero_lose_the_spring(claims):
+    """Why training solves θ in closed form: from θ = 0, Adam moves θ by about its learning rate per step."""
+    k_zero, k_default = _coef_errors(claims, "p0")[:, 0], _coef_errors(claims, "p")[:, 0]
+    print(f"\nk_s = 100, J_P stiffness error per seed: paper schedule from 0 {np.round(k_zero, 4).tolist()}; "
+          f"defaults {np.round(k_default, 4).tolist()}")
+    assert k_zero.max() > 5 * k_default.max()
 
-    Adam moves θ by about its learning rate per step, and the network takes up
-    the spring force meanwhile.  (The closed-form output-layer step alone also
-    repairs most of it; the README gives both figures.)
-    """
-    k_zero = _coef_errors(runs, "p0")[:, 0]
-    k_ls = _coef_errors(runs, "p")[:, 0]
-    print(f"\nk_s = {SPRING:g}, J_P stiffness error per seed: θ from zero, no closed-form step "
-          f"{np.round(k_zero, 4).tolist()}; defaults {np.round(k_ls, 4).tolist()}")
-    assert k_zero.max() > 5 * k_ls.max()
+
+def test_region_auto_bounds_velocity_alone_and_recovers_a_for_every_spring(claims):
+    """Region auto finds the nonlinearity's coordinate itself: θ within 5% of a, every spring and seed."""
+    for ks in (10.0, 100.0, 1000.0):
+        a = StribeckPlant(stiffness=ks).linear_coefficients
+        for s in SEEDS:
+            run = _run(claims, "auto", s, ks)
+            assert run["region_chosen"] == ["dr"], (ks, s, run["region_chosen"])
+            assert _dev(run["theta"], a) < 0.05, (ks, s, run["theta"])

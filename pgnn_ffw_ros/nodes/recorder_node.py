@@ -18,6 +18,7 @@ On closing it announces the bag's path on ``recording_done`` (for the trainer's
 from __future__ import annotations
 
 import importlib
+import queue
 import sys
 import threading
 import time
@@ -27,7 +28,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from ..core.data import BagWriter
-from ..core.errors import DatasetError, OptionError
+from ..core.errors import OptionError
 from ..core.options import option, validate_fields
 from .common import run_node
 from .parameters import declare_options, read_options
@@ -75,6 +76,11 @@ class RecorderNode(Node):
         self._last_message: float | None = None
         self._subscribed: dict[str, str] = {}
         self.finished = threading.Event()
+        # The callback only queues: writing to the bag happens in its own thread, so that the executor takes
+        # the next message at once and the reader's queue never fills (nodes/qos.py: STREAM_QOS).
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._writer = threading.Thread(target=self._drain, name="bag writer", daemon=True)
+        self._writer.start()
         self.status = StatusReporter(self, self._summary)
         self._pub_done = self.create_publisher(String, "recording_done", ANNOUNCE_QOS)
         self._timer = self.create_timer(0.05, self._tick)
@@ -113,18 +119,31 @@ class RecorderNode(Node):
             self.finish()
 
     def _write(self, topic: str, data: bytes) -> None:
-        with self._lock:
-            if self.bag.closed:
+        self._queue.put((topic, time.time_ns(), data))
+        self._last_message = time.monotonic()
+
+    def _drain(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
                 return
-            self.bag.write(topic, time.time_ns(), data)
-            self._last_message = time.monotonic()
+            with self._lock:
+                if not self.bag.closed:
+                    self.bag.write(*item)
+
+    def _close(self) -> None:
+        """Write what is queued, then close the bag (once)."""
+        if self._writer.is_alive():
+            self._queue.put(None)
+            self._writer.join()
+        with self._lock:
+            self.bag.close()
 
     def finish(self) -> None:
         """Close the bag (once) and announce it."""
-        with self._lock:
-            if self.bag.closed:
-                return
-            self.bag.close()
+        if self.bag.closed:
+            return
+        self._close()
         self._timer.cancel()
         total = sum(self.bag.counts.values())
         self.status.event(OK, f"closed {self.bag.path}: {total} message(s) {dict(self.bag.counts)}")
@@ -132,8 +151,7 @@ class RecorderNode(Node):
         self.finished.set()
 
     def destroy_node(self):
-        with self._lock:
-            self.bag.close()
+        self._close()
         return super().destroy_node()
 
 
@@ -165,9 +183,8 @@ def record(out: str, topics, *, duration: float = 0.0, storage: str = "mcap", ar
         ignore_signals()
         counts = {}
         if node is not None:
-            node.bag.close()
-            counts = dict(node.bag.counts)
             node.destroy_node()
+            counts = dict(node.bag.counts)
         rclpy.try_shutdown()
     return counts
 

@@ -31,7 +31,6 @@ import json
 import os
 from pathlib import Path
 
-from ..core.training_options import TrainingOptions
 from .definitions import (FIGURE_METHODS, HARD_METHODS, INSIDE_METHODS, LAMBDA_GRID, METHODS, PAPER_SCENARIO,
                           PROFILE_COSTS, PROFILE_OFFSETS, REGION, SPRINGS, Method, StudyScenario)
 from .figures import hard_figure, inside_figure, paper_figures, profile_figure
@@ -44,18 +43,17 @@ __all__ = ["run_study", "Method", "METHODS", "INSIDE_METHODS", "HARD_METHODS", "
            "run_jobs", "evaluate_on_references"]
 
 
-def study_jobs(seeds: int, max_it: int, *, quick: bool, scenario: StudyScenario) -> list[Job]:
+def study_jobs(seeds: int, *, quick: bool, scenario: StudyScenario) -> list[Job]:
     """Every training of the study, in the order the summaries expect."""
     lam_grid = (1e-3, 1e-1, 10.0) if quick else LAMBDA_GRID
-    jobs = [Job(METHODS[0], 0, max_it, keep_signals=True, scenario=scenario)]
-    jobs += [Job(m, s, max_it if quick else (m.max_iterations or max_it), keep_signals=s == 0, scenario=scenario)
-             for m in METHODS[1:] for s in range(seeds)]
-    jobs += [Job(Method("sweep", "p", lam, "λ sweep"), 0, max_it, scenario=scenario) for lam in lam_grid]
-    jobs += [Job(INSIDE_METHODS[0], 0, max_it, dataset="inside", scenario=scenario)]
-    jobs += [Job(m, s, max_it, dataset="inside", scenario=scenario) for m in INSIDE_METHODS[1:] for s in range(seeds)]
+    jobs = [Job(METHODS[0], 0, quick, keep_signals=True, scenario=scenario)]
+    jobs += [Job(m, s, quick, keep_signals=s == 0, scenario=scenario) for m in METHODS[1:] for s in range(seeds)]
+    jobs += [Job(Method("sweep", "p", lam, "λ sweep"), 0, quick, scenario=scenario) for lam in lam_grid]
+    jobs += [Job(INSIDE_METHODS[0], 0, quick, dataset="inside", scenario=scenario)]
+    jobs += [Job(m, s, quick, dataset="inside", scenario=scenario) for m in INSIDE_METHODS[1:] for s in range(seeds)]
     for ks in (SPRINGS[:1] if quick else SPRINGS):
-        jobs += [Job(HARD_METHODS[0], 0, max_it, dataset="inside", stiffness=ks, scenario=scenario)]
-        jobs += [Job(m, s, max_it, dataset="inside", stiffness=ks, scenario=scenario)
+        jobs += [Job(HARD_METHODS[0], 0, quick, dataset="inside", stiffness=ks, scenario=scenario)]
+        jobs += [Job(m, s, quick, dataset="inside", stiffness=ks, scenario=scenario)
                  for m in HARD_METHODS[1:] for s in range(seeds)]
     return jobs
 
@@ -70,10 +68,9 @@ def run_study(out_dir: "str | os.PathLike", *, seeds: int = 5, quick: bool = Fal
     """Run the study, write its files into ``out_dir`` and return the Markdown report."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    max_it = 300 if quick else TrainingOptions.max_iterations
     workers = workers or min(2, os.cpu_count() or 1)
-    results = run_jobs(study_jobs(seeds, max_it, quick=quick, scenario=scenario), workers)
-    profiles = run_profiles(PROFILE_COSTS, max_iterations=max_it, workers=workers, scenario=scenario,
+    results = run_jobs(study_jobs(seeds, quick=quick, scenario=scenario), workers)
+    profiles = run_profiles(PROFILE_COSTS, quick=quick, workers=workers, scenario=scenario,
                             offsets=PROFILE_OFFSETS[1:3] if quick else PROFILE_OFFSETS)
     hard_runs = [r for r in results if r["stiffness"] != 0.0]
     hard = {}

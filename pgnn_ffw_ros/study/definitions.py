@@ -11,7 +11,7 @@ from ..core.plant import StribeckPlant
 from ..core.training_options import TrainingOptions
 from ..scenario import DISSIMILAR, INSIDE_X_RANGES, SIMILAR, MoveBounds, paper_dataset, reference
 
-__all__ = ["Method", "METHODS", "INSIDE_METHODS", "HARD_METHODS", "SPRINGS", "LAMBDA_GRID", "FIGURE_METHODS",
+__all__ = ["Method", "PAPER_SCHEDULE", "METHODS", "INSIDE_METHODS", "HARD_METHODS", "SPRINGS", "LAMBDA_GRID", "FIGURE_METHODS",
            "PROFILE_OFFSETS", "PROFILE_COSTS", "REGION", "PAPER_MAX_ITERATIONS", "StudyScenario", "PAPER_SCENARIO"]
 
 #: The region of the outside-region method: the friction lives at low speed.
@@ -19,6 +19,12 @@ REGION = "dr=-0.6:0.6"
 #: "Adam until convergence" (the paper's words) left to the tolerance rule: on
 #: this dataset J_LS converges at 6000-15000 iterations.
 PAPER_MAX_ITERATIONS = 20000
+
+
+#: The training of Section V before this package's additions: 50 L-BFGS iterations of every parameter, then
+#: Adam (2000, under the tolerance rule), a polish, and no variable projection.
+PAPER_SCHEDULE = (("lbfgs_iterations", 50), ("variable_projection", False), ("max_iterations", 2000),
+                  ("polish_iterations", 50))
 
 
 class Method(NamedTuple):
@@ -29,28 +35,26 @@ class Method(NamedTuple):
     lam: float
     label: str
     region: str | None = None
-    theta_init: str = "least_squares"
-    output_layer_solve: bool = True
-    polish_iterations: int = TrainingOptions.polish_iterations
-    max_iterations: int | None = None  # None: the study's budget
+    overrides: tuple = ()
 
-    def options(self, *, seed: int, max_iterations: int) -> TrainingOptions:
-        """The training options of this method for one seed."""
-        return TrainingOptions(cost=self.cost, lam=self.lam, seed=seed, region=self.region,
-                               max_iterations=self.max_iterations or max_iterations, theta_init=self.theta_init,
-                               output_layer_solve=self.output_layer_solve, polish_iterations=self.polish_iterations,
-                               validation_folds=0)
+    def options(self, *, seed: int, quick: bool = False) -> TrainingOptions:
+        """The training options of this method for one seed (``quick``: fewer iterations, a smoke run)."""
+        options = TrainingOptions(cost=self.cost, lam=self.lam, seed=seed, region=self.region,
+                                  validation_folds=0).replace(**dict(self.overrides))
+        if quick:
+            options = options.replace(lbfgs_iterations=min(options.lbfgs_iterations, 60),
+                                      max_iterations=min(options.max_iterations, 200))
+        return options
 
 
 METHODS = [
     Method("model", "model", 0.0, "M_θ, J_LS"),
     Method("ls", "ls", 0.0, "F, J_LS"),
-    # the same cost from θ = 0: J_LS's θ then depends on the network's initialisation (the non-uniqueness)
-    Method("ls0", "ls", 0.0, "F, J_LS, θ from 0", theta_init="zero"),
     # J_LS exactly as Section V states it: θ from 0, 50 L-BFGS iterations, then Adam until convergence
     # (no polish, no closed-form step): does the library's procedure hide the paper's non-uniqueness?
-    Method("ls_paper", "ls", 0.0, "F, J_LS, the paper's procedure", theta_init="zero", output_layer_solve=False,
-           polish_iterations=0, max_iterations=PAPER_MAX_ITERATIONS),
+    Method("ls_paper", "ls", 0.0, "F, J_LS, the paper's procedure", overrides=PAPER_SCHEDULE + (
+        ("theta_init", "zero"), ("output_layer_solve", False), ("polish_iterations", 0),
+        ("max_iterations", PAPER_MAX_ITERATIONS))),
     Method("p", "p", 0.01, "F, J_P (λ=0.01)"),
     Method("pinf", "pinf", 0.0, "F, J_P,∞"),
     Method("region", "p", 0.01, f"F, J_P + region {REGION}", REGION),
@@ -63,7 +67,8 @@ INSIDE_METHODS = [m for m in METHODS if m.key in ("model", "ls", "p", "region")]
 SPRINGS = (10.0, 100.0, 1000.0)
 HARD_METHODS = [m for m in METHODS if m.key in ("model", "p", "region")] + [
     Method("auto", "p", 0.01, "F, J_P + region auto", "auto"),
-    Method("p0", "p", 0.01, "F, J_P, θ from 0, iterations only", theta_init="zero", output_layer_solve=False)]
+    Method("p0", "p", 0.01, "F, J_P, θ from 0, iterations only", overrides=PAPER_SCHEDULE + (
+        ("theta_init", "zero"), ("output_layer_solve", False)))]
 LAMBDA_GRID = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0)
 #: The columns of Fig. 4 (the paper-procedure J_LS looks like J_LS from 0).
 FIGURE_METHODS = [m for m in METHODS if m.key != "ls_paper"]

@@ -12,7 +12,6 @@ import numpy as np
 from ..core.evaluation import error_metrics
 from ..core.identifiability import theta_profile
 from ..core.training import train
-from ..core.training_options import TrainingOptions
 from .definitions import PAPER_SCENARIO, Method, StudyScenario
 
 __all__ = ["Job", "run_job", "run_jobs", "run_profiles", "evaluate_on_references", "one_thread"]
@@ -37,7 +36,7 @@ class Job:
 
     method: Method
     seed: int
-    max_iterations: int
+    quick: bool = False
     keep_signals: bool = False
     dataset: str = "paper"  # or "inside": the data mostly inside X
     stiffness: float = 0.0  # k_s of the plant (the hard case)
@@ -60,10 +59,11 @@ def run_job(job: Job) -> dict:
     plant = job.scenario.plant(stiffness=job.stiffness, linear=job.linear)
     ds = job.scenario.dataset(job.dataset, stiffness=job.stiffness, linear=job.linear)
     m = job.method
-    model = train(ds, options=m.options(seed=job.seed, max_iterations=job.max_iterations))
+    model = train(ds, options=m.options(seed=job.seed, quick=job.quick))
     st = model.metadata["training"]
+    region = model.metadata.get("selection", {}).get("region", {})
     return {"key": m.key, "dataset": job.dataset, "stiffness": job.stiffness, "linear": job.linear, "cost": m.cost,
-            "lam": m.lam, "seed": job.seed, "theta": model.theta.tolist(),
+            "lam": m.lam, "seed": job.seed, "theta": model.theta.tolist(), "region_chosen": region.get("chosen"),
             "seconds": st["seconds"], "iterations": st["iterations"], "final_loss": st["final_loss"],
             "stop_reason": st["stop_reason"],
             "eval": evaluate_on_references(model, job.scenario.references(plant), keep_signals=job.keep_signals)}
@@ -79,7 +79,7 @@ def run_jobs(jobs: list[Job], workers: int, pool: ProcessPoolExecutor | None = N
         return list(executor.map(run_job, jobs))
 
 
-def run_profiles(costs, *, max_iterations: int, offsets, workers: int, scenario: StudyScenario = PAPER_SCENARIO,
+def run_profiles(costs, *, quick: bool, offsets, workers: int, scenario: StudyScenario = PAPER_SCENARIO,
                  pool: ProcessPoolExecutor | None = None) -> list:
     """The θ profile of each ``(cost, λ, label)`` on the scenario's dataset (seed 0)."""
     ds = scenario.dataset()
@@ -87,7 +87,7 @@ def run_profiles(costs, *, max_iterations: int, offsets, workers: int, scenario:
 
     def profile(mapper):
         for cost, lam, _ in costs:
-            options = TrainingOptions(cost=cost, lam=lam, max_iterations=max_iterations)
+            options = Method("profile", cost, lam, "").options(seed=0, quick=quick)
             out.append(theta_profile(ds, options=options, offsets=offsets, map=mapper))
 
     if pool is not None:
