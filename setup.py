@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """ament_python package definition of pgnn_ffw_ros.
 
 The console scripts go to ``lib/pgnn_ffw_ros`` (see setup.cfg), where
@@ -24,7 +26,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/config", glob("config/*.yaml")),
+        ("share/" + package_name + "/config", glob("config/*.yaml") + glob("config/*.xml")),
         ("share/" + package_name + "/launch", glob("launch/*_launch.py")),
         ("share/" + package_name + "/data/emps", glob("data/emps/*")),
     ],

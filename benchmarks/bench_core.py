@@ -1,77 +1,97 @@
-"""Speed and memory figures of the core (printed, never asserted).
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
+"""The filter on one whole reference: time and memory linear in N, and the network's layout.
 
-    python benchmarks/bench_core.py
+    python benchmarks/bench_core.py [--smoke]
 
-* one training objective evaluation (forward + backward of J_P) on the
-  paper's dataset, feature-major network (as shipped) against a batch-major
-  torch.nn.Sequential of the same weights;
-* the filter on one reference of N samples (projection included), for N up to
-  1e6, with its peak traced memory, to show time and memory linear in N;
-* one full J_P training with the default options.
+* the trained filter (J_P) on a reference of N samples, with and without the
+  projection Π₂(r), for N = 1e4 … 1e6, with the peak memory numpy allocates;
+  the baseline is the regressor ``M(r)`` alone at the same N, which any
+  filter of this model class must build;
+* one evaluation of the J_P training objective (forward and backward) on the
+  paper's dataset: the shipped feature-major network against a batch-major
+  ``torch.nn.Sequential`` of the same weights.
 """
 
 from __future__ import annotations
 
+import sys
 import time
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
-import torch
 
-from pgnn_ffw_ros.core.costs import cost_p
-from pgnn_ffw_ros.core.model import Approximator, FeedforwardFilter
-from pgnn_ffw_ros.core.signals import Basis
-from pgnn_ffw_ros.core.training import TrainingOptions, stack_dataset, train
-from pgnn_ffw_ros.scenario import paper_dataset
+sys.path.insert(0, str(Path(__file__).parent))
+from common import Target, emit, parser, table  # noqa: E402
 
 
-def timed(fn, repeat=20):
+def _best(fn, repeat: int) -> float:
     fn()
-    t = time.perf_counter()
+    best = np.inf
     for _ in range(repeat):
+        t = time.perf_counter()
         fn()
-    return (time.perf_counter() - t) / repeat
+        best = min(best, time.perf_counter() - t)
+    return best
 
 
-def main():
+def _peak_bytes(fn) -> int:
+    tracemalloc.start()
+    fn()
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    return peak
+
+
+def main(argv=None) -> list[Target]:
+    args = parser(__doc__).parse_args(argv)
+    import torch
+
+    from pgnn_ffw_ros.core.costs import cost_p
+    from pgnn_ffw_ros.core.signals import regressor
+    from pgnn_ffw_ros.core.training import TrainingOptions, stack_dataset, train_once
+    from pgnn_ffw_ros.scenario import paper_dataset
+
     torch.set_num_threads(1)
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} thread(s)")
-    ds = paper_dataset()
-    data = stack_dataset(ds, Basis())
-    torch.manual_seed(0)
-    net = Approximator(3)
-    net.fit_normalisation(data.inputs.numpy())
-    theta = torch.zeros(3, dtype=torch.float64, requires_grad=True)
+    dataset = paper_dataset(n=3 if args.smoke else 9)
+    model = train_once(dataset, options=TrainingOptions(lbfgs_iterations=20))
+    sizes = (10_000, 100_000) if args.smoke else (10_000, 100_000, 1_000_000)
+    repeat = 1 if args.smoke else 3
+    rows, per_sample = [], {}
+    for n in sizes:
+        r = 0.25 * (1 - np.cos(2 * np.pi * 5 * np.arange(n) / n))
+        t_m = _best(lambda: regressor(r, model.sample_rate, model.basis), repeat)
+        t_f = _best(lambda: model(r, project_network_output=False), repeat)
+        t_p = _best(lambda: model(r, project_network_output=True), repeat)
+        peak = _peak_bytes(lambda: model(r, project_network_output=True))
+        per_sample[n] = (t_p / n, peak / n)
+        rows.append([f"{n:,}", f"{t_m * 1e3:.1f}", f"{t_f * 1e3:.1f}", f"{t_p * 1e3:.1f}", f"{t_p / t_m:.1f}×",
+                     f"{peak / 1e6:.1f}", f"{peak / n:.0f}"])
+    print(table(["N", "M(r) alone [ms]", "filter [ms]", "filter with Π₂ [ms]", "with Π₂ / M(r)",
+                 "peak numpy memory [MB]", "B/sample"], rows))
+
+    data = stack_dataset(dataset, model.basis, model.network.input_names)
+    net = model.network
+    theta = torch.from_numpy(model.theta.copy()).requires_grad_(True)
+    net.requires_grad_(True)
+    batch_major = lambda x: net.layers((x - net.input_mean) / net.input_scale).squeeze(-1)  # noqa: E731
 
     def step(forward):
-        def run():
-            loss = cost_p(theta, forward(data.inputs), data, 0.01)
-            loss.backward()
-        return run
+        return lambda: cost_p(theta, forward(data.inputs), data, 0.01).backward()
 
-    seq = net.layers
-    batch_major = lambda x: seq((x - net.input_mean) / net.input_scale).squeeze(-1)  # noqa: E731
-    print(f"J_P forward+backward on {data.n_samples} samples: feature-major {timed(step(net)) * 1e3:.1f} ms, "
-          f"batch-major {timed(step(batch_major)) * 1e3:.1f} ms")
-
-    model = FeedforwardFilter(basis=Basis(), sample_rate=1000.0, theta=[0.0, 1.0, 5.0], network=net, cost="p", lam=0.01)
-    for n in (10_000, 100_000, 1_000_000):
-        r = np.sin(np.linspace(0, 20, n))
-        t = timed(lambda: model(r, project_network_output=True), repeat=3)
-        tracemalloc.start()
-        model(r, project_network_output=True)
-        peak = tracemalloc.get_traced_memory()[1]
-        tracemalloc.stop()
-        # tracemalloc sees numpy's allocations, not torch's own allocator
-        print(f"filter with projection, N = {n:>9,}: {t * 1e3:8.1f} ms, peak numpy memory {peak / 1e6:7.1f} MB "
-              f"({peak / n:.0f} B/sample)")
-
-    t = time.perf_counter()
-    m = train(ds, options=TrainingOptions(cost="p", seed=0))
-    st = m.metadata["training"]
-    print(f"J_P training (defaults, seed 0): {time.perf_counter() - t:.1f} s, {st['iterations']} iterations "
-          f"({st['stop_reason']}), final loss {st['final_loss']:.3e}")
+    t_feature, t_batch = _best(step(net), 5 * repeat), _best(step(batch_major), 5 * repeat)
+    print()
+    print(table(["J_P forward + backward", "samples", "ms"],
+                [["feature-major (shipped)", f"{data.n_samples:,}", f"{t_feature * 1e3:.2f}"],
+                 ["batch-major nn.Sequential", f"{data.n_samples:,}", f"{t_batch * 1e3:.2f}"]]))
+    small, large = sizes[-2], sizes[-1]
+    return [Target(f"filter memory linear in N (bytes per sample at {large:,} within 1.5× of {small:,})",
+                   f"{per_sample[large][1]:.0f} vs {per_sample[small][1]:.0f} B/sample",
+                   per_sample[large][1] <= 1.5 * per_sample[small][1]),
+            Target("training objective: feature-major network faster than batch-major",
+                   f"{t_batch / t_feature:.1f}×", t_feature < t_batch)]
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(emit(main))

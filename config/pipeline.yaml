@@ -14,6 +14,7 @@ feedforward_node:
     model_paths: [""]
     project_network_output: "auto"  # Π₂(r) on the network output as the model recommends: auto | true | false
     stream_rate_hz: 0.0             # > 0: also play setpoints on 'commands'
+    stream_busy_wait: false         # spin between ticks: no wake-up latency, one core while streaming
     max_samples: 2000000
     model_directory: "."            # model_updated may name files only under here (the trainer writes here)
     late_after_sec: 0.5

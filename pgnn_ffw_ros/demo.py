@@ -53,7 +53,7 @@ class DemoSettings:
     """What the demo runs; ``quick`` makes a smoke run of the same workflow."""
 
     moves: int = 9
-    realtime_factor: float = 2.0  # the excitation is paced at this many times real time
+    realtime_factor: float = 4.0  # the excitation is paced at this many times real time
     encoder_resolution: float = 1e-6
     lowpass_hz: float = 50.0  # 100 Hz leaves the twice-differentiated 1 µm steps in d2r (README)
     bandwidth_hz: float = 5.0
@@ -240,7 +240,8 @@ def _train(run: _Run, dataset: Path) -> dict[str, Path]:
 
 def _track(run: _Run, stamp: int, r: np.ndarray, *, through_feedforward: bool) -> dict:
     c = run.client
-    (c.pub_reference if through_feedforward else c.pub_command).publish(_trajectory(r, stamp, effort=through_feedforward))
+    publisher = c.pub_reference if through_feedforward else c.pub_command
+    publisher.publish(_trajectory(r, stamp, effort=through_feedforward))
     c.spin_until(lambda: c.report_of(stamp) is not None and stamp in c.responses,
                  run.settings.timeouts["deploy"] + r.size / 1000.0, f"the tracking of reference {stamp}", run.procs)
     values = c.report_of(stamp)
@@ -317,7 +318,8 @@ def run_demo(out_dir: "str | os.PathLike", *, quick: bool = False, open_loop: bo
         run.close()
     total = time.monotonic() - started
     print(_write_report(out, results, run, total))
-    print(f"wrote {out / 'tracking.png'}; the demo took {total:.0f} s ({', '.join(f'{k} {v:.0f} s' for k, v in run.phases.items())})")
+    phases = ", ".join(f"{k} {v:.0f} s" for k, v in run.phases.items())
+    print(f"wrote {out / 'tracking.png'}; the demo took {total:.0f} s ({phases})")
     return 0
 
 

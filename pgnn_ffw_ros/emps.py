@@ -18,8 +18,10 @@ import numpy as np
 
 from .core.data import Dataset, DatasetOptions, Trajectory, read_dataset
 
+
 __all__ = ["EMPS_CSV", "EMPS_COLUMNS", "EMPS_BASIS", "EMPS_LOWPASS_HZ", "PUBLISHED", "emps_dataset", "first_part",
            "relative_force_error"]
+
 
 def _find_csv() -> Path:
     """The record in the source tree, or where setup.py installs it (``share/pgnn_ffw_ros/data/emps``)."""

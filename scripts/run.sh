@@ -2,6 +2,7 @@
 # Sets up (idempotently) a virtual environment with everything from PyPI, then
 #   scripts/run.sh main [DIR]   runs the main job (pgnn-ffw demo, results in DIR, default results/)
 #   scripts/run.sh test [ARGS]  runs the whole test suite (pytest ARGS)
+#   scripts/run.sh bench [ARGS] runs every benchmark (benchmarks/run_all ARGS; --smoke: smallest sizes)
 # The pins live in requirements/constraints.txt: torch 2.13.0 is the CPU wheel
 # on this machine's disk (any other version pulls a CUDA build of several GB).
 set -euo pipefail
@@ -29,5 +30,6 @@ case "$cmd" in
   main) exec "$VENV/bin/pgnn-ffw" demo --out "${1:-results}" ;;
   reproduce) exec "$VENV/bin/pgnn-ffw" reproduce --out "${1:-results/reproduce}" ;;
   test) exec "$VENV/bin/python" -m pytest "$@" ;;
-  *) echo "usage: scripts/run.sh main [DIR] | reproduce [DIR] | test [PYTEST ARGS]" >&2; exit 2 ;;
+  bench) exec "$VENV/bin/python" benchmarks/run_all "$@" ;;
+  *) echo "usage: scripts/run.sh main [DIR] | reproduce [DIR] | test [PYTEST ARGS] | bench [--smoke]" >&2; exit 2 ;;
 esac

@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """Shared fixtures, and one ROS_DOMAIN_ID per test session so DDS tests never cross-talk."""
 
 import os
@@ -80,8 +82,11 @@ def claims():
     jobs += [Job(by_key["model"], 0, dataset="inside"), Job(by_key["region"], 0, dataset="inside", linear=True)]
     jobs += [Job(by_key[k], s, dataset="inside") for k in ("region", "p", "ls") for s in seeds]
     jobs += [Job(by_key["model"], 0, dataset="inside", stiffness=100.0)]
-    jobs += [Job(by_key[k], s, dataset="inside", stiffness=100.0) for k in ("region", "p", "p0") for s in seeds]
-    jobs += [Job(by_key["auto"], s, dataset="inside", stiffness=ks) for ks in (10.0, 100.0, 1000.0) for s in seeds]
+    jobs += [Job(by_key[k], s, dataset="inside", stiffness=100.0) for k in ("region", "p") for s in seeds]
+    # the paper's schedule takes 5x a default training; three seeds show what it loses
+    jobs += [Job(by_key["p0"], s, dataset="inside", stiffness=100.0) for s in range(3)]
+    jobs += [Job(by_key["auto"], s, dataset="inside", stiffness=ks) for ks in (0.0, 10.0, 100.0, 1000.0)
+             for s in seeds]
     jobs += [Job(by_key["model"], 0, dataset="inside", stiffness=ks) for ks in (10.0, 1000.0)]
     with ProcessPoolExecutor(max_workers=2, initializer=one_thread) as pool:
         runs = run_jobs(jobs, 2, pool=pool)

@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """Helpers for headless rclpy tests: a private Context, executors and deadline loops."""
 
 from __future__ import annotations
@@ -49,7 +51,31 @@ class RosHarness:
             self.executor.spin_once(timeout_sec=0.02)
 
     def wait_for_subscribers(self, publisher, count: int = 1, timeout: float = 10.0):
-        self.spin_until(lambda: publisher.get_subscription_count() >= count, timeout, f"{count} subscriber(s) on {publisher.topic_name}")
+        self.spin_until(lambda: publisher.get_subscription_count() >= count, timeout,
+                        f"{count} subscriber(s) on {publisher.topic_name}")
+
+    def handshake(self, publish, answers: list, timeout: float = 30.0) -> None:
+        """Publish until an answer comes back, then forget the answers.
+
+        Matching is not symmetric in DDS: our reader can list the node's writer
+        before that writer lists our reader, and a volatile answer sent in
+        between reaches nobody.  One answer proves the path both ways.
+        """
+        deadline = time.monotonic() + timeout
+        while not answers:
+            if time.monotonic() > deadline:
+                raise AssertionError(f"no answer within {timeout} s")
+            publish()
+            retry = time.monotonic() + 0.5
+            while not answers and time.monotonic() < retry:
+                self.executor.spin_once(timeout_sec=0.02)
+        self.spin_for(0.3)  # answers to repeated publishes
+        answers.clear()
+
+    def wait_for_publishers(self, subscription, count: int = 1, timeout: float = 10.0):
+        """Until ``subscription`` is matched with ``count`` publishers (not just seen in the graph)."""
+        self.spin_until(lambda: subscription.get_publisher_count() >= count, timeout,
+                        f"{count} publisher(s) matched on {subscription.topic_name}")
 
     def close(self):
         for n in self.nodes:

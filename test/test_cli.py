@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """The pgnn-ffw command line: outputs, JSON, and one-line errors with the exit status of the contract."""
 
 import csv

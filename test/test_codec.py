@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """The numpy JointTrajectory codec against rclpy's own serialisation: byte for byte and field for field."""
 
 import os
@@ -66,7 +68,8 @@ def trajectories(draw):
                            min_size=n * sum(counts), max_size=n * sum(counts)))
     times = [(draw(st.integers(-2**31, 2**31 - 1)), draw(st.integers(0, 999_999_999))) for _ in range(n)]
     stamp = (draw(st.integers(-2**31, 2**31 - 1)), draw(st.integers(0, 2**32 - 1)))
-    frame = draw(st.text(max_size=40, alphabet=st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00")))
+    frame = draw(st.text(max_size=40,
+                         alphabet=st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00")))
     it = iter(values)
     points = [([[next(it) for _ in range(c)] for c in counts], times[k]) for k in range(n)]
     return stamp, frame, names, points, counts
@@ -91,7 +94,8 @@ def _arrays(points, counts):
     return [np.array([fields[i] for fields, _ in points], dtype=np.float64).reshape(n, c) for i, c in enumerate(counts)]
 
 
-@settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@settings(max_examples=EXAMPLES, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(trajectories())
 def test_round_trips_through_the_codec_and_through_rclpy(case):
     stamp, frame, names, points, counts = case

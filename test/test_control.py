@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """The plant in closed loop (core/control.py): open loop as a special case, the one-sample delay, saturation,
 measurement, and divergence refused."""
 

@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """The costs of eqs. (7), (16)–(17) and (21): closed forms, Theorem 2's split and gradcheck."""
 
 import numpy as np
@@ -86,7 +88,6 @@ def test_gradcheck_through_the_network():
     net = Approximator(3, (4, 3), "tanh")
     inputs = torch.randn(target.size, 3, dtype=torch.float64)
     params = list(net.parameters())
-
 
     # gradcheck needs a pure function of the parameters
     from torch.func import functional_call

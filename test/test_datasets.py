@@ -1,10 +1,13 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """Dataset files: CSV and rosbag2 round trips, and validation errors that name the place."""
 
 import numpy as np
+from hypothesis import HealthCheck, given, settings, strategies as st
 import pytest
 
 from pgnn_ffw_ros.core.data import (Dataset, Trajectory, preprocess, read_dataset, read_reference_csv,
-                                        validate_for_basis, write_dataset)
+                                    validate_for_basis, write_dataset)
 from pgnn_ffw_ros.core.errors import DatasetError
 
 
@@ -103,3 +106,39 @@ def test_preprocess_lowpass_removes_noise_and_decimate_changes_rate(small_datase
     assert len(dec.trajectories[0]) == (len(small_dataset.trajectories[0]) + 1) // 2
     with pytest.raises(DatasetError, match="cut-off"):
         preprocess(small_dataset, lowpass_hz=small_dataset.sample_rate)
+
+
+_ID = st.text(alphabet="ab1 é\"", min_size=0, max_size=5)
+_LINE_END = st.sampled_from(["\n", "\r\n"])
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(rows=st.lists(st.tuples(_ID, st.integers(1, 3)), min_size=0, max_size=12), end=_LINE_END,
+       blanks=st.sampled_from(["", "\n", "\n\n", "  \n", "\n1,0,0,0\n"]), block=st.sampled_from([8, 64, 1 << 22]),
+       id_col=st.sampled_from([0, 3, None]))
+def test_the_byte_scan_of_ids_agrees_with_the_line_scan(tmp_path_factory, monkeypatch, rows, end, blanks, block,
+                                                        id_col):
+    """Both id scans give the same runs, or the byte scan hands the file to the line scan (any block size)."""
+    from pgnn_ffw_ros.core.data import csv_format
+
+    by_line_scan = csv_format._id_runs_by_line
+    lines = []
+    for tid, repeat in rows:
+        for _ in range(repeat):
+            fields = ["0.5", "1", "2"]
+            if id_col is not None:
+                fields.insert(id_col if id_col == 0 else len(fields), tid)
+            lines.append(",".join(fields))
+    n_columns = 4 if id_col is not None else 3
+    path = tmp_path_factory.mktemp("ids") / "ids.csv"
+    path.write_bytes(("h" + ",h" * (n_columns - 1) + end + end.join(lines) + (end if lines else "") + blanks)
+                     .encode("utf-8"))
+    monkeypatch.setattr(csv_format, "_BLOCK", block)  # set again for every example: nothing else varies it
+    by_line = csv_format._id_runs_by_line(path, id_col, n_columns)
+    handed_over = []
+    monkeypatch.setattr(csv_format, "_id_runs_by_line", lambda *a: handed_over.append(a) or by_line)
+    assert csv_format._id_runs(path, id_col, n_columns) == by_line
+    monkeypatch.setattr(csv_format, "_id_runs_by_line", by_line_scan)
+    clean = (id_col is None or all(tid and set(tid) <= set("ab1é") for tid, _ in rows)) and blanks in ("", "\n", "\n\n")
+    if clean:
+        assert not handed_over  # the byte scan settled it alone

@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """The main job, `pgnn-ffw demo`: record → train → deploy in closed loop, each node its own process."""
 
 import json
@@ -45,3 +47,18 @@ def test_the_open_loop_comparison_stays_available(tmp_path):
     res = json.loads((tmp_path / "tracking.json").read_text())
     assert not res["closed_loop"] and set(res["results"]) == {"model", "ls", "p"}
     assert res["results"]["p"]["similar"]["rms"] <= 0.1 * res["results"]["model"]["similar"]["rms"]
+
+
+def test_the_demo_benchmark_reports_this_run(demo, tmp_path):
+    """bench_demo's smoke: its report of the run above (running the demo again would double the suite's cost)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    out, _, _ = demo
+    bench = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_demo.py"
+    targets = tmp_path / "targets.json"
+    proc = subprocess.run([sys.executable, str(bench), "--from", str(out), "--targets-json", str(targets)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "| excite |" in proc.stdout and json.loads(targets.read_text())[0]["name"].startswith("pgnn-ffw demo")

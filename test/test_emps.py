@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """Real data: the EMPS benchmark record, a ball-screw axis measured in closed loop (Janot et al., 2019)."""
 
 import numpy as np
@@ -16,8 +18,8 @@ def record():
 
 @pytest.fixture(scope="module")
 def fits(record):
-    return {cost: (train(record, options=OPTIONS.replace(cost=cost)), train(first_part(record),
-                                                                           options=OPTIONS.replace(cost=cost)))
+    return {cost: (train(record, options=OPTIONS.replace(cost=cost)),
+                   train(first_part(record), options=OPTIONS.replace(cost=cost)))
             for cost in ("model", "p")}
 
 

@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """Faults, with real processes: a writer killed mid-write, a feedforward node restarted under traffic,
 a plant driven to diverge."""
 
@@ -17,7 +19,7 @@ from std_msgs.msg import Header  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from pgnn_ffw_ros.core.files import atomic_write  # noqa: E402
-from pgnn_ffw_ros.core.model_file import load_model, save_model  # noqa: E402
+from pgnn_ffw_ros.core.model_file import load_model  # noqa: E402
 from pgnn_ffw_ros.core.errors import PGNNError  # noqa: E402
 from pgnn_ffw_ros.launcher import NodeProcess  # noqa: E402
 from pgnn_ffw_ros.nodes.conversions import array_to_trajectory  # noqa: E402
@@ -96,7 +98,8 @@ def test_the_plant_recovers_when_the_feedforward_node_restarts_under_traffic(tmp
                     stamp[0] += 1
                     header = Header()
                     header.stamp.sec = stamp[0]
-                    pub.publish(array_to_trajectory(header, ["joint"], np.arange(r.size) / 1000.0, positions=r[:, None]))
+                    pub.publish(array_to_trajectory(header, ["joint"], np.arange(r.size) / 1000.0,
+                                                    positions=r[:, None]))
                     next_send = time.monotonic() + 0.2
                 ros.executor.spin_once(timeout_sec=0.02)
             assert condition(), "timed out"

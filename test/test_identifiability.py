@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """Training with θ held, the closed-form floor of J_P, and the θ profile (fast, small dataset).
 
 That the closed-form step solves W_L alone with θ held is in test_training.py, for every cost.

@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """The ament linters as tests: flake8 (120 columns, setup.cfg), pep257 docstrings, copyright, package.xml."""
 
 import subprocess
@@ -7,8 +9,9 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PYTHON_SOURCES = sorted(p for d in ("pgnn_ffw_ros", "launch", "benchmarks") for p in (ROOT / d).rglob("*.py")) + \
-    [ROOT / "setup.py"]
+SOURCE_DIRS = ("pgnn_ffw_ros", "launch", "benchmarks", "test")
+EXTRA_SOURCES = [ROOT / "setup.py", ROOT / "benchmarks" / "run_all"]
+PYTHON_SOURCES = sorted(p for d in SOURCE_DIRS for p in (ROOT / d).rglob("*.py")) + EXTRA_SOURCES
 
 
 def test_flake8():

@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """Load: 1000 references of 1000 points at 100 Hz on each path, into a feedforward_node process.
 
 Every reference must be answered, in order, with nothing lost (the QoS of nodes/qos.py: references
@@ -66,7 +68,7 @@ def test_every_reference_is_answered_in_order(node, trained_models, path):
         client = ros.node("load_client")
         if path == "trajectory":
             pub = client.create_publisher(JointTrajectory, "reference", REFERENCE_QOS)
-            client.create_subscription(JointTrajectory, "feedforward", lambda d: answers.append(
+            sub = client.create_subscription(JointTrajectory, "feedforward", lambda d: answers.append(
                 decode_joint_trajectory(d)), OUTPUT_QOS, raw=True)
             ns = np.arange(N_POINTS, dtype=np.int64) * 1_000_000
 
@@ -75,13 +77,13 @@ def test_every_reference_is_answered_in_order(node, trained_models, path):
                                                     sec=ns // 10**9, nanosec=ns % 10**9, positions=refs[k][:, None]))
         else:
             pub = client.create_publisher(Float64MultiArray, "reference_samples", REFERENCE_QOS)
-            client.create_subscription(Float64MultiArray, "feedforward_samples", answers.append, OUTPUT_QOS)
+            sub = client.create_subscription(Float64MultiArray, "feedforward_samples", answers.append, OUTPUT_QOS)
 
             def publish(k):
                 pub.publish(array_to_samples(refs[k][:, None]))
         ros.wait_for_subscribers(pub, 1, timeout=60)
-        ros.spin_until(lambda: client.count_publishers("feedforward" if path == "trajectory" else
-                                                       "feedforward_samples") >= 1, 30, "the node's publisher")
+        ros.wait_for_publishers(sub, 1, timeout=30)
+        ros.handshake(lambda: publish(0), answers)
         seconds = _drive(ros, publish, answers, N_REFERENCES)
         ros.spin_for(0.5)  # nothing more may come
     finally:

@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """Model files: round trip, atomic writes, no code execution, and clear mismatch errors."""
 
 import json

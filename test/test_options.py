@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """Options declared once: the dataclasses, the command line, the nodes and config/pipeline.yaml agree."""
 
 import pytest
@@ -33,7 +35,8 @@ YAML_DEVIATIONS = {
     ("feedforward_node", "model_directory"): "the trainer writes its model into the working directory",
     ("plant_node", "kp"): "a 5 Hz PD for the 5 kg mass", ("plant_node", "kd"): "a 5 Hz PD for the 5 kg mass",
     ("plant_node", "encoder_resolution"): "a 1 µm encoder",
-    ("recorder_node", "out"): "a new bag per run", ("recorder_node", "stop_after_idle_sec"): "close after the excitation",
+    ("recorder_node", "out"): "a new bag per run",
+    ("recorder_node", "stop_after_idle_sec"): "close after the excitation",
     ("trainer_node", "model_path"): "the live loop's model", ("trainer_node", "train_on_recording"): "the live loop",
     ("trainer_node", "lowpass_hz"): "a quantised encoder needs it",
     ("reference_node", "mode"): "the live loop", ("reference_node", "wait_for_recorder"): "the live loop",
@@ -81,6 +84,7 @@ def test_the_trainer_and_the_command_line_expose_the_same_training_options():
     (OptionSpec("x", "floats", "", None, off=""), "0,1.5", ("0", "1.5")),
     (OptionSpec("x", "float", "", 0.01, auto=True), AUTO, AUTO),
     (OptionSpec("x", "texts", "", ()), [""], ()),
+    (OptionSpec("x", "choice", "", "auto", choices=("auto", "true", "false")), False, "false"),
 ])
 def test_off_and_auto_have_one_spelling(spec, ros_value, core):
     assert spec.from_ros(ros_value) == core

@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """The claims of Section V on the paper's dataset, over 5 seeds, on runs made once (the `claims` fixture)."""
 
 import numpy as np

@@ -1,9 +1,11 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """The Stribeck plant (eq. 23): exact inverse, forward simulation, linear special case."""
 
 import numpy as np
 import pytest
 
-from pgnn_ffw_ros.core.errors import OptionError, PlantError
+from pgnn_ffw_ros.core.errors import OptionError
 from pgnn_ffw_ros.core.plant import StribeckPlant
 from pgnn_ffw_ros.core.references import back_and_forth
 from pgnn_ffw_ros.core.signals import discrete_derivatives

@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """Π₁ and Π₂ (Lemma 1) against dense closed forms, and the linear-memory form."""
 
 import numpy as np

@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """Datasets from JointState recordings: cutting a machine's log into moves, and every bad bag refused in one line."""
 
 import shutil

@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """Fourth-order references (make4) against closed-form peaks and total time."""
 
 import numpy as np
@@ -27,7 +29,8 @@ def _check(prof, p, v, a, j, d, fs):
     assert s.shape[1] == round(T * fs) + 1
     for t in prof.durations:  # whole samples
         assert abs(t * fs - round(t * fs)) < 1e-9
-    assert abs(prof.distance) == pytest.approx(prof.peak_velocity * (4 * prof.t1 + 2 * prof.t2 + prof.t3 + prof.t4), rel=1e-12)
+    expected = prof.peak_velocity * (4 * prof.t1 + 2 * prof.t2 + prof.t3 + prof.t4)
+    assert abs(prof.distance) == pytest.approx(expected, rel=1e-12)
 
 
 def test_all_bounds_active_case():

@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """The outside-region penalty: region specs, virtual samples outside the region, and the penalty in training."""
 
 import numpy as np
@@ -42,15 +44,15 @@ def test_virtual_samples_lie_outside_the_region_and_are_reproducible():
 def test_region_penalty_drives_the_network_to_zero_outside(small_dataset):
     opts = dict(cost="p", seed=0)
     plain = train(small_dataset, options=TrainingOptions(**opts))
-    pen = train(small_dataset, options=TrainingOptions(**opts, region="auto", outside_weight=10.0))
-    data = stack_dataset(small_dataset, BASIS)
-    v = torch.from_numpy(sample_outside(RegionSpec.parse("auto", BASIS), data.inputs.numpy(), BASIS,
+    pen = train(small_dataset, options=TrainingOptions(**opts, region="dr=-0.6:0.6", outside_weight=10.0))
+    data = stack_dataset(small_dataset, "r,dr,d2r")
+    v = torch.from_numpy(sample_outside(RegionSpec.parse("dr=-0.6:0.6", BASIS), data.inputs.numpy(), BASIS,
                                         n_samples=1000, seed=99))
     with torch.no_grad():
         out_plain = plain.network(v).pow(2).mean().sqrt()
         out_pen = pen.network(v).pow(2).mean().sqrt()
     assert out_pen < 0.3 * out_plain  # measured 0.21x with the default training
-    assert pen.metadata["training"]["region"] == "auto"
+    assert pen.metadata["training"]["region"] == "dr=-0.6:0.6"
     assert pen.metadata["options"]["outside_weight"] == 10.0
 
 

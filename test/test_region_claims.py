@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """The outside-region penalty on data mostly inside X, over 5 seeds, with the hard case (a spring), on runs
 made once (the `claims` fixture); and region auto choosing its coordinates."""
 
@@ -81,7 +83,8 @@ def test_hard_case_the_region_recovers_the_spring_and_the_damping(claims):
 
 def test_hard_case_plain_iterations_from_zero_lose_the_spring(claims):
     """Why training solves θ in closed form: from θ = 0, Adam moves θ by about its learning rate per step."""
-    k_zero, k_default = _coef_errors(claims, "p0")[:, 0], _coef_errors(claims, "p")[:, 0]
+    seeds = range(3)  # the claims fixture trains p0 on three seeds
+    k_zero, k_default = _coef_errors(claims, "p0", seeds=seeds)[:, 0], _coef_errors(claims, "p", seeds=seeds)[:, 0]
     print(f"\nk_s = 100, J_P stiffness error per seed: paper schedule from 0 {np.round(k_zero, 4).tolist()}; "
           f"defaults {np.round(k_default, 4).tolist()}")
     assert k_zero.max() > 5 * k_default.max()
@@ -89,7 +92,7 @@ def test_hard_case_plain_iterations_from_zero_lose_the_spring(claims):
 
 def test_region_auto_bounds_velocity_alone_and_recovers_a_for_every_spring(claims):
     """Region auto finds the nonlinearity's coordinate itself: θ within 5% of a, every spring and seed."""
-    for ks in (10.0, 100.0, 1000.0):
+    for ks in (0.0, 10.0, 100.0, 1000.0):
         a = StribeckPlant(stiffness=ks).linear_coefficients
         for s in SEEDS:
             run = _run(claims, "auto", s, ks)

@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """Reliability: every file and value a user can hand the core is accepted with finite output or refused
 with the package's own error, for whole classes of input (hypothesis), and each defect found once stays fixed."""
 

@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """The colcon install tree, and the installed executables run as separate processes."""
 
 import os
@@ -95,17 +97,18 @@ def test_installed_nodes_as_processes(ros_env, trained_models, tmp_path):
     ros = RosHarness(namespace="/")  # the default names, so the params file's sections apply
     procs = []
     try:
-        procs.append(NodeProcess("feedforward_node", "--params-file", PARAMS, "-p", f"model_path:={trained_models['p']}",
+        procs.append(NodeProcess("feedforward_node", "--params-file", PARAMS,
+                                 "-p", f"model_path:={trained_models['p']}",
                                  env=ros_env, log_path=tmp_path / "ff.log"))
         procs.append(NodeProcess("plant_node", "--params-file", PARAMS, "-p", "realtime_factor:=0.0", env=ros_env,
                                  log_path=tmp_path / "plant.log"))
         tester = ros.node("tester")
         pub = tester.create_publisher(JointTrajectory, "reference", 10)
         errors = []
-        tester.create_subscription(Float64MultiArray, "tracking_error", errors.append, 10)
+        sub = tester.create_subscription(Float64MultiArray, "tracking_error", errors.append, 10)
         ros.wait_for_subscribers(pub, 1, timeout=60)
-        ros.spin_until(lambda: tester.count_subscribers("feedforward") >= 1 and
-                       tester.count_publishers("tracking_error") >= 1, 60, "plant process")
+        ros.spin_until(lambda: tester.count_subscribers("feedforward") >= 1 and sub.get_publisher_count() >= 1, 60,
+                       "plant process")
         _, r = reference(SIMILAR)
         header = Header()
         header.stamp.sec = 42

@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """In-process integration: the nodes composed in one executor on a private Context, in a unique namespace."""
 
 import json
@@ -184,7 +186,8 @@ def test_model_updated_outside_the_allowed_directory_is_refused(ros, trained_mod
     ros.wait_for_subscribers(pub, 1)
     pub.publish(String(data=str(elsewhere)))
     ros.spin_until(lambda: diags.statuses("feedforward_node", DiagnosticStatus.ERROR), 10, "the refusal")
-    assert "not under the allowed model directory" in diags.statuses("feedforward_node", DiagnosticStatus.ERROR)[0].message
+    errors = diags.statuses("feedforward_node", DiagnosticStatus.ERROR)
+    assert "not under the allowed model directory" in errors[0].message
     assert ff.model_for("joint").cost == "model"
 
 
@@ -244,29 +247,49 @@ def test_multi_joint_models(ros, trained_models):
     pub.publish(array_to_trajectory(header, ["y", "x"], np.arange(r.size) / 1000.0, positions=both))
     ros.spin_until(lambda: len(out.msgs) == 1, 20, "two-joint feedforward")
     _, effort, _ = trajectory_to_array(out.msgs[0], field="effort")
-    np.testing.assert_allclose(effort[:, 0], load_model(trained_models["p"])(r, project_network_output=True).f,
+    np.testing.assert_allclose(effort[:, 0], load_model(trained_models["p"])(r, project_network_output="auto").f,
                                atol=1e-12)
     np.testing.assert_allclose(effort[:, 1], load_model(trained_models["model"])(0.5 * r).f, atol=1e-12)
 
 
-def test_streaming_plays_setpoints_and_plant_steps(ros, trained_models):
-    ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"]), "stream_rate_hz": 500.0})
-    ros.add(PlantNode, parameters=FAST)
+@pytest.mark.parametrize("busy_wait", [False, True])
+def test_streaming_plays_every_setpoint_in_order(ros, trained_models, busy_wait):
+    ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"]), "stream_rate_hz": 500.0,
+                                         "stream_busy_wait": busy_wait})
     tester = ros.node("tester")
     pub = tester.create_publisher(JointTrajectory, "reference", 10)
     cmds = Collector(ros, Float64MultiArray, "commands", STREAM_QOS)
     ros.wait_for_subscribers(pub, 1)
     _, r = reference(SIMILAR)
     pub.publish(_traj(r[:300], 1000.0, 1))
-    ros.spin_until(lambda: len(cmds.msgs) >= 50, 20, "50 streamed commands")
-    assert len(cmds.msgs[0].data) == 1
+    ros.spin_until(lambda: len(cmds.msgs) >= 300, 20, "300 streamed commands")
+    ros.spin_for(0.1)
+    assert len(cmds.msgs) == 300 and len(cmds.msgs[0].data) == 1
     expected = load_model(trained_models["model"])(r[:300]).f
-    np.testing.assert_allclose([m.data[0] for m in cmds.msgs[:50]], expected[:50], atol=1e-12)
+    np.testing.assert_allclose([m.data[0] for m in cmds.msgs], expected, atol=1e-12)
+
+
+def test_the_components_are_published_to_a_listener_and_add_up(ros, trained_models):
+    ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["p"])})
+    tester = ros.node("tester")
+    pub = tester.create_publisher(Float64MultiArray, "reference_samples", 10)
+    out = Collector(ros, Float64MultiArray, "feedforward_samples")
+    parts = Collector(ros, Float64MultiArray, "feedforward_components")
+    ros.wait_for_subscribers(pub, 1)
+    ros.wait_for_subscribers(ff._pub_components, 1)  # the node publishes components only to a listener
+    _, r = reference(SIMILAR)
+    pub.publish(array_to_samples(r[:, None]))
+    ros.spin_until(lambda: out.msgs and parts.msgs, 20, "setpoints and components")
+    dims = [(d.label, d.size) for d in parts.msgs[0].layout.dim]
+    assert dims == [("components", 2), ("samples", r.size), ("joints", 1)]
+    f_m, f_c = np.asarray(parts.msgs[0].data).reshape(2, r.size)
+    np.testing.assert_allclose(f_m + f_c, samples_to_array(out.msgs[0])[:, 0], atol=1e-12)
+    assert np.abs(f_c).max() > 0  # a J_P model: the network contributes
 
 
 def test_the_plant_records_one_joint_state_per_control_sample(ros):
     """The excitation runs with feedback only; joint_states has one stamped sample per control cycle."""
-    plant = ros.add(PlantNode, parameters={**PD, **FAST, "encoder_resolution": 1e-6})
+    plant = ros.add(PlantNode, parameters={**PD, "realtime_factor": 8.0, "encoder_resolution": 1e-6})  # paced
     ros.add(ReferenceNode, parameters={"mode": "excitation", "excitation_moves": 1, "start_delay": 0.1})
     states = Collector(ros, JointState, "joint_states", STREAM_QOS)
     ros.spin_until(lambda: len(plant.results) == 1, 30, "the excitation's report")
@@ -281,7 +304,8 @@ def test_the_plant_records_one_joint_state_per_control_sample(ros):
 
 
 def test_trainer_trains_without_blocking_announces_and_reports(ros, tmp_path, small_csv):
-    trainer = ros.add(TrainerNode, parameters={"dataset_path": str(small_csv), "model_path": str(tmp_path / "m.safetensors"),
+    trainer = ros.add(TrainerNode, parameters={"dataset_path": str(small_csv),
+                                               "model_path": str(tmp_path / "m.safetensors"),
                                                "cost": "p", "lbfgs_iterations": 20, "region": "dr=-0.6:0.6",
                                                "outside_weight": 2.0})
     tester = ros.node("tester")

@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """Choices made from the data: the network's inputs, the region's coordinates, λ, and projection at inference."""
 
 import json

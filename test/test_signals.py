@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """Discrete derivatives (eq. 3) and the regressor (eq. 13) against closed forms."""
 
 import numpy as np

@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """`pgnn-ffw reproduce --quick`: every table, figure and JSON section is written and consistent."""
 
 import json

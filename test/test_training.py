@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """Training: where θ starts, the closed-form step of every cost, variable projection, and failures."""
 
 import numpy as np
@@ -97,7 +99,8 @@ def test_normal_equations_agree_with_the_exact_solve(small_dataset, case):
     if opts.region:
         virtual = torch.from_numpy(sample_outside(RegionSpec.parse(opts.region, INPUTS), data.inputs.numpy(), INPUTS,
                                                   n_samples=opts.outside_samples, seed=opts.seed))
-    theta0 = torch.tensor(opts.fixed_theta, dtype=torch.float64) if opts.fixed_theta else torch.from_numpy(least_squares_theta(data))
+    theta0 = (torch.tensor(opts.fixed_theta, dtype=torch.float64) if opts.fixed_theta
+              else torch.from_numpy(least_squares_theta(data)))
     exact_theta, exact_w = solve_theta_and_output_layer(model.network, theta0.numpy(), data, opts, virtual)
     with torch.no_grad():
         h = model.network.last_hidden(data.inputs)

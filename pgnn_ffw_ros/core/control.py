@@ -171,9 +171,11 @@ def simulate_loop(plant: StribeckPlant, positions, velocities, effort, sample_ra
     kp, ki, kd = gains.kp, gains.ki, gains.kd
     limit = gains.effort_limit if gains.effort_limit is not None else math.inf
     quantise = measurement.quantise
-    out = {k: [0.0] * n for k in ("y", "v", "ym", "vm", "u", "ufb")}
+    # Plain lists and locals: this loop runs once per sample.
+    ys, vs, yms, vms, us, ufbs = ([0.0] * n for _ in range(6))
     y, v, y_m, v_m, integral, saturated = st.y, st.v, st.y_measured, st.v_measured, st.integral, 0
     r_l, rd_l, ff_l = r.tolist(), rd.tolist(), ff.tolist()
+    noise_l = noise_y.tolist() if noise_y is not None else [0.0] * n
     r_prev, rd_prev = (st.reference, st.reference_velocity) if st.reference is not None else (r_l[0], 0.0)
     for k in range(n):
         e = r_prev - y_m  # the desired and the measured state of the same instant, k − 1
@@ -185,12 +187,11 @@ def simulate_loop(plant: StribeckPlant, positions, velocities, effort, sample_ra
             u = limit if u > 0 else -limit
             saturated += 1
         y, v = step(u, y, v)
-        measured = quantise(y + (noise_y[k] if noise_y is not None else 0.0))
+        measured = quantise(y + noise_l[k])
         v_m, y_m = (measured - y_m) * fs, measured
-        out["y"][k], out["v"][k], out["ym"][k], out["vm"][k] = y, v, y_m, v_m
-        out["u"][k], out["ufb"][k] = u, u - ff_l[k]
-    u_arr = np.array(out["u"])
-    return LoopResult(reference=r, y=np.array(out["y"]), v=np.array(out["v"]), y_measured=np.array(out["ym"]),
-                      v_measured=np.array(out["vm"]), u=u_arr, u_feedback=np.array(out["ufb"]),
+        ys[k], vs[k], yms[k], vms[k], us[k], ufbs[k] = y, v, y_m, v_m, u, u - ff_l[k]
+    u_arr = np.array(us)
+    return LoopResult(reference=r, y=np.array(ys), v=np.array(vs), y_measured=np.array(yms),
+                      v_measured=np.array(vms), u=u_arr, u_feedback=np.array(ufbs),
                       effort_measured=u_arr + noise_u if noise_u is not None else u_arr.copy(),
                       saturated=saturated, state=LoopState(y, v, y_m, v_m, integral, r_prev, rd_prev))

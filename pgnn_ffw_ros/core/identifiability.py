@@ -43,7 +43,8 @@ from .training import TrainingOptions, least_squares_theta, stack_dataset, train
 __all__ = ["ThetaProfile", "theta_profile", "jp_cost_floor"]
 
 
-def jp_cost_floor(dataset: Dataset, theta, *, lam: float, basis: "Basis | str | Sequence[str]" = DEFAULT_BASIS) -> float:
+def jp_cost_floor(dataset: Dataset, theta, *, lam: float,
+                  basis: "Basis | str | Sequence[str]" = DEFAULT_BASIS) -> float:
     r"""The least ``J_P`` any network can reach with ``θ`` held (module docstring).
 
     .. math:: \underline{J}_P(\theta) = \frac{\lambda}{1+\lambda}\,\frac{1}{N}
@@ -97,7 +98,7 @@ class ThetaProfile:
 
     @property
     def rise(self) -> np.ndarray:
-        """``losses / center_loss``: how much a ``δ`` error in one coefficient costs (inf if the centre fits exactly)."""
+        """``losses / center_loss``: what a ``δ`` error in one coefficient costs (inf if the centre fits exactly)."""
         with np.errstate(divide="ignore", invalid="ignore"):
             return self.losses / self.center_loss
 

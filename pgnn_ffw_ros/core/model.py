@@ -127,8 +127,10 @@ class Approximator(nn.Module):
             width = h
         layers.append(_linear(width, 1, bias=False, generator=generator))
         self.layers = nn.Sequential(*layers)
-        mean = torch.zeros(self.n_inputs, dtype=torch.float64) if input_mean is None else torch.as_tensor(input_mean, dtype=torch.float64)
-        scale = torch.ones(self.n_inputs, dtype=torch.float64) if input_scale is None else torch.as_tensor(input_scale, dtype=torch.float64)
+        mean = torch.zeros(self.n_inputs, dtype=torch.float64) if input_mean is None \
+            else torch.as_tensor(input_mean, dtype=torch.float64)
+        scale = torch.ones(self.n_inputs, dtype=torch.float64) if input_scale is None \
+            else torch.as_tensor(input_scale, dtype=torch.float64)
         self.register_buffer("input_mean", mean.clone())
         self.register_buffer("input_scale", scale.clone())
 
@@ -299,4 +301,3 @@ class FeedforwardFilter:
             raise SignalError(f"the filter's output is not finite at sample {int(bad[0])} (f_M = {f_M[bad[0]]!r}, "
                               f"f_C = {f_C[bad[0]]!r}): the model or the reference overflows")
         return FeedforwardOutput(f=f, f_M=f_M, f_C=f_C)
-

@@ -158,6 +158,8 @@ class OptionSpec:
             return self.from_text(value)
         if self.kind == "texts" and isinstance(value, (list, tuple)):
             return tuple(v for v in value if v != "")  # [""] is how ROS spells an empty list
+        if self.kind == "choice" and isinstance(value, bool) and str(value).lower() in self.choice_list():
+            return str(value).lower()  # `-p option:=true` arrives as a boolean
         return value
 
     def to_ros(self, value):
@@ -208,7 +210,7 @@ def _items(value, spec: OptionSpec, error) -> list:
 
 
 def option(default, help: str, kind: str, **spec) -> Any:
-    """Declare a dataclass field as an option (see :class:`OptionSpec` for ``spec``)."""
+    """Declare a dataclass field as an option; ``spec`` holds the rest of :class:`OptionSpec`'s fields."""
     if kind not in KINDS:
         raise ValueError(f"unknown option kind {kind!r}")
     return field(default=default, metadata={_KEY: dict(kind=kind, help=help, **spec)})

@@ -131,7 +131,8 @@ def make4(distance: float, max_velocity: float, max_acceleration: float, max_jer
     jp = d * t1
     x_acc = a / jp
     x_vel = (-t1 + math.sqrt(t1 * t1 + 4 * v / jp)) / 2
-    x_pos = brentq(lambda x: 2 * jp * x * (x + t1) ** 2 - p, 0.0, max(x_acc, x_vel, t1) * 10 + (p / jp) ** (1 / 3) + 1.0,
+    x_pos = brentq(lambda x: 2 * jp * x * (x + t1) ** 2 - p, 0.0,
+                   max(x_acc, x_vel, t1) * 10 + (p / jp) ** (1 / 3) + 1.0,
                    xtol=1e-15, rtol=4 * np.finfo(float).eps)
     t2 = max(0.0, min(x_acc, x_vel, x_pos) - t1)
     # t3: constant acceleration ap; with y = 2t1 + t2 + t3, vel = ap y, distance = ap y (y + 2t1 + t2).
@@ -205,7 +206,8 @@ def sample_profile(profile: FourthOrderProfile, *, start_position: float = 0.0,
 def _rest(seconds: float, fs: float, name: str, max_samples: int) -> int:
     n = as_float(seconds, name, low=0.0, error=ReferenceProfileError) * fs
     if n > max_samples:
-        raise ReferenceProfileError(f"{name} of {seconds:g} s is {n:.6g} samples, more than max_samples = {max_samples}")
+        raise ReferenceProfileError(f"{name} of {seconds:g} s is {n:.6g} samples, more than "
+                                    f"max_samples = {max_samples}")
     return int(round(n))
 
 

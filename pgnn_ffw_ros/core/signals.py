@@ -1,3 +1,5 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
 """Discrete derivatives of a reference and the regressor matrix ``M(r)``.
 
 This module holds eq. (3) and eq. (13) of Kon et al.:

@@ -74,10 +74,12 @@ class FeedforwardParameters:
                                          "choice", choices=PROJECTION_CHOICES)
     stream_rate_hz: float = option(0.0, "> 0: also play setpoints out on 'commands', one sample per tick",
                                    "float", low=0.0, high=100_000.0)
+    stream_busy_wait: bool = option(False, "spin between stream ticks instead of sleeping: immune to wake-up "
+                                           "latency, costs one core while streaming", "bool")
     max_samples: int = option(DEFAULT_MAX_SAMPLES, "refuse references with more samples", "int", low=2,
                               high=10**9)
     model_directory: str | None = option(None, "model_updated may name only files under this directory (default: "
-                                                "the directory of the configured model)", "text", off="")
+                                               "the directory of the configured model)", "text", off="")
     late_after_sec: float = option(0.5, "a reference answered later than this after it was sent is reported late",
                                    "float", low=0.0, low_open=True)
     use_codec: bool = option(True, "decode and encode JointTrajectory with numpy; false: rclpy's per-point objects",
@@ -159,7 +161,7 @@ class FeedforwardNode(Node):
     def _after_set_parameters(self, params) -> None:
         old = self.params
         self.params = read_options(self, FeedforwardParameters)
-        if self.params.stream_rate_hz != old.stream_rate_hz:
+        if (self.params.stream_rate_hz, self.params.stream_busy_wait) != (old.stream_rate_hz, old.stream_busy_wait):
             self._configure_stream(self.params.stream_rate_hz)
 
     def model_for(self, joint: str):
@@ -308,7 +310,8 @@ class FeedforwardNode(Node):
         self._answered("reference_samples", info, f, f_m, f_c)
 
     def _answered(self, source: str, info, f, f_m, f_c) -> None:
-        self._pub_components.publish(components_message(f_m, f_c))
+        if self._pub_components.get_subscription_count():  # twice the setpoints' size: only when someone listens
+            self._pub_components.publish(components_message(f_m, f_c))
         self.counts.add("answered")
         if self._pacer is not None and not self._pacer.extend(f):
             self.status.event(ERROR, f"{source}: the stream queue is full ({self._pacer.queued} samples queued); "
@@ -321,7 +324,8 @@ class FeedforwardNode(Node):
             self._pacer.stop()
             self._pacer = None
         if rate > 0:
-            self._pacer = Pacer(self._publish_command, rate, max_queued=self.params.max_samples, name="stream")
+            self._pacer = Pacer(self._publish_command, rate, max_queued=self.params.max_samples, name="stream",
+                                busy_wait=self.params.stream_busy_wait)
 
     def _publish_command(self, row: np.ndarray) -> None:
         msg = Float64MultiArray()

@@ -9,10 +9,20 @@ measures it).  :class:`Pacer` instead computes every deadline from the start,
 stretch, so a late tick never delays the next ones.  A tick that falls more than
 a whole period behind is counted as missed; the samples are still sent, in
 order, none skipped.
+
+Sleeping gives the CPU away, and on a virtual machine a sleeping thread can
+wake several milliseconds late (benchmarks/bench_stream.py measures about 0.3%
+of 1 kHz ticks late by more than 0.5 ms on the 2-core CI machine).  With
+``busy_wait`` the thread spins the whole period instead: no wake-up latency,
+at the price of one core while samples are queued.  It also shortens the
+interpreter's GIL switch interval (process-wide) to 0.1 ms, so that another
+thread busy in Python gives the GIL back to the spinning one within that time
+rather than the default 5 ms.
 """
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 from collections import deque
@@ -22,15 +32,20 @@ __all__ = ["Pacer", "sleep_until", "paced"]
 
 # Sleep until this long before a deadline, then spin: sleep overshoots by ~0.1 ms.
 _SPIN = 3e-4
+# The GIL switch interval while busy-waiting [s].
+_BUSY_SWITCH_INTERVAL = 1e-4
 
 
-def sleep_until(deadline: float) -> None:
-    """Sleep until ``time.perf_counter()`` reaches ``deadline``: a coarse sleep, then a short spin."""
+def sleep_until(deadline: float, *, busy_wait: bool = False) -> None:
+    """Wait until ``time.perf_counter()`` reaches ``deadline``: a coarse sleep, then a short spin.
+
+    ``busy_wait`` spins all the way, never giving the CPU away.
+    """
     while True:
         left = deadline - time.perf_counter()
         if left <= 0:
             return
-        if left > _SPIN:
+        if left > _SPIN and not busy_wait:
             time.sleep(left - _SPIN)
 
 
@@ -60,11 +75,16 @@ class Pacer:
     Items are queued with :meth:`extend`; the thread starts on the first one and
     keeps the grid while the queue is not empty.  ``max_queued`` bounds the
     queue: :meth:`extend` refuses what does not fit (returns False).
+    ``busy_wait``: spin between ticks instead of sleeping (see the module).
     """
 
-    def __init__(self, emit: Callable, rate: float, *, max_queued: int, name: str = "pacer"):
+    def __init__(self, emit: Callable, rate: float, *, max_queued: int, name: str = "pacer",
+                 busy_wait: bool = False):
         self._emit = emit
         self.rate = float(rate)
+        self.busy_wait = bool(busy_wait)
+        if self.busy_wait and sys.getswitchinterval() > _BUSY_SWITCH_INTERVAL:
+            sys.setswitchinterval(_BUSY_SWITCH_INTERVAL)
         self.max_queued = int(max_queued)
         self._queue: deque = deque()
         self._cond = threading.Condition()
@@ -113,7 +133,7 @@ class Pacer:
                     self.missed += int((now - (start + k * period)) / period)
                 start, k = now, 0  # a fresh grid after an idle queue or a missed tick
             if period:
-                sleep_until(start + k * period)
+                sleep_until(start + k * period, busy_wait=self.busy_wait)
             try:
                 self._emit(item)
             except Exception:  # the context is shutting down

@@ -43,7 +43,7 @@ class RecorderParameters:
     """The parameters of recorder_node."""
 
     out: str = option("recording", "the bag to create, a directory that must not exist (strftime fields such as "
-                                    "%Y%m%d_%H%M%S are filled in)", "text")
+                                   "%Y%m%d_%H%M%S are filled in)", "text")
     topics: tuple[str, ...] = option(("joint_states",), "topics to record (relative names resolve in the node's "
                                                         "namespace)", "texts")
     storage: str = option("mcap", "bag storage", "choice", choices=("mcap", "sqlite3"))

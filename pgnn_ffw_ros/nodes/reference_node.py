@@ -156,8 +156,9 @@ class ReferenceNode(Node):
     def publish_excitation(self) -> None:
         self._pub_excitation.publish(self._trajectory(self.excitation, with_derivatives=True))
         self.excited = True
-        self.status.event(OK, f"sent the excitation: {self.excitation.size} samples "
-                              f"({self.excitation.size / self.params.sample_rate:.1f} s) on {self.params.excitation_topic}")
+        seconds = self.excitation.size / self.params.sample_rate
+        self.status.event(OK, f"sent the excitation: {self.excitation.size} samples ({seconds:.1f} s) on "
+                              f"{self.params.excitation_topic}")
 
     def publish_once(self) -> None:
         if self.params.format == "samples":

@@ -84,8 +84,8 @@ class TrainerNode(Node):
         if params.train_on_start:
             self.start_training()
 
-    def configuration(self, overrides: dict | None = None) -> tuple[TrainingOptions, DatasetOptions,
-                                                                   TrainerParameters]:
+    def configuration(self, overrides: dict | None = None
+                      ) -> "tuple[TrainingOptions, DatasetOptions, TrainerParameters]":
         """The training options, dataset options and node parameters, validated by the core."""
         return (read_options(self, TrainingOptions, overrides), read_options(self, DatasetOptions, overrides),
                 read_options(self, TrainerParameters, overrides))

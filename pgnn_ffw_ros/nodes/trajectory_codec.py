@@ -17,7 +17,7 @@ directions can be done on arrays (this module imports no ROS package):
 Alignment is relative to the byte after the encapsulation header; an empty
 sequence has no padding.  With the same counts in every point, the alignment of
 a point's start repeats with a period of one or two points, so every field of
-every point sits at an offset computed with ``arange``.  Points whose counts
+every point is one strided view of the buffer.  Points whose counts
 differ (ragged) are refused, naming the first one.  A message in another
 encoding (big endian, XCDR2) raises :class:`UnsupportedEncoding`, for the
 caller to fall back to rclpy's own deserialisation.
@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -97,26 +98,48 @@ def _point_layout(counts: tuple[int, ...], start: int) -> tuple[list[tuple[int, 
     return fields, o - start, o + 8 - start
 
 
-def _point_starts(first: int, n: int, counts: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray, dict]:
-    """Start offset and alignment class (0 or 4) of every point, and the layout of each class."""
+class _Run(NamedTuple):
+    """Points ``index`` (a slice of ``count`` points) that start at payload offset ``start + k·stride``."""
+
+    index: slice
+    count: int
+    start: int
+    stride: int
+    layout: tuple
+
+
+def _runs(first: int, n: int, counts: tuple[int, ...]) -> tuple[list[_Run], int]:
+    """The points in at most two runs of one layout each, and the payload offset just past the last point.
+
+    With the same counts in every point, a point's alignment class (its start
+    mod 8: 0 or 4) either never changes, changes once after the first point, or
+    alternates; so each run is a constant stride, and a field of all its points
+    is one strided numpy view.
+    """
     layouts = {a: _point_layout(counts, a) for a in (0, 4)}
     size = {a: layouts[a][2] for a in (0, 4)}
+    if n == 0:
+        return [], first
     a0 = first % 8
     a1 = (a0 + size[a0]) % 8
-    if n == 0:
-        return np.empty(0, np.int64), np.empty(0, np.int64), layouts
     if a1 == a0:  # every point has the first point's alignment
-        starts = first + size[a0] * np.arange(n, dtype=np.int64)
-        cls = np.full(n, a0, dtype=np.int64)
-    elif (a1 + size[a1]) % 8 == a1:  # the first point differs, then steady
-        starts = np.concatenate([[first], first + size[a0] + size[a1] * np.arange(n - 1, dtype=np.int64)])
-        cls = np.concatenate([[a0], np.full(n - 1, a1, dtype=np.int64)])
-    else:  # alternating
-        period = size[a0] + size[a1]
-        k = np.arange(n, dtype=np.int64)
-        starts = first + (k // 2) * period + (k % 2) * size[a0]
-        cls = np.where(k % 2 == 0, a0, a1)
-    return starts.astype(np.int64), cls, layouts
+        return [_Run(slice(0, n), n, first, size[a0], layouts[a0])], first + n * size[a0]
+    if (a1 + size[a1]) % 8 == a1:  # the first point differs, then steady
+        runs = [_Run(slice(0, 1), 1, first, size[a0], layouts[a0])]
+        if n > 1:
+            runs.append(_Run(slice(1, n), n - 1, first + size[a0], size[a1], layouts[a1]))
+        return runs, first + size[a0] + (n - 1) * size[a1]
+    period, n_even, n_odd = size[a0] + size[a1], (n + 1) // 2, n // 2  # alternating
+    runs = [_Run(slice(0, n, 2), n_even, first, period, layouts[a0])]
+    if n_odd:
+        runs.append(_Run(slice(1, n, 2), n_odd, first + size[a0], period, layouts[a1]))
+    return runs, first + n_even * size[a0] + n_odd * size[a1]
+
+
+def _view(buf, offset: int, run: _Run, dtype: str, width: int = 1) -> np.ndarray:
+    """``(run.count, width)`` values of ``dtype`` at payload offset ``offset`` of each point of ``run``, no copy."""
+    return np.ndarray((run.count, width), dtype=dtype, buffer=buf, offset=4 + run.start + offset,
+                      strides=(run.stride, np.dtype(dtype).itemsize))
 
 
 class _Reader:
@@ -182,8 +205,8 @@ def decode_joint_trajectory(data: bytes, *, max_points: int | None = None) -> De
         raise CodecError(f"the trajectory has {n} points, more than max_samples = {max_points}")
     first = rd.o - 4
     counts = _first_counts(data, first, n)
-    starts, cls, layouts = _point_starts(first, n, counts)
-    out = _gather(data, starts, cls, layouts, counts)
+    runs, end = _runs(first, n, counts)
+    out = _gather(data, n, runs, end, counts)
     return DecodedTrajectory(stamp_sec, stamp_nsec, frame_id, names, *out)
 
 
@@ -206,27 +229,29 @@ def _first_counts(data: bytes, first: int, n: int) -> tuple[int, ...]:
     return tuple(counts)
 
 
-def _gather(data: bytes, starts: np.ndarray, cls: np.ndarray, layouts: dict, counts: tuple[int, ...]):
-    n = starts.size
-    end = int(starts[-1] + layouts[int(cls[-1])][2]) if n else 0
+def _gather(data: bytes, n: int, runs: list[_Run], end: int, counts: tuple[int, ...]):
     if 4 + end > len(data):
         raise CodecError(f"the message is truncated: {n} points of {list(counts)} values need {4 + end} bytes, "
                          f"it has {len(data)}")
-    words = np.frombuffer(data, dtype="<u4", count=len(data) // 4)
-    doubles = np.frombuffer(data, dtype="<f8", offset=4, count=(len(data) - 4) // 8)
-    rel = {f: np.where(cls == 0, layouts[0][0][i][0], layouts[4][0][i][0]) for i, f in enumerate(FIELDS)}
-    values = []
-    for i, (name, c) in enumerate(zip(FIELDS, counts)):
-        found = words[(4 + starts + rel[name]) // 4]
-        bad = np.flatnonzero(found != c)
-        if bad.size:
-            k = int(bad[0])
-            raise CodecError(f"ragged trajectory: point {k} has {int(found[k])} {name}, point 0 has {c}")
-        data_at = starts + np.where(cls == 0, layouts[0][0][i][1], layouts[4][0][i][1])
-        values.append(doubles[(data_at // 8)[:, None] + np.arange(c)] if c else np.empty((n, 0)))
-    tfs = starts + np.where(cls == 0, layouts[0][1], layouts[4][1])
-    sec = words[(4 + tfs) // 4].view("<i4").astype(np.int64)
-    nanosec = words[(4 + tfs) // 4 + 1].astype(np.int64)
+    for i, (name, c) in enumerate(zip(FIELDS, counts)):  # every count first: a ragged point shifts what follows
+        ragged = []
+        for run in runs:
+            found = _view(data, run.layout[0][i][0], run, "<u4")[:, 0]
+            bad = np.flatnonzero(found != c)
+            if bad.size:
+                ragged.append((run.index.start + int(bad[0]) * (run.index.step or 1), int(found[bad[0]])))
+        if ragged:
+            k, got = min(ragged)
+            raise CodecError(f"ragged trajectory: point {k} has {got} {name}, point 0 has {c}")
+    values = [np.empty((n, c)) for c in counts]
+    sec, nanosec = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+    for run in runs:
+        fields, tfs, _ = run.layout
+        for i, c in enumerate(counts):
+            if c:
+                values[i][run.index] = _view(data, fields[i][1], run, "<f8", c)
+        sec[run.index] = _view(data, tfs, run, "<i4")[:, 0]
+        nanosec[run.index] = _view(data, tfs + 4, run, "<u4")[:, 0]
     return (sec, nanosec, *values)
 
 
@@ -258,20 +283,15 @@ def encode_joint_trajectory(*, stamp_sec: int, stamp_nanosec: int, frame_id: str
     head += b"\0" * (_align(len(head) - 4, 4) - (len(head) - 4))
     head += struct.pack("<I", n)
     counts = tuple(a.shape[1] for a in arrays)
-    first = len(head) - 4
-    starts, cls, layouts = _point_starts(first, n, counts)
-    end = int(starts[-1] + layouts[int(cls[-1])][2]) if n else first
-    buf = np.zeros(4 + end, dtype=np.uint8)
-    buf[:len(head)] = np.frombuffer(bytes(head), dtype=np.uint8)
-    words = buf[:(buf.size // 4) * 4].view("<u4")
-    doubles = buf[4:4 + ((buf.size - 4) // 8) * 8].view("<f8")
-    for i, (a, c) in enumerate(zip(arrays, counts)):
-        count_at = starts + np.where(cls == 0, layouts[0][0][i][0], layouts[4][0][i][0])
-        words[(4 + count_at) // 4] = c
-        if c:
-            data_at = starts + np.where(cls == 0, layouts[0][0][i][1], layouts[4][0][i][1])
-            doubles[(data_at // 8)[:, None] + np.arange(c)] = a
-    tfs = starts + np.where(cls == 0, layouts[0][1], layouts[4][1])
-    words[(4 + tfs) // 4] = (sec & 0xFFFFFFFF).astype(np.uint32)
-    words[(4 + tfs) // 4 + 1] = nanosec.astype(np.uint32)
-    return buf.tobytes()
+    runs, end = _runs(len(head) - 4, n, counts)
+    buf = bytearray(4 + end)
+    buf[:len(head)] = head
+    for run in runs:
+        fields, tfs, _ = run.layout
+        for (count_at, data_at), a, c in zip(fields, arrays, counts):
+            _view(buf, count_at, run, "<u4")[:, 0] = c
+            if c:
+                _view(buf, data_at, run, "<f8", c)[...] = a[run.index]
+        _view(buf, tfs, run, "<u4")[:, 0] = (sec[run.index] & 0xFFFFFFFF).astype(np.uint32)
+        _view(buf, tfs + 4, run, "<u4")[:, 0] = nanosec[run.index].astype(np.uint32)
+    return bytes(buf)

@@ -11,7 +11,8 @@ from ..core.plant import StribeckPlant
 from ..core.training_options import TrainingOptions
 from ..scenario import DISSIMILAR, INSIDE_X_RANGES, SIMILAR, MoveBounds, paper_dataset, reference
 
-__all__ = ["Method", "PAPER_SCHEDULE", "METHODS", "INSIDE_METHODS", "HARD_METHODS", "SPRINGS", "LAMBDA_GRID", "FIGURE_METHODS",
+__all__ = ["Method", "PAPER_SCHEDULE", "METHODS", "INSIDE_METHODS", "HARD_METHODS", "SPRINGS", "LAMBDA_GRID",
+           "FIGURE_METHODS",
            "PROFILE_OFFSETS", "PROFILE_COSTS", "REGION", "PAPER_MAX_ITERATIONS", "StudyScenario", "PAPER_SCENARIO"]
 
 #: The region of the outside-region method: the friction lives at low speed.

@@ -26,7 +26,8 @@ def profile_figure(out: Path, profiles: list) -> str:
         for k, (prof, (_, _, label)) in enumerate(zip(profiles, PROFILE_COSTS)):
             order = np.argsort(np.concatenate([prof.offsets, [0.0]]))
             x = 100 * np.concatenate([prof.offsets, [0.0]])[order]
-            ax.semilogy(x, np.concatenate([prof.losses[i], [prof.center_loss]])[order], "o-", color=f"C{k}", label=label)
+            losses = np.concatenate([prof.losses[i], [prof.center_loss]])[order]
+            ax.semilogy(x, losses, "o-", color=f"C{k}", label=label)
             if prof.lam > 0:
                 ax.semilogy(x, np.concatenate([prof.floors[i], [prof.center_floor]])[order], "x:", color=f"C{k}",
                             label=f"{label}: closed-form floor")
@@ -39,7 +40,6 @@ def profile_figure(out: Path, profiles: list) -> str:
     fig.savefig(out / "theta_profile.png", dpi=110)
     plt.close(fig)
     return "theta_profile.png"
-
 
 
 def paper_figures(out: Path, seed0: dict, sweep: list[dict], theta_model) -> list[str]:
@@ -156,7 +156,8 @@ def hard_figure(out: Path, hard: dict) -> str:
         dis = [hard[ks][key]["dissimilar"] for ks in springs]
         for ax, vals, sd in ((axes[0], [e[:, 0].mean() for e in err], [e[:, 0].std() for e in err]),
                              (axes[1], [e[:, 1].mean() for e in err], [e[:, 1].std() for e in err]),
-                             (axes[2], [d["relative_error_mean"] for d in dis], [d["relative_error_std"] for d in dis])):
+                             (axes[2], [d["relative_error_mean"] for d in dis],
+                              [d["relative_error_std"] for d in dis])):
             ax.bar(x + (k - (len(keys) - 1) / 2) * width, np.maximum(vals, 1e-7), width, yerr=sd, label=label)
     for ax, title in zip(axes, ("stiffness |θ₀ − k_s|/k_s", "viscous |θ₁ − c₁|/c₁", "rel. error, dissimilar")):
         ax.set_yscale("log")

@@ -37,7 +37,8 @@ def profile_markdown(profiles: list) -> str:
 def inside_markdown(summary: dict, n_seeds: int) -> str:
     fmt = lambda v: "[" + ", ".join(f"{x:.4f}" for x in v) + "]"  # noqa: E731
     lines = [f"### The outside-region penalty: data mostly inside X = {{|dr| < 0.6}} ({n_seeds} seeds; mean ± std)", "",
-             "| method | θ* (seed 0) | ‖θ−a‖/‖a‖ (mean, max) | rel. error, similar | rel. error, dissimilar | seconds |",
+             "| method | θ* (seed 0) | ‖θ−a‖/‖a‖ (mean, max) | rel. error, similar | rel. error, dissimilar "
+             "| seconds |",
              "|---|---|---|---|---|---|"]
     for e in summary.values():
         dev = e["theta_rel_dev_from_true"]
@@ -52,16 +53,19 @@ def inside_markdown(summary: dict, n_seeds: int) -> str:
 def main_markdown(summary: dict, sweep: list[dict], n_seeds: int) -> str:
     fmt = lambda v: "[" + ", ".join(f"{x:.4f}" for x in v) + "]"  # noqa: E731
     lines = [f"### Section V reproduced ({n_seeds} seed{'s' if n_seeds > 1 else ''}; mean ± std over seeds)", "",
-             "| method | θ* (seed 0) [r, dr, d2r] | ‖Δθ‖/‖θ_model‖ (max over seeds) | rel. error, similar | rel. error, dissimilar | ‖f_C‖/‖f‖ similar | ‖f_C‖/‖f‖ dissimilar |",
+             "| method | θ* (seed 0) [r, dr, d2r] | ‖Δθ‖/‖θ_model‖ (max over seeds) | rel. error, similar "
+             "| rel. error, dissimilar | ‖f_C‖/‖f‖ similar | ‖f_C‖/‖f‖ dissimilar |",
              "|---|---|---|---|---|---|---|"]
     for key, e in summary.items():
         s, d = e["similar"], e["dissimilar"]
         lines.append(
             f"| {e['label']} | {fmt(e['theta_seed0'])} | {max(e['theta_rel_dev_from_model']):.2%} | "
-            f"{s['relative_error_mean']:.2e} ± {s['relative_error_std']:.1e} | {d['relative_error_mean']:.2e} ± {d['relative_error_std']:.1e} | "
+            f"{s['relative_error_mean']:.2e} ± {s['relative_error_std']:.1e} | "
+            f"{d['relative_error_mean']:.2e} ± {d['relative_error_std']:.1e} | "
             f"{s['fc_ratio_mean']:.3f} | {d['fc_ratio_mean']:.3f} |")
     lines += ["", "True linear coefficients of the plant: a = [0, 1, 5].", "",
-              "### λ sweep of J_P (seed 0)", "", "| λ | θ* | rel. error, similar | rel. error, dissimilar |", "|---|---|---|---|"]
+              "### λ sweep of J_P (seed 0)", "", "| λ | θ* | rel. error, similar | rel. error, dissimilar |",
+              "|---|---|---|---|"]
     for r in sweep:
         lines.append(f"| {r['lam']:g} | {fmt(r['theta'])} | {r['eval']['similar']['relative']:.2e} | "
                      f"{r['eval']['dissimilar']['relative']:.2e} |")

@@ -18,6 +18,10 @@ def with_model_for_every_seed(runs: list[dict], seeds: int) -> tuple[list[dict],
     return runs + [dict(model, seed=s) for s in range(1, seeds)], np.array(model["theta"])
 
 
+def _relative(x: np.ndarray, ref: np.ndarray) -> float:
+    return float(np.linalg.norm(x - ref) / np.linalg.norm(ref))
+
+
 def summary(results: list[dict], theta_model: np.ndarray, methods=METHODS, stiffness: float = 0.0) -> dict:
     out = {}
     true_a = StribeckPlant(stiffness=stiffness).linear_coefficients
@@ -26,9 +30,10 @@ def summary(results: list[dict], theta_model: np.ndarray, methods=METHODS, stiff
         rs = [r for r in results if r["key"] == key]
         thetas = np.array([r["theta"] for r in rs])
         entry = {"label": label, "lam": lam, "seeds": [r["seed"] for r in rs],
-                 "theta_seed0": rs[0]["theta"], "theta_mean": thetas.mean(0).tolist(), "theta_std": thetas.std(0).tolist(),
-                 "theta_rel_dev_from_model": [float(np.linalg.norm(t - theta_model) / np.linalg.norm(theta_model)) for t in thetas],
-                 "theta_rel_dev_from_true": [float(np.linalg.norm(t - true_a) / np.linalg.norm(true_a)) for t in thetas],
+                 "theta_seed0": rs[0]["theta"], "theta_mean": thetas.mean(0).tolist(),
+                 "theta_std": thetas.std(0).tolist(),
+                 "theta_rel_dev_from_model": [_relative(t, theta_model) for t in thetas],
+                 "theta_rel_dev_from_true": [_relative(t, true_a) for t in thetas],
                  # per coefficient: |θ_i − a_i| / |a_i| (absolute where a_i = 0)
                  "theta_coef_error": [(np.abs(t - true_a) / np.where(true_a == 0, 1.0, np.abs(true_a))).tolist()
                                       for t in thetas],

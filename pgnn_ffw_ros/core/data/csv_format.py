@@ -7,7 +7,8 @@ to other names (``r=measured_position,f=force`` for a machine's log).  Without
 a ``trajectory_id`` column the file is one trajectory, ``"0"``.
 
 Reading keeps about 40 bytes per row: the numbers go straight into arrays
-(``numpy.loadtxt``), and the ids are kept as runs of equal ids.  Files the fast
+(``numpy.loadtxt``), and the ids are kept as runs of equal ids, found by a
+numpy scan of the raw bytes.  Files the fast
 path cannot take (quoted ids, blank lines, a bad field) are read again by the
 ``csv`` module, row by row, which names the row and column of the first problem.
 """
@@ -34,6 +35,10 @@ __all__ = ["read_csv_dataset", "read_reference_csv", "write_csv_dataset", "write
 #: The roles a column can play, and their default names.
 ROLES = ("trajectory_id", "t", "r", "f")
 _CHUNK = 100_000
+# Bytes per block of the id scan, and the longest id it compares as bytes.
+_BLOCK = 1 << 22
+_ID_WIDTH = 64
+_NEWLINE, _CR, _COMMA, _QUOTE, _SPACE, _TAB = (ord(c) for c in "\n\r,\" \t")
 # A field as long as a whole file is not a number; the csv module's own limit, stated here.
 _FIELD_LIMIT = 1 << 17
 
@@ -89,6 +94,99 @@ def _header(path: Path, roles: dict[str, str], required: Sequence[str]) -> tuple
 
 
 def _id_runs(path: Path, id_col: int | None, n_columns: int) -> list[tuple[str, int, int]] | None:
+    """Runs of equal ids (id, first row, one past the last row); ``None`` if the file needs the csv module.
+
+    Blocks of whole lines are scanned as bytes with numpy (newlines, commas,
+    and the id field of every line compared with the next); a block with
+    anything the scan does not settle (quotes, whitespace-only or blank lines
+    before data, spaces in ids, long or non-UTF-8 ids) is left to
+    :func:`_id_runs_by_line`.
+    """
+    runs: list[tuple[str, int, int]] = []
+    current, start, k, ended = None, 0, 0, False
+    with open(path, "rb") as fh:
+        fh.readline()  # the header
+        tail = b""
+        while True:
+            block = fh.read(_BLOCK)
+            buf = tail + block
+            if block:
+                cut = buf.rfind(b"\n") + 1
+                if cut == 0:
+                    if len(buf) > 64 * _BLOCK:
+                        return _id_runs_by_line(path, id_col, n_columns)
+                    tail = buf
+                    continue
+                buf, tail = buf[:cut], buf[cut:]
+            elif not buf:
+                break
+            else:
+                buf, tail = buf + b"\n", b""  # a last line without its newline
+            ids = _block_ids(buf, id_col, n_columns, ended)
+            if ids is None:
+                return _id_runs_by_line(path, id_col, n_columns)
+            names, firsts, n_rows, ended = ids
+            for name, first in zip(names, firsts):
+                if name == current and first == 0:
+                    continue  # the run goes on from the previous block
+                if current is not None:
+                    runs.append((current, start, k + first))
+                current, start = name, k + first
+            k += n_rows
+            if not block:
+                break
+    if current is not None:
+        runs.append((current, start, k))
+    return runs
+
+
+def _block_ids(buf: bytes, id_col: int | None, n_columns: int, ended: bool):
+    """``(ids, first row of each, rows, ended)`` of a block of whole lines, or ``None`` if unsure."""
+    a = np.frombuffer(buf, dtype=np.uint8)
+    if (a == _QUOTE).any():
+        return None
+    newline = np.flatnonzero(a == _NEWLINE)
+    starts = np.concatenate(([0], newline[:-1] + 1))
+    ends = newline.copy()
+    has_cr = newline > starts
+    ends[has_cr] -= a[newline[has_cr] - 1] == _CR
+    blank = ends == starts
+    if blank.any():  # blank lines may only close the file (loadtxt skips them; row numbers must stay right)
+        first_blank = int(np.argmax(blank))
+        if ended and first_blank > 0 or not blank[first_blank:].all():
+            return None
+        starts, ends, newline = starts[:first_blank], ends[:first_blank], newline[:first_blank]
+        ended = True
+    elif ended and newline.size:
+        return None
+    commas = np.flatnonzero(a == _COMMA)
+    per_line = np.searchsorted(commas, newline) - np.searchsorted(commas, starts)
+    if (per_line != n_columns - 1).any():
+        return None
+    n_rows = int(newline.size)
+    if id_col is None or n_rows == 0:
+        return (["0"] if n_rows else []), ([0] if n_rows else []), n_rows, ended
+    commas = commas[:n_rows * (n_columns - 1)].reshape(n_rows, n_columns - 1)
+    lo = starts if id_col == 0 else commas[:, id_col - 1] + 1
+    hi = ends if id_col == n_columns - 1 else commas[:, id_col]
+    width = hi - lo
+    if (width <= 0).any() or (width > _ID_WIDTH).any():
+        return None
+    span = np.arange(int(width.max()))
+    inside = span < width[:, None]
+    field = np.where(inside, a[np.minimum(lo[:, None] + span, a.size - 1)], 0)
+    if (inside & ((field == _SPACE) | (field == _TAB))).any():
+        return None
+    change = np.flatnonzero((width[1:] != width[:-1]) | (field[1:] != field[:-1]).any(axis=1)) + 1
+    firsts = [0, *change.tolist()]
+    try:
+        names = [buf[lo[i]:hi[i]].decode("utf-8") for i in firsts]
+    except UnicodeDecodeError:
+        return None
+    return names, firsts, n_rows, ended
+
+
+def _id_runs_by_line(path: Path, id_col: int | None, n_columns: int) -> list[tuple[str, int, int]] | None:
     """Runs of equal ids by splitting lines on commas; ``None`` if the file needs the csv module."""
     runs: list[tuple[str, int, int]] = []
     current, start, k = None, 0, 0

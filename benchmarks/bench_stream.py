@@ -1,0 +1,161 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
+"""Streaming setpoints at 1 kHz: the interval between ``commands`` messages.
+
+    python benchmarks/bench_stream.py [--smoke]
+
+feedforward_node (its own process, ``stream_rate_hz: 1000``) plays a 12 s
+reference out on ``commands``; the client records each message's source
+timestamp and measures 10 s of intervals, once with the pacing thread sleeping
+between ticks (the default) and once with ``stream_busy_wait: true``.  The
+baseline, in the same run, is an rclpy timer of 1 ms in the executor, popping
+one sample per tick (a bare node doing only that).  A sample counts as missed
+when it is not received, or sent more than 0.5 ms after its slot (an interval
+over 1.5 ms).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from common import Target, emit, parser, percentiles, private_domain, table  # noqa: E402
+
+TIMER_STREAM = """
+import sys, rclpy
+from collections import deque
+from rclpy.executors import ExternalShutdownException
+from std_msgs.msg import Float64MultiArray
+from pgnn_ffw_ros.nodes.qos import STREAM_QOS
+n = int(sys.argv[1])
+rclpy.init()
+node = rclpy.create_node("timer_stream")
+pub = node.create_publisher(Float64MultiArray, "commands", STREAM_QOS)
+queue = deque(range(n))
+started = [False]
+def tick():
+    if not started[0]:
+        started[0] = pub.get_subscription_count() > 0
+        return
+    if queue:
+        pub.publish(Float64MultiArray(data=[float(queue.popleft())]))
+node.create_timer(0.001, tick)
+try:
+    rclpy.spin(node)
+except (KeyboardInterrupt, ExternalShutdownException):
+    pass
+"""
+
+
+def _collect(n: int, env: dict, start_node, reference) -> np.ndarray:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import Float64MultiArray
+
+    from pgnn_ffw_ros.nodes.qos import STREAM_QOS
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=int(env["ROS_DOMAIN_ID"]))
+    node = rclpy.create_node("stream_client", context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    stamps = []
+    sub = node.create_subscription(Float64MultiArray, "commands",
+                                   lambda m, info: stamps.append(info["source_timestamp"]), STREAM_QOS)
+    stop = start_node()
+    try:
+        deadline = time.monotonic() + 60
+        while sub.get_publisher_count() < 1 and time.monotonic() < deadline:  # matched, not just in the graph
+            ex.spin_once(timeout_sec=0.05)
+        if reference is not None:
+            reference(node, ex)
+        end = time.monotonic() + n / 1000.0 + 10
+        while len(stamps) < n and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.01)
+    finally:
+        node.destroy_node()
+        ex.shutdown()
+        rclpy.try_shutdown(context=ctx)
+        stop()
+    return np.array(stamps, dtype=np.int64)
+
+
+def _send_reference(n: int):
+    def send(node, ex):
+        from trajectory_msgs.msg import JointTrajectory
+
+        from pgnn_ffw_ros.nodes.qos import REFERENCE_QOS
+        from pgnn_ffw_ros.nodes.trajectory_codec import encode_joint_trajectory
+
+        pub = node.create_publisher(JointTrajectory, "reference", REFERENCE_QOS)
+        while pub.get_subscription_count() < 1:
+            ex.spin_once(timeout_sec=0.05)
+        ns = np.arange(n, dtype=np.int64) * 1_000_000
+        r = 0.5 * (1 - np.cos(2 * np.pi * np.arange(n) / n))
+        pub.publish(encode_joint_trajectory(stamp_sec=0, stamp_nanosec=0, frame_id="", joint_names=["joint"],
+                                            sec=ns // 10**9, nanosec=ns % 10**9, positions=r[:, None]))
+    return send
+
+
+def _summary(stamps: np.ndarray, n: int, skip: int) -> dict:
+    dt = np.diff(stamps[skip:]) * 1e-6  # ms
+    out = percentiles(dt)
+    out.update(received=int(stamps.size), expected=n, missed=int(np.sum(dt > 1.5)))
+    return out
+
+
+def main(argv=None) -> list[Target]:
+    args = parser(__doc__).parse_args(argv)
+    import tempfile
+
+    from pgnn_ffw_ros.launcher import NodeProcess
+
+    seconds = 1.0 if args.smoke else 12.0
+    n, skip = int(seconds * 1000), (100 if args.smoke else 1000)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain()), OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    with tempfile.TemporaryDirectory() as d:
+        from bench_transport import _model
+
+        model = _model(Path(d))
+
+        def start_node(busy_wait: bool):
+            def start():
+                p = NodeProcess("feedforward_node", "-p", f"model_path:={model}", "-p", "stream_rate_hz:=1000.0",
+                                "-p", f"stream_busy_wait:={str(busy_wait).lower()}",
+                                "-p", "project_network_output:=false", env=env, log_path=Path(d) / "ff.log")
+                return p.stop
+            return start
+
+        def start_timer():
+            p = subprocess.Popen([sys.executable, "-c", TIMER_STREAM, str(n)], env=env)
+            return lambda: (p.send_signal(2), p.wait(10))
+
+        timer = _summary(_collect(n, env, start_timer, None), n, skip)
+        sleeping = _summary(_collect(n, env, start_node(False), _send_reference(n)), n, skip)
+        busy = _summary(_collect(n, env, start_node(True), _send_reference(n)), n, skip)
+    rows = [[name, *(f"{s[q]:.3f}" for q in ("p1", "p50", "p99", "max")), s["missed"],
+             f"{s['received']}/{s['expected']}"]
+            for name, s in (("rclpy timer (baseline)", timer), ("pacing thread, sleeping (default)", sleeping),
+                            ("pacing thread, stream_busy_wait", busy))]
+    print(table(["mechanism", "p1 [ms]", "p50 [ms]", "p99 [ms]", "max [ms]", "intervals > 1.5 ms", "received"],
+                rows))
+    targets = []
+    for label, s in (("default", sleeping), ("busy wait", busy)):
+        targets += [Target(f"1 kHz stream ({label}): p1 and p99 interval within ±0.5 ms of 1 ms",
+                           f"{s['p1']:.3f}–{s['p99']:.3f} ms (timer: {timer['p1']:.3f}–{timer['p99']:.3f} ms)",
+                           abs(s["p99"] - 1.0) <= 0.5 and abs(s["p1"] - 1.0) <= 0.5),
+                    Target(f"1 kHz stream ({label}): no missed sample",
+                           f"{s['missed']} late (timer: {timer['missed']}), {s['received']}/{n} received",
+                           s["missed"] == 0 and s["received"] == n)]
+    return targets
+
+
+if __name__ == "__main__":
+    sys.exit(emit(main))

@@ -1,0 +1,207 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
+"""End-to-end latency of a reference through feedforward_node in its own process, per message path.
+
+    python benchmarks/bench_transport.py [--smoke]
+
+A client sends a reference, waits for its setpoints, and sends the next (200
+per size).  Paths: ``samples`` (Float64MultiArray), ``trajectory`` (the numpy
+JointTrajectory codec), ``objects`` (JointTrajectory through rclpy's per-point
+objects, ``use_codec: false``), and ``floor``: a bare echo node republishing the
+same Float64MultiArray, the cost of the transport alone.
+
+Every path runs with the shipped Fast DDS profile
+(``config/fastdds_large_messages.xml``, a 32 MB shared-memory segment) and, at
+N = 1e4, also with Fast DDS's defaults, whose 0.5 MB segment is smaller than a
+1e4-point JointTrajectory with four fields.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from common import Target, emit, parser, percentiles, private_domain, table  # noqa: E402
+
+ECHO = """
+import rclpy, sys
+from rclpy.executors import ExternalShutdownException
+from std_msgs.msg import Float64MultiArray
+from pgnn_ffw_ros.nodes.qos import OUTPUT_QOS, REFERENCE_QOS
+rclpy.init()
+node = rclpy.create_node("echo")
+pub = node.create_publisher(Float64MultiArray, "feedforward_samples", OUTPUT_QOS)
+node.create_subscription(Float64MultiArray, "reference_samples", pub.publish, REFERENCE_QOS)
+try:
+    rclpy.spin(node)
+except (KeyboardInterrupt, ExternalShutdownException):
+    pass
+"""
+
+
+def _handshake(executor, publish, answers: list, timeout: float = 30.0) -> None:
+    """Publish until an answer comes back, then forget the answers.
+
+    DDS matching is not symmetric: our reader can list the node's writer before
+    that writer lists our reader, and a volatile answer sent in between reaches
+    nobody.  One answer proves the path both ways.
+    """
+    deadline = time.monotonic() + timeout
+    while not answers:
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"no answer within {timeout} s")
+        publish()
+        retry = time.monotonic() + 0.5
+        while not answers and time.monotonic() < retry:
+            executor.spin_once(timeout_sec=0.02)
+    settle = time.monotonic() + 0.3
+    while time.monotonic() < settle:
+        executor.spin_once(timeout_sec=0.02)
+    answers.clear()
+
+
+def _model(directory: Path) -> Path:
+    import torch
+
+    from pgnn_ffw_ros.core.model_file import save_model
+    from pgnn_ffw_ros.core.training import TrainingOptions, train
+    from pgnn_ffw_ros.scenario import paper_dataset
+
+    torch.set_num_threads(1)
+    path = directory / "p.safetensors"
+    save_model(train(paper_dataset(n=3), options=TrainingOptions(lbfgs_iterations=30, validation_folds=0)), path)
+    return path
+
+
+def _reference(n: int) -> np.ndarray:
+    t = np.arange(n) / 1000.0
+    return 0.5 * (1 - np.cos(2 * np.pi * t / t[-1]))
+
+
+def _measure(path: str, n: int, count: int, env: dict, model: Path, log: Path) -> list[float]:
+    import rclpy
+    from std_msgs.msg import Float64MultiArray
+    from trajectory_msgs.msg import JointTrajectory
+
+    from pgnn_ffw_ros.launcher import NodeProcess
+    from pgnn_ffw_ros.nodes.conversions import array_to_samples
+    from pgnn_ffw_ros.nodes.qos import OUTPUT_QOS, REFERENCE_QOS
+    from pgnn_ffw_ros.nodes.trajectory_codec import encode_joint_trajectory
+
+    if path == "floor":
+        proc = subprocess.Popen([sys.executable, "-c", ECHO], env=env, stdout=open(log, "w"), stderr=subprocess.STDOUT)
+        stop = lambda: (proc.send_signal(2), proc.wait(10))  # noqa: E731
+    else:
+        node_proc = NodeProcess("feedforward_node", "-p", f"model_path:={model}", "-p",
+                                f"use_codec:={'false' if path == 'objects' else 'true'}", "-p", "max_samples:=1000000",
+                                "-p", "project_network_output:=false", env=env, log_path=log)
+        stop = node_proc.stop
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=int(env["ROS_DOMAIN_ID"]))
+    node = rclpy.create_node("bench_client", context=ctx)
+    from rclpy.executors import SingleThreadedExecutor
+
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    got = []
+    r = _reference(n)
+    if path in ("samples", "floor"):
+        pub = node.create_publisher(Float64MultiArray, "reference_samples", REFERENCE_QOS)
+        sub = node.create_subscription(Float64MultiArray, "feedforward_samples",
+                                       lambda m: got.append(time.perf_counter()), OUTPUT_QOS)
+        msg = array_to_samples(r[:, None])
+    else:
+        pub = node.create_publisher(JointTrajectory, "reference", REFERENCE_QOS)
+        sub = node.create_subscription(JointTrajectory, "feedforward", lambda m: got.append(time.perf_counter()),
+                                       OUTPUT_QOS, raw=True)
+        ns = np.arange(n, dtype=np.int64) * 1_000_000
+        msg = encode_joint_trajectory(stamp_sec=0, stamp_nanosec=0, frame_id="", joint_names=["joint"],
+                                      sec=ns // 10**9, nanosec=ns % 10**9, positions=r[:, None])
+    latencies = []
+    try:
+        deadline = time.monotonic() + 60
+        # Matched both ways (get_publisher_count, not the graph), so that no answer goes out before we listen.
+        while pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1:
+            ex.spin_once(timeout_sec=0.05)
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"{path}: no node (log: {log})")
+        _handshake(ex, lambda: pub.publish(msg), got)
+        for k in range(count + 3):  # the first three warm the node up
+            before = len(got)
+            sent = time.perf_counter()
+            pub.publish(msg)
+            deadline = time.monotonic() + 30
+            while len(got) == before:
+                ex.spin_once(timeout_sec=0.01)
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"{path}, N = {n}: message {k} was not answered (log: {log})")
+            if k >= 3:
+                latencies.append(got[-1] - sent)
+    finally:
+        node.destroy_node()
+        ex.shutdown()
+        rclpy.try_shutdown(context=ctx)
+        stop()
+    return latencies
+
+
+PROFILE = Path(__file__).resolve().parents[1] / "config" / "fastdds_large_messages.xml"
+
+
+def main(argv=None) -> list[Target]:
+    args = parser(__doc__).parse_args(argv)
+    import tempfile
+
+    sizes, count = ((1000,), 5) if args.smoke else ((1000, 10_000, 100_000), 200)
+    n = 10_000 if not args.smoke else sizes[0]
+    base = dict(os.environ, ROS_DOMAIN_ID=str(private_domain()), OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+    base.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    base.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
+    transports = {"profile": dict(base, FASTRTPS_DEFAULT_PROFILES_FILE=str(PROFILE)), "default": base}
+    plan = [("profile", path, size) for size in sizes for path in ("floor", "samples", "trajectory", "objects")
+            if not (path == "objects" and size > 10_000)]  # 0.5 s a message: the other paths make the point
+    if not args.smoke:
+        plan += [("default", path, n) for path in ("floor", "samples", "trajectory")]
+    results = {}
+    with tempfile.TemporaryDirectory() as d:
+        model = _model(Path(d))
+        for transport, path, size in plan:
+            results[(transport, path, size)] = percentiles(_measure(
+                path, size, count, transports[transport], model, Path(d) / f"{transport}-{path}{size}.log"))
+    rows = [[transport, path, f"{size:,}", *(f"{results[key][q] * 1e3:.2f}" for q in ("p50", "p99", "max"))]
+            for key in results for transport, path, size in [key]]
+    print(table(["Fast DDS", "path", "samples", "p50 [ms]", "p99 [ms]", "max [ms]"], rows))
+    p99 = {(path, size): v["p99"] * 1e3 for (transport, path, size), v in results.items() if transport == "profile"}
+    default = {path: v["p99"] * 1e3 for (transport, path, size), v in results.items() if transport == "default"}
+    targets = [
+        Target(f"JointTrajectory p99 ≤ 2× samples p99 at N = {n:,}",
+               f"{p99[('trajectory', n)]:.2f} ms vs {p99[('samples', n)]:.2f} ms "
+               f"({p99[('trajectory', n)] / p99[('samples', n)]:.2f}×)",
+               p99[("trajectory", n)] <= 2 * p99[("samples", n)]),
+        Target(f"JointTrajectory ≥ 10× faster than the object path at N = {n:,} (p99)",
+               f"{p99[('objects', n)] / p99[('trajectory', n)]:.1f}×",
+               p99[("objects", n)] >= 10 * p99[("trajectory", n)]),
+        Target(f"samples p99 ≤ 3× floor + 2 ms at N = {n:,}",
+               f"{p99[('samples', n)]:.2f} ms vs {3 * p99[('floor', n)] + 2:.2f} ms",
+               p99[("samples", n)] <= 3 * p99[("floor", n)] + 2),
+    ]
+    if default:
+        targets.append(Target(f"the same with Fast DDS's default transport at N = {n:,}",
+                              f"{default['trajectory']:.2f} ms vs {default['samples']:.2f} ms "
+                              f"({default['trajectory'] / default['samples']:.2f}×)",
+                              default["trajectory"] <= 2 * default["samples"]))
+    if not args.smoke:
+        targets.append(Target("samples p99 ≤ 10 ms at N = 100,000",
+                              f"{p99[('samples', 100_000)]:.2f} ms (floor {p99[('floor', 100_000)]:.2f} ms)",
+                              p99[("samples", 100_000)] <= 10))
+    return targets
+
+
+if __name__ == "__main__":
+    sys.exit(emit(main))

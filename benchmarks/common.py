@@ -1,0 +1,95 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
+"""What every benchmark shares: targets, tables, percentiles, process memory."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Target", "table", "percentiles", "rss_mb", "peak_rss_mb", "timed", "parser", "private_domain", "emit"]
+
+
+@dataclass
+class Target:
+    """A target of an issue, the figure measured for it, and whether it is met."""
+
+    name: str
+    figure: str
+    met: bool
+
+    def row(self) -> list[str]:
+        return [self.name, self.figure, "met" if self.met else "MISSED"]
+
+
+def table(headers, rows) -> str:
+    """A Markdown table."""
+    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def percentiles(samples) -> dict:
+    a = np.asarray(samples, dtype=np.float64)
+    return {"p1": float(np.percentile(a, 1)), "p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),
+            "max": float(a.max())}
+
+
+def rss_mb(pid: int | None = None) -> float:
+    """The resident set size of a process (this one by default) [MB], from /proc."""
+    with open(f"/proc/{pid or os.getpid()}/status") as fh:
+        for line in fh:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    raise RuntimeError("no VmRSS")
+
+
+def peak_rss_mb() -> float:
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def timed(fn, repeat: int = 1) -> float:
+    t = time.perf_counter()
+    for _ in range(repeat):
+        fn()
+    return (time.perf_counter() - t) / repeat
+
+
+def parser(description: str) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--smoke", action="store_true", help="the smallest sizes: a check that the script runs")
+    p.add_argument("--targets-json", metavar="PATH", help="also write the targets as JSON (for run_all)")
+    return p
+
+
+def emit(main, argv=None) -> int:
+    """Run a benchmark's ``main``, print its targets as a table, and write them where ``--targets-json`` says."""
+    import json
+    import sys
+
+    argv = sys.argv[1:] if argv is None else argv
+    targets = main(argv)
+    print()
+    print(table(["target", "measured", ""], [t.row() for t in targets]))
+    where = argparse.ArgumentParser(add_help=False)
+    where.add_argument("--targets-json")
+    path = where.parse_known_args(argv)[0].targets_json
+    if path:
+        with open(path, "w") as fh:
+            json.dump([vars(t) for t in targets], fh)
+    return 0
+
+
+def private_domain() -> int:
+    """A ROS domain of this benchmark's own: ``PGNN_BENCH_DOMAIN`` (run_all sets it), else one drawn at random."""
+    import random
+
+    if os.environ.get("PGNN_BENCH_DOMAIN"):
+        return int(os.environ["PGNN_BENCH_DOMAIN"])
+    return random.SystemRandom().randint(102, 200)  # outside the tests' range (20-100)

@@ -1,0 +1,40 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
+"""Every benchmark runs at its smallest size (``--smoke``), so that none of them rots.
+
+They run at once through ``benchmarks/run_all --parallel``, which also checks
+run_all itself.  The figures are not checked here: a benchmark's targets are
+measurements, reported by run_all, never timed unit tests.  bench_demo's smoke
+is in test_demo.py, on the suite's own demo run.
+"""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+SMOKED = ("core", "plant", "csv", "training", "soak", "transport", "stream")
+
+
+@pytest.mark.ros
+def test_every_benchmark_runs_at_its_smallest_size(tmp_path):
+    pytest.importorskip("rclpy")
+    report = tmp_path / "report.md"
+    proc = subprocess.run([sys.executable, str(BENCHMARKS / "run_all"), "--smoke", "--parallel", "--only", *SMOKED,
+                           "--out", str(report)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-5000:] + proc.stderr[-3000:]
+    text = report.read_text()
+    summary = text[text.index("## Summary"):]
+    for name in SMOKED:
+        assert f"## bench_{name}" in text and f"| bench_{name} " in summary, name
+    assert "did not finish" not in summary and "0 benchmark(s) failed" in summary
+
+
+def test_run_all_lists_every_benchmark():
+    names = {p.stem.removeprefix("bench_") for p in BENCHMARKS.glob("bench_*.py")}
+    text = (BENCHMARKS / "run_all").read_text()
+    listed = text[text.index("BENCHMARKS = (") + len("BENCHMARKS = ("):].split(")")[0]
+    assert {n.strip(' "') for n in listed.split(",") if n.strip()} == names
+    assert names - set(SMOKED) == {"demo"}
