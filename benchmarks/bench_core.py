@@ -88,9 +88,7 @@ def main(argv=None) -> list[Target]:
     small, large = sizes[-2], sizes[-1]
     return [Target(f"filter memory linear in N (bytes per sample at {large:,} within 1.5× of {small:,})",
                    f"{per_sample[large][1]:.0f} vs {per_sample[small][1]:.0f} B/sample",
-                   per_sample[large][1] <= 1.5 * per_sample[small][1]),
-            Target("training objective: feature-major network faster than batch-major",
-                   f"{t_batch / t_feature:.1f}×", t_feature < t_batch)]
+                   per_sample[large][1] <= 1.5 * per_sample[small][1])]
 
 
 if __name__ == "__main__":

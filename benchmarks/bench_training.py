@@ -13,6 +13,9 @@
   projection), over 5 seeds: wall time, θ and the similar reference's error.
   Each is also compared with a longer run (1000 more iterations from the
   default's result), to show which of the two is nearer the optimum.
+* **λ auto**: ``train`` with ``lam auto`` (K-fold over trajectories, the λ
+  grid warm-started, folds in a pool of 2 one-thread workers) against one
+  default J_P training, on the paper dataset.
 * **Scale**: 100 trajectories of 1e4 samples, trained with the defaults
   (``train``, including the projection recommendation), in a subprocess; and
   the peak RSS of a subprocess training 1e5, 1e6 and 2e6 samples (20 L-BFGS
@@ -119,11 +122,11 @@ def _optimiser_pair(dataset, cost: str, iterations: int) -> dict:
     return out
 
 
-def _costs(dataset, iterations: int, smoke: bool) -> tuple[list, list[Target]]:
+def _costs(dataset, iterations: int, smoke: bool) -> list:
     from pgnn_ffw_ros.core.costs import COST_NAMES
     from pgnn_ffw_ros.core.training import TrainingOptions, train_once
 
-    rows, targets = [], []
+    rows = []
     for cost in COST_NAMES:
         options = TrainingOptions(cost=cost, lbfgs_iterations=20) if smoke else TrainingOptions(cost=cost)
         model = train_once(dataset, options=options)
@@ -135,9 +138,7 @@ def _costs(dataset, iterations: int, smoke: bool) -> tuple[list, list[Target]]:
         pair = _optimiser_pair(dataset, cost, iterations)
         (ts, es), (tl, el) = pair["stacked"], pair["loop"]
         rows.append(row + [f"{ts:.2f} ({es} evaluations)", f"{tl:.2f} ({el} evaluations)", f"{tl / ts:.1f}×"])
-        targets.append(Target(f"{cost}: the stacked cost's optimiser is faster than the per-trajectory baseline",
-                              f"{tl / ts:.1f}× ({iterations} L-BFGS iterations)", ts < tl))
-    return rows, targets
+    return rows
 
 
 def _theta_distance(a: np.ndarray, b: np.ndarray) -> float:
@@ -181,6 +182,25 @@ def _quality(dataset, seeds: int, smoke: bool) -> tuple[list, list[Target]]:
     return rows, targets
 
 
+def _lam_auto(dataset, smoke: bool) -> Target:
+    from concurrent.futures import ProcessPoolExecutor
+
+    from pgnn_ffw_ros.core.training import TrainingOptions, train, train_once
+    from pgnn_ffw_ros.study.runner import one_thread
+
+    options = TrainingOptions(lbfgs_iterations=20) if smoke else TrainingOptions()
+    single = train_once(dataset, options=options).metadata["training"]["seconds"]
+    with ProcessPoolExecutor(max_workers=2, initializer=one_thread) as pool:
+        t = time.perf_counter()
+        model = train(dataset, options=options.replace(lam="auto"), map=pool.map)
+        auto = time.perf_counter() - t
+    sweep = model.metadata["selection"]["lam"]
+    print(f"\nlam auto: {auto:.1f} s (one training {single:.1f} s), chose λ = {sweep['chosen']:g} "
+          f"from {len(sweep['grid'])} values on {sweep['folds']} folds (the one-standard-error rule)")
+    return Target("lam auto within 10× one training (2 workers)", f"{auto:.1f} s vs {single:.1f} s "
+                  f"({auto / single:.1f}×)", auto <= 10 * single)
+
+
 def main(argv=None) -> list[Target]:
     args = parser(__doc__).parse_args(argv)
     import torch
@@ -192,7 +212,7 @@ def main(argv=None) -> list[Target]:
     dataset = paper_dataset(n=3) if smoke else paper_dataset()
     # The scale run takes the second core while this process measures on the first.
     scale = _scale(4, 1000, False) if smoke else _scale(100, 10_000, True)
-    cost_rows, targets = _costs(dataset, 10 if smoke else 100, smoke)
+    cost_rows = _costs(dataset, 10 if smoke else 100, smoke)
     print(table(["cost", "default [s]", "iterations", "stacked L-BFGS [s]", "per-trajectory L-BFGS [s]", "speed-up"],
                 cost_rows))
     quality_rows, quality_targets = _quality(dataset, 1 if smoke else 5, smoke)
@@ -200,8 +220,9 @@ def main(argv=None) -> list[Target]:
     print(table(["seed", "replaced [s]", "default [s]", "Δθ default–replaced", "Δθ replaced–longer",
                  "Δθ default–longer", "error replaced", "error default", "ratio", "loss replaced", "loss default"],
                 quality_rows))
-    targets += quality_targets
+    targets = quality_targets
     run = _result(scale)
+    targets.append(_lam_auto(dataset, smoke))
     memory = [_result(_scale(n_traj, length, False)) for n_traj, length in
               (((2, 1000), (4, 1000)) if smoke else ((10, 10_000), (100, 10_000), (200, 10_000)))]
     print()

@@ -62,20 +62,23 @@ def first_part(dataset: Dataset, fraction: float = 0.8) -> Dataset:
 
 
 def relative_force_error(model, dataset: Dataset, *, since: float = 0.0,
-                         lowpass_hz: float | None = EMPS_LOWPASS_HZ) -> float:
+                         lowpass_hz: float | None = EMPS_LOWPASS_HZ,
+                         project_network_output: "bool | str" = False) -> float:
     """``‖f − f̂‖/‖f̂‖`` of a filter on the (filtered) record, over the samples from the fraction ``since`` on.
 
     The filter runs over the whole record and only its error after ``since`` is
     counted: its output at a sample depends on the measured positions up to
     that sample alone (backward differences), so the samples after the training
     part are unseen data, and no segment starts with a derivative's warm-up.
+    With ``project_network_output`` true, Π₂ spans the whole record, the unseen
+    part included.
     """
     from .core.data import preprocess
 
     err = norm = 0.0
     for tr in preprocess(dataset, lowpass_hz=lowpass_hz).trajectories:
         k = int(round(since * len(tr)))
-        f = model(tr.r, sample_rate=dataset.sample_rate, project_network_output=False).f
+        f = model(tr.r, sample_rate=dataset.sample_rate, project_network_output=project_network_output).f
         err += float(np.sum((f[k:] - tr.f[k:]) ** 2))
         norm += float(np.sum(tr.f[k:] ** 2))
     return float(np.sqrt(err / norm))

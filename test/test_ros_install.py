@@ -110,11 +110,19 @@ def test_installed_nodes_as_processes(ros_env, trained_models, tmp_path):
         ros.spin_until(lambda: tester.count_subscribers("feedforward") >= 1 and sub.get_publisher_count() >= 1, 60,
                        "plant process")
         _, r = reference(SIMILAR)
-        header = Header()
-        header.stamp.sec = 42
-        pub.publish(array_to_trajectory(header, ["joint"], np.arange(r.size) / 1000.0, positions=r[:, None]))
-        ros.spin_until(lambda: errors, 60, "tracking_error from the plant process")
-        e = samples_to_array(errors[0])
+
+        def send(samples: np.ndarray, stamp: int) -> None:
+            header = Header()
+            header.stamp.sec = stamp
+            pub.publish(array_to_trajectory(header, ["joint"], np.arange(samples.size) / 1000.0,
+                                            positions=samples[:, None]))
+
+        # feedforward's writer may match plant's reader after we see both: a short reference until one comes through
+        ros.handshake(lambda: send(r[:500], 1), errors, timeout=60)
+        send(r, 42)
+        ros.spin_until(lambda: any(m.layout.dim[0].size == r.size for m in errors), 60,
+                       "tracking_error from the plant process")
+        e = samples_to_array(next(m for m in errors if m.layout.dim[0].size == r.size))
         assert e.shape == (r.size, 1)
         # FB + J_P tracks far better than FB + M_θ through the same loop
         gains = FeedbackGains(kp=4934.802200544679, kd=219.9114857512855)

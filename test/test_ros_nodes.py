@@ -289,7 +289,8 @@ def test_the_components_are_published_to_a_listener_and_add_up(ros, trained_mode
 
 def test_the_plant_records_one_joint_state_per_control_sample(ros):
     """The excitation runs with feedback only; joint_states has one stamped sample per control cycle."""
-    plant = ros.add(PlantNode, parameters={**PD, "realtime_factor": 8.0, "encoder_resolution": 1e-6})  # paced
+    # paced, and slow enough for a reader in this process (nodes/qos.py: at most 5,000 unread samples)
+    plant = ros.add(PlantNode, parameters={**PD, "realtime_factor": 2.0, "encoder_resolution": 1e-6})
     ros.add(ReferenceNode, parameters={"mode": "excitation", "excitation_moves": 1, "start_delay": 0.1})
     states = Collector(ros, JointState, "joint_states", STREAM_QOS)
     ros.spin_until(lambda: len(plant.results) == 1, 30, "the excitation's report")

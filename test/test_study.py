@@ -7,7 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from pgnn_ffw_ros.study import HARD_METHODS, INSIDE_METHODS, METHODS, PROFILE_COSTS, SPRINGS, run_study
+from pgnn_ffw_ros.study import (FAMILIES, HARD_METHODS, INSIDE_METHODS, METHODS, PROFILE_COSTS, SPRINGS, StudyScenario,
+                                run_study)
 
 pytestmark = pytest.mark.slow
 
@@ -15,14 +16,14 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce")
-    report = run_study(out, seeds=1, quick=True)
+    report = run_study(out, seeds=1, quick=True, scenario=StudyScenario(n_references=3))
     return out, report, json.loads((out / "results.json").read_text())
 
 
 def test_every_figure_is_written(study):
     out, _, res = study
     assert res["figures"] == ["fig3_friction.png", "fig4_feedforward.png", "lambda_sweep.png", "theta_profile.png",
-                              "inside_x.png", "hard_case.png"]
+                              "inside_x.png", "hard_case.png", "projection_families.png"]
     for name in res["figures"]:
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -62,3 +63,50 @@ def test_the_theta_profile_is_reported_for_each_cost(study):
         assert np.all(np.array(p["losses"]) >= np.array(p["floors"]))
         np.testing.assert_allclose(p["rise"], np.array(p["losses"]) / p["center_loss"], rtol=1e-12)
     assert "its profile" in report and "J_P (λ=0.01) | d2r |" in report
+
+
+def test_the_projection_study_covers_every_family_and_filter(study):
+    _, report, res = study
+    proj = res["projection_families"]
+    assert list(proj) == list(FAMILIES)
+    for family, methods in proj.items():
+        assert list(methods) == ["model", "p", "ls", "pinf"], family
+        for key in ("model", "pinf"):  # no network, or one that is always projected: Π₂ changes nothing
+            assert methods[key]["projected"] == pytest.approx(methods[key]["unprojected"], rel=1e-9)
+        for e in methods.values():  # auto is one of the two
+            assert e["auto"] in (pytest.approx(e["projected"]), pytest.approx(e["unprojected"])) or \
+                min(e["projected"], e["unprojected"]) <= e["auto"] <= max(e["projected"], e["unprojected"])
+    assert "Projection at inference across reference families" in report
+
+
+def test_the_defaults_study_reports_every_setting_and_refuses_lam_auto_on_one_trajectory(study):
+    _, report, res = study
+    table, verdicts = res["defaults"]["table"], res["defaults"]["verdicts"]
+    assert len(table) == 5 and len(verdicts) == 4
+    lam_auto = next(label for label in table if label.endswith("λ auto"))
+    assert "trajectories" in table[lam_auto]["emps"]["failed"]
+    assert not verdicts[lam_auto]["qualifies"]
+    assert "Candidate defaults" in report
+
+
+def test_the_defaults_rule_qualifies_only_never_much_worse_and_sometimes_better():
+    from pgnn_ffw_ros.study.definitions import DEFAULT_DATASETS
+    from pgnn_ffw_ros.study.statistics import DEFAULT_SETTINGS, defaults_summary
+
+    def runs_for(key, similar):
+        out = []
+        for ds, ks in DEFAULT_DATASETS:
+            ev = ({"held_out": {"relative_projected": similar, "relative_auto": similar}} if ds == "emps" else
+                  {ref: {"relative_projected": similar, "relative_auto": similar} for ref in ("similar", "dissimilar")})
+            out.append({"key": key, "dataset": ds, "stiffness": ks, "lam": 0.01, "theta": [ks, 1.0, 5.0],
+                        "eval": ev})
+        return out
+
+    errors = {"current": 1.0, "no_r": 1.05, "region_auto": 0.5, "lam_auto": 1.2}
+    runs = [r for key, e in errors.items() for r in runs_for(key, e)]
+    verdicts = defaults_summary(runs)["verdicts"]
+    by_key = {key: verdicts[label] for key, _, label in DEFAULT_SETTINGS[1:]}
+    assert not by_key["current"]["qualifies"]  # the same training: nothing better
+    assert not by_key["no_r"]["qualifies"]  # 5% worse, never better
+    assert by_key["region_auto"]["qualifies"]
+    assert not by_key["lam_auto"]["qualifies"] and by_key["lam_auto"]["worst_ratio"] == pytest.approx(1.2)

@@ -18,11 +18,17 @@ several seeds, and writes
   mostly inside ``X`` (``inside_x.png``, θ against the true ``a``), and the hard
   case, the same data from plants with a spring ``k_s`` (``hard_case.png``);
 * ``theta_profile.png``: how sharply ``J_LS`` and ``J_P`` determine each
-  coefficient of ``θ`` (:mod:`~pgnn_ffw_ros.core.identifiability`).
+  coefficient of ``θ`` (:mod:`~pgnn_ffw_ros.core.identifiability`);
+* ``projection_families.png``: each filter with and without ``Π₂(r)`` at
+  inference, and with ``auto``, on four families of references
+  (:mod:`~pgnn_ffw_ros.study.families`);
+* the candidate defaults (network inputs, region, λ, projection) against the
+  old ones on the paper's data, the inside-X data with its springs, and the
+  EMPS record, with the rule that picks them.
 
-Modules: ``definitions`` (methods, scenario, grids), ``runner`` (the jobs, in a
-process pool of one-thread workers), ``statistics``, ``report`` (tables) and
-``figures``.
+Modules: ``definitions`` (methods, scenario, grids), ``families`` (reference
+families), ``runner`` (the jobs, in a process pool of one-thread workers),
+``statistics``, ``report`` (tables) and ``figures``.
 """
 
 from __future__ import annotations
@@ -31,16 +37,19 @@ import json
 import os
 from pathlib import Path
 
-from .definitions import (FIGURE_METHODS, HARD_METHODS, INSIDE_METHODS, LAMBDA_GRID, METHODS, PAPER_SCENARIO,
-                          PROFILE_COSTS, PROFILE_OFFSETS, REGION, SPRINGS, Method, StudyScenario)
-from .figures import hard_figure, inside_figure, paper_figures, profile_figure
-from .report import hard_markdown, inside_markdown, main_markdown, profile_markdown
+from .definitions import (DEFAULT_CANDIDATES, DEFAULT_DATASETS, FAMILIES, FIGURE_METHODS, HARD_METHODS,
+                          INSIDE_METHODS, LAMBDA_GRID, METHODS, PAPER_SCENARIO, PROFILE_COSTS, PROFILE_OFFSETS,
+                          PROJECTION_METHODS, REGION, SPRINGS, Method, StudyScenario)
+from .figures import hard_figure, inside_figure, paper_figures, profile_figure, projection_figure
+from .report import (defaults_markdown, hard_markdown, inside_markdown, main_markdown, profile_markdown,
+                     projection_markdown)
 from .runner import Job, evaluate_on_references, run_jobs, run_profiles
-from .statistics import summary, with_model_for_every_seed
+from .statistics import defaults_summary, projection_summary, summary, with_model_for_every_seed
 
 __all__ = ["run_study", "Method", "METHODS", "INSIDE_METHODS", "HARD_METHODS", "SPRINGS", "LAMBDA_GRID",
            "FIGURE_METHODS", "PROFILE_COSTS", "PROFILE_OFFSETS", "REGION", "StudyScenario", "PAPER_SCENARIO", "Job",
-           "run_jobs", "evaluate_on_references"]
+           "run_jobs", "evaluate_on_references", "FAMILIES", "PROJECTION_METHODS", "DEFAULT_CANDIDATES",
+           "DEFAULT_DATASETS"]
 
 
 def study_jobs(seeds: int, *, quick: bool, scenario: StudyScenario) -> list[Job]:
@@ -55,6 +64,13 @@ def study_jobs(seeds: int, *, quick: bool, scenario: StudyScenario) -> list[Job]
         jobs += [Job(HARD_METHODS[0], 0, quick, dataset="inside", stiffness=ks, scenario=scenario)]
         jobs += [Job(m, s, quick, dataset="inside", stiffness=ks, scenario=scenario)
                  for m in HARD_METHODS[1:] for s in range(seeds)]
+    for family in FAMILIES:
+        jobs += [Job(PROJECTION_METHODS[0], 0, quick, dataset=family, scenario=scenario, section="projection")]
+        jobs += [Job(m, s, quick, dataset=family, scenario=scenario, section="projection")
+                 for m in PROJECTION_METHODS[1:] for s in range(seeds)]
+    datasets = DEFAULT_DATASETS[:1] + DEFAULT_DATASETS[-1:] if quick else DEFAULT_DATASETS  # quick: paper, EMPS
+    jobs += [Job(m, s, quick, dataset=ds, stiffness=ks, scenario=scenario, section="defaults")
+             for ds, ks in datasets for m in DEFAULT_CANDIDATES for s in range(seeds)]
     return jobs
 
 
@@ -69,7 +85,10 @@ def run_study(out_dir: "str | os.PathLike", *, seeds: int = 5, quick: bool = Fal
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     workers = workers or min(2, os.cpu_count() or 1)
-    results = run_jobs(study_jobs(seeds, quick=quick, scenario=scenario), workers)
+    everything = run_jobs(study_jobs(seeds, quick=quick, scenario=scenario), workers)
+    results = [r for r in everything if r["section"] == "main"]
+    projection = projection_summary([r for r in everything if r["section"] == "projection"])
+    defaults = defaults_summary([r for r in everything if r["section"] == "defaults"])
     profiles = run_profiles(PROFILE_COSTS, quick=quick, workers=workers, scenario=scenario,
                             offsets=PROFILE_OFFSETS[1:3] if quick else PROFILE_OFFSETS)
     hard_runs = [r for r in results if r["stiffness"] != 0.0]
@@ -87,12 +106,15 @@ def run_study(out_dir: "str | os.PathLike", *, seeds: int = 5, quick: bool = Fal
     seed0 = {r["key"]: r for r in main if r["seed"] == 0}
     figures = paper_figures(out, seed0, sweep, theta_model)
     report = (main_markdown(main_summary, sweep, seeds) + "\n" + profile_markdown(profiles) + "\n"
-              + inside_markdown(inside_summary, seeds) + "\n" + hard_markdown(hard, seeds))
-    figures += [profile_figure(out, profiles), inside_figure(out, inside_summary), hard_figure(out, hard)]
+              + inside_markdown(inside_summary, seeds) + "\n" + hard_markdown(hard, seeds) + "\n"
+              + projection_markdown(projection, seeds) + "\n" + defaults_markdown(defaults, seeds))
+    figures += [profile_figure(out, profiles), inside_figure(out, inside_summary), hard_figure(out, hard),
+                projection_figure(out, projection)]
     (out / "report.md").write_text(report)
     (out / "results.json").write_text(json.dumps(
         {"summary": main_summary, "runs": [_strip(r) for r in main], "lambda_sweep": [_strip(r) for r in sweep],
          "inside_x": {"summary": inside_summary, "runs": [_strip(r) for r in inside]},
          "hard_case": {"summary": {str(ks): v for ks, v in hard.items()}, "runs": [_strip(r) for r in hard_runs]},
-         "theta_profile": [p.as_dict() for p in profiles], "figures": figures, "quick": quick}, indent=2))
+         "theta_profile": [p.as_dict() for p in profiles], "projection_families": projection,
+         "defaults": defaults, "figures": figures, "quick": quick}, indent=2))
     return report

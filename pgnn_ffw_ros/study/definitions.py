@@ -10,10 +10,12 @@ from typing import NamedTuple
 from ..core.plant import StribeckPlant
 from ..core.training_options import TrainingOptions
 from ..scenario import DISSIMILAR, INSIDE_X_RANGES, SIMILAR, MoveBounds, paper_dataset, reference
+from .families import FAMILIES, family_dataset, family_test_reference
 
 __all__ = ["Method", "PAPER_SCHEDULE", "METHODS", "INSIDE_METHODS", "HARD_METHODS", "SPRINGS", "LAMBDA_GRID",
            "FIGURE_METHODS",
-           "PROFILE_OFFSETS", "PROFILE_COSTS", "REGION", "PAPER_MAX_ITERATIONS", "StudyScenario", "PAPER_SCENARIO"]
+           "PROFILE_OFFSETS", "PROFILE_COSTS", "REGION", "PAPER_MAX_ITERATIONS", "StudyScenario", "PAPER_SCENARIO",
+           "PROJECTION_METHODS", "DEFAULT_CANDIDATES", "DEFAULT_DATASETS", "FAMILIES"]
 
 #: The region of the outside-region method: the friction lives at low speed.
 REGION = "dr=-0.6:0.6"
@@ -33,7 +35,7 @@ class Method(NamedTuple):
 
     key: str
     cost: str
-    lam: float
+    lam: "float | str"
     label: str
     region: str | None = None
     overrides: tuple = ()
@@ -77,6 +79,25 @@ FIGURE_METHODS = [m for m in METHODS if m.key != "ls_paper"]
 PROFILE_OFFSETS = (-0.2, -0.1, 0.1, 0.2)
 PROFILE_COSTS = (("ls", 0.0, "J_LS"), ("p", 0.01, "J_P (λ=0.01)"))
 
+_RECOMMEND = (("validation_folds", 2),)  # the training's own held-out projection recommendation, as by default
+#: Projection at inference across reference families: each cost trained with the defaults on each family.
+PROJECTION_METHODS = [
+    Method("model", "model", 0.0, "M_θ"),
+    Method("p", "p", 0.01, "J_P (λ=0.01)", overrides=_RECOMMEND),
+    Method("ls", "ls", 0.0, "J_LS", overrides=_RECOMMEND),
+    Method("pinf", "pinf", 0.0, "J_P,∞ (always projected)"),
+]
+#: Candidate defaults of J_P, each trained with the projection recommendation.
+DEFAULT_CANDIDATES = [
+    Method("current", "p", 0.01, "inputs all, no region, λ = 0.01", overrides=_RECOMMEND),
+    Method("no_r", "p", 0.01, "network inputs without r", overrides=_RECOMMEND + (("network_inputs", ("dr", "d2r")),)),
+    Method("region_auto", "p", 0.01, "region auto", "auto", overrides=_RECOMMEND),
+    Method("lam_auto", "p", "auto", "λ auto", overrides=_RECOMMEND),
+]
+#: The data the defaults are judged on: (dataset, spring k_s).
+DEFAULT_DATASETS = (("paper", 0.0), ("inside", 0.0), ("inside", 10.0), ("inside", 100.0), ("inside", 1000.0),
+                    ("emps", 0.0))
+
 
 @dataclass(frozen=True)
 class StudyScenario:
@@ -89,17 +110,35 @@ class StudyScenario:
     inside_ranges: dict = field(default_factory=lambda: dict(INSIDE_X_RANGES))
 
     def dataset(self, dataset: str = "paper", *, stiffness: float = 0.0, linear: bool = False):
-        """The dataset ``paper`` (the scenario's ranges) or ``inside`` (mostly inside X), from the plant."""
+        """The training data: ``paper`` (the scenario's ranges), ``inside`` (mostly inside X), a family of
+        :data:`FAMILIES` (from the plant), or ``emps`` (the first 80% of the real record)."""
+        if dataset == "emps":
+            from ..emps import emps_dataset, first_part
+
+            return first_part(emps_dataset())
         plant = self.plant(stiffness=stiffness, linear=linear)
+        if dataset in FAMILIES:
+            return family_dataset(dataset, plant, n=self.n_references, sample_rate=self.sample_rate)
         ranges = self.inside_ranges if dataset == "inside" else None
         return paper_dataset(plant=plant, n=self.n_references, sample_rate=self.sample_rate, ranges=ranges)
+
+    @staticmethod
+    def options_for(dataset: str, options: TrainingOptions) -> TrainingOptions:
+        """The options for ``dataset``: the EMPS record has its own basis and filter."""
+        if dataset != "emps":
+            return options
+        from ..emps import EMPS_BASIS, EMPS_LOWPASS_HZ
+
+        return options.replace(basis=EMPS_BASIS, lowpass_hz=EMPS_LOWPASS_HZ)
 
     @staticmethod
     def plant(*, stiffness: float = 0.0, linear: bool = False) -> StribeckPlant:
         return StribeckPlant(stiffness=stiffness, stribeck_damping=1.0 if linear else 20.0)
 
-    def references(self, plant: StribeckPlant) -> dict:
-        """``{name: (t, r, f̂)}`` of the similar and dissimilar reference."""
+    def references(self, plant: StribeckPlant, dataset: str = "paper") -> dict:
+        """``{name: (t, r, f̂)}`` of the similar and dissimilar reference (a family's: its test reference)."""
+        if dataset in FAMILIES:
+            return {"similar": family_test_reference(dataset, plant, sample_rate=self.sample_rate)}
         out = {}
         for name, bounds in (("similar", self.similar), ("dissimilar", self.dissimilar)):
             t, r = reference(bounds, self.sample_rate)

@@ -11,7 +11,7 @@ import numpy as np
 from ..core.plant import StribeckPlant
 from .definitions import FIGURE_METHODS, PROFILE_COSTS
 
-__all__ = ["paper_figures", "profile_figure", "inside_figure", "hard_figure"]
+__all__ = ["paper_figures", "profile_figure", "inside_figure", "hard_figure", "projection_figure"]
 
 
 def profile_figure(out: Path, profiles: list) -> str:
@@ -170,3 +170,31 @@ def hard_figure(out: Path, hard: dict) -> str:
     fig.savefig(out / "hard_case.png", dpi=110)
     plt.close(fig)
     return "hard_case.png"
+
+
+def projection_figure(out: Path, summary: dict) -> str:
+    """Per family: each filter's test error not projected, projected and with auto (log scale)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    families = list(summary)
+    fig, axes = plt.subplots(1, len(families), figsize=(3.6 * len(families), 3.6), sharey=True)
+    for ax, family in zip(np.atleast_1d(axes), families):
+        methods = summary[family]
+        x = np.arange(len(methods))
+        for k, (field, label) in enumerate((("unprojected", "not projected"), ("projected", "projected"),
+                                            ("auto", "auto"))):
+            ax.bar(x + (k - 1) * 0.27, [max(e[field], 1e-9) for e in methods.values()], 0.27, label=label)
+        ax.set_xticks(x, [e["label"].split(" (")[0] for e in methods.values()], rotation=20, fontsize=7)
+        ax.set_yscale("log")
+        ax.set_title(family.replace("_", " "), fontsize=9)
+        ax.grid(True, axis="y", which="both")
+    np.atleast_1d(axes)[0].set_ylabel("rel. feedforward error, test reference")
+    np.atleast_1d(axes)[0].legend(fontsize=7)
+    fig.suptitle("Projecting the network output at inference, by reference family (mean over seeds)")
+    fig.tight_layout()
+    fig.savefig(out / "projection_families.png", dpi=110)
+    plt.close(fig)
+    return "projection_families.png"

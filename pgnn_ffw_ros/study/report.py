@@ -8,7 +8,8 @@ import numpy as np
 
 from .definitions import PROFILE_COSTS
 
-__all__ = ["main_markdown", "profile_markdown", "inside_markdown", "hard_markdown"]
+__all__ = ["main_markdown", "profile_markdown", "inside_markdown", "hard_markdown", "projection_markdown",
+           "defaults_markdown"]
 
 
 def profile_markdown(profiles: list) -> str:
@@ -87,4 +88,46 @@ def hard_markdown(hard: dict, n_seeds: int) -> str:
             lines.append(f"| {ks:g} | {e['label']} | [{th}] | {cell(0)} | {cell(1)} | {cell(2)} | "
                          f"{s['relative_error_mean']:.2e} ± {s['relative_error_std']:.1e} | "
                          f"{d['relative_error_mean']:.2e} ± {d['relative_error_std']:.1e} |")
+    return "\n".join(lines) + "\n"
+
+
+def projection_markdown(summary: dict, n_seeds: int) -> str:
+    """Relative feedforward error on each family's test reference, with and without Π₂(r)."""
+    lines = [f"### Projection at inference across reference families ({n_seeds} seeds; mean)", "",
+             "Each family's filters are trained with the defaults on 9 references of that family and tested on "
+             "a held-out reference of the same family. *auto* is `project_network_output: auto`, which follows "
+             "the recommendation the training made from held-out trajectories (the share of seeds in which it "
+             "projects is in brackets).", "",
+             "| family | filter | not projected | projected | auto (projects) |", "|---|---|---|---|---|"]
+    for family, methods in summary.items():
+        for e in methods.values():
+            lines.append(f"| {family} | {e['label']} | {e['unprojected']:.2e} | {e['projected']:.2e} | "
+                         f"{e['auto']:.2e} ({e['auto_projects']:.0%}) |")
+    return "\n".join(lines) + "\n"
+
+
+def _cell_text(cell: dict) -> str:
+    if "failed" in cell:
+        return "refused: " + cell["failed"].split(";")[0][:80]
+    parts = [f"{m} {v:.2e}" if isinstance(v, float) else f"{m} {', '.join(f'{x:g}' for x in v)}"
+             for m, v in cell.items()]
+    return "<br>".join(parts)
+
+
+def defaults_markdown(summary: dict, n_seeds: int) -> str:
+    """The candidate defaults on every dataset, their ratios to the old defaults, and which qualify."""
+    table, verdicts = summary["table"], summary["verdicts"]
+    datasets = list(next(iter(table.values())))
+    lines = [f"### Candidate defaults ({n_seeds} seeds; mean)", "",
+             "Errors are relative feedforward errors ‖f − f̂‖/‖f̂‖ (on EMPS: the last 20% of the record, "
+             "after training on the first 80%). A candidate qualifies when no measure is more than 10% worse "
+             "than the old defaults' and some measure is better.", "",
+             "| setting | " + " | ".join(datasets) + " | worst ratio | qualifies |",
+             "|---|" + "---|" * (len(datasets) + 2)]
+    for label, cells in table.items():
+        v = verdicts.get(label)
+        tail = (f"{v['worst_ratio']:.2f}" if v and v["worst_ratio"] != float("inf") else "—" if not v else "∞",
+                ("yes" if v["qualifies"] else "no") if v else "(the baseline)")
+        lines.append(f"| {label} | " + " | ".join(_cell_text(cells[d]) for d in datasets) + f" | {tail[0]} | "
+                     f"{tail[1]} |")
     return "\n".join(lines) + "\n"
