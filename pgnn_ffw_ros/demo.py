@@ -114,7 +114,12 @@ class _Client:
                 if not p.alive():
                     raise RuntimeError(f"{p.executable.name} exited early (code {p.proc.returncode}); see {p.log_path}")
             self.executor.spin_once(timeout_sec=0.05)
-        raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
+        raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}; {self.last_statuses()}")
+
+    def last_statuses(self) -> str:
+        """The newest status of every node, for an error message."""
+        last = {s.name: s.message for s in self.statuses}
+        return "last status: " + ("; ".join(f"{k}: {v}" for k, v in last.items()) or "none received")
 
     def report_of(self, stamp: int) -> dict | None:
         """The plant's tracking report of the trajectory stamped ``stamp`` seconds (its key-value pairs)."""
@@ -250,6 +255,27 @@ def _track(run: _Run, stamp: int, r: np.ndarray, *, through_feedforward: bool) -
             "e": r - c.responses[stamp], "r": r}
 
 
+def _handshake(run: _Run, r: np.ndarray, timeout: float = 60.0) -> None:
+    """Send a short reference through feedforward_node until the plant reports it.
+
+    Matching is not symmetric in DDS: the client can see both nodes before
+    feedforward_node's writer has matched the plant's reader, and a setpoint
+    sent in between reaches nobody.  One report proves the whole chain.
+    """
+    c, deadline, stamp = run.client, time.monotonic() + timeout, 0
+    while time.monotonic() < deadline:
+        stamp += 1
+        c.pub_reference.publish(_trajectory(r[:500], stamp, effort=True))
+        try:
+            c.spin_until(lambda: any(c.report_of(k) is not None for k in range(1, stamp + 1)), 2.0,
+                         "the handshake", run.procs)
+            return
+        except TimeoutError:
+            continue
+    raise TimeoutError(f"no setpoint went through feedforward_node to the plant within {timeout:.0f} s; "
+                       f"{c.last_statuses()}")
+
+
 def _deploy(run: _Run, paths: dict[str, Path]) -> dict:
     """Phase 3: every filter (and feedback alone) on the similar and dissimilar references, in closed loop."""
     c, t0 = run.client, time.monotonic()
@@ -257,7 +283,7 @@ def _deploy(run: _Run, paths: dict[str, Path]) -> dict:
     c.spin_until(lambda: c.pub_reference.get_subscription_count() >= 1 and c.pub_command.get_subscription_count() >= 1,
                  60, "the feedforward and plant nodes", run.procs)
     refs = {name: reference(bounds)[1] for name, bounds in REFERENCES.items()}
-    results, stamp = {}, 100
+    results, stamp, chain_checked = {}, 100, False
     configs = ([] if run.open_loop else [FEEDBACK_ONLY]) + FILTERS
     for key, _ in configs:
         if key != FEEDBACK_ONLY[0]:
@@ -265,6 +291,9 @@ def _deploy(run: _Run, paths: dict[str, Path]) -> dict:
             c.pub_model.publish(__import__("std_msgs.msg", fromlist=["String"]).String(data=str(paths[key])))
             c.spin_until(lambda: len(c.announced["model_loaded"]) > before and
                          c.announced["model_loaded"][-1] == str(paths[key]), 30, f"the {key} filter loaded", run.procs)
+            if not chain_checked:
+                _handshake(run, refs["similar"])
+                chain_checked = True
         for name, r in refs.items():
             stamp += 1
             results.setdefault(key, {})[name] = _track(run, stamp, r, through_feedforward=key != FEEDBACK_ONLY[0])

@@ -4,6 +4,7 @@
 
 import os
 import random
+import threading
 
 import numpy as np
 import pytest
@@ -14,6 +15,12 @@ if "PGNN_TEST_DOMAIN_ID" not in os.environ:
     os.environ["PGNN_TEST_DOMAIN_ID"] = str(random.SystemRandom().randint(20, 100))
 os.environ["ROS_DOMAIN_ID"] = os.environ["PGNN_TEST_DOMAIN_ID"]
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+#: Seeds of the claims on the paper's and the inside-X data, as `pgnn-ffw reproduce` reports them.
+CLAIMS_SEEDS = 5
+#: Seeds of the hard case (springs) and of region auto: the claims there hold in every seed, and each
+#: configuration costs up to two trainings.
+HARD_CASE_SEEDS = 3
 
 
 @pytest.fixture(scope="session")
@@ -62,37 +69,87 @@ def small_csv(tmp_path_factory, small_dataset):
     return p
 
 
-@pytest.fixture(scope="session")
-def claims():
-    """Every configuration the claims tests assert on, trained once, in a pool of two one-thread workers.
-
-    Keyed by (method key, dataset, stiffness, linear, seed); the θ profiles of J_LS and J_P under
-    "profiles".  The jobs are the study's own (pgnn_ffw_ros.study.runner), so the claims are about what
-    `pgnn-ffw reproduce` reports.
-    """
-    from concurrent.futures import ProcessPoolExecutor
-
-    from pgnn_ffw_ros.study import HARD_METHODS, INSIDE_METHODS, METHODS, Job, run_jobs
-    from pgnn_ffw_ros.study.runner import one_thread, run_profiles
+def _claims_jobs():
+    from pgnn_ffw_ros.study import HARD_METHODS, INSIDE_METHODS, METHODS, Job
 
     by_key = {m.key: m for m in METHODS + INSIDE_METHODS + HARD_METHODS}
-    seeds = range(5)
+    seeds, hard_seeds = range(CLAIMS_SEEDS), range(HARD_CASE_SEEDS)
     jobs = [Job(by_key["model"], 0), Job(by_key["pinf"], 0), Job(by_key["p"], 0, linear=True)]
     jobs += [Job(by_key[k], s) for k in ("p", "ls") for s in seeds]
     jobs += [Job(by_key["model"], 0, dataset="inside"), Job(by_key["region"], 0, dataset="inside", linear=True)]
     jobs += [Job(by_key[k], s, dataset="inside") for k in ("region", "p", "ls") for s in seeds]
     jobs += [Job(by_key["model"], 0, dataset="inside", stiffness=100.0)]
-    jobs += [Job(by_key[k], s, dataset="inside", stiffness=100.0) for k in ("region", "p") for s in seeds]
-    # the paper's schedule takes 5x a default training; three seeds show what it loses
-    jobs += [Job(by_key["p0"], s, dataset="inside", stiffness=100.0) for s in range(3)]
+    jobs += [Job(by_key[k], s, dataset="inside", stiffness=100.0) for k in ("region", "p", "p0") for s in hard_seeds]
     jobs += [Job(by_key["auto"], s, dataset="inside", stiffness=ks) for ks in (0.0, 10.0, 100.0, 1000.0)
-             for s in seeds]
+             for s in hard_seeds]
     jobs += [Job(by_key["model"], 0, dataset="inside", stiffness=ks) for ks in (10.0, 1000.0)]
-    with ProcessPoolExecutor(max_workers=2, initializer=one_thread) as pool:
-        runs = run_jobs(jobs, 2, pool=pool)
+    return jobs
+
+
+def _background_worker() -> None:
+    """One torch thread, at a low priority: the other tests run meanwhile and keep their timing."""
+    from pgnn_ffw_ros.study.runner import one_thread
+
+    one_thread()
+    os.nice(10)
+
+
+def _train_claims():
+    from concurrent.futures import ProcessPoolExecutor
+
+    from pgnn_ffw_ros.study import run_jobs
+    from pgnn_ffw_ros.study.runner import run_profiles
+
+    with ProcessPoolExecutor(max_workers=2, initializer=_background_worker) as pool:
+        runs = run_jobs(_claims_jobs(), 2, pool=pool)
         profiles = {cost: prof for (cost, _, _), prof in zip(
             (("ls", 0.0, ""), ("p", 0.01, "")),
             run_profiles((("ls", 0.0, ""), ("p", 0.01, "")), quick=False, offsets=(-0.1, 0.1), workers=2, pool=pool))}
     out = {(r["key"], r["dataset"], r["stiffness"], r["linear"], r["seed"]): r for r in runs}
     out["profiles"] = profiles
     return out
+
+
+class _Background(threading.Thread):
+    """Runs a function in a thread and hands its result (or its exception) to whoever joins."""
+
+    def __init__(self, function):
+        super().__init__(name="claims trainings", daemon=True)
+        self._function, self._result, self._error = function, None, None
+
+    def run(self):
+        try:
+            self._result = self._function()
+        except BaseException as exc:  # re-raised in the fixture
+            self._error = exc
+
+    def result(self):
+        self.join()
+        if self._error is not None:
+            raise self._error
+        return self._result
+
+
+_CLAIMS: dict = {}
+
+
+def pytest_collection_finish(session):
+    """Start the claims trainings as soon as a selected test needs them, so that they overlap the others."""
+    if any("claims" in getattr(item, "fixturenames", ()) for item in session.items):
+        _CLAIMS["trainings"] = _Background(_train_claims)
+        _CLAIMS["trainings"].start()
+
+
+@pytest.fixture(scope="session")
+def claims():
+    """Every configuration the claims tests assert on, trained once, in a pool of two one-thread workers.
+
+    Keyed by (method key, dataset, stiffness, linear, seed); the θ profiles of J_LS and J_P under
+    "profiles".  The jobs are the study's own (pgnn_ffw_ros.study.runner), so the claims are about what
+    `pgnn-ffw reproduce` reports.  They start in the background when the session starts (low priority),
+    and this fixture waits for them.
+    """
+    trainings = _CLAIMS.get("trainings") or _Background(_train_claims)
+    if not trainings.is_alive() and trainings.ident is None:
+        trainings.start()
+    return trainings.result()

@@ -19,6 +19,7 @@ SMOKED = ("core", "plant", "csv", "training", "soak", "transport", "stream")
 
 
 @pytest.mark.ros
+@pytest.mark.slow
 def test_every_benchmark_runs_at_its_smallest_size(tmp_path):
     pytest.importorskip("rclpy")
     report = tmp_path / "report.md"

@@ -11,7 +11,7 @@ pytest.importorskip("rclpy")
 
 from pgnn_ffw_ros.cli import main  # noqa: E402
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
 @pytest.fixture(scope="module")

@@ -26,7 +26,7 @@ from pgnn_ffw_ros.scenario import SIMILAR, reference  # noqa: E402
 
 from ros_helpers import RosHarness  # noqa: E402
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 N_REFERENCES, N_POINTS, RATE = 1000, 1000, 100.0
 
 

@@ -1,14 +1,15 @@
 # Copyright 2026 pgnn_ffw_ros maintainers
 # SPDX-License-Identifier: Apache-2.0
-"""The claims of Section V on the paper's dataset, over 5 seeds, on runs made once (the `claims` fixture)."""
+"""The claims of Section V on the paper's dataset, over conftest.CLAIMS_SEEDS seeds, on runs made once (`claims`)."""
 
 import numpy as np
 import pytest
 
+from conftest import CLAIMS_SEEDS
 from pgnn_ffw_ros.core.plant import StribeckPlant
 
 pytestmark = pytest.mark.slow
-SEEDS = range(5)
+SEEDS = range(CLAIMS_SEEDS)
 LINEAR = StribeckPlant(stribeck_damping=1.0)
 
 

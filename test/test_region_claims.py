@@ -1,15 +1,17 @@
 # Copyright 2026 pgnn_ffw_ros maintainers
 # SPDX-License-Identifier: Apache-2.0
-"""The outside-region penalty on data mostly inside X, over 5 seeds, with the hard case (a spring), on runs
-made once (the `claims` fixture); and region auto choosing its coordinates."""
+"""The outside-region penalty on data mostly inside X, over conftest.CLAIMS_SEEDS seeds, with the hard case
+(a spring), on runs made once (the `claims` fixture); and region auto choosing its coordinates."""
 
 import numpy as np
 import pytest
 
+from conftest import CLAIMS_SEEDS, HARD_CASE_SEEDS
 from pgnn_ffw_ros.core.plant import StribeckPlant
 
 pytestmark = pytest.mark.slow
-SEEDS = range(5)
+SEEDS = range(CLAIMS_SEEDS)
+HARD_SEEDS = range(HARD_CASE_SEEDS)
 A = StribeckPlant().linear_coefficients
 
 
@@ -64,7 +66,7 @@ def test_the_region_costs_at_most_twice_the_training_time(claims):
     assert t["region"] <= 2 * t["p"]
 
 
-def _coef_errors(claims, key, stiffness=100.0, seeds=SEEDS):
+def _coef_errors(claims, key, stiffness=100.0, seeds=HARD_SEEDS):
     a = StribeckPlant(stiffness=stiffness).linear_coefficients
     seeds = [0] if key == "model" else seeds
     return np.array([np.abs(np.array(_run(claims, key, s, stiffness)["theta"]) - a) / a for s in seeds])
@@ -76,15 +78,14 @@ def test_hard_case_the_region_recovers_the_spring_and_the_damping(claims):
         f"{k}: {np.round(e.max(0), 4).tolist()}" for k, e in err.items()))
     assert err["region"][:, 0].max() < 0.01 and err["region"][:, 1].max() < 0.10
     a = StribeckPlant(stiffness=100.0).linear_coefficients
-    assert max(_dev(_run(claims, "region", s, 100.0)["theta"], a) for s in SEEDS) < 0.05
+    assert max(_dev(_run(claims, "region", s, 100.0)["theta"], a) for s in HARD_SEEDS) < 0.05
     # the stiffness is well excited, so even the BLA finds it; the damping stays biased without the region
     assert err["model"][0, 0] < 0.01 and err["model"][0, 1] > 0.3 and err["p"][:, 1].min() > 0.3
 
 
 def test_hard_case_plain_iterations_from_zero_lose_the_spring(claims):
     """Why training solves θ in closed form: from θ = 0, Adam moves θ by about its learning rate per step."""
-    seeds = range(3)  # the claims fixture trains p0 on three seeds
-    k_zero, k_default = _coef_errors(claims, "p0", seeds=seeds)[:, 0], _coef_errors(claims, "p", seeds=seeds)[:, 0]
+    k_zero, k_default = _coef_errors(claims, "p0")[:, 0], _coef_errors(claims, "p")[:, 0]
     print(f"\nk_s = 100, J_P stiffness error per seed: paper schedule from 0 {np.round(k_zero, 4).tolist()}; "
           f"defaults {np.round(k_default, 4).tolist()}")
     assert k_zero.max() > 5 * k_default.max()
@@ -94,7 +95,7 @@ def test_region_auto_bounds_velocity_alone_and_recovers_a_for_every_spring(claim
     """Region auto finds the nonlinearity's coordinate itself: θ within 5% of a, every spring and seed."""
     for ks in (0.0, 10.0, 100.0, 1000.0):
         a = StribeckPlant(stiffness=ks).linear_coefficients
-        for s in SEEDS:
+        for s in HARD_SEEDS:
             run = _run(claims, "auto", s, ks)
             assert run["region_chosen"] == ["dr"], (ks, s, run["region_chosen"])
             assert _dev(run["theta"], a) < 0.05, (ks, s, run["theta"])

@@ -199,6 +199,7 @@ def test_a_second_sigint_during_shutdown_ends_every_node_cleanly(ros_env, tmp_pa
     assert (tmp_path / "bag" / "metadata.yaml").exists()  # the recorder closed its bag
 
 
+@pytest.mark.slow
 def test_the_live_loop_of_the_launch_file_as_processes(ros_env, tmp_path):
     """excite → record → train → load → serve, with the nodes and parameters of pipeline_launch.py.
 

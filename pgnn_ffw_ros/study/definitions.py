@@ -110,8 +110,11 @@ class StudyScenario:
     inside_ranges: dict = field(default_factory=lambda: dict(INSIDE_X_RANGES))
 
     def dataset(self, dataset: str = "paper", *, stiffness: float = 0.0, linear: bool = False):
-        """The training data: ``paper`` (the scenario's ranges), ``inside`` (mostly inside X), a family of
-        :data:`FAMILIES` (from the plant), or ``emps`` (the first 80% of the real record)."""
+        """The training data of one study dataset.
+
+        ``paper`` (the scenario's ranges), ``inside`` (mostly inside X), a family of
+        :data:`FAMILIES` (from the plant), or ``emps`` (the first 80% of the real record).
+        """
         if dataset == "emps":
             from ..emps import emps_dataset, first_part
 
