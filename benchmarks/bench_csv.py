@@ -5,7 +5,7 @@
     python benchmarks/bench_csv.py [--smoke]
 
 Writes a CSV of 4.5 M rows (450 trajectories of 1e4 samples, 12 significant
-digits, about 200 MB: the size of the file in the issue), then reads it in fresh subprocesses with
+digits, about 200 MB: a large machine recording), then reads it in fresh subprocesses with
 ``read_dataset`` and, as the baseline, with the reader this package used
 before: the ``csv`` module row by row, one Python float per field, grouped in
 dicts of lists (transcribed below).  Peak RSS is the subprocess's

@@ -112,12 +112,12 @@ def main(argv=None) -> list[Target]:
             ["closed loop (PD, 1 µm encoder)", f"{plain_closed_rate:,.0f}", f"{closed_rate:,.0f}",
              f"{closed_rate / plain_closed_rate:.1f}×", f"{agree_closed:.1e}"]]
     print(table(["mode", "plain numpy-scalar loop [samples/s]", "package [samples/s]", "ratio",
-                 "max |Δy| [m]"], rows))
+                 "max abs Δy [m]"], rows))
     return [Target("plant ≥ 2e5 samples/s, open loop", f"{open_rate:,.0f} /s ({open_rate / plain_open_rate:.1f}× "
                    "the plain loop)", open_rate >= 2e5),
             Target("plant ≥ 2e5 samples/s, closed loop", f"{closed_rate:,.0f} /s "
                    f"({closed_rate / plain_closed_rate:.1f}× the plain loop)", closed_rate >= 2e5),
-            Target("plant: the package and the plain loop agree", f"max |Δy| {max(agree_open, agree_closed):.1e} m",
+            Target("plant: the package and the plain loop agree", f"max abs Δy {max(agree_open, agree_closed):.1e} m",
                    max(agree_open, agree_closed) <= 1e-9)]
 
 

@@ -16,7 +16,7 @@ __all__ = ["Target", "table", "percentiles", "rss_mb", "peak_rss_mb", "timed", "
 
 @dataclass
 class Target:
-    """A target of an issue, the figure measured for it, and whether it is met."""
+    """A performance target, the figure measured for it, and whether it is met."""
 
     name: str
     figure: str

@@ -52,7 +52,8 @@ recorder_node:
     topics: ["joint_states"]
     storage: "mcap"
     duration: 0.0
-    stop_after_idle_sec: 2.0        # the excitation is over: close the bag and announce it
+    stop_after_idle_sec: 5.0        # the excitation is over: close the bag and announce it (longer than a
+                                    # keep-all stream's pause for acknowledgements, up to 3 s: nodes/qos.py)
 
 trainer_node:
   ros__parameters:
@@ -65,7 +66,7 @@ trainer_node:
     lam: 0.01
     hidden: [5, 5]
     activation: "tanh"
-    network_inputs: ""              # "": every derivative the basis uses
+    network_inputs: ""              # "": every derivative the basis uses (README: defaults)
     seed: 0
     lbfgs_iterations: 300
     variable_projection: true

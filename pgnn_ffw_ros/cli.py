@@ -119,6 +119,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, default=5, help="seeds for the spread (default 5)")
     p.add_argument("--quick", action="store_true", help="fewer Adam iterations and λ values (a smoke run)")
 
+    p = sub.add_parser("emps", help="model-only and J_P on the EMPS record of a real axis: table and figure")
+    p.add_argument("--out", required=True, type=Path)
+
     p = sub.add_parser("demo", help="record → train → deploy on ROS 2, in closed loop (the main job)")
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--quick", action="store_true", help="a shorter excitation and fewer iterations (a smoke run)")
@@ -243,6 +246,13 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
+def _cmd_emps(args) -> int:
+    from .emps import emps_report
+
+    print(emps_report(args.out))
+    return 0
+
+
 def _cmd_demo(args) -> int:
     from .demo import run_demo
 
@@ -250,7 +260,7 @@ def _cmd_demo(args) -> int:
 
 
 _COMMANDS = {"dataset": _cmd_dataset, "train": _cmd_train, "predict": _cmd_predict, "evaluate": _cmd_evaluate,
-             "record": _cmd_record, "reproduce": _cmd_reproduce, "demo": _cmd_demo}
+             "record": _cmd_record, "reproduce": _cmd_reproduce, "emps": _cmd_emps, "demo": _cmd_demo}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

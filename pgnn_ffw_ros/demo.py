@@ -46,6 +46,10 @@ __all__ = ["run_demo", "FILTERS", "DemoSettings"]
 FILTERS = [("model", "FB + M_θ (model only)"), ("ls", "FB + J_LS"), ("p", "FB + J_P (λ=0.01)")]
 FEEDBACK_ONLY = ("feedback", "feedback only")
 REFERENCES = {"similar": SIMILAR, "dissimilar": DISSIMILAR}
+#: The recorder stops after this long without a joint state.  A keep-all writer that runs ahead of its
+#: reader's acknowledgements pauses until they come, up to Fast DDS's heartbeat period (3 s): a shorter idle
+#: time can close the bag in such a pause (nodes/qos.py).
+RECORDER_IDLE_SEC = 5.0
 
 
 @dataclass(frozen=True)
@@ -193,7 +197,7 @@ def _excite(run: _Run) -> Path:
     """Phase 1: the excitation through the closed loop, recorded; returns the bag."""
     c, t0 = run.client, time.monotonic()
     bag = run.out / "recording"
-    recorder = run.start("recorder_node", f"out:={bag}", "stop_after_idle_sec:=1.0")
+    recorder = run.start("recorder_node", f"out:={bag}", f"stop_after_idle_sec:={RECORDER_IDLE_SEC!r}")
     c.spin_until(lambda: c.node.count_publishers("recording_done") >= 1, 60, "the recorder", run.procs)
     reference = run.start("reference_node", "mode:=excitation", "wait_for_recorder:=true", "start_delay:=0.5",
                           f"excitation_moves:={run.settings.moves}")
@@ -359,11 +363,9 @@ def _remove_tree(path: Path) -> None:
 
 
 def _figure(path: Path, results: dict, labels: dict) -> None:
-    import matplotlib
+    from .plotting import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig, axes = plt.subplots(2, 2, figsize=(12, 6.5))
     for row, ref_name in enumerate(REFERENCES):
         any_res = next(iter(results.values()))[ref_name]
@@ -379,9 +381,7 @@ def _figure(path: Path, results: dict, labels: dict) -> None:
     for ax in axes[1]:
         ax.set_xlabel("time [s]")
     axes[0, 1].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 if __name__ == "__main__":  # pragma: no cover

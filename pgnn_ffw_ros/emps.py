@@ -20,7 +20,7 @@ from .core.data import Dataset, DatasetOptions, Trajectory, read_dataset
 
 
 __all__ = ["EMPS_CSV", "EMPS_COLUMNS", "EMPS_BASIS", "EMPS_LOWPASS_HZ", "PUBLISHED", "emps_dataset", "first_part",
-           "relative_force_error"]
+           "relative_force_error", "emps_report"]
 
 
 def _find_csv() -> Path:
@@ -82,3 +82,67 @@ def relative_force_error(model, dataset: Dataset, *, since: float = 0.0,
         err += float(np.sum((f[k:] - tr.f[k:]) ** 2))
         norm += float(np.sum(tr.f[k:] ** 2))
     return float(np.sqrt(err / norm))
+
+
+def emps_report(out_dir: "str | Path", *, options=None, fits: dict | None = None) -> str:
+    """Train the model-only fit and J_P on the record; write ``emps.json``, ``emps.md`` and ``emps_force.png``.
+
+    Each filter is trained on the whole record and on its first 80%; the
+    errors are :func:`relative_force_error` on the whole record and on the last
+    20% (unseen by the second fit).  θ stands beside :data:`PUBLISHED`.
+    ``fits`` (``{cost: (on the record, on its first 80%)}``) skips the trainings.
+    Returns the Markdown table.
+    """
+    import json
+
+    from .core.training import TrainingOptions, train
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    options = options or TrainingOptions(basis=EMPS_BASIS, lowpass_hz=EMPS_LOWPASS_HZ, validation_folds=0)
+    record = emps_dataset()
+    results, models = {}, {}
+    for cost in ("model", "p"):
+        full, part = fits[cost] if fits else (train(record, options=options.replace(cost=cost)),
+                                              train(first_part(record), options=options.replace(cost=cost)))
+        models[cost] = part
+        results[cost] = {"theta": full.theta_by_name, "theta_first_80": part.theta_by_name,
+                         "error_record": relative_force_error(full, record),
+                         "error_last_20": relative_force_error(part, record, since=0.8)}
+    names = list(EMPS_BASIS)
+    lines = ["| filter | " + " | ".join(f"θ {n}" for n in names) + " | error, whole record | error, last 20% "
+             "(trained on the first 80%) |", "|---|" + "---|" * (len(names) + 2),
+             "| published IDIM-LS | " + " | ".join(f"{PUBLISHED[n]:.4g}" for n in names) + " | | |"]
+    labels = {"model": "M_θ (model only)", "p": "J_P (λ=0.01)"}
+    for cost, res in results.items():
+        lines.append(f"| {labels[cost]} | " + " | ".join(f"{res['theta'][n]:.4g}" for n in names) +
+                     f" | {res['error_record']:.2%} | {res['error_last_20']:.2%} |")
+    text = "\n".join(lines) + "\n"
+    (out / "emps.md").write_text(text)
+    (out / "emps.json").write_text(json.dumps({"published": PUBLISHED, "results": results}, indent=2))
+    _force_figure(out / "emps_force.png", record, models, labels)
+    return text
+
+
+def _force_figure(path: Path, record: Dataset, models: dict, labels: dict) -> None:
+    from .core.data import preprocess
+    from .plotting import pyplot, save_figure
+
+    plt = pyplot()
+    tr = preprocess(record, lowpass_hz=EMPS_LOWPASS_HZ).trajectories[0]
+    split = tr.t[int(round(0.8 * len(tr)))]
+    fig, axes = plt.subplots(2, 1, figsize=(11, 6), sharex=True)
+    axes[0].plot(tr.t, tr.f, "k", lw=1.0, label="measured force (100 Hz zero-phase)")
+    for i, (cost, model) in enumerate(models.items()):
+        f = model(tr.r, sample_rate=record.sample_rate, project_network_output=False).f
+        axes[0].plot(tr.t, f, color=f"C{i}", lw=0.8, label=f"{labels[cost]}, trained on the first 80%")
+        axes[1].plot(tr.t, f - tr.f, color=f"C{i}", lw=0.8, label=labels[cost])
+    for ax in axes:
+        ax.axvline(split, color="0.5", ls="--", lw=0.8)
+        ax.grid(True)
+    axes[0].set_ylabel("force [N]")
+    axes[1].set_ylabel("prediction − measured [N]")
+    axes[1].set_xlabel("time [s] (unseen data right of the dashed line)")
+    axes[0].legend(fontsize=8)
+    axes[1].legend(fontsize=8)
+    save_figure(fig, path)

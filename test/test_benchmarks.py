@@ -39,3 +39,11 @@ def test_run_all_lists_every_benchmark():
     listed = text[text.index("BENCHMARKS = (") + len("BENCHMARKS = ("):].split(")")[0]
     assert {n.strip(' "') for n in listed.split(",") if n.strip()} == names
     assert names - set(SMOKED) == {"demo"}
+
+
+@pytest.mark.slow
+def test_the_training_profile_runs_at_its_smallest_size():
+    proc = subprocess.run([sys.executable, str(BENCHMARKS / "profile_training.py"), "--smoke"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert "--- replaced ---" in proc.stdout and "--- default ---" in proc.stdout and "_lbfgs" in proc.stdout

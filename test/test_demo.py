@@ -23,7 +23,7 @@ def demo(tmp_path_factory):
 
 
 def test_jp_feedforward_tracks_far_better_than_the_model_and_than_feedback_alone(demo):
-    """Issue 9's thresholds, set from an independent implementation of this loop (0.013x and 0.0013x there)."""
+    """Thresholds set from an independent implementation of this loop (0.013x and 0.0013x there)."""
     _, _, res = demo
     sim = {k: v["similar"] for k, v in res["results"].items()}
     assert sim["p"]["rms"] <= 0.05 * sim["model"]["rms"], sim

@@ -46,3 +46,24 @@ def test_jp_fits_the_force_better_than_the_model_on_the_record_and_on_unseen_dat
     theta_p, theta_m = fits["p"][0].theta_by_name, fits["model"][0].theta_by_name
     assert abs(theta_p["d2r"] - theta_m["d2r"]) < 0.05 * theta_m["d2r"]
     assert np.isfinite(list(theta_p.values())).all()
+
+
+def test_the_emps_report_writes_its_table_and_force_figure(fits, tmp_path):
+    import json
+
+    from pgnn_ffw_ros.emps import emps_report
+
+    emps_report(tmp_path, fits=fits)
+    res = json.loads((tmp_path / "emps.json").read_text())
+    assert set(res["results"]) == {"model", "p"} and res["published"] == PUBLISHED
+    assert res["results"]["p"]["error_record"] < res["results"]["model"]["error_record"]
+    assert "published IDIM-LS" in (tmp_path / "emps.md").read_text()
+    assert (tmp_path / "emps_force.png").stat().st_size > 10_000
+
+
+def test_the_emps_command_is_registered(capsys):
+    from pgnn_ffw_ros.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["emps", "--help"])
+    assert exc.value.code == 0 and "--out" in capsys.readouterr().out

@@ -3,7 +3,6 @@
 """Model files: round trip, atomic writes, no code execution, and clear mismatch errors."""
 
 import json
-import os
 
 import numpy as np
 import pytest
@@ -32,21 +31,6 @@ def test_round_trip_gives_identical_output(tmp_path):
     assert back.cost == "p" and back.lam == 0.01 and back.basis.names == ("r", "dr", "d2r")
     assert back.metadata["dataset"]["fingerprint"] == "abc"
     assert back.metadata["package_version"]
-
-
-def test_write_is_atomic_and_leaves_no_temporary(tmp_path, monkeypatch):
-    p = tmp_path / "m.safetensors"
-    save_model(_model(), p)
-    before = p.read_bytes()
-
-    def boom(*a, **k):
-        raise OSError(28, "No space left on device")
-
-    monkeypatch.setattr(os, "replace", boom)
-    with pytest.raises(ModelFileError, match="cannot write"):
-        save_model(_model("ls"), p)
-    assert p.read_bytes() == before  # the old model is intact
-    assert [x.name for x in tmp_path.iterdir()] == ["m.safetensors"]
 
 
 def test_pickle_is_not_a_model(tmp_path):

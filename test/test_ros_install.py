@@ -207,7 +207,7 @@ def test_the_live_loop_of_the_launch_file_as_processes(ros_env, tmp_path):
     the same nodes start as processes with the same parameters file.  Overrides make it quicker: a shorter
     excitation, played faster than real time.
     """
-    fast = ["-p", "realtime_factor:=4.0", "-p", "excitation_moves:=4", "-p", "stop_after_idle_sec:=1.0"]
+    fast = ["-p", "realtime_factor:=4.0", "-p", "excitation_moves:=4", "-p", "stop_after_idle_sec:=5.0"]
     procs = [NodeProcess(exe, "--params-file", PARAMS, *fast, env=ros_env, log_path=tmp_path / f"{exe}.log",
                          cwd=tmp_path) for exe in NODES]
     ros = RosHarness(namespace="/")

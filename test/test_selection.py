@@ -13,7 +13,7 @@ from pgnn_ffw_ros.core.errors import TrainingConfigError
 from pgnn_ffw_ros.core.model_file import load_model, save_model
 from pgnn_ffw_ros.core.plant import StribeckPlant
 from pgnn_ffw_ros.core.references import back_and_forth
-from pgnn_ffw_ros.core.selection import LAMBDA_GRID, trajectory_folds
+from pgnn_ffw_ros.core.selection import LAMBDA_GRID, PROJECTION_GAIN, trajectory_folds
 from pgnn_ffw_ros.core.training import TrainingOptions, train
 
 QUICK = dict(lbfgs_iterations=40)
@@ -95,7 +95,7 @@ def test_lam_auto_needs_two_trajectories(tmp_path, capsys):
 def test_projection_auto_follows_the_recommendation_recorded_at_training(tmp_path):
     model = train(_dataset(StribeckPlant()), options=TrainingOptions(**QUICK))
     rec = model.metadata["projection"]
-    assert rec["project"] == (rec["error_projected"] < rec["error_unprojected"]) and rec["folds"] == 2
+    assert rec["project"] == all(q <= PROJECTION_GAIN for q in rec["fold_ratios"]) and rec["folds"] == 2
     save_model(model, tmp_path / "m.safetensors")
     back = load_model(tmp_path / "m.safetensors")
     r = _dataset(StribeckPlant()).trajectories[2].r
@@ -103,6 +103,23 @@ def test_projection_auto_follows_the_recommendation_recorded_at_training(tmp_pat
     np.testing.assert_array_equal(auto, back(r, project_network_output=rec["project"]).f)
     pinf = train(_dataset(StribeckPlant()), options=TrainingOptions(cost="pinf", **QUICK))
     assert pinf.projects("auto") and pinf.projects(False) and "projection" not in pinf.metadata
+
+
+@pytest.mark.parametrize("fold_errors, project", [
+    ([(1.0, 0.5), (1.0, 0.85)], True),     # projected clearly lower in every fold
+    ([(5.0, 4.0), (0.1, 0.3)], False),     # one fold whose model went wrong both ways: the mean would project
+    ([(1.0, 0.5), (1.0, 0.95)], False),    # not by a clear margin everywhere
+])
+def test_projection_needs_a_clear_gain_in_every_fold(monkeypatch, small_dataset, fold_errors, project):
+    import pgnn_ffw_ros.core.selection as selection
+    import pgnn_ffw_ros.core.training as training
+
+    errors = iter(e for pair in fold_errors for e in pair)
+    monkeypatch.setattr(training, "train_once", lambda *a, **k: None)
+    monkeypatch.setattr(selection, "validation_error", lambda model, held_out, *, project: next(errors))
+    rec = selection.recommend_projection(small_dataset, TrainingOptions(validation_folds=2))
+    assert rec["project"] is project
+    np.testing.assert_allclose(rec["fold_ratios"], [p / u for u, p in fold_errors])
 
 
 def test_folds_hold_out_whole_trajectories():

@@ -75,7 +75,7 @@ class ThetaProfile:
     center : ndarray, (N_θ,)
         ``θ_c``, the model-only least squares.
     offsets : ndarray, (K,)
-        ``δ``, as fractions of ``‖θ_c‖`` (the measure ``‖Δθ‖/‖θ‖`` of the issue).
+        ``δ``, as fractions of ``‖θ_c‖`` (the measure ``‖Δθ‖/‖θ‖``).
     center_loss : float
         The cost reached with ``θ`` held at ``θ_c``.
     losses : ndarray, (N_θ, K)
@@ -121,8 +121,9 @@ def theta_profile(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | Non
     Parameters
     ----------
     dataset : Dataset
+        The data the cost is measured on.
     basis : Basis or names, keyword-only
-        Overrides ``options.basis``.
+        Replaces ``options.basis`` for the profile.
     options : TrainingOptions, keyword-only
         The cost and the training; ``fixed_theta`` is set here.
     offsets : iterable of float, keyword-only

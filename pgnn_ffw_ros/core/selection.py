@@ -43,7 +43,7 @@ from .region import RegionSpec
 from .training_options import TrainingOptions
 
 __all__ = ["LAMBDA_GRID", "REGION_SCORE_THRESHOLD", "REGION_NOISE_FLOOR", "trajectory_folds", "validation_error",
-           "choose_lambda", "choose_region", "recommend_projection", "region_scores"]
+           "choose_lambda", "choose_region", "recommend_projection", "region_scores", "PROJECTION_GAIN"]
 
 #: λ swept by ``lam auto``: one per decade, 1e-4 … 1e2.
 LAMBDA_GRID = (1e2, 1e1, 1.0, 1e-1, 1e-2, 1e-3, 1e-4)
@@ -154,8 +154,18 @@ def choose_region(dataset: Dataset, options: TrainingOptions) -> tuple[str | Non
     return region, record
 
 
+#: Projection is recommended only when it lowers the held-out error by this factor in every fold.  Projecting
+#: throws away whatever the network learned in the model's output space, and the fold models see less data
+#: than the final one, which favours projection: one fold whose model went wrong both ways must not decide.
+PROJECTION_GAIN = 0.9
+
+
 def recommend_projection(dataset: Dataset, options: TrainingOptions) -> dict:
-    """Held-out errors with and without Π₂(r) on ``validation_folds`` folds, and which is smaller."""
+    """Held-out errors with and without Π₂(r) on ``validation_folds`` folds, and whether to project.
+
+    Projects when, in every fold, the held-out error projected is at most
+    :data:`PROJECTION_GAIN` times the error not projected.
+    """
     from .training import train_once
 
     k = min(options.validation_folds, len(dataset))
@@ -168,5 +178,8 @@ def recommend_projection(dataset: Dataset, options: TrainingOptions) -> dict:
         for project in (False, True):
             errs[project].append(validation_error(model, dataset.subset(val_idx), project=project))
     unprojected, projected = float(np.mean(errs[False])), float(np.mean(errs[True]))
-    return {"project": projected < unprojected, "error_projected": projected, "error_unprojected": unprojected,
-            "folds": k, "method": "held-out trajectories, mean relative error ‖f − f̂‖/‖f̂‖"}
+    ratios = [p / u if u > 0 else math.inf for p, u in zip(errs[True], errs[False])]
+    return {"project": all(q <= PROJECTION_GAIN for q in ratios), "error_projected": projected,
+            "error_unprojected": unprojected, "fold_ratios": ratios, "folds": k,
+            "method": f"held-out trajectories, relative error ‖f − f̂‖/‖f̂‖; projects only if every fold's error "
+                      f"projected is at most {PROJECTION_GAIN:g}× its error not projected"}

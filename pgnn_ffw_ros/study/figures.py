@@ -9,16 +9,14 @@ from pathlib import Path
 import numpy as np
 
 from ..core.plant import StribeckPlant
+from ..plotting import pyplot, save_figure
 from .definitions import FIGURE_METHODS, PROFILE_COSTS
 
 __all__ = ["paper_figures", "profile_figure", "inside_figure", "hard_figure", "projection_figure"]
 
 
 def profile_figure(out: Path, profiles: list) -> str:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     names = profiles[0].basis_names
     fig, axes = plt.subplots(1, len(names), figsize=(4 * len(names), 3.4), sharey=True)
@@ -36,17 +34,11 @@ def profile_figure(out: Path, profiles: list) -> str:
         ax.grid(True, which="both")
     axes[0].set_ylabel("cost reached with θ held")
     axes[0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "theta_profile.png", dpi=110)
-    plt.close(fig)
-    return "theta_profile.png"
+    return save_figure(fig, out / "theta_profile.png")
 
 
 def paper_figures(out: Path, seed0: dict, sweep: list[dict], theta_model) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     files = []
     plant = StribeckPlant()
@@ -61,9 +53,7 @@ def paper_figures(out: Path, seed0: dict, sweep: list[dict], theta_model) -> lis
     ax.set_ylabel("friction force [N]")
     ax.grid(True)
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "fig3_friction.png", dpi=120)
-    plt.close(fig)
+    save_figure(fig, out / "fig3_friction.png", dpi=120)
     files.append("fig3_friction.png")
 
     fig, axes = plt.subplots(2, len(FIGURE_METHODS), figsize=(4 * len(FIGURE_METHODS), 6), sharey="row")
@@ -83,9 +73,7 @@ def paper_figures(out: Path, seed0: dict, sweep: list[dict], theta_model) -> lis
             if col == 0:
                 ax.set_ylabel(f"feedforward [N]\n{ref} reference")
     axes[0, 0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "fig4_feedforward.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, out / "fig4_feedforward.png")
     files.append("fig4_feedforward.png")
 
     lams = np.array([r["lam"] for r in sweep])
@@ -104,18 +92,13 @@ def paper_figures(out: Path, seed0: dict, sweep: list[dict], theta_model) -> lis
     a2.set_ylabel("‖f − f̂‖/‖f̂‖")
     a2.grid(True, which="both")
     a2.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "lambda_sweep.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, out / "lambda_sweep.png")
     files.append("lambda_sweep.png")
     return files
 
 
 def inside_figure(out: Path, summary: dict) -> str:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     labels = [e["label"] for e in summary.values()]
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 3.8))
@@ -132,18 +115,12 @@ def inside_figure(out: Path, summary: dict) -> str:
     for ax in (a1, a2):
         ax.set_xticks(x, labels, rotation=15, fontsize=7)
         ax.grid(True, axis="y")
-    fig.suptitle("The outside-region penalty: data mostly inside X (|dr| < 0.6)")
-    fig.tight_layout()
-    fig.savefig(out / "inside_x.png", dpi=110)
-    plt.close(fig)
-    return "inside_x.png"
+    return save_figure(fig, out / "inside_x.png",
+                       title="The outside-region penalty: data mostly inside X (|dr| < 0.6)")
 
 
 def hard_figure(out: Path, hard: dict) -> str:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     springs = list(hard)
     keys = list(next(iter(hard.values())))
@@ -165,19 +142,13 @@ def hard_figure(out: Path, hard: dict) -> str:
         ax.set_title(title, fontsize=9)
         ax.grid(True, axis="y", which="both")
     axes[0].legend(fontsize=7)
-    fig.suptitle("Hard case: Stribeck plant with a spring, data mostly inside X (mean ± std over seeds)")
-    fig.tight_layout()
-    fig.savefig(out / "hard_case.png", dpi=110)
-    plt.close(fig)
-    return "hard_case.png"
+    return save_figure(fig, out / "hard_case.png",
+                       title="Hard case: Stribeck plant with a spring, data mostly inside X (mean ± std over seeds)")
 
 
 def projection_figure(out: Path, summary: dict) -> str:
     """Per family: each filter's test error not projected, projected and with auto (log scale)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     families = list(summary)
     fig, axes = plt.subplots(1, len(families), figsize=(3.6 * len(families), 3.6), sharey=True)
@@ -193,8 +164,5 @@ def projection_figure(out: Path, summary: dict) -> str:
         ax.grid(True, axis="y", which="both")
     np.atleast_1d(axes)[0].set_ylabel("rel. feedforward error, test reference")
     np.atleast_1d(axes)[0].legend(fontsize=7)
-    fig.suptitle("Projecting the network output at inference, by reference family (mean over seeds)")
-    fig.tight_layout()
-    fig.savefig(out / "projection_families.png", dpi=110)
-    plt.close(fig)
-    return "projection_families.png"
+    return save_figure(fig, out / "projection_families.png",
+                       title="Projecting the network output at inference, by reference family (mean over seeds)")

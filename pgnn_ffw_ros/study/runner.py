@@ -13,7 +13,7 @@ from ..core.errors import PGNNError
 from ..core.evaluation import error_metrics
 from ..core.identifiability import theta_profile
 from ..core.training import train
-from .definitions import PAPER_SCENARIO, Method, StudyScenario
+from .definitions import PAPER_INPUTS, PAPER_SCENARIO, Method, StudyScenario
 
 __all__ = ["Job", "run_job", "run_jobs", "run_profiles", "evaluate_on_references", "one_thread"]
 
@@ -80,7 +80,7 @@ def _evaluate_emps(model) -> dict:
 
 def run_job(job: Job) -> dict:
     one_thread()
-    plant = job.scenario.plant(stiffness=job.stiffness, linear=job.linear)
+    plant = job.scenario.plant(job.dataset, stiffness=job.stiffness, linear=job.linear)
     ds = job.scenario.dataset(job.dataset, stiffness=job.stiffness, linear=job.linear)
     m = job.method
     head = {"key": m.key, "section": job.section, "dataset": job.dataset, "stiffness": job.stiffness,
@@ -118,7 +118,7 @@ def run_profiles(costs, *, quick: bool, offsets, workers: int, scenario: StudySc
 
     def profile(mapper):
         for cost, lam, _ in costs:
-            options = Method("profile", cost, lam, "").options(seed=0, quick=quick)
+            options = Method("profile", cost, lam, "", overrides=PAPER_INPUTS).options(seed=0, quick=quick)
             out.append(theta_profile(ds, options=options, offsets=offsets, map=mapper))
 
     if pool is not None:
