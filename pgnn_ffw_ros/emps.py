@@ -137,6 +137,11 @@ def _force_figure(path: Path, record: Dataset, models: dict, labels: dict) -> No
         f = model(tr.r, sample_rate=record.sample_rate, project_network_output=False).f
         axes[0].plot(tr.t, f, color=f"C{i}", lw=0.8, label=f"{labels[cost]}, trained on the first 80%")
         axes[1].plot(tr.t, f - tr.f, color=f"C{i}", lw=0.8, label=labels[cost])
+    # The derivatives' warm-up at t = 0 (backward differences from the first sample) spikes; keep the scale
+    # on the record.
+    peak = float(np.max(np.abs(tr.f)))
+    axes[0].set_ylim(-1.3 * peak, 1.3 * peak)
+    axes[1].set_ylim(-0.3 * peak, 0.3 * peak)
     for ax in axes:
         ax.axvline(split, color="0.5", ls="--", lw=0.8)
         ax.grid(True)
