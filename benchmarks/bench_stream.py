@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import Target, emit, parser, percentiles, private_domain, table  # noqa: E402
+from common import Target, emit, parser, percentiles, private_domain, ros_client, table  # noqa: E402
 
 TIMER_STREAM = """
 import sys, rclpy
@@ -54,35 +54,26 @@ except (KeyboardInterrupt, ExternalShutdownException):
 
 
 def _collect(n: int, env: dict, start_node, reference) -> np.ndarray:
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import Float64MultiArray
 
     from pgnn_ffw_ros.nodes.qos import STREAM_QOS
 
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=int(env["ROS_DOMAIN_ID"]))
-    node = rclpy.create_node("stream_client", context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
     stamps = []
-    sub = node.create_subscription(Float64MultiArray, "commands",
-                                   lambda m, info: stamps.append(info["source_timestamp"]), STREAM_QOS)
-    stop = start_node()
-    try:
-        deadline = time.monotonic() + 60
-        while sub.get_publisher_count() < 1 and time.monotonic() < deadline:  # matched, not just in the graph
-            ex.spin_once(timeout_sec=0.05)
-        if reference is not None:
-            reference(node, ex)
-        end = time.monotonic() + n / 1000.0 + 10
-        while len(stamps) < n and time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.01)
-    finally:
-        node.destroy_node()
-        ex.shutdown()
-        rclpy.try_shutdown(context=ctx)
-        stop()
+    with ros_client("stream_client", env["ROS_DOMAIN_ID"]) as (node, ex):
+        sub = node.create_subscription(Float64MultiArray, "commands",
+                                       lambda m, info: stamps.append(info["source_timestamp"]), STREAM_QOS)
+        stop = start_node()
+        try:
+            deadline = time.monotonic() + 60
+            while sub.get_publisher_count() < 1 and time.monotonic() < deadline:  # matched, not just in the graph
+                ex.spin_once(timeout_sec=0.05)
+            if reference is not None:
+                reference(node, ex)
+            end = time.monotonic() + n / 1000.0 + 10
+            while len(stamps) < n and time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.01)
+        finally:
+            stop()
     return np.array(stamps, dtype=np.int64)
 
 

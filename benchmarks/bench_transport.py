@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import Target, emit, parser, percentiles, private_domain, table  # noqa: E402
+from common import Target, emit, parser, percentiles, private_domain, ros_client, table  # noqa: E402
 
 ECHO = """
 import rclpy, sys
@@ -85,7 +85,6 @@ def _reference(n: int) -> np.ndarray:
 
 
 def _measure(path: str, n: int, count: int, env: dict, model: Path, log: Path) -> list[float]:
-    import rclpy
     from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import JointTrajectory
 
@@ -102,52 +101,42 @@ def _measure(path: str, n: int, count: int, env: dict, model: Path, log: Path) -
                                 f"use_codec:={'false' if path == 'objects' else 'true'}", "-p", "max_samples:=1000000",
                                 "-p", "project_network_output:=false", env=env, log_path=log)
         stop = node_proc.stop
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=int(env["ROS_DOMAIN_ID"]))
-    node = rclpy.create_node("bench_client", context=ctx)
-    from rclpy.executors import SingleThreadedExecutor
-
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    got = []
+    got, latencies = [], []
     r = _reference(n)
-    if path in ("samples", "floor"):
-        pub = node.create_publisher(Float64MultiArray, "reference_samples", REFERENCE_QOS)
-        sub = node.create_subscription(Float64MultiArray, "feedforward_samples",
-                                       lambda m: got.append(time.perf_counter()), OUTPUT_QOS)
-        msg = array_to_samples(r[:, None])
-    else:
-        pub = node.create_publisher(JointTrajectory, "reference", REFERENCE_QOS)
-        sub = node.create_subscription(JointTrajectory, "feedforward", lambda m: got.append(time.perf_counter()),
-                                       OUTPUT_QOS, raw=True)
-        ns = np.arange(n, dtype=np.int64) * 1_000_000
-        msg = encode_joint_trajectory(stamp_sec=0, stamp_nanosec=0, frame_id="", joint_names=["joint"],
-                                      sec=ns // 10**9, nanosec=ns % 10**9, positions=r[:, None])
-    latencies = []
-    try:
-        deadline = time.monotonic() + 60
-        # Matched both ways (get_publisher_count, not the graph), so that no answer goes out before we listen.
-        while pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1:
-            ex.spin_once(timeout_sec=0.05)
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"{path}: no node (log: {log})")
-        _handshake(ex, lambda: pub.publish(msg), got)
-        for k in range(count + 3):  # the first three warm the node up
-            before = len(got)
-            sent = time.perf_counter()
-            pub.publish(msg)
-            deadline = time.monotonic() + 30
-            while len(got) == before:
-                ex.spin_once(timeout_sec=0.01)
+    with ros_client("bench_client", env["ROS_DOMAIN_ID"]) as (node, ex):
+        try:
+            if path in ("samples", "floor"):
+                pub = node.create_publisher(Float64MultiArray, "reference_samples", REFERENCE_QOS)
+                sub = node.create_subscription(Float64MultiArray, "feedforward_samples",
+                                               lambda m: got.append(time.perf_counter()), OUTPUT_QOS)
+                msg = array_to_samples(r[:, None])
+            else:
+                pub = node.create_publisher(JointTrajectory, "reference", REFERENCE_QOS)
+                sub = node.create_subscription(JointTrajectory, "feedforward",
+                                               lambda m: got.append(time.perf_counter()), OUTPUT_QOS, raw=True)
+                ns = np.arange(n, dtype=np.int64) * 1_000_000
+                msg = encode_joint_trajectory(stamp_sec=0, stamp_nanosec=0, frame_id="", joint_names=["joint"],
+                                              sec=ns // 10**9, nanosec=ns % 10**9, positions=r[:, None])
+            deadline = time.monotonic() + 60
+            # Matched both ways (get_publisher_count, not the graph), so that no answer goes out before we listen.
+            while pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1:
+                ex.spin_once(timeout_sec=0.05)
                 if time.monotonic() > deadline:
-                    raise TimeoutError(f"{path}, N = {n}: message {k} was not answered (log: {log})")
-            if k >= 3:
-                latencies.append(got[-1] - sent)
-    finally:
-        node.destroy_node()
-        ex.shutdown()
-        rclpy.try_shutdown(context=ctx)
-        stop()
+                    raise TimeoutError(f"{path}: no node (log: {log})")
+            _handshake(ex, lambda: pub.publish(msg), got)
+            for k in range(count + 3):  # the first three warm the node up
+                before = len(got)
+                sent = time.perf_counter()
+                pub.publish(msg)
+                deadline = time.monotonic() + 30
+                while len(got) == before:
+                    ex.spin_once(timeout_sec=0.01)
+                    if time.monotonic() > deadline:
+                        raise TimeoutError(f"{path}, N = {n}: message {k} was not answered (log: {log})")
+                if k >= 3:
+                    latencies.append(got[-1] - sent)
+        finally:
+            stop()
     return latencies
 
 

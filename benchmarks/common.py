@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import time
 from dataclasses import dataclass
@@ -93,3 +94,22 @@ def private_domain() -> int:
     if os.environ.get("PGNN_BENCH_DOMAIN"):
         return int(os.environ["PGNN_BENCH_DOMAIN"])
     return random.SystemRandom().randint(102, 200)  # outside the tests' range (20-100)
+
+
+@contextlib.contextmanager
+def ros_client(name: str, domain_id: int):
+    """``(node, executor)`` of a client node on a private Context in ``domain_id``, shut down on exit."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=int(domain_id))
+    node = rclpy.create_node(name, context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    try:
+        yield node, ex
+    finally:
+        node.destroy_node()
+        ex.shutdown()
+        rclpy.try_shutdown(context=ctx)

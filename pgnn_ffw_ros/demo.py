@@ -203,8 +203,10 @@ def _excite(run: _Run) -> Path:
                           f"excitation_moves:={run.settings.moves}")
     c.spin_until(lambda: c.announced["recording_done"], run.settings.timeouts["excite"], "the recording", run.procs)
     run.stop([recorder, reference])
-    seen = len(c.statuses)  # the plant's next status counts every joint state it published
-    c.spin_until(lambda: _plant_count(c, since=seen) is not None, 10, "the plant's status", run.procs)
+    # The plant counts its joint states once it has published the whole excitation: wait for that count,
+    # so that a bag closed early shows as fewer messages than were sent, not as a count of 0.
+    seen = len(c.statuses)
+    c.spin_until(lambda: (_plant_count(c, since=seen) or 0) > 0, 60, "the plant's count of joint states", run.procs)
     sent, got = _plant_count(c, since=seen), _recorded_count(bag)
     if got != sent:
         raise RuntimeError(f"the recording holds {got} of the {sent} joint states the plant published")

@@ -353,3 +353,33 @@ def test_reference_node_publishes_make4_reference(ros):
     ros.spin_until(lambda: got.msgs, 10, "a reference")
     np.testing.assert_array_equal(samples_to_array(got.msgs[0])[:, 0], reference(SIMILAR)[1])
     assert ref.sent == 1
+
+
+def test_a_recording_whose_writes_fail_says_so_and_is_not_announced(ros, tmp_path):
+    """A full disk mid-recording: an ERROR, the lost messages counted, and no recording_done for the trainer."""
+    from pgnn_ffw_ros.nodes.recorder_node import RecorderNode
+
+    recorder = ros.add(RecorderNode, parameters={"out": str(tmp_path / "bag")})
+    written = []
+    real_write = recorder.bag.write
+
+    def write(*item):
+        if len(written) >= 3:
+            raise OSError(28, "No space left on device")
+        written.append(real_write(*item))
+
+    recorder.bag.write = write
+    announced = Collector(ros, String, "recording_done", ANNOUNCE_QOS)
+    pub = ros.node("machine").create_publisher(JointState, "joint_states", STREAM_QOS)
+    ros.spin_until(lambda: recorder._subscribed, 10, "the recorder's subscription")
+    ros.spin_until(lambda: pub.get_subscription_count() >= 1, 10, "the recorder matched")
+    for k in range(10):
+        msg = JointState(name=["joint"], position=[float(k)], velocity=[0.0], effort=[0.0])
+        pub.publish(msg)
+    ros.spin_until(lambda: recorder.lost == 7, 10, "seven messages counted as lost")
+    recorder.finish()
+    ros.spin_for(0.5)
+    assert len(written) == 3 and "No space left on device" in recorder.write_error
+    assert recorder.finished.is_set() and not announced.msgs
+    level, message, _ = recorder._summary()
+    assert level == DiagnosticStatus.ERROR and "7 message(s) lost" in message

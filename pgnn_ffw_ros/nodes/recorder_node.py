@@ -79,6 +79,8 @@ class RecorderNode(Node):
         # The callback only queues: writing to the bag happens in its own thread, so that the executor takes
         # the next message at once and the reader's queue never fills (nodes/qos.py: STREAM_QOS).
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self.write_error: str | None = None  # the first failed write; the bag is then incomplete
+        self.lost = 0
         self._writer = threading.Thread(target=self._drain, name="bag writer", daemon=True)
         self._writer.start()
         self.status = StatusReporter(self, self._summary)
@@ -88,6 +90,9 @@ class RecorderNode(Node):
     def _summary(self):
         counts = dict(self.bag.counts)
         missing = [t for t in self.params.topics if self.resolve_topic_name(t) not in self._subscribed]
+        if self.write_error is not None:
+            return ERROR, f"recording into {self.bag.path} failed: {self.write_error}; {self.lost} message(s) " \
+                          "lost", counts
         level = WARN if missing else OK
         return level, f"recording {sum(counts.values())} message(s) into {self.bag.path}" + (
             f"; waiting for topic(s) {missing}" if missing else ""), counts
@@ -128,8 +133,18 @@ class RecorderNode(Node):
             if item is None:
                 return
             with self._lock:
-                if not self.bag.closed:
+                if self.bag.closed:
+                    continue
+                if self.write_error is not None:
+                    self.lost += 1
+                    continue
+                try:
                     self.bag.write(*item)
+                except Exception as exc:  # a full disk, a removed directory: the bag is incomplete from here
+                    self.write_error, self.lost = f"{type(exc).__name__}: {exc}", 1
+            if self.lost == 1 and self.write_error is not None:
+                self.status.event(ERROR, f"cannot write to {self.bag.path} ({self.write_error}); the recording "
+                                         "is incomplete and will not be announced")
 
     def _close(self) -> None:
         """Write what is queued, then close the bag (once)."""
@@ -146,8 +161,12 @@ class RecorderNode(Node):
         self._close()
         self._timer.cancel()
         total = sum(self.bag.counts.values())
-        self.status.event(OK, f"closed {self.bag.path}: {total} message(s) {dict(self.bag.counts)}")
-        self._pub_done.publish(String(data=str(self.bag.path)))
+        if self.write_error is not None:
+            self.status.event(ERROR, f"closed {self.bag.path} incomplete: {total} message(s) written, {self.lost} "
+                                     f"lost after {self.write_error}; not announced")
+        else:
+            self.status.event(OK, f"closed {self.bag.path}: {total} message(s) {dict(self.bag.counts)}")
+            self._pub_done.publish(String(data=str(self.bag.path)))
         self.finished.set()
 
     def destroy_node(self):
