@@ -11,13 +11,15 @@ objects, ``use_codec: false``), and ``floor``: a bare echo node republishing the
 same Float64MultiArray, the cost of the transport alone.
 
 Every path runs with the shipped Fast DDS profile
-(``config/fastdds_large_messages.xml``, a 32 MB shared-memory segment) and, at
-N = 1e4, also with Fast DDS's defaults, whose 0.5 MB segment is smaller than a
-1e4-point JointTrajectory with four fields.
+(``config/fastdds_large_messages.xml``, a 32 MB shared-memory segment) in the
+node and in the client, each measurement's client in a process of its own,
+and, at N = 1e4, also with Fast DDS's defaults, whose 0.5 MB segment is
+smaller than a 1e4-point JointTrajectory with four fields.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -140,6 +142,20 @@ def _measure(path: str, n: int, count: int, env: dict, model: Path, log: Path) -
     return latencies
 
 
+def _measure_in_a_process(path: str, n: int, count: int, env: dict, model: Path, stem: Path) -> list[float]:
+    """:func:`_measure` with the client in a process of its own, under ``env``.
+
+    Fast DDS reads its XML profile once per process, so a client that is to
+    send through the profile's transport (or through the default one) must
+    start with that environment, like the node it talks to.
+    """
+    out = stem.with_suffix(".json")
+    cmd = [sys.executable, __file__, "--measure", path, str(n), str(count), str(model), str(stem.with_suffix(".log")),
+           str(out)]
+    subprocess.run(cmd, env=env, check=True, timeout=30 + count * 5)
+    return json.loads(out.read_text())
+
+
 PROFILE = Path(__file__).resolve().parents[1] / "config" / "fastdds_large_messages.xml"
 
 
@@ -161,8 +177,8 @@ def main(argv=None) -> list[Target]:
     with tempfile.TemporaryDirectory() as d:
         model = _model(Path(d))
         for transport, path, size in plan:
-            results[(transport, path, size)] = percentiles(_measure(
-                path, size, count, transports[transport], model, Path(d) / f"{transport}-{path}{size}.log"))
+            results[(transport, path, size)] = percentiles(_measure_in_a_process(
+                path, size, count, transports[transport], model, Path(d) / f"{transport}-{path}{size}"))
     rows = [[transport, path, f"{size:,}", *(f"{results[key][q] * 1e3:.2f}" for q in ("p50", "p99", "max"))]
             for key in results for transport, path, size in [key]]
     print(table(["Fast DDS", "path", "samples", "p50 [ms]", "p99 [ms]", "max [ms]"], rows))
@@ -193,4 +209,8 @@ def main(argv=None) -> list[Target]:
 
 
 if __name__ == "__main__":
+    if sys.argv[1:2] == ["--measure"]:
+        path, n, count, model, log, out = sys.argv[2:8]
+        Path(out).write_text(json.dumps(_measure(path, int(n), int(count), dict(os.environ), Path(model), Path(log))))
+        sys.exit(0)
     sys.exit(emit(main))

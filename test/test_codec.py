@@ -161,3 +161,31 @@ def test_a_long_trajectory_is_decoded_without_per_point_work():
     np.testing.assert_array_equal(d.positions[:, 0], np.arange(n))
     with pytest.raises(CodecError, match="more than max_samples"):
         decode_joint_trajectory(data, max_points=n - 1)
+
+
+def test_trajectories_longer_than_a_copy_block_round_trip_byte_for_byte():
+    """Copies in blocks of points: every field of every block, for both layouts (steady, first point apart)."""
+    from pgnn_ffw_ros.nodes import trajectory_codec
+
+    n, names, counts = 2 * trajectory_codec._BLOCK_POINTS + 3, ["j0", "j1"], (2, 0, 2, 1)
+    rng = np.random.default_rng(0)
+    arrays = [rng.standard_normal((n, c)) for c in counts]
+    times = [(k // 1000, (k % 1000) * 1_000_000) for k in range(n)]
+    points = [([a[k].tolist() for a in arrays], times[k]) for k in range(n)]
+    layouts = set()
+    for frame in ("", "abcd"):
+        ref_bytes, mask = reference_cdr((0, 0), frame, names, points)
+        ros_bytes = serialize_message(_message((0, 0), frame, names, points))
+        ours = encode_joint_trajectory(stamp_sec=0, stamp_nanosec=0, frame_id=frame, joint_names=names,
+                                       sec=[t[0] for t in times], nanosec=[t[1] for t in times],
+                                       **dict(zip(FIELDS, arrays)))
+        assert ours == ref_bytes
+        assert bytes(np.frombuffer(ros_bytes[:len(ours)], np.uint8)[mask]) == \
+            bytes(np.frombuffer(ours, np.uint8)[mask])
+        decoded = decode_joint_trajectory(ros_bytes)
+        for name, a in zip(FIELDS, arrays):
+            np.testing.assert_array_equal(getattr(decoded, name), a)
+        assert decoded.sec.tolist() == [t[0] for t in times] and decoded.nanosec.tolist() == [t[1] for t in times]
+        names_end = 8 + 4 + -(-(len(frame) + 1) // 4) * 4 + 4 + 2 * 8  # stamp, frame_id, "j0", "j1" (padded)
+        layouts.add(len(trajectory_codec._runs(names_end + 4, n, counts)[0]))  # after the points count
+    assert layouts == {1, 2}  # both layouts were exercised

@@ -26,7 +26,7 @@ from .costs import cost_spec
 from .errors import SignalError, TrainingConfigError
 from .projection import ModelSpaceProjector
 from .signals import (DERIVATIVE_NAMES, Basis, check_full_rank, check_sample_rate, check_signal, derivative_order,
-                      discrete_derivatives, regressor)
+                      discrete_derivatives, regressor_of_derivatives)
 from .timebase import check_rate
 
 __all__ = [
@@ -39,6 +39,7 @@ __all__ = [
     "FeedforwardFilter",
     "FeedforwardOutput",
     "network_inputs",
+    "inputs_of_derivatives",
 ]
 
 #: Activation functions ``σ`` of Definition 2.
@@ -59,9 +60,13 @@ def network_inputs(reference, sample_rate: float, names: Sequence[str]) -> np.nd
     The array is a transposed (Fortran-ordered) view: the network normalises it
     and transposes it back, so its feature-major products read contiguous rows.
     """
-    order = max(derivative_order(n) for n in names)
-    d = discrete_derivatives(reference, sample_rate, order)
-    return d[[derivative_order(n) for n in names]].T
+    return inputs_of_derivatives(discrete_derivatives(reference, sample_rate, max(derivative_order(n) for n in names)),
+                                 names)
+
+
+def inputs_of_derivatives(derivatives: np.ndarray, names: Sequence[str]) -> np.ndarray:
+    """:func:`network_inputs` from the rows of :func:`~pgnn_ffw_ros.core.signals.discrete_derivatives`."""
+    return derivatives[[derivative_order(n) for n in names]].T
 
 
 def _linear(n_in: int, n_out: int, *, bias: bool, generator: torch.Generator | None) -> nn.Linear:
@@ -281,15 +286,17 @@ class FeedforwardFilter:
                        expected_what="the model was trained", error=SignalError)
         # N > N_θ as in Assumption 3: a shorter "trajectory" is not a reference.
         r = check_signal(reference, name="reference", min_length=self.basis.size + 1)
-        M = regressor(r, self.sample_rate, self.basis)
+        names = self.network_input_names
+        # One pass of eq. (3) serves both M(r) and the network's inputs.
+        d = discrete_derivatives(r, self.sample_rate, max([self.basis.max_order, *map(derivative_order, names)]))
+        M = regressor_of_derivatives(d, self.basis)
         with np.errstate(over="ignore", invalid="ignore"):
             f_M = M @ self.theta
         if self.network is None:
             f_C = np.zeros_like(f_M)
         else:
-            x = torch.from_numpy(network_inputs(r, self.sample_rate, self.network.input_names))
             with torch.no_grad():
-                c = self.network(x)
+                c = self.network(torch.from_numpy(inputs_of_derivatives(d, names)))
                 if self.projects(project_network_output):
                     check_full_rank(M, self.basis)
                     c = ModelSpaceProjector([M]).project_out_model_space(c)

@@ -30,6 +30,7 @@ __all__ = [
     "Basis",
     "discrete_derivatives",
     "regressor",
+    "regressor_of_derivatives",
     "check_signal",
     "check_sample_rate",
     "check_full_rank",
@@ -182,6 +183,11 @@ class Basis:
         return ",".join(self.names)
 
 
+def regressor_of_derivatives(derivatives: np.ndarray, basis: Basis) -> np.ndarray:
+    """``M(r)`` of eq. (13) from the rows of :func:`discrete_derivatives` (up to ``basis.max_order`` at least)."""
+    return np.stack([_column(n, derivatives) for n in basis.names], axis=1)
+
+
 def _column(name: str, derivatives: np.ndarray) -> np.ndarray:
     if name == "1":
         return np.ones(derivatives.shape[1])
@@ -211,8 +217,7 @@ def regressor(reference, sample_rate: float, basis: "Basis | Sequence[str] | str
     numpy.ndarray, shape (N, N_θ)
     """
     basis = Basis.parse(basis)
-    d = discrete_derivatives(reference, sample_rate, basis.max_order)
-    M = np.stack([_column(n, d) for n in basis.names], axis=1)
+    M = regressor_of_derivatives(discrete_derivatives(reference, sample_rate, basis.max_order), basis)
     if min_rank_check:
         check_full_rank(M, basis)
     return M

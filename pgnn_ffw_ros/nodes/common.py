@@ -9,7 +9,8 @@
   (:mod:`~pgnn_ffw_ros.core.errors`): 2 for a usage error, 1 for bad data;
 * Ctrl-C or an external shutdown ends it with status 0.  Signals are ignored
   from then on, so a second SIGINT (``ros2 launch`` forwards the one the
-  terminal already sent) cannot interrupt the cleanup with a traceback.
+  terminal already sent) cannot interrupt the cleanup with a traceback;
+* the process keeps freed memory for reuse (:func:`reuse_freed_memory`).
 
 :func:`guarded` wraps a callback so that nothing it raises kills the node: a
 :class:`~pgnn_ffw_ros.core.errors.PGNNError` is the caller's to report, and
@@ -18,7 +19,9 @@ anything else is reported as an internal error, in one line.
 
 from __future__ import annotations
 
+import ctypes
 import functools
+import os
 import signal
 import sys
 
@@ -28,7 +31,38 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, Si
 
 from ..core.errors import INTERNAL_ERROR_STATUS, USAGE_ERROR_STATUS, PGNNError
 
-__all__ = ["run_node", "guarded", "ignore_signals"]
+__all__ = ["run_node", "guarded", "ignore_signals", "reuse_freed_memory"]
+
+#: glibc ``mallopt`` settings of :func:`reuse_freed_memory`: blocks below 32 MB come from the heap,
+#: and up to 256 MB of freed heap is kept rather than returned to the system.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_MMAP_THRESHOLD_BYTES = 32 << 20
+_TRIM_THRESHOLD_BYTES = 256 << 20
+
+
+def reuse_freed_memory() -> bool:
+    """Have glibc reuse freed large blocks instead of mapping fresh pages for every message.
+
+    By default glibc gives every block of more than 128 kB its own mapping and
+    unmaps it when freed, so each large message (a 1e5-sample reference is
+    0.8 MB, its JointTrajectory answer 7 MB) and each temporary array of the
+    filter pays a page fault per 4 kB, on every message: at N = 1e5 that was
+    most of the JointTrajectory encoder's time.  Kept on the heap, the same
+    memory serves the next message.  The resident set then stays at its high
+    water mark, which a node serving references of a bounded size reaches
+    after the first ones.  Nothing is changed where the C library is not
+    glibc, or where ``MALLOC_MMAP_THRESHOLD_``, ``MALLOC_TRIM_THRESHOLD_`` or
+    ``GLIBC_TUNABLES`` already say how to allocate.  Returns whether it applied.
+    """
+    if not sys.platform.startswith("linux") or any(
+            v in os.environ for v in ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_", "GLIBC_TUNABLES")):
+        return False
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):  # not glibc (musl has no mallopt)
+        return False
+    return bool(mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_BYTES)) and bool(
+        mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD_BYTES))
 
 
 def ignore_signals() -> None:
@@ -43,6 +77,7 @@ def ignore_signals() -> None:
 def run_node(node_class, args=None, *, threads: int = 1) -> int:
     """Init, spin until Ctrl-C or shutdown, and clean up; returns the exit status."""
     name = getattr(node_class, "default_name", node_class.__name__)
+    reuse_freed_memory()
     rclpy.init(args=args)
     node, status = None, 0
     try:
