@@ -133,6 +133,11 @@ class _Background(threading.Thread):
 _CLAIMS: dict = {}
 
 
+def pytest_collection_modifyitems(session, config, items):
+    """The tests of the claims last (in their order): every other test overlaps the trainings they wait for."""
+    items.sort(key=lambda item: "claims" in getattr(item, "fixturenames", ()))
+
+
 def pytest_collection_finish(session):
     """Start the claims trainings as soon as a selected test needs them, so that they overlap the others."""
     if any("claims" in getattr(item, "fixturenames", ()) for item in session.items):
