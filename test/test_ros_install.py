@@ -171,6 +171,7 @@ def test_bad_parameters_stop_the_process_with_one_line(ros_env, tmp_path):
         assert len(lines) == 1 and lines[0].startswith(f"{exe}: "), log
 
 
+@pytest.mark.slow  # real-time runs of several node processes
 def test_a_second_sigint_during_shutdown_ends_every_node_cleanly(ros_env, tmp_path):
     """`ros2 launch` forwards the terminal's SIGINT, so each node gets two: exit 0, no traceback."""
     procs = [NodeProcess(exe, "--params-file", PARAMS, "-p", "out:=" + str(tmp_path / "bag"), env=ros_env,

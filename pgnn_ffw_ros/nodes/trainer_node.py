@@ -99,7 +99,8 @@ class TrainerNode(Node):
         return self.configuration()[2].dataset_path
 
     def busy(self) -> bool:
-        return self._worker is not None and self._worker.is_alive()
+        """Whether a training runs: started, and its result not yet final (the worker may still be returning)."""
+        return self.last_result["state"] == "running"
 
     def start_training(self, dataset_path: str | None = None) -> tuple[bool, str]:
         """Start a training in the worker thread; ``(started, reason)``."""
@@ -147,16 +148,19 @@ class TrainerNode(Node):
             save_model(model, model_path)
         except Exception as exc:  # every failure is reported, whatever its type
             kind = "" if isinstance(exc, PGNNError) else f"internal error: {type(exc).__name__}: "
-            self.last_result = {"state": "failed", "message": f"{kind}{exc}", "dataset": dataset_path}
-            self.status.event(ERROR, f"training failed: {kind}{exc}")
+            with self._lock:
+                self.last_result = {"state": "failed", "message": f"{kind}{exc}", "dataset": dataset_path}
+                self.status.event(ERROR, f"training failed: {kind}{exc}")
             return
         st = model.metadata["training"]
         msg = (f"trained {opts.cost} in {st['seconds']:.1f} s, final loss {st['final_loss']:.6g}, "
                f"θ = {model.theta_by_name}; wrote {model_path}")
-        self.last_result = {"state": "succeeded", "message": msg, "theta": model.theta_by_name,
-                            "model_path": model_path, "dataset": dataset_path}
-        self.status.event(OK, msg)
-        self._pub_updated.publish(String(data=model_path))
+        # Under the lock: no next training starts before this one's result and announcement are out.
+        with self._lock:
+            self.last_result = {"state": "succeeded", "message": msg, "theta": model.theta_by_name,
+                                "model_path": model_path, "dataset": dataset_path}
+            self.status.event(OK, msg)
+            self._pub_updated.publish(String(data=model_path))
 
 
 def main(args=None):
