@@ -47,3 +47,4 @@ def test_a_malloc_setting_of_the_user_is_left_alone():
     applied, faults = _probe(MALLOC_MMAP_THRESHOLD_="131072")
     assert not applied
     assert faults > 1000  # glibc's own behaviour: every large block mapped afresh
+    assert not _probe(MALLOC_ARENA_MAX="2")[0] and not _probe(GLIBC_TUNABLES="glibc.malloc.tcache_count=0")[0]

@@ -110,3 +110,33 @@ def test_the_defaults_rule_qualifies_only_never_much_worse_and_sometimes_better(
     assert not by_key["no_r"]["qualifies"]  # 5% worse, never better
     assert by_key["region_auto"]["qualifies"]
     assert not by_key["lam_auto"]["qualifies"] and by_key["lam_auto"]["worst_ratio"] == pytest.approx(1.2)
+
+
+def test_each_family_of_references_has_the_shape_it_is_named_for():
+    from pgnn_ffw_ros.core.errors import ReferenceProfileError
+    from pgnn_ffw_ros.core.plant import StribeckPlant
+    from pgnn_ffw_ros.study.families import family_dataset
+
+    fs = 1000.0
+    for family in FAMILIES:
+        ds = family_dataset(family, StribeckPlant(), n=4, seed=3, sample_rate=fs)
+        assert len(ds.trajectories) == 4
+        for tr in ds.trajectories:
+            v = np.diff(tr.r) * fs
+            assert np.all(np.isfinite(tr.f)) and abs(v[0]) < 1e-9 and abs(v[-1]) < 1e-9, family  # rest at both ends
+            moving = np.abs(v) > 1e-6
+            starts = np.flatnonzero(moving[1:] & ~moving[:-1])  # rest → motion
+            if family == "one_directional":
+                assert np.all(v >= -1e-9) or np.all(v <= 1e-9)
+                assert starts.size == 1
+            elif family == "with_rests":
+                assert starts.size == 3  # three moves, each from rest
+            elif family == "back_and_forth":
+                assert abs(tr.r[-1] - tr.r[0]) < 1e-9 and v.max() > 0 > v.min()
+            elif family == "sinusoidal":
+                assert abs(tr.r[-1]) < 1e-9 and tr.r.min() >= -1e-12
+    moves = family_dataset("one_directional", StribeckPlant(), n=8).trajectories
+    directions = {np.sign(t.r[-1] - t.r[0]) for t in moves}
+    assert directions == {-1.0, 1.0}  # the direction is drawn per reference
+    with pytest.raises(ReferenceProfileError, match="sinusoidal"):
+        family_dataset("zigzag", StribeckPlant(), n=1)

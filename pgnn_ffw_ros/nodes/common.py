@@ -51,11 +51,11 @@ def reuse_freed_memory() -> bool:
     memory serves the next message.  The resident set then stays at its high
     water mark, which a node serving references of a bounded size reaches
     after the first ones.  Nothing is changed where the C library is not
-    glibc, or where ``MALLOC_MMAP_THRESHOLD_``, ``MALLOC_TRIM_THRESHOLD_`` or
-    ``GLIBC_TUNABLES`` already say how to allocate.  Returns whether it applied.
+    glibc, or where a ``MALLOC_*`` variable or ``GLIBC_TUNABLES`` already says
+    how to allocate.  Returns whether it applied.
     """
-    if not sys.platform.startswith("linux") or any(
-            v in os.environ for v in ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_", "GLIBC_TUNABLES")):
+    if not sys.platform.startswith("linux") or "GLIBC_TUNABLES" in os.environ or any(
+            name.startswith("MALLOC_") for name in os.environ):
         return False
     try:
         mallopt = ctypes.CDLL(None).mallopt

@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.data import Dataset, Trajectory
+from ..core.errors import ReferenceProfileError
 from ..core.plant import StribeckPlant
 from ..core.references import MoveBounds, point_to_point
 from ..scenario import SIMILAR, dataset_bounds
@@ -64,7 +65,7 @@ def family_reference(family: str, b: MoveBounds, fs: float, *, signs=(1.0, -1.0,
         return np.concatenate(pieces)
     if family == "sinusoidal":
         return _sinusoid(b, fs)
-    raise ValueError(f"unknown family {family!r}; the families are {list(FAMILIES)}")
+    raise ReferenceProfileError(f"unknown family {family!r}; the families are {list(FAMILIES)}")
 
 
 def family_dataset(family: str, plant: StribeckPlant, *, n: int = 9, seed: int = 0,
