@@ -120,7 +120,9 @@ def test_random_joint_trajectories_are_answered_finite_or_rejected(node, msg):
         from pgnn_ffw_ros.nodes.trajectory_codec import decode_joint_trajectory
 
         (out,) = node.published
-        assert np.all(np.isfinite(decode_joint_trajectory(out).effort))
+        answer = decode_joint_trajectory(out)
+        for field in (answer.positions, answer.velocities, answer.accelerations, answer.effort):
+            assert field.size and np.all(np.isfinite(field))
 
 
 @SETTINGS
