@@ -100,3 +100,38 @@ def test_gradcheck_through_the_network():
 
     ps = tuple(p.detach().clone().requires_grad_(True) for p in params)
     assert torch.autograd.gradcheck(g, ps)
+
+
+def test_network_is_definition_2_with_its_normalisation_inside():
+    """``C_φ(x) = W_L σ(W_1 σ(W_0 (x − μ)/s + b_0) + b_1)``, written out, for each activation.
+
+    Inference folds ``μ, s`` into the first layer and training normalises its
+    data once (``forward_normalised``): both must be this one function.
+    """
+    from pgnn_ffw_ros.core.model import ACTIVATIONS, Approximator
+
+    rng = np.random.default_rng(3)
+    x = rng.standard_normal((257, 3)) * [0.2, 3.0, 40.0] + [0.5, -1.0, 7.0]
+    mean, scale = x.mean(axis=0) + [0.1, -0.3, 2.0], x.std(axis=0) * [0.7, 1.9, 3.1]
+    sigma = {"tanh": np.tanh, "relu": lambda v: np.maximum(v, 0.0), "sigmoid": lambda v: 1 / (1 + np.exp(-v))}
+    assert set(sigma) == set(ACTIVATIONS)
+    for name, act in sigma.items():
+        net = Approximator(3, (5, 4), name, input_mean=mean, input_scale=scale,
+                           generator=torch.Generator().manual_seed(1))
+        w0, b0, w1, b1, wl = (p.detach().numpy() for p in net.parameters())
+        expected = (wl @ act(w1 @ act(w0 @ ((x - mean) / scale).T + b0[:, None]) + b1[:, None]))[0]
+        with torch.no_grad():
+            xt = torch.from_numpy(x)
+            np.testing.assert_allclose(net(xt).numpy(), expected, rtol=1e-12, atol=1e-13)
+            np.testing.assert_allclose(net.forward_normalised(net.normalise(xt)).numpy(), expected,
+                                       rtol=1e-12, atol=1e-13)
+            np.testing.assert_allclose(net.last_hidden(xt).numpy(), act(w1 @ act(w0 @ ((x - mean) / scale).T
+                                                                                + b0[:, None]) + b1[:, None]),
+                                       rtol=1e-12, atol=1e-13)
+
+    # and the gradient in the parameters passes through the folded normalisation
+    from torch.func import functional_call
+
+    names = [n for n, _ in net.named_parameters()]
+    ps = tuple(p.detach().clone().requires_grad_(True) for p in net.parameters())
+    assert torch.autograd.gradcheck(lambda *q: functional_call(net, dict(zip(names, q)), (xt[:20],)).sum(), ps)

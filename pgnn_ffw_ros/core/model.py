@@ -155,10 +155,13 @@ class Approximator(nn.Module):
 
     def hidden_of_normalised(self, z: torch.Tensor) -> torch.Tensor:
         """The last hidden layer on normalised, feature-major inputs ``z`` (n_inputs × N): ``(width, N)``."""
-        h = z
+        first = self.layers[0]
+        return self._hidden_after_first(torch.addmm(first.bias.unsqueeze(1), first.weight, z))
+
+    def _hidden_after_first(self, h: torch.Tensor) -> torch.Tensor:
         # Feature-major (width × N) products: with widths of 3-5 and N ~ 5e4,
         # one float64 GEMM is ~17x faster this way round than on (N × width).
-        for layer in itertools.islice(self.layers, len(self.layers) - 1):  # no list per call: this is the hot path
+        for layer in itertools.islice(self.layers, 1, len(self.layers) - 1):  # no list per call: the hot path
             h = torch.addmm(layer.bias.unsqueeze(1), layer.weight, h) if isinstance(layer, nn.Linear) else layer(h)
         return h
 
@@ -167,12 +170,19 @@ class Approximator(nn.Module):
         return ((inputs - self.input_mean) / self.input_scale).T.contiguous()
 
     def last_hidden(self, inputs: torch.Tensor) -> torch.Tensor:
-        """The last hidden layer's activations, feature-major: shape ``(width, N)``.
+        r"""The last hidden layer's activations, feature-major: shape ``(width, N)``.
 
         ``C_φ(x) = W_L h(x)``, so for fixed hidden layers the network output is
         linear in ``W_L`` (used by the closed-form output-layer step of training).
+        The normalisation is folded into the first layer,
+
+        .. math:: W_0 \frac{x - \mu}{s} + b_0 = (W_0 D)\,x + (b_0 - W_0 D \mu),\qquad D = \mathrm{diag}(1/s),
+
+        so the raw inputs are read once, with no normalised copy of them.
         """
-        return self.hidden_of_normalised(((inputs - self.input_mean) / self.input_scale).T)
+        first = self.layers[0]
+        w = first.weight / self.input_scale
+        return self._hidden_after_first(torch.addmm((first.bias - w @ self.input_mean).unsqueeze(1), w, inputs.T))
 
     def forward(self, inputs: torch.Tensor) -> torch.Tensor:
         """Network output for each row of ``inputs`` (N×n_inputs), shape ``(N,)``."""
