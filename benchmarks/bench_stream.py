@@ -7,7 +7,12 @@
 feedforward_node (its own process, ``stream_rate_hz: 1000``) plays a 12 s
 reference out on ``commands``; the client records each message's source
 timestamp and measures 10 s of intervals, once with the pacing thread sleeping
-between ticks (the default) and once with ``stream_busy_wait: true``.  The
+between ticks (the default), once with ``stream_busy_wait: true``, and once
+busy-waiting with ``commands`` made best effort by the standard QoS override
+(``qos_overrides./commands.publisher.reliability``; the client's reader is best
+effort too).  A reliable writer's ``publish`` sometimes blocks for 1.5-4.5 ms
+(acknowledgement processing in Fast DDS, measured on the 2-core machine), which
+delays that tick and the next; best effort has no acknowledgements.  The
 baseline, in the same run, is an rclpy timer of 1 ms in the executor, popping
 one sample per tick (a bare node doing only that).  A sample counts as missed
 when it is not received, or sent more than 0.5 ms after its slot (an interval
@@ -53,15 +58,18 @@ except (KeyboardInterrupt, ExternalShutdownException):
 """
 
 
-def _collect(n: int, env: dict, start_node, reference) -> np.ndarray:
+def _collect(n: int, env: dict, start_node, reference, *, best_effort: bool = False) -> np.ndarray:
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray
 
     from pgnn_ffw_ros.nodes.qos import STREAM_QOS
 
+    qos = QoSProfile(depth=n, reliability=ReliabilityPolicy.BEST_EFFORT) if best_effort else STREAM_QOS
+
     stamps = []
     with ros_client("stream_client", env["ROS_DOMAIN_ID"]) as (node, ex):
         sub = node.create_subscription(Float64MultiArray, "commands",
-                                       lambda m, info: stamps.append(info["source_timestamp"]), STREAM_QOS)
+                                       lambda m, info: stamps.append(info["source_timestamp"]), qos)
         stop = start_node()
         try:
             deadline = time.monotonic() + 60
@@ -116,10 +124,12 @@ def main(argv=None) -> list[Target]:
 
         model = _model(Path(d))
 
-        def start_node(busy_wait: bool):
+        def start_node(busy_wait: bool, best_effort: bool = False):
+            qos = ["-p", "qos_overrides./commands.publisher.reliability:=best_effort"] if best_effort else []
+
             def start():
                 p = NodeProcess("feedforward_node", "-p", f"model_path:={model}", "-p", "stream_rate_hz:=1000.0",
-                                "-p", f"stream_busy_wait:={str(busy_wait).lower()}",
+                                "-p", f"stream_busy_wait:={str(busy_wait).lower()}", *qos,
                                 "-p", "project_network_output:=false", env=env, log_path=Path(d) / "ff.log")
                 return p.stop
             return start
@@ -131,14 +141,16 @@ def main(argv=None) -> list[Target]:
         timer = _summary(_collect(n, env, start_timer, None), n, skip)
         sleeping = _summary(_collect(n, env, start_node(False), _send_reference(n)), n, skip)
         busy = _summary(_collect(n, env, start_node(True), _send_reference(n)), n, skip)
+        busy_be = _summary(_collect(n, env, start_node(True, True), _send_reference(n), best_effort=True), n, skip)
     rows = [[name, *(f"{s[q]:.3f}" for q in ("p1", "p50", "p99", "max")), s["missed"],
              f"{s['received']}/{s['expected']}"]
             for name, s in (("rclpy timer (baseline)", timer), ("pacing thread, sleeping (default)", sleeping),
-                            ("pacing thread, stream_busy_wait", busy))]
+                            ("pacing thread, stream_busy_wait", busy),
+                            ("pacing thread, stream_busy_wait, best-effort commands", busy_be))]
     print(table(["mechanism", "p1 [ms]", "p50 [ms]", "p99 [ms]", "max [ms]", "intervals > 1.5 ms", "received"],
                 rows))
     targets = []
-    for label, s in (("default", sleeping), ("busy wait", busy)):
+    for label, s in (("default", sleeping), ("busy wait", busy), ("busy wait, best effort", busy_be)):
         targets += [Target(f"1 kHz stream ({label}): p1 and p99 interval within ±0.5 ms of 1 ms",
                            f"{s['p1']:.3f}–{s['p99']:.3f} ms (timer: {timer['p1']:.3f}–{timer['p99']:.3f} ms)",
                            abs(s["p99"] - 1.0) <= 0.5 and abs(s["p1"] - 1.0) <= 0.5),

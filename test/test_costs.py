@@ -125,9 +125,8 @@ def test_network_is_definition_2_with_its_normalisation_inside():
             np.testing.assert_allclose(net(xt).numpy(), expected, rtol=1e-12, atol=1e-13)
             np.testing.assert_allclose(net.forward_normalised(net.normalise(xt)).numpy(), expected,
                                        rtol=1e-12, atol=1e-13)
-            np.testing.assert_allclose(net.last_hidden(xt).numpy(), act(w1 @ act(w0 @ ((x - mean) / scale).T
-                                                                                + b0[:, None]) + b1[:, None]),
-                                       rtol=1e-12, atol=1e-13)
+            hidden = act(w1 @ act(w0 @ ((x - mean) / scale).T + b0[:, None]) + b1[:, None])
+            np.testing.assert_allclose(net.last_hidden(xt).numpy(), hidden, rtol=1e-12, atol=1e-13)
 
     # and the gradient in the parameters passes through the folded normalisation
     from torch.func import functional_call

@@ -148,6 +148,9 @@ BAD_PARAMETERS = [
     ("plant_node", ["mass:=0.0"], "parameter mass must be > 0"),
     ("plant_node", ["mass:=abc"], "parameter mass must be a number"),
     ("reference_node", ["max_velocity:=1e-9"], "max_samples"),
+    ("feedforward_node", ["qos_overrides./commands.publisher.reliability:=sometimes"], "`reliability`: `sometimes`"),
+    ("plant_node", ["qos_overrides./joint_states.publisher.depth:=deep"],
+     "qos_overrides./joint_states.publisher.depth"),
 ]
 
 

@@ -11,6 +11,7 @@ rclpy = pytest.importorskip("rclpy")
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray, Header, String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
@@ -24,7 +25,7 @@ from pgnn_ffw_ros.nodes.conversions import (array_to_samples, array_to_trajector
                                             trajectory_to_array)
 from pgnn_ffw_ros.nodes.feedforward_node import FeedforwardNode  # noqa: E402
 from pgnn_ffw_ros.nodes.plant_node import PlantNode  # noqa: E402
-from pgnn_ffw_ros.nodes.qos import ANNOUNCE_QOS, STREAM_QOS  # noqa: E402
+from pgnn_ffw_ros.nodes.qos import ANNOUNCE_QOS, DEPTH, STREAM_QOS  # noqa: E402
 from pgnn_ffw_ros.nodes.reference_node import ReferenceNode  # noqa: E402
 from pgnn_ffw_ros.nodes.trainer_node import TrainerNode  # noqa: E402
 from pgnn_ffw_ros.scenario import SIMILAR, reference  # noqa: E402
@@ -267,6 +268,34 @@ def test_streaming_plays_every_setpoint_in_order(ros, trained_models, busy_wait)
     assert len(cmds.msgs) == 300 and len(cmds.msgs[0].data) == 1
     expected = load_model(trained_models["model"])(r[:300]).f
     np.testing.assert_allclose([m.data[0] for m in cmds.msgs], expected, atol=1e-12)
+
+
+def test_qos_overrides_per_topic_the_ros_way(ros, trained_models):
+    """``qos_overrides.<topic>.publisher.…`` makes one topic best effort; other topics and the shared profile don't."""
+    ns = ros.namespace
+    key = f"qos_overrides.{ns}/commands.publisher."
+    ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"]), "stream_rate_hz": 1000.0,
+                                              key + "reliability": "best_effort", key + "depth": 7})
+    graph = {topic: [i.qos_profile.reliability for i in ff.get_publishers_info_by_topic(f"{ns}/{topic}")]
+             for topic in ("commands", "feedforward", "feedforward_samples")}
+    assert graph == {"commands": [ReliabilityPolicy.BEST_EFFORT], "feedforward": [ReliabilityPolicy.RELIABLE],
+                     "feedforward_samples": [ReliabilityPolicy.RELIABLE]}
+    assert ff.get_parameter(key + "depth").value == 7
+    assert STREAM_QOS.reliability == ReliabilityPolicy.RELIABLE and STREAM_QOS.depth == DEPTH
+    res = ff.set_parameters([Parameter(key + "reliability", value="reliable")])
+    assert not res[0].successful and "read-only" in res[0].reason
+    # and the stream reaches a best-effort reader, every sample in order
+    tester = ros.node("tester")
+    pub = tester.create_publisher(JointTrajectory, "reference", 10)
+    cmds = Collector(ros, Float64MultiArray, "commands",
+                     QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT))
+    ros.wait_for_subscribers(pub, 1)
+    ros.spin_until(lambda: cmds.sub.get_publisher_count() == 1, 10, "the best-effort reader matched")
+    _, r = reference(SIMILAR)
+    pub.publish(_traj(r[:200], 1000.0, 1))
+    ros.spin_until(lambda: len(cmds.msgs) >= 200, 20, "200 streamed commands")
+    np.testing.assert_allclose([m.data[0] for m in cmds.msgs], load_model(trained_models["model"])(r[:200]).f,
+                               atol=1e-12)
 
 
 def test_the_components_are_published_to_a_listener_and_add_up(ros, trained_models):

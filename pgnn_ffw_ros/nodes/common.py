@@ -28,6 +28,7 @@ import sys
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.qos_overriding_options import InvalidQosOverridesError
 
 from ..core.errors import INTERNAL_ERROR_STATUS, USAGE_ERROR_STATUS, PGNNError
 
@@ -74,6 +75,15 @@ def ignore_signals() -> None:
             pass
 
 
+def is_qos_override_error(exc: BaseException) -> bool:
+    """Whether ``exc`` is rclpy refusing a ``qos_overrides.…`` parameter (a usage error, not a bug).
+
+    rclpy raises a bare ``RuntimeError`` for a policy value it cannot parse.
+    """
+    return isinstance(exc, InvalidQosOverridesError) or (
+        isinstance(exc, RuntimeError) and str(exc).startswith("Unexpected QoS override"))
+
+
 def run_node(node_class, args=None, *, threads: int = 1) -> int:
     """Init, spin until Ctrl-C or shutdown, and clean up; returns the exit status."""
     name = getattr(node_class, "default_name", node_class.__name__)
@@ -93,9 +103,13 @@ def run_node(node_class, args=None, *, threads: int = 1) -> int:
     except ParameterException as exc:  # a parameter of the wrong type, before our own check could run
         print(f"{name}: bad parameter: {exc}", file=sys.stderr)
         status = USAGE_ERROR_STATUS
-    except Exception as exc:  # a bug: still one line, and a status that says so
-        print(f"{name}: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
-        status = INTERNAL_ERROR_STATUS
+    except Exception as exc:
+        if is_qos_override_error(exc):
+            print(f"{name}: bad parameter: {exc}", file=sys.stderr)
+            status = USAGE_ERROR_STATUS
+        else:  # a bug: still one line, and a status that says so
+            print(f"{name}: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+            status = INTERNAL_ERROR_STATUS
     finally:
         ignore_signals()
         try:

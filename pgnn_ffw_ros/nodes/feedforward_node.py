@@ -55,7 +55,7 @@ from .conversions import (MessageError, array_to_samples, components_message, de
                           message_from_decoded, reference_values, samples_to_array)
 from .pacing import Pacer
 from .parameters import check_update, declare_options, read_options
-from .qos import ANNOUNCE_QOS, OUTPUT_QOS, REFERENCE_QOS, STREAM_QOS
+from .qos import ANNOUNCE_QOS, OUTPUT_QOS, REFERENCE_QOS, STREAM_QOS, overridable
 from .status import ERROR, OK, WARN, Counters, StatusReporter
 from .trajectory_codec import DecodedTrajectory, UnsupportedEncoding, decode_joint_trajectory, encode_joint_trajectory
 
@@ -124,14 +124,16 @@ class FeedforwardNode(Node):
         self._paths: dict[str, str] = {}
         self.counts = Counters("received", "answered", "rejected", "late", "fallback")
         self.status = StatusReporter(self, self._summary)
-        self._pub_traj = self.create_publisher(JointTrajectory, "feedforward", OUTPUT_QOS)
-        self._pub_samples = self.create_publisher(Float64MultiArray, "feedforward_samples", OUTPUT_QOS)
-        self._pub_components = self.create_publisher(Float64MultiArray, "feedforward_components", OUTPUT_QOS)
-        self._pub_commands = self.create_publisher(Float64MultiArray, "commands", STREAM_QOS)
-        self._pub_loaded = self.create_publisher(String, "model_loaded", ANNOUNCE_QOS)
-        self.create_subscription(JointTrajectory, "reference", self._on_reference, REFERENCE_QOS, raw=True)
-        self.create_subscription(Float64MultiArray, "reference_samples", self._on_samples, REFERENCE_QOS)
-        self.create_subscription(String, "model_updated", self._on_model_updated, ANNOUNCE_QOS)
+        self._pub_traj = self.create_publisher(JointTrajectory, "feedforward", **overridable(OUTPUT_QOS))
+        self._pub_samples = self.create_publisher(Float64MultiArray, "feedforward_samples", **overridable(OUTPUT_QOS))
+        self._pub_components = self.create_publisher(Float64MultiArray, "feedforward_components",
+                                                     **overridable(OUTPUT_QOS))
+        self._pub_commands = self.create_publisher(Float64MultiArray, "commands", **overridable(STREAM_QOS))
+        self._pub_loaded = self.create_publisher(String, "model_loaded", **overridable(ANNOUNCE_QOS))
+        self.create_subscription(JointTrajectory, "reference", self._on_reference,
+                                 **overridable(REFERENCE_QOS), raw=True)
+        self.create_subscription(Float64MultiArray, "reference_samples", self._on_samples, **overridable(REFERENCE_QOS))
+        self.create_subscription(String, "model_updated", self._on_model_updated, **overridable(ANNOUNCE_QOS))
         self.create_service(Trigger, "~/reload_model", self._on_reload)
         self._pacer: Pacer | None = None
         self._configure_stream(self.params.stream_rate_hz)

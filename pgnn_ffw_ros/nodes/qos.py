@@ -23,6 +23,14 @@
   directly and keeps at most 5,000 unread samples per reader (its default
   resource limit, even with keep-all): a reader composed in the same process
   must not fall 5 s behind a 1 kHz stream.
+* **Overrides.** Every one of these publishers and subscriptions takes the
+  standard ROS QoS overrides of reliability, history and depth, as read-only
+  parameters per node and topic, e.g. in the node's YAML
+  ``qos_overrides./commands.publisher.reliability: best_effort``.  Both ends of
+  a topic must agree: a best-effort writer does not match a reliable reader,
+  so set the subscriber's ``qos_overrides./commands.subscription.reliability``
+  too.  What best effort buys on ``commands`` and what it costs is measured in
+  benchmarks/bench_stream.py.
 * **Announcements** (``model_updated``, ``model_loaded``,
   ``recording_done``): reliable, transient-local, depth 1, so that a node that
   starts late still gets the last one.
@@ -30,9 +38,12 @@
 
 from __future__ import annotations
 
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+import copy
 
-__all__ = ["REFERENCE_QOS", "OUTPUT_QOS", "STREAM_QOS", "ANNOUNCE_QOS", "DEPTH"]
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos_overriding_options import QoSOverridingOptions
+
+__all__ = ["REFERENCE_QOS", "OUTPUT_QOS", "STREAM_QOS", "ANNOUNCE_QOS", "DEPTH", "overridable"]
 
 DEPTH = 100
 
@@ -41,3 +52,12 @@ OUTPUT_QOS = QoSProfile(depth=DEPTH, history=HistoryPolicy.KEEP_LAST, reliabilit
 STREAM_QOS = QoSProfile(depth=DEPTH, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 ANNOUNCE_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                           reliability=ReliabilityPolicy.RELIABLE)
+
+
+def overridable(profile: QoSProfile) -> dict:
+    """``qos_profile`` and ``qos_overriding_options`` for ``create_publisher`` / ``create_subscription``.
+
+    The profile is copied: rclpy writes the user's overrides into the profile
+    object it is given, and one override must not change every other topic.
+    """
+    return {"qos_profile": copy.copy(profile), "qos_overriding_options": QoSOverridingOptions.with_default_policies()}
