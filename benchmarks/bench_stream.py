@@ -10,9 +10,9 @@ timestamp and measures 10 s of intervals, once with the pacing thread sleeping
 between ticks (the default), once with ``stream_busy_wait: true``, and once
 busy-waiting with ``commands`` made best effort by the standard QoS override
 (``qos_overrides./commands.publisher.reliability``; the client's reader is best
-effort too).  A reliable writer's ``publish`` sometimes blocks for 1.5-4.5 ms
-(acknowledgement processing in Fast DDS, measured on the 2-core machine), which
-delays that tick and the next; best effort has no acknowledgements.  The
+effort too).  A reliable writer's ``publish`` sometimes blocks for 1.5-4.5 ms,
+which delays that tick and the next; a best-effort one does so less often
+(benchmarks/README.md has the counts from the 2-core machine).  The
 baseline, in the same run, is an rclpy timer of 1 ms in the executor, popping
 one sample per tick (a bare node doing only that).  A sample counts as missed
 when it is not received, or sent more than 0.5 ms after its slot (an interval

@@ -2,7 +2,7 @@
 <!--
   Fast DDS (rmw_fastrtps_cpp) profile for references and setpoints of more than
   about 0.5 MB on one host: a JointTrajectory of 1e4 points with positions,
-  velocities, accelerations and effort is 0.56 MB.  Fast DDS's default
+  velocities, accelerations and effort is 0.72 MB.  Fast DDS's default
   shared-memory segment is 0.5 MB, so larger messages take slower paths;
   benchmarks/bench_transport.py measures both.  UDP stays on for other hosts.
 

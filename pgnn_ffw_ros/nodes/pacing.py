@@ -11,7 +11,7 @@ a whole period behind is counted as missed; the samples are still sent, in
 order, none skipped.
 
 Sleeping gives the CPU away, and on a virtual machine a sleeping thread can
-wake several milliseconds late (benchmarks/bench_stream.py measured 0.3–0.4%
+wake several milliseconds late (benchmarks/bench_stream.py measured 0.2–0.4%
 of 1 kHz intervals longer than 1.5 ms on the 2-core CI machine).  With
 ``busy_wait`` the thread spins the whole period instead: no wake-up latency,
 at the price of one core while samples are queued.  It also shortens the
