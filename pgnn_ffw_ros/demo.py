@@ -84,7 +84,7 @@ class _Client:
         from std_msgs.msg import String
         from trajectory_msgs.msg import JointTrajectory
 
-        from .nodes.qos import ANNOUNCE_QOS, OUTPUT_QOS
+        from .nodes.qos import ANNOUNCE_QOS, ANNOUNCE_READER_QOS, OUTPUT_QOS
 
         self.rclpy = rclpy
         self.context = rclpy.Context()
@@ -97,7 +97,7 @@ class _Client:
         self.responses: dict[int, bytes] = {}
         self.node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: self.statuses.extend(m.status), 100)
         for topic, got in self.announced.items():
-            self.node.create_subscription(String, topic, lambda m, got=got: got.append(m.data), ANNOUNCE_QOS)
+            self.node.create_subscription(String, topic, lambda m, got=got: got.append(m.data), ANNOUNCE_READER_QOS)
         self.node.create_subscription(JointTrajectory, "response", self._on_response, OUTPUT_QOS, raw=True)
         self.pub_reference = self.node.create_publisher(JointTrajectory, "reference", OUTPUT_QOS)
         self.pub_command = self.node.create_publisher(JointTrajectory, "feedforward", OUTPUT_QOS)

@@ -412,3 +412,24 @@ def test_a_recording_whose_writes_fail_says_so_and_is_not_announced(ros, tmp_pat
     assert recorder.finished.is_set() and not announced.msgs
     level, message, _ = recorder._summary()
     assert level == DiagnosticStatus.ERROR and "7 message(s) lost" in message
+
+
+def test_announcements_from_several_nodes_at_once_all_reach_a_listener():
+    """Three trainers finishing together: the demo's client (which waits for all three) misses none."""
+    import os
+    import time
+
+    from pgnn_ffw_ros.demo import _Client
+
+    client = _Client(int(os.environ["ROS_DOMAIN_ID"]))
+    try:
+        writers = [client.node.create_publisher(String, "model_updated", ANNOUNCE_QOS) for _ in range(3)]
+        deadline = time.monotonic() + 10
+        while any(w.get_subscription_count() < 1 for w in writers) and time.monotonic() < deadline:
+            client.executor.spin_once(timeout_sec=0.05)
+        for k, w in enumerate(writers):  # back to back, before the listener takes any
+            w.publish(String(data=f"model_{k}"))
+        client.spin_until(lambda: len(client.announced["model_updated"]) >= 3, 5, "three announcements")
+        assert sorted(client.announced["model_updated"]) == ["model_0", "model_1", "model_2"]
+    finally:
+        client.close()

@@ -55,7 +55,7 @@ from .conversions import (MessageError, array_to_samples, components_message, de
                           message_from_decoded, reference_values, samples_to_array)
 from .pacing import Pacer
 from .parameters import check_update, declare_options, read_options
-from .qos import ANNOUNCE_QOS, OUTPUT_QOS, REFERENCE_QOS, STREAM_QOS, overridable
+from .qos import ANNOUNCE_QOS, ANNOUNCE_READER_QOS, OUTPUT_QOS, REFERENCE_QOS, STREAM_QOS, overridable
 from .status import ERROR, OK, WARN, Counters, StatusReporter
 from .trajectory_codec import DecodedTrajectory, UnsupportedEncoding, decode_joint_trajectory, encode_joint_trajectory
 
@@ -133,7 +133,7 @@ class FeedforwardNode(Node):
         self.create_subscription(JointTrajectory, "reference", self._on_reference,
                                  **overridable(REFERENCE_QOS), raw=True)
         self.create_subscription(Float64MultiArray, "reference_samples", self._on_samples, **overridable(REFERENCE_QOS))
-        self.create_subscription(String, "model_updated", self._on_model_updated, **overridable(ANNOUNCE_QOS))
+        self.create_subscription(String, "model_updated", self._on_model_updated, **overridable(ANNOUNCE_READER_QOS))
         self.create_service(Trigger, "~/reload_model", self._on_reload)
         self._pacer: Pacer | None = None
         self._configure_stream(self.params.stream_rate_hz)

@@ -32,8 +32,11 @@
   too.  What best effort buys on ``commands`` and what it costs is measured in
   benchmarks/bench_stream.py.
 * **Announcements** (``model_updated``, ``model_loaded``,
-  ``recording_done``): reliable, transient-local, depth 1, so that a node that
-  starts late still gets the last one.
+  ``recording_done``): reliable, transient-local.  Each writer keeps depth 1,
+  so that a node that starts late still gets its last one; readers keep
+  :data:`DEPTH` (:data:`ANNOUNCE_READER_QOS`), because several writers can
+  announce at once (trainers finishing together) and a depth-1 reader keeps
+  only the newest of what arrived before it took any.
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ import copy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
-__all__ = ["REFERENCE_QOS", "OUTPUT_QOS", "STREAM_QOS", "ANNOUNCE_QOS", "DEPTH", "overridable"]
+__all__ = ["REFERENCE_QOS", "OUTPUT_QOS", "STREAM_QOS", "ANNOUNCE_QOS", "ANNOUNCE_READER_QOS", "DEPTH", "overridable"]
 
 DEPTH = 100
 
@@ -52,6 +55,8 @@ OUTPUT_QOS = QoSProfile(depth=DEPTH, history=HistoryPolicy.KEEP_LAST, reliabilit
 STREAM_QOS = QoSProfile(depth=DEPTH, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 ANNOUNCE_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                           reliability=ReliabilityPolicy.RELIABLE)
+ANNOUNCE_READER_QOS = QoSProfile(depth=DEPTH, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                                 reliability=ReliabilityPolicy.RELIABLE)
 
 
 def overridable(profile: QoSProfile) -> dict:

@@ -41,7 +41,7 @@ from ..core.signals import discrete_derivatives
 from .common import run_node
 from .conversions import array_to_samples, decoded_from_arrays
 from .parameters import check_update, declare_options, read_options
-from .qos import ANNOUNCE_QOS, OUTPUT_QOS, overridable
+from .qos import ANNOUNCE_READER_QOS, OUTPUT_QOS, overridable
 from .status import OK, StatusReporter
 from .trajectory_codec import encode_joint_trajectory
 
@@ -99,7 +99,7 @@ class ReferenceNode(Node):
         self.excited = False
         self._model_loaded = False
         if self.params.mode == "excite_then_test":
-            self.create_subscription(String, "model_loaded", self._on_model_loaded, **overridable(ANNOUNCE_QOS))
+            self.create_subscription(String, "model_loaded", self._on_model_loaded, **overridable(ANNOUNCE_READER_QOS))
         self._timer = self.create_timer(max(self.params.start_delay, 1e-3), self._tick)
 
     def _build(self, overrides: dict | None = None):

@@ -41,7 +41,7 @@ from ..core.options import option, validate_fields
 from ..core.training import TrainingOptions, train
 from .common import run_node
 from .parameters import check_update, declare_options, read_options
-from .qos import ANNOUNCE_QOS, overridable
+from .qos import ANNOUNCE_QOS, ANNOUNCE_READER_QOS, overridable
 from .status import ERROR, OK, WARN, StatusReporter
 
 __all__ = ["TrainerNode", "TrainerParameters", "main"]
@@ -80,7 +80,7 @@ class TrainerNode(Node):
         self.last_result: dict = {"state": "idle", "message": "no training has run"}
         params = self.configuration()[2]
         if params.train_on_recording:
-            self.create_subscription(String, "recording_done", self._on_recording, **overridable(ANNOUNCE_QOS))
+            self.create_subscription(String, "recording_done", self._on_recording, **overridable(ANNOUNCE_READER_QOS))
         if params.train_on_start:
             self.start_training()
 
