@@ -151,6 +151,7 @@ BAD_PARAMETERS = [
     ("feedforward_node", ["qos_overrides./commands.publisher.reliability:=sometimes"], "`reliability`: `sometimes`"),
     ("plant_node", ["qos_overrides./joint_states.publisher.depth:=deep"],
      "qos_overrides./joint_states.publisher.depth"),
+    ("feedforward_node", ["qos_overrides./commands.publisher.depth:=-1"], "depth must be >= 1 with keep_last"),
 ]
 
 

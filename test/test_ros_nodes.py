@@ -298,6 +298,20 @@ def test_qos_overrides_per_topic_the_ros_way(ros, trained_models):
                                atol=1e-12)
 
 
+def test_an_overridden_depth_is_checked_before_the_middleware_sees_it():
+    from rclpy.qos import HistoryPolicy
+
+    from pgnn_ffw_ros.nodes.qos import check_overridden_qos
+
+    def ok(history, depth):
+        return check_overridden_qos(QoSProfile(history=history, depth=depth)).successful
+
+    assert ok(HistoryPolicy.KEEP_LAST, 1) and ok(HistoryPolicy.KEEP_ALL, 0)
+    assert not ok(HistoryPolicy.KEEP_LAST, 0) and not ok(HistoryPolicy.KEEP_ALL, -1)
+    reason = check_overridden_qos(QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=-1)).reason
+    assert "depth must be >= 1" in reason and "-1" in reason
+
+
 def test_the_components_are_published_to_a_listener_and_add_up(ros, trained_models):
     ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["p"])})
     tester = ros.node("tester")

@@ -44,7 +44,7 @@ from __future__ import annotations
 import copy
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.qos_overriding_options import QosCallbackResult, QoSOverridingOptions
 
 __all__ = ["REFERENCE_QOS", "OUTPUT_QOS", "STREAM_QOS", "ANNOUNCE_QOS", "ANNOUNCE_READER_QOS", "DEPTH", "overridable"]
 
@@ -65,4 +65,12 @@ def overridable(profile: QoSProfile) -> dict:
     The profile is copied: rclpy writes the user's overrides into the profile
     object it is given, and one override must not change every other topic.
     """
-    return {"qos_profile": copy.copy(profile), "qos_overriding_options": QoSOverridingOptions.with_default_policies()}
+    return {"qos_profile": copy.copy(profile),
+            "qos_overriding_options": QoSOverridingOptions.with_default_policies(callback=check_overridden_qos)}
+
+
+def check_overridden_qos(qos: QoSProfile) -> QosCallbackResult:
+    """Refuse an overridden depth that the middleware would refuse later with an opaque error."""
+    if qos.depth < 0 or (qos.history == HistoryPolicy.KEEP_LAST and qos.depth < 1):
+        return QosCallbackResult(successful=False, reason=f"depth must be >= 1 with keep_last history, got {qos.depth}")
+    return QosCallbackResult(successful=True)
