@@ -298,6 +298,30 @@ def test_qos_overrides_per_topic_the_ros_way(ros, trained_models):
                                atol=1e-12)
 
 
+def test_a_peer_with_an_incompatible_qos_is_reported_on_diagnostics(ros, trained_models):
+    """A best-effort planner publishing references to the node's reliable reader: nothing flows, and it says so."""
+    ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"])})
+    diag = Collector(ros, DiagnosticArray, "/diagnostics", 100)
+    planner = ros.node("planner").create_publisher(JointTrajectory, "reference",
+                                                   QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+
+    def reported():
+        return [s for s in diag.statuses("feedforward_node", DiagnosticStatus.ERROR) if "incompatible" in s.message]
+
+    ros.spin_until(reported, 10, "the incompatible publisher reported")
+    status = reported()[0]
+    assert f"{ros.namespace}/reference" in status.message and "reliability" in status.message
+    assert f"qos_overrides.{ros.namespace}/reference.subscription.reliability" in status.message
+    assert planner.get_subscription_count() == 0
+    # and the other way round: a reader that asks the node's volatile setpoints for transient-local durability
+    from rclpy.qos import DurabilityPolicy
+
+    ros.node("late_reader").create_subscription(JointTrajectory, "feedforward", lambda m: None,
+                                                QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    ros.spin_until(lambda: any("feedforward has" in s.message and "(durability)" in s.message for s in reported()),
+                   10, "the incompatible subscription reported")
+
+
 def test_an_overridden_depth_is_checked_before_the_middleware_sees_it():
     from rclpy.qos import HistoryPolicy
 

@@ -26,11 +26,13 @@ import signal
 import sys
 
 import rclpy
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.qos_overriding_options import InvalidQosOverridesError
 
 from ..core.errors import INTERNAL_ERROR_STATUS, USAGE_ERROR_STATUS, PGNNError
+from .qos import overridable
 
 __all__ = ["run_node", "guarded", "ignore_signals", "reuse_freed_memory"]
 
@@ -73,6 +75,24 @@ def ignore_signals() -> None:
             signal.signal(sig, signal.SIG_IGN)
         except (ValueError, OSError):  # not the main thread
             pass
+
+
+def advertise(node, msg_type, topic: str, profile):
+    """``node.create_publisher`` with the QoS overrides of :func:`~.qos.overridable`, and an incompatible
+    subscription reported on ``/diagnostics`` through ``node.status``."""
+    events = PublisherEventCallbacks(
+        incompatible_qos=lambda info: node.status.report_incompatible_qos(node.resolve_topic_name(topic),
+                                                                          "publisher", info))
+    return node.create_publisher(msg_type, topic, **overridable(profile), event_callbacks=events)
+
+
+def listen(node, msg_type, topic: str, callback, profile, *, raw: bool = False):
+    """``node.create_subscription`` like :func:`advertise`: overridable QoS, incompatible publishers reported."""
+    events = SubscriptionEventCallbacks(
+        incompatible_qos=lambda info: node.status.report_incompatible_qos(node.resolve_topic_name(topic),
+                                                                          "subscription", info))
+    return node.create_subscription(msg_type, topic, callback, **overridable(profile), event_callbacks=events,
+                                    raw=raw)
 
 
 def is_qos_override_error(exc: BaseException) -> bool:

@@ -50,12 +50,12 @@ from ..core.model import DEFAULT_PROJECTION, PROJECTION_CHOICES
 from ..core.model_file import load_model
 from ..core.options import option, validate_fields
 from ..core.signals import discrete_derivatives
-from .common import guarded, run_node
+from .common import advertise, guarded, listen, run_node
 from .conversions import (MessageError, array_to_samples, components_message, decoded_from_message,
                           message_from_decoded, reference_values, samples_to_array)
 from .pacing import Pacer
 from .parameters import check_update, declare_options, read_options
-from .qos import ANNOUNCE_QOS, ANNOUNCE_READER_QOS, OUTPUT_QOS, REFERENCE_QOS, STREAM_QOS, overridable
+from .qos import ANNOUNCE_QOS, ANNOUNCE_READER_QOS, OUTPUT_QOS, REFERENCE_QOS, STREAM_QOS
 from .status import ERROR, OK, WARN, Counters, StatusReporter
 from .trajectory_codec import DecodedTrajectory, UnsupportedEncoding, decode_joint_trajectory, encode_joint_trajectory
 
@@ -124,16 +124,14 @@ class FeedforwardNode(Node):
         self._paths: dict[str, str] = {}
         self.counts = Counters("received", "answered", "rejected", "late", "fallback")
         self.status = StatusReporter(self, self._summary)
-        self._pub_traj = self.create_publisher(JointTrajectory, "feedforward", **overridable(OUTPUT_QOS))
-        self._pub_samples = self.create_publisher(Float64MultiArray, "feedforward_samples", **overridable(OUTPUT_QOS))
-        self._pub_components = self.create_publisher(Float64MultiArray, "feedforward_components",
-                                                     **overridable(OUTPUT_QOS))
-        self._pub_commands = self.create_publisher(Float64MultiArray, "commands", **overridable(STREAM_QOS))
-        self._pub_loaded = self.create_publisher(String, "model_loaded", **overridable(ANNOUNCE_QOS))
-        self.create_subscription(JointTrajectory, "reference", self._on_reference,
-                                 **overridable(REFERENCE_QOS), raw=True)
-        self.create_subscription(Float64MultiArray, "reference_samples", self._on_samples, **overridable(REFERENCE_QOS))
-        self.create_subscription(String, "model_updated", self._on_model_updated, **overridable(ANNOUNCE_READER_QOS))
+        self._pub_traj = advertise(self, JointTrajectory, "feedforward", OUTPUT_QOS)
+        self._pub_samples = advertise(self, Float64MultiArray, "feedforward_samples", OUTPUT_QOS)
+        self._pub_components = advertise(self, Float64MultiArray, "feedforward_components", OUTPUT_QOS)
+        self._pub_commands = advertise(self, Float64MultiArray, "commands", STREAM_QOS)
+        self._pub_loaded = advertise(self, String, "model_loaded", ANNOUNCE_QOS)
+        listen(self, JointTrajectory, "reference", self._on_reference, REFERENCE_QOS, raw=True)
+        listen(self, Float64MultiArray, "reference_samples", self._on_samples, REFERENCE_QOS)
+        listen(self, String, "model_updated", self._on_model_updated, ANNOUNCE_READER_QOS)
         self.create_service(Trigger, "~/reload_model", self._on_reload)
         self._pacer: Pacer | None = None
         self._configure_stream(self.params.stream_rate_hz)

@@ -47,11 +47,11 @@ from ..core.options import option, validate_fields
 from ..core.plant import StribeckPlant
 from ..core.signals import discrete_derivatives
 from ..core.timebase import nanoseconds_to_sec_nanosec
-from .common import guarded, run_node
+from .common import advertise, guarded, listen, run_node
 from .conversions import MessageError, array_to_samples, decoded_from_message, reference_values, samples_to_array
 from .pacing import paced
 from .parameters import check_update, declare_options, read_options
-from .qos import OUTPUT_QOS, REFERENCE_QOS, STREAM_QOS, overridable
+from .qos import OUTPUT_QOS, REFERENCE_QOS, STREAM_QOS
 from .status import ERROR, OK, WARN, Counters, StatusReporter
 from .trajectory_codec import DecodedTrajectory, UnsupportedEncoding, decode_joint_trajectory, encode_joint_trajectory
 
@@ -118,16 +118,13 @@ class PlantNode(Node):
         self._jobs: queue.Queue = queue.Queue(maxsize=self.params.max_pending)
         self._stop = threading.Event()
         self._stream_state: dict[int, LoopState] = {}
-        self._pub_states = self.create_publisher(JointState, "joint_states", **overridable(STREAM_QOS))
-        self._pub_response = self.create_publisher(JointTrajectory, "response", **overridable(OUTPUT_QOS))
-        self._pub_error = self.create_publisher(Float64MultiArray, "tracking_error", **overridable(OUTPUT_QOS))
-        self.create_subscription(JointTrajectory, "feedforward", self._on_trajectory,
-                                 **overridable(REFERENCE_QOS), raw=True)
-        self.create_subscription(Float64MultiArray, "reference_samples", self._on_reference_samples,
-                                 **overridable(REFERENCE_QOS))
-        self.create_subscription(Float64MultiArray, "feedforward_samples", self._on_feedforward_samples,
-                                 **overridable(REFERENCE_QOS))
-        self.create_subscription(Float64MultiArray, "commands", self._on_command, **overridable(STREAM_QOS))
+        self._pub_states = advertise(self, JointState, "joint_states", STREAM_QOS)
+        self._pub_response = advertise(self, JointTrajectory, "response", OUTPUT_QOS)
+        self._pub_error = advertise(self, Float64MultiArray, "tracking_error", OUTPUT_QOS)
+        listen(self, JointTrajectory, "feedforward", self._on_trajectory, REFERENCE_QOS, raw=True)
+        listen(self, Float64MultiArray, "reference_samples", self._on_reference_samples, REFERENCE_QOS)
+        listen(self, Float64MultiArray, "feedforward_samples", self._on_feedforward_samples, REFERENCE_QOS)
+        listen(self, Float64MultiArray, "commands", self._on_command, STREAM_QOS)
         self._worker = threading.Thread(target=self._run_jobs, name="plant", daemon=True)
         self._worker.start()
 

@@ -30,9 +30,9 @@ from std_msgs.msg import String
 from ..core.data import BagWriter
 from ..core.errors import OptionError
 from ..core.options import option, validate_fields
-from .common import run_node
+from .common import advertise, listen, run_node
 from .parameters import declare_options, read_options
-from .qos import ANNOUNCE_QOS, STREAM_QOS, overridable
+from .qos import ANNOUNCE_QOS, STREAM_QOS
 from .status import ERROR, OK, WARN, StatusReporter
 
 __all__ = ["RecorderNode", "RecorderParameters", "main", "message_class"]
@@ -84,7 +84,7 @@ class RecorderNode(Node):
         self._writer = threading.Thread(target=self._drain, name="bag writer", daemon=True)
         self._writer.start()
         self.status = StatusReporter(self, self._summary)
-        self._pub_done = self.create_publisher(String, "recording_done", **overridable(ANNOUNCE_QOS))
+        self._pub_done = advertise(self, String, "recording_done", ANNOUNCE_QOS)
         self._timer = self.create_timer(0.05, self._tick)
 
     def _summary(self):
@@ -113,8 +113,7 @@ class RecorderNode(Node):
                 continue
             with self._lock:
                 self.bag.add_topic(name, type_name)
-            self.create_subscription(cls, name, lambda data, n=name: self._write(n, data),
-                                     **overridable(STREAM_QOS), raw=True)
+            listen(self, cls, name, lambda data, n=name: self._write(n, data), STREAM_QOS, raw=True)
             self._subscribed[name] = type_name
             self.status.event(OK, f"recording {name} ({type_name})")
         now = time.monotonic()

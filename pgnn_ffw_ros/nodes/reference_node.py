@@ -38,10 +38,10 @@ from ..core.errors import OptionError
 from ..core.options import option, validate_fields
 from ..core.references import ExcitationOptions, back_and_forth, excitation, point_to_point
 from ..core.signals import discrete_derivatives
-from .common import run_node
+from .common import advertise, listen, run_node
 from .conversions import array_to_samples, decoded_from_arrays
 from .parameters import check_update, declare_options, read_options
-from .qos import ANNOUNCE_READER_QOS, OUTPUT_QOS, overridable
+from .qos import ANNOUNCE_READER_QOS, OUTPUT_QOS
 from .status import OK, StatusReporter
 from .trajectory_codec import encode_joint_trajectory
 
@@ -91,15 +91,14 @@ class ReferenceNode(Node):
         self.add_on_set_parameters_callback(lambda ps: check_update(ps, self._build))
         self.add_post_set_parameters_callback(lambda ps: self._configure())
         self.status = StatusReporter(self, lambda: (OK, f"{self.params.mode}: sent {self.sent}", {"sent": self.sent}))
-        self._pub_traj = self.create_publisher(JointTrajectory, "reference", **overridable(OUTPUT_QOS))
-        self._pub_samples = self.create_publisher(Float64MultiArray, "reference_samples", **overridable(OUTPUT_QOS))
-        self._pub_excitation = self.create_publisher(JointTrajectory, self.params.excitation_topic,
-                                                     **overridable(OUTPUT_QOS))
+        self._pub_traj = advertise(self, JointTrajectory, "reference", OUTPUT_QOS)
+        self._pub_samples = advertise(self, Float64MultiArray, "reference_samples", OUTPUT_QOS)
+        self._pub_excitation = advertise(self, JointTrajectory, self.params.excitation_topic, OUTPUT_QOS)
         self.sent = 0
         self.excited = False
         self._model_loaded = False
         if self.params.mode == "excite_then_test":
-            self.create_subscription(String, "model_loaded", self._on_model_loaded, **overridable(ANNOUNCE_READER_QOS))
+            listen(self, String, "model_loaded", self._on_model_loaded, ANNOUNCE_READER_QOS)
         self._timer = self.create_timer(max(self.params.start_delay, 1e-3), self._tick)
 
     def _build(self, overrides: dict | None = None):

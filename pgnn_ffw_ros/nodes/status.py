@@ -92,6 +92,21 @@ class StatusReporter:
             logger.info(message)
         self._publish(level, message, values)
 
+    def report_incompatible_qos(self, topic: str, side: str, info) -> None:
+        """An ERROR event for a peer on ``topic`` whose QoS cannot match ours (rclpy itself only logs it).
+
+        ``side`` is ``"publisher"`` or ``"subscription"``; ``info`` is rclpy's
+        incompatible-QoS status, naming the last policy that did not match.
+        """
+        policy = str(getattr(info.last_policy_kind, "name", info.last_policy_kind)).lower()
+        policy = policy.removeprefix("rmw_qos_policy_")
+        peer = "subscription" if side == "publisher" else "publisher"
+        # Only reliability, history and depth have override parameters (qos.overridable).
+        hint = f", e.g. with qos_overrides.{topic}.{side}.{policy}" if policy in ("reliability", "history") else ""
+        self.event(ERROR, f"a {peer} on {topic} has a QoS incompatible with this {side}'s ({policy}); nothing flows "
+                          f"between them: make them agree{hint}",
+                   {"topic": topic, "policy": policy, "incompatible_count": info.total_count})
+
     def publish_status(self) -> None:
         level, message, values = self._summary()
         with self._lock:

@@ -39,9 +39,9 @@ from ..core.errors import OptionError, PGNNError
 from ..core.model_file import save_model
 from ..core.options import option, validate_fields
 from ..core.training import TrainingOptions, train
-from .common import run_node
+from .common import advertise, listen, run_node
 from .parameters import check_update, declare_options, read_options
-from .qos import ANNOUNCE_QOS, ANNOUNCE_READER_QOS, overridable
+from .qos import ANNOUNCE_QOS, ANNOUNCE_READER_QOS
 from .status import ERROR, OK, WARN, StatusReporter
 
 __all__ = ["TrainerNode", "TrainerParameters", "main"]
@@ -71,7 +71,7 @@ class TrainerNode(Node):
         self.configuration()  # refuse bad launch parameters at once
         self.add_on_set_parameters_callback(lambda ps: check_update(ps, self.configuration))
         self.status = StatusReporter(self, self._summary)
-        self._pub_updated = self.create_publisher(String, "model_updated", **overridable(ANNOUNCE_QOS))
+        self._pub_updated = advertise(self, String, "model_updated", ANNOUNCE_QOS)
         group = MutuallyExclusiveCallbackGroup()
         self.create_service(Trigger, "~/train", self._on_train, callback_group=group)
         self.create_service(Trigger, "~/status", self._on_status, callback_group=group)
@@ -80,7 +80,7 @@ class TrainerNode(Node):
         self.last_result: dict = {"state": "idle", "message": "no training has run"}
         params = self.configuration()[2]
         if params.train_on_recording:
-            self.create_subscription(String, "recording_done", self._on_recording, **overridable(ANNOUNCE_READER_QOS))
+            listen(self, String, "recording_done", self._on_recording, ANNOUNCE_READER_QOS)
         if params.train_on_start:
             self.start_training()
 
