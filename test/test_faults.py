@@ -24,6 +24,7 @@ from pgnn_ffw_ros.core.errors import PGNNError  # noqa: E402
 from pgnn_ffw_ros.launcher import NodeProcess  # noqa: E402
 from pgnn_ffw_ros.nodes.conversions import array_to_trajectory  # noqa: E402
 from pgnn_ffw_ros.nodes.plant_node import PlantNode  # noqa: E402
+from pgnn_ffw_ros.nodes.qos import STREAM_QOS  # noqa: E402
 from pgnn_ffw_ros.scenario import SIMILAR, reference  # noqa: E402
 
 from ros_helpers import RosHarness  # noqa: E402
@@ -138,5 +139,117 @@ def test_forces_that_diverge_the_plant_give_an_error_and_no_response(tmp_path):
         assert "diverged" in errors[0] and not responses and plant.counts["rejected"] == 1
         ros.spin_for(0.3)
         assert not responses
+    finally:
+        ros.close()
+
+
+PAUSED_READER = """
+import sys, time, rclpy
+from sensor_msgs.msg import JointState
+from pgnn_ffw_ros.nodes.qos import STREAM_QOS
+topic, n = sys.argv[1], int(sys.argv[2])
+rclpy.init()
+node = rclpy.create_node("paused_reader")
+got = []
+sub = node.create_subscription(JointState, topic, got.append, STREAM_QOS)
+while sub.get_publisher_count() < 1:
+    rclpy.spin_once(node, timeout_sec=0.05)
+print("ready", flush=True)
+deadline = time.monotonic() + 60
+while len(got) < n and time.monotonic() < deadline:
+    rclpy.spin_once(node, timeout_sec=0.05)
+print(len(got), len({(m.header.stamp.sec, m.header.stamp.nanosec) for m in got}), flush=True)
+"""
+
+
+def test_a_paused_reader_holds_the_plant_back_and_no_joint_state_is_lost():
+    """A recorder that stops acknowledging (here: SIGSTOP) fills the keep-all writer's history of 5,000;
+    Fast DDS then fails each write after 100 ms. The plant waits for the reader instead of losing samples."""
+    ros = RosHarness()
+    reader = None
+    try:
+        plant = ros.add(PlantNode, parameters={"realtime_factor": 0.0, "kp": 4934.8, "kd": 219.9})
+        _, r = reference(SIMILAR)
+        r = np.concatenate([r, r[-1] + r])  # more samples than the writer's history holds
+        reader = subprocess.Popen([sys.executable, "-c", PAUSED_READER, f"{ros.namespace}/joint_states",
+                                   str(r.size)], stdout=subprocess.PIPE, text=True)
+        assert reader.stdout.readline().strip() == "ready"
+        reader.send_signal(signal.SIGSTOP)
+        pub = ros.node("client").create_publisher(JointTrajectory, "feedforward", 10)
+        ros.wait_for_subscribers(pub, 1)
+        header = Header()
+        header.stamp.sec = 1
+        pub.publish(array_to_trajectory(header, ["joint"], np.arange(r.size) / 1000.0, positions=r[:, None]))
+        ros.spin_for(1.5)  # the reader stays paused this long: the plant must wait, not drop
+        assert plant.counts["joint_states"] == 0 and not plant.results
+        reader.send_signal(signal.SIGCONT)
+        ros.spin_until(lambda: len(plant.results) == 1, 60, "the trajectory to finish")
+        received, distinct = map(int, reader.communicate(timeout=60)[0].split())
+        assert received == distinct == r.size and plant.counts["rejected"] == 0
+        assert plant.counts["joint_states"] == r.size and plant.counts["held_back"] > 0
+    finally:
+        if reader is not None and reader.poll() is None:
+            reader.send_signal(signal.SIGCONT)
+            reader.kill()
+            reader.wait()
+        ros.close()
+
+
+class _FullHistory:
+    """A publisher whose writes fail ``fails`` times as Fast DDS's do on a full history, then succeed."""
+
+    topic_name = "/joint_states"
+
+    def __init__(self, fails: int, message: str = "Failed to publish: cannot publish data, at rmw_publish.cpp:66"):
+        self.fails, self.message, self.sent = fails, message, []
+
+    def publish(self, msg):
+        from pgnn_ffw_ros.nodes.common import RCLError
+
+        if self.fails:
+            self.fails -= 1
+            raise RCLError(self.message)
+        self.sent.append(msg)
+
+
+def test_publish_blocking_retries_a_full_history_gives_up_with_a_clear_error_and_passes_other_errors():
+    from pgnn_ffw_ros.nodes.common import DeliveryError, RCLError, publish_blocking
+
+    pub = _FullHistory(3)
+    assert publish_blocking(pub, "m") == 3 and pub.sent == ["m"]
+    with pytest.raises(DeliveryError, match=r"/joint_states: its readers have not acknowledged for 0.05 s") as info:
+        publish_blocking(_FullHistory(10**9), "m", limit_sec=0.05)
+    assert isinstance(info.value, PGNNError)
+    other = _FullHistory(1, "publisher's context is invalid")
+    with pytest.raises(RCLError, match="context is invalid"):
+        publish_blocking(other, "m")
+    assert other.fails == 0 and not other.sent  # not retried
+
+
+def test_a_stream_sample_that_cannot_be_delivered_is_reported_and_the_stream_goes_on(monkeypatch, trained_models):
+    from std_msgs.msg import Float64MultiArray
+
+    import pgnn_ffw_ros.nodes.common as common
+    from pgnn_ffw_ros.nodes.feedforward_node import FeedforwardNode
+
+    monkeypatch.setattr(common, "HELD_BACK_LIMIT_SEC", 0.05)
+    ros = RosHarness()
+    try:
+        ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"]), "stream_rate_hz": 1000.0})
+        real, stuck = ff._pub_commands, _FullHistory(10**9)
+        errors = []
+        ros.node("monitor").create_subscription(DiagnosticArray, "/diagnostics", lambda m: errors.extend(
+            s.message for s in m.status if s.level == DiagnosticStatus.ERROR), 100)
+        ff._pub_commands = stuck  # every write fails as on a history that never drains
+        ff._pacer.extend(np.zeros((2, 1)))
+        ros.spin_until(lambda: ff.counts["stream_dropped"] == 2, 10, "two undeliverable samples reported")
+        ros.spin_until(lambda: len(errors) >= 2, 10, "the errors on /diagnostics")
+        assert all("commands: /joint_states: its readers have not acknowledged" in e for e in errors[:2])
+        sent = []
+        ff._pub_commands = real
+        ros.node("reader").create_subscription(Float64MultiArray, "commands", sent.append, STREAM_QOS)
+        ros.spin_until(lambda: real.get_subscription_count() == 1, 10, "the reader matched")
+        ff._pacer.extend(np.ones((3, 1)))
+        ros.spin_until(lambda: len(sent) == 3, 10, "the stream going on")
     finally:
         ros.close()

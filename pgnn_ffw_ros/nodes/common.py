@@ -24,15 +24,21 @@ import functools
 import os
 import signal
 import sys
+import time
 
 import rclpy
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos_overriding_options import InvalidQosOverridesError
 
 from ..core.errors import INTERNAL_ERROR_STATUS, USAGE_ERROR_STATUS, PGNNError
 from .qos import overridable
+
+RCLError = _rclpy.RCLError
+# What rmw_fastrtps says when a write timed out on a full history (and only then).
+_HISTORY_FULL = "cannot publish data"
 
 __all__ = ["run_node", "guarded", "ignore_signals", "reuse_freed_memory"]
 
@@ -75,6 +81,49 @@ def ignore_signals() -> None:
             signal.signal(sig, signal.SIG_IGN)
         except (ValueError, OSError):  # not the main thread
             pass
+
+
+#: How long one publish may wait for readers that hold a reliable keep-all writer back [s]: longer than
+#: Fast DDS's 3 s heartbeat period, short enough that a reader which stopped (a paused or dead process
+#: that DDS has not unmatched yet) is reported rather than waited for without end.
+HELD_BACK_LIMIT_SEC = 10.0
+
+
+class DeliveryError(PGNNError):
+    """A sample not delivered: its topic's readers held the writer back longer than the limit."""
+
+
+def publish_blocking(publisher, msg, *, limit_sec: float | None = None) -> int:
+    """Publish ``msg``, waiting while the topic's readers hold the writer back; returns the retries.
+
+    A reliable keep-all writer keeps every sample until each reader has
+    acknowledged it.  With 5,000 unacknowledged samples (Fast DDS's default
+    history) its write blocks for 100 ms and then *fails*, dropping the sample,
+    whenever a reader falls behind (a recorder on a loaded machine, a paused
+    process).  Retrying turns that into what the QoS promises: the writer
+    waits for the readers, and no sample is lost.
+
+    Raises
+    ------
+    DeliveryError
+        If the readers held the writer back for more than ``limit_sec``
+        (default :data:`HELD_BACK_LIMIT_SEC`).
+    """
+    limit_sec = HELD_BACK_LIMIT_SEC if limit_sec is None else limit_sec
+    retries, deadline = 0, None
+    while True:
+        try:
+            publisher.publish(msg)
+            return retries
+        except RCLError as exc:
+            if _HISTORY_FULL not in str(exc):  # a shut-down context or a destroyed publisher: no retry
+                raise
+            now = time.monotonic()
+            deadline = deadline if deadline is not None else now + limit_sec
+            if now >= deadline:
+                raise DeliveryError(f"{publisher.topic_name}: its readers have not acknowledged for "
+                                    f"{limit_sec:g} s, a sample was dropped ({exc})") from None
+            retries += 1
 
 
 def advertise(node, msg_type, topic: str, profile):

@@ -50,7 +50,7 @@ from ..core.model import DEFAULT_PROJECTION, PROJECTION_CHOICES
 from ..core.model_file import load_model
 from ..core.options import option, validate_fields
 from ..core.signals import discrete_derivatives
-from .common import advertise, guarded, listen, run_node
+from .common import DeliveryError, advertise, guarded, listen, publish_blocking, run_node
 from .conversions import (MessageError, array_to_samples, components_message, decoded_from_message,
                           message_from_decoded, reference_values, samples_to_array)
 from .pacing import Pacer
@@ -122,7 +122,7 @@ class FeedforwardNode(Node):
         self._lock = threading.Lock()
         self._models: dict[str, object] = {}
         self._paths: dict[str, str] = {}
-        self.counts = Counters("received", "answered", "rejected", "late", "fallback")
+        self.counts = Counters("received", "answered", "rejected", "late", "fallback", "held_back", "stream_dropped")
         self.status = StatusReporter(self, self._summary)
         self._pub_traj = advertise(self, JointTrajectory, "feedforward", OUTPUT_QOS)
         self._pub_samples = advertise(self, Float64MultiArray, "feedforward_samples", OUTPUT_QOS)
@@ -331,7 +331,11 @@ class FeedforwardNode(Node):
         msg = Float64MultiArray()
         msg.layout.dim = [MultiArrayDimension(label="joints", size=len(row), stride=len(row))]
         msg.data = [float(x) for x in row]
-        self._pub_commands.publish(msg)
+        try:
+            self.counts.add("held_back", publish_blocking(self._pub_commands, msg))
+        except DeliveryError as exc:
+            self.counts.add("stream_dropped")
+            self.status.event(ERROR, f"commands: {exc}")
 
     def destroy_node(self):
         if self._pacer is not None:

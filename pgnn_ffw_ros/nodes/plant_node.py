@@ -47,7 +47,7 @@ from ..core.options import option, validate_fields
 from ..core.plant import StribeckPlant
 from ..core.signals import discrete_derivatives
 from ..core.timebase import nanoseconds_to_sec_nanosec
-from .common import advertise, guarded, listen, run_node
+from .common import advertise, guarded, listen, publish_blocking, run_node
 from .conversions import MessageError, array_to_samples, decoded_from_message, reference_values, samples_to_array
 from .pacing import paced
 from .parameters import check_update, declare_options, read_options
@@ -110,7 +110,7 @@ class PlantNode(Node):
         self._read_parameters()
         self.add_on_set_parameters_callback(lambda ps: check_update(ps, self._read_parameters_checked))
         self.add_post_set_parameters_callback(lambda ps: self._read_parameters())
-        self.counts = Counters("trajectories", "rejected", "dropped", "saturated", "joint_states")
+        self.counts = Counters("trajectories", "rejected", "dropped", "saturated", "joint_states", "held_back")
         self.status = StatusReporter(self, self._summary)
         self.results: deque[dict] = deque(maxlen=1000)  # the newest reports, for tests and the demo
         self._pending: deque[_PendingReference] = deque()
@@ -219,7 +219,7 @@ class PlantNode(Node):
             msg.header.stamp.sec, msg.header.stamp.nanosec = sec_l[k], nsec_l[k]
             msg.name = job.joints
             msg.position, msg.velocity, msg.effort = pos[k], vel[k], eff[k]
-            self._pub_states.publish(msg)
+            self.counts.add("held_back", publish_blocking(self._pub_states, msg))
 
         paced(job.r.shape[0], job.fs * self.params.realtime_factor, emit, stop=self._stop)
         self.counts.add("joint_states", job.r.shape[0])
@@ -339,7 +339,7 @@ class PlantNode(Node):
             pos.append(self.measurement.quantise(y))
             vel.append(v)
         js.position, js.velocity, js.effort = pos, vel, values.tolist()
-        self._pub_states.publish(js)
+        self.counts.add("held_back", publish_blocking(self._pub_states, js))
 
     def destroy_node(self):
         self._stop.set()

@@ -16,10 +16,13 @@
   has not acknowledged yet (measured on the 2-core machine: 6,859 of 8,000 samples arrived at a reader
   that took 0.3 ms per sample, whatever the depth); keep-all holds every sample
   until it is acknowledged, so a recorder that pauses loses nothing (8,000 of
-  8,000 in the same run).  The price: a writer more than 5,000 samples ahead
-  of the acknowledgements (Fast DDS's default history limit) pauses until they
-  come, up to its heartbeat period of 3 s; a recorder's idle timeout must be
-  longer than that.  Within one process Fast DDS hands samples over
+  8,000 in the same run).  The price: with 5,000 samples unacknowledged (Fast
+  DDS's default history limit) a write blocks for 100 ms and then fails,
+  dropping its sample; the nodes publish these streams through
+  :func:`~.common.publish_blocking`, which retries, so the writer pauses until
+  the readers catch up (up to :data:`~.common.HELD_BACK_LIMIT_SEC`, then an
+  error) and nothing is lost.  Acknowledgements can take Fast DDS's heartbeat
+  period of 3 s; a recorder's idle timeout must be longer than that.  Within one process Fast DDS hands samples over
   directly and keeps at most 5,000 unread samples per reader (its default
   resource limit, even with keep-all): a reader composed in the same process
   must not fall 5 s behind a 1 kHz stream.
