@@ -127,8 +127,11 @@ def publish_blocking(publisher, msg, *, limit_sec: float | None = None) -> int:
 
 
 def advertise(node, msg_type, topic: str, profile):
-    """``node.create_publisher`` with the QoS overrides of :func:`~.qos.overridable`, and an incompatible
-    subscription reported on ``/diagnostics`` through ``node.status``."""
+    """``node.create_publisher`` with overridable QoS, reporting incompatible subscriptions.
+
+    The overrides are :func:`~.qos.overridable`'s; an incompatible peer is an
+    ERROR event on ``/diagnostics`` through ``node.status``.
+    """
     events = PublisherEventCallbacks(
         incompatible_qos=lambda info: node.status.report_incompatible_qos(node.resolve_topic_name(topic),
                                                                           "publisher", info))
