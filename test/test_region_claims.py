@@ -61,8 +61,9 @@ def test_the_region_changes_nothing_on_a_linear_plant(claims):
 
 
 def test_the_region_costs_at_most_twice_the_training_time(claims):
-    t = {k: float(np.mean([_run(claims, k, s)["seconds"] for s in SEEDS])) for k in ("p", "region")}
-    print(f"\nmean training time: J_P {t['p']:.2f} s, J_P + region {t['region']:.2f} s")
+    # CPU time, not wall time: the claims train in the background beside the other tests, at a low priority
+    t = {k: float(np.mean([_run(claims, k, s)["cpu_seconds"] for s in SEEDS])) for k in ("p", "region")}
+    print(f"\nmean training CPU time: J_P {t['p']:.2f} s, J_P + region {t['region']:.2f} s")
     assert t["region"] <= 2 * t["p"]
 
 

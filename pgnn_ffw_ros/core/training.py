@@ -511,7 +511,7 @@ def train_once(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" 
         options = options.replace(basis=Basis.parse(basis).names)
     if options.lam == AUTO:
         raise TrainingConfigError("train_once needs a number for lam; train() chooses it from the data", option="lam")
-    started = time.perf_counter()
+    started, cpu_started = time.perf_counter(), time.process_time()
     spec = cost_spec(options.cost)
     prepared = preprocess(dataset, lowpass_hz=options.lowpass_hz, decimate=options.decimate)
     data = stack_dataset(prepared, options.basis_spec, options.input_names)
@@ -531,7 +531,9 @@ def train_once(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" 
         theta, network, final, stats = _train_network(spec, options, data, theta_ls, report, warm_start)
     _check_finite(theta, network, final)
     stats = {"n_trajectories": len(prepared), "n_samples": data.n_samples, **stats, "final_loss": final,
-             "seconds": time.perf_counter() - started}
+             "seconds": time.perf_counter() - started,
+             # the process's CPU time (all its threads): the cost of the training whatever else runs beside it
+             "cpu_seconds": time.process_time() - cpu_started}
     return FeedforwardFilter(basis=options.basis_spec, sample_rate=prepared.sample_rate, theta=theta, network=network,
                              cost=options.cost, lam=float(options.lam),
                              metadata=_metadata(dataset, prepared, options, stats))

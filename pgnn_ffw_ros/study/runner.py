@@ -96,8 +96,8 @@ def run_job(job: Job) -> dict:
                   evaluate_on_references(model, job.scenario.references(plant, job.dataset),
                                          keep_signals=job.keep_signals))
     return head | {"lam_chosen": lam, "theta": model.theta.tolist(), "region_chosen": region.get("chosen"),
-                   "seconds": st["seconds"], "iterations": st["iterations"], "final_loss": st["final_loss"],
-                   "stop_reason": st["stop_reason"], "eval": evaluation}
+                   "seconds": st["seconds"], "cpu_seconds": st["cpu_seconds"], "iterations": st["iterations"],
+                   "final_loss": st["final_loss"], "stop_reason": st["stop_reason"], "eval": evaluation}
 
 
 def run_jobs(jobs: list[Job], workers: int, pool: ProcessPoolExecutor | None = None) -> list[dict]:
