@@ -122,7 +122,8 @@ def test_bad_references_are_rejected_counted_and_the_next_one_is_served(ros, tra
     assert "max_samples = 6000" in errs[3]
     assert "ragged trajectory: point 7" in errs[4]
     assert out.msgs[0].header.stamp.sec == 6
-    assert ff.counts.snapshot() == {"received": 6, "answered": 1, "rejected": 5, "late": 0, "fallback": 0}
+    assert ff.counts.snapshot() == {"received": 6, "answered": 1, "rejected": 5, "late": 0, "fallback": 0,
+                                    "held_back": 0, "stream_dropped": 0}
 
 
 def test_the_object_path_gives_the_same_setpoints_as_the_codec(ros, trained_models):
