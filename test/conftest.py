@@ -2,6 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 """Shared fixtures, and one ROS_DOMAIN_ID per test session so DDS tests never cross-talk."""
 
+import multiprocessing
 import os
 import random
 import threading
@@ -100,7 +101,10 @@ def _train_claims():
     from pgnn_ffw_ros.study import run_jobs
     from pgnn_ffw_ros.study.runner import run_profiles
 
-    with ProcessPoolExecutor(max_workers=2, initializer=_background_worker) as pool:
+    # Spawned, not forked: a worker forked while another thread starts a test's subprocess would inherit
+    # that subprocess's pipe and hold it open until the trainings end (a 33 s run waited 157 s for EOF).
+    with ProcessPoolExecutor(max_workers=2, initializer=_background_worker,
+                             mp_context=multiprocessing.get_context("spawn")) as pool:
         runs = run_jobs(_claims_jobs(), 2, pool=pool)
         profiles = {cost: prof for (cost, _, _), prof in zip(
             (("ls", 0.0, ""), ("p", 0.01, "")),
