@@ -39,6 +39,7 @@ from .qos import overridable
 RCLError = _rclpy.RCLError
 # What rmw_fastrtps says when a write timed out on a full history (and only then).
 _HISTORY_FULL = "cannot publish data"
+_RETRY_PAUSE_SEC = 1e-3
 
 __all__ = ["run_node", "guarded", "ignore_signals", "reuse_freed_memory"]
 
@@ -124,6 +125,7 @@ def publish_blocking(publisher, msg, *, limit_sec: float | None = None) -> int:
                 raise DeliveryError(f"{publisher.topic_name}: its readers have not acknowledged for "
                                     f"{limit_sec:g} s, a sample was dropped ({exc})") from None
             retries += 1
+            time.sleep(_RETRY_PAUSE_SEC)  # Fast DDS blocks 100 ms itself, unless a profile sets no blocking time
 
 
 def advertise(node, msg_type, topic: str, profile):

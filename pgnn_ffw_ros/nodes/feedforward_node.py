@@ -332,7 +332,8 @@ class FeedforwardNode(Node):
         msg.layout.dim = [MultiArrayDimension(label="joints", size=len(row), stride=len(row))]
         msg.data = [float(x) for x in row]
         try:
-            self.counts.add("held_back", publish_blocking(self._pub_commands, msg))
+            if retries := publish_blocking(self._pub_commands, msg):  # no lock per sample unless held back
+                self.counts.add("held_back", retries)
         except DeliveryError as exc:
             self.counts.add("stream_dropped")
             self.status.event(ERROR, f"commands: {exc}")

@@ -219,7 +219,8 @@ class PlantNode(Node):
             msg.header.stamp.sec, msg.header.stamp.nanosec = sec_l[k], nsec_l[k]
             msg.name = job.joints
             msg.position, msg.velocity, msg.effort = pos[k], vel[k], eff[k]
-            self.counts.add("held_back", publish_blocking(self._pub_states, msg))
+            if retries := publish_blocking(self._pub_states, msg):  # no lock per sample unless held back
+                self.counts.add("held_back", retries)
 
         paced(job.r.shape[0], job.fs * self.params.realtime_factor, emit, stop=self._stop)
         self.counts.add("joint_states", job.r.shape[0])
@@ -339,7 +340,8 @@ class PlantNode(Node):
             pos.append(self.measurement.quantise(y))
             vel.append(v)
         js.position, js.velocity, js.effort = pos, vel, values.tolist()
-        self.counts.add("held_back", publish_blocking(self._pub_states, js))
+        if retries := publish_blocking(self._pub_states, js):
+            self.counts.add("held_back", retries)
 
     def destroy_node(self):
         self._stop.set()
