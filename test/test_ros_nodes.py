@@ -357,13 +357,18 @@ def test_the_components_are_published_to_a_listener_and_add_up(ros, trained_mode
 
 def test_the_plant_records_one_joint_state_per_control_sample(ros):
     """The excitation runs with feedback only; joint_states has one stamped sample per control cycle."""
-    # paced, and slow enough for a reader in this process (nodes/qos.py: at most 5,000 unread samples)
-    plant = ros.add(PlantNode, parameters={**PD, "realtime_factor": 2.0, "encoder_resolution": 1e-6})
+    # Paced in real time: a reader in this process may not fall 5,000 samples behind (nodes/qos.py), and
+    # this executor also serves the plant; at twice real time it fell behind once on a loaded CI machine.
+    plant = ros.add(PlantNode, parameters={**PD, "realtime_factor": 1.0, "encoder_resolution": 1e-6})
     ros.add(ReferenceNode, parameters={"mode": "excitation", "excitation_moves": 1, "start_delay": 0.1})
     states = Collector(ros, JointState, "joint_states", STREAM_QOS)
     ros.spin_until(lambda: len(plant.results) == 1, 30, "the excitation's report")
     n = plant.results[0]["n_samples"]
-    ros.spin_until(lambda: len(states.msgs) == n, 10, "every joint state")
+    try:
+        ros.spin_until(lambda: len(states.msgs) >= n, 30, f"{n} joint states")
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}; {len(states.msgs)} arrived") from None
+    assert len(states.msgs) == n
     stamps = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in states.msgs])
     np.testing.assert_array_equal(np.diff(stamps), 1_000_000)  # 1 ms apart: the simulated sample time
     pos = np.array([m.position[0] for m in states.msgs])
