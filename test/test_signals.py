@@ -7,8 +7,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from pgnn_ffw_ros.core.checks import MAX_MAGNITUDE, finite_array
 from pgnn_ffw_ros.core.errors import BasisError, SignalError
-from pgnn_ffw_ros.core.signals import Basis, check_full_rank, discrete_derivatives, regressor
+from pgnn_ffw_ros.core.signals import (Basis, check_full_rank, discrete_derivatives, model_output_of_derivatives,
+                                       regressor, regressor_of_derivatives)
 
 
 def test_derivatives_of_a_ramp_are_exact_backward_differences():
@@ -51,6 +53,43 @@ def test_regressor_columns_follow_the_basis():
     np.testing.assert_array_equal(M[:, 1], np.sign(d[1]))
     np.testing.assert_array_equal(M[:, 2], 1.0)
     np.testing.assert_array_equal(M[:, 3], r)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.floats(-1e3, 1e3), min_size=1, max_size=60), st.floats(1.0, 1e4), st.integers(0, 4))
+def test_derivatives_are_eq_3_to_the_last_bit(values, fs, order):
+    """Eq. (3) written out, rounding for rounding: y⁽ⁿ⁺¹⁾(k) = f_s (y⁽ⁿ⁾(k) − y⁽ⁿ⁾(k−1)), zero at k = 1."""
+    expected = [np.array(values)]
+    for _ in range(order):
+        prev = expected[-1]
+        expected.append(np.array([0.0] + [fs * (prev[k] - prev[k - 1]) for k in range(1, prev.size)]))
+    np.testing.assert_array_equal(discrete_derivatives(values, fs, order), np.stack(expected))
+
+
+@pytest.mark.parametrize("spec", ["r,dr,d2r", "d2r,sign(dr),1,r", "1", "sign(dr)", "d4r,d3r", "dr"])
+def test_model_output_without_the_regressor_is_m_theta(spec):
+    basis = Basis.parse(spec)
+    rng = np.random.default_rng(3)
+    r = np.cumsum(rng.normal(size=500)) * 1e-3
+    d = discrete_derivatives(r, 1000.0, 4)
+    theta = rng.normal(size=basis.size) * np.logspace(0, -6, basis.size)
+    M = regressor_of_derivatives(d, basis)
+    scale = np.abs(M).max(axis=0) @ np.abs(theta)
+    np.testing.assert_allclose(model_output_of_derivatives(d, basis, theta), M @ theta, rtol=0, atol=1e-14 * scale)
+
+
+@pytest.mark.parametrize("bad,index", [(np.nan, 0), (np.inf, 7), (-np.inf, 99), (2 * MAX_MAGNITUDE, 50),
+                                       (-2 * MAX_MAGNITUDE, 3)])
+def test_every_kind_of_bad_value_is_found_where_it_is(bad, index):
+    values = np.linspace(-1.0, 1.0, 100)
+    values[index] = bad
+    with pytest.raises(SignalError, match=rf"x: sample {index} is "):
+        finite_array(values, "x")
+    values[99 - index] = bad  # the first bad sample is named
+    with pytest.raises(SignalError, match=rf"x: sample {min(index, 99 - index)} is "):
+        finite_array(values, "x")
+    assert finite_array(np.full(3, MAX_MAGNITUDE), "x").shape == (3,)  # the limit itself is allowed
+    assert finite_array(np.empty((0, 2)), "x", ndim=2).shape == (0, 2)
 
 
 @pytest.mark.parametrize("spec,msg", [("r,foo", "unknown"), ("r,r", "unique"), ("", "at least one")])

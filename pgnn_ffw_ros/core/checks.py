@@ -109,6 +109,9 @@ def finite_array(values, name: str, *, ndim: int = 1, min_length: int = 0, where
         raise error(f"{name}: expected {ndim} dimension(s), got shape {arr.shape}")
     if arr.shape[0] < min_length:
         raise error(f"{name}: needs at least {min_length} samples, got {arr.shape[0]}")
+    # Two reductions without temporaries clear the common case; NaN fails both comparisons.
+    if arr.size == 0 or (arr.min() >= -MAX_MAGNITUDE and arr.max() <= MAX_MAGNITUDE):
+        return arr
     bad = np.flatnonzero(~np.isfinite(arr))
     if bad.size:
         i = int(bad[0])

@@ -26,7 +26,7 @@ from .costs import cost_spec
 from .errors import SignalError, TrainingConfigError
 from .projection import ModelSpaceProjector
 from .signals import (DERIVATIVE_NAMES, Basis, check_full_rank, check_sample_rate, check_signal, derivative_order,
-                      discrete_derivatives, regressor_of_derivatives)
+                      discrete_derivatives, model_output_of_derivatives, regressor_of_derivatives)
 from .timebase import check_rate
 
 __all__ = [
@@ -66,7 +66,10 @@ def network_inputs(reference, sample_rate: float, names: Sequence[str]) -> np.nd
 
 def inputs_of_derivatives(derivatives: np.ndarray, names: Sequence[str]) -> np.ndarray:
     """:func:`network_inputs` from the rows of :func:`~pgnn_ffw_ros.core.signals.discrete_derivatives`."""
-    return derivatives[[derivative_order(n) for n in names]].T
+    orders = [derivative_order(n) for n in names]
+    if orders and orders == list(range(orders[0], orders[0] + len(orders))):  # the usual r, dr, d2r: a view, no copy
+        return derivatives[orders[0]:orders[0] + len(orders)].T
+    return derivatives[orders].T
 
 
 def _linear(n_in: int, n_out: int, *, bias: bool, generator: torch.Generator | None) -> nn.Linear:
@@ -299,15 +302,15 @@ class FeedforwardFilter:
         names = self.network_input_names
         # One pass of eq. (3) serves both M(r) and the network's inputs.
         d = discrete_derivatives(r, self.sample_rate, max([self.basis.max_order, *map(derivative_order, names)]))
-        M = regressor_of_derivatives(d, self.basis)
         with np.errstate(over="ignore", invalid="ignore"):
-            f_M = M @ self.theta
+            f_M = model_output_of_derivatives(d, self.basis, self.theta)
         if self.network is None:
             f_C = np.zeros_like(f_M)
         else:
             with torch.no_grad():
                 c = self.network(torch.from_numpy(inputs_of_derivatives(d, names)))
                 if self.projects(project_network_output):
+                    M = regressor_of_derivatives(d, self.basis)  # only Π₂ needs the matrix itself
                     check_full_rank(M, self.basis)
                     c = ModelSpaceProjector([M]).project_out_model_space(c)
             f_C = c.numpy()

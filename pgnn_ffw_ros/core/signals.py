@@ -31,6 +31,7 @@ __all__ = [
     "discrete_derivatives",
     "regressor",
     "regressor_of_derivatives",
+    "model_output_of_derivatives",
     "check_signal",
     "check_sample_rate",
     "check_full_rank",
@@ -109,10 +110,12 @@ def discrete_derivatives(signal, sample_rate: float, order: int) -> np.ndarray:
     out = np.empty((int(order) + 1, y.size))
     out[0] = y
     for n in range(1, int(order) + 1):
-        prev = out[n - 1]
-        # prepend=prev[0] encodes "at rest before the first sample": the first
-        # difference is zero for every order.
-        out[n] = fs * np.diff(prev, prepend=prev[0])
+        # Written into its row, with no temporaries (the filter's hot path);
+        # "at rest before the first sample": the first difference is zero for every order.
+        row = out[n]
+        np.subtract(out[n - 1, 1:], out[n - 1, :-1], out=row[1:])
+        row[:1] = 0.0
+        row *= fs
     return out
 
 
@@ -186,6 +189,23 @@ class Basis:
 def regressor_of_derivatives(derivatives: np.ndarray, basis: Basis) -> np.ndarray:
     """``M(r)`` of eq. (13) from the rows of :func:`discrete_derivatives` (up to ``basis.max_order`` at least)."""
     return np.stack([_column(n, derivatives) for n in basis.names], axis=1)
+
+
+def model_output_of_derivatives(derivatives: np.ndarray, basis: Basis, theta: np.ndarray) -> np.ndarray:
+    r"""``M(r) θ = Σᵢ θᵢ mᵢ(r)`` (eq. 13) from the rows of :func:`discrete_derivatives`, without building ``M``.
+
+    The same values as ``regressor_of_derivatives(derivatives, basis) @ theta``
+    up to the order of summation; one output array, no N×N_θ copy.
+    """
+    out = np.zeros(derivatives.shape[1])
+    term = np.empty_like(out)
+    for name, value in zip(basis.names, np.asarray(theta, dtype=np.float64).reshape(-1)):
+        if name == "1":
+            out += value
+        else:
+            np.multiply(_column(name, derivatives), value, out=term)
+            out += term
+    return out
 
 
 def _column(name: str, derivatives: np.ndarray) -> np.ndarray:
