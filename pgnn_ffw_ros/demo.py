@@ -57,7 +57,10 @@ class DemoSettings:
     """What the demo runs; ``quick`` makes a smoke run of the same workflow."""
 
     moves: int = 9
-    realtime_factor: float = 4.0  # the excitation is paced at this many times real time
+    # The excitation is paced at this many times real time.  Twice keeps the recorder well ahead: a reader
+    # that falls thousands of samples behind a keep-all stream slows down further (nodes/qos.py), and at
+    # four times real time the excitation phase took 23 s in most runs but 55 and 95 s in two of six.
+    realtime_factor: float = 2.0
     encoder_resolution: float = 1e-6
     lowpass_hz: float = 50.0  # 100 Hz leaves the twice-differentiated 1 µm steps in d2r (README)
     bandwidth_hz: float = 5.0
@@ -66,7 +69,7 @@ class DemoSettings:
 
     @classmethod
     def quick(cls) -> "DemoSettings":
-        return cls(moves=4, realtime_factor=4.0, training=("lbfgs_iterations:=120",))
+        return cls(moves=4, training=("lbfgs_iterations:=120",))
 
 
 def _private_domain() -> int:
