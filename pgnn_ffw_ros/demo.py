@@ -59,7 +59,7 @@ class DemoSettings:
     moves: int = 9
     # The excitation is paced at this many times real time.  Twice keeps the recorder well ahead: a reader
     # that falls thousands of samples behind a keep-all stream slows down further (nodes/qos.py), and at
-    # four times real time the excitation phase took 23 s in most runs but 55 and 95 s in two of six.
+    # four times real time the excitation phase took 23 s in most runs but 55 and 95 s in two of five.
     realtime_factor: float = 2.0
     encoder_resolution: float = 1e-6
     lowpass_hz: float = 50.0  # 100 Hz leaves the twice-differentiated 1 µm steps in d2r (README)
