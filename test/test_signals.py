@@ -78,6 +78,18 @@ def test_model_output_without_the_regressor_is_m_theta(spec):
     np.testing.assert_allclose(model_output_of_derivatives(d, basis, theta), M @ theta, rtol=0, atol=1e-14 * scale)
 
 
+@pytest.mark.parametrize("names", [("r", "dr", "d2r"), ("dr", "d2r"), ("d2r",), ("r", "d2r"), ("d2r", "r"),
+                                   ("dr", "r", "d3r")])
+def test_network_inputs_are_the_named_derivative_rows(names):
+    from pgnn_ffw_ros.core.model import inputs_of_derivatives
+
+    d = discrete_derivatives(np.sin(np.linspace(0, 3, 50)), 100.0, 3)
+    x = inputs_of_derivatives(d, names)
+    expected = np.stack([d[["r", "dr", "d2r", "d3r"].index(n)] for n in names], axis=1)
+    np.testing.assert_array_equal(x, expected)
+    assert x.shape == (50, len(names))
+
+
 @pytest.mark.parametrize("bad,index", [(np.nan, 0), (np.inf, 7), (-np.inf, 99), (2 * MAX_MAGNITUDE, 50),
                                        (-2 * MAX_MAGNITUDE, 3)])
 def test_every_kind_of_bad_value_is_found_where_it_is(bad, index):

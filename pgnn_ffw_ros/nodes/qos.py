@@ -28,8 +28,8 @@
   must not fall 5 s behind a 1 kHz stream.  A reader that falls far behind
   does not catch up by itself: the middleware's cost per sample grows with
   the backlog (measured on the 2-core machine with JointState at 4,000/s into
-  a raw subscription in another process: the take alone 7 µs with a short
-  queue, 0.65 ms with thousands queued; a reader spending 0.15 ms per sample
+  a raw subscription in another process: the take alone, under cProfile, 7 µs
+  with a short queue, 0.65 ms with thousands queued; a reader spending 0.15 ms per sample
   kept up, one spending 0.3 ms received 880 samples/s, the writer held back).
   Pace a stream well below what its slowest reader takes: ``recorder_node``
   kept up with 4,000 JointStates/s by itself, and the demo paces at 2,000.
