@@ -12,9 +12,15 @@ same Float64MultiArray, the cost of the transport alone.
 
 Every path runs with the shipped Fast DDS profile
 (``config/fastdds_large_messages.xml``, a 32 MB shared-memory segment) in the
-node and in the client, each measurement's client in a process of its own,
-and, at N = 1e4, also with Fast DDS's defaults, whose 0.5 MB segment is
-smaller than a 1e4-point JointTrajectory with four fields.
+node and in the client, each measurement's client in a process of its own.
+At N = 1e4 they run again with no Fast DDS setting in the environment
+(``unset``): the node then applies the profile by itself
+(``nodes.common.use_large_message_profile``) and the client, like any other
+program, sends through Fast DDS's defaults.  Once more, the trajectory path
+with ``FASTDDS_BUILTIN_TRANSPORTS=DEFAULT`` in both (``Fast DDS default``):
+what the profile saves, since Fast DDS's 0.5 MB segment is smaller than a
+1e4-point JointTrajectory answer with four fields.  The client keeps freed
+memory for reuse, as the nodes do (``common.ros_client``).
 """
 
 from __future__ import annotations
@@ -168,11 +174,14 @@ def main(argv=None) -> list[Target]:
     base = dict(os.environ, ROS_DOMAIN_ID=str(private_domain()), OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
     base.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     base.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
-    transports = {"profile": dict(base, FASTRTPS_DEFAULT_PROFILES_FILE=str(PROFILE)), "default": base}
+    base.pop("FASTDDS_DEFAULT_PROFILES_FILE", None)
+    base.pop("FASTDDS_BUILTIN_TRANSPORTS", None)
+    transports = {"profile": dict(base, FASTRTPS_DEFAULT_PROFILES_FILE=str(PROFILE)), "unset": base,
+                  "Fast DDS default": dict(base, FASTDDS_BUILTIN_TRANSPORTS="DEFAULT")}
     plan = [("profile", path, size) for size in sizes for path in ("floor", "samples", "trajectory", "objects")
             if not (path == "objects" and size > 10_000)]  # 0.5 s a message: the other paths make the point
     if not args.smoke:
-        plan += [("default", path, n) for path in ("floor", "samples", "trajectory")]
+        plan += [("unset", path, n) for path in ("samples", "trajectory")] + [("Fast DDS default", "trajectory", n)]
     results = {}
     with tempfile.TemporaryDirectory() as d:
         model = _model(Path(d))
@@ -183,7 +192,7 @@ def main(argv=None) -> list[Target]:
             for key in results for transport, path, size in [key]]
     print(table(["Fast DDS", "path", "samples", "p50 [ms]", "p99 [ms]", "max [ms]"], rows))
     p99 = {(path, size): v["p99"] * 1e3 for (transport, path, size), v in results.items() if transport == "profile"}
-    default = {path: v["p99"] * 1e3 for (transport, path, size), v in results.items() if transport == "default"}
+    unset = {path: v["p99"] * 1e3 for (transport, path, size), v in results.items() if transport == "unset"}
     targets = [
         Target(f"JointTrajectory p99 ≤ 2× samples p99 at N = {n:,}",
                f"{p99[('trajectory', n)]:.2f} ms vs {p99[('samples', n)]:.2f} ms "
@@ -196,11 +205,13 @@ def main(argv=None) -> list[Target]:
                f"{p99[('samples', n)]:.2f} ms vs {3 * p99[('floor', n)] + 2:.2f} ms",
                p99[("samples", n)] <= 3 * p99[("floor", n)] + 2),
     ]
-    if default:
-        targets.append(Target(f"the same with Fast DDS's default transport at N = {n:,}",
-                              f"{default['trajectory']:.2f} ms vs {default['samples']:.2f} ms "
-                              f"({default['trajectory'] / default['samples']:.2f}×)",
-                              default["trajectory"] <= 2 * default["samples"]))
+    if unset:
+        fast_dds = results[("Fast DDS default", "trajectory", n)]["p99"] * 1e3
+        targets.append(Target(f"the same with no Fast DDS setting in the environment at N = {n:,}",
+                              f"{unset['trajectory']:.2f} ms vs {unset['samples']:.2f} ms "
+                              f"({unset['trajectory'] / unset['samples']:.2f}×; Fast DDS's own transports: "
+                              f"{fast_dds:.2f} ms)",
+                              unset["trajectory"] <= 2 * unset["samples"]))
     if not args.smoke:
         targets.append(Target("samples p99 ≤ 10 ms at N = 100,000",
                               f"{p99[('samples', 100_000)]:.2f} ms (floor {p99[('floor', 100_000)]:.2f} ms)",

@@ -98,9 +98,20 @@ def private_domain() -> int:
 
 @contextlib.contextmanager
 def ros_client(name: str, domain_id: int):
-    """``(node, executor)`` of a client node on a private Context in ``domain_id``, shut down on exit."""
+    """``(node, executor)`` of a client node on a private Context in ``domain_id``, shut down on exit.
+
+    The client keeps freed memory for reuse, as the package's nodes do
+    (:func:`~pgnn_ffw_ros.nodes.common.reuse_freed_memory`): otherwise glibc maps
+    fresh pages for every large answer it takes, and the client's page faults,
+    not the path under test, add 1.2 ms at the median to a 0.7 MB
+    JointTrajectory (benchmarks/README.md).
+    """
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+
+    from pgnn_ffw_ros.nodes.common import reuse_freed_memory
+
+    reuse_freed_memory()
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=int(domain_id))

@@ -25,15 +25,10 @@ __all__ = ["EMPS_CSV", "EMPS_COLUMNS", "EMPS_BASIS", "EMPS_LOWPASS_HZ", "PUBLISH
 
 def _find_csv() -> Path:
     """The record in the source tree, or where setup.py installs it (``share/pgnn_ffw_ros/data/emps``)."""
-    import os
-    import sys
+    from .launcher import installed_file
 
-    here = Path(__file__).resolve().parents[1] / "data" / "emps" / "emps_estimation.csv"
-    prefixes = [sys.prefix, *os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)]
-    for candidate in [here] + [Path(p) / "share/pgnn_ffw_ros/data/emps/emps_estimation.csv" for p in prefixes if p]:
-        if candidate.is_file():
-            return candidate
-    return here
+    relative = "data/emps/emps_estimation.csv"
+    return installed_file(relative) or Path(__file__).resolve().parents[1] / relative
 
 
 EMPS_CSV = _find_csv()

@@ -18,7 +18,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-__all__ = ["find_executable", "package_prefix", "NodeProcess", "PACKAGE"]
+__all__ = ["find_executable", "installed_file", "package_prefix", "NodeProcess", "PACKAGE"]
 
 PACKAGE = "pgnn_ffw_ros"
 
@@ -29,6 +29,22 @@ def package_prefix(package: str = PACKAGE, env: dict | None = None) -> Path | No
     for prefix in filter(None, env.get("AMENT_PREFIX_PATH", "").split(os.pathsep)):
         if (Path(prefix) / "share" / "ament_index" / "resource_index" / "packages" / package).is_file():
             return Path(prefix)
+    return None
+
+
+def installed_file(relative: str, env: dict | None = None) -> Path | None:
+    """A file that setup.py installs to ``share/pgnn_ffw_ros/<relative>``, else None.
+
+    Looked up in the source tree first (a checkout, or an editable install, which
+    installs no data files), then under ``sys.prefix`` (pip) and each prefix on
+    ``AMENT_PREFIX_PATH`` (colcon).
+    """
+    env = os.environ if env is None else env
+    here = Path(__file__).resolve().parents[1] / relative
+    prefixes = [sys.prefix, *filter(None, env.get("AMENT_PREFIX_PATH", "").split(os.pathsep))]
+    for candidate in [here] + [Path(p) / "share" / PACKAGE / relative for p in prefixes]:
+        if candidate.is_file():
+            return candidate
     return None
 
 

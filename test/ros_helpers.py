@@ -4,6 +4,10 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
+import sys
 import time
 import uuid
 
@@ -83,3 +87,15 @@ class RosHarness:
             n.destroy_node()
         self.executor.shutdown()
         rclpy.try_shutdown(context=self.context)
+
+
+def python_stacks(pid: int) -> str:
+    """Every thread's stack of a running Python process (py-spy), to say where a process hung."""
+    spy = shutil.which("py-spy", path=os.pathsep.join([os.path.dirname(sys.executable), os.environ.get("PATH", "")]))
+    if spy is None:
+        return "(py-spy is not installed: no stacks)"
+    try:
+        return subprocess.run([spy, "dump", "--native", "--pid", str(pid)], capture_output=True, text=True,
+                              timeout=30).stdout
+    except (OSError, subprocess.SubprocessError) as exc:
+        return f"(py-spy failed: {exc})"

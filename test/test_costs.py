@@ -127,6 +127,13 @@ def test_network_is_definition_2_with_its_normalisation_inside():
                                        rtol=1e-12, atol=1e-13)
             hidden = act(w1 @ act(w0 @ ((x - mean) / scale).T + b0[:, None]) + b1[:, None])
             np.testing.assert_allclose(net.last_hidden(xt).numpy(), hidden, rtol=1e-12, atol=1e-13)
+            z, inputs = net.normalise(xt), xt.clone()
+            inference, inference_normalised = net(xt), net.forward_normalised(z)
+        # Inference applies the activations in place: the same numbers as the autograd path, to the bit,
+        # and the caller's inputs untouched.
+        assert torch.equal(net(xt).detach(), inference) and torch.equal(xt, inputs)
+        assert torch.equal(net.forward_normalised(z).detach(), inference_normalised)
+        assert torch.equal(z, net.normalise(xt))
 
     # and the gradient in the parameters passes through the folded normalisation
     from torch.func import functional_call

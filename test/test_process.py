@@ -48,3 +48,95 @@ def test_a_malloc_setting_of_the_user_is_left_alone():
     assert not applied
     assert faults > 1000  # glibc's own behaviour: every large block mapped afresh
     assert not _probe(MALLOC_ARENA_MAX="2")[0] and not _probe(GLIBC_TUNABLES="glibc.malloc.tcache_count=0")[0]
+
+
+# Starts a participant and prints whether the profile applied and the largest shared-memory segment it created.
+SEGMENT_PROBE = """
+from pathlib import Path
+from pgnn_ffw_ros.nodes.common import use_large_message_profile
+
+def segments():
+    return {p.name: p.stat().st_size for p in Path("/dev/shm").glob("fastrtps_*") if "port" not in p.name}
+
+before = segments()
+applied = use_large_message_profile()
+import rclpy
+from std_msgs.msg import String
+ctx = rclpy.Context()
+rclpy.init(context=ctx)
+node = rclpy.create_node("segment_probe", context=ctx)
+node.create_publisher(String, "segment_probe", 1)
+print(applied is not None, max((v for k, v in segments().items() if k not in before), default=0))
+node.destroy_node()
+rclpy.try_shutdown(context=ctx)
+"""
+
+
+def test_the_large_message_profile_applies_only_where_the_user_chose_nothing(tmp_path, monkeypatch):
+    from pgnn_ffw_ros.nodes.common import LARGE_MESSAGE_PROFILE, use_large_message_profile
+
+    monkeypatch.chdir(tmp_path)
+    env = {"ROS_DOMAIN_ID": "7"}
+    path = use_large_message_profile(env)
+    assert path is not None and path.endswith(LARGE_MESSAGE_PROFILE) and os.path.isfile(path)
+    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == path
+    assert use_large_message_profile({"RMW_IMPLEMENTATION": "rmw_fastrtps_cpp"}) == path
+    for chosen in ({"FASTRTPS_DEFAULT_PROFILES_FILE": "/etc/mine.xml"}, {"FASTDDS_DEFAULT_PROFILES_FILE": "/x.xml"},
+                   {"FASTDDS_BUILTIN_TRANSPORTS": "DEFAULT"}, {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}):
+        env = dict(chosen)
+        assert use_large_message_profile(env) is None and env == chosen
+    (tmp_path / "DEFAULT_FASTRTPS_PROFILES.xml").write_text("<profiles/>")  # Fast DDS loads this one by itself
+    assert use_large_message_profile({}) is None
+
+
+@pytest.mark.skipif(not os.path.isdir("/dev/shm"), reason="Fast DDS's shared memory lives in /dev/shm")
+def test_fast_dds_takes_the_profile_32_mb_segment():
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("FASTRTPS_", "FASTDDS_"))}
+    run = lambda **extra: subprocess.run([sys.executable, "-c", SEGMENT_PROBE], env=dict(env, **extra),  # noqa: E731
+                                         capture_output=True, text=True, timeout=60, check=True).stdout.split()
+    applied, size = run()
+    assert applied == "True" and int(size) >= 32 << 20
+    applied, size = run(FASTDDS_BUILTIN_TRANSPORTS="DEFAULT")  # Fast DDS's own 0.5 MB segment
+    assert applied == "False" and 0 < int(size) < 1 << 20
+
+
+# A node whose start-up meets a shutdown (what Ctrl-C does between rclpy.init and the node), or a bug.
+STARTUP = """
+import sys
+import rclpy
+from rclpy.node import Node
+from pgnn_ffw_ros.nodes.common import run_node
+
+class Starting(Node):
+    def __init__(self):
+        if sys.argv[1] == "shutdown":
+            rclpy.shutdown()  # as rclpy's SIGINT handler does
+        else:
+            raise ValueError("a bug")
+        super().__init__("starting")
+
+sys.exit(run_node(Starting))
+"""
+
+
+def test_ctrl_c_while_a_node_starts_is_a_clean_exit_and_a_bug_is_one_line():
+    from pgnn_ffw_ros.core.errors import INTERNAL_ERROR_STATUS
+
+    run = lambda how: subprocess.run([sys.executable, "-c", STARTUP, how], capture_output=True,  # noqa: E731
+                                     text=True, timeout=60)
+    stopped = run("shutdown")
+    assert stopped.returncode == 0 and stopped.stderr == "", stopped.stderr
+    bug = run("bug")
+    assert bug.returncode == INTERNAL_ERROR_STATUS
+    assert bug.stderr.strip() == "Starting: internal error: ValueError: a bug"
+
+
+def test_malformed_or_unknown_ros_arguments_are_a_usage_error_not_a_traceback():
+    from pgnn_ffw_ros.core.errors import USAGE_ERROR_STATUS
+    from pgnn_ffw_ros.launcher import find_executable
+
+    for args, needle in ((["--ros-args", "-p"], "trailing -p flag"), (["--ros-args", "--bogus"], "--bogus")):
+        proc = subprocess.run([str(find_executable("plant_node")), *args], capture_output=True, text=True, timeout=60)
+        assert proc.returncode == USAGE_ERROR_STATUS, proc.stderr
+        assert "plant_node: bad ROS arguments" in proc.stderr and needle in proc.stderr, proc.stderr
+        assert "Traceback" not in proc.stderr

@@ -27,7 +27,7 @@ from pgnn_ffw_ros.launcher import NodeProcess, find_executable, package_prefix  
 from pgnn_ffw_ros.nodes.conversions import array_to_trajectory, samples_to_array  # noqa: E402
 from pgnn_ffw_ros.scenario import SIMILAR, reference  # noqa: E402
 
-from ros_helpers import RosHarness  # noqa: E402
+from ros_helpers import RosHarness, python_stacks  # noqa: E402
 
 pytestmark = pytest.mark.ros
 ROOT = Path(__file__).resolve().parents[1]
@@ -75,7 +75,7 @@ def test_install_tree_layout(install_tree):
         p = prefix / "lib" / "pgnn_ffw_ros" / exe
         assert p.is_file() and os.access(p, os.X_OK), p
     assert (prefix / "share/ament_index/resource_index/packages/pgnn_ffw_ros").is_file()
-    for f in ("package.xml", "config/pipeline.yaml", "launch/pipeline_launch.py"):
+    for f in ("package.xml", "config/pipeline.yaml", "config/fastdds_large_messages.xml", "launch/pipeline_launch.py"):
         assert (prefix / "share/pgnn_ffw_ros" / f).is_file(), f
     assert (prefix / "share/pgnn_ffw_ros/hook/ament_prefix_path.dsv").is_file()  # what makes `ros2 run` find it
 
@@ -193,7 +193,12 @@ def test_a_second_sigint_during_shutdown_ends_every_node_cleanly(ros_env, tmp_pa
         for p in procs:
             if p.alive():
                 os.killpg(p.proc.pid, signal.SIGINT)
-        codes = [p.proc.wait(30) for p in procs]
+        codes = []
+        for exe, p in zip(NODES, procs):
+            try:
+                codes.append(p.proc.wait(30))
+            except subprocess.TimeoutExpired:
+                pytest.fail(f"{exe} did not exit within 30 s of two SIGINTs; its threads:\n{python_stacks(p.proc.pid)}")
     finally:
         for p in procs:
             p.stop()
@@ -201,6 +206,8 @@ def test_a_second_sigint_during_shutdown_ends_every_node_cleanly(ros_env, tmp_pa
     for exe, code in zip(NODES, codes):
         log = (tmp_path / f"{exe}.log").read_text()
         assert code == 0 and "Traceback" not in log, (exe, code, log)
+        # no Fast DDS setting in the environment: each node sends through the installed large-message profile
+        assert "large-message profile" in log and "share/pgnn_ffw_ros/config/fastdds_large_messages.xml" in log, log
     assert (tmp_path / "bag" / "metadata.yaml").exists()  # the recorder closed its bag
 
 

@@ -44,6 +44,8 @@ __all__ = [
 
 #: Activation functions ``σ`` of Definition 2.
 ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU, "sigmoid": nn.Sigmoid}
+#: The same activations applied in place, for inference: no width × N tensor allocated per layer.
+_IN_PLACE = {nn.Tanh: torch.Tensor.tanh_, nn.ReLU: torch.Tensor.relu_, nn.Sigmoid: torch.Tensor.sigmoid_}
 #: Bounds on the architecture: far above any feedforward network, far below what exhausts memory.
 MAX_HIDDEN_LAYERS = 16
 MAX_LAYER_WIDTH = 1024
@@ -164,8 +166,13 @@ class Approximator(nn.Module):
     def _hidden_after_first(self, h: torch.Tensor) -> torch.Tensor:
         # Feature-major (width × N) products: with widths of 3-5 and N ~ 5e4,
         # one float64 GEMM is ~17x faster this way round than on (N × width).
+        # Without autograd, each activation overwrites the product it acts on (same values, to the bit).
+        in_place = not torch.is_grad_enabled()
         for layer in itertools.islice(self.layers, 1, len(self.layers) - 1):  # no list per call: the hot path
-            h = torch.addmm(layer.bias.unsqueeze(1), layer.weight, h) if isinstance(layer, nn.Linear) else layer(h)
+            if isinstance(layer, nn.Linear):
+                h = torch.addmm(layer.bias.unsqueeze(1), layer.weight, h)
+            else:
+                h = _IN_PLACE[type(layer)](h) if in_place else layer(h)
         return h
 
     def normalise(self, inputs: torch.Tensor) -> torch.Tensor:

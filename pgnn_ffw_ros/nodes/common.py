@@ -10,7 +10,9 @@
 * Ctrl-C or an external shutdown ends it with status 0.  Signals are ignored
   from then on, so a second SIGINT (``ros2 launch`` forwards the one the
   terminal already sent) cannot interrupt the cleanup with a traceback;
-* the process keeps freed memory for reuse (:func:`reuse_freed_memory`).
+* the process keeps freed memory for reuse (:func:`reuse_freed_memory`);
+* under Fast DDS with no configuration of its own, the process sends through
+  the package's large-message profile (:func:`use_large_message_profile`).
 
 :func:`guarded` wraps a callback so that nothing it raises kills the node: a
 :class:`~pgnn_ffw_ros.core.errors.PGNNError` is the caller's to report, and
@@ -37,11 +39,13 @@ from ..core.errors import INTERNAL_ERROR_STATUS, USAGE_ERROR_STATUS, PGNNError
 from .qos import overridable
 
 RCLError = _rclpy.RCLError
+UnknownROSArgsError = _rclpy.UnknownROSArgsError
 # What rmw_fastrtps says when a write timed out on a full history (and only then).
 _HISTORY_FULL = "cannot publish data"
 _RETRY_PAUSE_SEC = 1e-3
 
-__all__ = ["run_node", "guarded", "ignore_signals", "reuse_freed_memory"]
+__all__ = ["run_node", "guarded", "ignore_signals", "reuse_freed_memory", "use_large_message_profile",
+           "LARGE_MESSAGE_PROFILE"]
 
 #: glibc ``mallopt`` settings of :func:`reuse_freed_memory`: blocks below 32 MB come from the heap,
 #: and up to 256 MB of freed heap is kept rather than returned to the system.
@@ -73,6 +77,43 @@ def reuse_freed_memory() -> bool:
         return False
     return bool(mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_BYTES)) and bool(
         mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD_BYTES))
+
+
+#: The package's Fast DDS profile for large messages (under ``share/pgnn_ffw_ros``).
+LARGE_MESSAGE_PROFILE = "config/fastdds_large_messages.xml"
+#: Environment variables by which a user configures Fast DDS: when one is set, the choice is theirs.
+_FASTDDS_SETTINGS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE", "FASTDDS_BUILTIN_TRANSPORTS")
+#: Profiles that Fast DDS loads from the working directory by itself.
+_FASTDDS_LOCAL_PROFILES = ("DEFAULT_FASTRTPS_PROFILES.xml", "DEFAULT_FASTDDS_PROFILES.xml")
+_FASTDDS_RMWS = ("rmw_fastrtps_cpp", "rmw_fastrtps_dynamic_cpp")
+
+
+def use_large_message_profile(environ: "dict | None" = None) -> "str | None":
+    """Point Fast DDS at the package's large-message profile, unless the user configured Fast DDS.
+
+    Fast DDS's default shared-memory segment is 0.5 MB, and a message that does
+    not fit takes a slower path: a JointTrajectory answer of 1e4 points (0.72 MB)
+    had a p99 of 18.2 ms end to end with the default and 6.4 ms with the
+    profile's 32 MB segment (benchmarks/bench_transport.py).  The segment belongs
+    to the process that sends, so each node process applies the profile itself.
+    Nothing changes when the rmw is not Fast DDS, when one of
+    ``FASTRTPS_DEFAULT_PROFILES_FILE``, ``FASTDDS_DEFAULT_PROFILES_FILE`` or
+    ``FASTDDS_BUILTIN_TRANSPORTS`` is set (``FASTDDS_BUILTIN_TRANSPORTS=DEFAULT``
+    keeps Fast DDS's own transports), or when the working directory holds a
+    profile that Fast DDS loads by itself.  Must run before ``rclpy.init``.
+    Returns the profile's path if it applied.
+    """
+    from ..launcher import installed_file
+
+    env = os.environ if environ is None else environ
+    if env.get("RMW_IMPLEMENTATION", _FASTDDS_RMWS[0]) not in _FASTDDS_RMWS or any(
+            env.get(name) for name in _FASTDDS_SETTINGS) or any(map(os.path.isfile, _FASTDDS_LOCAL_PROFILES)):
+        return None
+    path = installed_file(LARGE_MESSAGE_PROFILE, env)
+    if path is None:
+        return None
+    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(path)
+    return str(path)
 
 
 def ignore_signals() -> None:
@@ -162,10 +203,20 @@ def run_node(node_class, args=None, *, threads: int = 1) -> int:
     """Init, spin until Ctrl-C or shutdown, and clean up; returns the exit status."""
     name = getattr(node_class, "default_name", node_class.__name__)
     reuse_freed_memory()
-    rclpy.init(args=args)
+    profile = use_large_message_profile()
+    try:
+        rclpy.init(args=args)
+    except (RCLError, UnknownROSArgsError) as exc:  # a malformed or unknown --ros-args
+        print(f"{name}: bad ROS arguments: {exc}", file=sys.stderr)
+        return USAGE_ERROR_STATUS
+    except KeyboardInterrupt:
+        return 0
     node, status = None, 0
     try:
         node = node_class()
+        if profile:
+            node.get_logger().info(f"Fast DDS: the package's large-message profile {profile} (set "
+                                   "FASTDDS_BUILTIN_TRANSPORTS=DEFAULT or FASTRTPS_DEFAULT_PROFILES_FILE to choose)")
         executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
@@ -178,7 +229,9 @@ def run_node(node_class, args=None, *, threads: int = 1) -> int:
         print(f"{name}: bad parameter: {exc}", file=sys.stderr)
         status = USAGE_ERROR_STATUS
     except Exception as exc:
-        if is_qos_override_error(exc):
+        if not rclpy.ok():  # Ctrl-C while the node was starting: rclpy shut the context down under it
+            pass
+        elif is_qos_override_error(exc):
             print(f"{name}: bad parameter: {exc}", file=sys.stderr)
             status = USAGE_ERROR_STATUS
         else:  # a bug: still one line, and a status that says so
