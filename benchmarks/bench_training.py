@@ -18,7 +18,7 @@
   default J_P training, on the paper dataset.
 * **Scale**: 100 trajectories of 1e4 samples, trained with the defaults
   (``train``, including the projection recommendation), in a subprocess; and
-  the peak RSS of a subprocess training 1e5, 1e6 and 2e6 samples (20 L-BFGS
+  the peak RSS of three subprocesses, side by side, training 1e5, 1e6 and 2e6 samples (20 L-BFGS
   iterations: the memory does not depend on how many).
 """
 
@@ -223,8 +223,10 @@ def main(argv=None) -> list[Target]:
     targets = quality_targets
     run = _result(scale)
     targets.append(_lam_auto(dataset, smoke))
-    memory = [_result(_scale(n_traj, length, False)) for n_traj, length in
-              (((2, 1000), (4, 1000)) if smoke else ((10, 10_000), (100, 10_000), (200, 10_000)))]
+    # Side by side: each reports its own process's peak RSS, and nothing else is timed meanwhile.
+    memory = [_result(proc) for proc in [_scale(n_traj, length, False) for n_traj, length in
+                                         (((2, 1000), (4, 1000)) if smoke else
+                                          ((10, 10_000), (100, 10_000), (200, 10_000)))]]
     print()
     rows = [[f"{m['samples']:,}", f"{m['rss_before_mb']:.0f}", f"{m['peak_rss_mb']:.0f}",
              f"{(m['peak_rss_mb'] - m['rss_before_mb']) * 2**20 / m['samples']:.0f}"] for m in memory]

@@ -5,10 +5,13 @@
     python benchmarks/bench_transport.py [--smoke]
 
 A client sends a reference, waits for its setpoints, and sends the next (200
-per size).  Paths: ``samples`` (Float64MultiArray), ``trajectory`` (the numpy
-JointTrajectory codec), ``objects`` (JointTrajectory through rclpy's per-point
-objects, ``use_codec: false``), and ``floor``: a bare echo node republishing the
-same Float64MultiArray, the cost of the transport alone.
+per size and path).  Paths: ``samples`` (Float64MultiArray), ``trajectory`` (the
+numpy JointTrajectory codec), ``objects`` (JointTrajectory through rclpy's
+per-point objects, ``use_codec: false``; 50 messages at N = 1e4, where each
+takes 0.4 s), and ``floor``: a bare echo node republishing the same
+Float64MultiArray, the cost of the transport alone.  ``samples`` and
+``trajectory`` go to one node, interleaved message by message, so that their
+ratio compares the same moments of the machine.
 
 Every path runs with the shipped Fast DDS profile
 (``config/fastdds_large_messages.xml``, a 32 MB shared-memory segment) in the
@@ -92,7 +95,13 @@ def _reference(n: int) -> np.ndarray:
     return 0.5 * (1 - np.cos(2 * np.pi * t / t[-1]))
 
 
-def _measure(path: str, n: int, count: int, env: dict, model: Path, log: Path) -> list[float]:
+def _measure(paths: list[str], n: int, count: int, env: dict, model: Path, log: Path) -> dict[str, list[float]]:
+    """``count`` latencies per path; several paths are measured interleaved, one message each in turn.
+
+    Interleaved (the order alternating from one round to the next), the paths that a ratio compares see
+    the same moments of a noisy machine instead of two windows of a few seconds each.  ``floor`` and
+    ``objects`` need a node of their own, so each is measured alone.
+    """
     from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import JointTrajectory
 
@@ -101,54 +110,68 @@ def _measure(path: str, n: int, count: int, env: dict, model: Path, log: Path) -
     from pgnn_ffw_ros.nodes.qos import OUTPUT_QOS, REFERENCE_QOS
     from pgnn_ffw_ros.nodes.trajectory_codec import encode_joint_trajectory
 
-    if path == "floor":
+    if len(paths) > 1 and not set(paths) <= {"samples", "trajectory"}:
+        raise ValueError(f"only the samples and trajectory paths share a node: {paths}")
+    if paths == ["floor"]:
         proc = subprocess.Popen([sys.executable, "-c", ECHO], env=env, stdout=open(log, "w"), stderr=subprocess.STDOUT)
         stop = lambda: (proc.send_signal(2), proc.wait(10))  # noqa: E731
     else:
         node_proc = NodeProcess("feedforward_node", "-p", f"model_path:={model}", "-p",
-                                f"use_codec:={'false' if path == 'objects' else 'true'}", "-p", "max_samples:=1000000",
-                                "-p", "project_network_output:=false", env=env, log_path=log)
+                                f"use_codec:={'false' if paths == ['objects'] else 'true'}", "-p",
+                                "max_samples:=1000000", "-p", "project_network_output:=false", env=env, log_path=log)
         stop = node_proc.stop
-    got, latencies = [], []
     r = _reference(n)
+    ns = np.arange(n, dtype=np.int64) * 1_000_000
+    trajectory = encode_joint_trajectory(stamp_sec=0, stamp_nanosec=0, frame_id="", joint_names=["joint"],
+                                         sec=ns // 10**9, nanosec=ns % 10**9, positions=r[:, None])
+    got = {path: [] for path in paths}
+    latencies = {path: [] for path in paths}
     with ros_client("bench_client", env["ROS_DOMAIN_ID"]) as (node, ex):
         try:
-            if path in ("samples", "floor"):
-                pub = node.create_publisher(Float64MultiArray, "reference_samples", REFERENCE_QOS)
-                sub = node.create_subscription(Float64MultiArray, "feedforward_samples",
-                                               lambda m: got.append(time.perf_counter()), OUTPUT_QOS)
-                msg = array_to_samples(r[:, None])
-            else:
-                pub = node.create_publisher(JointTrajectory, "reference", REFERENCE_QOS)
-                sub = node.create_subscription(JointTrajectory, "feedforward",
-                                               lambda m: got.append(time.perf_counter()), OUTPUT_QOS, raw=True)
-                ns = np.arange(n, dtype=np.int64) * 1_000_000
-                msg = encode_joint_trajectory(stamp_sec=0, stamp_nanosec=0, frame_id="", joint_names=["joint"],
-                                              sec=ns // 10**9, nanosec=ns % 10**9, positions=r[:, None])
+            ends = {}
+            for path in paths:
+                answers = got[path].append
+                if path in ("samples", "floor"):
+                    pub = node.create_publisher(Float64MultiArray, "reference_samples", REFERENCE_QOS)
+                    sub = node.create_subscription(Float64MultiArray, "feedforward_samples",
+                                                   lambda m, a=answers: a(time.perf_counter()), OUTPUT_QOS)
+                    msg = array_to_samples(r[:, None])
+                else:
+                    pub = node.create_publisher(JointTrajectory, "reference", REFERENCE_QOS)
+                    sub = node.create_subscription(JointTrajectory, "feedforward",
+                                                   lambda m, a=answers: a(time.perf_counter()), OUTPUT_QOS, raw=True)
+                    msg = trajectory
+                ends[path] = (pub, sub, msg)
             deadline = time.monotonic() + 60
             # Matched both ways (get_publisher_count, not the graph), so that no answer goes out before we listen.
-            while pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1:
+            while any(pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1
+                      for pub, sub, _ in ends.values()):
                 ex.spin_once(timeout_sec=0.05)
                 if time.monotonic() > deadline:
-                    raise TimeoutError(f"{path}: no node (log: {log})")
-            _handshake(ex, lambda: pub.publish(msg), got)
+                    raise TimeoutError(f"{paths}: no node (log: {log})")
+            for path, (pub, _, msg) in ends.items():
+                _handshake(ex, lambda: pub.publish(msg), got[path])
             for k in range(count + 3):  # the first three warm the node up
-                before = len(got)
-                sent = time.perf_counter()
-                pub.publish(msg)
-                deadline = time.monotonic() + 30
-                while len(got) == before:
-                    ex.spin_once(timeout_sec=0.01)
-                    if time.monotonic() > deadline:
-                        raise TimeoutError(f"{path}, N = {n}: message {k} was not answered (log: {log})")
-                if k >= 3:
-                    latencies.append(got[-1] - sent)
+                for path in (paths if k % 2 == 0 else paths[::-1]):
+                    pub, _, msg = ends[path]
+                    answers = got[path]
+                    before = len(answers)
+                    sent = time.perf_counter()
+                    pub.publish(msg)
+                    deadline = time.monotonic() + 30
+                    while len(answers) == before:
+                        ex.spin_once(timeout_sec=0.01)
+                        if time.monotonic() > deadline:
+                            raise TimeoutError(f"{path}, N = {n}: message {k} was not answered (log: {log})")
+                    if k >= 3:
+                        latencies[path].append(answers[-1] - sent)
         finally:
             stop()
     return latencies
 
 
-def _measure_in_a_process(path: str, n: int, count: int, env: dict, model: Path, stem: Path) -> list[float]:
+def _measure_in_a_process(paths: list[str], n: int, count: int, env: dict, model: Path,
+                          stem: Path) -> dict[str, list[float]]:
     """:func:`_measure` with the client in a process of its own, under ``env``.
 
     Fast DDS reads its XML profile once per process, so a client that is to
@@ -156,13 +179,15 @@ def _measure_in_a_process(path: str, n: int, count: int, env: dict, model: Path,
     start with that environment, like the node it talks to.
     """
     out = stem.with_suffix(".json")
-    cmd = [sys.executable, __file__, "--measure", path, str(n), str(count), str(model), str(stem.with_suffix(".log")),
-           str(out)]
-    subprocess.run(cmd, env=env, check=True, timeout=30 + count * 5)
+    cmd = [sys.executable, __file__, "--measure", ",".join(paths), str(n), str(count), str(model),
+           str(stem.with_suffix(".log")), str(out)]
+    subprocess.run(cmd, env=env, check=True, timeout=30 + count * len(paths) * 5)
     return json.loads(out.read_text())
 
 
 PROFILE = Path(__file__).resolve().parents[1] / "config" / "fastdds_large_messages.xml"
+#: Messages on the object path at N = 1e4 (0.4 s each): its p99 is then the next-to-largest of 50.
+OBJECT_MESSAGES = 50
 
 
 def main(argv=None) -> list[Target]:
@@ -178,16 +203,22 @@ def main(argv=None) -> list[Target]:
     base.pop("FASTDDS_BUILTIN_TRANSPORTS", None)
     transports = {"profile": dict(base, FASTRTPS_DEFAULT_PROFILES_FILE=str(PROFILE)), "unset": base,
                   "Fast DDS default": dict(base, FASTDDS_BUILTIN_TRANSPORTS="DEFAULT")}
-    plan = [("profile", path, size) for size in sizes for path in ("floor", "samples", "trajectory", "objects")
-            if not (path == "objects" and size > 10_000)]  # 0.5 s a message: the other paths make the point
+    # (transport, paths measured together, size, messages); objects take 0.4 s a message at 1e4, so 50 there
+    plan = [("profile", group, size, count) for size in sizes for group in (["floor"], ["samples", "trajectory"])]
+    plan += [("profile", ["objects"], size, count if size < 10_000 else OBJECT_MESSAGES)
+             for size in sizes if size <= 10_000]  # beyond, the other paths make the point
     if not args.smoke:
-        plan += [("unset", path, n) for path in ("samples", "trajectory")] + [("Fast DDS default", "trajectory", n)]
+        plan += [("unset", ["samples", "trajectory"], n, count), ("Fast DDS default", ["trajectory"], n, count)]
     results = {}
     with tempfile.TemporaryDirectory() as d:
         model = _model(Path(d))
-        for transport, path, size in plan:
-            results[(transport, path, size)] = percentiles(_measure_in_a_process(
-                path, size, count, transports[transport], model, Path(d) / f"{transport}-{path}{size}"))
+        for transport, group, size, messages in plan:
+            measured = _measure_in_a_process(group, size, messages, transports[transport], model,
+                                             Path(d) / f"{transport}-{'-'.join(group)}{size}")
+            results.update({(transport, path, size): percentiles(v) for path, v in measured.items()})
+        order = {path: k for k, path in enumerate(("floor", "samples", "trajectory", "objects"))}
+        order_t = {t: k for k, t in enumerate(transports)}
+        results = dict(sorted(results.items(), key=lambda kv: (order_t[kv[0][0]], kv[0][2], order[kv[0][1]])))
     rows = [[transport, path, f"{size:,}", *(f"{results[key][q] * 1e3:.2f}" for q in ("p50", "p99", "max"))]
             for key in results for transport, path, size in [key]]
     print(table(["Fast DDS", "path", "samples", "p50 [ms]", "p99 [ms]", "max [ms]"], rows))
@@ -221,7 +252,8 @@ def main(argv=None) -> list[Target]:
 
 if __name__ == "__main__":
     if sys.argv[1:2] == ["--measure"]:
-        path, n, count, model, log, out = sys.argv[2:8]
-        Path(out).write_text(json.dumps(_measure(path, int(n), int(count), dict(os.environ), Path(model), Path(log))))
+        paths, n, count, model, log, out = sys.argv[2:8]
+        Path(out).write_text(json.dumps(_measure(paths.split(","), int(n), int(count), dict(os.environ), Path(model),
+                                                 Path(log))))
         sys.exit(0)
     sys.exit(emit(main))

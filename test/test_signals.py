@@ -140,3 +140,37 @@ def test_rank_checks():
     with pytest.raises(SignalError, match="rank deficient"):
         b = Basis.parse("r,1")
         check_full_rank(regressor(np.full(10, 2.0), 10.0, b), b)
+
+
+def _median_rule(t, resolution):
+    """The uniform-sampling rule written out: every step within UNIFORM_RTOL of the median step + resolution."""
+    from pgnn_ffw_ros.core.timebase import UNIFORM_RTOL
+
+    dt = np.diff(t - t[0])
+    if not np.all(dt > 0):
+        return None
+    step = np.median(dt)
+    return None if np.any(np.abs(dt - step) > UNIFORM_RTOL * step + resolution) else (t.size - 1) / (t[-1] - t[0])
+
+
+@settings(max_examples=1000, deadline=None)
+@given(n=st.integers(2, 60), t0=st.floats(-1e3, 1e3), step=st.floats(1e-5, 1.0),
+       jitter=st.sampled_from([0.0, 1e-9, 5e-7, 1e-6, 2e-6, 1e-3]), seed=st.integers(0, 2**32 - 1),
+       resolution=st.sampled_from([None, 2e-9, 0.0]), outlier=st.booleans())
+def test_uniform_sample_rate_accepts_exactly_what_the_median_rule_accepts(n, t0, step, jitter, seed, resolution,
+                                                                          outlier):
+    """The fast path (two reductions) and the median rule agree on accepting, and on the rate to the bit."""
+    from pgnn_ffw_ros.core.errors import DatasetError
+    from pgnn_ffw_ros.core.timebase import uniform_sample_rate
+
+    rng = np.random.default_rng(seed)
+    t = t0 + step * (np.arange(n) + jitter * rng.uniform(-1, 1, n))
+    if outlier:
+        t[rng.integers(1, n)] += step * rng.choice([-2.0, 1e-5, 0.5])
+    res = 8.0 * float(np.spacing(max(abs(t[0]), abs(t[-1])))) if resolution is None else resolution
+    expected = _median_rule(t, res)
+    try:
+        got = uniform_sample_rate(t, name="t", resolution=resolution)
+    except DatasetError:
+        got = None
+    assert got == expected

@@ -54,14 +54,19 @@ def uniform_sample_rate(t, *, name: str, where=lambda i: f"sample {i}", resoluti
         raise error(f"{name}: needs at least 2 samples to know its sample rate, got {t.size}")
     rel = t - t[0]
     dt = np.diff(rel)
+    if resolution is None:
+        resolution = 8.0 * float(np.spacing(max(abs(float(t[0])), abs(float(t[-1])))))
+    # Every step within [lo, hi] holds the median too, so hi − lo within the tolerance at lo passes each step
+    # by the rule below, with two reductions instead of a median (NaN fails the test and takes the long way).
+    lo, hi = float(dt.min()), float(dt.max())
+    if lo > 0 and hi - lo <= UNIFORM_RTOL * lo + resolution:
+        return (t.size - 1) / float(rel[-1])
     bad = np.flatnonzero(~(dt > 0))
     if bad.size:
         i = int(bad[0]) + 1
         raise error(f"{name}: time is not increasing at {where(i)} (t = {float(t[i])!r} after {float(t[i - 1])!r})")
     # The median step is robust to the one bad step the message should point at.
     step = float(np.median(dt))
-    if resolution is None:
-        resolution = 8.0 * float(np.spacing(max(abs(float(t[0])), abs(float(t[-1])))))
     off = np.flatnonzero(np.abs(dt - step) > UNIFORM_RTOL * step + resolution)
     if off.size:
         i = int(off[0]) + 1
