@@ -10,8 +10,8 @@ numpy JointTrajectory codec), ``objects`` (JointTrajectory through rclpy's
 per-point objects, ``use_codec: false``; 50 messages at N = 1e4, where each
 takes 0.4 s), and ``floor``: a bare echo node republishing the same
 Float64MultiArray, the cost of the transport alone.  ``samples`` and
-``trajectory`` go to one node, interleaved message by message, so that their
-ratio compares the same moments of the machine.
+``trajectory`` go to one node and take turns, 25 messages at a time after 3
+not counted, so that their ratio compares the same stretch of the machine.
 
 Every path runs with the shipped Fast DDS profile
 (``config/fastdds_large_messages.xml``, a 32 MB shared-memory segment) in the
@@ -56,6 +56,13 @@ except (KeyboardInterrupt, ExternalShutdownException):
 """
 
 
+PROFILE = Path(__file__).resolve().parents[1] / "config" / "fastdds_large_messages.xml"
+#: Messages on the object path at N = 1e4 (0.4 s each): its p99 is then the next-to-largest of 50.
+OBJECT_MESSAGES = 50
+#: Messages a path sends in one turn, and how many of them first warm it up (not counted).
+BLOCK, WARM_UP = 25, 3
+
+
 def _handshake(executor, publish, answers: list, timeout: float = 30.0) -> None:
     """Publish until an answer comes back, then forget the answers.
 
@@ -96,11 +103,13 @@ def _reference(n: int) -> np.ndarray:
 
 
 def _measure(paths: list[str], n: int, count: int, env: dict, model: Path, log: Path) -> dict[str, list[float]]:
-    """``count`` latencies per path; several paths are measured interleaved, one message each in turn.
+    """``count`` latencies per path; several paths take turns in blocks of :data:`BLOCK` messages.
 
-    Interleaved (the order alternating from one round to the next), the paths that a ratio compares see
-    the same moments of a noisy machine instead of two windows of a few seconds each.  ``floor`` and
-    ``objects`` need a node of their own, so each is measured alone.
+    In turns, the paths that a ratio compares see the same stretch of a noisy machine instead of two
+    windows of a few seconds each.  Each block starts with :data:`WARM_UP` messages that are not
+    counted, so that no path is measured with the caches the other one left behind (one message at a
+    time, samples would pay for the JointTrajectory messages around them).  ``floor`` and ``objects``
+    need a node of their own, so each is measured alone.
     """
     from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import JointTrajectory
@@ -151,20 +160,22 @@ def _measure(paths: list[str], n: int, count: int, env: dict, model: Path, log: 
                     raise TimeoutError(f"{paths}: no node (log: {log})")
             for path, (pub, _, msg) in ends.items():
                 _handshake(ex, lambda: pub.publish(msg), got[path])
-            for k in range(count + 3):  # the first three warm the node up
-                for path in (paths if k % 2 == 0 else paths[::-1]):
+            for block in range(-(-count // BLOCK)):
+                for path in (paths if block % 2 == 0 else paths[::-1]):
                     pub, _, msg = ends[path]
                     answers = got[path]
-                    before = len(answers)
-                    sent = time.perf_counter()
-                    pub.publish(msg)
-                    deadline = time.monotonic() + 30
-                    while len(answers) == before:
-                        ex.spin_once(timeout_sec=0.01)
-                        if time.monotonic() > deadline:
-                            raise TimeoutError(f"{path}, N = {n}: message {k} was not answered (log: {log})")
-                    if k >= 3:
-                        latencies[path].append(answers[-1] - sent)
+                    for k in range(WARM_UP + min(BLOCK, count - block * BLOCK)):
+                        before = len(answers)
+                        sent = time.perf_counter()
+                        pub.publish(msg)
+                        deadline = time.monotonic() + 30
+                        while len(answers) == before:
+                            ex.spin_once(timeout_sec=0.01)
+                            if time.monotonic() > deadline:
+                                raise TimeoutError(f"{path}, N = {n}: a message of block {block} was not answered "
+                                                   f"(log: {log})")
+                        if k >= WARM_UP:
+                            latencies[path].append(answers[-1] - sent)
         finally:
             stop()
     return latencies
@@ -183,11 +194,6 @@ def _measure_in_a_process(paths: list[str], n: int, count: int, env: dict, model
            str(stem.with_suffix(".log")), str(out)]
     subprocess.run(cmd, env=env, check=True, timeout=30 + count * len(paths) * 5)
     return json.loads(out.read_text())
-
-
-PROFILE = Path(__file__).resolve().parents[1] / "config" / "fastdds_large_messages.xml"
-#: Messages on the object path at N = 1e4 (0.4 s each): its p99 is then the next-to-largest of 50.
-OBJECT_MESSAGES = 50
 
 
 def main(argv=None) -> list[Target]:
