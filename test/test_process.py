@@ -140,3 +140,28 @@ def test_malformed_or_unknown_ros_arguments_are_a_usage_error_not_a_traceback():
         assert proc.returncode == USAGE_ERROR_STATUS, proc.stderr
         assert "plant_node: bad ROS arguments" in proc.stderr and needle in proc.stderr, proc.stderr
         assert "Traceback" not in proc.stderr
+
+
+FROZEN = """
+import gc, sys
+import rclpy
+from rclpy.node import Node
+from pgnn_ffw_ros.nodes.common import run_node
+
+class Spinning(Node):
+    def __init__(self):
+        super().__init__("spinning")
+        self.create_timer(0.01, self.report)
+
+    def report(self):
+        print(gc.get_freeze_count(), flush=True)
+        rclpy.shutdown()
+
+sys.exit(run_node(Spinning))
+"""
+
+
+def test_a_spinning_node_has_its_start_up_objects_frozen_out_of_the_collector():
+    proc = subprocess.run([sys.executable, "-c", FROZEN], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert int(proc.stdout.split()[0]) > 10_000  # rclpy and the node: tens of thousands of objects

@@ -10,7 +10,8 @@
 * Ctrl-C or an external shutdown ends it with status 0.  Signals are ignored
   from then on, so a second SIGINT (``ros2 launch`` forwards the one the
   terminal already sent) cannot interrupt the cleanup with a traceback;
-* the process keeps freed memory for reuse (:func:`reuse_freed_memory`);
+* the process keeps freed memory for reuse (:func:`reuse_freed_memory`), and
+  what its start-up allocated is frozen out of the garbage collector's passes;
 * under Fast DDS with no configuration of its own, the process sends through
   the package's large-message profile (:func:`use_large_message_profile`).
 
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import gc
 import os
 import signal
 import sys
@@ -219,6 +221,10 @@ def run_node(node_class, args=None, *, threads: int = 1) -> int:
                                    "FASTDDS_BUILTIN_TRANSPORTS=DEFAULT or FASTRTPS_DEFAULT_PROFILES_FILE to choose)")
         executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else SingleThreadedExecutor()
         executor.add_node(node)
+        # The start-up's objects (torch, rclpy, the messages' types) are never garbage: freezing them keeps
+        # the collector off them, so that a full collection, should one come, does not stall a callback or
+        # the streaming thread (156 ms for one with feedforward_node's imports, 0.001 ms frozen).
+        gc.freeze()
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
