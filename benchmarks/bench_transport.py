@@ -9,7 +9,8 @@ per size and path).  Paths: ``samples`` (Float64MultiArray), ``trajectory`` (the
 numpy JointTrajectory codec), ``objects`` (JointTrajectory through rclpy's
 per-point objects, ``use_codec: false``; 50 messages at N = 1e4, where each
 takes 0.4 s), and ``floor``: a bare echo node republishing the same
-Float64MultiArray, the cost of the transport alone.  ``samples`` and
+Float64MultiArray, the cost of the transport alone; at N = 1e5 also ``samples``
+with ``compute_threads: 2``.  ``samples`` and
 ``trajectory`` go to one node and take turns, 25 messages at a time after 3
 not counted, so that their ratio compares the same stretch of the machine.
 
@@ -30,6 +31,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -61,6 +63,8 @@ PROFILE = Path(__file__).resolve().parents[1] / "config" / "fastdds_large_messag
 OBJECT_MESSAGES = 50
 #: Messages a path sends in one turn, and how many of them first warm it up (not counted).
 BLOCK, WARM_UP = 25, 3
+#: The samples path with ``compute_threads: 2`` (measured at N = 1e5, where the network splits).
+TWO_THREADS = "samples (compute_threads 2)"
 
 
 def _handshake(executor, publish, answers: list, timeout: float = 30.0) -> None:
@@ -127,6 +131,7 @@ def _measure(paths: list[str], n: int, count: int, env: dict, model: Path, log: 
     else:
         node_proc = NodeProcess("feedforward_node", "-p", f"model_path:={model}", "-p",
                                 f"use_codec:={'false' if paths == ['objects'] else 'true'}", "-p",
+                                f"compute_threads:={2 if paths == [TWO_THREADS] else 1}", "-p",
                                 "max_samples:=1000000", "-p", "project_network_output:=false", env=env, log_path=log)
         stop = node_proc.stop
     r = _reference(n)
@@ -140,7 +145,7 @@ def _measure(paths: list[str], n: int, count: int, env: dict, model: Path, log: 
             ends = {}
             for path in paths:
                 answers = got[path].append
-                if path in ("samples", "floor"):
+                if path in ("samples", "floor", TWO_THREADS):
                     pub = node.create_publisher(Float64MultiArray, "reference_samples", REFERENCE_QOS)
                     sub = node.create_subscription(Float64MultiArray, "feedforward_samples",
                                                    lambda m, a=answers: a(time.perf_counter()), OUTPUT_QOS)
@@ -213,6 +218,7 @@ def main(argv=None) -> list[Target]:
     plan = [("profile", group, size, count) for size in sizes for group in (["floor"], ["samples", "trajectory"])]
     plan += [("profile", ["objects"], size, count if size < 10_000 else OBJECT_MESSAGES)
              for size in sizes if size <= 10_000]  # beyond, the other paths make the point
+    plan += [("profile", [TWO_THREADS], size, count) for size in sizes if size >= 100_000]
     if not args.smoke:
         plan += [("unset", ["samples", "trajectory"], n, count), ("Fast DDS default", ["trajectory"], n, count)]
     results = {}
@@ -220,9 +226,9 @@ def main(argv=None) -> list[Target]:
         model = _model(Path(d))
         for transport, group, size, messages in plan:
             measured = _measure_in_a_process(group, size, messages, transports[transport], model,
-                                             Path(d) / f"{transport}-{'-'.join(group)}{size}")
+                                             Path(d) / re.sub(r"\W+", "_", f"{transport}-{'-'.join(group)}{size}"))
             results.update({(transport, path, size): percentiles(v) for path, v in measured.items()})
-        order = {path: k for k, path in enumerate(("floor", "samples", "trajectory", "objects"))}
+        order = {path: k for k, path in enumerate(("floor", "samples", TWO_THREADS, "trajectory", "objects"))}
         order_t = {t: k for k, t in enumerate(transports)}
         results = dict(sorted(results.items(), key=lambda kv: (order_t[kv[0][0]], kv[0][2], order[kv[0][1]])))
     rows = [[transport, path, f"{size:,}", *(f"{results[key][q] * 1e3:.2f}" for q in ("p50", "p99", "max"))]
@@ -250,9 +256,12 @@ def main(argv=None) -> list[Target]:
                               f"{fast_dds:.2f} ms)",
                               unset["trajectory"] <= 2 * unset["samples"]))
     if not args.smoke:
-        targets.append(Target("samples p99 ≤ 10 ms at N = 100,000",
-                              f"{p99[('samples', 100_000)]:.2f} ms (floor {p99[('floor', 100_000)]:.2f} ms)",
-                              p99[("samples", 100_000)] <= 10))
+        floor = f"floor {p99[('floor', 100_000)]:.2f} ms"
+        targets += [Target("samples p99 ≤ 10 ms at N = 100,000", f"{p99[('samples', 100_000)]:.2f} ms ({floor})",
+                           p99[("samples", 100_000)] <= 10),
+                    Target("the same with compute_threads: 2",
+                           f"{p99[(TWO_THREADS, 100_000)]:.2f} ms ({floor}; one thread "
+                           f"{p99[('samples', 100_000)]:.2f} ms)", p99[(TWO_THREADS, 100_000)] <= 10)]
     return targets
 
 

@@ -355,6 +355,21 @@ def test_the_components_are_published_to_a_listener_and_add_up(ros, trained_mode
     assert np.abs(f_c).max() > 0  # a J_P model: the network contributes
 
 
+def test_compute_threads_give_the_filter_setpoints_on_a_long_reference(ros, trained_models):
+    ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["p"]), "compute_threads": 2})
+    assert ff.params.compute_threads == 2
+    tester = ros.node("tester")
+    pub = tester.create_publisher(Float64MultiArray, "reference_samples", 10)
+    out = Collector(ros, Float64MultiArray, "feedforward_samples")
+    ros.wait_for_subscribers(pub, 1)
+    t = np.arange(40_000) / 1000.0  # 40,000 samples: two blocks of the network
+    r = 0.1 * np.sin(2 * np.pi * 0.25 * t)
+    pub.publish(array_to_samples(r[:, None]))
+    ros.spin_until(lambda: out.msgs, 30, "setpoints")
+    expected = load_model(trained_models["p"])(r, project_network_output=ff.params.project_network_output).f
+    np.testing.assert_array_equal(samples_to_array(out.msgs[0])[:, 0], expected)
+
+
 def test_the_plant_records_one_joint_state_per_control_sample(ros):
     """The excitation runs with feedback only; joint_states has one stamped sample per control cycle."""
     # Paced in real time: a reader in this process may not fall 5,000 samples behind (nodes/qos.py), and

@@ -1,0 +1,47 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
+"""The network evaluated in blocks on several threads gives the numbers one call gives, to the bit."""
+
+import numpy as np
+import pytest
+import torch
+
+from pgnn_ffw_ros.core.errors import OptionError
+from pgnn_ffw_ros.core.model import (MAX_THREADS, MIN_SAMPLES_PER_THREAD, Approximator, FeedforwardFilter,
+                                     evaluate_network)
+
+
+def _network(seed: int = 0) -> Approximator:
+    return Approximator(3, (5, 5), "tanh", input_mean=[0.1, 0.2, 0.3], input_scale=[1.0, 2.0, 3.0],
+                        generator=torch.Generator().manual_seed(seed))
+
+
+@pytest.mark.parametrize("n", [1, MIN_SAMPLES_PER_THREAD - 1, 2 * MIN_SAMPLES_PER_THREAD - 1,
+                               2 * MIN_SAMPLES_PER_THREAD, 3 * MIN_SAMPLES_PER_THREAD + 7, 100_003])
+@pytest.mark.parametrize("threads", [1, 2, 3, 4])
+def test_blocks_on_threads_give_the_single_call_bit_for_bit(n, threads):
+    net = _network()
+    x = torch.from_numpy(np.random.default_rng(n).standard_normal((n, 3)) * [0.5, 3.0, 40.0])
+    with torch.no_grad():
+        whole, blocks = net(x), evaluate_network(net, x, threads=threads)
+    assert blocks.shape == (n,) and torch.equal(blocks, whole)
+
+
+def test_the_filter_with_threads_gives_the_same_setpoints_projected_or_not():
+    model = FeedforwardFilter(basis="r,dr,d2r", sample_rate=1000.0, theta=[0.0, 1.1, 5.0], network=_network(1),
+                              cost="p", lam=0.01)
+    t = np.arange(80_001) / 1000.0
+    r = 0.2 * np.sin(2 * np.pi * 0.3 * t) + 0.05 * np.sin(2 * np.pi * 2.1 * t)
+    for project in (False, True):
+        one, two = (model(r, project_network_output=project, threads=k) for k in (1, 2))
+        for a, b in ((one.f, two.f), (one.f_M, two.f_M), (one.f_C, two.f_C)):
+            np.testing.assert_array_equal(a, b)
+        assert np.abs(one.f_C).max() > 0
+
+
+@pytest.mark.parametrize("threads", [0, -1, MAX_THREADS + 1, 1.5, True, "2", None])
+def test_a_bad_thread_count_is_an_option_error(threads):
+    model = FeedforwardFilter(basis="r,dr,d2r", sample_rate=1000.0, theta=[0.0, 1.1, 5.0], network=_network(),
+                              cost="p", lam=0.01)
+    with pytest.raises(OptionError, match="threads must be an integer"):
+        model(np.linspace(0, 1, 100), threads=threads)
