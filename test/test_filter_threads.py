@@ -27,6 +27,25 @@ def test_blocks_on_threads_give_the_single_call_bit_for_bit(n, threads):
     assert blocks.shape == (n,) and torch.equal(blocks, whole)
 
 
+def test_every_block_runs_in_the_callers_autograd_mode_and_gradients_match():
+    net = _network(2)
+    modes = []
+    net.register_forward_pre_hook(lambda module, args: modes.append(torch.is_grad_enabled()))
+    x = torch.from_numpy(np.random.default_rng(5).standard_normal((4 * MIN_SAMPLES_PER_THREAD, 3)))
+    with torch.no_grad():
+        out = evaluate_network(net, x, threads=4)
+    assert modes == [False] * 4 and not out.requires_grad  # no graph built in the pool's threads
+    modes.clear()
+    grads = []
+    for threads in (1, 4):
+        net.zero_grad()
+        evaluate_network(net, x, threads=threads).square().sum().backward()
+        grads.append([p.grad.clone() for p in net.parameters()])
+    assert modes == [True] * 5
+    for a, b in zip(*grads):
+        torch.testing.assert_close(a, b, rtol=1e-12, atol=1e-12)
+
+
 def test_the_filter_with_threads_gives_the_same_setpoints_projected_or_not():
     model = FeedforwardFilter(basis="r,dr,d2r", sample_rate=1000.0, theta=[0.0, 1.1, 5.0], network=_network(1),
                               cost="p", lam=0.01)

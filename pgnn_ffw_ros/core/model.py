@@ -122,8 +122,14 @@ def evaluate_network(network: "Approximator", inputs: torch.Tensor, *, threads: 
         if pool is None:
             pool = _POOLS[blocks] = ThreadPoolExecutor(blocks - 1, thread_name_prefix="network")
     edges = [n * k // blocks for k in range(blocks + 1)]
+    grad = torch.is_grad_enabled()
+
+    def block(a: int, b: int) -> torch.Tensor:
+        with torch.set_grad_enabled(grad):  # autograd's mode is per thread: the caller's holds in the pool too
+            return network(inputs[a:b])
+
     # This thread evaluates the first block while the pool does the others.
-    rest = [pool.submit(network, inputs[a:b]) for a, b in zip(edges[1:-1], edges[2:])]
+    rest = [pool.submit(block, a, b) for a, b in zip(edges[1:-1], edges[2:])]
     return torch.cat([network(inputs[:edges[1]]), *(f.result() for f in rest)])
 
 
