@@ -95,7 +95,7 @@ def use_large_message_profile(environ: "dict | None" = None) -> "str | None":
 
     Fast DDS's default shared-memory segment is 0.5 MB, and a message that does
     not fit takes a slower path: a JointTrajectory answer of 1e4 points (0.72 MB)
-    had a p99 of 18.2 ms end to end with the default and 6.4 ms with the
+    had a p99 of 18.2 ms end to end with the default and 6.5 ms with the
     profile's 32 MB segment (benchmarks/bench_transport.py).  The segment belongs
     to the process that sends, so each node process applies the profile itself.
     Nothing changes when the rmw is not Fast DDS, when one of
