@@ -59,7 +59,7 @@ except (KeyboardInterrupt, ExternalShutdownException):
 
 
 PROFILE = Path(__file__).resolve().parents[1] / "config" / "fastdds_large_messages.xml"
-#: Messages on the object path at N = 1e4 (0.4 s each): its p99 is then the next-to-largest of 50.
+#: Messages on the object path at N = 1e4 (0.2-0.4 s each): its p99 then lies between the two largest of 50.
 OBJECT_MESSAGES = 50
 #: Messages a path sends in one turn, and how many of them first warm it up (not counted).
 BLOCK, WARM_UP = 25, 3

@@ -58,9 +58,9 @@ def test_the_filter_with_threads_gives_the_same_setpoints_projected_or_not():
         assert np.abs(one.f_C).max() > 0
 
 
-@pytest.mark.parametrize("threads", [0, -1, MAX_THREADS + 1, 1.5, True, "2", None])
+@pytest.mark.parametrize("threads", [0, -1, MAX_THREADS + 1, 1.5, True, "two", None])
 def test_a_bad_thread_count_is_an_option_error(threads):
     model = FeedforwardFilter(basis="r,dr,d2r", sample_rate=1000.0, theta=[0.0, 1.1, 5.0], network=_network(),
                               cost="p", lam=0.01)
-    with pytest.raises(OptionError, match="threads must be an integer"):
+    with pytest.raises(OptionError, match="threads must be"):
         model(np.linspace(0, 1, 100), threads=threads)

@@ -355,7 +355,13 @@ def test_the_components_are_published_to_a_listener_and_add_up(ros, trained_mode
     assert np.abs(f_c).max() > 0  # a J_P model: the network contributes
 
 
-def test_compute_threads_give_the_filter_setpoints_on_a_long_reference(ros, trained_models):
+def test_compute_threads_give_the_filter_setpoints_on_a_long_reference(ros, trained_models, monkeypatch):
+    import pgnn_ffw_ros.core.model as core_model
+
+    asked = []
+    evaluate = core_model.evaluate_network
+    monkeypatch.setattr(core_model, "evaluate_network",
+                        lambda net, x, *, threads: asked.append(threads) or evaluate(net, x, threads=threads))
     ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["p"]), "compute_threads": 2})
     assert ff.params.compute_threads == 2
     tester = ros.node("tester")
@@ -366,7 +372,9 @@ def test_compute_threads_give_the_filter_setpoints_on_a_long_reference(ros, trai
     r = 0.1 * np.sin(2 * np.pi * 0.25 * t)
     pub.publish(array_to_samples(r[:, None]))
     ros.spin_until(lambda: out.msgs, 30, "setpoints")
+    assert asked == [2]  # the node's parameter reached the network's evaluation
     expected = load_model(trained_models["p"])(r, project_network_output=ff.params.project_network_output).f
+    assert asked == [2, 1]
     np.testing.assert_array_equal(samples_to_array(out.msgs[0])[:, 0], expected)
 
 

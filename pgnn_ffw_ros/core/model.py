@@ -25,7 +25,8 @@ import torch
 from torch import nn
 
 from .costs import cost_spec
-from .errors import OptionError, SignalError, TrainingConfigError
+from .checks import as_int
+from .errors import SignalError, TrainingConfigError
 from .projection import ModelSpaceProjector
 from .signals import (DERIVATIVE_NAMES, Basis, check_full_rank, check_sample_rate, check_signal, derivative_order,
                       discrete_derivatives, model_output_of_derivatives, regressor_of_derivatives)
@@ -98,10 +99,8 @@ def _linear(n_in: int, n_out: int, *, bias: bool, generator: torch.Generator | N
 
 
 def check_threads(threads) -> int:
-    """``threads`` as an int in ``1 … MAX_THREADS``, else :class:`OptionError`."""
-    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not 1 <= threads <= MAX_THREADS:
-        raise OptionError(f"threads must be an integer from 1 to {MAX_THREADS}, got {threads!r}", option="threads")
-    return int(threads)
+    """``threads`` as an int in ``1 … MAX_THREADS``, else :class:`OptionError` (the project's integer rule)."""
+    return as_int(threads, "threads", low=1, high=MAX_THREADS)
 
 
 def evaluate_network(network: "Approximator", inputs: torch.Tensor, *, threads: int = 1) -> torch.Tensor:

@@ -46,7 +46,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..core.checks import DEFAULT_MAX_SAMPLES
 from ..core.errors import OptionError, PGNNError
-from ..core.model import DEFAULT_PROJECTION, MAX_THREADS, PROJECTION_CHOICES
+from ..core.model import DEFAULT_PROJECTION, MAX_THREADS, MIN_SAMPLES_PER_THREAD, PROJECTION_CHOICES
 from ..core.model_file import load_model
 from ..core.options import option, validate_fields
 from ..core.signals import discrete_derivatives
@@ -84,8 +84,9 @@ class FeedforwardParameters:
                                    "float", low=0.0, low_open=True)
     use_codec: bool = option(True, "decode and encode JointTrajectory with numpy; false: rclpy's per-point objects",
                              "bool")
-    compute_threads: int = option(1, "threads for the network on a long reference (from 16,384 samples a thread); "
-                                     "the same setpoints", "int", low=1, high=MAX_THREADS)
+    compute_threads: int = option(1, f"threads for the network on a long reference (from "
+                                     f"{MIN_SAMPLES_PER_THREAD:,} samples a thread); the same setpoints", "int",
+                                  low=1, high=MAX_THREADS)
 
     def __post_init__(self) -> None:
         validate_fields(self, OptionError)
