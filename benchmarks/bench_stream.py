@@ -17,10 +17,16 @@ baseline, in the same run, is an rclpy timer of 1 ms in the executor, popping
 one sample per tick (a bare node doing only that).  A sample counts as missed
 when it is not received, or sent more than 0.5 ms after its slot (an interval
 over 1.5 ms).
+
+The platform's own floor, also in the same run: a bare Python loop in a
+process of its own, no ROS, waiting for the same 1 ms grid with the pacing
+thread's :func:`~pgnn_ffw_ros.nodes.pacing.sleep_until`, sleeping and then
+busy-waiting.  Its late intervals are the operating system's wake-ups alone.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -56,6 +62,23 @@ try:
 except (KeyboardInterrupt, ExternalShutdownException):
     pass
 """
+
+BARE_LOOP = """
+import json, sys, time
+from pgnn_ffw_ros.nodes.pacing import sleep_until
+n, busy = int(sys.argv[1]), sys.argv[2] == "busy"
+start, stamps = time.perf_counter(), []
+for k in range(n):
+    sleep_until(start + k * 1e-3, busy_wait=busy)
+    stamps.append(time.perf_counter_ns())
+print(json.dumps(stamps))
+"""
+
+
+def _bare_loop(n: int, env: dict, *, busy: bool) -> np.ndarray:
+    out = subprocess.run([sys.executable, "-c", BARE_LOOP, str(n), "busy" if busy else "sleep"], env=env,
+                         capture_output=True, text=True, check=True, timeout=n / 1000.0 + 60)
+    return np.array(json.loads(out.stdout), dtype=np.int64)
 
 
 def _collect(n: int, env: dict, start_node, reference, *, best_effort: bool = False) -> np.ndarray:
@@ -138,24 +161,30 @@ def main(argv=None) -> list[Target]:
             p = subprocess.Popen([sys.executable, "-c", TIMER_STREAM, str(n)], env=env)
             return lambda: (p.send_signal(2), p.wait(10))
 
+        bare_sleep = _summary(_bare_loop(n, env, busy=False), n, skip)
+        bare_busy = _summary(_bare_loop(n, env, busy=True), n, skip)
         timer = _summary(_collect(n, env, start_timer, None), n, skip)
         sleeping = _summary(_collect(n, env, start_node(False), _send_reference(n)), n, skip)
         busy = _summary(_collect(n, env, start_node(True), _send_reference(n)), n, skip)
         busy_be = _summary(_collect(n, env, start_node(True, True), _send_reference(n), best_effort=True), n, skip)
     rows = [[name, *(f"{s[q]:.3f}" for q in ("p1", "p50", "p99", "max")), s["missed"],
              f"{s['received']}/{s['expected']}"]
-            for name, s in (("rclpy timer (baseline)", timer), ("pacing thread, sleeping (default)", sleeping),
+            for name, s in (("bare Python loop, no ROS, sleeping (the platform)", bare_sleep),
+                            ("bare Python loop, no ROS, busy-waiting (the platform)", bare_busy),
+                            ("rclpy timer (baseline)", timer), ("pacing thread, sleeping (default)", sleeping),
                             ("pacing thread, stream_busy_wait", busy),
                             ("pacing thread, stream_busy_wait, best-effort commands", busy_be))]
     print(table(["mechanism", "p1 [ms]", "p50 [ms]", "p99 [ms]", "max [ms]", "intervals > 1.5 ms", "received"],
                 rows))
     targets = []
-    for label, s in (("default", sleeping), ("busy wait", busy), ("busy wait, best effort", busy_be)):
+    for label, s, bare in (("default", sleeping, bare_sleep), ("busy wait", busy, bare_busy),
+                           ("busy wait, best effort", busy_be, bare_busy)):
         targets += [Target(f"1 kHz stream ({label}): p1 and p99 interval within ±0.5 ms of 1 ms",
                            f"{s['p1']:.3f}–{s['p99']:.3f} ms (timer: {timer['p1']:.3f}–{timer['p99']:.3f} ms)",
                            abs(s["p99"] - 1.0) <= 0.5 and abs(s["p1"] - 1.0) <= 0.5),
                     Target(f"1 kHz stream ({label}): no missed sample",
-                           f"{s['missed']} late (timer: {timer['missed']}), {s['received']}/{n} received",
+                           f"{s['missed']} late (timer: {timer['missed']}; the bare loop: {bare['missed']}), "
+                           f"{s['received']}/{n} received",
                            s["missed"] == 0 and s["received"] == n)]
     return targets
 

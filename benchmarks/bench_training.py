@@ -11,8 +11,10 @@
 * **Quality**: J_P with the defaults against the schedule it replaced
   (``study.PAPER_SCHEDULE``: 50 L-BFGS, 2000 Adam, 50 polish, no variable
   projection), over 5 seeds: wall time, θ and the similar reference's error.
-  Each is also compared with a longer run (1000 more iterations from the
-  default's result), to show which of the two is nearer the optimum.
+  The replaced schedule's result is also continued to convergence (1000
+  more L-BFGS iterations from it): how far the replaced θ was from its own
+  optimum, whether the default lands at that optimum or at another local
+  minimum of the network, and which of the two has the lower loss.
 * **λ auto**: ``train`` with ``lam auto`` (K-fold over trajectories, the λ
   grid warm-started, folds in a pool of 2 one-thread workers) against one
   default J_P training, on the paper dataset.
@@ -154,28 +156,35 @@ def _quality(dataset, seeds: int, smoke: bool) -> tuple[list, list[Target]]:
     schedule = dict(PAPER_SCHEDULE)
     if smoke:
         schedule.update(lbfgs_iterations=10, max_iterations=20, polish_iterations=5)
-    rows, worst_theta, worst_ratio, times = [], 0.0, 0.0, []
+    rows, worst_theta, worst_ratio, times, moved, thetas = [], 0.0, 0.0, [], [], {"today": [], "new": []}
     for seed in range(seeds):
         base = TrainingOptions(seed=seed, validation_folds=0)
         today = train_once(dataset, options=base.replace(**schedule))
         new = train_once(dataset, options=base.replace(lbfgs_iterations=20) if smoke else base)
-        longer = train_once(dataset, options=base.replace(lbfgs_iterations=50 if smoke else 1000), warm_start=new)
+        continued = train_once(dataset, options=base.replace(lbfgs_iterations=50 if smoke else 1000),
+                               warm_start=today)
         err = {k: evaluate_on_references(m, refs)["similar"]["relative"] for k, m in
-               (("today", today), ("new", new), ("longer", longer))}
+               (("today", today), ("new", new))}
         d = _theta_distance(new.theta, today.theta)
         ratio = err["new"] / err["today"]
         worst_theta, worst_ratio = max(worst_theta, d), max(worst_ratio, ratio)
         t_today, t_new = today.metadata["training"]["seconds"], new.metadata["training"]["seconds"]
         times.append(t_new)
+        moved.append(_theta_distance(today.theta, continued.theta))
+        thetas["today"].append(today.theta)
+        thetas["new"].append(new.theta)
         rows.append([seed, f"{t_today:.1f}", f"{t_new:.1f}", f"{100 * d:.2f}%",
-                     f"{100 * _theta_distance(today.theta, longer.theta):.2f}%",
-                     f"{100 * _theta_distance(new.theta, longer.theta):.2f}%",
+                     f"{100 * _theta_distance(today.theta, continued.theta):.2f}%",
+                     f"{100 * _theta_distance(new.theta, continued.theta):.2f}%",
                      f"{err['today']:.2e}", f"{err['new']:.2e}", f"{ratio:.2f}",
-                     f"{today.metadata['training']['final_loss']:.2e}",
-                     f"{new.metadata['training']['final_loss']:.2e}"])
+                     *(f"{m.metadata['training']['final_loss']:.2e}" for m in (today, continued, new))])
+    spread = {k: max(_theta_distance(a, b) for a in v for b in v) for k, v in thetas.items()}
     targets = [Target("J_P on the paper dataset in ≤ 5 s on one core", f"{max(times):.2f} s (slowest of {seeds} seeds)",
                       max(times) <= 5.0),
-               Target("J_P θ within 0.1% of the replaced schedule's", f"{100 * worst_theta:.2f}% (largest ‖Δθ‖/‖θ‖)",
+               Target("J_P θ within 0.1% of the replaced schedule's",
+                      f"{100 * worst_theta:.2f}% (largest ‖Δθ‖/‖θ‖; continued, the replaced schedule's θ moves "
+                      f"{100 * min(moved):.2f}–{100 * max(moved):.2f}%; across seeds, the replaced schedule's θ "
+                      f"differ by up to {100 * spread['today']:.2f}%, the default's by {100 * spread['new']:.2f}%)",
                       worst_theta <= 1e-3),
                Target("J_P similar-reference error ≤ 1.2× the replaced schedule's",
                       f"{worst_ratio:.2f}× (largest of {seeds} seeds)", worst_ratio <= 1.2)]
@@ -217,8 +226,9 @@ def main(argv=None) -> list[Target]:
                 cost_rows))
     quality_rows, quality_targets = _quality(dataset, 1 if smoke else 5, smoke)
     print()
-    print(table(["seed", "replaced [s]", "default [s]", "Δθ default–replaced", "Δθ replaced–longer",
-                 "Δθ default–longer", "error replaced", "error default", "ratio", "loss replaced", "loss default"],
+    print(table(["seed", "replaced [s]", "default [s]", "Δθ default–replaced", "Δθ replaced–continued",
+                 "Δθ default–continued", "error replaced", "error default", "ratio", "loss replaced",
+                 "loss continued", "loss default"],
                 quality_rows))
     targets = quality_targets
     run = _result(scale)
