@@ -10,11 +10,14 @@ timestamp and measures 10 s of intervals, once with the pacing thread sleeping
 between ticks (the default), once with ``stream_busy_wait: true``, and once
 busy-waiting with ``commands`` made best effort by the standard QoS override
 (``qos_overrides./commands.publisher.reliability``; the client's reader is best
-effort too).  A reliable writer's ``publish`` sometimes blocks for 1.5-4.5 ms,
-which delays that tick and the next; a best-effort one does so less often
-(benchmarks/README.md has the counts from the 2-core machine).  The
+effort too).  A reliable keep-all writer's ``publish`` blocked for 1.5-4.5 ms
+now and then while thousands of its samples waited for acknowledgement; the
+package's Fast DDS profile (``config/fastdds_large_messages.xml``) has readers
+acknowledge every 20 ms instead of every 3 s (benchmarks/README.md has the
+counts from the 2-core machine).  The
 baseline, in the same run, is an rclpy timer of 1 ms in the executor, popping
-one sample per tick (a bare node doing only that).  A sample counts as missed
+one sample per tick (a bare node doing only that, through the package's Fast DDS
+profile, which the node applies to itself).  A sample counts as missed
 when it is not received, or sent more than 0.5 ms after its slot (an interval
 over 1.5 ms).
 
@@ -143,7 +146,7 @@ def main(argv=None) -> list[Target]:
     env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain()), OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     with tempfile.TemporaryDirectory() as d:
-        from bench_transport import _model
+        from bench_transport import PROFILE, _model
 
         model = _model(Path(d))
 
@@ -158,7 +161,8 @@ def main(argv=None) -> list[Target]:
             return start
 
         def start_timer():
-            p = subprocess.Popen([sys.executable, "-c", TIMER_STREAM, str(n)], env=env)
+            p = subprocess.Popen([sys.executable, "-c", TIMER_STREAM, str(n)],
+                                 env=dict(env, FASTRTPS_DEFAULT_PROFILES_FILE=str(PROFILE)))
             return lambda: (p.send_signal(2), p.wait(10))
 
         bare_sleep = _summary(_bare_loop(n, env, busy=False), n, skip)

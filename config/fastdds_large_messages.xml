@@ -9,6 +9,14 @@
     export FASTRTPS_DEFAULT_PROFILES_FILE=$(ros2 pkg prefix pgnn_ffw_ros)/share/pgnn_ffw_ros/config/fastdds_large_messages.xml
 
   Every process on the host that exchanges these messages should use it.
+
+  Its writers also send their periodic heartbeat every 20 ms instead of Fast
+  DDS's 3 s, so that readers acknowledge a 1 kHz keep-all stream (commands,
+  joint_states) every 20 samples rather than every 3,000: with thousands of
+  samples unacknowledged in its history, a reliable writer's publish blocked
+  for 1.5-3.3 ms 10-13 times in 10,000 ticks on the 2-core machine, and 0-2
+  times (under 0.8 ms) with 20 ms.  A writer with nothing unacknowledged sends
+  no heartbeat, so idle topics cost nothing.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
@@ -32,4 +40,9 @@
       <useBuiltinTransports>false</useBuiltinTransports>
     </rtps>
   </participant>
+  <data_writer profile_name="pgnn_ffw_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>20000000</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
 </profiles>

@@ -100,6 +100,60 @@ def test_fast_dds_takes_the_profile_32_mb_segment():
     assert applied == "False" and 0 < int(size) < 1 << 20
 
 
+# A reliable keep-all writer, as on ``commands``, and its reader in another process, both as a node sets up
+# Fast DDS: prints how long each of two bursts of samples took to be acknowledged by the reader.
+ACK_PROBE = """
+import subprocess, sys, time
+from pgnn_ffw_ros.nodes.common import use_large_message_profile
+use_large_message_profile()
+import rclpy
+from rclpy.duration import Duration
+from std_msgs.msg import Float64MultiArray
+from pgnn_ffw_ros.nodes.qos import STREAM_QOS
+ctx = rclpy.Context()
+rclpy.init(context=ctx)
+node = rclpy.create_node("ack_probe_" + sys.argv[1], context=ctx)
+if sys.argv[1] == "reader":
+    node.create_subscription(Float64MultiArray, "ack_probe", lambda m: None, STREAM_QOS)
+    while ctx.ok():
+        rclpy.spin_once(node, timeout_sec=0.05, executor=rclpy.executors.SingleThreadedExecutor(context=ctx))
+    sys.exit(0)
+reader = subprocess.Popen([sys.executable, "-c", sys.argv[2], "reader", sys.argv[2]])
+try:
+    pub = node.create_publisher(Float64MultiArray, "ack_probe", STREAM_QOS)
+    deadline = time.monotonic() + 30
+    while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    for burst in range(2):
+        time.sleep(0.5)
+        for k in range(20):
+            pub.publish(Float64MultiArray(data=[float(k)]))
+        t = time.monotonic()
+        acked = pub.wait_for_all_acked(Duration(seconds=10))
+        print(f"{acked} {time.monotonic() - t:.3f}", flush=True)
+finally:
+    reader.kill()
+    reader.wait(10)
+"""
+
+
+def test_the_profile_has_readers_acknowledge_a_stream_within_milliseconds_not_seconds():
+    # Fast DDS's writers send their periodic heartbeat every 3 s, and a reader acknowledges on a heartbeat:
+    # a 1 kHz keep-all stream then holds thousands of unacknowledged samples, and its publish blocks now and
+    # then (benchmarks/README.md). The package's profile makes it 20 ms.
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("FASTRTPS_", "FASTDDS_"))}
+
+    def waits(**extra):
+        out = subprocess.run([sys.executable, "-c", ACK_PROBE, "writer", ACK_PROBE], env=dict(env, **extra),
+                             capture_output=True, text=True, timeout=90, check=True).stdout.split("\n")
+        rows = [line.split() for line in out if line.strip()]
+        assert len(rows) == 2 and all(acked == "True" for acked, _ in rows), out
+        return [float(seconds) for _, seconds in rows]
+
+    assert max(waits()) < 1.0
+    assert max(waits(FASTDDS_BUILTIN_TRANSPORTS="DEFAULT")) > 1.0  # no profile: up to Fast DDS's 3 s
+
+
 # A node whose start-up meets a shutdown (what Ctrl-C does between rclpy.init and the node), or a bug.
 STARTUP = """
 import sys

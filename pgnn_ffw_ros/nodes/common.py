@@ -98,6 +98,9 @@ def use_large_message_profile(environ: "dict | None" = None) -> "str | None":
     had a p99 of 18.2 ms end to end with the default and 6.5 ms with the
     profile's 32 MB segment (benchmarks/bench_transport.py).  The segment belongs
     to the process that sends, so each node process applies the profile itself.
+    The profile's writers also send their heartbeat every 20 ms instead of 3 s,
+    so that a 1 kHz keep-all stream does not hold thousands of unacknowledged
+    samples, which made its publish block for milliseconds now and then.
     Nothing changes when the rmw is not Fast DDS, when one of
     ``FASTRTPS_DEFAULT_PROFILES_FILE``, ``FASTDDS_DEFAULT_PROFILES_FILE`` or
     ``FASTDDS_BUILTIN_TRANSPORTS`` is set (``FASTDDS_BUILTIN_TRANSPORTS=DEFAULT``

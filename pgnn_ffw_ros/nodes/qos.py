@@ -21,8 +21,12 @@
   dropping its sample; the nodes publish these streams through
   :func:`~.common.publish_blocking`, which retries, so the writer pauses until
   the readers catch up (up to :data:`~.common.HELD_BACK_LIMIT_SEC`, then an
-  error) and nothing is lost.  Acknowledgements can take Fast DDS's heartbeat
-  period of 3 s; a recorder's idle timeout must be longer than that.  Within one process Fast DDS hands samples over
+  error) and nothing is lost.  A reader acknowledges on the writer's
+  heartbeat: every 20 ms in the package's Fast DDS profile, which the nodes
+  apply unless the environment configures Fast DDS, and every 3 s by Fast
+  DDS's default, so a recorder's idle timeout must be longer than 3 s.  With
+  the default, a 1 kHz stream holds thousands of unacknowledged samples and its
+  publish blocks for milliseconds now and then (benchmarks/README.md).  Within one process Fast DDS hands samples over
   directly and keeps at most 5,000 unread samples per reader (its default
   resource limit, even with keep-all): a reader composed in the same process
   must not fall 5 s behind a 1 kHz stream.  A reader that falls far behind
