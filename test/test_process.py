@@ -103,20 +103,24 @@ def test_fast_dds_takes_the_profile_32_mb_segment():
 # A reliable keep-all writer, as on ``commands``, and its reader in another process, both as a node sets up
 # Fast DDS: prints how long each of two bursts of samples took to be acknowledged by the reader.
 ACK_PROBE = """
-import subprocess, sys, time
+import signal, subprocess, sys, time
 from pgnn_ffw_ros.nodes.common import use_large_message_profile
 use_large_message_profile()
 import rclpy
 from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException
 from std_msgs.msg import Float64MultiArray
 from pgnn_ffw_ros.nodes.qos import STREAM_QOS
-ctx = rclpy.Context()
-rclpy.init(context=ctx)
-node = rclpy.create_node("ack_probe_" + sys.argv[1], context=ctx)
+rclpy.init()
+node = rclpy.create_node("ack_probe_" + sys.argv[1])
 if sys.argv[1] == "reader":
     node.create_subscription(Float64MultiArray, "ack_probe", lambda m: None, STREAM_QOS)
-    while ctx.ok():
-        rclpy.spin_once(node, timeout_sec=0.05, executor=rclpy.executors.SingleThreadedExecutor(context=ctx))
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    node.destroy_node()
+    rclpy.try_shutdown()
     sys.exit(0)
 reader = subprocess.Popen([sys.executable, "-c", sys.argv[2], "reader", sys.argv[2]])
 try:
@@ -124,6 +128,8 @@ try:
     deadline = time.monotonic() + 30
     while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
         time.sleep(0.01)
+    if pub.get_subscription_count() < 1:  # with no reader every sample counts as acknowledged at once
+        sys.exit("the reader did not match")
     for burst in range(2):
         time.sleep(0.5)
         for k in range(20):
@@ -132,8 +138,14 @@ try:
         acked = pub.wait_for_all_acked(Duration(seconds=10))
         print(f"{acked} {time.monotonic() - t:.3f}", flush=True)
 finally:
-    reader.kill()
-    reader.wait(10)
+    reader.send_signal(signal.SIGINT)
+    try:
+        reader.wait(10)
+    except subprocess.TimeoutExpired:
+        reader.kill()
+        reader.wait(10)
+    node.destroy_node()
+    rclpy.try_shutdown()
 """
 
 
