@@ -14,9 +14,9 @@
   DDS's 3 s, so that readers acknowledge a 1 kHz keep-all stream (commands,
   joint_states) every 20 samples rather than every 3,000: with thousands of
   samples unacknowledged in its history, a reliable writer's publish blocked
-  for 1.5-3.3 ms 10-13 times in 10,000 ticks on the 2-core machine, and 0-2
-  times (under 0.8 ms) with 20 ms.  A writer with nothing unacknowledged sends
-  no heartbeat, so idle topics cost nothing.
+  for over 0.5 ms (up to 1.4-3.3 ms) 10-15 times in 10,000 ticks on the
+  2-core machine, and 0-2 times (under 0.8 ms) with 20 ms.  The periodic
+  heartbeat goes out while samples wait for acknowledgement.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
