@@ -72,9 +72,38 @@ class DemoSettings:
         return cls(moves=4, training=("lbfgs_iterations:=120",))
 
 
-def _private_domain() -> int:
-    taken = os.environ.get("ROS_DOMAIN_ID")
-    return random.SystemRandom().choice([d for d in range(1, 101) if str(d) != taken])
+#: How long the demo listens for other nodes in a domain it drew before it takes it [s]; discovery on one
+#: host takes a fraction of this.
+QUIET_CHECK_SEC = 1.0
+#: Domains drawn before the demo gives up finding one that no other ROS program uses.
+DOMAIN_TRIES = 5
+
+
+def _private_domain(exclude=()) -> int:
+    taken = {os.environ.get("ROS_DOMAIN_ID"), *map(str, exclude)}
+    return random.SystemRandom().choice([d for d in range(1, 101) if str(d) not in taken])
+
+
+def _quiet_domain() -> "tuple[int, _Client]":
+    """A domain in which no other ROS node runs, and the demo's client in it.
+
+    A node of another program in the demo's domain would take its references
+    and answer them as well (a feedforward_node left running from another run
+    answered every filter's reference with its own model, so all three filters
+    tracked alike), so a domain with any node in it is not used.
+    """
+    busy: dict[int, list[str]] = {}
+    for _ in range(DOMAIN_TRIES):
+        domain = _private_domain(exclude=busy)
+        client = _Client(domain)
+        others = client.other_nodes(QUIET_CHECK_SEC)
+        if not others:
+            return domain, client
+        client.close()
+        busy[domain] = others
+    found = "; ".join(f"domain {d}: {', '.join(names[:4])}" for d, names in busy.items())
+    raise RuntimeError(f"every ROS domain the demo drew has other nodes in it ({found}); stop them, or run the "
+                       "demo where fewer ROS programs run")
 
 
 class _Client:
@@ -105,6 +134,16 @@ class _Client:
         self.pub_reference = self.node.create_publisher(JointTrajectory, "reference", OUTPUT_QOS)
         self.pub_command = self.node.create_publisher(JointTrajectory, "feedforward", OUTPUT_QOS)
         self.pub_model = self.node.create_publisher(String, "model_updated", ANNOUNCE_QOS)
+
+    def other_nodes(self, wait: float) -> list[str]:
+        """The other nodes in this domain (``namespace/name``), listening up to ``wait`` seconds for them."""
+        deadline = time.monotonic() + wait
+        while True:
+            names = [f"{ns.rstrip('/')}/{name}" for name, ns in self.node.get_node_names_and_namespaces()
+                     if name != self.node.get_name()]
+            if names or time.monotonic() >= deadline:
+                return names
+            self.executor.spin_once(timeout_sec=0.05)
 
     def _on_response(self, data: bytes) -> None:
         from .nodes.trajectory_codec import decode_joint_trajectory
@@ -162,12 +201,11 @@ class _Run:
 
     def __init__(self, out: Path, settings: DemoSettings, open_loop: bool):
         self.out, self.settings, self.open_loop = out, settings, open_loop
-        self.domain = _private_domain()
+        self.domain, self.client = _quiet_domain()
         # One torch thread per process: the trainers share the two cores.
         self.env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain), PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1")
         self.env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         self.procs: list[NodeProcess] = []
-        self.client = _Client(self.domain)
         self.phases: dict[str, float] = {}
 
     def start(self, exe: str, *params: str, name: str | None = None) -> NodeProcess:

@@ -500,3 +500,47 @@ def test_announcements_from_several_nodes_at_once_all_reach_a_listener():
         assert sorted(client.announced["model_updated"]) == ["model_0", "model_1", "model_2"]
     finally:
         client.close()
+
+
+# A node in the domain given, then the demo's choice of domain when its first draws (or all of them) give that one.
+# In a process of its own: Fast DDS may not show a participant to one created again in the same process and domain.
+QUIET_DOMAIN_PROBE = """
+import sys
+import rclpy
+from pgnn_ffw_ros import demo
+busy, mode = int(sys.argv[1]), sys.argv[2]
+ctx = rclpy.Context()
+rclpy.init(context=ctx, domain_id=busy)
+stray = rclpy.create_node("stray_feedforward", context=ctx)
+real = demo._private_domain
+draws = iter([busy])
+demo._private_domain = ((lambda exclude=(): busy) if mode == "all"
+                        else (lambda exclude=(): next(draws, None) or real(exclude)))
+demo.DOMAIN_TRIES = 1 if mode == "all" else 2  # one client per domain and process
+try:
+    domain, client = demo._quiet_domain()
+    client.close()
+    print(domain)
+except RuntimeError as exc:
+    print(exc)
+finally:
+    stray.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+"""
+
+
+def test_the_demo_does_not_take_a_domain_in_which_another_node_runs():
+    """A node left running in the domain the demo draws would answer the demo's references too."""
+    import os
+    import subprocess
+    import sys
+
+    busy = os.environ["ROS_DOMAIN_ID"]
+
+    def choice(mode):
+        return subprocess.run([sys.executable, "-c", QUIET_DOMAIN_PROBE, busy, mode], capture_output=True, text=True,
+                              timeout=60, check=True).stdout.strip()
+
+    taken = choice("first")
+    assert taken.isdigit() and taken != busy
+    assert f"every ROS domain the demo drew has other nodes in it (domain {busy}: /stray_feedforward" in choice("all")
