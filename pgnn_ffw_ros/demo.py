@@ -88,9 +88,8 @@ def _quiet_domain() -> "tuple[int, _Client]":
     """A domain in which no other ROS node runs, and the demo's client in it.
 
     A node of another program in the demo's domain would take its references
-    and answer them as well (a feedforward_node left running from another run
-    answered every filter's reference with its own model, so all three filters
-    tracked alike), so a domain with any node in it is not used.
+    and answer them as well (a feedforward_node serving some other model makes
+    every filter track alike), so a domain with any node in it is not used.
     """
     busy: dict[int, list[str]] = {}
     for _ in range(DOMAIN_TRIES):
@@ -102,8 +101,8 @@ def _quiet_domain() -> "tuple[int, _Client]":
         client.close()
         busy[domain] = others
     found = "; ".join(f"domain {d}: {', '.join(names[:4])}" for d, names in busy.items())
-    raise RuntimeError(f"every ROS domain the demo drew has other nodes in it ({found}); stop them, or run the "
-                       "demo where fewer ROS programs run")
+    raise RuntimeError(f"every ROS domain the demo drew has other nodes in it ({found}); stop them and run the "
+                       "demo again")
 
 
 class _Client:
@@ -136,11 +135,16 @@ class _Client:
         self.pub_model = self.node.create_publisher(String, "model_updated", ANNOUNCE_QOS)
 
     def other_nodes(self, wait: float) -> list[str]:
-        """The other nodes in this domain (``namespace/name``), listening up to ``wait`` seconds for them."""
+        """The other nodes in this domain (``namespace/name``), listening up to ``wait`` seconds for them.
+
+        Another demo's client has this one's name, so only one entry of that name is this client.
+        """
+        me = f"{self.node.get_namespace().rstrip('/')}/{self.node.get_name()}"
         deadline = time.monotonic() + wait
         while True:
-            names = [f"{ns.rstrip('/')}/{name}" for name, ns in self.node.get_node_names_and_namespaces()
-                     if name != self.node.get_name()]
+            names = [f"{ns.rstrip('/')}/{name}" for name, ns in self.node.get_node_names_and_namespaces()]
+            if me in names:
+                names.remove(me)
             if names or time.monotonic() >= deadline:
                 return names
             self.executor.spin_once(timeout_sec=0.05)
