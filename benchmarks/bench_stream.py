@@ -22,9 +22,9 @@ when it is not received, or sent more than 0.5 ms after its slot (an interval
 over 1.5 ms).
 
 The platform's own floor, also in the same run: a bare Python loop in a
-process of its own, no ROS, waiting for the same 1 ms grid with the pacing
-thread's :func:`~pgnn_ffw_ros.nodes.pacing.sleep_until`, sleeping and then
-busy-waiting.  Its late intervals are the operating system's wake-ups alone.
+process of its own, no ROS, on the same 1 ms grid through the package's
+:func:`~pgnn_ffw_ros.nodes.pacing.paced` (the pacer's ``sleep_until``),
+sleeping and then busy-waiting.  Its late intervals are the operating system's wake-ups alone.
 """
 
 from __future__ import annotations
@@ -68,12 +68,10 @@ except (KeyboardInterrupt, ExternalShutdownException):
 
 BARE_LOOP = """
 import json, sys, time
-from pgnn_ffw_ros.nodes.pacing import sleep_until
+from pgnn_ffw_ros.nodes.pacing import paced
 n, busy = int(sys.argv[1]), sys.argv[2] == "busy"
-start, stamps = time.perf_counter(), []
-for k in range(n):
-    sleep_until(start + k * 1e-3, busy_wait=busy)
-    stamps.append(time.perf_counter_ns())
+stamps = []
+paced(n, 1000.0, lambda k: stamps.append(time.perf_counter_ns()), busy_wait=busy)
 print(json.dumps(stamps))
 """
 

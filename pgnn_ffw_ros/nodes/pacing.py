@@ -49,11 +49,12 @@ def sleep_until(deadline: float, *, busy_wait: bool = False) -> None:
             time.sleep(left - _SPIN)
 
 
-def paced(n: int, rate: float, emit: Callable[[int], None], *, stop: threading.Event | None = None) -> int:
+def paced(n: int, rate: float, emit: Callable[[int], None], *, stop: threading.Event | None = None,
+          busy_wait: bool = False) -> int:
     """Call ``emit(k)`` for ``k = 0 … n−1`` on the grid ``t_0 + k / rate`` (``rate`` 0: at once).
 
     Returns the number of ticks that started more than a period late.  Stops
-    early when ``stop`` is set.
+    early when ``stop`` is set.  ``busy_wait``: spin between ticks (:func:`sleep_until`).
     """
     period = 1.0 / rate if rate > 0 else 0.0
     start, missed = time.perf_counter(), 0
@@ -64,7 +65,7 @@ def paced(n: int, rate: float, emit: Callable[[int], None], *, stop: threading.E
             deadline = start + k * period
             if time.perf_counter() - deadline > period:
                 missed += 1
-            sleep_until(deadline)
+            sleep_until(deadline, busy_wait=busy_wait)
         emit(k)
     return missed
 
