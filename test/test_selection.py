@@ -74,7 +74,7 @@ def test_lam_auto_chooses_by_the_one_standard_error_rule_and_records_the_sweep(t
     best = int(np.argmin(mean))
     within = [lam for lam, m in zip(LAMBDA_GRID, mean) if m <= mean[best] + se[best]]
     assert model.lam == sweep["chosen"] == max(within) and sweep["folds"] == 4 and "one-standard-error" in sweep["rule"]
-    assert model.metadata["projection"]["method"] == "the lam auto folds at the chosen λ"
+    assert model.metadata["projection"]["method"].startswith("the lam auto folds at the chosen λ")
     write_dataset(data, tmp_path / "d.csv")
     assert main(["train", "--dataset", str(tmp_path / "d.csv"), "--out", str(tmp_path / "m.safetensors"), "--json",
                  "--lam", "auto", "--lbfgs-iterations", "20"]) == 0
@@ -119,6 +119,22 @@ def test_projection_needs_a_clear_gain_in_every_fold(monkeypatch, small_dataset,
     monkeypatch.setattr(selection, "validation_error", lambda model, held_out, *, project: next(errors))
     rec = selection.recommend_projection(small_dataset, TrainingOptions(validation_folds=2))
     assert rec["project"] is project
+    np.testing.assert_allclose(rec["fold_ratios"], [p / u for u, p in fold_errors])
+
+
+@pytest.mark.parametrize("fold_errors, project", [
+    ([(1.0, 0.5)] * 4, True),
+    ([(5.0, 4.0)] + [(0.1, 0.3)] * 3, False),  # the means (1.325 against 1.225) would project
+])
+def test_lam_auto_recommends_projection_by_the_same_rule_as_validation_folds(fold_errors, project):
+    data = _dataset(StribeckPlant())
+
+    def sweep(path_of_fold, folds):  # stands in for the K-fold trainings: every λ scores alike, so λ = 1e2
+        return [[(lam, *fold_errors[i]) for lam in LAMBDA_GRID] for i, _ in enumerate(folds)]
+
+    model = train(data, options=TrainingOptions(lam="auto", **QUICK), map=sweep)
+    rec = model.metadata["projection"]
+    assert model.lam == LAMBDA_GRID[0] and rec["project"] is project and rec["folds"] == 4
     np.testing.assert_allclose(rec["fold_ratios"], [p / u for u, p in fold_errors])
 
 

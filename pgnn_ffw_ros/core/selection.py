@@ -22,7 +22,10 @@ trajectory (Π₂(r) depends on all of it):
   penalty, saying so.
 * **projection** (``project_network_output auto``): on ``validation_folds``
   folds the filter is evaluated on its held-out trajectories with and without
-  ``Π₂(r)``; the model file records both errors and recommends the smaller.
+  ``Π₂(r)``; the model file records both errors, and projection is recommended
+  only if it lowers the error clearly in every fold (:data:`PROJECTION_GAIN`).
+  With ``lam auto`` the sweep's folds at the chosen λ give the errors, under
+  the same rule.
 
 What was chosen, and why, goes into ``metadata["selection"]`` and
 ``metadata["projection"]``.
@@ -43,7 +46,8 @@ from .region import RegionSpec
 from .training_options import TrainingOptions
 
 __all__ = ["LAMBDA_GRID", "REGION_SCORE_THRESHOLD", "REGION_NOISE_FLOOR", "trajectory_folds", "validation_error",
-           "choose_lambda", "choose_region", "recommend_projection", "region_scores", "PROJECTION_GAIN"]
+           "choose_lambda", "choose_region", "recommend_projection", "projection_from_fold_errors", "region_scores",
+           "PROJECTION_GAIN"]
 
 #: λ swept by ``lam auto``: one per decade, 1e-4 … 1e2.
 LAMBDA_GRID = (1e2, 1e1, 1.0, 1e-1, 1e-2, 1e-3, 1e-4)
@@ -110,7 +114,8 @@ def choose_lambda(dataset: Dataset, options: TrainingOptions, *, map: Callable =
     within = [i for i in range(len(LAMBDA_GRID)) if mean[i] <= mean[best] + se[best]]
     chosen = max(within, key=lambda i: LAMBDA_GRID[i])
     record = {"grid": list(LAMBDA_GRID), "folds": k, "mean_error": mean.tolist(), "standard_error": se.tolist(),
-              "mean_error_projected": projected.mean(axis=0).tolist(), "best": LAMBDA_GRID[best],
+              "mean_error_projected": projected.mean(axis=0).tolist(), "fold_errors": errors.tolist(),
+              "fold_errors_projected": projected.tolist(), "best": LAMBDA_GRID[best],
               "chosen": LAMBDA_GRID[chosen], "rule": "one-standard-error: the largest λ within one standard error "
                                                      "of the lowest mean validation error"}
     return float(LAMBDA_GRID[chosen]), record
@@ -177,9 +182,15 @@ def recommend_projection(dataset: Dataset, options: TrainingOptions) -> dict:
         model = train_once(dataset.subset(train_idx), options=options.replace(validation_folds=0))
         for project in (False, True):
             errs[project].append(validation_error(model, dataset.subset(val_idx), project=project))
-    unprojected, projected = float(np.mean(errs[False])), float(np.mean(errs[True]))
-    ratios = [p / u if u > 0 else math.inf for p, u in zip(errs[True], errs[False])]
-    return {"project": all(q <= PROJECTION_GAIN for q in ratios), "error_projected": projected,
-            "error_unprojected": unprojected, "fold_ratios": ratios, "folds": k,
-            "method": f"held-out trajectories, relative error ‖f − f̂‖/‖f̂‖; projects only if every fold's error "
+    return projection_from_fold_errors(errs[False], errs[True], source="held-out trajectories")
+
+
+def projection_from_fold_errors(unprojected, projected, *, source: str) -> dict:
+    """The recommendation from each fold's held-out error without and with Π₂(r) (the rule of
+    :func:`recommend_projection`); ``source`` says which folds measured them."""
+    unprojected, projected = [float(e) for e in unprojected], [float(e) for e in projected]
+    ratios = [p / u if u > 0 else math.inf for p, u in zip(projected, unprojected)]
+    return {"project": all(q <= PROJECTION_GAIN for q in ratios), "error_projected": float(np.mean(projected)),
+            "error_unprojected": float(np.mean(unprojected)), "fold_ratios": ratios, "folds": len(ratios),
+            "method": f"{source}, relative error ‖f − f̂‖/‖f̂‖; projects only if every fold's error "
                       f"projected is at most {PROJECTION_GAIN:g}× its error not projected"}

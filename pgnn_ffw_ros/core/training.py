@@ -464,10 +464,9 @@ def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" = Non
         sweep = chosen.get("lam")
         if sweep is not None:  # the K-fold models of the sweep already hold the answer
             i = sweep["grid"].index(sweep["chosen"])
-            unprojected, projected = sweep["mean_error"][i], sweep["mean_error_projected"][i]
-            model.metadata["projection"] = {"project": projected < unprojected, "error_projected": projected,
-                                            "error_unprojected": unprojected, "folds": sweep["folds"],
-                                            "method": "the lam auto folds at the chosen λ"}
+            model.metadata["projection"] = selection.projection_from_fold_errors(
+                [fold[i] for fold in sweep["fold_errors"]], [fold[i] for fold in sweep["fold_errors_projected"]],
+                source="the lam auto folds at the chosen λ")
         else:
             model.metadata["projection"] = selection.recommend_projection(prepared, plain)
     return model
