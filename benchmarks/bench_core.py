@@ -5,8 +5,10 @@
     python benchmarks/bench_core.py [--smoke]
 
 * the trained filter (J_P) on a reference of N samples, with and without the
-  projection Π₂(r), for N = 1e4 … 1e6, with the peak memory numpy allocates;
-  the baseline is the regressor ``M(r)`` alone at the same N, which any
+  projection Π₂(r), for N = 1e4 … 1e6, with the peak resident memory one
+  projected call adds (numpy's and torch's), measured in a fresh process with
+  glibc's mmap threshold fixed, so that freed arrays leave the process and the
+  peak is not hidden in memory the allocator kept; the baseline is the regressor ``M(r)`` alone at the same N, which any
   filter of this model class must build;
 * one evaluation of the J_P training objective (forward and backward) on the
   paper's dataset: the shipped feature-major network against a batch-major
@@ -15,9 +17,11 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
 import sys
+import tempfile
 import time
-import tracemalloc
 from pathlib import Path
 
 import numpy as np
@@ -36,12 +40,39 @@ def _best(fn, repeat: int) -> float:
     return best
 
 
-def _peak_bytes(fn) -> int:
-    tracemalloc.start()
-    fn()
-    peak = tracemalloc.get_traced_memory()[1]
-    tracemalloc.stop()
-    return peak
+def _reference(n: int) -> np.ndarray:
+    return 0.25 * (1 - np.cos(2 * np.pi * 5 * np.arange(n) / n))
+
+
+def _status_bytes(field: str) -> int:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith(field + ":"):
+            return int(line.split()[1]) * 1024
+    raise RuntimeError(f"no {field} in /proc/self/status")
+
+
+def _peak_child(model_path: str, n: int) -> None:
+    """In a fresh process: the peak RSS one projected call on N samples adds above the RSS before it."""
+    import torch
+
+    from pgnn_ffw_ros.core.model_file import load_model
+
+    torch.set_num_threads(1)
+    model = load_model(model_path)
+    model(_reference(1000), project_network_output=True)  # every library loaded and initialised first
+    r = _reference(n)
+    Path("/proc/self/clear_refs").write_text("5")  # resets VmHWM to the current RSS (Linux ≥ 4.0)
+    before = _status_bytes("VmRSS")
+    model(r, project_network_output=True)
+    print(_status_bytes("VmHWM") - before)
+
+
+def _peak_bytes(model_path: Path, n: int) -> int:
+    # A fixed threshold turns off glibc's adaptive one, which would keep large freed blocks in the heap.
+    env = dict(os.environ, MALLOC_MMAP_THRESHOLD_="65536")
+    out = subprocess.run([sys.executable, __file__, "--peak-child", str(model_path), str(n)], env=env,
+                         check=True, capture_output=True, text=True, timeout=300)
+    return int(out.stdout.split()[-1])
 
 
 def main(argv=None) -> list[Target]:
@@ -49,6 +80,7 @@ def main(argv=None) -> list[Target]:
     import torch
 
     from pgnn_ffw_ros.core.costs import cost_p
+    from pgnn_ffw_ros.core.model_file import save_model
     from pgnn_ffw_ros.core.signals import regressor
     from pgnn_ffw_ros.core.training import TrainingOptions, stack_dataset, train_once
     from pgnn_ffw_ros.scenario import paper_dataset
@@ -59,17 +91,19 @@ def main(argv=None) -> list[Target]:
     sizes = (10_000, 100_000) if args.smoke else (10_000, 100_000, 1_000_000)
     repeat = 1 if args.smoke else 3
     rows, per_sample = [], {}
+    workdir = tempfile.TemporaryDirectory()
+    model_path = save_model(model, Path(workdir.name) / "p.safetensors")
     for n in sizes:
-        r = 0.25 * (1 - np.cos(2 * np.pi * 5 * np.arange(n) / n))
+        r = _reference(n)
         t_m = _best(lambda: regressor(r, model.sample_rate, model.basis), repeat)
         t_f = _best(lambda: model(r, project_network_output=False), repeat)
         t_p = _best(lambda: model(r, project_network_output=True), repeat)
-        peak = _peak_bytes(lambda: model(r, project_network_output=True))
+        peak = _peak_bytes(model_path, n)
         per_sample[n] = (t_p / n, peak / n)
         rows.append([f"{n:,}", f"{t_m * 1e3:.1f}", f"{t_f * 1e3:.1f}", f"{t_p * 1e3:.1f}", f"{t_p / t_m:.1f}×",
                      f"{peak / 1e6:.1f}", f"{peak / n:.0f}"])
     print(table(["N", "M(r) alone [ms]", "filter [ms]", "filter with Π₂ [ms]", "with Π₂ / M(r)",
-                 "peak numpy memory [MB]", "B/sample"], rows))
+                 "peak memory, projected [MB]", "B/sample"], rows))
 
     data = stack_dataset(dataset, model.basis, model.network.input_names)
     net = model.network
@@ -85,6 +119,7 @@ def main(argv=None) -> list[Target]:
     print(table(["J_P forward + backward", "samples", "ms"],
                 [["feature-major (shipped)", f"{data.n_samples:,}", f"{t_feature * 1e3:.2f}"],
                  ["batch-major nn.Sequential", f"{data.n_samples:,}", f"{t_batch * 1e3:.2f}"]]))
+    workdir.cleanup()
     small, large = sizes[-2], sizes[-1]
     return [Target(f"filter memory linear in N (bytes per sample at {large:,} within 1.5× of {small:,})",
                    f"{per_sample[large][1]:.0f} vs {per_sample[small][1]:.0f} B/sample",
@@ -92,4 +127,7 @@ def main(argv=None) -> list[Target]:
 
 
 if __name__ == "__main__":
+    if sys.argv[1:2] == ["--peak-child"]:
+        _peak_child(sys.argv[2], int(sys.argv[3]))
+        sys.exit(0)
     sys.exit(emit(main))

@@ -3,6 +3,7 @@
 """Π₁ and Π₂ (Lemma 1) against dense closed forms, and the linear-memory form."""
 
 import numpy as np
+import pytest
 import torch
 
 from pgnn_ffw_ros.core.projection import ModelSpaceProjector, orthonormal_model_basis
@@ -56,3 +57,52 @@ def test_orthonormal_basis():
     rng = np.random.default_rng(4)
     U = orthonormal_model_basis(rng.standard_normal((40, 4)))
     np.testing.assert_allclose(U.T @ U, np.eye(4), atol=1e-12)
+
+
+def test_thin_qr_factorises_and_its_triangle_has_the_column_scaled_singular_values():
+    from pgnn_ffw_ros.core.projection import thin_qr
+    from pgnn_ffw_ros.core.signals import Basis, regressor
+
+    # r, dr, d2r at f_s = 1 kHz: columns of norms ~1, ~1e1, ~1e4, as the rank check sees them.
+    t = np.arange(5000) / 1000.0
+    M = regressor(0.1 * np.sin(2 * np.pi * 0.7 * t) + 0.02 * t, 1000.0, Basis())
+    U, R = thin_qr(M)
+    np.testing.assert_allclose((U @ R).numpy(), M, rtol=0, atol=1e-12 * np.abs(M).max())
+    np.testing.assert_allclose((U.T @ U).numpy(), np.eye(3), atol=1e-13)
+    scale = np.linalg.norm(M, axis=0)
+    np.testing.assert_allclose(np.linalg.svd(R.numpy() / scale, compute_uv=False),
+                               np.linalg.svd(M / scale, compute_uv=False), rtol=1e-10)
+
+
+def test_the_rank_check_gives_the_same_verdict_from_the_projections_triangle():
+    from pgnn_ffw_ros.core.errors import SignalError
+    from pgnn_ffw_ros.core.signals import Basis, check_full_rank, regressor
+
+    basis = Basis.parse("r,1")
+    for signal, deficient in ((np.full(10, 2.0), True), (np.linspace(0.0, 1.0, 10), False)):
+        M = regressor(signal, 10.0, basis)
+        triangle = ModelSpaceProjector([M]).triangles[0]
+        for given in (None, triangle):
+            if deficient:
+                with pytest.raises(SignalError, match="rank deficient"):
+                    check_full_rank(M, basis, triangle=given)
+            else:
+                check_full_rank(M, basis, triangle=given)
+
+
+def test_a_projected_filter_refuses_a_reference_that_does_not_excite_the_model(trained_models):
+    from pgnn_ffw_ros.core.errors import SignalError
+    from pgnn_ffw_ros.core.model_file import load_model
+
+    with pytest.raises(SignalError, match="zero over the whole signal"):
+        load_model(trained_models["p"])(np.zeros(500), project_network_output=True)
+
+
+def test_an_overflowing_column_is_named_even_given_the_triangle():
+    from pgnn_ffw_ros.core.errors import SignalError
+    from pgnn_ffw_ros.core.signals import Basis, check_full_rank
+
+    M = np.column_stack([np.linspace(1.0, 2.0, 50), np.full(50, 1e300), np.arange(50.0) ** 2])
+    triangle = ModelSpaceProjector([M]).triangles[0]
+    with pytest.raises(SignalError, match="basis function 'dr' overflows"):
+        check_full_rank(M, Basis(), triangle=triangle)

@@ -369,8 +369,9 @@ class FeedforwardFilter:
                                      threads=threads)
                 if self.projects(project_network_output):
                     M = regressor_of_derivatives(d, self.basis)  # only Π₂ needs the matrix itself
-                    check_full_rank(M, self.basis)
-                    c = ModelSpaceProjector([M]).project_out_model_space(c)
+                    projector = ModelSpaceProjector([M])
+                    check_full_rank(M, self.basis, triangle=projector.triangles[0])
+                    c = projector.project_out_model_space(c)
             f_C = c.numpy()
         with np.errstate(over="ignore", invalid="ignore"):
             f = f_M + f_C

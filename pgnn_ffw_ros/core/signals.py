@@ -243,8 +243,15 @@ def regressor(reference, sample_rate: float, basis: "Basis | Sequence[str] | str
     return M
 
 
-def check_full_rank(M: np.ndarray, basis: Basis, *, name: str = "reference") -> None:
-    """Raise :class:`SignalError` unless ``M`` (N×N_θ) has ``N > N_θ`` and full column rank."""
+def check_full_rank(M: np.ndarray, basis: Basis, *, name: str = "reference", triangle=None) -> None:
+    """Raise :class:`SignalError` unless ``M`` (N×N_θ) has ``N > N_θ`` and full column rank.
+
+    The test is on the singular values of ``M D``, ``D`` scaling each column to
+    unit norm, computed as those of ``R D`` from ``M = QR``: ``triangle`` is
+    that ``R`` if the caller has factorised ``M`` already (the projection does),
+    so a long reference is factorised once.  Householder QR errs per column
+    relative to the column's norm, so ``R D`` is as accurate as ``M D``.
+    """
     n, p = M.shape
     if n <= p:
         raise SignalError(f"{name}: {n} samples, but the basis {list(basis.names)} needs more than {p}")
@@ -263,7 +270,8 @@ def check_full_rank(M: np.ndarray, basis: Basis, *, name: str = "reference") -> 
             "so M(r) is rank deficient (Assumption 3); the reference does not excite it"
         )
     try:
-        s = np.linalg.svd(M / scale, compute_uv=False)
+        r = np.linalg.qr(M, mode="r") if triangle is None else np.asarray(triangle)
+        s = np.linalg.svd(r / scale, compute_uv=False)
     except np.linalg.LinAlgError:
         raise SignalError(f"{name}: the singular values of M(r) could not be computed") from None
     if s[-1] <= s[0] * max(n, p) * np.finfo(float).eps * 1e3:
