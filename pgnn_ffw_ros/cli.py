@@ -50,7 +50,10 @@ def add_options(parser: argparse.ArgumentParser, cls, *, title: str) -> None:
         if "cli" not in spec.adapters:
             continue
         default = spec.to_ros(spec.default)
-        help_text = f"{spec.describe()} (default: {default if default != '' else 'off'})".replace("%", "%%")
+        # An option whose help says what its default does ("every derivative the basis uses") is not
+        # followed by a bare "(default: off)", which reads as the opposite.
+        shown = "" if "(default:" in spec.help else f" (default: {default if default != '' else 'off'})"
+        help_text = f"{spec.describe()}{shown}".replace("%", "%%")
         if spec.kind == "bool":
             group.add_argument(spec.flag, dest=spec.name, action=argparse.BooleanOptionalAction,
                                default=argparse.SUPPRESS, help=help_text)

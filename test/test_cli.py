@@ -53,14 +53,17 @@ def test_dataset_command_writes_bags(tmp_path, capsys):
 
 
 def test_every_training_and_dataset_option_is_a_flag():
-    """The command line is generated from the dataclasses: each option has its flag, with its default."""
+    """The command line is generated from the dataclasses: each option has its flag, with its default said once."""
     train = build_parser()._subparsers._group_actions[0].choices["train"]
     flags = {a.dest: a for a in train._actions}
     for cls in (TrainingOptions, DatasetOptions):
         for spec in specs_of(cls):
             assert spec.name in flags, spec.name
             assert spec.flag in flags[spec.name].option_strings
-            assert str(spec.to_ros(spec.default) if spec.to_ros(spec.default) != "" else "off") in flags[spec.name].help
+            text = flags[spec.name].help
+            assert text.count("(default:") == 1, text  # once: its own words, or the value
+            if "(default:" not in spec.help:
+                assert f"(default: {spec.to_ros(spec.default) if spec.to_ros(spec.default) != '' else 'off'})" in text
 
 
 def test_train_json_and_predict_columns(workdir, capsys):

@@ -62,8 +62,8 @@ class TrainingOptions:
                                              "solved exactly at every evaluation (the paper: false)", "bool")
     polish_iterations: int = option(0, "L-BFGS iterations after Adam (not in the paper)", "int", low=0, high=10**7)
     adam_lr: float = option(1e-2, "Adam's learning rate", "float", low=0.0, low_open=True)
-    max_iterations: int = option(0, "upper bound on Adam iterations (the paper runs Adam until convergence: 2000 "
-                                    "with the tolerance rule)", "int", low=0, high=10**7)
+    max_iterations: int = option(0, "upper bound on Adam iterations, 0: no Adam phase (the paper runs Adam until "
+                                    "convergence: 2000 with the tolerance rule)", "int", low=0, high=10**7)
     tolerance: float = option(1e-2, "Adam stops when the best loss improves by less than this fraction over "
                                     "window iterations", "float", low=0.0, low_open=True)
     window: int = option(500, "iterations over which tolerance is measured", "int", low=1, high=10**7)
