@@ -72,8 +72,52 @@ def test_multi_joint_recordings_need_a_joint(tmp_path, machine):
     with pytest.raises(DatasetError, match=r"name 2 joints \['a', 'b'\]; choose one with --joint"):
         read_dataset(bag)
     assert read_dataset(bag, options=DatasetOptions(joint="b")).preprocessing["joint"] == "b"
-    with pytest.raises(DatasetError, match=r"no joint 'c' in the message; it names \['a', 'b'\]"):
+    with pytest.raises(DatasetError, match=r"no message on 'joint_states' names joint 'c'; its \d+ messages name "
+                                           r"\[\['a', 'b'\]\]"):
         read_dataset(bag, options=DatasetOptions(joint="c"))
+
+
+def _shared_topic_bag(path, machine, *, arm="joint", gripper="gripper"):
+    """The arm's 1 kHz JointState and a gripper driver's own at 10 Hz, both on joint_states."""
+    x, loop = machine
+    ts = _typestore()
+    T = ts.types
+    Time, Header, Msg = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"], T[JOINT_STATE]
+
+    def write(bag, stamp, name, p, v, e):
+        header = Header(stamp=Time(sec=stamp // 10**9, nanosec=stamp % 10**9), frame_id="")
+        msg = Msg(header=header, name=[name], position=np.array([p]), velocity=np.array([v]), effort=np.array([e]))
+        bag.write("joint_states", stamp, ts.serialize_cdr(msg, JOINT_STATE))
+
+    gripper_messages = 0
+    with BagWriter(path) as bag:
+        bag.add_topic("joint_states", JOINT_STATE)
+        for k in range(x.size):
+            stamp = T0 + k * 1_000_000
+            write(bag, stamp, arm, loop.y_measured[k], loop.v_measured[k], loop.effort_measured[k])
+            if k % 100 == 50:
+                write(bag, stamp + 300_000, gripper, 0.01, 0.0, 5.0)
+                gripper_messages += 1
+    return path, gripper_messages
+
+
+def test_another_publishers_messages_on_the_topic_are_left_out_for_the_joint_counted(tmp_path, machine):
+    bag, gripper_messages = _shared_topic_bag(tmp_path / "shared", machine)
+    ds = read_dataset(bag, options=DatasetOptions(joint="joint"))
+    alone = read_dataset(_bag(tmp_path, machine))
+    assert len(ds) == len(alone) == 3 and ds.preprocessing["messages_left_out"] == gripper_messages
+    for a, b in zip(ds.trajectories, alone.trajectories):
+        np.testing.assert_array_equal(a.r, b.r)
+        np.testing.assert_array_equal(a.f, b.f)
+    assert any(f"left out {gripper_messages} message(s)" in note and "['gripper']" in note
+               for note in ds.preprocessing["notes"])
+
+
+def test_single_joint_messages_of_two_joints_are_not_mixed_into_one_signal(tmp_path, machine):
+    bag, _ = _shared_topic_bag(tmp_path / "shared", machine)
+    with pytest.raises(DatasetError, match=r"message 51 .* names joint 'gripper', but message 0 names 'joint'; "
+                                           r"choose one with --joint"):
+        read_dataset(bag)
 
 
 @pytest.mark.parametrize("case,needle", [

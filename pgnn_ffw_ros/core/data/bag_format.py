@@ -102,16 +102,14 @@ def read_bag_dataset(path: Path, options: DatasetOptions | None = None) -> Datas
 # --------------------------------------------------------------- recording
 
 def _joint_index(msg, joint: str | None, where: str) -> int:
+    """The index of ``joint`` in a message that names it, or of the one joint a message names."""
     names = list(msg.name)
-    if joint is None:
-        if len(names) != 1:
-            raise DatasetError(f"{where}: the messages name {len(names)} joints {names[:8]}; choose one with --joint "
-                               "(parameter dataset_joint)")
-        return 0
-    try:
+    if joint is not None:
         return names.index(joint)
-    except ValueError:
-        raise DatasetError(f"{where}: no joint {joint!r} in the message; it names {names[:8]}") from None
+    if len(names) != 1:
+        raise DatasetError(f"{where}: the messages name {len(names)} joints {names[:8]}; choose one with --joint "
+                           "(parameter dataset_joint)")
+    return 0
 
 
 def _read_recording(reader, path: Path, connections, options: DatasetOptions) -> Dataset:
@@ -120,12 +118,23 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
             raise DatasetError(f"{path}: topic {c.topic!r} has type {c.msgtype}, expected {JOINT_STATE}")
     topic = connections[0].topic
     stamps, pos, vel, eff = [], [], [], []
-    joint_name = options.joint
+    joint_name, first_where = options.joint, None
+    # Several publishers may share the topic (an arm's broadcaster and a gripper's driver on joint_states):
+    # with --joint, the messages that do not name it belong to another publisher and are left out, counted.
+    skipped, skipped_names = 0, []
     for k, (conn, t_log, raw) in enumerate(_messages(reader, connections, path)):
         where = f"{path}: topic {topic!r}, message {k} (bag time {t_log * 1e-9:.6f} s)"
         msg = _decode(raw, JOINT_STATE, where)
+        if options.joint is not None and options.joint not in msg.name:
+            skipped += 1
+            if len(skipped_names) < 3 and list(msg.name) not in skipped_names:
+                skipped_names.append(list(msg.name)[:8])
+            continue
         j = _joint_index(msg, options.joint, where)
-        joint_name = msg.name[j]
+        if joint_name is not None and msg.name[j] != joint_name:  # one name each, but not the same one
+            raise DatasetError(f"{where}: names joint {msg.name[j]!r}, but {first_where} names {joint_name!r}; "
+                               "choose one with --joint (parameter dataset_joint)")
+        joint_name, first_where = msg.name[j], first_where or f"message {k}"
         if len(msg.position) <= j:
             raise DatasetError(f"{where}: joint {joint_name!r} has no position")
         if len(msg.effort) <= j:
@@ -136,6 +145,9 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
         pos.append(msg.position[j])
         vel.append(msg.velocity[j] if len(msg.velocity) > j else np.nan)
         eff.append(msg.effort[j])
+    if not stamps and skipped:
+        raise DatasetError(f"{path}: no message on {topic!r} names joint {options.joint!r}; its {skipped} messages "
+                           f"name {skipped_names}")
     if not stamps:
         raise DatasetError(f"{path}: topic {topic!r} holds no messages")
     stamps_a = np.array(stamps, dtype=np.int64)
@@ -149,8 +161,10 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
         t = start + np.arange(b - a) / seg.sample_rate
         trajs.append(Trajectory(f"{joint_name}@{start:.3f}s", t, pos_a[a:b].copy(), eff_a[a:b].copy()))
     ds = assemble(trajs, source=str(path), row_of=None, need_input=True)
-    ds.preprocessing.update(layout="recording", topic=topic, joint=joint_name, notes=seg.notes,
-                            sample_rate_from_stamps=seg.sample_rate)
+    notes = ([f"left out {skipped} message(s) on {topic!r} that do not name joint {joint_name!r} (another "
+              f"publisher's: they name {skipped_names})"] if skipped else []) + list(seg.notes)
+    ds.preprocessing.update(layout="recording", topic=topic, joint=joint_name, notes=notes,
+                            sample_rate_from_stamps=seg.sample_rate, messages_left_out=skipped)
     return ds
 
 
