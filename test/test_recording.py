@@ -187,3 +187,22 @@ def test_a_machines_recording_trains_a_filter(tmp_path, machine):
 
     model = train(read_dataset(_bag(tmp_path, machine)), options=TrainingOptions(cost="model", lowpass_hz=50.0))
     assert model.theta_by_name["d2r"] == pytest.approx(5.0, rel=0.02)
+
+
+def test_a_sensors_nan_is_a_missing_sample_that_splits_not_a_refused_recording(tmp_path, machine):
+    x, loop = machine
+    stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000
+    alone = read_dataset(_bag(tmp_path, machine))
+    effort = loop.effort_measured.copy()
+    effort[3000] = np.nan  # inside the first move
+    write_recording_bag(tmp_path / "nan", stamps, ["joint"], loop.y_measured[:, None], loop.v_measured[:, None],
+                        effort[:, None])
+    ds = read_dataset(tmp_path / "nan")
+    assert len(ds) == len(alone) + 1 and all(np.isfinite(tr.f).all() and np.isfinite(tr.r).all() for tr in ds.trajectories)
+    assert sum(len(tr) for tr in ds.trajectories) == sum(len(tr) for tr in alone.trajectories) - 1
+    assert any("left out 1 sample(s) whose position or effort is not finite (the first at t = 3.000 s)" in note
+               for note in ds.preprocessing["notes"])
+    write_recording_bag(tmp_path / "all", stamps, ["joint"], loop.y_measured[:, None], loop.v_measured[:, None],
+                        np.full((x.size, 1), np.nan))
+    with pytest.raises(DatasetError, match=rf"no segment long enough.*left out {x.size} sample\(s\)"):
+        read_dataset(tmp_path / "all")

@@ -18,6 +18,8 @@ controller produced it, so ``r := y`` (measured position) and ``f := u``
 * a rest longer than ``split_at_rest`` seconds, where velocity and effort are
   both at noise level, splits it too, keeping half of that rest on either side
   (so each trajectory starts and ends at rest, as eq. 3 assumes);
+* a sample whose position or effort is NaN or inf (a sensor's "not measured")
+  is left out, and splits the recording as a missing sample does;
 * segments with fewer than ``min_samples`` samples are dropped, each named by
   its start time.
 """
@@ -155,10 +157,20 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
         raise DatasetError(f"{name}: {stamps.size} sample(s); a recording needs at least 2")
     period, breaks, notes = _grid_breaks(stamps, options, name)
     fs = 1e9 / period
+    position, effort = np.asarray(position, dtype=np.float64), np.asarray(effort, dtype=np.float64)
     pieces = np.split(np.arange(stamps.size), breaks + 1)
+    bad, left_out = ~(np.isfinite(position) & np.isfinite(effort)), None
+    if bad.any():  # a sensor's NaN or inf is a sample the machine did not measure: a missing sample
+        good = [piece[~bad[piece]] for piece in pieces]
+        pieces = [run for g in good if g.size for run in np.split(g, np.flatnonzero(np.diff(g) > 1) + 1)]
+        first = int(np.flatnonzero(bad)[0])
+        left_out = (f"left out {int(bad.sum())} sample(s) whose position or effort is not finite (the first at "
+                    f"t = {(stamps[first] - stamps[0]) * 1e-9:.3f} s), splitting the recording there")
+        notes.append(left_out)
     segments: list[tuple[int, int]] = []
     if velocity is None or not np.all(np.isfinite(velocity)):
-        velocity = fs * np.diff(position, prepend=position[0])
+        with np.errstate(invalid="ignore"):
+            velocity = fs * np.diff(position, prepend=position[0])
     for piece in pieces:
         a, b = int(piece[0]), int(piece[-1]) + 1
         if options.split_at_rest is None:
@@ -166,7 +178,10 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
             continue
         min_len = max(2, int(round(options.split_at_rest * fs)))
         keep = min_len // 2
-        rests = _rests(np.asarray(velocity[a:b]), np.asarray(effort[a:b]), min_len)
+        v = np.asarray(velocity[a:b])
+        if not np.all(np.isfinite(v)):  # the difference across a left-out sample: this piece's own
+            v = fs * np.diff(position[a:b], prepend=position[a])
+        rests = _rests(v, effort[a:b], min_len)
         start = a
         for ra, rb in rests:
             if ra > 0:  # a move before this rest: it ends half a rest into it
@@ -186,5 +201,5 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
     if not kept:
         longest = max(b - a for a, b in segments) if segments else 0
         raise DatasetError(f"{name}: no segment long enough: {len(segments)} segment(s), the longest has {longest} "
-                           f"samples, min_samples is {options.min_samples}")
+                           f"samples, min_samples is {options.min_samples}{'; ' + left_out if left_out else ''}")
     return Segmentation(fs, kept, notes)
