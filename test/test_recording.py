@@ -198,7 +198,8 @@ def test_a_sensors_nan_is_a_missing_sample_that_splits_not_a_refused_recording(t
     write_recording_bag(tmp_path / "nan", stamps, ["joint"], loop.y_measured[:, None], loop.v_measured[:, None],
                         effort[:, None])
     ds = read_dataset(tmp_path / "nan")
-    assert len(ds) == len(alone) + 1 and all(np.isfinite(tr.f).all() and np.isfinite(tr.r).all() for tr in ds.trajectories)
+    assert len(ds) == len(alone) + 1
+    assert all(np.isfinite(tr.f).all() and np.isfinite(tr.r).all() for tr in ds.trajectories)
     assert sum(len(tr) for tr in ds.trajectories) == sum(len(tr) for tr in alone.trajectories) - 1
     assert any("left out 1 sample(s) whose position or effort is not finite (the first at t = 3.000 s)" in note
                for note in ds.preprocessing["notes"])
