@@ -55,16 +55,61 @@ def test_the_topic_matches_with_or_without_its_slash(tmp_path, machine):
     assert len(read_dataset(_bag(tmp_path, machine, topic="/joint_states"))) == 3
 
 
-def test_jittered_stamps_are_accepted_and_gaps_and_missing_samples_split(tmp_path, machine):
+def test_jittered_stamps_are_accepted(tmp_path, machine):
     x, _ = machine
-    n = x.size
     rng = np.random.default_rng(0)
-    stamps = T0 + np.arange(n, dtype=np.int64) * 1_000_000 + rng.integers(-50_000, 50_000, n)  # ±5% of a period
+    stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000 + rng.integers(-50_000, 50_000, x.size)  # ±5%
     assert len(read_dataset(_bag(tmp_path, machine, stamps=stamps, name="jitter"))) == 3
-    holed = T0 + np.arange(n, dtype=np.int64) * 1_000_000
-    holed[2000:] += 1_000_000  # one missing sample inside the first move
-    ds = read_dataset(_bag(tmp_path, machine, stamps=holed, name="hole"))
-    assert len(ds) == 4 and any("1 missing sample" in note for note in ds.preprocessing["notes"])
+
+
+def _dropped(tmp_path, machine, drop, name):
+    """The machine's recording with the samples ``drop`` never logged."""
+    x, loop = machine
+    keep = np.setdiff1d(np.arange(x.size), drop)
+    stamps = T0 + keep.astype(np.int64) * 1_000_000
+    write_recording_bag(tmp_path / name, stamps, ["joint"], loop.y_measured[keep, None], loop.v_measured[keep, None],
+                        loop.effort_measured[keep, None])
+    return tmp_path / name
+
+
+def test_missing_samples_inside_a_move_are_filled_not_split(tmp_path, machine):
+    x, loop = machine
+    moving = np.flatnonzero(np.abs(loop.v_measured) > 0.5 * np.abs(loop.v_measured).max())
+    drop = np.concatenate([[moving[100]], moving[len(moving) // 2] + np.arange(4)])  # 1, and 4 = max_gap - 1
+    ds = read_dataset(_dropped(tmp_path, machine, drop, "dropped"))
+    alone = read_dataset(_bag(tmp_path, machine))
+    assert len(ds) == len(alone) == 3
+    assert sum(len(tr) for tr in ds.trajectories) == sum(len(tr) for tr in alone.trajectories)
+    assert any("filled 5 missing or non-finite sample(s) in 2 hole(s)" in n for n in ds.preprocessing["notes"])
+    r = np.concatenate([tr.r for tr in ds.trajectories])
+    r_true = np.concatenate([tr.r for tr in alone.trajectories])
+    f = np.concatenate([tr.f for tr in ds.trajectories])
+    f_true = np.concatenate([tr.f for tr in alone.trajectories])
+    filled = np.flatnonzero(np.abs(r - r_true) + np.abs(f - f_true) > 0)
+    assert 0 < filled.size <= 5
+    np.testing.assert_allclose(r[filled], r_true[filled], rtol=0, atol=5e-6)  # a 1 µm encoder
+    assert np.max(np.abs(f[filled] - f_true[filled])) <= 0.05 * np.ptp(f_true)
+
+
+def test_a_longer_hole_splits_and_the_next_trajectory_starts_at_rest(tmp_path, machine):
+    x, loop = machine
+    moving = np.flatnonzero(np.abs(loop.v_measured) > 0.5 * np.abs(loop.v_measured).max())
+    hole = moving[len(moving) // 2] + np.arange(10)
+    ds = read_dataset(_dropped(tmp_path, machine, hole, "split"))
+    notes = ds.preprocessing["notes"]
+    assert any("where the axis was moving: a trajectory starts at rest" in n for n in notes), notes
+    for tr in ds.trajectories:  # still where each starts
+        assert np.max(np.abs(np.diff(tr.r[:6]))) * FS < 0.01
+
+
+def test_a_recording_that_starts_moving_starts_its_first_trajectory_where_the_axis_is_still(tmp_path, machine):
+    x, loop = machine
+    first_move = int(np.flatnonzero(np.abs(loop.v_measured) > 0.5 * np.abs(loop.v_measured).max())[0])
+    ds = read_dataset(_dropped(tmp_path, machine, np.arange(first_move), "late"))
+    assert ds.trajectories[0].t[0] > (first_move + 5) / FS
+    for tr in ds.trajectories:  # still where each starts (|v| ≤ 10 mm/s; it moves at ~0.6 m/s), as eq. 3 assumes
+        assert np.max(np.abs(np.diff(tr.r[:6]))) * FS < 0.01
+    assert any("where the axis was moving" in n for n in ds.preprocessing["notes"])
 
 
 def test_multi_joint_recordings_need_a_joint(tmp_path, machine):
@@ -189,7 +234,7 @@ def test_a_machines_recording_trains_a_filter(tmp_path, machine):
     assert model.theta_by_name["d2r"] == pytest.approx(5.0, rel=0.02)
 
 
-def test_a_sensors_nan_is_a_missing_sample_that_splits_not_a_refused_recording(tmp_path, machine):
+def test_a_sensors_nan_is_a_missing_sample_filled_not_a_refused_recording(tmp_path, machine):
     x, loop = machine
     stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000
     alone = read_dataset(_bag(tmp_path, machine))
@@ -198,12 +243,12 @@ def test_a_sensors_nan_is_a_missing_sample_that_splits_not_a_refused_recording(t
     write_recording_bag(tmp_path / "nan", stamps, ["joint"], loop.y_measured[:, None], loop.v_measured[:, None],
                         effort[:, None])
     ds = read_dataset(tmp_path / "nan")
-    assert len(ds) == len(alone) + 1
+    assert len(ds) == len(alone)
     assert all(np.isfinite(tr.f).all() and np.isfinite(tr.r).all() for tr in ds.trajectories)
-    assert sum(len(tr) for tr in ds.trajectories) == sum(len(tr) for tr in alone.trajectories) - 1
-    assert any("left out 1 sample(s) whose position or effort is not finite (the first at t = 3.000 s)" in note
-               for note in ds.preprocessing["notes"])
+    assert sum(len(tr) for tr in ds.trajectories) == sum(len(tr) for tr in alone.trajectories)
+    assert any("filled 1 missing or non-finite sample(s) in 1 hole(s) of up to 4 samples (the first at t = 3.000 s)"
+               in note for note in ds.preprocessing["notes"])
     write_recording_bag(tmp_path / "all", stamps, ["joint"], loop.y_measured[:, None], loop.v_measured[:, None],
                         np.full((x.size, 1), np.nan))
-    with pytest.raises(DatasetError, match=rf"no segment long enough.*left out {x.size} sample\(s\)"):
+    with pytest.raises(DatasetError, match=rf"no segment long enough.*left out {x.size} non-finite sample\(s\)"):
         read_dataset(tmp_path / "all")

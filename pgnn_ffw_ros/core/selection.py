@@ -186,8 +186,10 @@ def recommend_projection(dataset: Dataset, options: TrainingOptions) -> dict:
 
 
 def projection_from_fold_errors(unprojected, projected, *, source: str) -> dict:
-    """The recommendation from each fold's held-out error without and with Π₂(r) (the rule of
-    :func:`recommend_projection`); ``source`` says which folds measured them."""
+    """The recommendation from each fold's held-out error without and with Π₂(r).
+
+    The rule of :func:`recommend_projection`; ``source`` says which folds measured the errors.
+    """
     unprojected, projected = [float(e) for e in unprojected], [float(e) for e in projected]
     ratios = [p / u if u > 0 else math.inf for p, u in zip(projected, unprojected)]
     return {"project": all(q <= PROJECTION_GAIN for q in ratios), "error_projected": float(np.mean(projected)),

@@ -154,12 +154,11 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
     pos_a, vel_a, eff_a = (np.array(x, dtype=np.float64) for x in (pos, vel, eff))
     name = f"{path}: joint {joint_name!r} on {topic!r}"
     seg = segment_recording(stamps_a, pos_a, eff_a, vel_a, options=options, name=name)
-    t0 = stamps_a[0]
     trajs = []
-    for a, b in seg.segments:
-        start = (stamps_a[a] - t0) * 1e-9
-        t = start + np.arange(b - a) / seg.sample_rate
-        trajs.append(Trajectory(f"{joint_name}@{start:.3f}s", t, pos_a[a:b].copy(), eff_a[a:b].copy()))
+    for s in seg.segments:
+        start = (s.start_ns - stamps_a[0]) * 1e-9
+        t = start + np.arange(s.position.size) / seg.sample_rate
+        trajs.append(Trajectory(f"{joint_name}@{start:.3f}s", t, s.position, s.effort))
     ds = assemble(trajs, source=str(path), row_of=None, need_input=True)
     notes = ([f"left out {skipped} message(s) on {topic!r} that do not name joint {joint_name!r} (another "
               f"publisher's: they name {skipped_names})"] if skipped else []) + list(seg.notes)

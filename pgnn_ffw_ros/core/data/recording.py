@@ -13,13 +13,21 @@ controller produced it, so ``r := y`` (measured position) and ``f := u``
 * the sample period ``T`` is the median interval of the stamps;
 * each interval must lie within ``grid_tolerance · T`` of a whole number of
   periods (real stamps jitter); otherwise the stamp is refused, naming it;
-* an interval of two or more periods splits the recording there: a missing
-  sample (up to ``max_gap`` periods) or a gap between moves;
+* an interval of more than ``max_gap`` periods separates two stretches (a
+  gap between moves, or a pause of the recorder);
+* a hole, that is missing samples (an interval of 2 to ``max_gap`` periods) or
+  samples whose position or effort is NaN or inf (a sensor's "not measured"),
+  is filled when it is at most ``max_gap − 1`` samples long: cubic in position
+  through the 3 samples on either side, linear in effort.  A longer hole splits.
+  A split inside a move would start the next trajectory moving, and eq. (3)
+  assumes rest before the first sample: its first acceleration would be a
+  velocity times ``f_s``, which wrecks the estimate of the mass;
+* so each stretch starts where the axis is first at rest (velocity at noise
+  level for :data:`REST_AT_START` samples); what moves before is left out,
+  and a stretch that never rests is dropped, each with a note;
 * a rest longer than ``split_at_rest`` seconds, where velocity and effort are
-  both at noise level, splits it too, keeping half of that rest on either side
-  (so each trajectory starts and ends at rest, as eq. 3 assumes);
-* a sample whose position or effort is NaN or inf (a sensor's "not measured")
-  is left out, and splits the recording as a missing sample does;
+  both at noise level, splits a stretch, keeping half of that rest on either
+  side (so each trajectory starts and ends at rest);
 * segments with fewer than ``min_samples`` samples are dropped, each named by
   its start time.
 """
@@ -34,7 +42,12 @@ import numpy as np
 from ..errors import DatasetError
 from ..options import option, validate_fields
 
-__all__ = ["DatasetOptions", "Segmentation", "segment_recording", "noise_level"]
+__all__ = ["DatasetOptions", "Segment", "Segmentation", "segment_recording", "noise_level"]
+
+#: Valid samples on either side of a hole that its interpolation passes through.
+FILL_NEIGHBOURS = 3
+#: Samples at rest that a trajectory starts with: eq. (3) assumes the system at rest before its first sample.
+REST_AT_START = 5
 
 
 @dataclass(frozen=True)
@@ -48,7 +61,8 @@ class DatasetOptions:
     joint: str | None = option(None, "bag: the joint whose measured position is r and effort is f; needed when the "
                                      "messages name more than one", "text", off="", ros_name="dataset_joint")
     max_gap: float = option(5.0, "recording: a jump in the stamps longer than this many sample periods separates "
-                                 "two moves", "float", low=1.0, low_open=True, ros_name="dataset_max_gap")
+                                 "two moves; shorter ones, and runs of up to max_gap - 1 NaN samples, are filled",
+                            "float", low=1.0, low_open=True, ros_name="dataset_max_gap")
     split_at_rest: float | None = option(0.5, "recording: split at rests longer than this [s], where velocity and "
                                               "effort are at noise level", "float", low=0.0, low_open=True, off=0.0,
                                          ros_name="dataset_split_at_rest")
@@ -65,13 +79,22 @@ class DatasetOptions:
         return replace(self, **changes)
 
 
+@dataclass(frozen=True)
+class Segment:
+    """One trajectory of a recording, on the uniform grid: ``position[k]`` and ``effort[k]`` at ``start_ns + kT``."""
+
+    start_ns: int
+    position: np.ndarray
+    effort: np.ndarray
+
+
 @dataclass
 class Segmentation:
     """The result of :func:`segment_recording`."""
 
     sample_rate: float
-    segments: list[tuple[int, int]]  # [start, stop) indices of the samples
-    notes: list[str] = field(default_factory=list)  # what was split or dropped, one line each
+    segments: list[Segment]
+    notes: list[str] = field(default_factory=list)  # what was filled, split or dropped, one line each
 
 
 def noise_level(x: np.ndarray) -> float:
@@ -91,8 +114,8 @@ def noise_level(x: np.ndarray) -> float:
     return max(4.0 * sigma, 2.0 * quantum, tiny)
 
 
-def _grid_breaks(stamps_ns: np.ndarray, options: DatasetOptions, name: str) -> tuple[float, np.ndarray, list[str]]:
-    """The period [ns] and the indices after which the grid breaks (missing samples or gaps)."""
+def _grid_steps(stamps_ns: np.ndarray, options: DatasetOptions, name: str) -> tuple[float, np.ndarray]:
+    """The period [ns] and each interval in whole periods (1 on the grid; 2 or more past missing samples)."""
     d = np.diff(stamps_ns).astype(np.float64)
     back = np.flatnonzero(d <= 0)
     if back.size:
@@ -108,13 +131,29 @@ def _grid_breaks(stamps_ns: np.ndarray, options: DatasetOptions, name: str) -> t
         raise DatasetError(f"{name}: the stamp at t = {stamps_ns[i] * 1e-9:.9f} s lies {abs(q[i - 1] - k[i - 1]):.0%} "
                            f"of a period off the uniform grid of {1e9 / period:.6g} Hz "
                            f"(tolerance {options.grid_tolerance:.0%}); the stamps are not a sampled signal")
-    breaks = np.flatnonzero(k >= 2)
-    notes = []
-    for i in breaks:
-        missing = int(k[i]) - 1
-        if k[i] <= options.max_gap:
-            notes.append(f"{missing} missing sample(s) at t = {stamps_ns[i] * 1e-9:.6f} s: split there")
-    return period, breaks, notes
+    return period, k.astype(np.int64)
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """``[start, stop)`` of each run of True in ``mask``."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
+
+
+def _fill(values: np.ndarray, hole: tuple[int, int], valid: np.ndarray, *, cubic: bool) -> None:
+    """Interpolate ``values`` over ``hole`` from up to :data:`FILL_NEIGHBOURS` valid samples on either side."""
+    from scipy.interpolate import CubicSpline
+
+    h0, h1 = hole
+    around = np.arange(max(0, h0 - FILL_NEIGHBOURS), min(values.size, h1 + FILL_NEIGHBOURS))
+    around = around[valid[around]]
+    inside = np.arange(h0, h1)
+    if around.size == 0:  # nothing measured around it (velocity that the messages do not carry): stays NaN
+        return
+    if cubic and around.size >= 4:
+        values[h0:h1] = CubicSpline(around, values[around])(inside)
+    else:
+        values[h0:h1] = np.interp(inside, around, values[around])
 
 
 def _rests(velocity: np.ndarray, effort: np.ndarray, min_len: int) -> list[tuple[int, int]]:
@@ -155,51 +194,97 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
     stamps = np.asarray(stamps_ns, dtype=np.int64)
     if stamps.size < 2:
         raise DatasetError(f"{name}: {stamps.size} sample(s); a recording needs at least 2")
-    period, breaks, notes = _grid_breaks(stamps, options, name)
-    fs = 1e9 / period
     position, effort = np.asarray(position, dtype=np.float64), np.asarray(effort, dtype=np.float64)
-    pieces = np.split(np.arange(stamps.size), breaks + 1)
-    bad, left_out = ~(np.isfinite(position) & np.isfinite(effort)), None
-    if bad.any():  # a sensor's NaN or inf is a sample the machine did not measure: a missing sample
-        good = [piece[~bad[piece]] for piece in pieces]
-        pieces = [run for g in good if g.size for run in np.split(g, np.flatnonzero(np.diff(g) > 1) + 1)]
-        first = int(np.flatnonzero(bad)[0])
-        left_out = (f"left out {int(bad.sum())} sample(s) whose position or effort is not finite (the first at "
-                    f"t = {(stamps[first] - stamps[0]) * 1e-9:.3f} s), splitting the recording there")
-        notes.append(left_out)
-    segments: list[tuple[int, int]] = []
-    if velocity is None or not np.all(np.isfinite(velocity)):
-        with np.errstate(invalid="ignore"):
-            velocity = fs * np.diff(position, prepend=position[0])
-    for piece in pieces:
-        a, b = int(piece[0]), int(piece[-1]) + 1
-        if options.split_at_rest is None:
-            segments.append((a, b))
-            continue
+    velocity = None if velocity is None else np.asarray(velocity, dtype=np.float64)
+    period, steps = _grid_steps(stamps, options, name)
+    fs = 1e9 / period
+    max_fill = int(math.floor(options.max_gap)) - 1  # missing samples in a jump of up to max_gap periods
+    notes: list[str] = []
+    holes = {"filled": [0, 0, None], "split": [0, 0, None], "edge": [0, 0, None]}  # holes, samples, first [s]
+
+    def count(kind: str, t_ns: int, n: int) -> None:
+        c = holes[kind]
+        c[0], c[1], c[2] = c[0] + 1, c[1] + n, c[2] if c[2] is not None else (t_ns - stamps[0]) * 1e-9
+
+    segments: list[Segment] = []
+    gaps = np.flatnonzero(steps > options.max_gap)  # between moves, or the recorder paused: not filled
+    for a, b in zip(np.concatenate([[0], gaps + 1]), np.concatenate([gaps + 1, [stamps.size]])):
+        # The piece on its grid: a missing stamp, or a sensor's NaN or inf, is a hole in it.
+        at = np.concatenate([[0], np.cumsum(steps[a:b - 1])])
+        pos, eff, vel = (np.full(int(at[-1]) + 1, np.nan) for _ in range(3))
+        pos[at], eff[at] = position[a:b], effort[a:b]
+        if velocity is not None:
+            vel[at] = velocity[a:b]
+        valid = np.isfinite(pos) & np.isfinite(eff)
+        usable = valid.copy()
+        t0 = int(stamps[a])
+        for h0, h1 in _runs(~valid):
+            if 0 < h0 and h1 < pos.size and h1 - h0 <= max_fill:
+                # Split there instead, and the trajectory after it would start moving, against eq. (3): its
+                # first accelerations would be a velocity times f_s, which wrecks θ's mass.
+                _fill(pos, (h0, h1), valid, cubic=True)
+                _fill(eff, (h0, h1), valid, cubic=False)
+                _fill(vel, (h0, h1), np.isfinite(vel), cubic=False)
+                usable[h0:h1] = True
+                count("filled", t0 + int(h0 * period), h1 - h0)
+            else:
+                count("split" if 0 < h0 and h1 < pos.size else "edge", t0 + int(h0 * period), h1 - h0)
+        for s0, s1 in _runs(usable):
+            segments += _moves(t0 + int(round(s0 * period)), pos[s0:s1], eff[s0:s1], vel[s0:s1], fs, options,
+                               notes, stamps[0])
+    n, k, first = holes["filled"]
+    if n:
+        notes.insert(0, f"filled {k} missing or non-finite sample(s) in {n} hole(s) of up to {max_fill} samples "
+                        f"(the first at t = {first:.3f} s): cubic in position, linear in effort")
+    n, k, first = holes["split"]
+    if n:
+        notes.insert(0, f"split at {n} hole(s) of more than {max_fill} missing or non-finite samples ({k} in all; "
+                        f"the first at t = {first:.3f} s)")
+    n, k, first = holes["edge"]
+    if n:
+        notes.insert(0, f"left out {k} non-finite sample(s) at the start or end of a stretch (the first at "
+                        f"t = {first:.3f} s)")
+    kept = []
+    for seg in segments:
+        if seg.position.size < options.min_samples:
+            notes.append(f"dropped the segment at t = {(seg.start_ns - stamps[0]) * 1e-9:.3f} s: "
+                         f"{seg.position.size} samples, fewer than min_samples = {options.min_samples}")
+        else:
+            kept.append(seg)
+    if not kept:
+        longest = max((seg.position.size for seg in segments), default=0)
+        raise DatasetError(f"{name}: no segment long enough: {len(segments)} segment(s), the longest has {longest} "
+                           f"samples, min_samples is {options.min_samples}" + "".join(f"; {n}" for n in notes[:3]))
+    return Segmentation(fs, kept, notes)
+
+
+def _moves(start_ns: int, pos: np.ndarray, eff: np.ndarray, vel: np.ndarray, fs: float, options: DatasetOptions,
+           notes: list[str], t_zero: int) -> list[Segment]:
+    """A stretch of contiguous samples cut into moves: it starts at rest, and splits at long rests."""
+    v = vel if np.all(np.isfinite(vel)) else fs * np.diff(pos, prepend=pos[0])
+    period_ns = 1e9 / fs
+    t = (start_ns - t_zero) * 1e-9
+    still = np.abs(v) <= noise_level(v)
+    begin = next((a for a, b in _runs(still) if b - a >= REST_AT_START), None)
+    if begin is None:
+        notes.append(f"dropped {pos.size / fs:.3f} s at t = {t:.3f} s: the axis never rests there, and a "
+                     "trajectory must start at rest (eq. 3)")
+        return []
+    if begin:
+        notes.append(f"left out {begin / fs:.3f} s at t = {t:.3f} s, where the axis was moving: a trajectory "
+                     "starts at rest (eq. 3)")
+    pieces = [(begin, pos.size)]
+    if options.split_at_rest is not None:
         min_len = max(2, int(round(options.split_at_rest * fs)))
         keep = min_len // 2
-        v = np.asarray(velocity[a:b])
-        if not np.all(np.isfinite(v)):  # the difference across a left-out sample: this piece's own
-            v = fs * np.diff(position[a:b], prepend=position[a])
-        rests = _rests(v, effort[a:b], min_len)
-        start = a
+        rests = _rests(v[begin:], eff[begin:], min_len)
+        pieces, start = [], begin
         for ra, rb in rests:
             if ra > 0:  # a move before this rest: it ends half a rest into it
-                segments.append((start, a + ra + keep))
-            start = a + rb - keep
-        if not rests or rests[-1][1] < b - a:  # a move after the last rest
-            segments.append((start, b))
+                pieces.append((start, begin + ra + keep))
+            start = begin + rb - keep
+        if not rests or rests[-1][1] < pos.size - begin:  # a move after the last rest
+            pieces.append((start, pos.size))
         if rests:
             notes.append(f"split at {len(rests)} rest(s) longer than {options.split_at_rest:g} s")
-    kept = []
-    for a, b in segments:
-        if b - a < options.min_samples:
-            notes.append(f"dropped the segment at t = {(stamps[a] - stamps[0]) * 1e-9:.3f} s: {b - a} samples, "
-                         f"fewer than min_samples = {options.min_samples}")
-        else:
-            kept.append((a, b))
-    if not kept:
-        longest = max(b - a for a, b in segments) if segments else 0
-        raise DatasetError(f"{name}: no segment long enough: {len(segments)} segment(s), the longest has {longest} "
-                           f"samples, min_samples is {options.min_samples}{'; ' + left_out if left_out else ''}")
-    return Segmentation(fs, kept, notes)
+    return [Segment(start_ns + int(round(a * period_ns)), pos[a:b].copy(), eff[a:b].copy()) for a, b in pieces]
