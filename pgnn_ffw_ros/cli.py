@@ -29,6 +29,7 @@ from .core.files import atomic_write
 from .core.model import DEFAULT_PROJECTION, PROJECTION_CHOICES
 from .core.model_file import load_model, save_model
 from .core.options import specs_of
+from .core.signals import DERIVATIVE_NAMES
 from .core.training import TrainingOptions, train
 
 __all__ = ["main", "build_parser", "add_options", "options_from_args"]
@@ -164,6 +165,8 @@ def _cmd_train(args) -> int:
     save_model(model, args.out)
     for line in _selection_lines(model):
         print(f"pgnn-ffw: {line}", file=sys.stderr)
+    for warning in model.metadata.get("warnings", []):
+        print(f"pgnn-ffw: warning: {warning}", file=sys.stderr)
     st = model.metadata["training"]
     summary = {"theta": model.theta_by_name, "cost": model.cost, "lam": model.lam, "final_loss": st["final_loss"],
                "iterations": st["iterations"], "seconds": st["seconds"], "stop_reason": st["stop_reason"],
@@ -189,6 +192,10 @@ def _selection_lines(model) -> list[str]:
     """What the data chose, one line each (only where a choice was left to them)."""
     chosen = model.metadata.get("selection", {})
     lines = []
+    auto = model.metadata.get("dataset", {}).get("preprocessing", {}).get("lowpass_auto")
+    if auto and auto["suggested_lowpass_hz"]:
+        lines.append(f"lowpass auto: {DERIVATIVE_NAMES[auto['order']]} of r was about {auto['share']:.0%} noise, so "
+                     f"r and f were low-passed at {auto['suggested_lowpass_hz']:g} Hz")
     if "region" in chosen:
         r = chosen["region"]
         lines.append(r.get("note") or f"region auto bounded {r['chosen']}: {r['region']} (scores {r['scores']})")

@@ -108,6 +108,36 @@ def test_preprocess_lowpass_removes_noise_and_decimate_changes_rate(small_datase
         preprocess(small_dataset, lowpass_hz=small_dataset.sample_rate)
 
 
+def test_derivative_noise_measures_white_noise_and_a_quantum_against_their_closed_forms():
+    from pgnn_ffw_ros.core.data.preprocessing import derivative_noise
+
+    fs, n = 1000.0, 20_000
+    t = np.arange(n) / fs
+    smooth = 0.1 * np.sin(2 * np.pi * 0.5 * t)
+    sigma = 1e-6
+    noisy = smooth + sigma * np.random.default_rng(3).standard_normal(n)
+    est = derivative_noise(Dataset([Trajectory("a", t, noisy, smooth)], fs), 2)
+    assert est["sigma"] == pytest.approx(sigma, rel=0.1) and est["quantum"] == 0.0
+    d2 = np.diff(noisy, 2, prepend=[noisy[0], noisy[0]]) * fs ** 2
+    # Noise variance 6 σ² f_s⁴ (the second difference of white noise) over the mean square of d2r.
+    assert est["share"] == pytest.approx(6 * sigma ** 2 * fs ** 4 / np.mean(d2 ** 2), rel=0.2)
+    q = 1e-5
+    quantised = np.round(smooth / q) * q
+    est = derivative_noise(Dataset([Trajectory("q", t, quantised, smooth)], fs), 2)
+    assert est["quantum"] == pytest.approx(q, rel=1e-6) and est["sigma"] >= q / np.sqrt(12) * (1 - 1e-9)
+    assert est["share"] > 0.05 and 0 < est["suggested_lowpass_hz"] < fs / 2
+    clean = derivative_noise(Dataset([Trajectory("c", t, smooth, smooth)], fs), 2)
+    assert clean["share"] < 1e-6 and clean["suggested_lowpass_hz"] is None
+
+
+def test_lowpass_auto_leaves_clean_data_as_they_are(small_dataset):
+    out = preprocess(small_dataset, lowpass_hz="auto")
+    assert out.preprocessing["lowpass_hz"] is None and out.preprocessing["lowpass_auto"]["share"] < 1e-3
+    for a, b in zip(out.trajectories, small_dataset.trajectories):
+        np.testing.assert_array_equal(a.r, b.r)
+        np.testing.assert_array_equal(a.f, b.f)
+
+
 _ID = st.text(alphabet="ab1 é\"", min_size=0, max_size=5)
 _LINE_END = st.sampled_from(["\n", "\r\n"])
 

@@ -234,6 +234,26 @@ def test_a_machines_recording_trains_a_filter(tmp_path, machine):
     assert model.theta_by_name["d2r"] == pytest.approx(5.0, rel=0.02)
 
 
+def test_by_default_a_quantised_recording_is_low_passed_and_the_mass_is_not_shrunk(tmp_path, machine, capsys):
+    """A 1 µm encoder at 1 kHz: d2r is mostly quantisation noise, and unfiltered least squares halves the mass."""
+    from pgnn_ffw_ros.cli import main
+    from pgnn_ffw_ros.core.training import TrainingOptions, train
+
+    ds = read_dataset(_bag(tmp_path, machine))
+    default = train(ds, options=TrainingOptions(cost="model"))
+    auto = default.metadata["dataset"]["preprocessing"]["lowpass_auto"]
+    assert auto["quantum"] == pytest.approx(1e-6, rel=1e-6) and auto["share"] > 0.5 and auto["suggested_lowpass_hz"]
+    assert default.metadata["dataset"]["preprocessing"]["lowpass_hz"] == auto["suggested_lowpass_hz"]
+    assert default.theta_by_name["d2r"] == pytest.approx(5.0, rel=0.01) and "warnings" not in default.metadata
+    off = train(ds, options=TrainingOptions(cost="model", lowpass_hz=None))
+    assert off.theta_by_name["d2r"] < 0.6 * 5.0
+    assert "about" in off.metadata["warnings"][0] and "lowpass_hz" in off.metadata["warnings"][0]
+    assert main(["train", "--dataset", str(tmp_path / "bag"), "--out", str(tmp_path / "m"), "--cost", "model",
+                 "--lowpass-hz", "0"]) == 0
+    err = capsys.readouterr().err
+    assert "pgnn-ffw: warning: d2r of the training data is about" in err and "quantised signal of step 1e-06" in err
+
+
 def test_a_sensors_nan_is_a_missing_sample_filled_not_a_refused_recording(tmp_path, machine):
     x, loop = machine
     stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000

@@ -146,7 +146,8 @@ def theta_profile(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | Non
     if offsets.size == 0 or not np.all(np.isfinite(offsets)) or np.any(offsets == 0):
         raise TrainingConfigError(f"offsets must be finite and nonzero, got {offsets.tolist()}", option="offsets")
     # Preprocess once, so that the trainings, θ_c and the floors all see the same data.
-    dataset = preprocess(dataset, lowpass_hz=options.lowpass_hz, decimate=options.decimate)
+    dataset = preprocess(dataset, lowpass_hz=options.lowpass_hz, decimate=options.decimate,
+                         derivative_order=options.derivative_order)
     options = options.replace(lowpass_hz=None, decimate=1)
     data = stack_dataset(dataset, basis)  # once: each stacking validates and factorises every trajectory
     center = least_squares_theta(data)

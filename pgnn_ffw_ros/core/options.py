@@ -140,7 +140,7 @@ class OptionSpec:
     def from_text(self, text: str):
         """A command-line value as the core value (unvalidated beyond its syntax)."""
         text = text.strip()
-        if self.optional and (text == "off" or text == str(self.off)):
+        if self.optional and (text == "off" or text == str(self.off) or _numeric_off(text, self.off)):
             return None
         if self.auto and text == AUTO:
             return AUTO
@@ -166,6 +166,8 @@ class OptionSpec:
         """A core value as a typed ROS parameter value (the declared default)."""
         if value is None:
             return self.off
+        if self.auto and value == AUTO:
+            return AUTO
         if self.kind == "texts":
             return list(value) or [""]  # ROS cannot declare an empty array
         if self.kind == "names" or (self.kind == "floats" and self.optional):
@@ -178,6 +180,16 @@ class OptionSpec:
         if self.kind == "float":
             return float(value)
         return value
+
+
+def _numeric_off(text: str, off) -> bool:
+    """Whether ``text`` is a number equal to a numeric ``off`` (``0`` as well as ``0.0``)."""
+    if isinstance(off, bool) or not isinstance(off, (int, float)):
+        return False
+    try:
+        return float(text) == off
+    except ValueError:
+        return False
 
 
 def _kw(error, name):

@@ -39,13 +39,14 @@ import torch
 
 from .costs import CostSpec, StackedData, cost_spec, outside_region_penalty
 from .data import Dataset, preprocess, validate_for_basis
+from .data.preprocessing import NOISE_SHARE_WARNING, derivative_noise
 from .checks import finite_array
 from .errors import DatasetError, TrainingConfigError, TrainingError
 from .options import AUTO
 from .model import Approximator, FeedforwardFilter, network_inputs
 from .projection import ModelSpaceProjector
 from .region import RegionSpec, sample_outside
-from .signals import Basis
+from .signals import DERIVATIVE_NAMES, Basis
 from .training_options import THETA_INITS, TrainingOptions
 
 __all__ = ["TrainingOptions", "THETA_INITS", "train", "train_once", "stack_dataset", "least_squares_theta",
@@ -448,7 +449,8 @@ def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" = Non
     if basis is not None:
         options = options.replace(basis=Basis.parse(basis).names)
     spec = cost_spec(options.cost)
-    prepared = preprocess(dataset, lowpass_hz=options.lowpass_hz, decimate=options.decimate)
+    prepared = preprocess(dataset, lowpass_hz=options.lowpass_hz, decimate=options.decimate,
+                          derivative_order=options.derivative_order)
     plain = options.replace(lowpass_hz=None, decimate=1)  # the choices see the data as the filter does
     chosen: dict = {}
     if options.region == AUTO:
@@ -512,7 +514,8 @@ def train_once(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" 
         raise TrainingConfigError("train_once needs a number for lam; train() chooses it from the data", option="lam")
     started, cpu_started = time.perf_counter(), time.process_time()
     spec = cost_spec(options.cost)
-    prepared = preprocess(dataset, lowpass_hz=options.lowpass_hz, decimate=options.decimate)
+    prepared = preprocess(dataset, lowpass_hz=options.lowpass_hz, decimate=options.decimate,
+                          derivative_order=options.derivative_order)
     data = stack_dataset(prepared, options.basis_spec, options.input_names)
 
     def report(phase: str, it: int, loss: float) -> None:
@@ -529,10 +532,19 @@ def train_once(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" 
     else:
         theta, network, final, stats = _train_network(spec, options, data, theta_ls, report, warm_start)
     _check_finite(theta, network, final)
+    noise = derivative_noise(prepared, options.derivative_order)  # what the model was fitted on
     stats = {"n_trajectories": len(prepared), "n_samples": data.n_samples, **stats, "final_loss": final,
              "seconds": time.perf_counter() - started,
              # the process's CPU time (all its threads): the cost of the training whatever else runs beside it
-             "cpu_seconds": time.process_time() - cpu_started}
+             "cpu_seconds": time.process_time() - cpu_started, "derivative_noise": noise}
+    metadata = _metadata(dataset, prepared, options, stats)
+    if noise["share"] > NOISE_SHARE_WARNING:
+        name = DERIVATIVE_NAMES[noise["order"]]
+        fix = (f"low-pass it first, e.g. lowpass_hz {noise['suggested_lowpass_hz']:g}"
+               if noise["suggested_lowpass_hz"] else "low-pass or decimate it first")
+        metadata["warnings"] = [
+            f"{name} of the training data is about {noise['share']:.0%} noise (r's noise σ ≈ {noise['sigma']:.2g}"
+            + (f", a quantised signal of step {noise['quantum']:.2g}" if noise["quantum"] else "")
+            + f"): least squares underestimates {name}'s coefficient from so noisy a regressor; {fix}"]
     return FeedforwardFilter(basis=options.basis_spec, sample_rate=prepared.sample_rate, theta=theta, network=network,
-                             cost=options.cost, lam=float(options.lam),
-                             metadata=_metadata(dataset, prepared, options, stats))
+                             cost=options.cost, lam=float(options.lam), metadata=metadata)

@@ -11,7 +11,7 @@ from .errors import TrainingConfigError
 from .model import ACTIVATIONS, MAX_HIDDEN_LAYERS, MAX_LAYER_WIDTH
 from .options import AUTO, option, validate_fields
 from .region import RegionSpec
-from .signals import BASIS_NAMES, DEFAULT_BASIS, DERIVATIVE_NAMES, Basis
+from .signals import BASIS_NAMES, DEFAULT_BASIS, DERIVATIVE_NAMES, Basis, derivative_order
 
 __all__ = ["TrainingOptions", "THETA_INITS", "MAX_SEED"]
 
@@ -67,8 +67,11 @@ class TrainingOptions:
     tolerance: float = option(1e-2, "Adam stops when the best loss improves by less than this fraction over "
                                     "window iterations", "float", low=0.0, low_open=True)
     window: int = option(500, "iterations over which tolerance is measured", "int", low=1, high=10**7)
-    lowpass_hz: float | None = option(None, "cut-off [Hz] of a zero-phase Butterworth low-pass on r and f before "
-                                            "differentiation", "float", low=0.0, low_open=True, off=0.0)
+    lowpass_hz: float | str | None = option(AUTO, "cut-off [Hz] of a zero-phase Butterworth low-pass on r and f "
+                                                  "before differentiation; auto: only where the basis's highest "
+                                                  "derivative of r is more than 5% noise (a quantised encoder), at "
+                                                  "the cut-off that leaves 0.1% of it", "float", low=0.0,
+                                            low_open=True, off=0.0, auto=True)
     decimate: int = option(1, "keep every K-th sample, after a zero-phase anti-aliasing filter", "int", low=1,
                            high=10**6)
     region: str | None = option(None, "where the nonlinearity may live: auto or SIGNAL=LO:HI[,...]; the network is "
@@ -122,6 +125,12 @@ class TrainingOptions:
     def input_names(self) -> tuple[str, ...]:
         """The network's input signals: ``network_inputs``, or every derivative the basis uses."""
         return self.network_inputs or self.basis_spec.network_inputs
+
+    @property
+    def derivative_order(self) -> int:
+        """The highest derivative of ``r`` that the model or the network uses (what noise hurts most)."""
+        uses_network = cost_spec(self.cost).uses_network
+        return max([self.basis_spec.max_order, *(derivative_order(n) for n in self.input_names if uses_network)])
 
     def replace(self, **changes) -> "TrainingOptions":
         return replace(self, **changes)

@@ -152,6 +152,8 @@ class TrainerNode(Node):
                 self.last_result = {"state": "failed", "message": f"{kind}{exc}", "dataset": dataset_path}
                 self.status.event(ERROR, f"training failed: {kind}{exc}")
             return
+        for warning in model.metadata.get("warnings", []):
+            self.status.event(WARN, f"{dataset_path}: {warning}")
         st = model.metadata["training"]
         msg = (f"trained {opts.cost} in {st['seconds']:.1f} s, final loss {st['final_loss']:.6g}, "
                f"θ = {model.theta_by_name}; wrote {model_path}")

@@ -11,34 +11,53 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from ..errors import DatasetError
 from .dataset import Dataset, Trajectory
 
-__all__ = ["preprocess", "FILTER_ORDER"]
+__all__ = ["preprocess", "FILTER_ORDER", "derivative_noise", "NOISE_SHARE_WARNING"]
 
 #: Order of the Butterworth low-pass (applied forward and backward: twice the attenuation, no phase).
 FILTER_ORDER = 4
+#: Share of the highest derivative's energy that is noise above which training warns: least squares then
+#: shrinks that derivative's coefficient (errors in variables) by about this fraction.
+NOISE_SHARE_WARNING = 0.05
+#: The low-pass suggested by the warning leaves this share of noise, by the white-noise estimate.
+_NOISE_SHARE_SUGGESTED = 0.001
 
 
-def preprocess(dataset: Dataset, *, lowpass_hz: float | None = None, decimate: int = 1,
-               filter_order: int = FILTER_ORDER) -> Dataset:
+def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, decimate: int = 1,
+               filter_order: int = FILTER_ORDER, derivative_order: int = 2) -> Dataset:
     """Optional conditioning of measured data before differentiation.
 
     ``lowpass_hz`` applies a zero-phase Butterworth low-pass (``sosfiltfilt``)
     of ``filter_order`` to ``r`` and ``f``; ``decimate`` keeps every K-th sample
     after a zero-phase anti-aliasing filter (``scipy.signal.decimate``).
-    Without either, the dataset is returned as it is.
+    ``lowpass_hz="auto"`` low-passes only when the ``derivative_order``-th
+    derivative of ``r`` is more than :data:`NOISE_SHARE_WARNING` noise, at the
+    cut-off :func:`derivative_noise` suggests; ``preprocessing["lowpass_auto"]``
+    records why.  Without a filter or decimation, the dataset is returned as it is.
     """
+    from ..options import AUTO
+
     if decimate is None:
         decimate = 1
     if isinstance(decimate, bool) or int(decimate) != decimate or decimate < 1:
         raise DatasetError(f"decimate must be a positive integer, got {decimate!r}")
     decimate = int(decimate)
     fs = dataset.sample_rate
+    auto = None
+    if lowpass_hz == AUTO:
+        auto = derivative_noise(dataset, derivative_order)
+        lowpass_hz = auto["suggested_lowpass_hz"]
     if lowpass_hz is not None and not (math.isfinite(lowpass_hz) and 0 < lowpass_hz < fs / 2):
         raise DatasetError(f"lowpass cut-off must be in (0, f_s/2) = (0, {fs / 2:g}) Hz, got {lowpass_hz!r}")
     if lowpass_hz is None and decimate == 1:
-        return dataset
+        if auto is None:
+            return dataset
+        return Dataset(dataset.trajectories, fs, source=dataset.source,
+                       preprocessing={**dataset.preprocessing, "lowpass_hz": None, "lowpass_auto": auto})
     from scipy import signal  # 0.7 s to import: only when there is something to filter
 
     sos = signal.butter(filter_order, lowpass_hz, fs=fs, output="sos") if lowpass_hz is not None else None
@@ -56,6 +75,69 @@ def preprocess(dataset: Dataset, *, lowpass_hz: float | None = None, decimate: i
         except ValueError as exc:
             raise DatasetError(f"trajectory {tr.trajectory_id!r}: too short to filter ({exc})") from None
         out.append(Trajectory(tr.trajectory_id, t, r, f))
-    return Dataset(out, fs / decimate, source=dataset.source,
-                   preprocessing={**dataset.preprocessing, "lowpass_hz": lowpass_hz, "decimate": decimate,
-                                  "filter_order": filter_order})
+    record = {"lowpass_hz": lowpass_hz, "decimate": decimate, "filter_order": filter_order}
+    if auto is not None:
+        record["lowpass_auto"] = auto
+    return Dataset(out, fs / decimate, source=dataset.source, preprocessing={**dataset.preprocessing, **record})
+
+
+def _noise_std(r: np.ndarray) -> tuple[float, float]:
+    """``(σ, q)``: the noise of ``r`` and its quantum (0 unless ``r`` lies on a lattice of steps ``q``).
+
+    σ comes from the fourth difference, which a smooth signal all but cancels and
+    which multiplies white noise's variance by 70; its median absolute value over
+    the samples where it is not zero (rests of quantised data are exactly zero)
+    is robust to the few large values at the profile's corners.  Quantised data
+    also have ``σ ≥ q/√12``, the quantisation error's.
+    """
+    d4 = np.abs(np.diff(r, 4))
+    d4 = d4[d4 > 1e-12 * max(float(np.max(np.abs(r))), 1e-300)]
+    sigma = 1.4826 * float(np.median(d4)) / math.sqrt(70.0) if d4.size else 0.0
+    steps = np.abs(np.diff(r))
+    steps = steps[steps > 1e-12 * max(float(np.max(np.abs(r))), 1e-300)]
+    q = 0.0
+    if steps.size:
+        q0 = float(steps.min())
+        if np.max(np.abs(steps / q0 - np.rint(steps / q0))) < 1e-3:
+            q = q0
+    return max(sigma, q / math.sqrt(12.0)), q
+
+
+def derivative_noise(dataset: Dataset, order: int) -> dict:
+    r"""How much of the ``order``-th discrete derivative of ``r`` (eq. 3) is noise, and what low-pass would help.
+
+    With white noise of standard deviation σ on ``r``, the ``n``-th backward
+    difference times :math:`f_s^n` carries noise of variance
+    :math:`\binom{2n}{n}\,σ^2 f_s^{2n}` (6 for ``d2r``), whose spectrum rises as
+    :math:`f^{2n}`; a low-pass at :math:`f_c` keeps about :math:`(2f_c/f_s)^{2n+1}`
+    of it.  Returns σ, the quantum, ``share`` (noise over the derivative's mean
+    square), and ``suggested_lowpass_hz``, the cut-off that would leave
+    :data:`_NOISE_SHARE_SUGGESTED` of it (``None`` if none is needed).
+    """
+    from ..signals import discrete_derivatives
+
+    order = int(order)
+    fs = dataset.sample_rate
+    sigmas, quanta, energy, count = [], [], 0.0, 0
+    for tr in dataset.trajectories:
+        if tr.r.size < 8:
+            continue
+        sigma, q = _noise_std(tr.r)
+        sigmas.append(sigma)
+        quanta.append(q)
+        d = discrete_derivatives(tr.r, fs, order)[order]
+        energy += float(np.sum(d * d))
+        count += d.size
+    if not count:
+        return {"order": order, "sigma": 0.0, "quantum": 0.0, "share": 0.0, "suggested_lowpass_hz": None}
+    sigma = float(np.median(sigmas))
+    noise = math.comb(2 * order, order) * sigma ** 2 * fs ** (2 * order)
+    mean_square = energy / count
+    share = min(1.0, noise / mean_square) if mean_square > 0 else 0.0
+    suggested = None
+    if share > NOISE_SHARE_WARNING:
+        signal_power = max(mean_square - noise, 0.05 * mean_square)
+        fc = 0.5 * fs * (_NOISE_SHARE_SUGGESTED * signal_power / noise) ** (1.0 / (2 * order + 1))
+        suggested = float(f"{fc:.1g}") if fc < 0.45 * fs else None
+    return {"order": order, "sigma": sigma, "quantum": float(np.median(quanta)), "share": share,
+            "suggested_lowpass_hz": suggested}
