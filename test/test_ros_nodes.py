@@ -425,6 +425,24 @@ def test_trainer_trains_without_blocking_announces_and_reports(ros, tmp_path, sm
     assert not trainer.busy()
 
 
+def test_a_training_on_noisy_data_warns_on_diagnostics(ros, tmp_path, small_dataset):
+    """Quantised positions with the low-pass off (``lowpass_hz: 0.0``, against the ``auto`` default)."""
+    from pgnn_ffw_ros.core.data import Dataset, Trajectory, write_dataset
+
+    q = 1e-5
+    coarse = Dataset([Trajectory(t.trajectory_id, t.t, np.round(t.r / q) * q, t.f) for t in small_dataset.trajectories],
+                     small_dataset.sample_rate)
+    write_dataset(coarse, tmp_path / "coarse.csv")
+    ros.add(TrainerNode, parameters={"dataset_path": str(tmp_path / "coarse.csv"), "cost": "model",
+                                     "model_path": str(tmp_path / "m.safetensors"), "lowpass_hz": 0.0,
+                                     "train_on_start": True})
+    diags = Collector(ros, DiagnosticArray, "/diagnostics")
+    ros.spin_until(lambda: diags.statuses("trainer_node", DiagnosticStatus.WARN), 30, "the warning")
+    message = diags.statuses("trainer_node", DiagnosticStatus.WARN)[0].message
+    assert "d2r of the training data is about" in message and "lowpass_hz" in message
+    assert load_model(tmp_path / "m.safetensors").metadata["options"]["lowpass_hz"] is None
+
+
 def test_a_failing_training_is_reported_and_the_node_lives_on(ros, tmp_path):
     garbage = tmp_path / "garbage.csv"
     garbage.write_bytes(bytes(range(256)) * 40)
