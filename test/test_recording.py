@@ -266,6 +266,9 @@ def test_a_sensors_nan_is_a_missing_sample_filled_not_a_refused_recording(tmp_pa
     assert len(ds) == len(alone)
     assert all(np.isfinite(tr.f).all() and np.isfinite(tr.r).all() for tr in ds.trajectories)
     assert sum(len(tr) for tr in ds.trajectories) == sum(len(tr) for tr in alone.trajectories)
+    # Only the effort was not measured: the sample's position is kept as it was.
+    np.testing.assert_array_equal(np.concatenate([tr.r for tr in ds.trajectories]),
+                                  np.concatenate([tr.r for tr in alone.trajectories]))
     assert any("filled 1 missing or non-finite sample(s) in 1 hole(s) of up to 4 samples (the first at t = 3.000 s)"
                in note for note in ds.preprocessing["notes"])
     write_recording_bag(tmp_path / "all", stamps, ["joint"], loop.y_measured[:, None], loop.v_measured[:, None],

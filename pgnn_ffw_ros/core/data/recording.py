@@ -140,20 +140,23 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
 
 
-def _fill(values: np.ndarray, hole: tuple[int, int], valid: np.ndarray, *, cubic: bool) -> None:
-    """Interpolate ``values`` over ``hole`` from up to :data:`FILL_NEIGHBOURS` valid samples on either side."""
+def _fill(values: np.ndarray, h0: int, h1: int, *, cubic: bool) -> None:
+    """Interpolate the non-finite ``values`` in ``[h0, h1)`` through the finite ones around them.
+
+    Those are the finite values in the hole (a NaN effort leaves its sample's
+    position measured) and up to :data:`FILL_NEIGHBOURS` samples on either side.
+    """
     from scipy.interpolate import CubicSpline
 
-    h0, h1 = hole
-    around = np.arange(max(0, h0 - FILL_NEIGHBOURS), min(values.size, h1 + FILL_NEIGHBOURS))
-    around = around[valid[around]]
-    inside = np.arange(h0, h1)
-    if around.size == 0:  # nothing measured around it (velocity that the messages do not carry): stays NaN
+    window = np.arange(max(0, h0 - FILL_NEIGHBOURS), min(values.size, h1 + FILL_NEIGHBOURS))
+    known = window[np.isfinite(values[window])]
+    missing = np.arange(h0, h1)[~np.isfinite(values[h0:h1])]
+    if missing.size == 0 or known.size == 0:  # nothing to fill, or nothing measured (velocity not published)
         return
-    if cubic and around.size >= 4:
-        values[h0:h1] = CubicSpline(around, values[around])(inside)
+    if cubic and known.size >= 4:
+        values[missing] = CubicSpline(known, values[known])(missing)
     else:
-        values[h0:h1] = np.interp(inside, around, values[around])
+        values[missing] = np.interp(missing, known, values[known])
 
 
 def _rests(velocity: np.ndarray, effort: np.ndarray, min_len: int) -> list[tuple[int, int]]:
@@ -222,9 +225,9 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
             if 0 < h0 and h1 < pos.size and h1 - h0 <= max_fill:
                 # Split there instead, and the trajectory after it would start moving, against eq. (3): its
                 # first accelerations would be a velocity times f_s, which wrecks θ's mass.
-                _fill(pos, (h0, h1), valid, cubic=True)
-                _fill(eff, (h0, h1), valid, cubic=False)
-                _fill(vel, (h0, h1), np.isfinite(vel), cubic=False)
+                _fill(pos, h0, h1, cubic=True)
+                _fill(eff, h0, h1, cubic=False)
+                _fill(vel, h0, h1, cubic=False)
                 usable[h0:h1] = True
                 count("filled", t0 + int(h0 * period), h1 - h0)
             else:
