@@ -67,10 +67,10 @@ def test_thin_qr_factorises_and_its_triangle_has_the_column_scaled_singular_valu
     t = np.arange(5000) / 1000.0
     M = regressor(0.1 * np.sin(2 * np.pi * 0.7 * t) + 0.02 * t, 1000.0, Basis())
     U, R = thin_qr(M)
-    np.testing.assert_allclose((U @ R).numpy(), M, rtol=0, atol=1e-12 * np.abs(M).max())
-    np.testing.assert_allclose((U.T @ U).numpy(), np.eye(3), atol=1e-13)
+    np.testing.assert_allclose(U @ R, M, rtol=0, atol=1e-12 * np.abs(M).max())
+    np.testing.assert_allclose(U.T @ U, np.eye(3), atol=1e-13)
     scale = np.linalg.norm(M, axis=0)
-    np.testing.assert_allclose(np.linalg.svd(R.numpy() / scale, compute_uv=False),
+    np.testing.assert_allclose(np.linalg.svd(R / scale, compute_uv=False),
                                np.linalg.svd(M / scale, compute_uv=False), rtol=1e-10)
 
 

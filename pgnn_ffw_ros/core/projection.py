@@ -29,22 +29,24 @@ from .errors import SignalError
 __all__ = ["ModelSpaceProjector", "orthonormal_model_basis", "thin_qr"]
 
 
-def thin_qr(M: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+def thin_qr(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``M = U₁ R``: ``U₁`` (N×N_θ) with orthonormal columns spanning ``im M``, and ``R`` (N_θ×N_θ).
 
     A reduced QR factorisation spans the same column space as the thin SVD's
     ``U₁`` for a full-rank ``M`` and is cheaper; both give the same ``Π₁``.
     ``R`` has ``M``'s singular values, so the rank check can use it
-    (:func:`~pgnn_ffw_ros.core.signals.check_full_rank`).  torch's LAPACK does
-    it: on 1e5×3 it took 0.9–1.1 ms against numpy's 5.7 ms (one thread, this
-    2-core machine).
+    (:func:`~pgnn_ffw_ros.core.signals.check_full_rank`).
+
+    numpy's LAPACK on purpose: torch's took 1 ms against 5.7 ms on 1e5×3, but
+    its round-off moved one J_P training of the paper study (seed 1) to
+    another local minimum, 2.5% away in θ (CHANGELOG).
     """
-    return torch.linalg.qr(torch.as_tensor(np.asarray(M, dtype=np.float64)), mode="reduced")
+    return np.linalg.qr(np.asarray(M, dtype=np.float64), mode="reduced")
 
 
 def orthonormal_model_basis(M: np.ndarray) -> np.ndarray:
     """``U₁`` of Definition 4: an orthonormal basis (N×N_θ) of ``im M`` (:func:`thin_qr`)."""
-    return thin_qr(M)[0].numpy()
+    return thin_qr(M)[0]
 
 
 class ModelSpaceProjector:
@@ -57,7 +59,7 @@ class ModelSpaceProjector:
 
     Attributes
     ----------
-    triangles : list of Tensor
+    triangles : list of ndarray
         ``R`` of each ``M(r_j) = U₁ R``, for the rank check.
 
     Notes
@@ -72,7 +74,7 @@ class ModelSpaceProjector:
         factors = [thin_qr(M) for M in regressors]
         self.n_trajectories = len(factors)
         self.lengths = tuple(int(u.shape[0]) for u, _ in factors)
-        self._Ut = [u.T.contiguous() for u, _ in factors]
+        self._Ut = [torch.from_numpy(np.ascontiguousarray(u.T)) for u, _ in factors]
         self.triangles = [r for _, r in factors]
 
     @property
