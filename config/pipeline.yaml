@@ -78,7 +78,7 @@ trainer_node:
     max_iterations: 0
     tolerance: 0.01
     window: 500
-    lowpass_hz: 50.0                # twice-differentiated 1 µm encoder steps are noise above it (0: off)
+    lowpass_hz: 50.0                # twice-differentiated 1 µm encoder steps are noise above it (0: off; auto)
     decimate: 1
     region: ""                      # "", auto, or e.g. "dr=-0.6:0.6"
     outside_weight: 1.0

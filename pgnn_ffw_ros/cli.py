@@ -24,7 +24,7 @@ from ._version import __version__
 from .core.data import DATASET_FORMATS, DatasetOptions, read_dataset, read_reference_csv, write_dataset, \
     write_reference_csv
 from .core.errors import INTERNAL_ERROR_STATUS, INTERRUPTED_STATUS, USAGE_ERROR_STATUS, OptionError, PGNNError
-from .core.evaluation import evaluate_model, predict_dataset
+from .core.evaluation import evaluate_model, predict_dataset, training_conditioning
 from .core.files import atomic_write
 from .core.model import DEFAULT_PROJECTION, PROJECTION_CHOICES
 from .core.model_file import load_model, save_model
@@ -227,6 +227,11 @@ def _cmd_predict(args) -> int:
 def _cmd_evaluate(args) -> int:
     model = load_model(args.model)
     ds = read_dataset(args.dataset, options=options_from_args(args, DatasetOptions))
+    conditioning = training_conditioning(model)
+    if conditioning["lowpass_hz"] or conditioning["decimate"] > 1:
+        how = ([f"low-passed at {conditioning['lowpass_hz']:g} Hz"] if conditioning["lowpass_hz"] else []) + \
+            ([f"decimated by {conditioning['decimate']}"] if conditioning["decimate"] > 1 else [])
+        print(f"pgnn-ffw: {args.dataset}: {' and '.join(how)}, as the model's training data were", file=sys.stderr)
     res = evaluate_model(model, ds, project_network_output=args.project_network_output)
     if args.json:
         print(json.dumps(res, allow_nan=False))

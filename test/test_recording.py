@@ -254,6 +254,29 @@ def test_by_default_a_quantised_recording_is_low_passed_and_the_mass_is_not_shru
     assert "pgnn-ffw: warning: d2r of the training data is about" in err and "quantised signal of step 1e-06" in err
 
 
+def test_a_model_is_evaluated_on_a_recording_conditioned_as_its_training_data(tmp_path, machine, capsys):
+    import json
+
+    from pgnn_ffw_ros.cli import main
+    from pgnn_ffw_ros.core.evaluation import evaluate_model, training_conditioning
+    from pgnn_ffw_ros.core.training import TrainingOptions, train
+
+    ds = read_dataset(_bag(tmp_path, machine))
+    model = train(ds, options=TrainingOptions(cost="model"))
+    assert training_conditioning(model) == {"lowpass_hz": model.metadata["dataset"]["preprocessing"]["lowpass_hz"],
+                                            "decimate": 1} and training_conditioning(model)["lowpass_hz"]
+    conditioned = evaluate_model(model, ds)["overall"]["relative"]
+    raw = evaluate_model(model, ds, condition=False)["overall"]["relative"]
+    assert conditioned < 0.1 < 0.5 < raw  # measured 0.05 and 0.85: the raw d2r is encoder steps
+    from pgnn_ffw_ros.core.model_file import save_model
+    save_model(model, tmp_path / "m.safetensors")
+    assert main(["evaluate", "--model", str(tmp_path / "m.safetensors"), "--dataset", str(tmp_path / "bag"),
+                 "--json"]) == 0
+    out = capsys.readouterr()
+    assert json.loads(out.out)["overall"]["relative"] == pytest.approx(conditioned, rel=1e-12)
+    assert "low-passed at 100 Hz, as the model's training data were" in out.err
+
+
 def test_a_sensors_nan_is_a_missing_sample_filled_not_a_refused_recording(tmp_path, machine):
     x, loop = machine
     stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000

@@ -20,7 +20,7 @@ if TYPE_CHECKING:  # torch stays unloaded for users of error_metrics (the plant 
     from .data import Dataset, Trajectory
     from .model import FeedforwardFilter, FeedforwardOutput
 
-__all__ = ["error_metrics", "predict_dataset", "evaluate_model", "relative_error"]
+__all__ = ["error_metrics", "predict_dataset", "evaluate_model", "relative_error", "training_conditioning"]
 
 
 def relative_error(estimate: np.ndarray, truth: np.ndarray) -> float | None:
@@ -55,9 +55,26 @@ def predict_dataset(model: "FeedforwardFilter", references: "Dataset", *,
         yield tr, out
 
 
+def training_conditioning(model: "FeedforwardFilter") -> dict:
+    """The low-pass and decimation the model's training data went through (``lowpass_hz``, ``decimate``)."""
+    record = (model.metadata.get("dataset") or {}).get("preprocessing") or {}
+    return {"lowpass_hz": record.get("lowpass_hz"), "decimate": int(record.get("decimate") or 1)}
+
+
 def evaluate_model(model: "FeedforwardFilter", dataset: "Dataset", *,
-                   project_network_output: "bool | str | None" = None) -> dict:
-    """Feedforward errors ``f − f̂`` per trajectory and overall (see :func:`error_metrics`)."""
+                   project_network_output: "bool | str | None" = None, condition: bool = True) -> dict:
+    """Feedforward errors ``f − f̂`` per trajectory and overall (see :func:`error_metrics`).
+
+    With ``condition`` (the default) the measured data are first low-passed and
+    decimated as the model's training data were (:func:`training_conditioning`):
+    a model trained on a quantised recording low-passed at 100 Hz is judged on
+    the same recording low-passed at 100 Hz, not on twice-differentiated
+    encoder steps, and a decimated model on data at its own rate.
+    """
+    if condition:
+        from .data import preprocess
+
+        dataset = preprocess(dataset, **training_conditioning(model))
     per, fs, fhs = {}, [], []
     for tr, out in predict_dataset(model, dataset, project_network_output=project_network_output):
         per[tr.trajectory_id] = error_metrics(out.f - tr.f, tr.f)
