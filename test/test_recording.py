@@ -275,6 +275,8 @@ def test_a_model_is_evaluated_on_a_recording_conditioned_as_its_training_data(tm
     out = capsys.readouterr()
     assert json.loads(out.out)["overall"]["relative"] == pytest.approx(conditioned, rel=1e-12)
     assert "low-passed at 100 Hz, as the model's training data were" in out.err
+    halved = train(ds, options=TrainingOptions(cost="model", decimate=2))  # a model at 500 Hz, data at 1 kHz
+    assert training_conditioning(halved)["decimate"] == 2 and evaluate_model(halved, ds)["overall"]["relative"] < 0.1
 
 
 def test_a_sensors_nan_is_a_missing_sample_filled_not_a_refused_recording(tmp_path, machine):
