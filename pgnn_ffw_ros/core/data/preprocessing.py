@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from ..errors import DatasetError
+from ..signals import DERIVATIVE_NAMES
 from .dataset import Dataset, Trajectory
 
 __all__ = ["preprocess", "FILTER_ORDER", "derivative_noise", "NOISE_SHARE_WARNING"]
@@ -73,7 +74,9 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
                 f = signal.decimate(f, decimate, ftype="iir", zero_phase=True) if f is not None else None
                 t = t[::decimate]
         except ValueError as exc:
-            raise DatasetError(f"trajectory {tr.trajectory_id!r}: too short to filter ({exc})") from None
+            why = (f"; lowpass_hz auto chose {lowpass_hz:g} Hz, as {DERIVATIVE_NAMES[derivative_order]} of r is "
+                   f"{auto['share']:.0%} noise: set lowpass_hz 0 to train unfiltered" if auto else "")
+            raise DatasetError(f"trajectory {tr.trajectory_id!r}: too short to filter ({exc}){why}") from None
         out.append(Trajectory(tr.trajectory_id, t, r, f))
     record = {"lowpass_hz": lowpass_hz, "decimate": decimate, "filter_order": filter_order}
     if auto is not None:
