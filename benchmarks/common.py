@@ -87,13 +87,33 @@ def emit(main, argv=None) -> int:
     return 0
 
 
+#: How long a domain must stay empty of other nodes before a benchmark takes it, and how many to draw.
+QUIET_CHECK_SEC, DOMAIN_TRIES = 1.0, 5
+
+
 def private_domain() -> int:
-    """A ROS domain of this benchmark's own: ``PGNN_BENCH_DOMAIN`` (run_all sets it), else one drawn at random."""
+    """A ROS domain of this benchmark's own: ``PGNN_BENCH_DOMAIN`` (run_all sets it), else one drawn at random.
+
+    A node of another program in it would answer the benchmark's references too and spoil its figures, so
+    the domain must show no other node for :data:`QUIET_CHECK_SEC`: a drawn one is drawn again, up to
+    :data:`DOMAIN_TRIES` times; run_all's is refused, naming the nodes.
+    """
     import random
 
-    if os.environ.get("PGNN_BENCH_DOMAIN"):
-        return int(os.environ["PGNN_BENCH_DOMAIN"])
-    return random.SystemRandom().randint(102, 200)  # outside the tests' range (20-100)
+    from pgnn_ffw_ros.nodes.common import other_nodes
+
+    given = os.environ.get("PGNN_BENCH_DOMAIN")
+    busy = {}
+    for _ in range(1 if given else DOMAIN_TRIES):
+        domain = int(given) if given else random.SystemRandom().choice(
+            [d for d in range(102, 201) if d not in busy])  # outside the tests' range (20-100)
+        with ros_client("bench_domain_check", domain) as (node, ex):
+            others = other_nodes(node, ex, QUIET_CHECK_SEC)
+        if not others:
+            return domain
+        busy[domain] = others
+    found = "; ".join(f"domain {d}: {', '.join(names[:4])}" for d, names in busy.items())
+    raise RuntimeError(f"other ROS nodes run in the benchmark's domain ({found}); stop them first")
 
 
 @contextlib.contextmanager

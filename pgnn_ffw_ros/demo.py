@@ -135,19 +135,10 @@ class _Client:
         self.pub_model = self.node.create_publisher(String, "model_updated", ANNOUNCE_QOS)
 
     def other_nodes(self, wait: float) -> list[str]:
-        """The other nodes in this domain (``namespace/name``), listening up to ``wait`` seconds for them.
+        """The other nodes in this domain (:func:`~pgnn_ffw_ros.nodes.common.other_nodes`)."""
+        from .nodes.common import other_nodes
 
-        Another demo's client has this one's name, so only one entry of that name is this client.
-        """
-        me = f"{self.node.get_namespace().rstrip('/')}/{self.node.get_name()}"
-        deadline = time.monotonic() + wait
-        while True:
-            names = [f"{ns.rstrip('/')}/{name}" for name, ns in self.node.get_node_names_and_namespaces()]
-            if me in names:
-                names.remove(me)
-            if names or time.monotonic() >= deadline:
-                return names
-            self.executor.spin_once(timeout_sec=0.05)
+        return other_nodes(self.node, self.executor, wait)
 
     def _on_response(self, data: bytes) -> None:
         from .nodes.trajectory_codec import decode_joint_trajectory

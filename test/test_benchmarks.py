@@ -47,3 +47,41 @@ def test_the_training_profile_runs_at_its_smallest_size():
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert "--- replaced ---" in proc.stdout and "--- default ---" in proc.stdout and "_lbfgs" in proc.stdout
+
+
+# A node in the domain given, then a benchmark's check of that domain (in a process of its own, as in
+# test_ros_nodes's probe of the demo: Fast DDS may not show a participant to one created again in-process).
+BENCH_DOMAIN_PROBE = """
+import os, sys
+import rclpy
+sys.path.insert(0, sys.argv[3])
+import common
+domain, stray = sys.argv[1], sys.argv[2] == "stray"
+os.environ["PGNN_BENCH_DOMAIN"] = domain
+if stray:
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=int(domain))
+    node = rclpy.create_node("stray_echo", context=ctx)
+try:
+    print(common.private_domain())
+except RuntimeError as exc:
+    print(exc)
+finally:
+    if stray:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+"""
+
+
+@pytest.mark.ros
+def test_a_benchmark_does_not_take_a_domain_in_which_another_node_runs():
+    import os
+
+    domain = os.environ["ROS_DOMAIN_ID"]
+
+    def check(mode):
+        return subprocess.run([sys.executable, "-c", BENCH_DOMAIN_PROBE, domain, mode, str(BENCHMARKS)],
+                              capture_output=True, text=True, timeout=60, check=True).stdout.strip()
+
+    assert check("quiet") == domain
+    assert f"other ROS nodes run in the benchmark's domain (domain {domain}: /stray_echo" in check("stray")

@@ -46,7 +46,7 @@ UnknownROSArgsError = _rclpy.UnknownROSArgsError
 _HISTORY_FULL = "cannot publish data"
 _RETRY_PAUSE_SEC = 1e-3
 
-__all__ = ["run_node", "guarded", "ignore_signals", "reuse_freed_memory", "use_large_message_profile",
+__all__ = ["run_node", "guarded", "ignore_signals", "reuse_freed_memory", "use_large_message_profile", "other_nodes",
            "LARGE_MESSAGE_PROFILE"]
 
 #: glibc ``mallopt`` settings of :func:`reuse_freed_memory`: blocks below 32 MB come from the heap,
@@ -193,6 +193,24 @@ def listen(node, msg_type, topic: str, callback, profile, *, raw: bool = False):
                                                                           "subscription", info))
     return node.create_subscription(msg_type, topic, callback, **overridable(profile), event_callbacks=events,
                                     raw=raw)
+
+
+def other_nodes(node, executor, wait: float) -> list[str]:
+    """The other nodes in ``node``'s domain (``namespace/name``), listening up to ``wait`` seconds for them.
+
+    Used to find a ROS domain no other program uses before taking it.  Another
+    program's node of the same name counts: only one entry of ``node``'s own
+    name is ``node``.
+    """
+    me = f"{node.get_namespace().rstrip('/')}/{node.get_name()}"
+    deadline = time.monotonic() + wait
+    while True:
+        names = [f"{ns.rstrip('/')}/{name}" for name, ns in node.get_node_names_and_namespaces()]
+        if me in names:
+            names.remove(me)
+        if names or time.monotonic() >= deadline:
+            return names
+        executor.spin_once(timeout_sec=0.05)
 
 
 def is_qos_override_error(exc: BaseException) -> bool:
