@@ -37,9 +37,9 @@ def thin_qr(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ``R`` has ``M``'s singular values, so the rank check can use it
     (:func:`~pgnn_ffw_ros.core.signals.check_full_rank`).
 
-    numpy's LAPACK on purpose: torch's took 1 ms against 5.7 ms on 1e5×3, but
-    its round-off moved one J_P training of the paper study (seed 1) to
-    another local minimum, 2.5% away in θ (CHANGELOG).
+    numpy's LAPACK on purpose: torch's is faster on 1e5×3 (1 ms against
+    5.7 ms), but its other round-off sends J_P trainings to other local
+    minima (one seed of the paper study 2.5% away in θ).
     """
     return np.linalg.qr(np.asarray(M, dtype=np.float64), mode="reduced")
 
