@@ -29,7 +29,7 @@ from .core.files import atomic_write
 from .core.model import DEFAULT_PROJECTION, PROJECTION_CHOICES
 from .core.model_file import load_model, save_model
 from .core.options import specs_of
-from .core.signals import DERIVATIVE_NAMES
+from .core.selection import choices_made
 from .core.training import TrainingOptions, train
 
 __all__ = ["main", "build_parser", "add_options", "options_from_args"]
@@ -163,7 +163,7 @@ def _cmd_train(args) -> int:
         print(f"pgnn-ffw: {args.dataset}: {note}", file=sys.stderr)
     model = train(ds, options=options)
     save_model(model, args.out)
-    for line in _selection_lines(model):
+    for line in choices_made(model):
         print(f"pgnn-ffw: {line}", file=sys.stderr)
     for warning in model.metadata.get("warnings", []):
         print(f"pgnn-ffw: warning: {warning}", file=sys.stderr)
@@ -186,23 +186,6 @@ def _cmd_train(args) -> int:
         print(f"trained {model.cost} in {st['seconds']:.1f} s ({st['iterations']} iterations, {st['stop_reason']}): "
               f"final loss {st['final_loss']:.6g}; theta: {theta}; wrote {args.out}")
     return 0
-
-
-def _selection_lines(model) -> list[str]:
-    """What the data chose, one line each (only where a choice was left to them)."""
-    chosen = model.metadata.get("selection", {})
-    lines = []
-    auto = model.metadata.get("dataset", {}).get("preprocessing", {}).get("lowpass_auto")
-    if auto and auto["suggested_lowpass_hz"]:
-        lines.append(f"lowpass auto: {DERIVATIVE_NAMES[auto['order']]} of r was about {auto['share']:.0%} noise, so "
-                     f"r and f were low-passed at {auto['suggested_lowpass_hz']:g} Hz")
-    if "region" in chosen:
-        r = chosen["region"]
-        lines.append(r.get("note") or f"region auto bounded {r['chosen']}: {r['region']} (scores {r['scores']})")
-    if "lam" in chosen:
-        lines.append(f"lam auto chose λ = {chosen['lam']['chosen']:g} ({chosen['lam']['folds']}-fold, "
-                     "one-standard-error rule)")
-    return lines
 
 
 def _cmd_predict(args) -> int:

@@ -252,6 +252,9 @@ def test_by_default_a_quantised_recording_is_low_passed_and_the_mass_is_not_shru
                  "--lowpass-hz", "0"]) == 0
     err = capsys.readouterr().err
     assert "pgnn-ffw: warning: d2r of the training data is about" in err and "quantised signal of step 1e-06" in err
+    assert main(["train", "--dataset", str(tmp_path / "bag"), "--out", str(tmp_path / "m"), "--cost", "model"]) == 0
+    err = capsys.readouterr().err
+    assert "pgnn-ffw: lowpass auto: d2r of r was about" in err and "warning" not in err
 
 
 def test_a_model_is_evaluated_on_a_recording_conditioned_as_its_training_data(tmp_path, machine, capsys):

@@ -47,7 +47,7 @@ from .training_options import TrainingOptions
 
 __all__ = ["LAMBDA_GRID", "REGION_SCORE_THRESHOLD", "REGION_NOISE_FLOOR", "trajectory_folds", "validation_error",
            "choose_lambda", "choose_region", "recommend_projection", "projection_from_fold_errors", "region_scores",
-           "PROJECTION_GAIN"]
+           "PROJECTION_GAIN", "choices_made"]
 
 #: λ swept by ``lam auto``: one per decade, 1e-4 … 1e2.
 LAMBDA_GRID = (1e2, 1e1, 1.0, 1e-1, 1e-2, 1e-3, 1e-4)
@@ -196,3 +196,22 @@ def projection_from_fold_errors(unprojected, projected, *, source: str) -> dict:
             "error_unprojected": float(np.mean(unprojected)), "fold_ratios": ratios, "folds": len(ratios),
             "method": f"{source}, relative error ‖f − f̂‖/‖f̂‖; projects only if every fold's error "
                       f"projected is at most {PROJECTION_GAIN:g}× its error not projected"}
+
+
+def choices_made(model) -> list[str]:
+    """What the data chose for a trained model, one line each (only where a choice was left to them)."""
+    from .signals import DERIVATIVE_NAMES
+
+    chosen = model.metadata.get("selection", {})
+    lines = []
+    auto = model.metadata.get("dataset", {}).get("preprocessing", {}).get("lowpass_auto")
+    if auto and auto["suggested_lowpass_hz"]:
+        lines.append(f"lowpass auto: {DERIVATIVE_NAMES[auto['order']]} of r was about {auto['share']:.0%} noise, so "
+                     f"r and f were low-passed at {auto['suggested_lowpass_hz']:g} Hz")
+    if "region" in chosen:
+        r = chosen["region"]
+        lines.append(r.get("note") or f"region auto bounded {r['chosen']}: {r['region']} (scores {r['scores']})")
+    if "lam" in chosen:
+        lines.append(f"lam auto chose λ = {chosen['lam']['chosen']:g} ({chosen['lam']['folds']}-fold, "
+                     "one-standard-error rule)")
+    return lines

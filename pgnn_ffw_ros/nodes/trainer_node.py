@@ -38,6 +38,7 @@ from ..core.data import DatasetOptions, read_dataset
 from ..core.errors import OptionError, PGNNError
 from ..core.model_file import save_model
 from ..core.options import option, validate_fields
+from ..core.selection import choices_made
 from ..core.training import TrainingOptions, train
 from .common import advertise, listen, run_node
 from .parameters import check_update, declare_options, read_options
@@ -152,6 +153,8 @@ class TrainerNode(Node):
                 self.last_result = {"state": "failed", "message": f"{kind}{exc}", "dataset": dataset_path}
                 self.status.event(ERROR, f"training failed: {kind}{exc}")
             return
+        for line in choices_made(model):
+            log.info(line)
         for warning in model.metadata.get("warnings", []):
             self.status.event(WARN, f"{dataset_path}: {warning}")
         st = model.metadata["training"]
