@@ -133,7 +133,7 @@ def test_derivative_noise_measures_white_noise_and_a_quantum_against_their_close
 def test_lowpass_auto_on_a_trajectory_too_short_to_filter_says_how_to_train_unfiltered():
     fs = 1000.0
     t, short = np.arange(2000) / fs, np.arange(10) / fs
-    coarse = [np.round(0.1 * np.sin(2 * np.pi * t) / 1e-5) * 1e-5, np.round(0.05 + 0.01 * short ** 2 / 1e-5) * 1e-5]
+    coarse = [np.round(0.1 * np.sin(2 * np.pi * t) / 1e-5) * 1e-5, np.round((0.05 + 0.1 * short) / 1e-5) * 1e-5]
     ds = Dataset([Trajectory("a", t, coarse[0], coarse[0]), Trajectory("short", short, coarse[1], coarse[1])], fs)
     with pytest.raises(DatasetError, match=r"'short': too short to filter .*lowpass_hz auto chose \d+ Hz, as d2r of r "
                                            r"is \d+% noise: set lowpass_hz 0 to train unfiltered"):

@@ -68,10 +68,10 @@ class TrainingOptions:
                                     "window iterations", "float", low=0.0, low_open=True)
     window: int = option(500, "iterations over which tolerance is measured", "int", low=1, high=10**7)
     lowpass_hz: float | str | None = option(AUTO, "cut-off [Hz] of a zero-phase Butterworth low-pass on r and f "
-                                                  "before differentiation; auto: only where the basis's highest "
-                                                  "derivative of r is more than 5% noise (a quantised encoder), at "
-                                                  "the cut-off that leaves 0.1% of it", "float", low=0.0,
-                                            low_open=True, off=0.0, auto=True)
+                                                  "before differentiation; auto: only where the highest derivative "
+                                                  "of r that the model or network uses is more than 5% noise (a "
+                                                  "quantised encoder), at the cut-off that leaves 0.1% of it",
+                                            "float", low=0.0, low_open=True, off=0.0, auto=True)
     decimate: int = option(1, "keep every K-th sample, after a zero-phase anti-aliasing filter", "int", low=1,
                            high=10**6)
     region: str | None = option(None, "where the nonlinearity may live: auto or SIGNAL=LO:HI[,...]; the network is "

@@ -21,8 +21,9 @@ __all__ = ["preprocess", "FILTER_ORDER", "derivative_noise", "NOISE_SHARE_WARNIN
 
 #: Order of the Butterworth low-pass (applied forward and backward: twice the attenuation, no phase).
 FILTER_ORDER = 4
-#: Share of the highest derivative's energy that is noise above which training warns: least squares then
-#: shrinks that derivative's coefficient (errors in variables) by about this fraction.
+#: Share of the highest derivative's energy that is noise above which ``auto`` filters and training warns:
+#: least squares then shrinks that derivative's coefficient (errors in variables).  The estimate overstates
+#: the shrinkage: 79% for a 1 µm encoder at 1 kHz, whose model-only mass came out 47% low.
 NOISE_SHARE_WARNING = 0.05
 #: The low-pass suggested by the warning leaves this share of noise, by the white-noise estimate.
 _NOISE_SHARE_SUGGESTED = 0.001
