@@ -130,6 +130,48 @@ def test_derivative_noise_measures_white_noise_and_a_quantum_against_their_close
     assert clean["share"] < 1e-6 and clean["suggested_lowpass_hz"] is None
 
 
+def test_kept_noise_is_what_the_zero_phase_low_pass_leaves_of_a_differentiated_white_noise():
+    """The spectral integral against the filter itself, run on white noise (2**18 samples, seed fixed)."""
+    from scipy import signal
+
+    from pgnn_ffw_ros.core.data.preprocessing import FILTER_ORDER, kept_noise
+
+    fs = 1000.0
+    noise = np.random.default_rng(7).standard_normal(2 ** 18)
+    for order in (1, 2):
+        raw = np.mean(np.diff(noise, order) ** 2)
+        for cutoff in (20.0, 100.0, 300.0):
+            filtered = signal.sosfiltfilt(signal.butter(FILTER_ORDER, cutoff, fs=fs, output="sos"), noise)
+            measured = np.mean(np.diff(filtered, order) ** 2) / raw
+            assert kept_noise(cutoff, fs, order) == pytest.approx(measured, rel=0.05), (order, cutoff)
+    assert kept_noise(499.0, fs, 2) == pytest.approx(1.0, abs=0.01)
+
+
+def test_lowpass_auto_leaves_a_thousandth_of_the_noise_where_noise_dominates_the_derivative():
+    """White noise 1000 times d2r's power: the cut-off is found on the filtered data, not on the noise-buried raw."""
+    from scipy import signal
+
+    from pgnn_ffw_ros.core.data.preprocessing import FILTER_ORDER, derivative_noise, kept_noise
+
+    fs, n = 4000.0, 80_000
+    t = np.arange(n) / fs
+    smooth = 0.2 * (1 - np.cos(2 * np.pi * 0.5 * t))
+    sigma = 1e-6
+    noisy = smooth + sigma * np.random.default_rng(5).standard_normal(n)
+    ds = Dataset([Trajectory("a", t, noisy, smooth)], fs)
+    est = derivative_noise(ds, 2)
+    cutoff = est["suggested_lowpass_hz"]
+    d2_true = np.mean((np.diff(smooth, 2) * fs ** 2) ** 2)
+    left = 6 * sigma ** 2 * fs ** 4 * kept_noise(cutoff, fs, 2)
+    assert left / d2_true == pytest.approx(1e-3, rel=0.5)  # the target share, within the estimate's spread
+    filtered = signal.sosfiltfilt(signal.butter(FILTER_ORDER, cutoff, fs=fs, output="sos"), noisy)
+    residual = np.mean(((np.diff(filtered, 2) - np.diff(signal.sosfiltfilt(
+        signal.butter(FILTER_ORDER, cutoff, fs=fs, output="sos"), smooth), 2)) * fs ** 2) ** 2)
+    assert residual / d2_true < 2e-3
+    after = derivative_noise(ds, 2, lowpass_hz=cutoff)
+    assert after["share"] == pytest.approx(left / np.mean((np.diff(filtered, 2) * fs ** 2) ** 2), rel=0.2)
+
+
 def test_lowpass_auto_on_a_trajectory_too_short_to_filter_says_how_to_train_unfiltered():
     fs = 1000.0
     t, short = np.arange(2000) / fs, np.arange(10) / fs

@@ -112,6 +112,34 @@ def test_a_recording_that_starts_moving_starts_its_first_trajectory_where_the_ax
     assert any("where the axis was moving" in n for n in ds.preprocessing["notes"])
 
 
+@pytest.mark.parametrize("fs", [100.0, 200.0, 500.0, 1000.0, 2000.0, 3000.0, 4000.0, 5000.0, 8000.0, 10000.0])
+def test_rests_are_found_at_any_rate_and_resolution_and_every_trajectory_starts_still(fs):
+    """Four moves, 0.7 s of rest between them: four trajectories, each starting where the axis is still.
+
+    Encoders of 10 µm to 10 nm or none, with the recording's velocity or the reader's ``f_s · Δposition``.
+    What broke the rest detector (36 of these 100 cases): at 4 kHz, ``f_s · Δposition`` carries round-off
+    above 1e-12 of the peak velocity, which passed for the encoder's quantum; at 5 kHz a 10 µm encoder's
+    velocity steps in 0.05 m/s, so the slow phases of a move passed for rests and trajectories started
+    moving; without any noise, the velocity's "noise" was its own increments, a quarter as large at 4 kHz.
+    """
+    from pgnn_ffw_ros.core.data.recording import segment_recording
+
+    x = excitation(ExcitationOptions(moves=4, seed=5, rest=0.5, dwell=0.1), fs)
+    stamps = T0 + np.rint(np.arange(x.size) * 1e9 / fs).astype(np.int64)
+    wrong = []
+    for encoder in (1e-5, 1e-6, 1e-7, 1e-8, None):
+        loop = simulate_loop(StribeckPlant(), x, discrete_derivatives(x, fs, 1)[1], np.zeros_like(x), fs,
+                             gains=pd_gains(5.0, 5.0), measurement=MeasurementModel(encoder_resolution=encoder))
+        for source, velocity in (("measured", loop.v_measured), ("f_s·Δposition", None)):
+            segments = segment_recording(stamps, loop.y_measured, loop.effort_measured, velocity).segments
+            starts = [int(round((seg.start_ns - T0) * fs * 1e-9)) for seg in segments]
+            fastest = float(np.max(np.abs(loop.v[starts])))  # the true velocity [m/s]; moves reach 0.3-1 m/s
+            if len(segments) != 4 or fastest >= 1e-3:
+                wrong.append(f"encoder {encoder}, {source} velocity: {len(segments)} trajectories, the fastest "
+                             f"start at {fastest:.2g} m/s")
+    assert not wrong, wrong
+
+
 def test_multi_joint_recordings_need_a_joint(tmp_path, machine):
     bag = _bag(tmp_path, machine, names=("a", "b"))
     with pytest.raises(DatasetError, match=r"name 2 joints \['a', 'b'\]; choose one with --joint"):
@@ -257,6 +285,31 @@ def test_by_default_a_quantised_recording_is_low_passed_and_the_mass_is_not_shru
     assert "pgnn-ffw: lowpass auto: d2r of r was about" in err and "warning" not in err
 
 
+def test_a_noisy_sensor_at_a_high_rate_is_low_passed_enough_and_too_little_filtering_is_warned_of(tmp_path):
+    """1 µm of white noise at 4 kHz makes d2r's noise 1000 times its signal: ``auto`` must cut deep enough.
+
+    Measured: one estimate from the raw data cut off at 300 Hz and gave a mass of 3.04 for 5, without a
+    warning, because the filtered data's own fourth difference no longer sees white noise.
+    """
+    from pgnn_ffw_ros.core.training import TrainingOptions, train
+
+    fs = 4000.0
+    x = excitation(ExcitationOptions(moves=4, seed=5, rest=0.5, dwell=0.1), fs)
+    loop = simulate_loop(StribeckPlant(), x, discrete_derivatives(x, fs, 1)[1], np.zeros_like(x), fs,
+                         gains=pd_gains(5.0, 5.0), measurement=MeasurementModel(position_noise_std=1e-6))
+    stamps = T0 + np.rint(np.arange(x.size) * 1e9 / fs).astype(np.int64)
+    write_recording_bag(tmp_path / "bag", stamps, ["joint"], loop.y_measured[:, None], loop.v_measured[:, None],
+                        loop.effort_measured[:, None])
+    ds = read_dataset(tmp_path / "bag")
+    default = train(ds, options=TrainingOptions(cost="model"))
+    assert default.theta_by_name["d2r"] == pytest.approx(5.0, rel=0.01) and "warnings" not in default.metadata
+    shallow = train(ds, options=TrainingOptions(cost="model", lowpass_hz=300.0))
+    assert shallow.theta_by_name["d2r"] < 0.9 * 5.0
+    warning = shallow.metadata["warnings"][0]
+    assert "d2r of the training data is about" in warning
+    assert f"lowpass_hz {default.metadata['dataset']['preprocessing']['lowpass_hz']:g}" in warning
+
+
 def test_a_model_is_evaluated_on_a_recording_conditioned_as_its_training_data(tmp_path, machine, capsys):
     import json
 
@@ -277,7 +330,8 @@ def test_a_model_is_evaluated_on_a_recording_conditioned_as_its_training_data(tm
                  "--json"]) == 0
     out = capsys.readouterr()
     assert json.loads(out.out)["overall"]["relative"] == pytest.approx(conditioned, rel=1e-12)
-    assert "low-passed at 100 Hz, as the model's training data were" in out.err
+    lowpass = training_conditioning(model)["lowpass_hz"]
+    assert f"low-passed at {lowpass:g} Hz, as the model's training data were" in out.err
     halved = train(ds, options=TrainingOptions(cost="model", decimate=2))  # a model at 500 Hz, data at 1 kHz
     assert training_conditioning(halved)["decimate"] == 2 and evaluate_model(halved, ds)["overall"]["relative"] < 0.1
 

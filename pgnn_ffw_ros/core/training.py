@@ -474,6 +474,19 @@ def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" = Non
     return model
 
 
+def _noise_fitted_on(dataset: Dataset, prepared: Dataset, order: int) -> dict:
+    """:func:`derivative_noise` of the data the model was fitted on.
+
+    Low-passed data no longer carry white noise, so their own fourth difference
+    would not see what the filter left: that is the raw data's noise through
+    the filter.  Decimated data are white again at their new rate.
+    """
+    lowpass = prepared.preprocessing.get("lowpass_hz")
+    if lowpass is not None and prepared.preprocessing.get("decimate", 1) == 1:
+        return derivative_noise(dataset, order, lowpass_hz=lowpass)
+    return derivative_noise(prepared, order)
+
+
 def train_once(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" = None,
                options: TrainingOptions | None = None, progress: ProgressCallback | None = None,
                warm_start: FeedforwardFilter | None = None) -> FeedforwardFilter:
@@ -532,7 +545,7 @@ def train_once(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" 
     else:
         theta, network, final, stats = _train_network(spec, options, data, theta_ls, report, warm_start)
     _check_finite(theta, network, final)
-    noise = derivative_noise(prepared, options.derivative_order)  # what the model was fitted on
+    noise = _noise_fitted_on(dataset, prepared, options.derivative_order)
     stats = {"n_trajectories": len(prepared), "n_samples": data.n_samples, **stats, "final_loss": final,
              "seconds": time.perf_counter() - started,
              # the process's CPU time (all its threads): the cost of the training whatever else runs beside it

@@ -17,7 +17,7 @@ from ..errors import DatasetError
 from ..signals import DERIVATIVE_NAMES
 from .dataset import Dataset, Trajectory
 
-__all__ = ["preprocess", "FILTER_ORDER", "derivative_noise", "NOISE_SHARE_WARNING"]
+__all__ = ["preprocess", "FILTER_ORDER", "derivative_noise", "kept_noise", "NOISE_SHARE_WARNING"]
 
 #: Order of the Butterworth low-pass (applied forward and backward: twice the attenuation, no phase).
 FILTER_ORDER = 4
@@ -27,6 +27,12 @@ FILTER_ORDER = 4
 NOISE_SHARE_WARNING = 0.05
 #: The low-pass suggested by the warning leaves this share of noise, by the white-noise estimate.
 _NOISE_SHARE_SUGGESTED = 0.001
+#: Rounds of the suggested cut-off's fixed point (:func:`derivative_noise`); two or three suffice.
+_CUTOFF_ROUNDS = 6
+#: Frequencies on which :func:`kept_noise` integrates the spectra.
+_SPECTRUM_POINTS = 4096
+#: Trajectories shorter than this are left out of the noise estimate (the fourth difference needs 5 samples).
+_MIN_SAMPLES = 8
 
 
 def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, decimate: int = 1,
@@ -107,41 +113,110 @@ def _noise_std(r: np.ndarray) -> tuple[float, float]:
     return max(sigma, q / math.sqrt(12.0)), q
 
 
-def derivative_noise(dataset: Dataset, order: int) -> dict:
+def kept_noise(cutoff_hz: float, fs: float, order: int, *, filter_order: int = FILTER_ORDER) -> float:
+    r"""The fraction of the ``order``-th difference's white-noise power that the zero-phase low-pass keeps.
+
+    .. math:: \frac{\int_0^{1/2} S(\nu)\,|H(\nu)|^4\,d\nu}{\int_0^{1/2} S(\nu)\,d\nu},\qquad
+              S(\nu) = \sin^{2n}(\pi\nu),\quad
+              |H(\nu)|^2 = \Big(1 + \big(\tan(\pi\nu)/\tan(\pi f_c/f_s)\big)^{2N}\Big)^{-1}
+
+    ``S`` is the spectrum of the ``n``-th backward difference of white noise and
+    ``|H|²`` the digital Butterworth of order ``N`` (``sosfiltfilt`` applies it
+    twice: ``|H|⁴``); ``ν = f/f_s``.  About :math:`(2f_c/f_s)^{2n+1}` far below
+    Nyquist.
+    """
+    nu = (np.arange(_SPECTRUM_POINTS) + 0.5) / (2 * _SPECTRUM_POINTS)
+    spectrum = np.sin(np.pi * nu) ** (2 * int(order))
+    h2 = 1.0 / (1.0 + (np.tan(np.pi * nu) / math.tan(math.pi * cutoff_hz / fs)) ** (2 * filter_order))
+    return float(np.sum(spectrum * h2 * h2) / np.sum(spectrum))
+
+
+def _cutoff_keeping(fraction: float, fs: float, order: int) -> float | None:
+    """The cut-off at which :func:`kept_noise` is ``fraction`` (geometric bisection), ``None`` above 0.45 f_s."""
+    lo, hi = 1e-6 * fs, 0.45 * fs
+    if kept_noise(hi, fs, order) <= fraction:
+        return None
+    for _ in range(60):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if kept_noise(mid, fs, order) <= fraction else (lo, mid)
+    return lo
+
+
+def _derivative_mean_square(dataset: Dataset, order: int, lowpass_hz: float | None) -> float:
+    """Mean square of the ``order``-th discrete derivative of ``r`` over the dataset, after the low-pass if any."""
+    from ..signals import discrete_derivatives
+
+    sos = None
+    if lowpass_hz is not None:
+        from scipy import signal
+
+        sos = signal.butter(FILTER_ORDER, lowpass_hz, fs=dataset.sample_rate, output="sos")
+    energy, count = 0.0, 0
+    for tr in dataset.trajectories:
+        if tr.r.size < _MIN_SAMPLES:
+            continue
+        r = tr.r
+        if sos is not None:
+            try:
+                r = signal.sosfiltfilt(sos, r)
+            except ValueError:  # too short for the filter: preprocess says so, naming it
+                continue
+        d = discrete_derivatives(r, dataset.sample_rate, order)[order]
+        energy += float(np.sum(d * d))
+        count += d.size
+    return energy / count if count else 0.0
+
+
+def derivative_noise(dataset: Dataset, order: int, *, lowpass_hz: float | None = None) -> dict:
     r"""How much of the ``order``-th discrete derivative of ``r`` (eq. 3) is noise, and what low-pass would help.
 
     With white noise of standard deviation σ on ``r``, the ``n``-th backward
     difference times :math:`f_s^n` carries noise of variance
-    :math:`\binom{2n}{n}\,σ^2 f_s^{2n}` (6 for ``d2r``), whose spectrum rises as
-    :math:`f^{2n}`; a low-pass at :math:`f_c` keeps about :math:`(2f_c/f_s)^{2n+1}`
-    of it.  Returns σ, the quantum, ``share`` (noise over the derivative's mean
-    square), and ``suggested_lowpass_hz``, the cut-off that would leave
-    :data:`_NOISE_SHARE_SUGGESTED` of it (``None`` if none is needed).
-    """
-    from ..signals import discrete_derivatives
+    :math:`P = \binom{2n}{n}\,σ^2 f_s^{2n}` (6 for ``d2r``), whose spectrum
+    rises as :math:`f^{2n}`; a low-pass at :math:`f_c` keeps :func:`kept_noise`
+    of it.  Returns σ, the quantum, ``share`` (the noise over the derivative's
+    mean square, after ``lowpass_hz`` if given), and ``suggested_lowpass_hz``,
+    the cut-off that would leave :data:`_NOISE_SHARE_SUGGESTED` of the signal's
+    power as noise (``None`` if none is needed).
 
+    The signal's power is the derivative's mean square less the noise it
+    keeps.  Where noise dominates, that difference is lost in the estimate, so
+    it is measured again on the data low-passed at the cut-off it gave, until
+    the cut-off moves by less than 5%: a 1 µm of white noise on ``r`` at 4 kHz
+    is 1000 times the derivative's power, and one step would cut off at 300 Hz
+    where 120 Hz is needed.
+    """
     order = int(order)
     fs = dataset.sample_rate
-    sigmas, quanta, energy, count = [], [], 0.0, 0
+    sigmas, quanta = [], []
     for tr in dataset.trajectories:
-        if tr.r.size < 8:
-            continue
-        sigma, q = _noise_std(tr.r)
-        sigmas.append(sigma)
-        quanta.append(q)
-        d = discrete_derivatives(tr.r, fs, order)[order]
-        energy += float(np.sum(d * d))
-        count += d.size
-    if not count:
+        if tr.r.size >= _MIN_SAMPLES:
+            sigma, q = _noise_std(tr.r)
+            sigmas.append(sigma)
+            quanta.append(q)
+    if not sigmas:
         return {"order": order, "sigma": 0.0, "quantum": 0.0, "share": 0.0, "suggested_lowpass_hz": None}
     sigma = float(np.median(sigmas))
     noise = math.comb(2 * order, order) * sigma ** 2 * fs ** (2 * order)
-    mean_square = energy / count
-    share = min(1.0, noise / mean_square) if mean_square > 0 else 0.0
+    mean_square = _derivative_mean_square(dataset, order, None)
+    raw_share = min(1.0, noise / mean_square) if mean_square > 0 else 0.0
+    share = raw_share
+    if lowpass_hz is not None:
+        filtered = _derivative_mean_square(dataset, order, lowpass_hz)
+        share = min(1.0, noise * kept_noise(lowpass_hz, fs, order) / filtered) if filtered > 0 else 0.0
     suggested = None
-    if share > NOISE_SHARE_WARNING:
-        signal_power = max(mean_square - noise, 0.05 * mean_square)
-        fc = 0.5 * fs * (_NOISE_SHARE_SUGGESTED * signal_power / noise) ** (1.0 / (2 * order + 1))
-        suggested = float(f"{fc:.1g}") if fc < 0.45 * fs else None
+    if raw_share > NOISE_SHARE_WARNING:
+        signal_power, cutoff = max(mean_square - noise, 0.05 * mean_square), None
+        for _ in range(_CUTOFF_ROUNDS):
+            new = _cutoff_keeping(_NOISE_SHARE_SUGGESTED * signal_power / noise, fs, order)
+            if new is None or (cutoff is not None and abs(new - cutoff) <= 0.05 * cutoff):
+                cutoff = new
+                break
+            cutoff = new
+            filtered = _derivative_mean_square(dataset, order, cutoff)
+            signal_power = max(filtered - noise * kept_noise(cutoff, fs, order), 1e-3 * filtered)
+        if cutoff is not None:  # two significant digits, rounded down: never more noise than it says
+            scale = 10.0 ** (math.floor(math.log10(cutoff)) - 1)
+            suggested = float(math.floor(cutoff / scale) * scale)
     return {"order": order, "sigma": sigma, "quantum": float(np.median(quanta)), "share": share,
             "suggested_lowpass_hz": suggested}

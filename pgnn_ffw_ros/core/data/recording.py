@@ -48,6 +48,15 @@ __all__ = ["DatasetOptions", "Segment", "Segmentation", "segment_recording", "no
 FILL_NEIGHBOURS = 3
 #: Samples at rest that a trajectory starts with: eq. (3) assumes the system at rest before its first sample.
 REST_AT_START = 5
+#: Steps of a velocity or an effort below this fraction of its largest value are round-off, not a quantum.  A
+#: velocity that a driver or this reader computes as ``f_s · Δposition`` carries round-off of about
+#: ``eps · |position| · f_s`` (1e-12 m/s at 1 m and 4 kHz, ~1e-12 of the peak velocity); a real quantum, an encoder
+#: count times ``f_s``, lies above 1e-7 of it even for a 1 nm encoder at 100 Hz.
+ROUNDOFF = 1e-9
+#: The axis is still below this fraction of its peak velocity, or below its velocity's noise (:func:`still_samples`).
+STILL_FRACTION = 1e-3
+#: The longest average [s] that resolves the velocity: short against a rest (``split_at_rest``, 0.5 s by default).
+MAX_VELOCITY_WINDOW = 0.02
 
 
 @dataclass(frozen=True)
@@ -97,21 +106,50 @@ class Segmentation:
     notes: list[str] = field(default_factory=list)  # what was filled, split or dropped, one line each
 
 
-def noise_level(x: np.ndarray) -> float:
+def noise_level(x: np.ndarray, *, lag: int = 1) -> float:
     """A robust noise level of ``x``: ``max(4σ, 2q)``.
 
-    ``σ = 1.4826 · median|Δx| / √2`` is the standard deviation of white noise
-    on ``x`` (differences cancel the slow signal), and ``q`` the smallest
-    nonzero step, the quantum of quantised data.
+    ``σ = 1.4826 · median|x_{k+lag} − x_k| / √2`` is the standard deviation of
+    white noise on ``x`` (differences cancel the slow signal; a ``lag`` as long
+    as a moving average's window compares independent values), and ``q`` the
+    smallest step between neighbours above round-off (:data:`ROUNDOFF` of
+    ``max|x|``), the quantum of quantised data.
     """
-    d = np.abs(np.diff(x))
-    if d.size == 0:
+    if x.size <= lag:
         return 0.0
-    sigma = 1.4826 * float(np.median(d)) / math.sqrt(2.0)
-    tiny = 1e-12 * max(float(np.max(np.abs(x))), 1e-300)
+    sigma = 1.4826 * float(np.median(np.abs(x[lag:] - x[:-lag]))) / math.sqrt(2.0)
+    tiny = ROUNDOFF * max(float(np.max(np.abs(x))), 1e-300)
+    d = np.abs(np.diff(x))
     steps = d[d > tiny]
     quantum = float(steps.min()) if steps.size else 0.0
     return max(4.0 * sigma, 2.0 * quantum, tiny)
+
+
+def still_samples(velocity: np.ndarray, fs: float) -> np.ndarray:
+    """Where the axis is still: ``|v̄| ≤ max(noise level of v̄, STILL_FRACTION · peak|v|)``.
+
+    ``v̄`` is the velocity averaged, centred, over ``w`` samples.  A velocity
+    measured as ``f_s · Δposition`` steps in ``q · f_s`` for an encoder of
+    quantum ``q``: 0.05 m/s for 10 µm at 5 kHz, as fast as the slow phases of
+    a move, which would pass for rests.  Over ``w`` samples its mean steps in
+    ``q · f_s / w``, and so does its noise, so ``w = ⌈2 · noise level(v) /
+    (STILL_FRACTION · peak)⌉`` (at most :data:`MAX_VELOCITY_WINDOW` seconds)
+    brings the noise to half the threshold.  The floor ``STILL_FRACTION ·
+    peak`` is what "still" means where there is no noise at all (a simulation),
+    so that a velocity decaying towards zero is still before it underflows.
+    """
+    v = np.asarray(velocity, dtype=np.float64)
+    peak = float(np.max(np.abs(v))) if v.size else 0.0
+    if peak == 0.0:
+        return np.ones(v.size, dtype=bool)
+    floor = STILL_FRACTION * peak
+    w = min(math.ceil(2.0 * noise_level(v) / floor), max(1, int(MAX_VELOCITY_WINDOW * fs)), v.size)
+    if w > 1:
+        # A direct sum over full windows (not a running sum: its round-off would grow with the recording),
+        # the edges held at the nearest full window's mean so that every value steps in q · f_s / w.
+        mean = np.convolve(v, np.full(w, 1.0 / w), mode="valid")
+        v = np.concatenate([np.full((w - 1) // 2, mean[0]), mean, np.full(w // 2, mean[-1])])
+    return np.abs(v) <= max(noise_level(v, lag=w), floor)
 
 
 def _grid_steps(stamps_ns: np.ndarray, options: DatasetOptions, name: str) -> tuple[float, np.ndarray]:
@@ -159,23 +197,27 @@ def _fill(values: np.ndarray, h0: int, h1: int, *, cubic: bool) -> None:
         values[missing] = np.interp(missing, known, values[known])
 
 
-def _rests(velocity: np.ndarray, effort: np.ndarray, min_len: int) -> list[tuple[int, int]]:
-    """``[start, stop)`` of the runs of at least ``min_len`` samples where velocity and effort are at noise level.
+def _rests(still: np.ndarray, effort: np.ndarray, min_len: int) -> list[tuple[int, int]]:
+    """``[start, stop)`` of the runs of at least ``min_len`` samples where the axis is still and effort constant.
 
-    Velocity is at noise level sample by sample.  Effort is judged on the middle
-    half of the run, where a feedback loop has settled: it must stay within twice
-    its noise level of its median (a constant load, such as gravity, is a rest;
-    a force that changes while the axis stands still, such as a push against a
-    stop, is not).
+    ``still`` is :func:`still_samples`, sample by sample.  Effort is judged on the middle
+    half of the run, where a feedback loop has settled: the medians of its two
+    halves must agree within twice the effort's noise level (a constant load,
+    such as gravity, is a rest; a force that drifts while the axis stands still,
+    such as a push against a stop, is not).  Medians, because a loop holding a
+    quantised axis answers each encoder count with a one-sample spike of
+    ``k_d · q · f_s``, larger than the noise level when it is rare.
     """
-    still = np.abs(velocity) <= noise_level(velocity)
     edges = np.flatnonzero(np.diff(np.concatenate([[0], still.astype(np.int8), [0]])))
     f_noise = 2.0 * noise_level(effort)
     out = []
     for a, b in zip(edges[::2], edges[1::2]):
+        if b - a < min_len:
+            continue
         quarter = (b - a) // 4
         middle = effort[a + quarter:b - quarter]
-        if b - a >= min_len and np.max(np.abs(middle - np.median(middle))) <= f_noise:
+        half = middle.size // 2
+        if abs(float(np.median(middle[:half])) - float(np.median(middle[half:]))) <= f_noise:
             out.append((int(a), int(b)))
     return out
 
@@ -264,10 +306,9 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
 def _moves(start_ns: int, pos: np.ndarray, eff: np.ndarray, vel: np.ndarray, fs: float, options: DatasetOptions,
            notes: list[str], t_zero: int) -> list[Segment]:
     """A stretch of contiguous samples cut into moves: it starts at rest, and splits at long rests."""
-    v = vel if np.all(np.isfinite(vel)) else fs * np.diff(pos, prepend=pos[0])
+    still = still_samples(vel if np.all(np.isfinite(vel)) else fs * np.diff(pos, prepend=pos[0]), fs)
     period_ns = 1e9 / fs
     t = (start_ns - t_zero) * 1e-9
-    still = np.abs(v) <= noise_level(v)
     begin = next((a for a, b in _runs(still) if b - a >= REST_AT_START), None)
     if begin is None:
         notes.append(f"dropped {pos.size / fs:.3f} s at t = {t:.3f} s: the axis never rests there, and a "
@@ -280,7 +321,7 @@ def _moves(start_ns: int, pos: np.ndarray, eff: np.ndarray, vel: np.ndarray, fs:
     if options.split_at_rest is not None:
         min_len = max(2, int(round(options.split_at_rest * fs)))
         keep = min_len // 2
-        rests = _rests(v[begin:], eff[begin:], min_len)
+        rests = _rests(still[begin:], eff[begin:], min_len)
         pieces, start = [], begin
         for ra, rb in rests:
             if ra > 0:  # a move before this rest: it ends half a rest into it
