@@ -143,3 +143,39 @@ def test_a_non_finite_loss_fails_the_training(small_dataset):
                    small_dataset.sample_rate, source="mem")
     with pytest.raises(DatasetError, match=r"trajectory '0': f: sample \d+ is (inf|-inf|.*overflow)"):
         train(huge, options=TrainingOptions(lbfgs_iterations=3))
+
+
+def test_constant_load_against_its_closed_form():
+    """f = Mθ + c + white noise: with the constant, the loss is the noise's variance, and the constant is c."""
+    from pgnn_ffw_ros.core.signals import Basis, discrete_derivatives
+    from pgnn_ffw_ros.core.training import constant_load
+
+    fs, rng, sigma, c = 500.0, np.random.default_rng(2), 0.01, 3.0
+    trajs = []
+    for j in range(3):
+        t = np.arange(2000) / fs
+        r = (0.2 + 0.1 * j) * (1 - np.cos(2 * np.pi * t / t[-1]))
+        d = discrete_derivatives(r, fs, 2)
+        f = 2.0 * d[0] + 1.0 * d[1] + 5.0 * d[2] + c + sigma * rng.standard_normal(r.size)
+        trajs.append(Trajectory(str(j), t, r, f))
+    basis = Basis.parse("r,dr,d2r")
+    load = constant_load(stack_dataset(Dataset(trajs, fs), basis, ()), basis)
+    n = 3 * 2000
+    assert load["constant"] == pytest.approx(c, abs=5 * sigma)
+    assert load["loss_with_constant"] == pytest.approx(sigma ** 2 * (n - 4) / n, rel=0.1)
+    assert load["loss"] > 100 * load["loss_with_constant"]
+    assert constant_load(stack_dataset(Dataset(trajs, fs), Basis.parse("1,r,dr,d2r"), ()),
+                         Basis.parse("1,r,dr,d2r")) is None
+
+
+def test_a_constant_load_the_basis_lacks_is_warned_of_and_the_warning_names_the_basis_that_has_it(small_dataset):
+    """A vertical axis: gravity is a constant force, which r, dr, d2r cannot express."""
+    loaded = Dataset([Trajectory(t.trajectory_id, t.t, t.r, t.f + 2.0) for t in small_dataset.trajectories],
+                     small_dataset.sample_rate, source="mem")
+    plain = train(loaded, options=TrainingOptions(cost="model"))
+    (warning,) = plain.metadata["warnings"]
+    assert "constant part" in warning and "about 2.0" in warning and "basis 1,r,dr,d2r" in warning
+    fixed = train(loaded, options=TrainingOptions(cost="model", basis="1,r,dr,d2r"))
+    assert "warnings" not in fixed.metadata
+    assert fixed.theta_by_name["1"] == pytest.approx(2.0, abs=0.05)
+    assert "warnings" not in train(small_dataset, options=TrainingOptions(cost="model")).metadata

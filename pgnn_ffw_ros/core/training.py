@@ -75,10 +75,34 @@ def stack_dataset(dataset: Dataset, basis: Basis, input_names: Sequence[str] | N
     )
 
 
+#: A constant that the basis lacks is reported when it would cut the model-only loss below this fraction.
+CONSTANT_LOAD_WARNING = 0.5
+
+
 def least_squares_theta(data: StackedData) -> np.ndarray:
     """The model-only least squares ``argmin_θ Σ_j ‖f̂_j − M(r_j)θ‖²``, the BLA over the data."""
     theta, *_ = np.linalg.lstsq(data.M.numpy(), data.target.numpy(), rcond=None)
     return theta
+
+
+def constant_load(data: StackedData, basis: Basis) -> dict | None:
+    r"""What a constant term would explain that ``basis`` cannot: a load such as gravity, or an offset.
+
+    .. math:: L = \min_\theta \lVert \hat f - M\theta \rVert^2 / N, \qquad
+              L_1 = \min_{\theta, c} \lVert \hat f - M\theta - c\mathbf 1 \rVert^2 / N
+
+    Returns ``loss`` (L), ``loss_with_constant`` (L₁) and ``constant`` (c), or
+    ``None`` when the basis has ``"1"``.  On the study's families without a load
+    L₁/L is 0.999 or more; a load of 0.5 N takes it to 0.08–0.4.
+    """
+    if "1" in basis.names:
+        return None
+    M, f = data.M.numpy(), data.target.numpy()
+    with_constant = np.hstack([M, np.ones((f.size, 1))])
+    solution = np.linalg.lstsq(with_constant, f, rcond=None)[0]
+    return {"loss": float(np.mean((f - M @ least_squares_theta(data)) ** 2)),
+            "loss_with_constant": float(np.mean((f - with_constant @ solution) ** 2)),
+            "constant": float(solution[-1])}
 
 
 def solve_theta_and_output_layer(network: Approximator, theta: np.ndarray, data: StackedData,
@@ -551,13 +575,23 @@ def train_once(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" 
              # the process's CPU time (all its threads): the cost of the training whatever else runs beside it
              "cpu_seconds": time.process_time() - cpu_started, "derivative_noise": noise}
     metadata = _metadata(dataset, prepared, options, stats)
+    warnings = []
     if noise["share"] > NOISE_SHARE_WARNING:
         name = DERIVATIVE_NAMES[noise["order"]]
         fix = (f"low-pass it first, e.g. lowpass_hz {noise['suggested_lowpass_hz']:g}"
                if noise["suggested_lowpass_hz"] else "low-pass or decimate it first")
-        metadata["warnings"] = [
+        warnings.append(
             f"{name} of the training data is about {noise['share']:.0%} noise (r's noise σ ≈ {noise['sigma']:.2g}"
             + (f", a quantised signal of step {noise['quantum']:.2g}" if noise["quantum"] else "")
-            + f"): least squares underestimates {name}'s coefficient from so noisy a regressor; {fix}"]
+            + f"): least squares underestimates {name}'s coefficient from so noisy a regressor; {fix}")
+    load = constant_load(data, options.basis_spec)
+    if load is not None and load["loss_with_constant"] < CONSTANT_LOAD_WARNING * load["loss"]:
+        warnings.append(
+            f"f has a constant part that the basis {','.join(options.basis_spec.names)} cannot express, about "
+            f"{load['constant']:.3g} (a load such as gravity, or an offset of the effort): the model-only loss "
+            f"falls from {load['loss']:.3g} to {load['loss_with_constant']:.3g} with it, and without it θ and the "
+            f"network take it up; add '1' to the basis (basis 1,{','.join(options.basis_spec.names)})")
+    if warnings:
+        metadata["warnings"] = warnings
     return FeedforwardFilter(basis=options.basis_spec, sample_rate=prepared.sample_rate, theta=theta, network=network,
                              cost=options.cost, lam=float(options.lam), metadata=metadata)
