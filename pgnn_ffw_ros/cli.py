@@ -194,6 +194,8 @@ def _cmd_predict(args) -> int:
     with_id = refs.preprocessing.get("has_trajectory_id", False)
     rows = []
     for tr, out in predict_dataset(model, refs, project_network_output=args.project_network_output):
+        for warning in out.warnings:
+            print(f"pgnn-ffw: warning: {args.reference}: trajectory {tr.trajectory_id!r}: {warning}", file=sys.stderr)
         for k in range(len(tr)):
             row = [repr(float(tr.t[k])), repr(float(out.f[k])), repr(float(out.f_M[k])), repr(float(out.f_C[k]))]
             rows.append(([tr.trajectory_id] if with_id else []) + row)

@@ -90,6 +90,14 @@ def test_train_json_and_predict_columns(workdir, capsys):
     expected = load_model(workdir / "m.safetensors")(tr.r, project_network_output=DEFAULT_PROJECTION)
     np.testing.assert_allclose(data[:, 1], expected.f, rtol=0, atol=1e-12)
     np.testing.assert_allclose(data[:, 1], data[:, 2] + data[:, 3], atol=1e-12)
+    assert "warning" not in capsys.readouterr().err  # the dataset's references start at rest
+    k = int(np.argmax(np.abs(np.diff(tr.r))))  # from where it moves fastest: not at rest
+    with open(ref, "w") as fh:
+        fh.write("t,r\n" + "".join(f"{float(t)!r},{float(r)!r}\n" for t, r in zip(tr.t[k:] - tr.t[k], tr.r[k:])))
+    assert main(["predict", "--model", str(workdir / "m.safetensors"), "--reference", str(ref),
+                 "--out", str(workdir / "pred.csv")]) == 0
+    err = capsys.readouterr().err
+    assert "pgnn-ffw: warning:" in err and "does not start at rest" in err and "start the reference at rest" in err
 
 
 def test_train_with_a_held_theta(workdir, capsys):

@@ -95,13 +95,18 @@ def test_closed_loop_end_to_end_with_a_hot_reload(ros, trained_models):
     assert second["rms"] == pytest.approx(loop.report()["rms"], rel=1e-12)
 
 
-def test_bad_references_are_rejected_counted_and_the_next_one_is_served(ros, trained_models):
-    ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"]), "max_samples": 6000})
-    tester = ros.node("tester")
-    pub = tester.create_publisher(JointTrajectory, "reference", 10)
+def _serving_trajectories(ros, model_path, **parameters):
+    """feedforward_node on ``model_path``, a publisher on ``reference``, and collectors of its answers and events."""
+    ff = ros.add(FeedforwardNode, parameters={"model_path": str(model_path), **parameters})
+    pub = ros.node("tester").create_publisher(JointTrajectory, "reference", 10)
     out = Collector(ros, JointTrajectory, "feedforward")
     diags = Collector(ros, DiagnosticArray, "/diagnostics")
     ros.wait_for_subscribers(pub, 1)
+    return ff, pub, out, diags
+
+
+def test_bad_references_are_rejected_counted_and_the_next_one_is_served(ros, trained_models):
+    ff, pub, out, diags = _serving_trajectories(ros, trained_models["model"], max_samples=6000)
     _, r = reference(SIMILAR)
     bad_nan = r.copy()
     bad_nan[100] = np.nan
@@ -122,8 +127,25 @@ def test_bad_references_are_rejected_counted_and_the_next_one_is_served(ros, tra
     assert "max_samples = 6000" in errs[3]
     assert "ragged trajectory: point 7" in errs[4]
     assert out.msgs[0].header.stamp.sec == 6
-    assert ff.counts.snapshot() == {"received": 6, "answered": 1, "rejected": 5, "late": 0, "fallback": 0,
-                                    "held_back": 0, "stream_dropped": 0}
+    assert ff.counts.snapshot() == {"received": 6, "answered": 1, "rejected": 5, "warned": 0, "late": 0,
+                                    "fallback": 0, "held_back": 0, "stream_dropped": 0}
+
+
+def test_a_reference_that_starts_moving_is_answered_as_eq_3_defines_it_and_warned_of(ros, trained_models):
+    """A piece cut from the middle of a move: its first acceleration is a velocity times f_s, a force spike."""
+    ff, pub, out, diags = _serving_trajectories(ros, trained_models["model"])
+    _, r = reference(SIMILAR)
+    moving = r[np.argmax(np.abs(np.diff(r))):]  # from where it moves fastest
+    pub.publish(_traj(moving, 1000.0, 1))
+    ros.spin_until(lambda: len(out.msgs) == 1 and diags.statuses("feedforward_node", DiagnosticStatus.WARN), 20,
+                   "the answer and its warning")
+    (warning,) = [s.message for s in diags.statuses("feedforward_node", DiagnosticStatus.WARN)]
+    assert "joint 'joint'" in warning and "does not start at rest" in warning and "d2r jumps to" in warning
+    _, effort, _ = trajectory_to_array(out.msgs[0], field="effort")
+    expected = load_model(trained_models["model"])(moving)
+    np.testing.assert_allclose(effort[:, 0], expected.f, rtol=0, atol=1e-12)
+    assert expected.warnings and abs(expected.f[1]) > 10 * np.max(np.abs(expected.f[3:]))  # the spike itself
+    assert ff.counts.snapshot()["warned"] == 1 and ff.counts.snapshot()["rejected"] == 0
 
 
 def test_the_object_path_gives_the_same_setpoints_as_the_codec(ros, trained_models):

@@ -174,3 +174,29 @@ def test_uniform_sample_rate_accepts_exactly_what_the_median_rule_accepts(n, t0,
     except DatasetError:
         got = None
     assert got == expected
+
+
+def test_moving_start_finds_a_reference_that_starts_moving_and_passes_profiles_that_start_at_rest():
+    from pgnn_ffw_ros.core.references import back_and_forth
+    from pgnn_ffw_ros.core.signals import START_SPIKE_FACTOR, moving_start
+
+    fs = 1000.0
+    t = np.arange(3000) / fs
+    ramp = discrete_derivatives(0.5 + 0.3 * t, fs, 2)  # 0.3 m/s from its first sample
+    message = moving_start(ramp, name="the ramp")
+    assert message.startswith("the ramp does not start at rest") and "its dr is 0.3 at sample 1" in message
+    assert "d2r jumps to 300 there" in message
+    assert moving_start(discrete_derivatives(back_and_forth(0.4, 0.6, 2.0, 20.0, 300.0, fs), fs, 4)) is None
+    assert moving_start(discrete_derivatives(np.full(100, 0.3), fs, 4)) is None  # standing still
+    jump = discrete_derivatives(0.5 * (1 - np.cos(2 * np.pi * t / t[-1])), fs, 3)  # acceleration jumps at t = 0
+    assert moving_start(jump[:3]) is None and "d3r jumps to" in moving_start(jump)
+    # the factor is the rule: a start spike just under it passes, just over it does not
+    base = back_and_forth(0.4, 0.6, 2.0, 20.0, 300.0, fs)
+    t = np.arange(base.size) / fs
+    peak = np.max(np.abs(discrete_derivatives(base, fs, 2)[2][3:]))
+    for factor, found in ((0.9 * START_SPIKE_FACTOR, False), (1.1 * START_SPIKE_FACTOR, True)):
+        v0 = factor * peak / fs  # d2r at sample 1 is v0 · f_s (the profile's own is 0 there)
+        shifted = base + v0 * t
+        assert (moving_start(discrete_derivatives(shifted, fs, 2)) is not None) == found
+    # training data: a large share of the energy is needed as well
+    assert moving_start(ramp, min_share=0.05) is not None

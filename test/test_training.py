@@ -179,3 +179,13 @@ def test_a_constant_load_the_basis_lacks_is_warned_of_and_the_warning_names_the_
     assert "warnings" not in fixed.metadata
     assert fixed.theta_by_name["1"] == pytest.approx(2.0, abs=0.05)
     assert "warnings" not in train(small_dataset, options=TrainingOptions(cost="model")).metadata
+
+
+def test_a_training_trajectory_that_starts_moving_is_warned_of(small_dataset):
+    """Cut in the middle of a move, its first acceleration is a velocity times f_s: an outlier that moves θ."""
+    tr = small_dataset.trajectories[0]
+    k = int(np.argmax(np.abs(np.diff(tr.r))))
+    cut = Dataset([Trajectory("cut", tr.t[k:] - tr.t[k], tr.r[k:], tr.f[k:]), *small_dataset.trajectories[1:]],
+                  small_dataset.sample_rate, source="mem")
+    (warning,) = train(cut, options=TrainingOptions(cost="model")).metadata["warnings"]
+    assert warning.startswith("1 of 3 training trajectories do not start at rest") and "trajectory 'cut'" in warning

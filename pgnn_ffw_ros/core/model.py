@@ -28,8 +28,8 @@ from .costs import cost_spec
 from .checks import as_int
 from .errors import SignalError, TrainingConfigError
 from .projection import ModelSpaceProjector
-from .signals import (DERIVATIVE_NAMES, Basis, check_full_rank, check_sample_rate, check_signal, derivative_order,
-                      discrete_derivatives, model_output_of_derivatives, regressor_of_derivatives)
+from .signals import (DERIVATIVE_NAMES, Basis, check_full_rank, check_sample_rate, check_signal, moving_start,
+                      derivative_order, discrete_derivatives, model_output_of_derivatives, regressor_of_derivatives)
 from .timebase import check_rate
 
 __all__ = [
@@ -250,11 +250,16 @@ class Approximator(nn.Module):
 
 @dataclass(frozen=True)
 class FeedforwardOutput:
-    """The filter's output for one reference: ``f = f_M + f_C``."""
+    """The filter's output for one reference: ``f = f_M + f_C``, and what is wrong with the reference, if anything.
+
+    ``warnings``: :func:`~pgnn_ffw_ros.core.signals.moving_start`'s, for a
+    reference that does not start at rest (the output is still eq. (11)'s).
+    """
 
     f: np.ndarray
     f_M: np.ndarray
     f_C: np.ndarray
+    warnings: tuple[str, ...] = ()
 
 
 @dataclass
@@ -341,6 +346,12 @@ class FeedforwardFilter:
         threads : int, optional
             Threads for the network on long references (:func:`evaluate_network`); the same numbers.
 
+        Returns
+        -------
+        FeedforwardOutput
+            With a warning when the reference does not start at rest
+            (:func:`~pgnn_ffw_ros.core.signals.moving_start`).
+
         Raises
         ------
         OptionError
@@ -359,6 +370,10 @@ class FeedforwardFilter:
         names = self.network_input_names
         # One pass of eq. (3) serves both M(r) and the network's inputs.
         d = discrete_derivatives(r, self.sample_rate, max([self.basis.max_order, *map(derivative_order, names)]))
+        warning = moving_start(d)
+        if warning:
+            warning += ("; the feedforward spikes there, as eq. (3) defines it: start the reference at rest, with "
+                        "zero velocity and acceleration at its first sample")
         with np.errstate(over="ignore", invalid="ignore"):
             f_M = model_output_of_derivatives(d, self.basis, self.theta)
         if self.network is None:
@@ -379,4 +394,4 @@ class FeedforwardFilter:
         if bad.size:
             raise SignalError(f"the filter's output is not finite at sample {int(bad[0])} (f_M = {f_M[bad[0]]!r}, "
                               f"f_C = {f_C[bad[0]]!r}): the model or the reference overflows")
-        return FeedforwardOutput(f=f, f_M=f_M, f_C=f_C)
+        return FeedforwardOutput(f=f, f_M=f_M, f_C=f_C, warnings=(warning,) if warning else ())

@@ -35,6 +35,7 @@ __all__ = [
     "check_signal",
     "check_sample_rate",
     "check_full_rank",
+    "moving_start",
     "DERIVATIVE_NAMES",
     "derivative_order",
 ]
@@ -117,6 +118,43 @@ def discrete_derivatives(signal, sample_rate: float, order: int) -> np.ndarray:
         row[:1] = 0.0
         row *= fs
     return out
+
+
+#: A reference starts at rest unless a derivative over its first samples exceeds this many times its peak after.
+START_SPIKE_FACTOR = 2.0
+#: Training data: the share of a derivative's energy in that start above which θ is at stake.
+START_SHARE_WARNING = 0.05
+
+
+def moving_start(derivatives: np.ndarray, *, name: str = "the reference", min_share: float = 0.0) -> str | None:
+    """What eq. (3)'s rest before the first sample does to a signal that starts moving; ``None`` if it does not.
+
+    ``derivatives`` is :func:`discrete_derivatives`' output.  A signal moving
+    at ``v₀`` in its first sample gets ``d2r = v₀ f_s`` at the second (and
+    ``d^n r`` of order ``v₀ f_s^{n-1}`` in the first ``n`` samples): a filter's
+    output spikes there although the reference never asks for it, and a
+    training trajectory's regressor carries an outlier.  It starts moving when
+    the ``n``-th derivative (``n ≥ 2``) over its first ``n + 1`` samples exceeds
+    :data:`START_SPIKE_FACTOR` times its peak over the rest, and that start
+    holds more than ``min_share`` of the derivative's energy (training data:
+    :data:`START_SHARE_WARNING`; a single outlier among 1e4 samples does not
+    move θ).  A profile whose derivatives below the ``n``-th start at zero
+    passes at order ``n``; a jump in acceleration (``1 − cos``) passes for a
+    model of ``d2r`` and not for one of ``d3r``, whose jerk it does ask for.
+    Noise is as large later as at the start.
+    """
+    for n in range(2, derivatives.shape[0]):
+        row = derivatives[n]
+        head = np.abs(row[:n + 1])
+        rest = row[n + 1:]
+        after = max(float(rest.max()), -float(rest.min())) if rest.size else 0.0  # no |·| copy: the hot path
+        k = int(np.argmax(head))
+        if head[k] > START_SPIKE_FACTOR * after and head[k] > 0.0 and (
+                min_share <= 0.0 or float(head @ head) > min_share * float(row @ row)):
+            return (f"{name} does not start at rest, as eq. (3) assumes: its {DERIVATIVE_NAMES[n - 1]} is "
+                    f"{derivatives[n - 1, k]:.3g} at sample {k}, where eq. (3) has it 0 before the first sample, so "
+                    f"{DERIVATIVE_NAMES[n]} jumps to {row[k]:.3g} there (at most {after:.3g} after)")
+    return None
 
 
 @dataclass(frozen=True)

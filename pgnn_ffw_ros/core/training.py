@@ -46,7 +46,7 @@ from .options import AUTO
 from .model import Approximator, FeedforwardFilter, network_inputs
 from .projection import ModelSpaceProjector
 from .region import RegionSpec, sample_outside
-from .signals import DERIVATIVE_NAMES, Basis
+from .signals import DERIVATIVE_NAMES, START_SHARE_WARNING, Basis, discrete_derivatives, moving_start
 from .training_options import THETA_INITS, TrainingOptions
 
 __all__ = ["TrainingOptions", "THETA_INITS", "train", "train_once", "stack_dataset", "least_squares_theta",
@@ -584,6 +584,12 @@ def train_once(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" 
             f"{name} of the training data is about {noise['share']:.0%} noise (r's noise σ ≈ {noise['sigma']:.2g}"
             + (f", a quantised signal of step {noise['quantum']:.2g}" if noise["quantum"] else "")
             + f"): least squares underestimates {name}'s coefficient from so noisy a regressor; {fix}")
+    moving = [message for tr in prepared.trajectories
+              if (message := moving_start(discrete_derivatives(tr.r, prepared.sample_rate, options.derivative_order),
+                                          name=f"trajectory {tr.trajectory_id!r}", min_share=START_SHARE_WARNING))]
+    if moving:
+        warnings.append(f"{len(moving)} of {len(prepared)} training trajectories do not start at rest, which can "
+                        f"bias θ: {moving[0]}; cut each where the axis is still (recordings are cut so)")
     load = constant_load(data, options.basis_spec)
     if load is not None and load["loss_with_constant"] < CONSTANT_LOAD_WARNING * load["loss"]:
         warnings.append(

@@ -125,7 +125,8 @@ class FeedforwardNode(Node):
         self._lock = threading.Lock()
         self._models: dict[str, object] = {}
         self._paths: dict[str, str] = {}
-        self.counts = Counters("received", "answered", "rejected", "late", "fallback", "held_back", "stream_dropped")
+        self.counts = Counters("received", "answered", "rejected", "warned", "late", "fallback", "held_back",
+                               "stream_dropped")
         self.status = StatusReporter(self, self._summary)
         self._pub_traj = advertise(self, JointTrajectory, "feedforward", OUTPUT_QOS)
         self._pub_samples = advertise(self, Float64MultiArray, "feedforward_samples", OUTPUT_QOS)
@@ -222,8 +223,11 @@ class FeedforwardNode(Node):
             self.load(self.params, only_path=None if single else path)
 
     # ------------------------------------------------------------ computing
-    def compute(self, joint_names, r: np.ndarray, sample_rate: float | None):
-        """``(f, f_M, f_C)`` (samples × joints) for references ``r`` (samples × joints)."""
+    def compute(self, joint_names, r: np.ndarray, sample_rate: float | None, source: str = "reference"):
+        """``(f, f_M, f_C)`` (samples × joints) for references ``r`` (samples × joints).
+
+        A joint's reference that does not start at rest is answered, and reported as a WARN event.
+        """
         with self._lock:
             single, models, configured = "*" in self._models, dict(self._models), sorted(self._paths)
         if not models:
@@ -243,6 +247,9 @@ class FeedforwardNode(Node):
             except PGNNError as exc:
                 raise MessageError(f"joint {joint!r}: {exc}") from None
             f[:, j], f_m[:, j], f_c[:, j] = out.f, out.f_M, out.f_C
+            for warning in out.warnings:
+                self.counts.add("warned")
+                self.status.event(WARN, f"{source}, joint {joint!r}: {warning}", {"source": source})
         return f, f_m, f_c
 
     def _reject(self, source: str, exc: Exception) -> None:
@@ -278,7 +285,7 @@ class FeedforwardNode(Node):
             d = self._decode(data)
             source = f"reference (stamp {d.stamp_sec}.{d.stamp_nanosec:09d})"
             t, r, fs = reference_values(d, field="positions", max_samples=self.params.max_samples)
-            f, f_m, f_c = self.compute(d.joint_names, r, fs)
+            f, f_m, f_c = self.compute(d.joint_names, r, fs, source)
             deriv = [discrete_derivatives(r[:, j], fs, 2) for j in range(r.shape[1])]
             vel = np.stack([x[1] for x in deriv], axis=1)
             acc = np.stack([x[2] for x in deriv], axis=1)
@@ -304,7 +311,7 @@ class FeedforwardNode(Node):
             joints = ["joint"] if "*" in self._models or not self._paths else list(self._paths)
         try:
             r = samples_to_array(msg, n_joints=len(joints), max_samples=self.params.max_samples)
-            f, f_m, f_c = self.compute(joints, r, None)
+            f, f_m, f_c = self.compute(joints, r, None, "reference_samples")
             self._pub_samples.publish(array_to_samples(f))
         except Exception as exc:
             self._reject("reference_samples", exc)
