@@ -140,6 +140,20 @@ def test_rests_are_found_at_any_rate_and_resolution_and_every_trajectory_starts_
     assert not wrong, wrong
 
 
+def test_one_glitch_in_the_velocity_does_not_hide_the_rests(machine):
+    """A single bad velocity sample (1000 m/s) must not set the scale against which the axis is still."""
+    from pgnn_ffw_ros.core.data.recording import segment_recording
+
+    x, loop = machine
+    stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000
+    velocity = loop.v_measured.copy()
+    velocity[3000] = 1000.0
+    clean = segment_recording(stamps, loop.y_measured, loop.effort_measured, loop.v_measured).segments
+    glitched = segment_recording(stamps, loop.y_measured, loop.effort_measured, velocity).segments
+    assert len(clean) == len(glitched) == 3
+    assert [s.start_ns for s in glitched] == [s.start_ns for s in clean]
+
+
 def test_multi_joint_recordings_need_a_joint(tmp_path, machine):
     bag = _bag(tmp_path, machine, names=("a", "b"))
     with pytest.raises(DatasetError, match=r"name 2 joints \['a', 'b'\]; choose one with --joint"):

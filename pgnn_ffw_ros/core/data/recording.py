@@ -50,11 +50,13 @@ FILL_NEIGHBOURS = 3
 REST_AT_START = 5
 #: Steps of a velocity or an effort below this fraction of its largest value are round-off, not a quantum.  A
 #: velocity that a driver or this reader computes as ``f_s · Δposition`` carries round-off of about
-#: ``eps · |position| · f_s`` (1e-12 m/s at 1 m and 4 kHz, ~1e-12 of the peak velocity); a real quantum, an encoder
-#: count times ``f_s``, lies above 1e-7 of it even for a 1 nm encoder at 100 Hz.
+#: ``eps · |position| · f_s`` (1e-12 m/s at 1 m and 4 kHz, ~1e-12 of a 1 m/s peak); a real quantum, an encoder
+#: count times ``f_s``, is 1e-7 m/s for a 1 nm encoder at 100 Hz, 1e-8 of a 10 m/s peak.
 ROUNDOFF = 1e-9
 #: The axis is still below this fraction of its peak velocity, or below its velocity's noise (:func:`still_samples`).
 STILL_FRACTION = 1e-3
+#: The peak velocity is this percentile of |v|: one glitch (an encoder's wrap, a bad sample) must not set it.
+PEAK_PERCENTILE = 99.9
 #: The longest average [s] that resolves the velocity: short against a rest (``split_at_rest``, 0.5 s by default).
 MAX_VELOCITY_WINDOW = 0.02
 
@@ -126,7 +128,7 @@ def noise_level(x: np.ndarray, *, lag: int = 1) -> float:
 
 
 def still_samples(velocity: np.ndarray, fs: float) -> np.ndarray:
-    """Where the axis is still: ``|v̄| ≤ max(noise level of v̄, STILL_FRACTION · peak|v|)``.
+    """Where the axis is still: ``|v̄| ≤ max(noise level of v̄, STILL_FRACTION · peak)``.
 
     ``v̄`` is the velocity averaged, centred, over ``w`` samples.  A velocity
     measured as ``f_s · Δposition`` steps in ``q · f_s`` for an encoder of
@@ -139,9 +141,9 @@ def still_samples(velocity: np.ndarray, fs: float) -> np.ndarray:
     so that a velocity decaying towards zero is still before it underflows.
     """
     v = np.asarray(velocity, dtype=np.float64)
-    peak = float(np.max(np.abs(v))) if v.size else 0.0
+    peak = float(np.percentile(np.abs(v), PEAK_PERCENTILE)) if v.size else 0.0
     if peak == 0.0:
-        return np.ones(v.size, dtype=bool)
+        return np.abs(v) == 0.0
     floor = STILL_FRACTION * peak
     w = min(math.ceil(2.0 * noise_level(v) / floor), max(1, int(MAX_VELOCITY_WINDOW * fs)), v.size)
     if w > 1:
