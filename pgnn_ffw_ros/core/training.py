@@ -511,6 +511,33 @@ def _noise_fitted_on(dataset: Dataset, prepared: Dataset, order: int) -> dict:
     return derivative_noise(prepared, order)
 
 
+def _training_warnings(prepared: Dataset, data: StackedData, options: TrainingOptions, noise: dict) -> list[str]:
+    """What about the training data can make θ wrong, one line each: noise, a moving start, a missing constant."""
+    warnings = []
+    if noise["share"] > NOISE_SHARE_WARNING:
+        name = DERIVATIVE_NAMES[noise["order"]]
+        fix = (f"low-pass it first, e.g. lowpass_hz {noise['suggested_lowpass_hz']:g}"
+               if noise["suggested_lowpass_hz"] else "low-pass or decimate it first")
+        warnings.append(
+            f"{name} of the training data is about {noise['share']:.0%} noise (r's noise σ ≈ {noise['sigma']:.2g}"
+            + (f", a quantised signal of step {noise['quantum']:.2g}" if noise["quantum"] else "")
+            + f"): least squares underestimates {name}'s coefficient from so noisy a regressor; {fix}")
+    moving = [message for tr in prepared.trajectories
+              if (message := moving_start(discrete_derivatives(tr.r, prepared.sample_rate, options.derivative_order),
+                                          name=f"trajectory {tr.trajectory_id!r}", min_share=START_SHARE_WARNING))]
+    if moving:
+        warnings.append(f"{len(moving)} of {len(prepared)} training trajectories do not start at rest, which can "
+                        f"bias θ: {moving[0]}; cut each where the axis is still (recordings are cut so)")
+    load = constant_load(data, options.basis_spec)
+    if load is not None and load["loss_with_constant"] < CONSTANT_LOAD_WARNING * load["loss"]:
+        warnings.append(
+            f"f has a constant part that the basis {','.join(options.basis_spec.names)} cannot express, about "
+            f"{load['constant']:.3g} (a load such as gravity, or an offset of the effort): the model-only loss "
+            f"falls from {load['loss']:.3g} to {load['loss_with_constant']:.3g} with it, and without it θ and the "
+            f"network take it up; add '1' to the basis (basis 1,{','.join(options.basis_spec.names)})")
+    return warnings
+
+
 def train_once(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" = None,
                options: TrainingOptions | None = None, progress: ProgressCallback | None = None,
                warm_start: FeedforwardFilter | None = None) -> FeedforwardFilter:
@@ -575,28 +602,7 @@ def train_once(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" 
              # the process's CPU time (all its threads): the cost of the training whatever else runs beside it
              "cpu_seconds": time.process_time() - cpu_started, "derivative_noise": noise}
     metadata = _metadata(dataset, prepared, options, stats)
-    warnings = []
-    if noise["share"] > NOISE_SHARE_WARNING:
-        name = DERIVATIVE_NAMES[noise["order"]]
-        fix = (f"low-pass it first, e.g. lowpass_hz {noise['suggested_lowpass_hz']:g}"
-               if noise["suggested_lowpass_hz"] else "low-pass or decimate it first")
-        warnings.append(
-            f"{name} of the training data is about {noise['share']:.0%} noise (r's noise σ ≈ {noise['sigma']:.2g}"
-            + (f", a quantised signal of step {noise['quantum']:.2g}" if noise["quantum"] else "")
-            + f"): least squares underestimates {name}'s coefficient from so noisy a regressor; {fix}")
-    moving = [message for tr in prepared.trajectories
-              if (message := moving_start(discrete_derivatives(tr.r, prepared.sample_rate, options.derivative_order),
-                                          name=f"trajectory {tr.trajectory_id!r}", min_share=START_SHARE_WARNING))]
-    if moving:
-        warnings.append(f"{len(moving)} of {len(prepared)} training trajectories do not start at rest, which can "
-                        f"bias θ: {moving[0]}; cut each where the axis is still (recordings are cut so)")
-    load = constant_load(data, options.basis_spec)
-    if load is not None and load["loss_with_constant"] < CONSTANT_LOAD_WARNING * load["loss"]:
-        warnings.append(
-            f"f has a constant part that the basis {','.join(options.basis_spec.names)} cannot express, about "
-            f"{load['constant']:.3g} (a load such as gravity, or an offset of the effort): the model-only loss "
-            f"falls from {load['loss']:.3g} to {load['loss_with_constant']:.3g} with it, and without it θ and the "
-            f"network take it up; add '1' to the basis (basis 1,{','.join(options.basis_spec.names)})")
+    warnings = _training_warnings(prepared, data, options, noise)
     if warnings:
         metadata["warnings"] = warnings
     return FeedforwardFilter(basis=options.basis_spec, sample_rate=prepared.sample_rate, theta=theta, network=network,
