@@ -189,3 +189,11 @@ def test_a_training_trajectory_that_starts_moving_is_warned_of(small_dataset):
                   small_dataset.sample_rate, source="mem")
     (warning,) = train(cut, options=TrainingOptions(cost="model")).metadata["warnings"]
     assert warning.startswith("1 of 3 training trajectories do not start at rest") and "trajectory 'cut'" in warning
+
+
+def test_an_input_that_never_changes_is_refused_before_training(small_dataset):
+    """A JointState recording of hardware without an effort interface: effort 0.0 throughout."""
+    flat = Dataset([Trajectory(t.trajectory_id, t.t, t.r, np.zeros_like(t.f)) for t in small_dataset.trajectories],
+                   small_dataset.sample_rate, source="flat.bag")
+    with pytest.raises(DatasetError, match=r"flat.bag: f is 0.0 at every sample of every trajectory.*no effort"):
+        train(flat, options=TrainingOptions(cost="model"))

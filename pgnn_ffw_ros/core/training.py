@@ -65,6 +65,11 @@ def stack_dataset(dataset: Dataset, basis: Basis, input_names: Sequence[str] | N
         for column in ("r", "f"):
             finite_array(getattr(tr, column), f"{dataset.source}: trajectory {tr.trajectory_id!r}: {column}",
                          error=DatasetError)
+    values = {float(v) for tr in dataset.trajectories if tr.f.size for v in (tr.f.min(), tr.f.max())}
+    if len(values) == 1:  # not one sample that differs: the recorder saw no input at all
+        raise DatasetError(f"{dataset.source}: f is {values.pop()!r} at every sample of every trajectory, so there is "
+                           "nothing to learn; a JointState recording holds that when the hardware reports no effort "
+                           "(record the effort command instead, or a machine that measures it)")
     Ms = validate_for_basis(dataset, basis)
     X = [network_inputs(tr.r, dataset.sample_rate, names) for tr in dataset.trajectories]
     return StackedData(
