@@ -140,6 +140,30 @@ def test_rests_are_found_at_any_rate_and_resolution_and_every_trajectory_starts_
     assert not wrong, wrong
 
 
+def test_a_constant_load_at_rest_splits_and_a_push_against_a_stop_does_not():
+    """Still for 1 s twice: once holding 3 N (gravity, say), once pushing 0 → 50 N against a stop."""
+    from pgnn_ffw_ros.core.data.recording import segment_recording
+
+    fs = 1000.0
+
+    def move(a, b):  # 1 s from a to b, from rest to rest
+        s = np.arange(1000) / 1000.0
+        return a + (b - a) * 0.5 * (1 - np.cos(np.pi * s))
+
+    hold = np.ones(1000)
+    position = np.concatenate([np.zeros(300), move(0, 0.5), 0.5 * hold, move(0.5, 0), 0 * hold, move(0, 0.5),
+                               0.5 * np.ones(300)])
+    acceleration = discrete_derivatives(position, fs, 2)[2]
+    effort = 5.0 * acceleration
+    effort[1300:2300] = np.linspace(0.0, 50.0, 1000)  # the push
+    effort[3300:4300] = 3.0                           # the load
+    stamps = T0 + np.arange(position.size, dtype=np.int64) * 1_000_000
+    segments = segment_recording(stamps, position, effort).segments
+    assert len(segments) == 2
+    split = (segments[1].start_ns - T0) * 1e-6  # [ms]
+    assert 3300 < split < 4300  # inside the load's rest, not the push's
+
+
 def test_one_glitch_in_the_velocity_does_not_hide_the_rests(machine):
     """A single bad velocity sample (1000 m/s) must not set the scale against which the axis is still."""
     from pgnn_ffw_ros.core.data.recording import segment_recording
