@@ -182,9 +182,9 @@ def derivative_noise(dataset: Dataset, order: int, *, lowpass_hz: float | None =
     The signal's power is the derivative's mean square less the noise it
     keeps.  Where noise dominates, that difference is lost in the estimate, so
     it is measured again on the data low-passed at the cut-off it gave, until
-    the cut-off moves by less than 5%: a 1 µm of white noise on ``r`` at 4 kHz
-    is 1000 times the derivative's power, and one step would cut off at 300 Hz
-    where 120 Hz is needed.
+    the cut-off moves by less than 5%.  With 1 µm of white noise on ``r`` at
+    4 kHz, 1000 times ``d2r``'s power, the first step gives 229 Hz and the
+    fixed point 84 Hz (a model-only mass of 3.04 at 300 Hz, 4.99 at 84 Hz, for 5).
     """
     order = int(order)
     fs = dataset.sample_rate
