@@ -164,6 +164,18 @@ def test_a_constant_load_at_rest_splits_and_a_push_against_a_stop_does_not():
     assert 3300 < split < 4300  # inside the load's rest, not the push's
 
 
+def test_a_velocity_that_is_one_value_throughout_is_not_used_to_find_rests(machine):
+    """A driver without a velocity interface publishing 0.0: the rests come from the position instead."""
+    from pgnn_ffw_ros.core.data.recording import segment_recording
+
+    x, loop = machine
+    stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000
+    derived = segment_recording(stamps, loop.y_measured, loop.effort_measured)
+    zero = segment_recording(stamps, loop.y_measured, loop.effort_measured, np.zeros_like(x))
+    assert [s.start_ns for s in zero.segments] == [s.start_ns for s in derived.segments] and len(zero.segments) == 3
+    assert any("recorded velocity is 0.0 at every sample" in n for n in zero.notes)
+
+
 def test_one_glitch_in_the_velocity_does_not_hide_the_rests(machine):
     """A single bad velocity sample (1000 m/s) must not set the scale against which the axis is still."""
     from pgnn_ffw_ros.core.data.recording import segment_recording

@@ -235,7 +235,8 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
     position, effort : array_like
         ``r`` and ``f`` of each sample.
     velocity : array_like, optional
-        Measured velocity, used to find rests; else the backward difference of position.
+        Measured velocity, used to find rests; else (or when it is one value throughout) the backward
+        difference of position.
     """
     options = options or DatasetOptions()
     stamps = np.asarray(stamps_ns, dtype=np.int64)
@@ -247,6 +248,14 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
     fs = 1e9 / period
     max_fill = int(math.floor(options.max_gap)) - 1  # missing samples in a jump of up to max_gap periods
     notes: list[str] = []
+    if velocity is not None:
+        known, moved = velocity[np.isfinite(velocity)], position[np.isfinite(position)]
+        if known.size and known.min() == known.max() and moved.size and moved.min() < moved.max():
+            # A driver without a velocity interface may publish one value throughout: every sample would be
+            # "still", and the whole recording one rest.
+            notes.append(f"the recorded velocity is {float(known[0])!r} at every sample while the position moves: "
+                         "rests are found from f_s · Δposition instead")
+            velocity = None
     holes = {"filled": [0, 0, None], "split": [0, 0, None], "edge": [0, 0, None]}  # holes, samples, first [s]
 
     def count(kind: str, t_ns: int, n: int) -> None:
