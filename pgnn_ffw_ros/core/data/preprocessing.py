@@ -122,8 +122,8 @@ def kept_noise(cutoff_hz: float, fs: float, order: int, *, filter_order: int = F
 
     ``S`` is the spectrum of the ``n``-th backward difference of white noise and
     ``|H|²`` the digital Butterworth of order ``N`` (``sosfiltfilt`` applies it
-    twice: ``|H|⁴``); ``ν = f/f_s``.  About :math:`(2f_c/f_s)^{2n+1}` far below
-    Nyquist.
+    twice: ``|H|⁴``); ``ν = f/f_s``.  Far below Nyquist it is 2.4–2.6 times the
+    brick wall's :math:`(2f_c/f_s)^{2n+1}` for ``d2r`` (the filter's skirt).
     """
     nu = (np.arange(_SPECTRUM_POINTS) + 0.5) / (2 * _SPECTRUM_POINTS)
     spectrum = np.sin(np.pi * nu) ** (2 * int(order))
