@@ -22,11 +22,13 @@ controller produced it, so ``r := y`` (measured position) and ``f := u``
   A split inside a move would start the next trajectory moving, and eq. (3)
   assumes rest before the first sample: its first acceleration would be a
   velocity times ``f_s``, which wrecks the estimate of the mass;
-* so each stretch starts where the axis is first at rest (velocity at noise
-  level for :data:`REST_AT_START` samples); what moves before is left out,
-  and a stretch that never rests is dropped, each with a note;
-* a rest longer than ``split_at_rest`` seconds, where velocity and effort are
-  both at noise level, splits a stretch, keeping half of that rest on either
+* so each stretch starts where the axis is first still for
+  :data:`REST_AT_START` samples (:func:`still_samples`: the velocity, resolved
+  to 0.1% of its peak, at its noise level or under 0.1% of the peak); what
+  moves before is left out, and a stretch that never rests is dropped, each
+  with a note;
+* a rest longer than ``split_at_rest`` seconds, where the axis is still and
+  the effort constant, splits a stretch, keeping half of that rest on either
   side (so each trajectory starts and ends at rest);
 * segments with fewer than ``min_samples`` samples are dropped, each named by
   its start time.
