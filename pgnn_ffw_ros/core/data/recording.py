@@ -76,8 +76,8 @@ class DatasetOptions:
     max_gap: float = option(5.0, "recording: a jump in the stamps longer than this many sample periods separates "
                                  "two moves; shorter ones, and runs of up to max_gap - 1 NaN samples, are filled",
                             "float", low=1.0, low_open=True, ros_name="dataset_max_gap")
-    split_at_rest: float | None = option(0.5, "recording: split at rests longer than this [s], where velocity and "
-                                              "effort are at noise level", "float", low=0.0, low_open=True, off=0.0,
+    split_at_rest: float | None = option(0.5, "recording: split at rests longer than this [s], where the axis is "
+                                              "still and the effort constant", "float", low=0.0, low_open=True, off=0.0,
                                          ros_name="dataset_split_at_rest")
     grid_tolerance: float = option(0.1, "recording: how far a stamp may lie from the uniform grid, as a fraction of "
                                         "a period", "float", low=0.0, high=0.5, high_open=True,
