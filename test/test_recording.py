@@ -190,6 +190,34 @@ def test_one_glitch_in_the_velocity_does_not_hide_the_rests(machine):
     assert [s.start_ns for s in glitched] == [s.start_ns for s in clean]
 
 
+def test_a_recording_that_never_rests_starts_at_its_first_reversal(tmp_path):
+    """The EMPS record as a JointState recording: a continuous excitation, moving at its first sample.
+
+    It used to be dropped whole ("the axis never rests"). From its first reversal, where the velocity
+    passes through zero, its model-only θ lies within 2% of the CSV record's (measured: 1.2%, 1.9%,
+    −1.4% and 0.1%).
+    """
+    from pgnn_ffw_ros.core.data.recording import segment_recording
+    from pgnn_ffw_ros.core.training import TrainingOptions, train
+    from pgnn_ffw_ros.emps import EMPS_BASIS, EMPS_LOWPASS_HZ, emps_dataset
+
+    record = emps_dataset()
+    tr, fs = record.trajectories[0], record.sample_rate
+    stamps = T0 + np.rint(np.arange(tr.r.size) * 1e9 / fs).astype(np.int64)
+    write_recording_bag(tmp_path / "emps", stamps, ["axis"], tr.r[:, None], None, tr.f[:, None])
+    ds = read_dataset(tmp_path / "emps")
+    assert len(ds) == 1 and any("starts at the first reversal" in n for n in ds.preprocessing["notes"])
+    start = int(round(ds.trajectories[0].t[0] * fs))
+    v = np.diff(tr.r) * fs
+    assert np.signbit(v[start - 2]) != np.signbit(v[start])  # the velocity changes sign within a sample of it
+    options = TrainingOptions(cost="model", basis=EMPS_BASIS, lowpass_hz=EMPS_LOWPASS_HZ)
+    np.testing.assert_allclose(train(ds, options=options).theta, train(record, options=options).theta, rtol=0.02)
+    # never resting, never reversing: nothing can start at rest
+    t = np.arange(3000) / 1000.0
+    with pytest.raises(DatasetError, match="never rests or reverses"):
+        segment_recording(T0 + np.arange(3000, dtype=np.int64) * 1_000_000, 0.1 * t, np.ones_like(t))
+
+
 def test_multi_joint_recordings_need_a_joint(tmp_path, machine):
     bag = _bag(tmp_path, machine, names=("a", "b"))
     with pytest.raises(DatasetError, match=r"name 2 joints \['a', 'b'\]; choose one with --joint"):

@@ -318,16 +318,28 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
 
 def _moves(start_ns: int, pos: np.ndarray, eff: np.ndarray, vel: np.ndarray, fs: float, options: DatasetOptions,
            notes: list[str], t_zero: int) -> list[Segment]:
-    """A stretch of contiguous samples cut into moves: it starts at rest, and splits at long rests."""
-    still = still_samples(vel if np.all(np.isfinite(vel)) else fs * np.diff(pos, prepend=pos[0]), fs)
+    """A stretch of contiguous samples cut into moves: it starts at rest, and splits at long rests.
+
+    A stretch that never rests (a continuous excitation, such as the EMPS record's) starts at its first
+    reversal instead, where the velocity passes through zero: eq. (3)'s rest then holds for the velocity,
+    and the first acceleration sample is half the true one rather than a velocity times ``f_s``.
+    """
+    v = vel if np.all(np.isfinite(vel)) else fs * np.diff(pos, prepend=pos[0])
+    still = still_samples(v, fs)
     period_ns = 1e9 / fs
     t = (start_ns - t_zero) * 1e-9
     begin = next((a for a, b in _runs(still) if b - a >= REST_AT_START), None)
     if begin is None:
-        notes.append(f"dropped {pos.size / fs:.3f} s at t = {t:.3f} s: the axis never rests there, and a "
-                     "trajectory must start at rest (eq. 3)")
-        return []
-    if begin:
+        flips = np.flatnonzero(np.signbit(v[1:]) != np.signbit(v[:-1]))
+        if not flips.size:
+            notes.append(f"dropped {pos.size / fs:.3f} s at t = {t:.3f} s: the axis never rests or reverses there, "
+                         "and a trajectory must start at rest (eq. 3)")
+            return []
+        k = int(flips[0])
+        begin = k if abs(v[k]) <= abs(v[k + 1]) else k + 1
+        notes.append(f"the axis never rests in the {pos.size / fs:.3f} s at t = {t:.3f} s: its trajectory starts "
+                     f"at the first reversal, t = {t + begin / fs:.3f} s, where the velocity passes through zero")
+    elif begin:
         notes.append(f"left out {begin / fs:.3f} s at t = {t:.3f} s, where the axis was moving: a trajectory "
                      "starts at rest (eq. 3)")
     pieces = [(begin, pos.size)]
