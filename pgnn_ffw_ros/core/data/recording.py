@@ -25,8 +25,9 @@ controller produced it, so ``r := y`` (measured position) and ``f := u``
 * so each stretch starts where the axis is first still for
   :data:`REST_AT_START` samples (:func:`still_samples`: the velocity, resolved
   to 0.1% of its peak, at its noise level or under 0.1% of the peak); what
-  moves before is left out, and a stretch that never rests is dropped, each
-  with a note;
+  moves before is left out, a stretch that never rests starts at its first
+  reversal, and one that neither rests nor reverses is dropped, each with a
+  note;
 * a rest longer than ``split_at_rest`` seconds, where the axis is still and
   the effort constant, splits a stretch, keeping half of that rest on either
   side (so each trajectory starts and ends at rest);
