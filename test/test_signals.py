@@ -198,5 +198,6 @@ def test_moving_start_finds_a_reference_that_starts_moving_and_passes_profiles_t
         v0 = factor * peak / fs  # d2r at sample 1 is v0 · f_s (the profile's own is 0 there)
         shifted = base + v0 * t
         assert (moving_start(discrete_derivatives(shifted, fs, 2)) is not None) == found
-    # training data: a large share of the energy is needed as well
+    # training data: a large share of the energy is needed as well; one outlier sample among 3000 is not
     assert moving_start(ramp, min_share=0.05) is not None
+    assert moving_start(discrete_derivatives(shifted, fs, 2), min_share=0.05) is None

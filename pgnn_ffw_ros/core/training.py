@@ -39,7 +39,7 @@ import torch
 
 from .costs import CostSpec, StackedData, cost_spec, outside_region_penalty
 from .data import Dataset, preprocess, validate_for_basis
-from .data.preprocessing import NOISE_SHARE_WARNING, derivative_noise
+from .data.preprocessing import NOISE_SHARE_WARNING, derivative_noise, share_after_lowpass
 from .checks import finite_array
 from .errors import DatasetError, TrainingConfigError, TrainingError
 from .options import AUTO
@@ -508,12 +508,17 @@ def _noise_fitted_on(dataset: Dataset, prepared: Dataset, order: int) -> dict:
 
     Low-passed data no longer carry white noise, so their own fourth difference
     would not see what the filter left: that is the raw data's noise through
-    the filter.  Decimated data are white again at their new rate.
+    the filter.  ``lowpass auto`` already estimated the raw noise; only the
+    share after its filter is new.  Decimated data are white again at their
+    new rate.
     """
     lowpass = prepared.preprocessing.get("lowpass_hz")
-    if lowpass is not None and prepared.preprocessing.get("decimate", 1) == 1:
-        return derivative_noise(dataset, order, lowpass_hz=lowpass)
-    return derivative_noise(prepared, order)
+    if lowpass is None or prepared.preprocessing.get("decimate", 1) != 1:
+        return derivative_noise(prepared, order)
+    auto = prepared.preprocessing.get("lowpass_auto")
+    if auto is not None and auto["order"] == order:
+        return {**auto, "share": share_after_lowpass(dataset, order, lowpass, auto["sigma"])}
+    return derivative_noise(dataset, order, lowpass_hz=lowpass)
 
 
 def _training_warnings(prepared: Dataset, data: StackedData, options: TrainingOptions, noise: dict) -> list[str]:

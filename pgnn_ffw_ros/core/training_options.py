@@ -70,7 +70,8 @@ class TrainingOptions:
     lowpass_hz: float | str | None = option(AUTO, "cut-off [Hz] of a zero-phase Butterworth low-pass on r and f "
                                                   "before differentiation; auto: only where the highest derivative "
                                                   "of r that the model or network uses is more than 5% noise (a "
-                                                  "quantised encoder), at the cut-off that leaves 0.1% of it",
+                                                  "quantised encoder), at the cut-off where the noise left is 0.1% "
+                                                  "of its signal",
                                             "float", low=0.0, low_open=True, off=0.0, auto=True)
     decimate: int = option(1, "keep every K-th sample, after a zero-phase anti-aliasing filter", "int", low=1,
                            high=10**6)

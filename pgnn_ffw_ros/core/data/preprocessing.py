@@ -17,7 +17,8 @@ from ..errors import DatasetError
 from ..signals import DERIVATIVE_NAMES
 from .dataset import Dataset, Trajectory
 
-__all__ = ["preprocess", "FILTER_ORDER", "derivative_noise", "kept_noise", "NOISE_SHARE_WARNING"]
+__all__ = ["preprocess", "FILTER_ORDER", "derivative_noise", "kept_noise", "share_after_lowpass",
+           "NOISE_SHARE_WARNING"]
 
 #: Order of the Butterworth low-pass (applied forward and backward: twice the attenuation, no phase).
 FILTER_ORDER = 4
@@ -167,6 +168,18 @@ def _derivative_mean_square(dataset: Dataset, order: int, lowpass_hz: float | No
     return energy / count if count else 0.0
 
 
+def share_after_lowpass(dataset: Dataset, order: int, lowpass_hz: float, sigma: float) -> float:
+    r"""The share of noise in the ``order``-th derivative of ``r`` after the low-pass, for white noise σ on ``r``.
+
+    :math:`\binom{2n}{n} σ^2 f_s^{2n}` times :func:`kept_noise`, over the
+    filtered derivative's mean square.
+    """
+    fs = dataset.sample_rate
+    noise = math.comb(2 * order, order) * sigma ** 2 * fs ** (2 * order) * kept_noise(lowpass_hz, fs, order)
+    filtered = _derivative_mean_square(dataset, order, lowpass_hz)
+    return min(1.0, noise / filtered) if filtered > 0 else 0.0
+
+
 def derivative_noise(dataset: Dataset, order: int, *, lowpass_hz: float | None = None) -> dict:
     r"""How much of the ``order``-th discrete derivative of ``r`` (eq. 3) is noise, and what low-pass would help.
 
@@ -200,10 +213,7 @@ def derivative_noise(dataset: Dataset, order: int, *, lowpass_hz: float | None =
     noise = math.comb(2 * order, order) * sigma ** 2 * fs ** (2 * order)
     mean_square = _derivative_mean_square(dataset, order, None)
     raw_share = min(1.0, noise / mean_square) if mean_square > 0 else 0.0
-    share = raw_share
-    if lowpass_hz is not None:
-        filtered = _derivative_mean_square(dataset, order, lowpass_hz)
-        share = min(1.0, noise * kept_noise(lowpass_hz, fs, order) / filtered) if filtered > 0 else 0.0
+    share = raw_share if lowpass_hz is None else share_after_lowpass(dataset, order, lowpass_hz, sigma)
     suggested = None
     if raw_share > NOISE_SHARE_WARNING:
         signal_power, cutoff = max(mean_square - noise, 0.05 * mean_square), None

@@ -213,17 +213,16 @@ def _rests(still: np.ndarray, effort: np.ndarray, min_len: int) -> list[tuple[in
     quantised axis answers each encoder count with a one-sample spike of
     ``k_d · q · f_s``, larger than the noise level when it is rare.
     """
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], still.astype(np.int8), [0]])))
     f_noise = 2.0 * noise_level(effort)
     out = []
-    for a, b in zip(edges[::2], edges[1::2]):
+    for a, b in _runs(still):
         if b - a < min_len:
             continue
         quarter = (b - a) // 4
         middle = effort[a + quarter:b - quarter]
         half = middle.size // 2
         if abs(float(np.median(middle[:half])) - float(np.median(middle[half:]))) <= f_noise:
-            out.append((int(a), int(b)))
+            out.append((a, b))
     return out
 
 
@@ -323,7 +322,7 @@ def _moves(start_ns: int, pos: np.ndarray, eff: np.ndarray, vel: np.ndarray, fs:
 
     A stretch that never rests (a continuous excitation, such as the EMPS record's) starts at its first
     reversal instead, where the velocity passes through zero: eq. (3)'s rest then holds for the velocity,
-    and the first acceleration sample is half the true one rather than a velocity times ``f_s``.
+    and the first acceleration sample is about half the true one rather than a velocity times ``f_s``.
     """
     v = vel if np.all(np.isfinite(vel)) else fs * np.diff(pos, prepend=pos[0])
     still = still_samples(v, fs)
