@@ -19,6 +19,7 @@ feedforward_node:
     model_directory: "."            # model_updated may name files only under here (the trainer writes here)
     late_after_sec: 0.5
     use_codec: true
+    resample_waypoints: false       # true: a planner's waypoints are sampled at the model's rate on JTC's spline
     compute_threads: 1              # > 1: the network on a long reference in that many threads (same setpoints)
     # Any topic's QoS can be overridden the ROS way (both ends of a topic must agree), e.g.:
     # qos_overrides./commands.publisher.reliability: best_effort

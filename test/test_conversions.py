@@ -9,8 +9,10 @@ pytest.importorskip("rclpy")
 
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension  # noqa: E402
 
+from pgnn_ffw_ros.core.errors import SignalError  # noqa: E402
 from pgnn_ffw_ros.nodes.conversions import (MessageError, array_to_samples, array_to_trajectory,  # noqa: E402
-                                            samples_to_array, trajectory_to_array)
+                                            decoded_from_message, reference_values, samples_to_array,
+                                            trajectory_to_array, waypoint_values)
 
 
 def _traj(values, t, joints=("a",)):
@@ -35,6 +37,28 @@ def test_trajectory_round_trip_and_rate():
 def test_bad_trajectories(values, t, joints, match):
     with pytest.raises(MessageError, match=match):
         trajectory_to_array(_traj(values, t, joints))
+
+
+def test_waypoint_values_pass_a_trajectory_at_the_rate_and_resample_any_other():
+    v = np.sin(np.linspace(0, 3, 20))[:, None]
+    same = decoded_from_message(_traj(v, 0.5 + np.arange(20) / 100.0))
+    t, r, resampled = waypoint_values(same, sample_rate=100.0)
+    assert resampled is None and r is same.positions and t[0] == pytest.approx(0.5)
+    t, r, resampled = waypoint_values(same, sample_rate=1000.0)  # uniform, but at another rate
+    assert resampled.method == "linear" and r.shape == (191, 1) and t[0] == pytest.approx(0.5)
+    np.testing.assert_allclose(r[::10], v, rtol=0, atol=1e-12)
+    uneven = decoded_from_message(_traj(v, np.cumsum(np.linspace(0.01, 0.03, 20))))
+    assert waypoint_values(uneven, sample_rate=100.0)[2] is not None
+    with pytest.raises(MessageError, match="names no joints"):  # the message's own checks come first
+        waypoint_values(decoded_from_message(_traj(v, np.arange(20) / 10.0, ())), sample_rate=100.0)
+    with pytest.raises(SignalError, match="max_samples = 100"):
+        waypoint_values(uneven, sample_rate=1000.0, max_samples=100)
+
+
+def test_a_non_uniform_trajectory_s_error_carries_the_hint():
+    uneven = decoded_from_message(_traj([[1.0], [2.0], [3.0], [4.0]], [0.0, 0.1, 0.2, 0.4]))
+    with pytest.raises(MessageError, match=r"not uniform at point 3 .*\); try this$"):
+        reference_values(uneven, hint="try this")
 
 
 def test_samples_round_trip_and_layout_errors():

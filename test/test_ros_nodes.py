@@ -2,6 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 """In-process integration: the nodes composed in one executor on a private Context, in a unique namespace."""
 
+import copy
 import json
 
 import numpy as np
@@ -21,8 +22,9 @@ from pgnn_ffw_ros.core.control import FeedbackGains, simulate_loop  # noqa: E402
 from pgnn_ffw_ros.core.model_file import load_model  # noqa: E402
 from pgnn_ffw_ros.core.plant import StribeckPlant  # noqa: E402
 from pgnn_ffw_ros.core.signals import discrete_derivatives  # noqa: E402
-from pgnn_ffw_ros.nodes.conversions import (array_to_samples, array_to_trajectory, samples_to_array,  # noqa: E402
-                                            trajectory_to_array)
+from pgnn_ffw_ros.core.waypoints import resample_waypoints  # noqa: E402
+from pgnn_ffw_ros.nodes.conversions import (MessageError, array_to_samples, array_to_trajectory,  # noqa: E402
+                                            decoded_from_message, samples_to_array, trajectory_to_array)
 from pgnn_ffw_ros.nodes.feedforward_node import FeedforwardNode  # noqa: E402
 from pgnn_ffw_ros.nodes.plant_node import PlantNode  # noqa: E402
 from pgnn_ffw_ros.nodes.qos import ANNOUNCE_QOS, DEPTH, STREAM_QOS  # noqa: E402
@@ -127,8 +129,8 @@ def test_bad_references_are_rejected_counted_and_the_next_one_is_served(ros, tra
     assert "max_samples = 6000" in errs[3]
     assert "ragged trajectory: point 7" in errs[4]
     assert out.msgs[0].header.stamp.sec == 6
-    assert ff.counts.snapshot() == {"received": 6, "answered": 1, "rejected": 5, "warned": 0, "late": 0,
-                                    "fallback": 0, "held_back": 0, "stream_dropped": 0}
+    assert ff.counts.snapshot() == {"received": 6, "answered": 1, "rejected": 5, "warned": 0, "resampled": 0,
+                                    "late": 0, "fallback": 0, "held_back": 0, "stream_dropped": 0}
 
 
 def test_a_reference_that_starts_moving_is_answered_as_eq_3_defines_it_and_warned_of(ros, trained_models):
@@ -146,6 +148,65 @@ def test_a_reference_that_starts_moving_is_answered_as_eq_3_defines_it_and_warne
     np.testing.assert_allclose(effort[:, 0], expected.f, rtol=0, atol=1e-12)
     assert expected.warnings and abs(expected.f[1]) > 10 * np.max(np.abs(expected.f[3:]))  # the spike itself
     assert ff.counts.snapshot()["warned"] == 1 and ff.counts.snapshot()["rejected"] == 0
+
+
+def _waypoints(r: np.ndarray, stamp_sec: int, *fields: str) -> JointTrajectory:
+    """The reference at 16 irregular instants, as a planner's waypoints with the derivatives in ``fields``."""
+    index = np.unique(np.concatenate([[0, r.size - 1], np.random.default_rng(stamp_sec).choice(r.size, 14)]))
+    derivatives = discrete_derivatives(r, 1000.0, 2)
+    given = {f: derivatives[k][index, None] for k, f in ((1, "velocities"), (2, "accelerations")) if f in fields}
+    header = Header()
+    header.stamp.sec = stamp_sec
+    return array_to_trajectory(header, ["joint"], 0.1 + index / 1000.0, positions=r[index, None], **given)
+
+
+def test_waypoints_are_refused_by_default_and_sampled_on_the_spline_when_allowed(ros, trained_models):
+    """Non-uniform ``time_from_start`` → the spline JointTrajectoryController runs, sampled at the model's rate."""
+    _, r = reference(SIMILAR)
+    quintic = _waypoints(r, 1, "velocities", "accelerations")
+    ff, pub, out, diags = _serving_trajectories(ros, trained_models["p"])
+    pub.publish(quintic)
+    ros.spin_until(lambda: diags.statuses("feedforward_node", DiagnosticStatus.ERROR), 20, "the refusal")
+    (refusal,) = [s.message for s in diags.statuses("feedforward_node", DiagnosticStatus.ERROR)]
+    assert "not uniform" in refusal and "resample_waypoints: true" in refusal
+    ff.set_parameters([Parameter("resample_waypoints", value=True)])
+    pub.publish(quintic)
+    pub.publish(_traj(r, 1000.0, 2))  # already uniform at the model's rate: answered on its own points
+    ros.spin_until(lambda: len(out.msgs) == 2, 20, "both answers")
+    t, positions, fs = trajectory_to_array(out.msgs[0])
+    d = decoded_from_message(quintic)
+    expected = resample_waypoints(d.time_from_start, d.positions, velocities=d.velocities,
+                                  accelerations=d.accelerations, sample_rate=1000.0)
+    assert fs == pytest.approx(1000.0, rel=1e-9) and t[0] == pytest.approx(0.1, abs=1e-9)
+    np.testing.assert_array_equal(positions[:, 0], expected.positions[:, 0])
+    _, effort, _ = trajectory_to_array(out.msgs[0], field="effort")
+    filt = load_model(trained_models["p"])(expected.positions[:, 0], project_network_output="auto")
+    np.testing.assert_allclose(effort[:, 0], filt.f, rtol=0, atol=1e-12)
+    assert [p.time_from_start for p in out.msgs[1].points] == [p.time_from_start for p in _traj(r, 1000.0, 2).points]
+    counts = ff.counts.snapshot()
+    assert (counts["resampled"], counts["answered"], counts["rejected"], counts["warned"]) == (1, 2, 1, 0)
+
+
+def test_waypoints_with_positions_only_are_interpolated_linearly_and_warned_of(ros, trained_models):
+    ff, pub, out, diags = _serving_trajectories(ros, trained_models["model"], resample_waypoints=True)
+    _, r = reference(SIMILAR)
+    pub.publish(_waypoints(r, 3))
+    ros.spin_until(lambda: len(out.msgs) == 1 and diags.statuses("feedforward_node", DiagnosticStatus.WARN), 20,
+                   "the answer and its warning")
+    warnings = [s.message for s in diags.statuses("feedforward_node", DiagnosticStatus.WARN)]
+    assert any("interpolated linearly" in w for w in warnings)
+    assert ff.counts.snapshot()["resampled"] == 1
+
+
+def test_joints_whose_models_differ_in_rate_cannot_share_a_resampled_grid(ros, trained_models):
+    ff = ros.add(FeedforwardNode, parameters={"joint_names": ["x", "y"], "resample_waypoints": True,
+                                              "model_paths": [str(trained_models["model"]), str(trained_models["p"])]})
+    assert ff._sample_rate_for(["y", "x"]) == 1000.0
+    slow = copy.copy(ff.model_for("y"))
+    slow.sample_rate = 500.0
+    ff._models["y"] = slow
+    with pytest.raises(MessageError, match="'x': 1000 Hz, 'y': 500 Hz"):
+        ff._sample_rate_for(["x", "y"])
 
 
 def test_the_object_path_gives_the_same_setpoints_as_the_codec(ros, trained_models):

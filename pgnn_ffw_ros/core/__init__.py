@@ -19,6 +19,7 @@ module                what
 ``plant``             the Stribeck plant (eq. 23): exact inverse, forward simulation
 ``control``           the plant in closed loop, as ros2_control runs an axis
 ``references``        fourth-order references (make4) and excitations
+``waypoints``         a planner's waypoints sampled at ``f_s`` on JointTrajectoryController's spline
 ``data``              datasets: CSV, rosbag2 (recordings and pairs), checks, filtering
 ``evaluation``        running a filter on references; error figures
 ``model_file``        safetensors model files
@@ -53,6 +54,7 @@ _EXPORTS = {
     "excitation": "references", "make4": "references", "point_to_point": "references",
     "sample_profile": "references",
     "TrainingOptions": "training_options", "train": "training",
+    "ResampledWaypoints": "waypoints", "resample_waypoints": "waypoints",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -9,7 +9,8 @@ Two message shapes carry whole references and setpoint sequences:
   velocities, accelerations or effort per joint.  Its array form is
   :class:`~pgnn_ffw_ros.nodes.trajectory_codec.DecodedTrajectory`, whether it
   came from the numpy codec or, here, from rclpy's objects; both go through
-  :func:`reference_values`.
+  :func:`reference_values`.  A planner's waypoints (non-uniform times) become
+  a reference through :func:`waypoint_values`, where a node allows it.
 * ``std_msgs/Float64MultiArray``, the samples path: row-major, samples × joints,
   with ``layout.dim[0].label == "samples"`` and ``layout.dim[1].label ==
   "joints"``.  It carries no time, so its sample rate is the model's.
@@ -24,9 +25,10 @@ from builtin_interfaces.msg import Duration
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from ..core.checks import finite_array
+from ..core.checks import DEFAULT_MAX_SAMPLES, finite_array
 from ..core.errors import SignalError
-from ..core.timebase import NANOSECOND, nanoseconds_to_sec_nanosec, uniform_sample_rate
+from ..core.timebase import NANOSECOND, nanoseconds_to_sec_nanosec, rates_match, uniform_sample_rate
+from ..core.waypoints import ResampledWaypoints, resample_waypoints
 from .trajectory_codec import FIELDS, CodecError, DecodedTrajectory
 
 __all__ = [
@@ -35,6 +37,7 @@ __all__ = [
     "decoded_from_arrays",
     "message_from_decoded",
     "reference_values",
+    "waypoint_values",
     "trajectory_to_array",
     "array_to_trajectory",
     "samples_to_array",
@@ -84,15 +87,8 @@ def message_from_decoded(d: DecodedTrajectory) -> JointTrajectory:
     return msg
 
 
-def reference_values(d: DecodedTrajectory, *, field: str = "positions",
-                     max_samples: int | None = None) -> tuple[np.ndarray, np.ndarray, float]:
-    """``(t, values, f_s)`` of a trajectory: ``values`` is samples × joints of ``field``.
-
-    Raises :class:`MessageError` for no or repeated joints, fewer than 2 points,
-    more than ``max_samples``, a point with the wrong number of values,
-    non-increasing or non-uniform ``time_from_start``, or NaN/inf values
-    (naming the point and joint).
-    """
+def _joint_values(d: DecodedTrajectory, field: str, max_points: int | None) -> np.ndarray:
+    """``field`` (points × joints) of a trajectory with unique joints, at least 2 points and finite values."""
     names = list(d.joint_names)
     if not names:
         raise MessageError("the trajectory names no joints")
@@ -101,17 +97,62 @@ def reference_values(d: DecodedTrajectory, *, field: str = "positions",
     n = d.n_points
     if n < 2:
         raise MessageError(f"the trajectory has {n} point(s); at least 2 are needed to know its sample rate")
-    if max_samples is not None and n > max_samples:
-        raise MessageError(f"the trajectory has {n} points, more than max_samples = {max_samples}")
+    if max_points is not None and n > max_points:
+        raise MessageError(f"the trajectory has {n} points, more than max_samples = {max_points}")
     values = getattr(d, field)
     if values.shape[1] != len(names):
         raise MessageError(f"point 0 has {values.shape[1]} {field} for {len(names)} joint(s)")
-    finite_array(values, field, ndim=2, error=MessageError,
-                 where=lambda i: f"point {i // len(names)}, joint {names[i % len(names)]!r}")
+    return finite_array(values, field, ndim=2, error=MessageError,
+                        where=lambda i: f"point {i // len(names)}, joint {names[i % len(names)]!r}")
+
+
+def reference_values(d: DecodedTrajectory, *, field: str = "positions", max_samples: int | None = None,
+                     hint: str = "") -> tuple[np.ndarray, np.ndarray, float]:
+    """``(t, values, f_s)`` of a trajectory: ``values`` is samples × joints of ``field``.
+
+    Raises :class:`MessageError` for no or repeated joints, fewer than 2 points,
+    more than ``max_samples``, a point with the wrong number of values,
+    non-increasing or non-uniform ``time_from_start`` (followed by ``hint``),
+    or NaN/inf values (naming the point and joint).
+    """
+    values = _joint_values(d, field, max_samples)
     t = d.time_from_start
-    fs = uniform_sample_rate(t, name="time_from_start", where=lambda i: f"point {i}", resolution=2 * NANOSECOND,
-                             error=MessageError)
+    try:
+        fs = uniform_sample_rate(t, name="time_from_start", where=lambda i: f"point {i}",
+                                 resolution=2 * NANOSECOND, error=MessageError)
+    except MessageError as exc:
+        if not hint:
+            raise
+        raise MessageError(f"{exc}; {hint}") from None
     return t, values, fs
+
+
+def waypoint_values(d: DecodedTrajectory, *, sample_rate: float,
+                    max_samples: int | None = None) -> tuple[np.ndarray, np.ndarray, ResampledWaypoints | None]:
+    """``(t, positions)`` of a trajectory at ``sample_rate``, its waypoints resampled where they are not.
+
+    A trajectory already uniform at ``sample_rate`` is returned as it is, with
+    ``None``; any other is sampled on the spline through its waypoints
+    (:func:`~pgnn_ffw_ros.core.waypoints.resample_waypoints`, with the
+    velocities and accelerations it gives), which is returned too.
+    """
+    names = list(d.joint_names)
+    positions = _joint_values(d, "positions", max_samples)
+    t = d.time_from_start
+    try:
+        fs = uniform_sample_rate(t, name="time_from_start", resolution=2 * NANOSECOND, error=MessageError)
+    except MessageError:
+        fs = None
+    if fs is not None and rates_match(fs, sample_rate):
+        return t, positions, None
+    derivatives = {}
+    for field in ("velocities", "accelerations"):
+        if getattr(d, field).shape[1]:
+            derivatives[field] = _joint_values(d, field, max_samples)
+    resampled = resample_waypoints(t, positions, sample_rate=sample_rate, joint_names=names,
+                                   max_samples=DEFAULT_MAX_SAMPLES if max_samples is None else max_samples,
+                                   **derivatives)
+    return resampled.time, resampled.positions, resampled
 
 
 def trajectory_to_array(msg: JointTrajectory, *, field: str = "positions") -> tuple[np.ndarray, np.ndarray, float]:

@@ -21,6 +21,11 @@ Topics (relative, so they can be remapped; QoS in :mod:`~pgnn_ffw_ros.nodes.qos`
   (String), ``/diagnostics`` (events, and a status every second)
 * service ``~/reload_model`` (std_srvs/Trigger)
 
+With ``resample_waypoints: true``, a JointTrajectory that is not uniform at the
+model's rate (a planner's waypoints) is sampled at it on the spline that
+JointTrajectoryController runs (:mod:`~pgnn_ffw_ros.core.waypoints`), and
+``feedforward`` answers on that grid.
+
 JointTrajectory messages are decoded and encoded with numpy
 (:mod:`~pgnn_ffw_ros.nodes.trajectory_codec`); a message the codec cannot read
 falls back to rclpy's objects.  A rejected ``reference_samples`` message is
@@ -50,9 +55,10 @@ from ..core.model import DEFAULT_PROJECTION, MAX_THREADS, MIN_SAMPLES_PER_THREAD
 from ..core.model_file import load_model
 from ..core.options import option, validate_fields
 from ..core.signals import discrete_derivatives
+from ..core.timebase import nanoseconds_to_sec_nanosec, rates_match
 from .common import DeliveryError, advertise, guarded, listen, publish_blocking, run_node
 from .conversions import (MessageError, array_to_samples, components_message, decoded_from_message,
-                          message_from_decoded, reference_values, samples_to_array)
+                          message_from_decoded, reference_values, samples_to_array, waypoint_values)
 from .pacing import Pacer
 from .parameters import check_update, declare_options, read_options
 from .qos import ANNOUNCE_QOS, ANNOUNCE_READER_QOS, OUTPUT_QOS, REFERENCE_QOS, STREAM_QOS
@@ -60,6 +66,8 @@ from .status import ERROR, OK, WARN, Counters, StatusReporter
 from .trajectory_codec import DecodedTrajectory, UnsupportedEncoding, decode_joint_trajectory, encode_joint_trajectory
 
 __all__ = ["FeedforwardNode", "FeedforwardParameters", "main"]
+
+RESAMPLE_HINT = "a planner's waypoints are taken with resample_waypoints: true"
 
 
 @dataclass(frozen=True)
@@ -84,6 +92,10 @@ class FeedforwardParameters:
                                    "float", low=0.0, low_open=True)
     use_codec: bool = option(True, "decode and encode JointTrajectory with numpy; false: rclpy's per-point objects",
                              "bool")
+    resample_waypoints: bool = option(False, "a reference whose time_from_start is not uniform at the model's rate "
+                                             "(a planner's waypoints) is sampled at it on the spline "
+                                             "JointTrajectoryController runs (linear, cubic or quintic by the "
+                                             "fields given), and answered on that grid", "bool")
     compute_threads: int = option(1, f"threads for the network on a long reference (from "
                                      f"{MIN_SAMPLES_PER_THREAD:,} samples a thread); the same setpoints", "int",
                                   low=1, high=MAX_THREADS)
@@ -125,8 +137,8 @@ class FeedforwardNode(Node):
         self._lock = threading.Lock()
         self._models: dict[str, object] = {}
         self._paths: dict[str, str] = {}
-        self.counts = Counters("received", "answered", "rejected", "warned", "late", "fallback", "held_back",
-                               "stream_dropped")
+        self.counts = Counters("received", "answered", "rejected", "warned", "resampled", "late", "fallback",
+                               "held_back", "stream_dropped")
         self.status = StatusReporter(self, self._summary)
         self._pub_traj = advertise(self, JointTrajectory, "feedforward", OUTPUT_QOS)
         self._pub_samples = advertise(self, Float64MultiArray, "feedforward_samples", OUTPUT_QOS)
@@ -223,11 +235,8 @@ class FeedforwardNode(Node):
             self.load(self.params, only_path=None if single else path)
 
     # ------------------------------------------------------------ computing
-    def compute(self, joint_names, r: np.ndarray, sample_rate: float | None, source: str = "reference"):
-        """``(f, f_M, f_C)`` (samples × joints) for references ``r`` (samples × joints).
-
-        A joint's reference that does not start at rest is answered, and reported as a WARN event.
-        """
+    def _models_for(self, joint_names) -> list:
+        """The model of each joint, in order; :class:`MessageError` if one has none."""
         with self._lock:
             single, models, configured = "*" in self._models, dict(self._models), sorted(self._paths)
         if not models:
@@ -235,12 +244,33 @@ class FeedforwardNode(Node):
         if single and len(joint_names) != 1:
             raise MessageError(f"model_path serves one joint, the reference has {len(joint_names)}: "
                                f"{list(joint_names)[:8]}")
-        project = self.params.project_network_output
-        f, f_m, f_c = (np.empty_like(r) for _ in range(3))
-        for j, joint in enumerate(joint_names):
+        chosen = []
+        for joint in joint_names:
             model = models.get("*") or models.get(joint)
             if model is None:
                 raise MessageError(f"no model for joint {joint!r}; configured joints are {configured}")
+            chosen.append(model)
+        return chosen
+
+    def _sample_rate_for(self, joint_names) -> float:
+        """The one ``f_s`` of the joints' models: a trajectory has one time grid."""
+        models = self._models_for(joint_names)
+        rates = [m.sample_rate for m in models]
+        if not all(rates_match(x, rates[0]) for x in rates):
+            listed = ", ".join(f"{j!r}: {x:g} Hz" for j, x in zip(joint_names, rates))
+            raise MessageError(f"the joints' models are sampled at different rates ({listed}); one trajectory "
+                               "cannot be resampled for all of them")
+        return rates[0]
+
+    def compute(self, joint_names, r: np.ndarray, sample_rate: float | None, source: str = "reference"):
+        """``(f, f_M, f_C)`` (samples × joints) for references ``r`` (samples × joints).
+
+        A joint's reference that does not start at rest is answered, and reported as a WARN event.
+        """
+        models = self._models_for(joint_names)
+        project = self.params.project_network_output
+        f, f_m, f_c = (np.empty_like(r) for _ in range(3))
+        for j, (joint, model) in enumerate(zip(joint_names, models)):
             try:
                 out = model(r[:, j], sample_rate=sample_rate, project_network_output=project,
                             threads=self.params.compute_threads)
@@ -284,18 +314,34 @@ class FeedforwardNode(Node):
         try:
             d = self._decode(data)
             source = f"reference (stamp {d.stamp_sec}.{d.stamp_nanosec:09d})"
-            t, r, fs = reference_values(d, field="positions", max_samples=self.params.max_samples)
+            sec, nsec = d.sec, d.nanosec
+            if self.params.resample_waypoints:
+                fs = self._sample_rate_for(d.joint_names)
+                t, r, resampled = waypoint_values(d, sample_rate=fs, max_samples=self.params.max_samples)
+                if resampled is not None:
+                    sec, nsec = self._resampled(source, resampled)
+            else:
+                t, r, fs = reference_values(d, field="positions", max_samples=self.params.max_samples,
+                                            hint=RESAMPLE_HINT)
             f, f_m, f_c = self.compute(d.joint_names, r, fs, source)
             deriv = [discrete_derivatives(r[:, j], fs, 2) for j in range(r.shape[1])]
             vel = np.stack([x[1] for x in deriv], axis=1)
             acc = np.stack([x[2] for x in deriv], axis=1)
-            out = DecodedTrajectory(d.stamp_sec, d.stamp_nanosec, d.frame_id, d.joint_names, d.sec, d.nanosec,
+            out = DecodedTrajectory(d.stamp_sec, d.stamp_nanosec, d.frame_id, d.joint_names, sec, nsec,
                                     positions=r, velocities=vel, accelerations=acc, effort=f)
             self._pub_traj.publish(self._encode(out))
         except Exception as exc:
             self._reject(source, exc)
             return
         self._answered(source, info, f, f_m, f_c)
+
+    def _resampled(self, source: str, resampled) -> tuple[np.ndarray, np.ndarray]:
+        """Count and report a resampled reference; its grid as ``time_from_start`` ``(sec, nanosec)``."""
+        self.counts.add("resampled")
+        for warning in resampled.warnings:
+            self.counts.add("warned")
+            self.status.event(WARN, f"{source}: {warning}", {"source": source})
+        return nanoseconds_to_sec_nanosec(np.rint(resampled.time * 1e9).astype(np.int64))
 
     def _encode(self, d: DecodedTrajectory):
         if self.params.use_codec:

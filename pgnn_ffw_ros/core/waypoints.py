@@ -1,0 +1,147 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
+"""A planner's waypoints as a reference sampled at the model's rate.
+
+Motion planners (MoveIt's time parameterisations, for one) send trajectories of
+a few waypoints at non-uniform times, and JointTrajectoryController executes
+the spline through them.  Eq. (3) needs the reference at the model's ``f_s``,
+so :func:`resample_waypoints` samples that same spline.  Each segment
+``[t_i, t_{i+1}]`` is the polynomial of least degree that matches the values
+given at both ends, as the controller's spline interpolator builds it:
+
+* positions only: linear (degree 1);
+* positions and velocities: cubic Hermite (degree 3);
+* positions, velocities and accelerations: quintic Hermite (degree 5).
+
+The samples are ``t_k = t_0 + k / f_s`` for ``k = 0 … K``, ``K`` the first
+sample at or after the last waypoint; from there on the last position is held,
+as the controller holds its last point.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import BPoly
+
+from .checks import DEFAULT_MAX_SAMPLES, finite_array
+from .errors import SignalError
+from .signals import check_sample_rate
+from .timebase import NANOSECOND, UNIFORM_RTOL
+
+__all__ = ["INTERPOLATION_METHODS", "ResampledWaypoints", "resample_waypoints"]
+
+#: The interpolation used, by how many of positions, velocities and accelerations are given.
+INTERPOLATION_METHODS = ("linear", "cubic", "quintic")
+
+
+@dataclass(frozen=True)
+class ResampledWaypoints:
+    """Waypoints sampled at ``sample_rate``: ``time`` [s] and ``positions`` (samples × joints)."""
+
+    time: np.ndarray
+    positions: np.ndarray
+    sample_rate: float
+    method: str
+    warnings: tuple[str, ...] = ()
+
+
+def _values(values, name: str, shape: tuple[int, int], where) -> np.ndarray | None:
+    """``values`` as ``shape``, or None where none are given (absent, or 0 per point)."""
+    if values is None:
+        return None
+    try:
+        a = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise SignalError(f"{name}: values are not numbers") from None
+    if a.ndim == 1 and len(shape) == 2 and shape[1] == 1:
+        a = a[:, None]
+    if a.size == 0:
+        return None
+    if a.shape != shape:
+        raise SignalError(f"{name} has shape {a.shape}; {shape[0]} waypoints × {shape[1]} joint(s) expected")
+    return finite_array(a, name, ndim=2, error=SignalError, where=where)
+
+
+def resample_waypoints(time, positions, *, sample_rate: float, velocities=None, accelerations=None,
+                       max_samples: int = DEFAULT_MAX_SAMPLES, joint_names=None) -> ResampledWaypoints:
+    """Sample the spline through waypoints at ``t_k = t_0 + k / f_s``.
+
+    Parameters
+    ----------
+    time : array_like, shape (n,)
+        Strictly increasing waypoint times [s].
+    positions : array_like, shape (n, joints) or (n,)
+        Positions at the waypoints.
+    sample_rate : float
+        ``f_s`` [Hz] of the result (the model's).
+    velocities, accelerations : array_like, optional
+        Derivatives at the waypoints, the same shape as ``positions``; they
+        raise the degree of each segment to 3 and 5 (the module docstring).
+        Accelerations need velocities.
+    max_samples : int
+        Refuse waypoints spanning more samples (checked before any is made).
+    joint_names : sequence of str, optional
+        Joint names, for the error messages.
+
+    Returns
+    -------
+    ResampledWaypoints
+        With ``warnings`` when the result is linear and moves: its velocity
+        then jumps at every waypoint, and an acceleration term answers with a
+        spike there.
+
+    Raises
+    ------
+    SignalError
+        For fewer than 2 waypoints, times that do not increase, values that are
+        not finite or of the wrong shape, accelerations without velocities,
+        or more than ``max_samples`` samples.
+    """
+    fs = check_sample_rate(sample_rate)
+    t = finite_array(time, "waypoint times", error=SignalError, where=lambda i: f"waypoint {i}")
+    try:
+        p = np.asarray(positions, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise SignalError("positions: values are not numbers") from None
+    p = p[:, None] if p.ndim == 1 else p
+    n = t.size
+    if n < 2:
+        raise SignalError(f"{n} waypoint(s): at least 2 are needed to interpolate")
+    if p.ndim != 2 or p.shape[0] != n or p.shape[1] == 0:
+        raise SignalError(f"positions have shape {p.shape}; {n} waypoints × at least 1 joint expected")
+    names = list(joint_names) if joint_names is not None else [f"{j}" for j in range(p.shape[1])]
+    where = lambda i: f"waypoint {i // p.shape[1]}, joint {names[i % p.shape[1]]!r}"  # noqa: E731
+    p = finite_array(p, "positions", ndim=2, error=SignalError, where=where)
+    v = _values(velocities, "velocities", p.shape, where)
+    a = _values(accelerations, "accelerations", p.shape, where)
+    if a is not None and v is None:
+        raise SignalError("the waypoints give accelerations but no velocities; a quintic segment needs both "
+                          "(send velocities too, or neither)")
+    steps = np.diff(t)
+    if not np.all(steps > 0):
+        i = int(np.flatnonzero(~(steps > 0))[0]) + 1
+        raise SignalError(f"waypoint times do not increase at waypoint {i} (t = {t[i]!r} after {t[i - 1]!r})")
+    span = (float(t[-1]) - float(t[0])) * fs
+    # A last waypoint within the uniform tolerance (and ROS's 1 ns stamps) of a sample is on it: no held sample.
+    on_sample = UNIFORM_RTOL + 2 * NANOSECOND * fs
+    last = max(1, math.ceil(span - on_sample)) if span <= max_samples else max_samples  # span may be inf
+    if last + 1 > max_samples:
+        raise SignalError(f"the waypoints span {t[-1] - t[0]:.9g} s: {span + 1:.6g} samples at {fs:g} Hz, more "
+                          f"than max_samples = {max_samples}")
+    grid = float(t[0]) + np.arange(last + 1) / fs
+    at = np.minimum(grid, t[-1])
+    derivatives = [x for x in (p, v, a) if x is not None]
+    out = np.empty((grid.size, p.shape[1]))
+    for j in range(p.shape[1]):
+        out[:, j] = BPoly.from_derivatives(t, np.stack([x[:, j] for x in derivatives], axis=1))(at)
+    method = INTERPOLATION_METHODS[len(derivatives) - 1]
+    warnings = ()
+    if method == "linear" and np.ptp(p, axis=0).max() > 0:
+        warnings = ("the waypoints give positions only, so they are interpolated linearly (as "
+                    "JointTrajectoryController does): the velocity jumps at every waypoint, and an acceleration "
+                    "term answers with a spike there; send velocities (cubic) or velocities and accelerations "
+                    "(quintic)",)
+    return ResampledWaypoints(grid, out, fs, method, warnings)
