@@ -90,12 +90,65 @@ def test_the_rank_check_gives_the_same_verdict_from_the_projections_triangle():
                 check_full_rank(M, basis, triangle=given)
 
 
-def test_a_projected_filter_refuses_a_reference_that_does_not_excite_the_model(trained_models):
-    from pgnn_ffw_ros.core.errors import SignalError
+def test_a_projected_filter_answers_a_reference_that_holds_still(trained_models):
+    """A hold spans only im M = span{1} (dr = d2r = 0) and zero spans nothing: Π₂ removes C's mean, or nothing."""
     from pgnn_ffw_ros.core.model_file import load_model
 
-    with pytest.raises(SignalError, match="zero over the whole signal"):
-        load_model(trained_models["p"])(np.zeros(500), project_network_output=True)
+    model = load_model(trained_models["p"])
+    for hold, onto in ((np.full(500, 0.3), lambda c: np.full_like(c, c.mean())), (np.zeros(500), np.zeros_like)):
+        plain = model(hold, project_network_output=False)
+        projected = model(hold, project_network_output=True)
+        np.testing.assert_array_equal(projected.f_M, plain.f_M)
+        np.testing.assert_allclose(projected.f_C, plain.f_C - onto(plain.f_C), rtol=0, atol=1e-12)
+    assert np.all(plain.f_C != 0)  # the zero reference's network output is kept, so the check above can fail
+
+
+def _range_projector(M: np.ndarray) -> np.ndarray:
+    """``U U ᵀ`` from numpy's SVD of the column-scaled ``M``: the closed form of ``Π₁`` at any rank."""
+    scale = np.linalg.norm(M, axis=0)
+    keep = scale > 0
+    if not keep.any():
+        return np.zeros((M.shape[0], M.shape[0]))
+    u, s, _ = np.linalg.svd(M[:, keep] / scale[keep], full_matrices=False)
+    u = u[:, s > s[0] * 1e-9]
+    return u @ u.T
+
+
+@pytest.mark.parametrize("rank", [0, 1, 2, 3])
+def test_the_projector_of_a_reference_spans_im_m_at_any_rank(rank):
+    from pgnn_ffw_ros.core.signals import Basis
+
+    rng = np.random.default_rng(rank)
+    n = 40
+    # Columns of norms 1, 1e2, 1e5, as r, dr, d2r: rank-deficient combinations, and a zero column.
+    M = rng.normal(size=(n, rank)) @ rng.normal(size=(rank, 4)) * np.array([1.0, 1e2, 1e5, 0.0])
+    if rank == 3:  # full rank once the zero column is gone
+        M = rng.normal(size=(n, 3)) * np.array([1.0, 1e2, 1e5])
+    projector = ModelSpaceProjector.of_reference(M, Basis.parse("r,dr,d2r,1" if rank < 3 else "r,dr,d2r"))
+    x = torch.from_numpy(rng.normal(size=n))
+    expected = x.numpy() - _range_projector(M) @ x.numpy()
+    np.testing.assert_allclose(projector.project_out_model_space(x).numpy(), expected, rtol=0, atol=1e-12)
+    assert projector.coefficients(x).shape == (1, min(rank, 3))
+
+
+def test_the_projector_of_a_full_rank_reference_is_the_projector_of_training():
+    from pgnn_ffw_ros.core.signals import Basis, regressor
+
+    t = np.arange(2000) / 1000.0
+    M = regressor(0.1 * np.sin(2 * np.pi * 0.7 * t), 1000.0, Basis())
+    a, b = ModelSpaceProjector.of_reference(M, Basis()), ModelSpaceProjector([M])
+    assert torch.equal(a.U, b.U)
+
+
+def test_collinear_columns_span_one_direction():
+    """``r`` and ``1`` on a hold are the same direction: Π₂ removes the mean once."""
+    from pgnn_ffw_ros.core.signals import Basis, regressor
+
+    basis = Basis.parse("r,1")
+    M = regressor(np.full(10, 2.0), 10.0, basis)
+    x = torch.arange(10.0, dtype=torch.float64)
+    np.testing.assert_allclose(ModelSpaceProjector.of_reference(M, basis).project_out_model_space(x).numpy(),
+                               np.arange(10.0) - 4.5, rtol=0, atol=1e-12)
 
 
 def test_an_overflowing_column_is_named_even_given_the_triangle():

@@ -28,7 +28,7 @@ from .costs import cost_spec
 from .checks import as_int
 from .errors import SignalError, TrainingConfigError
 from .projection import ModelSpaceProjector
-from .signals import (DERIVATIVE_NAMES, Basis, check_full_rank, check_sample_rate, check_signal, moving_start,
+from .signals import (DERIVATIVE_NAMES, Basis, check_sample_rate, check_signal, moving_start,
                       derivative_order, discrete_derivatives, model_output_of_derivatives, regressor_of_derivatives)
 from .timebase import check_rate
 
@@ -357,9 +357,11 @@ class FeedforwardFilter:
         OptionError
             For ``threads`` outside ``1 … MAX_THREADS``.
         SignalError
-            For another sample rate, NaN/inf samples, ``N ≤ N_θ`` samples, a
-            rank-deficient ``M(r)`` when projecting, or a non-finite output
-            (a reference or a model so large that the filter overflows).
+            For another sample rate, NaN/inf samples, ``N ≤ N_θ`` samples, or
+            a non-finite output (a reference or a model so large that the
+            filter overflows).  A reference that does not excite every basis
+            function (one that holds still) is projected onto the complement
+            of the ``im M(r)`` it spans (:meth:`ModelSpaceProjector.of_reference`).
         """
         check_threads(threads)
         if sample_rate is not None:
@@ -384,9 +386,7 @@ class FeedforwardFilter:
                                      threads=threads)
                 if self.projects(project_network_output):
                     M = regressor_of_derivatives(d, self.basis)  # only Π₂ needs the matrix itself
-                    projector = ModelSpaceProjector([M])
-                    check_full_rank(M, self.basis, triangle=projector.triangles[0])
-                    c = projector.project_out_model_space(c)
+                    c = ModelSpaceProjector.of_reference(M, self.basis).project_out_model_space(c)
             f_C = c.numpy()
         with np.errstate(over="ignore", invalid="ignore"):
             f = f_M + f_C

@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from .errors import SignalError
+from .signals import column_norms, scaled_singular_values, significant
 
 __all__ = ["ModelSpaceProjector", "orthonormal_model_basis", "thin_qr"]
 
@@ -76,6 +77,37 @@ class ModelSpaceProjector:
         self.lengths = tuple(int(u.shape[0]) for u, _ in factors)
         self._Ut = [torch.from_numpy(np.ascontiguousarray(u.T)) for u, _ in factors]
         self.triangles = [r for _, r in factors]
+
+    @classmethod
+    def of_reference(cls, M: np.ndarray, basis, *, name: str = "reference") -> "ModelSpaceProjector":
+        r"""The projections of one reference's ``im M(r)``, whatever its rank.
+
+        With full column rank this is ``ModelSpaceProjector([M])``, to the bit.
+        Otherwise ``im M`` has fewer dimensions than ``N_θ`` (a reference that
+        holds still leaves ``dr`` and ``d2r`` zero), and ``U₁`` must span just
+        those: a column that is zero over the whole reference adds none, and of
+        the others' column-scaled triangle ``R D = U_R S Vᵀ`` the left singular
+        vectors whose singular values are not zero
+        (:func:`~pgnn_ffw_ros.core.signals.significant`, the rank check's
+        threshold) give ``U₁ = Q U_R[:, :k]``.  So ``Π₂ = I − U₁U₁ᵀ`` is still the
+        projection onto the orthogonal complement of ``im M(r)`` (Lemma 1), and
+        ``Π₂ = I`` when ``M(r) = 0``.  Training still needs full rank
+        (Assumption 3): it is what makes θ unique, not what defines ``Π₂``.
+
+        Raises :class:`SignalError` for a column too large to square and sum.
+        """
+        scale = column_norms(M, basis, name=name)
+        projector = cls([M])
+        triangle = projector.triangles[0]
+        excited = scale > 0
+        if excited.all() and significant(scaled_singular_values(triangle, scale, name=name), M.shape)[-1]:
+            return projector
+        u_r = np.empty((triangle.shape[0], 0))
+        if excited.any():
+            u_r, s, _ = scaled_singular_values(triangle[:, excited], scale[excited], name=name, compute_uv=True)
+            u_r = u_r[:, significant(s, M.shape)]
+        projector._Ut = [torch.from_numpy(np.ascontiguousarray(u_r.T @ projector._Ut[0].numpy()))]
+        return projector
 
     @property
     def U(self) -> torch.Tensor:

@@ -281,6 +281,35 @@ def regressor(reference, sample_rate: float, basis: "Basis | Sequence[str] | str
     return M
 
 
+#: A column-scaled singular value of ``M`` at most this many ``max(N, N_θ)·eps`` of the largest counts as zero.
+RANK_TOLERANCE = 1e3
+
+
+def column_norms(M: np.ndarray, basis: Basis, *, name: str = "reference") -> np.ndarray:
+    """The norm of each column of ``M``; :class:`SignalError` naming a column too large to square and sum."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        scale = np.linalg.norm(M, axis=0)
+    if not np.all(np.isfinite(scale)):
+        i = int(np.flatnonzero(~np.isfinite(scale))[0])
+        raise SignalError(f"{name}: basis function {basis.names[i]!r} overflows (its values are too large to "
+                          "square and sum); rescale the signal")
+    return scale
+
+
+def scaled_singular_values(triangle: np.ndarray, scale: np.ndarray, *, name: str = "reference",
+                           compute_uv: bool = False):
+    """The singular values of ``R D`` (``D`` = 1/``scale``), with its left singular vectors if ``compute_uv``."""
+    try:
+        return np.linalg.svd(np.asarray(triangle) / scale, full_matrices=False, compute_uv=compute_uv)
+    except np.linalg.LinAlgError:
+        raise SignalError(f"{name}: the singular values of M(r) could not be computed") from None
+
+
+def significant(s: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """Which singular values ``s`` (largest first) of a column-scaled ``N×N_θ`` matrix are not zero."""
+    return s > s[0] * max(shape) * np.finfo(float).eps * RANK_TOLERANCE if s.size else s > 0
+
+
 def check_full_rank(M: np.ndarray, basis: Basis, *, name: str = "reference", triangle=None) -> None:
     """Raise :class:`SignalError` unless ``M`` (N×N_θ) has ``N > N_θ`` and full column rank.
 
@@ -295,24 +324,15 @@ def check_full_rank(M: np.ndarray, basis: Basis, *, name: str = "reference", tri
         raise SignalError(f"{name}: {n} samples, but the basis {list(basis.names)} needs more than {p}")
     # Column scaling first: derivatives differ by orders of f_s, which would
     # make an absolute singular-value threshold meaningless.
-    with np.errstate(over="ignore", invalid="ignore"):
-        scale = np.linalg.norm(M, axis=0)
-    if not np.all(np.isfinite(scale)):
-        i = int(np.flatnonzero(~np.isfinite(scale))[0])
-        raise SignalError(f"{name}: basis function {basis.names[i]!r} overflows (its values are too large to "
-                          "square and sum); rescale the signal")
+    scale = column_norms(M, basis, name=name)
     zero = np.flatnonzero(scale == 0.0)
     if zero.size:
         raise SignalError(
             f"{name}: basis function {basis.names[zero[0]]!r} is zero over the whole signal, "
             "so M(r) is rank deficient (Assumption 3); the reference does not excite it"
         )
-    try:
-        r = np.linalg.qr(M, mode="r") if triangle is None else np.asarray(triangle)
-        s = np.linalg.svd(r / scale, compute_uv=False)
-    except np.linalg.LinAlgError:
-        raise SignalError(f"{name}: the singular values of M(r) could not be computed") from None
-    if s[-1] <= s[0] * max(n, p) * np.finfo(float).eps * 1e3:
+    s = scaled_singular_values(np.linalg.qr(M, mode="r") if triangle is None else triangle, scale, name=name)
+    if not significant(s, M.shape)[-1]:
         raise SignalError(
             f"{name}: M(r) is rank deficient for basis {list(basis.names)} "
             f"(condition number {s[0] / max(s[-1], 1e-300):.3g}); the reference is not persistently exciting"
