@@ -56,7 +56,7 @@ def _values(values, name: str, shape: tuple[int, int], where) -> np.ndarray | No
         a = np.asarray(values, dtype=np.float64)
     except (TypeError, ValueError, OverflowError):
         raise SignalError(f"{name}: values are not numbers") from None
-    if a.ndim == 1 and len(shape) == 2 and shape[1] == 1:
+    if a.ndim == 1 and shape[1] == 1:
         a = a[:, None]
     if a.size == 0:
         return None
