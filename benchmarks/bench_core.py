@@ -12,7 +12,10 @@
   filter of this model class must build;
 * one evaluation of the J_P training objective (forward and backward) on the
   paper's dataset: the shipped feature-major network against a batch-major
-  ``torch.nn.Sequential`` of the same weights.
+  ``torch.nn.Sequential`` of the same weights;
+* a planner's waypoints (7–113 ms apart, quintic) sampled at 1 kHz by
+  ``resample_waypoints``, against scipy's ``BPoly.from_derivatives`` joint by
+  joint on the same samples.
 """
 
 from __future__ import annotations
@@ -75,6 +78,31 @@ def _peak_bytes(model_path: Path, n: int) -> int:
     return int(out.stdout.split()[-1])
 
 
+def _waypoint_rows(repeat: int, smoke: bool) -> list[list[str]]:
+    from scipy.interpolate import BPoly
+
+    from pgnn_ffw_ros.core.waypoints import resample_waypoints
+
+    rows = []
+    for n in (100,) if smoke else (100, 1000):
+        rng = np.random.default_rng(n)
+        t = np.concatenate([[0.0], np.cumsum(rng.uniform(0.007, 0.113, n - 1))])
+        p, v, a = rng.normal(size=(3, n, 6))
+        for joints in (1, 6):
+            def ours():
+                return resample_waypoints(t, p[:, :joints], velocities=v[:, :joints], accelerations=a[:, :joints],
+                                          sample_rate=1000.0)
+            grid = ours().time
+
+            def scipy_per_joint():
+                return [BPoly.from_derivatives(t, np.stack([p[:, j], v[:, j], a[:, j]], axis=1))(np.minimum(
+                    grid, t[-1])) for j in range(joints)]
+            t_ours, t_scipy = _best(ours, 5 * repeat), _best(scipy_per_joint, repeat)
+            rows.append([f"{n:,}", str(joints), f"{grid.size:,}", f"{t_ours * 1e3:.2f}", f"{t_scipy * 1e3:.1f}",
+                         f"{t_scipy / t_ours:.0f}×"])
+    return rows
+
+
 def main(argv=None) -> list[Target]:
     args = parser(__doc__).parse_args(argv)
     import torch
@@ -119,6 +147,9 @@ def main(argv=None) -> list[Target]:
     print(table(["J_P forward + backward", "samples", "ms"],
                 [["feature-major (shipped)", f"{data.n_samples:,}", f"{t_feature * 1e3:.2f}"],
                  ["batch-major nn.Sequential", f"{data.n_samples:,}", f"{t_batch * 1e3:.2f}"]]))
+    print()
+    print(table(["waypoints (quintic)", "joints", "samples at 1 kHz", "resample_waypoints [ms]",
+                 "BPoly.from_derivatives per joint [ms]", "ratio"], _waypoint_rows(repeat, args.smoke)))
     workdir.cleanup()
     small, large = sizes[-2], sizes[-1]
     return [Target(f"filter memory linear in N (bytes per sample at {large:,} within 1.5× of {small:,})",

@@ -92,3 +92,19 @@ def test_bad_waypoints_are_refused_naming_the_cause(change, message):
 def test_the_sample_limit_allows_exactly_max_samples():
     out = resample_waypoints([0.0, 1.999], [0.0, 1.0], sample_rate=FS, max_samples=2000)
     assert out.time.size == 2000
+
+
+@pytest.mark.parametrize("given", [0, 1, 2])
+def test_the_coefficients_are_scipy_s_from_derivatives_segment_by_segment(given):
+    """scipy builds the same Hermite segments one at a time: random waypoints, three joints, 1e-12."""
+    from scipy.interpolate import BPoly
+
+    rng = np.random.default_rng(given)
+    t = _irregular_times(30, seed=given)
+    p, v, a = (rng.normal(size=(30, 3)) for _ in range(3))
+    out = resample_waypoints(t, p, sample_rate=FS, velocities=v if given else None,
+                             accelerations=a if given == 2 else None)
+    inside = out.time <= t[-1]
+    for j in range(3):
+        oracle = BPoly.from_derivatives(t, np.stack([p[:, j], v[:, j], a[:, j]], axis=1)[:, :given + 1])
+        np.testing.assert_allclose(out.positions[inside, j], oracle(out.time[inside]), rtol=0, atol=1e-12)

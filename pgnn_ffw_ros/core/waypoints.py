@@ -24,7 +24,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import BPoly
+from scipy.interpolate import BPoly, PPoly
 
 from .checks import DEFAULT_MAX_SAMPLES, finite_array
 from .errors import SignalError
@@ -63,6 +63,34 @@ def _values(values, name: str, shape: tuple[int, int], where) -> np.ndarray | No
     if a.shape != shape:
         raise SignalError(f"{name} has shape {a.shape}; {shape[0]} waypoints × {shape[1]} joint(s) expected")
     return finite_array(a, name, ndim=2, error=SignalError, where=where)
+
+
+def bernstein_coefficients(h: np.ndarray, p: np.ndarray, v: np.ndarray | None = None,
+                           a: np.ndarray | None = None) -> np.ndarray:
+    r"""The Bernstein coefficients of each segment's Hermite polynomial, all segments and joints at once.
+
+    On ``[t_i, t_i + h_i]`` with ``s = (t − t_i)/h_i``, a degree-``n`` Bernstein
+    polynomial ``Σ b_k C(n,k) s^k (1−s)^(n−k)`` has ``B'(0) = n (b_1 − b_0)`` and
+    ``B''(0) = n (n−1) (b_2 − 2 b_1 + b_0)``, and likewise at ``s = 1``; matching
+    ``p``, ``v h`` and ``a h²`` at both ends gives
+
+    * linear: ``p_i, p_{i+1}``;
+    * cubic: ``p_i, p_i + v_i h/3, p_{i+1} − v_{i+1} h/3, p_{i+1}``;
+    * quintic: ``p_i, p_i + v_i h/5, p_i + 2 v_i h/5 + a_i h²/20,
+      p_{i+1} − 2 v_{i+1} h/5 + a_{i+1} h²/20, p_{i+1} − v_{i+1} h/5, p_{i+1}``.
+
+    These are the coefficients scipy's ``BPoly.from_derivatives`` builds one
+    segment and one joint at a time in Python; here they are numpy expressions
+    over every segment and joint.  Shape ``(n + 1, segments, joints)``.
+    """
+    p0, p1 = p[:-1], p[1:]
+    if v is None:
+        return np.stack([p0, p1])
+    v0, v1 = v[:-1] * h, v[1:] * h
+    if a is None:
+        return np.stack([p0, p0 + v0 / 3, p1 - v1 / 3, p1])
+    a0, a1 = a[:-1] * h * h, a[1:] * h * h
+    return np.stack([p0, p0 + v0 / 5, p0 + 2 * v0 / 5 + a0 / 20, p1 - 2 * v1 / 5 + a1 / 20, p1 - v1 / 5, p1])
 
 
 def resample_waypoints(time, positions, *, sample_rate: float, velocities=None, accelerations=None,
@@ -133,11 +161,9 @@ def resample_waypoints(time, positions, *, sample_rate: float, velocities=None, 
                           f"than max_samples = {max_samples}")
     grid = float(t[0]) + np.arange(last + 1) / fs
     at = np.minimum(grid, t[-1])
-    derivatives = [x for x in (p, v, a) if x is not None]
-    out = np.empty((grid.size, p.shape[1]))
-    for j in range(p.shape[1]):
-        out[:, j] = BPoly.from_derivatives(t, np.stack([x[:, j] for x in derivatives], axis=1))(at)
-    method = INTERPOLATION_METHODS[len(derivatives) - 1]
+    method = INTERPOLATION_METHODS[sum(x is not None for x in (v, a))]
+    # scipy's power-basis evaluation (Horner) is 10 times faster than its Bernstein one.
+    out = PPoly.from_bernstein_basis(BPoly(bernstein_coefficients(np.diff(t)[:, None], p, v, a), t))(at)
     warnings = ()
     if method == "linear" and np.ptp(p, axis=0).max() > 0:
         warnings = ("the waypoints give positions only, so they are interpolated linearly (as "
