@@ -101,6 +101,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", required=True, type=Path)
     p.add_argument("--reference", required=True, type=Path)
     p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--resample-waypoints", action="store_true",
+                   help="a reference not uniform at the model's rate is taken as waypoints (optional columns dr, "
+                        "d2r: their velocities and accelerations) and sampled at it on JointTrajectoryController's "
+                        "spline, as feedforward_node's resample_waypoints; the output is on that grid")
     p.add_argument("--project-network-output", choices=PROJECTION_CHOICES, default=DEFAULT_PROJECTION,
                    help="apply Π₂ to the network output; auto follows the model (a pinf model is always "
                         f"projected; default {DEFAULT_PROJECTION}, as feedforward_node)")
@@ -190,7 +194,12 @@ def _cmd_train(args) -> int:
 
 def _cmd_predict(args) -> int:
     model = load_model(args.model)
-    refs = read_reference_csv(args.reference)
+    refs = read_reference_csv(args.reference, sample_rate=model.sample_rate if args.resample_waypoints else None)
+    for tid, how in refs.preprocessing["resampled"].items():
+        print(f"pgnn-ffw: {args.reference}: trajectory {tid!r}: {how['waypoints']} waypoints, {how['method']}, "
+              f"sampled at {model.sample_rate:g} Hz", file=sys.stderr)
+        for warning in how["warnings"]:
+            print(f"pgnn-ffw: warning: {args.reference}: trajectory {tid!r}: {warning}", file=sys.stderr)
     with_id = refs.preprocessing.get("has_trajectory_id", False)
     rows = []
     for tr, out in predict_dataset(model, refs, project_network_output=args.project_network_output):

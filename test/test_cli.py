@@ -100,6 +100,36 @@ def test_train_json_and_predict_columns(workdir, capsys):
     assert "pgnn-ffw: warning:" in err and "does not start at rest" in err and "start the reference at rest" in err
 
 
+def test_predict_samples_waypoints_as_feedforward_node_does(workdir, capsys):
+    """Waypoints with velocities (cubic) in a CSV: refused by default, sampled at f_s with the flag."""
+    from pgnn_ffw_ros.core.waypoints import resample_waypoints
+
+    _train(workdir, capsys, "--cost", "model", out="w.safetensors")
+    model = load_model(workdir / "w.safetensors")
+    tr = read_dataset(workdir / "data.csv").trajectories[0]
+    index = np.unique(np.r_[0, np.random.default_rng(0).choice(len(tr), 12), len(tr) - 1])
+    dr = discrete_derivatives(tr.r, model.sample_rate, 1)[1]
+    ref = workdir / "waypoints.csv"
+    with open(ref, "w") as fh:
+        fh.write("t,r,dr\n" + "".join(f"{float(tr.t[i])!r},{float(tr.r[i])!r},{float(dr[i])!r}\n" for i in index))
+    args = ["predict", "--model", str(workdir / "w.safetensors"), "--reference", str(ref),
+            "--out", str(workdir / "wpred.csv")]
+    assert main(args) == 1  # a bad input file
+    assert "not uniform" in capsys.readouterr().err
+    assert main(args + ["--resample-waypoints"]) == 0
+    assert f"{index.size} waypoints, cubic, sampled at {model.sample_rate:g} Hz" in capsys.readouterr().err
+    with open(workdir / "wpred.csv") as fh:
+        data = np.array([[float(x) for x in row] for row in list(csv.reader(fh))[1:]])
+    expected = resample_waypoints(tr.t[index], tr.r[index], velocities=dr[index], sample_rate=model.sample_rate)
+    np.testing.assert_allclose(data[:, 0], expected.time, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(data[:, 1], model(expected.positions[:, 0]).f, rtol=0, atol=1e-12)
+    with open(ref, "w") as fh:  # positions only: linear, and the warning says why that spikes
+        fh.write("t,r\n" + "".join(f"{float(tr.t[i])!r},{float(tr.r[i])!r}\n" for i in index))
+    assert main(args + ["--resample-waypoints"]) == 0
+    err = capsys.readouterr().err
+    assert "linear, sampled at" in err and "pgnn-ffw: warning:" in err and "interpolated linearly" in err
+
+
 def test_train_with_a_held_theta(workdir, capsys):
     summary = _train(workdir, capsys, "--cost", "ls", "--fixed-theta", "0,1,5", out="held.safetensors")
     assert summary["theta"] == {"r": 0.0, "dr": 1.0, "d2r": 5.0} and summary["fixed_theta"] == [0.0, 1.0, 5.0]

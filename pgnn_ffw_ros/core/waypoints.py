@@ -29,9 +29,10 @@ from scipy.interpolate import BPoly, PPoly
 from .checks import DEFAULT_MAX_SAMPLES, finite_array
 from .errors import SignalError
 from .signals import check_sample_rate
-from .timebase import NANOSECOND, UNIFORM_RTOL
+from .timebase import NANOSECOND, UNIFORM_RTOL, rates_match, uniform_sample_rate
 
-__all__ = ["INTERPOLATION_METHODS", "ResampledWaypoints", "resample_waypoints"]
+__all__ = ["INTERPOLATION_METHODS", "ResampledWaypoints", "bernstein_coefficients", "resample_waypoints",
+           "resample_unless_sampled"]
 
 #: The interpolation used, by how many of positions, velocities and accelerations are given.
 INTERPOLATION_METHODS = ("linear", "cubic", "quintic")
@@ -171,3 +172,22 @@ def resample_waypoints(time, positions, *, sample_rate: float, velocities=None, 
                     "term answers with a spike there; send velocities (cubic) or velocities and accelerations "
                     "(quintic)",)
     return ResampledWaypoints(grid, out, fs, method, warnings)
+
+
+def resample_unless_sampled(time, positions, *, sample_rate: float, velocities=None, accelerations=None,
+                            max_samples: int = DEFAULT_MAX_SAMPLES, joint_names=None,
+                            resolution: float | None = None) -> ResampledWaypoints | None:
+    """``None`` if ``time`` is already uniform at ``sample_rate``, else :func:`resample_waypoints`.
+
+    ``resolution`` is that of the time stamps
+    (:func:`~pgnn_ffw_ros.core.timebase.uniform_sample_rate`).  A reference
+    that is already the samples is left to the bit.
+    """
+    try:
+        fs = uniform_sample_rate(time, name="waypoint times", resolution=resolution, error=SignalError)
+    except SignalError:
+        fs = None
+    if fs is not None and rates_match(fs, sample_rate):
+        return None
+    return resample_waypoints(time, positions, sample_rate=sample_rate, velocities=velocities,
+                              accelerations=accelerations, max_samples=max_samples, joint_names=joint_names)

@@ -27,8 +27,8 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ..core.checks import DEFAULT_MAX_SAMPLES, finite_array
 from ..core.errors import SignalError
-from ..core.timebase import NANOSECOND, nanoseconds_to_sec_nanosec, rates_match, uniform_sample_rate
-from ..core.waypoints import ResampledWaypoints, resample_waypoints
+from ..core.timebase import NANOSECOND, nanoseconds_to_sec_nanosec, uniform_sample_rate
+from ..core.waypoints import ResampledWaypoints, resample_unless_sampled
 from .trajectory_codec import FIELDS, CodecError, DecodedTrajectory
 
 __all__ = [
@@ -136,22 +136,15 @@ def waypoint_values(d: DecodedTrajectory, *, sample_rate: float,
     (:func:`~pgnn_ffw_ros.core.waypoints.resample_waypoints`, with the
     velocities and accelerations it gives), which is returned too.
     """
-    names = list(d.joint_names)
     positions = _joint_values(d, "positions", max_samples)
     t = d.time_from_start
-    try:
-        fs = uniform_sample_rate(t, name="time_from_start", resolution=2 * NANOSECOND, error=MessageError)
-    except MessageError:
-        fs = None
-    if fs is not None and rates_match(fs, sample_rate):
+    derivatives = {f: _joint_values(d, f, max_samples) for f in ("velocities", "accelerations")
+                   if getattr(d, f).shape[1]}
+    resampled = resample_unless_sampled(t, positions, sample_rate=sample_rate, joint_names=list(d.joint_names),
+                                        max_samples=DEFAULT_MAX_SAMPLES if max_samples is None else max_samples,
+                                        resolution=2 * NANOSECOND, **derivatives)
+    if resampled is None:
         return t, positions, None
-    derivatives = {}
-    for field in ("velocities", "accelerations"):
-        if getattr(d, field).shape[1]:
-            derivatives[field] = _joint_values(d, field, max_samples)
-    resampled = resample_waypoints(t, positions, sample_rate=sample_rate, joint_names=names,
-                                   max_samples=DEFAULT_MAX_SAMPLES if max_samples is None else max_samples,
-                                   **derivatives)
     return resampled.time, resampled.positions, resampled
 
 

@@ -24,16 +24,20 @@ from typing import Sequence
 
 import numpy as np
 
-from ..errors import DatasetError, OptionError
+from ..errors import DatasetError, OptionError, SignalError
 from ..files import atomic_write
 from .dataset import Dataset, Trajectory
+from ..waypoints import resample_unless_sampled
 from .validation import assemble
 
 __all__ = ["read_csv_dataset", "read_reference_csv", "write_csv_dataset", "write_reference_csv", "parse_columns",
            "ROLES"]
 
-#: The roles a column can play, and their default names.
-ROLES = ("trajectory_id", "t", "r", "f")
+#: The roles a column can play, and their default names.  ``dr`` and ``d2r`` are a reference file's
+#: optional waypoint velocities and accelerations (``read_reference_csv`` with ``sample_rate``).
+ROLES = ("trajectory_id", "t", "r", "f", "dr", "d2r")
+_DATASET_ROLES = ("trajectory_id", "t", "r", "f")
+_NUMERIC = ("t", "r", "f", "dr", "d2r")
 _CHUNK = 100_000
 # Bytes per block of the id scan, and the longest id it compares as bytes.
 _BLOCK = 1 << 22
@@ -211,7 +215,7 @@ def _id_runs_by_line(path: Path, id_col: int | None, n_columns: int) -> list[tup
 
 
 def _fast_table(path: Path, header, index, roles) -> _Table | None:
-    numeric = [r for r in ("t", "r", "f") if r in index]
+    numeric = [r for r in _NUMERIC if r in index]
     try:
         runs = _id_runs(path, index.get("trajectory_id"), len(header))
         if runs is None:
@@ -239,7 +243,7 @@ def _number_error(path: Path, column: str, values, lines) -> DatasetError:
 
 def _slow_table(path: Path, header, index, roles) -> _Table:
     """Row by row with the csv module, in chunks: exact messages for every kind of bad row."""
-    numeric = [r for r in ("t", "r", "f") if r in index]
+    numeric = [r for r in _NUMERIC if r in index]
     parts = {r: [] for r in numeric}
     lines_all, runs = [], []
     current, start, k = None, 0, 0
@@ -301,44 +305,70 @@ def _read_table(path: Path, roles: dict[str, str], required: Sequence[str]) -> t
     return table, index
 
 
-def _trajectories(path: Path, table: _Table, need_f: bool) -> tuple[list[Trajectory], dict]:
-    """Group the rows into trajectories by id, in order of first appearance."""
+def _trajectories(path: Path, table: _Table, need_f: bool) -> tuple[list[Trajectory], dict, dict]:
+    """Group the rows into trajectories by id, in order of first appearance; also their ``dr``, ``d2r``."""
     order: dict[str, list[tuple[int, int]]] = {}
     for tid, a, b in table.runs:
         order.setdefault(tid, []).append((a, b))
-    trajs, row_of = [], {}
+    trajs, row_of, derivatives = [], {}, {}
     for tid, spans in order.items():
         idx = np.concatenate([np.arange(a, b) for a, b in spans]) if len(spans) > 1 else None
         pick = (lambda x, a=spans[0][0], b=spans[0][1]: x[a:b]) if idx is None else (lambda x, idx=idx: x[idx])
         f = pick(table.numbers["f"]) if need_f else None
         trajs.append(Trajectory(tid, pick(table.numbers["t"]), pick(table.numbers["r"]), f))
+        derivatives[tid] = {role: pick(table.numbers[role]) for role in ("dr", "d2r") if role in table.numbers}
         rows = idx if idx is not None else np.arange(spans[0][0], spans[0][1])
         line_of = (lambda i, rows=rows: f"row {int(rows[i]) + 2}") if table.lines is None else \
             (lambda i, rows=rows, lines=table.lines: f"row {int(lines[rows[i]])}")
         row_of[tid] = line_of
-    return trajs, row_of
+    return trajs, row_of, derivatives
 
 
 def read_csv_dataset(path: "str | os.PathLike", *, columns: str | None = None) -> Dataset:
     """Read and validate a CSV dataset (``trajectory_id,t,r,f`` unless ``columns`` says otherwise)."""
     path = Path(path)
-    roles = parse_columns(columns)
+    roles = {k: v for k, v in parse_columns(columns).items() if k in _DATASET_ROLES}
     table, index = _read_table(path, roles, ("t", "r", "f"))
-    trajs, row_of = _trajectories(path, table, need_f=True)
+    trajs, row_of, _ = _trajectories(path, table, need_f=True)
     return assemble(trajs, source=str(path), row_of=row_of, need_input=True)
 
 
-def read_reference_csv(path: "str | os.PathLike", *, columns: str | None = None) -> Dataset:
+def read_reference_csv(path: "str | os.PathLike", *, columns: str | None = None,
+                       sample_rate: float | None = None) -> Dataset:
     """Read references to run the filter on: a CSV with ``t,r`` and optionally ``trajectory_id``.
+
+    With ``sample_rate``, a trajectory that is not uniform at it is taken as
+    waypoints, with the optional columns ``dr`` and ``d2r`` as their velocities
+    and accelerations, and sampled at it on the spline JointTrajectoryController
+    runs (:func:`~pgnn_ffw_ros.core.waypoints.resample_waypoints`).  What was
+    resampled is in ``preprocessing["resampled"]``: per trajectory, the number
+    of waypoints, the method and the warnings.
 
     Returns a :class:`Dataset` whose trajectories have ``f = None``.
     """
     path = Path(path)
     roles = parse_columns(columns)
+    if sample_rate is None:
+        roles = {k: v for k, v in roles.items() if k in _DATASET_ROLES}
     table, index = _read_table(path, roles, ("t", "r"))
-    trajs, row_of = _trajectories(path, table, need_f=False)
+    trajs, row_of, derivatives = _trajectories(path, table, need_f=False)
+    resampled = {}
+    if sample_rate is not None:
+        for k, tr in enumerate(trajs):
+            given = derivatives[tr.trajectory_id]
+            try:
+                w = resample_unless_sampled(tr.t, tr.r, sample_rate=sample_rate, velocities=given.get("dr"),
+                                            accelerations=given.get("d2r"))
+            except SignalError as exc:
+                raise DatasetError(f"{path}: trajectory {tr.trajectory_id!r}: {exc}") from None
+            if w is not None:
+                trajs[k] = Trajectory(tr.trajectory_id, w.time, w.positions[:, 0], None)
+                row_of.pop(tr.trajectory_id, None)  # its samples are no longer the file's rows
+                resampled[tr.trajectory_id] = {"waypoints": tr.t.size, "method": w.method,
+                                               "warnings": list(w.warnings)}
     ds = assemble(trajs, source=str(path), row_of=row_of, need_input=False)
     ds.preprocessing["has_trajectory_id"] = "trajectory_id" in index
+    ds.preprocessing["resampled"] = resampled
     return ds
 
 
