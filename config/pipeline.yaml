@@ -12,6 +12,7 @@ feedforward_node:
     model_path: ""                  # none yet: the trainer announces one on model_updated
     joint_names: [""]               # or one model per joint, with model_paths
     model_paths: [""]
+    unmodelled_joints: [""]         # joints answered with effort 0: the rest of a controller's group
     project_network_output: "auto"  # Π₂(r) on the network output as the model recommends: auto | true | false
     stream_rate_hz: 0.0             # > 0: also play setpoints on 'commands'
     stream_busy_wait: false         # spin between ticks: no wake-up latency, one core while streaming

@@ -337,6 +337,42 @@ def test_multi_joint_models(ros, trained_models):
     np.testing.assert_allclose(effort[:, 1], load_model(trained_models["model"])(0.5 * r).f, atol=1e-12)
 
 
+def test_unmodelled_joints_are_answered_with_zero_effort_and_unknown_ones_refused(ros, trained_models):
+    """An arm's group with a model for one joint: the others get no feedforward, by name, not by accident."""
+    ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"]),
+                                              "unmodelled_joints": ["wrist", "gripper"]})
+    strict = ros.add(FeedforwardNode, name="ff_strict", parameters={"model_path": str(trained_models["model"])})
+    pub = ros.node("tester").create_publisher(JointTrajectory, "reference", 10)
+    out = Collector(ros, JointTrajectory, "feedforward")
+    diags = Collector(ros, DiagnosticArray, "/diagnostics")
+    ros.wait_for_subscribers(pub, 2)
+    _, r = reference(SIMILAR)
+    header = Header()
+    header.stamp.sec = 8
+    three = np.stack([0.3 * r, r, -r], axis=1)
+    pub.publish(array_to_trajectory(header, ["wrist", "x", "gripper"], np.arange(r.size) / 1000.0, positions=three))
+    ros.spin_until(lambda: len(out.msgs) == 1 and diags.statuses("ff_strict", DiagnosticStatus.ERROR), 20,
+                   "the answer and the strict node's refusal")
+    _, effort, _ = trajectory_to_array(out.msgs[0], field="effort")
+    assert np.all(effort[:, [0, 2]] == 0.0)
+    np.testing.assert_allclose(effort[:, 1], load_model(trained_models["model"])(r).f, rtol=0, atol=1e-12)
+    _, velocity, _ = trajectory_to_array(out.msgs[0], field="velocities")
+    np.testing.assert_array_equal(velocity[:, 0], discrete_derivatives(0.3 * r, 1000.0, 1)[1])
+    (refusal,) = [s.message for s in diags.statuses("ff_strict", DiagnosticStatus.ERROR)]
+    assert "serves one joint, the reference has 3" in refusal
+    assert ff.counts["answered"] == 1 and strict.counts["rejected"] == 1
+    with pytest.raises(MessageError, match="every joint of the reference is in unmodelled_joints"):
+        ff.compute(["wrist"], r[:, None], 1000.0)
+
+
+def test_a_joint_both_modelled_and_unmodelled_is_refused():
+    from pgnn_ffw_ros.core.errors import OptionError
+    from pgnn_ffw_ros.nodes.feedforward_node import FeedforwardParameters
+
+    with pytest.raises(OptionError, match=r"joints \['x'\] are in both"):
+        FeedforwardParameters(joint_names=("x", "y"), model_paths=("a", "b"), unmodelled_joints=("x", "z"))
+
+
 @pytest.mark.parametrize("busy_wait", [False, True])
 def test_streaming_plays_every_setpoint_in_order(ros, trained_models, busy_wait):
     ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"]), "stream_rate_hz": 500.0,

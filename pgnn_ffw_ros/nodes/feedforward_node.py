@@ -77,6 +77,9 @@ class FeedforwardParameters:
     model_path: str | None = option(None, "model file for a single joint (any joint name is accepted)", "text", off="")
     joint_names: tuple[str, ...] = option((), "joints, one model each (with model_paths)", "texts")
     model_paths: tuple[str, ...] = option((), "one model file per entry of joint_names", "texts")
+    unmodelled_joints: tuple[str, ...] = option((), "joints without a model, answered with effort 0 (no "
+                                                    "feedforward): the other joints of a controller's group",
+                                                "texts")
     project_network_output: str = option(DEFAULT_PROJECTION, "apply Π₂(r) to the network output; auto follows the "
                                                              "model (a J_P,∞ model is always projected)",
                                          "choice", choices=PROJECTION_CHOICES)
@@ -109,6 +112,9 @@ class FeedforwardParameters:
                               f"{len(self.model_paths)}", option="joint_names")
         if len(set(self.joint_names)) != len(self.joint_names):
             raise OptionError(f"joint_names repeat: {list(self.joint_names)}", option="joint_names")
+        if both := sorted(set(self.joint_names) & set(self.unmodelled_joints)):
+            raise OptionError(f"joints {both} are in both joint_names and unmodelled_joints",
+                              option="unmodelled_joints")
 
     @property
     def wanted(self) -> dict[str, str]:
@@ -236,31 +242,36 @@ class FeedforwardNode(Node):
 
     # ------------------------------------------------------------ computing
     def _models_for(self, joint_names) -> list:
-        """The model of each joint, in order; :class:`MessageError` if one has none."""
+        """The model of each joint in order (``None``: unmodelled); :class:`MessageError` if one has none."""
         with self._lock:
             single, models, configured = "*" in self._models, dict(self._models), sorted(self._paths)
         if not models:
             raise MessageError("no model is loaded")
-        if single and len(joint_names) != 1:
-            raise MessageError(f"model_path serves one joint, the reference has {len(joint_names)}: "
-                               f"{list(joint_names)[:8]}")
+        unmodelled = set(self.params.unmodelled_joints)
+        modelled = [j for j in joint_names if j not in unmodelled]
+        if not modelled:
+            raise MessageError(f"every joint of the reference is in unmodelled_joints: {list(joint_names)[:8]}")
+        if single and len(modelled) != 1:
+            besides = " besides unmodelled_joints" if unmodelled else ""
+            raise MessageError(f"model_path serves one joint, the reference has {len(modelled)}{besides}: "
+                               f"{modelled[:8]}")
         chosen = []
         for joint in joint_names:
-            model = models.get("*") or models.get(joint)
-            if model is None:
-                raise MessageError(f"no model for joint {joint!r}; configured joints are {configured}")
+            model = None if joint in unmodelled else models.get("*") or models.get(joint)
+            if model is None and joint not in unmodelled:
+                raise MessageError(f"no model for joint {joint!r}; configured joints are {configured} (a joint "
+                                   "to answer with effort 0 goes in unmodelled_joints)")
             chosen.append(model)
         return chosen
 
     def _sample_rate_for(self, joint_names) -> float:
         """The one ``f_s`` of the joints' models: a trajectory has one time grid."""
-        models = self._models_for(joint_names)
-        rates = [m.sample_rate for m in models]
-        if not all(rates_match(x, rates[0]) for x in rates):
-            listed = ", ".join(f"{j!r}: {x:g} Hz" for j, x in zip(joint_names, rates))
+        pairs = [(j, m.sample_rate) for j, m in zip(joint_names, self._models_for(joint_names)) if m is not None]
+        if not all(rates_match(x, pairs[0][1]) for _, x in pairs):
+            listed = ", ".join(f"{j!r}: {x:g} Hz" for j, x in pairs)
             raise MessageError(f"the joints' models are sampled at different rates ({listed}); one trajectory "
                                "cannot be resampled for all of them")
-        return rates[0]
+        return pairs[0][1]
 
     def compute(self, joint_names, r: np.ndarray, sample_rate: float | None, source: str = "reference"):
         """``(f, f_M, f_C)`` (samples × joints) for references ``r`` (samples × joints).
@@ -269,8 +280,10 @@ class FeedforwardNode(Node):
         """
         models = self._models_for(joint_names)
         project = self.params.project_network_output
-        f, f_m, f_c = (np.empty_like(r) for _ in range(3))
+        f, f_m, f_c = (np.zeros_like(r) for _ in range(3))
         for j, (joint, model) in enumerate(zip(joint_names, models)):
+            if model is None:
+                continue  # unmodelled: no feedforward
             try:
                 out = model(r[:, j], sample_rate=sample_rate, project_network_output=project,
                             threads=self.params.compute_threads)
