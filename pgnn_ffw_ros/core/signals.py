@@ -331,7 +331,12 @@ def check_full_rank(M: np.ndarray, basis: Basis, *, name: str = "reference", tri
             f"{name}: basis function {basis.names[zero[0]]!r} is zero over the whole signal, "
             "so M(r) is rank deficient (Assumption 3); the reference does not excite it"
         )
-    s = scaled_singular_values(np.linalg.qr(M, mode="r") if triangle is None else triangle, scale, name=name)
+    if triangle is None:
+        try:
+            triangle = np.linalg.qr(M, mode="r")
+        except np.linalg.LinAlgError:
+            raise SignalError(f"{name}: the singular values of M(r) could not be computed") from None
+    s = scaled_singular_values(triangle, scale, name=name)
     if not significant(s, M.shape)[-1]:
         raise SignalError(
             f"{name}: M(r) is rank deficient for basis {list(basis.names)} "

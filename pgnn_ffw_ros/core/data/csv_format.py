@@ -26,8 +26,8 @@ import numpy as np
 
 from ..errors import DatasetError, OptionError, SignalError
 from ..files import atomic_write
-from .dataset import Dataset, Trajectory
 from ..waypoints import resample_unless_sampled
+from .dataset import Dataset, Trajectory
 from .validation import assemble
 
 __all__ = ["read_csv_dataset", "read_reference_csv", "write_csv_dataset", "write_reference_csv", "parse_columns",
