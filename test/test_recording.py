@@ -72,6 +72,36 @@ def _dropped(tmp_path, machine, drop, name):
     return tmp_path / name
 
 
+def test_a_message_logged_twice_is_left_out_counted_and_a_conflicting_one_refused(tmp_path, machine):
+    x, loop = machine
+    stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000
+    twice = np.sort(np.concatenate([np.arange(x.size), np.arange(0, x.size, 97)]))  # every 97th sample twice
+    columns = [c[twice, None].copy() for c in (loop.y_measured, loop.v_measured, loop.effort_measured)]
+    write_recording_bag(tmp_path / "twice", stamps[twice], ["joint"], *columns)
+    ds, once = read_dataset(tmp_path / "twice"), read_dataset(_bag(tmp_path, machine))
+    assert [tr.trajectory_id for tr in ds.trajectories] == [tr.trajectory_id for tr in once.trajectories]
+    for a, b in zip(ds.trajectories, once.trajectories):
+        np.testing.assert_array_equal(a.r, b.r)
+        np.testing.assert_array_equal(a.f, b.f)
+    (note,) = [n for n in ds.preprocessing["notes"] if "logged twice" in n]
+    assert f"left out {np.arange(0, x.size, 97).size} sample(s)" in note
+    k = int(np.flatnonzero(np.diff(stamps[twice]) == 0)[10]) + 1  # the 11th repeat now disagrees in effort
+    columns[2][k] += 1.0
+    write_recording_bag(tmp_path / "conflict", stamps[twice], ["joint"], *columns)
+    with pytest.raises(DatasetError, match=rf"samples {k - 1} and {k} share the stamp .* but not their values"):
+        read_dataset(tmp_path / "conflict")
+
+
+def test_stamps_that_go_backwards_are_refused(machine):
+    from pgnn_ffw_ros.core.data import segment_recording
+
+    x, loop = machine
+    stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000
+    stamps[500] = stamps[498]
+    with pytest.raises(DatasetError, match=r"the stamps go backwards at t = .* \(sample 500"):
+        segment_recording(stamps, loop.y_measured, loop.effort_measured, loop.v_measured)
+
+
 def test_missing_samples_inside_a_move_are_filled_not_split(tmp_path, machine):
     x, loop = machine
     moving = np.flatnonzero(np.abs(loop.v_measured) > 0.5 * np.abs(loop.v_measured).max())
@@ -273,14 +303,14 @@ def test_single_joint_messages_of_two_joints_are_not_mixed_into_one_signal(tmp_p
 
 @pytest.mark.parametrize("case,needle", [
     ("no effort", "joint 'joint' has no effort"),
-    ("backwards", "the stamps go backwards or repeat at t = "),
+    ("repeat", r"samples 498 and 499 share the stamp t = .* but not their values"),
     ("off grid", "lies 50% of a period off the uniform grid"),
     ("too short", "no segment long enough"),
 ])
 def test_bad_recordings_are_refused_naming_the_place(tmp_path, machine, case, needle):
     x, _ = machine
     stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000
-    if case == "backwards":
+    if case == "repeat":  # the bag orders it next to its twin
         stamps[500] = stamps[498]
     if case == "off grid":
         stamps[700:] += 500_000

@@ -10,6 +10,9 @@ controller produced it, so ``r := y`` (measured position) and ``f := u``
 
 :func:`segment_recording` turns the stamps into uniform trajectories:
 
+* a sample that repeats the one before it, stamp and values, is a message
+  logged twice and is left out (counted in a note); one stamp with two sets of
+  values is refused, and so are stamps that go backwards;
 * the sample period ``T`` is the median interval of the stamps;
 * each interval must lie within ``grid_tolerance · T`` of a whole number of
   periods (real stamps jitter); otherwise the stamp is refused, naming it;
@@ -163,7 +166,7 @@ def _grid_steps(stamps_ns: np.ndarray, options: DatasetOptions, name: str) -> tu
     back = np.flatnonzero(d <= 0)
     if back.size:
         i = int(back[0]) + 1
-        raise DatasetError(f"{name}: the stamps go backwards or repeat at t = {stamps_ns[i] * 1e-9:.9f} s "
+        raise DatasetError(f"{name}: the stamps go backwards at t = {stamps_ns[i] * 1e-9:.9f} s "
                            f"(sample {i}, after {stamps_ns[i - 1] * 1e-9:.9f} s)")
     period = float(np.median(d))
     q = d / period
@@ -175,6 +178,30 @@ def _grid_steps(stamps_ns: np.ndarray, options: DatasetOptions, name: str) -> tu
                            f"of a period off the uniform grid of {1e9 / period:.6g} Hz "
                            f"(tolerance {options.grid_tolerance:.0%}); the stamps are not a sampled signal")
     return period, k.astype(np.int64)
+
+
+def _without_repeats(stamps: np.ndarray, columns: list, name: str) -> tuple[np.ndarray, list, int]:
+    """Drop a sample that repeats the one before it, stamp and values (a message logged twice), counted.
+
+    Two samples with one stamp and different values are refused: which one the
+    axis did is unknown (two publishers of the joint, or a clock that stood
+    still).
+    """
+    repeat = np.flatnonzero(np.diff(stamps) == 0) + 1
+    if not repeat.size:
+        return stamps, columns, 0
+    same = np.ones(repeat.size, dtype=bool)
+    for c in columns:
+        if c is not None:
+            a, b = c[repeat], c[repeat - 1]
+            same &= (a == b) | (np.isnan(a) & np.isnan(b))
+    if not same.all():
+        i = int(repeat[~same][0])
+        raise DatasetError(f"{name}: samples {i - 1} and {i} share the stamp t = {stamps[i] * 1e-9:.9f} s but not "
+                           "their values (two publishers of the joint, or a clock that stood still?)")
+    keep = np.ones(stamps.size, dtype=bool)
+    keep[repeat] = False
+    return stamps[keep], [None if c is None else c[keep] for c in columns], int(repeat.size)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -242,14 +269,18 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
     """
     options = options or DatasetOptions()
     stamps = np.asarray(stamps_ns, dtype=np.int64)
-    if stamps.size < 2:
-        raise DatasetError(f"{name}: {stamps.size} sample(s); a recording needs at least 2")
     position, effort = np.asarray(position, dtype=np.float64), np.asarray(effort, dtype=np.float64)
     velocity = None if velocity is None else np.asarray(velocity, dtype=np.float64)
+    notes: list[str] = []
+    stamps, (position, effort, velocity), repeats = _without_repeats(stamps, [position, effort, velocity], name)
+    if repeats:
+        notes.append(f"left out {repeats} sample(s) that repeat the one before, stamp and values (a message "
+                     "logged twice)")
+    if stamps.size < 2:
+        raise DatasetError(f"{name}: {stamps.size} distinct sample(s); a recording needs at least 2")
     period, steps = _grid_steps(stamps, options, name)
     fs = 1e9 / period
     max_fill = int(math.floor(options.max_gap)) - 1  # missing samples in a jump of up to max_gap periods
-    notes: list[str] = []
     if velocity is not None:
         known, moved = velocity[np.isfinite(velocity)], position[np.isfinite(position)]
         if known.size and known.min() == known.max() and moved.size and moved.min() < moved.max():
