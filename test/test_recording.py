@@ -282,6 +282,32 @@ def _shared_topic_bag(path, machine, *, arm="joint", gripper="gripper"):
     return path, gripper_messages
 
 
+def test_messages_without_the_joint_s_effort_or_position_are_missing_samples(tmp_path, machine):
+    """A driver that leaves a field out now and then: holes filled as a sensor's NaN is, counted, not a refusal."""
+    x, loop = machine
+    ts = _typestore()
+    T = ts.types
+    Time, Header, Msg = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"], T[JOINT_STATE]
+    lacking = {"effort": set(range(700, x.size, 503)), "position": set(range(900, x.size, 701))}
+    with BagWriter(tmp_path / "lacking") as bag:
+        bag.add_topic("joint_states", JOINT_STATE)
+        for k in range(x.size):
+            stamp = T0 + k * 1_000_000
+            fields = {f: np.array([] if k in lacking[f] else [v]) for f, v in
+                      (("position", loop.y_measured[k]), ("effort", loop.effort_measured[k]))}
+            msg = Msg(header=Header(stamp=Time(sec=stamp // 10**9, nanosec=stamp % 10**9), frame_id=""),
+                      name=["joint"], velocity=np.array([loop.v_measured[k]]), **fields)
+            bag.write("joint_states", stamp, ts.serialize_cdr(msg, JOINT_STATE))
+    ds, whole = read_dataset(tmp_path / "lacking"), read_dataset(_bag(tmp_path, machine))
+    notes = ds.preprocessing["notes"]
+    for f in ("effort", "position"):
+        assert any(f"{len(lacking[f])} message(s) carry no {f} for joint 'joint'" in n for n in notes), notes
+    assert any("filled" in n for n in notes)
+    assert len(ds) == len(whole)
+    for a, b in zip(ds.trajectories, whole.trajectories):  # the fills are close to what was not logged
+        assert a.trajectory_id == b.trajectory_id and np.max(np.abs(a.r - b.r)) < 1e-5
+
+
 def test_another_publishers_messages_on_the_topic_are_left_out_for_the_joint_counted(tmp_path, machine):
     bag, gripper_messages = _shared_topic_bag(tmp_path / "shared", machine)
     ds = read_dataset(bag, options=DatasetOptions(joint="joint"))
@@ -302,7 +328,7 @@ def test_single_joint_messages_of_two_joints_are_not_mixed_into_one_signal(tmp_p
 
 
 @pytest.mark.parametrize("case,needle", [
-    ("no effort", "joint 'joint' has no effort"),
+    ("no effort", "joint 'joint' has no effort, nor in any message after it"),
     ("repeat", r"samples 498 and 499 share the stamp t = .* but not their values"),
     ("off grid", "lies 50% of a period off the uniform grid"),
     ("too short", "no segment long enough"),

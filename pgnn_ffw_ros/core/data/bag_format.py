@@ -122,6 +122,7 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
     # Several publishers may share the topic (an arm's broadcaster and a gripper's driver on joint_states):
     # with --joint, the messages that do not name it belong to another publisher and are left out, counted.
     skipped, skipped_names = 0, []
+    lacking, first_lacking = {}, {}
     for k, (conn, t_log, raw) in enumerate(_messages(reader, connections, path)):
         where = f"{path}: topic {topic!r}, message {k} (bag time {t_log * 1e-9:.6f} s)"
         msg = _decode(raw, JOINT_STATE, where)
@@ -135,21 +136,25 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
             raise DatasetError(f"{where}: names joint {msg.name[j]!r}, but {first_where} names {joint_name!r}; "
                                "choose one with --joint (parameter dataset_joint)")
         joint_name, first_where = msg.name[j], first_where or f"message {k}"
-        if len(msg.position) <= j:
-            raise DatasetError(f"{where}: joint {joint_name!r} has no position")
-        if len(msg.effort) <= j:
-            raise DatasetError(f"{where}: joint {joint_name!r} has no effort; a recording for training needs "
-                               "position and effort")
         stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
         stamps.append(stamp if stamp > 0 else int(t_log))  # an unstamped message: its bag time
-        pos.append(msg.position[j])
+        # A message without the joint's position or effort is a missing sample, as a sensor's NaN is:
+        # filled or split where the recording is cut (segment_recording), and counted.
+        for values, out, field_name in ((msg.position, pos, "position"), (msg.effort, eff, "effort")):
+            out.append(values[j] if len(values) > j else np.nan)
+            if len(values) <= j:
+                lacking[field_name] = lacking.get(field_name, 0) + 1
+                first_lacking.setdefault(field_name, where)
         vel.append(msg.velocity[j] if len(msg.velocity) > j else np.nan)
-        eff.append(msg.effort[j])
     if not stamps and skipped:
         raise DatasetError(f"{path}: no message on {topic!r} names joint {options.joint!r}; its {skipped} messages "
                            f"name {skipped_names}")
     if not stamps:
         raise DatasetError(f"{path}: topic {topic!r} holds no messages")
+    for field_name, n in lacking.items():
+        if n == len(stamps):
+            raise DatasetError(f"{first_lacking[field_name]}: joint {joint_name!r} has no {field_name}, nor in any "
+                               "message after it; a recording for training needs position and effort")
     stamps_a = np.array(stamps, dtype=np.int64)
     pos_a, vel_a, eff_a = (np.array(x, dtype=np.float64) for x in (pos, vel, eff))
     name = f"{path}: joint {joint_name!r} on {topic!r}"
@@ -161,7 +166,10 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
         trajs.append(Trajectory(f"{joint_name}@{start:.3f}s", t, s.position, s.effort))
     ds = assemble(trajs, source=str(path), row_of=None, need_input=True)
     notes = ([f"left out {skipped} message(s) on {topic!r} that do not name joint {joint_name!r} (another "
-              f"publisher's: they name {skipped_names})"] if skipped else []) + list(seg.notes)
+              f"publisher's: they name {skipped_names})"] if skipped else [])
+    notes += [f"{n} message(s) carry no {field_name} for joint {joint_name!r} (the first: {first_lacking[field_name]}): "
+              "missing samples" for field_name, n in lacking.items()]
+    notes += list(seg.notes)
     ds.preprocessing.update(layout="recording", topic=topic, joint=joint_name, notes=notes,
                             sample_rate_from_stamps=seg.sample_rate, messages_left_out=skipped)
     return ds
