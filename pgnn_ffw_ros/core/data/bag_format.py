@@ -167,8 +167,8 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
     ds = assemble(trajs, source=str(path), row_of=None, need_input=True)
     notes = ([f"left out {skipped} message(s) on {topic!r} that do not name joint {joint_name!r} (another "
               f"publisher's: they name {skipped_names})"] if skipped else [])
-    notes += [f"{n} message(s) carry no {field_name} for joint {joint_name!r} (the first: {first_lacking[field_name]}): "
-              "missing samples" for field_name, n in lacking.items()]
+    notes += [f"{n} message(s) carry no {field_name} for joint {joint_name!r} (the first: "
+              f"{first_lacking[field_name]}): missing samples" for field_name, n in lacking.items()]
     notes += list(seg.notes)
     ds.preprocessing.update(layout="recording", topic=topic, joint=joint_name, notes=notes,
                             sample_rate_from_stamps=seg.sample_rate, messages_left_out=skipped)
