@@ -74,6 +74,13 @@ def test_samples_round_trip_and_layout_errors():
         samples_to_array(msg)
     with pytest.raises(MessageError, match="2 joint column"):
         samples_to_array(array_to_samples(v), n_joints=3)
+    column_major = array_to_samples(v)
+    column_major.layout.dim[0].stride, column_major.layout.dim[1].stride = v.size, v.shape[0]
+    with pytest.raises(MessageError, match=r"layout strides \[12, 6\] are not those of row-major"):
+        samples_to_array(column_major)
+    unset = array_to_samples(v)
+    unset.layout.dim[0].stride = unset.layout.dim[1].stride = 0
+    np.testing.assert_array_equal(samples_to_array(unset), v)
     bad = Float64MultiArray()
     bad.layout.dim = [MultiArrayDimension(label="samples", size=1, stride=1),
                       MultiArrayDimension(label="joints", size=1, stride=1)]

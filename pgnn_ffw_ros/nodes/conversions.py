@@ -177,6 +177,11 @@ def samples_to_array(msg: Float64MultiArray, *, n_joints: int | None = None,
         labels = [d.label for d in dims][:4]
         raise MessageError(f"layout must have dims ['samples', 'joints'], got {labels}")
     n, j = int(dims[0].size), int(dims[1].size)
+    strides = (int(dims[0].stride), int(dims[1].stride))
+    if any(given not in (0, row_major) for given, row_major in zip(strides, (n * j, j))):
+        # Another packing (column-major, padded rows) would be read as the wrong samples, silently.
+        raise MessageError(f"layout strides {list(strides)} are not those of row-major samples × joints "
+                           f"({[n * j, j]}; 0 means unset)")
     if n_joints is not None and j != n_joints:
         raise MessageError(f"the message has {j} joint column(s), expected {n_joints}")
     if max_samples is not None and n > max_samples:
