@@ -1,7 +1,8 @@
 # Copyright 2026 pgnn_ffw_ros maintainers
 # SPDX-License-Identifier: Apache-2.0
-"""feedforward_node's boundary, for whole classes of message (hypothesis): every random JointTrajectory and
-Float64MultiArray is answered with finite setpoints or rejected with the package's own error, and counted."""
+"""feedforward_node's boundary, for whole classes of message (hypothesis): every random JointTrajectory (also
+as a planner's waypoints, resampled) and Float64MultiArray is answered with finite setpoints or rejected with
+the package's own error, and counted."""
 
 import math
 import os
@@ -84,7 +85,31 @@ def trajectories(draw):
     return msg
 
 
-SEEN = {"trajectory": set(), "samples": set()}
+SEEN = {"trajectory": set(), "samples": set(), "waypoints": set()}
+
+
+@st.composite
+def waypoint_trajectories(draw):
+    """A planner's waypoints, or something like them: increasing times (or not), and 0–3 fields of any width."""
+    msg = JointTrajectory()
+    msg.joint_names = draw(st.sampled_from([["joint"], ["joint"], [], ["a", "b"]]))
+    n = draw(st.integers(0, 40))
+    steps = draw(st.lists(st.integers(-1_000_000, 300_000_000), min_size=n, max_size=n))
+    if draw(st.booleans()):
+        steps = [abs(x) + 1 for x in steps]  # strictly increasing
+    ns = np.cumsum(np.asarray(steps, dtype=np.int64)) if n else np.empty(0, dtype=np.int64)
+    fields = draw(st.sampled_from([("positions",), ("positions", "velocities"),
+                                   ("positions", "velocities", "accelerations"), ("positions", "accelerations")]))
+    widths = {f: len(msg.joint_names) if draw(st.booleans()) else draw(st.integers(0, 2)) for f in fields}
+    smooth = draw(st.booleans())
+    for k in range(n):
+        p = JointTrajectoryPoint()
+        p.time_from_start = Duration(sec=int(ns[k] // 1_000_000_000), nanosec=int(ns[k] % 1_000_000_000))
+        for f in fields:
+            setattr(p, f, [math.sin(0.3 * k) for _ in range(widths[f])] if smooth else
+                    draw(st.lists(FLOATS, min_size=widths[f], max_size=widths[f])))
+        msg.points.append(p)
+    return msg
 
 
 @st.composite
@@ -135,6 +160,32 @@ def test_random_sample_arrays_are_answered_finite_or_rejected(node, msg):
     assert np.all(np.isfinite(values)) and (values.size > 0) == bool(answered)
 
 
+@pytest.fixture(scope="module")
+def resampling(trained_models):
+    ros = RosHarness()
+    ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["p"]), "max_samples": 5000,
+                                              "resample_waypoints": True})
+    yield Captured(ff)
+    ros.close()
+
+
+@SETTINGS
+@given(waypoint_trajectories())
+def test_random_waypoints_are_answered_finite_on_the_model_s_grid_or_rejected(resampling, msg):
+    data = serialize_message(msg)
+    answered, rejected = resampling.outcome(lambda: resampling.node._on_reference(data, None))
+    _check(resampling, "waypoints", answered, rejected)
+    if answered:
+        from pgnn_ffw_ros.nodes.trajectory_codec import decode_joint_trajectory
+
+        (out,) = resampling.published
+        answer = decode_joint_trajectory(out)
+        for field in (answer.positions, answer.velocities, answer.accelerations, answer.effort):
+            assert field.size and np.all(np.isfinite(field))
+        steps = np.diff(answer.time_from_start)
+        assert answer.n_points <= 5000 and np.allclose(steps, 1e-3, rtol=0, atol=2e-9)
+
+
 def test_both_outcomes_were_drawn():
     """The properties above saw answered and rejected messages of both kinds (else they proved little)."""
-    assert SEEN == {"trajectory": {"answered", "rejected"}, "samples": {"answered", "rejected"}}
+    assert SEEN == {kind: {"answered", "rejected"} for kind in ("trajectory", "samples", "waypoints")}
