@@ -100,6 +100,8 @@ def test_stamps_that_go_backwards_are_refused(machine):
     stamps[500] = stamps[498]
     with pytest.raises(DatasetError, match=r"the stamps go backwards at t = .* \(sample 500"):
         segment_recording(stamps, loop.y_measured, loop.effort_measured, loop.v_measured)
+    with pytest.raises(DatasetError, match=f"{x.size - 1} effort sample\\(s\\) for {x.size} stamps"):
+        segment_recording(stamps, loop.y_measured, loop.effort_measured[1:])
 
 
 def test_missing_samples_inside_a_move_are_filled_not_split(tmp_path, machine):

@@ -271,6 +271,9 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
     stamps = np.asarray(stamps_ns, dtype=np.int64)
     position, effort = np.asarray(position, dtype=np.float64), np.asarray(effort, dtype=np.float64)
     velocity = None if velocity is None else np.asarray(velocity, dtype=np.float64)
+    for what, c in (("position", position), ("effort", effort), ("velocity", velocity)):
+        if c is not None and c.shape != stamps.shape:
+            raise DatasetError(f"{name}: {c.size} {what} sample(s) for {stamps.size} stamps")
     notes: list[str] = []
     stamps, (position, effort, velocity), repeats = _without_repeats(stamps, [position, effort, velocity], name)
     if repeats:
