@@ -92,7 +92,7 @@ def test_a_message_logged_twice_is_left_out_counted_and_a_conflicting_one_refuse
         read_dataset(tmp_path / "conflict")
 
 
-def test_stamps_that_go_backwards_are_refused(machine):
+def test_stamps_that_go_backwards_and_columns_of_another_length_are_refused(machine):
     from pgnn_ffw_ros.core.data import segment_recording
 
     x, loop = machine
