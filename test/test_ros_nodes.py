@@ -183,8 +183,15 @@ def test_waypoints_are_refused_by_default_and_sampled_on_the_spline_when_allowed
     filt = load_model(trained_models["p"])(expected.positions[:, 0], project_network_output="auto")
     np.testing.assert_allclose(effort[:, 0], filt.f, rtol=0, atol=1e-12)
     assert [p.time_from_start for p in out.msgs[1].points] == [p.time_from_start for p in _traj(r, 1000.0, 2).points]
+    late = _waypoints(r, 1, "velocities", "accelerations")
+    for p in late.points:  # the same waypoints 31 years on: float seconds resolve only 0.12 µs there
+        p.time_from_start.sec += 1_000_000_000
+    pub.publish(late)
+    ros.spin_until(lambda: len(out.msgs) == 3, 20, "the late answer")
+    ns = np.array([p.time_from_start.sec * 10**9 + p.time_from_start.nanosec for p in out.msgs[2].points])
+    assert ns[0] == (1_000_000_000 * 10**9 + 100_000_000) and np.all(np.diff(ns) == 1_000_000)
     counts = ff.counts.snapshot()
-    assert (counts["resampled"], counts["answered"], counts["rejected"], counts["warned"]) == (1, 2, 1, 0)
+    assert (counts["resampled"], counts["answered"], counts["rejected"], counts["warned"]) == (2, 3, 1, 0)
 
 
 def test_waypoints_with_positions_only_are_interpolated_linearly_and_warned_of(ros, trained_models):
