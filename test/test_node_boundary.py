@@ -21,6 +21,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E
 
 from pgnn_ffw_ros.nodes.feedforward_node import FeedforwardNode  # noqa: E402
 from pgnn_ffw_ros.nodes.status import ERROR  # noqa: E402
+from pgnn_ffw_ros.nodes.trajectory_codec import decode_joint_trajectory  # noqa: E402
 from ros_helpers import RosHarness  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -54,12 +55,22 @@ class Captured:
         return self.node.counts["answered"] - before[0], self.node.counts["rejected"] - before[1]
 
 
-@pytest.fixture(scope="module")
-def node(trained_models):
+def _captured(trained_models, **parameters):
     ros = RosHarness()
-    ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["p"]), "max_samples": 5000})
+    ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["p"]), "max_samples": 5000,
+                                              **parameters})
     yield Captured(ff)
     ros.close()
+
+
+@pytest.fixture(scope="module")
+def node(trained_models):
+    yield from _captured(trained_models)
+
+
+@pytest.fixture(scope="module")
+def resampling(trained_models):
+    yield from _captured(trained_models, resample_waypoints=True)
 
 
 @st.composite
@@ -135,19 +146,24 @@ def _check(node, kind, answered, rejected):
         assert any(level == ERROR for level, _ in node.events)
 
 
+def _answer(node, kind, msg):
+    """The decoded answer to a JointTrajectory, checked finite in every field; None if it was rejected."""
+    data = serialize_message(msg)
+    answered, rejected = node.outcome(lambda: node.node._on_reference(data, None))
+    _check(node, kind, answered, rejected)
+    if not answered:
+        return None
+    (out,) = node.published
+    answer = decode_joint_trajectory(out)
+    for field in (answer.positions, answer.velocities, answer.accelerations, answer.effort):
+        assert field.size and np.all(np.isfinite(field))
+    return answer
+
+
 @SETTINGS
 @given(trajectories())
 def test_random_joint_trajectories_are_answered_finite_or_rejected(node, msg):
-    data = serialize_message(msg)
-    answered, rejected = node.outcome(lambda: node.node._on_reference(data, None))
-    _check(node, "trajectory", answered, rejected)
-    if answered:
-        from pgnn_ffw_ros.nodes.trajectory_codec import decode_joint_trajectory
-
-        (out,) = node.published
-        answer = decode_joint_trajectory(out)
-        for field in (answer.positions, answer.velocities, answer.accelerations, answer.effort):
-            assert field.size and np.all(np.isfinite(field))
+    _answer(node, "trajectory", msg)
 
 
 @SETTINGS
@@ -160,30 +176,13 @@ def test_random_sample_arrays_are_answered_finite_or_rejected(node, msg):
     assert np.all(np.isfinite(values)) and (values.size > 0) == bool(answered)
 
 
-@pytest.fixture(scope="module")
-def resampling(trained_models):
-    ros = RosHarness()
-    ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["p"]), "max_samples": 5000,
-                                              "resample_waypoints": True})
-    yield Captured(ff)
-    ros.close()
-
-
 @SETTINGS
 @given(waypoint_trajectories())
 def test_random_waypoints_are_answered_finite_on_the_model_s_grid_or_rejected(resampling, msg):
-    data = serialize_message(msg)
-    answered, rejected = resampling.outcome(lambda: resampling.node._on_reference(data, None))
-    _check(resampling, "waypoints", answered, rejected)
-    if answered:
-        from pgnn_ffw_ros.nodes.trajectory_codec import decode_joint_trajectory
-
-        (out,) = resampling.published
-        answer = decode_joint_trajectory(out)
-        for field in (answer.positions, answer.velocities, answer.accelerations, answer.effort):
-            assert field.size and np.all(np.isfinite(field))
-        steps = np.diff(answer.time_from_start)
-        assert answer.n_points <= 5000 and np.allclose(steps, 1e-3, rtol=0, atol=2e-9)
+    answer = _answer(resampling, "waypoints", msg)
+    if answer is not None:
+        assert answer.n_points <= 5000
+        np.testing.assert_allclose(np.diff(answer.time_from_start), 1e-3, rtol=0, atol=2e-9)
 
 
 def test_both_outcomes_were_drawn():
