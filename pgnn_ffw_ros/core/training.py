@@ -90,7 +90,7 @@ def least_squares_theta(data: StackedData) -> np.ndarray:
     return theta
 
 
-def constant_load(data: StackedData, basis: Basis) -> dict | None:
+def constant_load(data: StackedData, basis: Basis, *, theta_ls: np.ndarray | None = None) -> dict | None:
     r"""What a constant term would explain that ``basis`` cannot: a load such as gravity, or an offset.
 
     .. math:: L = \min_\theta \lVert \hat f - M\theta \rVert^2 / N, \qquad
@@ -98,14 +98,16 @@ def constant_load(data: StackedData, basis: Basis) -> dict | None:
 
     Returns ``loss`` (L), ``loss_with_constant`` (L₁) and ``constant`` (c), or
     ``None`` when the basis has ``"1"``.  On the study's families without a load
-    L₁/L is 0.999 or more; a load of 0.5 N takes it to 0.08–0.4.
+    L₁/L is 0.999 or more; a load of 0.5 N takes it to 0.08–0.4.  ``theta_ls``
+    is :func:`least_squares_theta`'s, if the caller has it already.
     """
     if "1" in basis.names:
         return None
     M, f = data.M.numpy(), data.target.numpy()
     with_constant = np.hstack([M, np.ones((f.size, 1))])
     solution = np.linalg.lstsq(with_constant, f, rcond=None)[0]
-    return {"loss": float(np.mean((f - M @ least_squares_theta(data)) ** 2)),
+    theta_ls = least_squares_theta(data) if theta_ls is None else theta_ls
+    return {"loss": float(np.mean((f - M @ theta_ls) ** 2)),
             "loss_with_constant": float(np.mean((f - with_constant @ solution) ** 2)),
             "constant": float(solution[-1])}
 
@@ -521,7 +523,8 @@ def _noise_fitted_on(dataset: Dataset, prepared: Dataset, order: int) -> dict:
     return derivative_noise(dataset, order, lowpass_hz=lowpass)
 
 
-def _training_warnings(prepared: Dataset, data: StackedData, options: TrainingOptions, noise: dict) -> list[str]:
+def _training_warnings(prepared: Dataset, data: StackedData, options: TrainingOptions, noise: dict,
+                       theta_ls: np.ndarray) -> list[str]:
     """What about the training data can make θ wrong, one line each: noise, a moving start, a missing constant."""
     warnings = []
     if noise["share"] > NOISE_SHARE_WARNING:
@@ -538,7 +541,7 @@ def _training_warnings(prepared: Dataset, data: StackedData, options: TrainingOp
     if moving:
         warnings.append(f"{len(moving)} of {len(prepared)} training trajectories do not start at rest, which can "
                         f"bias θ: {moving[0]}; cut each where the axis is still (recordings are cut so)")
-    load = constant_load(data, options.basis_spec)
+    load = constant_load(data, options.basis_spec, theta_ls=theta_ls)
     if load is not None and load["loss_with_constant"] < CONSTANT_LOAD_WARNING * load["loss"]:
         warnings.append(
             f"f has a constant part that the basis {','.join(options.basis_spec.names)} cannot express, about "
@@ -612,7 +615,7 @@ def train_once(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" 
              # the process's CPU time (all its threads): the cost of the training whatever else runs beside it
              "cpu_seconds": time.process_time() - cpu_started, "derivative_noise": noise}
     metadata = _metadata(dataset, prepared, options, stats)
-    warnings = _training_warnings(prepared, data, options, noise)
+    warnings = _training_warnings(prepared, data, options, noise, theta_ls)
     if warnings:
         metadata["warnings"] = warnings
     return FeedforwardFilter(basis=options.basis_spec, sample_rate=prepared.sample_rate, theta=theta, network=network,
