@@ -168,6 +168,11 @@ def _derivative_mean_square(dataset: Dataset, order: int, lowpass_hz: float | No
     return energy / count if count else 0.0
 
 
+def _difference_noise_power(sigma: float, fs: float, order: int) -> float:
+    """``C(2n, n) σ² f_s^(2n)``: the power of the ``n``-th backward difference times ``f_s^n`` of white noise σ."""
+    return math.comb(2 * order, order) * sigma ** 2 * fs ** (2 * order)
+
+
 def share_after_lowpass(dataset: Dataset, order: int, lowpass_hz: float, sigma: float) -> float:
     r"""The share of noise in the ``order``-th derivative of ``r`` after the low-pass, for white noise σ on ``r``.
 
@@ -175,7 +180,7 @@ def share_after_lowpass(dataset: Dataset, order: int, lowpass_hz: float, sigma: 
     filtered derivative's mean square.
     """
     fs = dataset.sample_rate
-    noise = math.comb(2 * order, order) * sigma ** 2 * fs ** (2 * order) * kept_noise(lowpass_hz, fs, order)
+    noise = _difference_noise_power(sigma, fs, order) * kept_noise(lowpass_hz, fs, order)
     filtered = _derivative_mean_square(dataset, order, lowpass_hz)
     return min(1.0, noise / filtered) if filtered > 0 else 0.0
 
@@ -210,7 +215,7 @@ def derivative_noise(dataset: Dataset, order: int, *, lowpass_hz: float | None =
     if not sigmas:
         return {"order": order, "sigma": 0.0, "quantum": 0.0, "share": 0.0, "suggested_lowpass_hz": None}
     sigma = float(np.median(sigmas))
-    noise = math.comb(2 * order, order) * sigma ** 2 * fs ** (2 * order)
+    noise = _difference_noise_power(sigma, fs, order)
     mean_square = _derivative_mean_square(dataset, order, None)
     raw_share = min(1.0, noise / mean_square) if mean_square > 0 else 0.0
     share = raw_share if lowpass_hz is None else share_after_lowpass(dataset, order, lowpass_hz, sigma)
