@@ -98,6 +98,14 @@ def test_train_json_and_predict_columns(workdir, capsys):
                  "--out", str(workdir / "pred.csv")]) == 0
     err = capsys.readouterr().err
     assert "pgnn-ffw: warning:" in err and "does not start at rest" in err and "start the reference at rest" in err
+    t = np.arange(3 * len(tr)) / 200.0  # the data's first move, three times as far and fast
+    with open(ref, "w") as fh:
+        fh.write("t,r\n" + "".join(f"{float(a)!r},{float(b)!r}\n" for a, b in zip(t, np.concatenate(
+            [3 * tr.r, np.full(2 * len(tr), 3 * tr.r[-1])]))))
+    assert main(["predict", "--model", str(workdir / "m.safetensors"), "--reference", str(ref),
+                 "--out", str(workdir / "pred.csv")]) == 0
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith(f"pgnn-ffw: warning: {ref}: trajectory ") and "leaves the range of the training" in line
 
 
 def test_predict_samples_waypoints_as_feedforward_node_does(workdir, capsys):

@@ -12,6 +12,7 @@ from safetensors.numpy import save
 from pgnn_ffw_ros.core.errors import ModelFileError
 from pgnn_ffw_ros.core.model import Approximator, FeedforwardFilter
 from pgnn_ffw_ros.core.model_file import load_model, save_model
+from pgnn_ffw_ros.core.references import MoveBounds
 
 
 def _model(cost="p"):
@@ -76,3 +77,22 @@ def test_version_and_shape_mismatches_are_explained(tmp_path):
         load_model(p)
     with pytest.raises(ModelFileError, match="no such model file"):
         load_model(tmp_path / "missing.safetensors")
+
+
+def test_the_training_data_s_range_round_trips_exactly_and_a_file_without_it_loads_without_the_check(tmp_path):
+    m = _model()
+    m.network.input_range = np.array([[0.0, 1.0 / 3.0], [-0.994013, 0.994013], [-2.9235676, 2.9235676]])
+    save_model(m, tmp_path / "m.safetensors")
+    back = load_model(tmp_path / "m.safetensors")
+    np.testing.assert_array_equal(back.network.input_range, m.network.input_range)  # JSON keeps float64 exactly
+    far = MoveBounds(distance=3.0, velocity=0.6, acceleration=1.5, jerk=15.0, snap=200.0).sample(1000.0)
+    (warning,) = back(far).warnings  # r up to 3, beyond the data's 1/3; dr and d2r inside theirs
+    assert "r spans 0 … 3 (the data: 0 … 0.333)" in warning and "dr spans" not in warning
+    m.network.input_range = None  # as a file written before the range was recorded
+    save_model(m, tmp_path / "old.safetensors")
+    data = (tmp_path / "old.safetensors").read_bytes()
+    entries = json.loads(data[8:8 + int.from_bytes(data[:8], "little")])
+    assert "input_range" not in json.loads(entries["__metadata__"]["pgnn_ffw"])["network"]
+    old = load_model(tmp_path / "old.safetensors")
+    assert old.network.input_range is None and old(far).warnings == ()
+    np.testing.assert_array_equal(old(far).f, back(far).f)

@@ -1,14 +1,18 @@
 # Copyright 2026 pgnn_ffw_ros maintainers
 # SPDX-License-Identifier: Apache-2.0
-"""The outside-region penalty: region specs, virtual samples outside the region, and the penalty in training."""
+"""The outside-region penalty: region specs, virtual samples outside the region, and the penalty in training;
+the training data's range, and the warning for references that leave it."""
 
 import numpy as np
 import pytest
 import torch
 
 from pgnn_ffw_ros.core.errors import TrainingConfigError
-from pgnn_ffw_ros.core.region import RegionSpec, sample_outside
+from pgnn_ffw_ros.core.model import Approximator, FeedforwardFilter
+from pgnn_ffw_ros.core.references import MoveBounds
+from pgnn_ffw_ros.core.region import EXTRAPOLATION_MARGIN, RegionSpec, beyond_data_range, data_range, sample_outside
 from pgnn_ffw_ros.core.training import TrainingOptions, stack_dataset, train
+from pgnn_ffw_ros.scenario import DISSIMILAR, SIMILAR, reference
 
 BASIS = ("r", "dr", "d2r")  # the network inputs of the paper's basis
 
@@ -59,3 +63,65 @@ def test_region_penalty_drives_the_network_to_zero_outside(small_dataset):
 def test_region_needs_ls_or_p():
     with pytest.raises(TrainingConfigError, match="combines with cost"):
         TrainingOptions(cost="pinf", region="auto")
+
+
+# ------------------------------------------------- the data's range at inference
+
+def test_beyond_data_range_against_its_closed_form():
+    """Input i is outside past [lo − m w, hi + m w]; the count is of samples with any input outside."""
+    box = np.array([[0.0, 1.0], [-2.0, 2.0]])  # w = 1 and 4: slack 0.1 and 0.4 at the default margin
+    edge = np.array([[-0.1, -2.4], [1.1, 2.4], [0.5, 0.0]])
+    assert EXTRAPOLATION_MARGIN == 0.1 and beyond_data_range(edge, ("dr", "d2r"), box) is None  # the bound itself
+    past = np.array([[-0.1000001, 0.0], [0.5, 2.41], [0.5, 0.0], [2.0, -3.0]])
+    message = beyond_data_range(past, ("dr", "d2r"), box)
+    assert "dr spans -0.1 … 2 (the data: 0 … 1)" in message and "d2r spans -3 … 2.41 (the data: -2 … 2)" in message
+    assert "at 3 of 4 samples" in message
+    only_d2r = beyond_data_range(np.array([[0.5, 2.5], [0.5, 0.0]]), ("dr", "d2r"), box)
+    assert "d2r spans" in only_d2r and "dr spans" not in only_d2r.replace("d2r spans", "") and "1 of 2" in only_d2r
+    assert beyond_data_range(np.array([[0.5, 2.5]]), ("dr", "d2r"), box, margin=0.2) is None  # 2.5 < 2 + 0.8
+    # A signal the data never moved (w = 0) is outside at any other value.
+    assert beyond_data_range(np.array([[0.0], [1e-9]]), ("r",), np.array([[0.0, 0.0]])) is not None
+
+
+def test_the_data_range_is_the_box_of_the_samples():
+    x = np.random.default_rng(3).normal(size=(1000, 3))
+    np.testing.assert_array_equal(data_range(x), np.stack([x.min(0), x.max(0)], axis=1))
+
+
+def _filter(box):
+    net = Approximator(2, (5,), "tanh", input_names=("dr", "d2r"), input_range=box,
+                       generator=torch.Generator().manual_seed(4))
+    return FeedforwardFilter(basis="dr,d2r", sample_rate=1000.0, theta=[1.0, 5.0], network=net, cost="p", lam=0.01)
+
+
+def _forward_only(r):
+    """A back-and-forth reference cut after its first move and 200 samples of rest: forward only."""
+    return r[: int(np.argmax(r >= r.max() - 1e-12)) + 200]
+
+
+def test_a_reversal_on_one_directional_data_and_a_faster_move_are_warned_of_and_answered_unchanged():
+    """The network never saw a negative velocity on data that only move forward: its friction there is a guess."""
+    forward = _filter([[0.0, 0.6], [-1.5, 1.5]])  # moves forward only, up to 0.6 m/s and 1.5 m/s²
+    blind = _filter(None)  # the same weights, no range: a model file from before the range was recorded
+    there_and_back = reference(SIMILAR)[1]  # the scenario's test move: 0.6 m/s, 1.5 m/s², and back
+    faster = _forward_only(reference(MoveBounds(distance=1.0, velocity=1.2, acceleration=1.5, jerk=15.0,
+                                                snap=200.0))[1])
+    assert forward(_forward_only(there_and_back)).warnings == ()
+    for r, signal in ((there_and_back, "dr spans -0.6 … 0.6 (the data: 0 … 0.6)"),
+                      (faster, f"dr spans 0 … {np.diff(faster).max() * 1000:.3g} (the data: 0 … 0.6)")):
+        out, plain = forward(r), blind(r)
+        (warning,) = out.warnings
+        assert signal in warning and "d2r" not in warning and "extrapolated" in warning, warning
+        np.testing.assert_array_equal(out.f, plain.f)  # a warning, not another answer
+        assert plain.warnings == ()
+
+
+def test_training_records_the_box_of_its_network_inputs_and_the_paper_s_references_fall_either_side(paper_data):
+    """The similar reference lies in the paper dataset's box; the dissimilar one (5 m/s, 100 m/s²) leaves it."""
+    options = TrainingOptions(cost="p", validation_folds=0, lbfgs_iterations=5)
+    model = train(paper_data, options=options)
+    data = stack_dataset(paper_data, options.basis_spec, options.input_names)
+    np.testing.assert_array_equal(model.network.input_range, data_range(data.inputs.numpy()))
+    assert model(reference(SIMILAR)[1]).warnings == ()
+    (warning,) = model(reference(DISSIMILAR)[1]).warnings
+    assert "dr spans -5 … 5" in warning and "d2r spans -100 … 100" in warning

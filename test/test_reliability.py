@@ -18,6 +18,7 @@ from safetensors.numpy import save
 from pgnn_ffw_ros.cli import main
 from pgnn_ffw_ros.core.data import Dataset, Trajectory, read_dataset, write_dataset
 from pgnn_ffw_ros.core.errors import DatasetError, ModelFileError, PGNNError, SignalError
+from pgnn_ffw_ros.core.evaluation import evaluate_model
 from pgnn_ffw_ros.core.files import atomic_write
 from pgnn_ffw_ros.core.model import Approximator, FeedforwardFilter
 from pgnn_ffw_ros.core.model_file import load_model, save_model
@@ -29,8 +30,9 @@ SETTINGS = settings(max_examples=EXAMPLES, deadline=None,
 
 def _model(cost="p", theta=(0.0, 1.1, 5.0)):
     net = Approximator(3, (5, 5), "tanh", input_mean=[0.1, 0.2, 0.3], input_scale=[1.0, 2.0, 3.0],
-                       generator=torch.Generator().manual_seed(0))
-    return FeedforwardFilter(basis="r,dr,d2r", sample_rate=1000.0, theta=theta, network=net, cost=cost, lam=0.01)
+                       input_range=[[0.0, 1.0], [-1.0, 1.0], [-3.0, 3.0]], generator=torch.Generator().manual_seed(0))
+    return FeedforwardFilter(basis="r,dr,d2r", sample_rate=1000.0, theta=theta, network=net, cost=cost, lam=0.01,
+                             metadata={"dataset": {"preprocessing": {"lowpass_hz": 100.0, "decimate": 1}}})
 
 
 def _parts(path):
@@ -76,6 +78,26 @@ def _write(tmp_path, header, tensors, name="bad.safetensors"):
     (lambda h, t: h.update(cost="magic"), "header field cost must be one of"),
     (lambda h, t: h.update(sample_rate=-1.0), "header field sample_rate must be finite and > 0"),
     (lambda h, t: h.update(metadata={"projection": "yes"}), "metadata.projection must be an object"),
+    # An integer beyond a float's range is valid JSON; float() of it raised OverflowError, an internal error.
+    (lambda h, t: h.update(sample_rate=10 ** 400), "header field sample_rate must be finite and > 0"),
+    (lambda h, t: h.update(lam=10 ** 400), "header field lam must be finite and >= 0"),
+    (lambda h, t: h["network"].update(input_range={"r": [0, 1], "dr": [-1, 1]}), "network.input_range must name"),
+    (lambda h, t: h["network"]["input_range"].update(dr=[1, -1]), "network.input_range.dr must be .lo, hi."),
+    (lambda h, t: h["network"]["input_range"].update(dr=[0, 10 ** 400]), "network.input_range.dr must be"),
+    (lambda h, t: h["network"]["input_range"].update(dr=[0, True]), "network.input_range.dr must be"),
+    (lambda h, t: h["network"]["input_range"].update(dr=[0, float("nan")]), "network.input_range.dr must be"),
+    (lambda h, t: h["network"].update(input_range=[[0, 1]] * 3), "network.input_range has the wrong type"),
+    # What evaluate applies to the data it judges the model on: text, a list or a huge integer was an internal
+    # error (ValueError, TypeError, OverflowError) before the schema checked them.
+    (lambda h, t: h["metadata"].update(dataset="abc"), "metadata.dataset must be an object, got str"),
+    (lambda h, t: h["metadata"]["dataset"].update(preprocessing=[1]), "metadata.dataset.preprocessing must be an"),
+    (lambda h, t: h["metadata"]["dataset"]["preprocessing"].update(decimate="x"), "preprocessing.decimate is not"),
+    (lambda h, t: h["metadata"]["dataset"]["preprocessing"].update(decimate=[1]), "preprocessing.decimate is not"),
+    (lambda h, t: h["metadata"]["dataset"]["preprocessing"].update(decimate=10 ** 400), "decimate must be <="),
+    (lambda h, t: h["metadata"]["dataset"]["preprocessing"].update(lowpass_hz="abc"), "lowpass_hz must be a num"),
+    (lambda h, t: h["metadata"]["dataset"]["preprocessing"].update(lowpass_hz=10 ** 400), "lowpass_hz must be a"),
+    (lambda h, t: h["metadata"]["dataset"]["preprocessing"].update(lowpass_hz=-5), "lowpass_hz must be > 0"),
+    (lambda h, t: h["metadata"]["dataset"]["preprocessing"].update(lowpass_hz="auto"), "not 'auto'"),
 ])
 def test_every_bad_model_field_is_refused_naming_it(good_model, tmp_path, change, needle):
     header, tensors = _parts(good_model)
@@ -181,6 +203,45 @@ def test_random_json_headers_are_accepted_whole_or_refused(good_model, tmp_path_
         return
     out = model(np.sin(np.linspace(0, 3, 100)), project_network_output=False)
     assert np.all(np.isfinite(out.f))
+
+
+_number = (st.floats() | st.integers() | st.integers(min_value=10 ** 300, max_value=10 ** 400)
+           | st.sampled_from(["auto", "50", True]))
+_pair = st.lists(_number, min_size=2, max_size=2)
+
+
+@pytest.fixture(scope="module")
+def one_move():
+    """One back-and-forth move at the model's 1 kHz."""
+    from pgnn_ffw_ros.core.references import back_and_forth
+
+    r = back_and_forth(0.3, 0.5, 2.0, 20.0, 300.0, 1000.0, dwell=0.05)
+    return Dataset([Trajectory("0", np.arange(r.size) / 1000.0, r, 5.0 * r)], 1000.0, source="one move")
+
+
+@SETTINGS
+@given(st.dictionaries(st.sampled_from(["lowpass_hz", "decimate", "x"]), _number | _json, max_size=3),
+       st.sampled_from(["preprocessing", "dataset", "metadata"]),
+       _json | st.fixed_dictionaries({"r": _pair, "dr": _pair, "d2r": _pair}))
+def test_a_model_file_s_conditioning_and_input_range_are_used_whole_or_refused(good_model, tmp_path_factory,
+                                                                               one_move, record, level, box):
+    """``evaluate`` low-passes and decimates the data as the file records, and the filter reads its input range."""
+    header, tensors = _parts(good_model)
+    if level == "preprocessing":
+        header["metadata"]["dataset"]["preprocessing"] = record
+    elif level == "dataset":
+        header["metadata"]["dataset"] = record
+    else:
+        header["metadata"] = record
+    header["network"]["input_range"] = box
+    p = tmp_path_factory.getbasetemp() / "conditioning.safetensors"
+    p.write_bytes(save(tensors, metadata={"pgnn_ffw": json.dumps(header)}))
+    try:
+        model = load_model(p)
+        metrics = evaluate_model(model, one_move, project_network_output=False)
+    except (ModelFileError, DatasetError):  # DatasetError: a recorded cut-off the data's rate cannot take
+        return
+    assert np.isfinite(metrics["overall"]["rms"])
 
 
 # ---------------------------------------------------------------------- CSV

@@ -30,7 +30,7 @@ from pgnn_ffw_ros.nodes.plant_node import PlantNode  # noqa: E402
 from pgnn_ffw_ros.nodes.qos import ANNOUNCE_QOS, DEPTH, STREAM_QOS  # noqa: E402
 from pgnn_ffw_ros.nodes.reference_node import ReferenceNode  # noqa: E402
 from pgnn_ffw_ros.nodes.trainer_node import TrainerNode  # noqa: E402
-from pgnn_ffw_ros.scenario import SIMILAR, reference  # noqa: E402
+from pgnn_ffw_ros.scenario import DISSIMILAR, SIMILAR, reference  # noqa: E402
 
 from ros_helpers import RosHarness  # noqa: E402
 
@@ -148,6 +148,26 @@ def test_a_reference_that_starts_moving_is_answered_as_eq_3_defines_it_and_warne
     np.testing.assert_allclose(effort[:, 0], expected.f, rtol=0, atol=1e-12)
     assert expected.warnings and abs(expected.f[1]) > 10 * np.max(np.abs(expected.f[3:]))  # the spike itself
     assert ff.counts.snapshot()["warned"] == 1 and ff.counts.snapshot()["rejected"] == 0
+
+
+def test_a_reference_beyond_the_training_data_is_answered_and_warned_of_one_like_the_data_is_not(ros, trained_models):
+    """The paper's dissimilar reference (5 m/s, 100 m/s²) against data of at most 1 m/s and 3 m/s²."""
+    ff, pub, out, diags = _serving_trajectories(ros, trained_models["p"])
+    _, similar = reference(SIMILAR)
+    _, dissimilar = reference(DISSIMILAR)
+    pub.publish(_traj(similar, 1000.0, 1))
+    pub.publish(_traj(dissimilar, 1000.0, 2))
+    ros.spin_until(lambda: len(out.msgs) == 2 and diags.statuses("feedforward_node", DiagnosticStatus.WARN), 20,
+                   "both answers and one warning")
+    (warning,) = [s.message for s in diags.statuses("feedforward_node", DiagnosticStatus.WARN)]
+    assert "joint 'joint'" in warning and "leaves the range of the training data" in warning
+    assert "dr spans -5 … 5" in warning and "d2r spans -100 … 100" in warning
+    model = load_model(trained_models["p"])
+    for msg, r in zip(out.msgs, (similar, dissimilar)):
+        _, effort, _ = trajectory_to_array(msg, field="effort")
+        np.testing.assert_allclose(effort[:, 0], model(r).f, rtol=0, atol=1e-12)
+    counts = ff.counts.snapshot()
+    assert (counts["answered"], counts["warned"], counts["rejected"]) == (2, 1, 0)
 
 
 def _waypoints(r: np.ndarray, stamp_sec: int, *fields: str) -> JointTrajectory:

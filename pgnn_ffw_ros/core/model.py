@@ -28,6 +28,7 @@ from .costs import cost_spec
 from .checks import as_int
 from .errors import SignalError, TrainingConfigError
 from .projection import ModelSpaceProjector
+from .region import beyond_data_range, data_range
 from .signals import (DERIVATIVE_NAMES, Basis, check_sample_rate, check_signal, moving_start,
                       derivative_order, discrete_derivatives, model_output_of_derivatives, regressor_of_derivatives)
 from .timebase import check_rate
@@ -146,6 +147,9 @@ class Approximator(nn.Module):
         The normalisation ``μ, s``, fitted on the dataset (default 0 and 1).
     input_names : sequence of str, optional
         Which signals of ``r̃`` the inputs are (default ``r, dr, …`` in order).
+    input_range : array_like, shape (n_inputs, 2), optional
+        The training data's ``[min, max]`` of each input (:func:`~pgnn_ffw_ros.core.region.data_range`),
+        fitted with the normalisation; the filter warns of references beyond it.
     generator : torch.Generator, optional
         Draws the initial weights (``nn.Linear``'s scheme) without touching the
         global random state.
@@ -158,7 +162,7 @@ class Approximator(nn.Module):
 
     def __init__(self, n_inputs: int, hidden: Sequence[int] = (5, 5), activation: str = "tanh",
                  input_mean=None, input_scale=None, *, input_names: Sequence[str] | None = None,
-                 generator: torch.Generator | None = None):
+                 input_range=None, generator: torch.Generator | None = None):
         super().__init__()
         hidden = tuple(int(h) for h in hidden)
         if not hidden or len(hidden) > MAX_HIDDEN_LAYERS or any(not 1 <= h <= MAX_LAYER_WIDTH for h in hidden):
@@ -188,10 +192,13 @@ class Approximator(nn.Module):
             else torch.as_tensor(input_scale, dtype=torch.float64)
         self.register_buffer("input_mean", mean.clone())
         self.register_buffer("input_scale", scale.clone())
+        # Not a buffer: the state dict, and so the model file's tensors, stay as they were; the header holds it.
+        self.input_range = None if input_range is None else np.asarray(input_range, dtype=np.float64).reshape(-1, 2)
 
     def fit_normalisation(self, inputs: np.ndarray) -> None:
-        """Set ``μ, s`` to the mean and standard deviation of ``inputs`` (N×n_inputs)."""
+        """``μ, s``: the mean and standard deviation of ``inputs`` (N×n_inputs); the input range: their box."""
         x = np.asarray(inputs, dtype=np.float64)
+        self.input_range = data_range(x)
         std = x.std(axis=0)
         # A constant input (e.g. r on a zero-length move) must not divide by 0.
         std = np.where(std > 1e-12 * np.maximum(1.0, np.abs(x).max(axis=0)), std, 1.0)
@@ -253,7 +260,9 @@ class FeedforwardOutput:
     """The filter's output for one reference: ``f = f_M + f_C``, and what is wrong with the reference, if anything.
 
     ``warnings``: :func:`~pgnn_ffw_ros.core.signals.moving_start`'s, for a
-    reference that does not start at rest (the output is still eq. (11)'s).
+    reference that does not start at rest, and
+    :func:`~pgnn_ffw_ros.core.region.beyond_data_range`'s, for one whose network
+    inputs leave the training data's range (the output is still eq. (11)'s).
     """
 
     f: np.ndarray
@@ -350,7 +359,9 @@ class FeedforwardFilter:
         -------
         FeedforwardOutput
             With a warning when the reference does not start at rest
-            (:func:`~pgnn_ffw_ros.core.signals.moving_start`).
+            (:func:`~pgnn_ffw_ros.core.signals.moving_start`), and one when its
+            network inputs leave the training data's range
+            (:func:`~pgnn_ffw_ros.core.region.beyond_data_range`).
 
         Raises
         ------
@@ -372,18 +383,22 @@ class FeedforwardFilter:
         names = self.network_input_names
         # One pass of eq. (3) serves both M(r) and the network's inputs.
         d = discrete_derivatives(r, self.sample_rate, max([self.basis.max_order, *map(derivative_order, names)]))
-        warning = moving_start(d)
-        if warning:
-            warning += ("; the feedforward spikes there, as eq. (3) defines it: start the reference at rest, with "
-                        "zero velocity and acceleration at its first sample")
+        warnings: tuple[str, ...] = ()
+        moving = moving_start(d)
+        if moving:
+            warnings += (moving + "; the feedforward spikes there, as eq. (3) defines it: start the reference at rest, "
+                         "with zero velocity and acceleration at its first sample",)
         with np.errstate(over="ignore", invalid="ignore"):
             f_M = model_output_of_derivatives(d, self.basis, self.theta)
         if self.network is None:
             f_C = np.zeros_like(f_M)
         else:
+            x = inputs_of_derivatives(d, names)
+            if self.network.input_range is not None:
+                outside = beyond_data_range(x, names, self.network.input_range)
+                warnings += (outside,) if outside else ()
             with torch.no_grad():
-                c = evaluate_network(self.network, torch.from_numpy(inputs_of_derivatives(d, names)),
-                                     threads=threads)
+                c = evaluate_network(self.network, torch.from_numpy(x), threads=threads)
                 if self.projects(project_network_output):
                     M = regressor_of_derivatives(d, self.basis)  # only Π₂ needs the matrix itself
                     c = ModelSpaceProjector.of_reference(M, self.basis).project_out_model_space(c)
@@ -394,4 +409,4 @@ class FeedforwardFilter:
         if bad.size:
             raise SignalError(f"the filter's output is not finite at sample {int(bad[0])} (f_M = {f_M[bad[0]]!r}, "
                               f"f_C = {f_C[bad[0]]!r}): the model or the reference overflows")
-        return FeedforwardOutput(f=f, f_M=f_M, f_C=f_C, warnings=(warning,) if warning else ())
+        return FeedforwardOutput(f=f, f_M=f_M, f_C=f_C, warnings=warnings)

@@ -5,7 +5,8 @@
 The tensors are ``theta`` and the network's ``network.*`` weights and input
 normalisation, all float64.  The safetensors header's metadata holds one JSON
 document under the key ``pgnn_ffw``: format version, package version, basis,
-``f_s``, cost, ``λ``, network architecture and inputs, and the training's
+``f_s``, cost, ``λ``, network architecture, inputs and the training data's range
+of each input (optional: files written before it have none), and the training's
 metadata (dataset fingerprint, options, statistics, projection recommendation).
 
 Loading trusts nothing in the file:
@@ -37,6 +38,8 @@ from .._version import __version__
 from .costs import COST_NAMES
 from .errors import ModelFileError, PGNNError
 from .files import atomic_write, read_bytes_limited
+from .options import AUTO, spec_named
+from .training_options import TrainingOptions
 from .model import ACTIVATIONS, MAX_HIDDEN_LAYERS, MAX_LAYER_WIDTH, Approximator, FeedforwardFilter
 from .signals import BASIS_NAMES, DERIVATIVE_NAMES, Basis
 
@@ -74,6 +77,9 @@ def save_model(model: FeedforwardFilter, path: "str | os.PathLike") -> Path:
             tensors[f"network.{k}"] = np.ascontiguousarray(v.detach().cpu().numpy(), dtype=np.float64)
         network = {"n_inputs": model.network.n_inputs, "hidden": list(model.network.hidden),
                    "activation": model.network.activation, "inputs": list(model.network.input_names)}
+        if model.network.input_range is not None:
+            network["input_range"] = {name: [float(lo), float(hi)]
+                                      for name, (lo, hi) in zip(model.network.input_names, model.network.input_range)}
     header = {
         "format_version": FORMAT_VERSION,
         "package_version": __version__,
@@ -89,6 +95,17 @@ def save_model(model: FeedforwardFilter, path: "str | os.PathLike") -> Path:
 
 
 # ------------------------------------------------------------------ schema
+
+def _finite(value) -> float | None:
+    """A JSON number as a finite float, else ``None`` (also for an integer too large for a float, and a bool)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    try:
+        v = float(value)
+    except OverflowError:
+        return None
+    return v if math.isfinite(v) else None
+
 
 class _Field:
     """Reads one header field with its type and bounds, naming it on failure."""
@@ -111,9 +128,10 @@ class _Field:
         return value
 
     def number(self, name: str, *, low: float, low_open: bool = False) -> float:
-        value = float(self.get(name, (int, float)))
-        if not math.isfinite(value) or value < low or (low_open and value == low):
-            raise self.fail(name, f"must be finite and {'>' if low_open else '>='} {low:g}, got {value!r}")
+        raw = self.get(name, (int, float))
+        value = _finite(raw)
+        if value is None or value < low or (low_open and value == low):
+            raise self.fail(name, f"must be finite and {'>' if low_open else '>='} {low:g}, got {str(raw)[:40]}")
         return value
 
     def names(self, name: str, allowed, *, min_items: int = 1, max_items: int) -> list[str]:
@@ -145,7 +163,56 @@ def _parse_network(fields: _Field, basis: Basis) -> dict | None:
         else list(basis.network_inputs)
     if len(inputs) != n_inputs:
         raise sub.fail("inputs", f"names {len(inputs)} signals but n_inputs is {n_inputs}")
-    return {"n_inputs": n_inputs, "hidden": [int(h) for h in hidden], "activation": activation, "inputs": inputs}
+    return {"n_inputs": n_inputs, "hidden": [int(h) for h in hidden], "activation": activation, "inputs": inputs,
+            "input_range": _parse_input_range(sub, inputs)}
+
+
+def _parse_input_range(sub: _Field, inputs: list[str]) -> list[list[float]] | None:
+    """``network.input_range``, ``{signal: [lo, hi]}`` for every input; optional (older files have none)."""
+    box = sub.get("input_range", dict, optional=True)
+    if box is None:
+        return None
+    if sorted(box) != sorted(inputs):
+        raise sub.fail("input_range", f"must name the inputs {inputs}, got {sorted(box)[:8]}")
+    rows = []
+    for name in inputs:
+        pair = box[name]
+        values = [_finite(v) for v in pair] if isinstance(pair, list) and len(pair) == 2 else [None]
+        if None in values or values[0] > values[1]:
+            raise sub.fail(f"input_range.{name}", f"must be [lo, hi], finite, lo <= hi, got {str(pair)[:60]}")
+        rows.append(values)
+    return rows
+
+
+def _parse_conditioning(fields: _Field, metadata: dict) -> dict:
+    """``metadata`` with ``dataset.preprocessing``'s ``lowpass_hz`` and ``decimate`` checked as the options are.
+
+    ``evaluate`` applies them to the data it judges the model on, so a file
+    cannot hand the low-pass a cut-off that is text or an integer beyond a float.
+    """
+    dataset = metadata.get("dataset")
+    if dataset is None:
+        return metadata
+    if not isinstance(dataset, dict):
+        raise fields.fail("metadata.dataset", f"must be an object, got {type(dataset).__name__}")
+    record = dataset.get("preprocessing")
+    if record is None:
+        return metadata
+    if not isinstance(record, dict):
+        raise fields.fail("metadata.dataset.preprocessing", f"must be an object, got {type(record).__name__}")
+    checked = dict(record)
+    for name in ("lowpass_hz", "decimate"):
+        if record.get(name) is None:
+            continue
+        try:
+            value = spec_named(TrainingOptions, name).validate(record[name], ModelFileError)
+        except ModelFileError as exc:
+            raise fields.fail(f"metadata.dataset.preprocessing.{name}",
+                              f"is not one the training records: {str(exc)[:160]}") from None
+        if value == AUTO:
+            raise fields.fail(f"metadata.dataset.preprocessing.{name}", "must be the value used, not 'auto'")
+        checked[name] = value
+    return {**metadata, "dataset": {**dataset, "preprocessing": checked}}
 
 
 def _parse_header(path: Path, header) -> dict:
@@ -164,7 +231,7 @@ def _parse_header(path: Path, header) -> dict:
     cost = fields.get("cost", str)
     if cost not in COST_NAMES:
         raise fields.fail("cost", f"must be one of {list(COST_NAMES)}, got {cost[:40]!r}")
-    metadata = fields.get("metadata", dict, optional=True) or {}
+    metadata = _parse_conditioning(fields, fields.get("metadata", dict, optional=True) or {})
     projection = metadata.get("projection")
     if projection is not None and not (isinstance(projection, dict) and isinstance(projection.get("project"), bool)):
         raise fields.fail("metadata.projection", "must be an object with a boolean 'project'")
@@ -285,8 +352,9 @@ def load_model(path: "str | os.PathLike") -> FeedforwardFilter:
     network = None
     arch = parsed["network"]
     if arch is not None:
+        # The weights come from the file: a generator of its own, so no draw from the global state.
         network = Approximator(arch["n_inputs"], arch["hidden"], arch["activation"], input_names=arch["inputs"],
-                               generator=torch.Generator())  # the weights come from the file: no global draw
+                               input_range=arch["input_range"], generator=torch.Generator())
         network.load_state_dict({k[len("network."):]: torch.from_numpy(v) for k, v in tensors.items()
                                  if k.startswith("network.")})
         network.requires_grad_(False)

@@ -19,6 +19,10 @@ Every coordinate is drawn within ``range_multiple`` times the data's range
 about the data's centre; bounded coordinates are then pushed outside their
 interval as needed.  The draw is a ``numpy.random.default_rng(seed)``, so
 training stays reproducible.
+
+The data's box is also what inference checks a reference against: where a
+reference's network inputs leave it (:func:`beyond_data_range`), the network
+was never fitted, and its part of the feedforward is extrapolated.
 """
 
 from __future__ import annotations
@@ -31,7 +35,13 @@ import numpy as np
 from .errors import TrainingConfigError
 from typing import Sequence
 
-__all__ = ["RegionSpec", "sample_outside"]
+__all__ = ["RegionSpec", "sample_outside", "data_range", "beyond_data_range", "EXTRAPOLATION_MARGIN"]
+
+#: How far a reference's network input may pass the training data's range, as a share of that range's width,
+#: before the filter warns that the network extrapolates: far enough that a reference like the data (the paper's
+#: similar reference, a test move of the excitation's bounds) is quiet, near enough that a reversal on
+#: one-directional data or a faster move is not.
+EXTRAPOLATION_MARGIN = 0.1
 
 
 @dataclass(frozen=True)
@@ -111,3 +121,41 @@ def sample_outside(spec: RegionSpec, data_inputs: np.ndarray, inputs: Sequence[s
         u = rng.uniform(0.0, below + above)
         v[k, i] = s_lo[i] + u if u < below else hi_b[j] + (u - below)
     return v
+
+
+def data_range(inputs: np.ndarray) -> np.ndarray:
+    """The box of the data: each input signal's ``[min, max]`` over the samples (N × n_in), shape ``(n_in, 2)``."""
+    x = np.asarray(inputs, dtype=np.float64)
+    return np.stack([x.min(axis=0), x.max(axis=0)], axis=1)
+
+
+def beyond_data_range(inputs: np.ndarray, names: Sequence[str], box: np.ndarray, *,
+                      margin: float = EXTRAPOLATION_MARGIN) -> str | None:
+    r"""Where a reference's network inputs leave the training data's box, in one sentence, else ``None``.
+
+    Input ``i`` is outside when it passes ``[lo_i − m w_i, hi_i + m w_i]``, with
+    ``w_i = hi_i − lo_i`` and ``m`` = ``margin``.
+
+    Parameters
+    ----------
+    inputs : ndarray, shape (N, n_in)
+        The reference's network inputs.
+    names : sequence of str
+        Their signals' names, for the message.
+    box : ndarray, shape (n_in, 2)
+        The training data's :func:`data_range`.
+    margin : float, optional
+    """
+    x = np.asarray(inputs)
+    lo, hi = box[:, 0], box[:, 1]
+    slack = margin * (hi - lo)
+    low, high = lo - slack, hi + slack
+    x_min, x_max = x.min(axis=0), x.max(axis=0)  # the common case, inside, costs two reductions
+    outside = (x_min < low) | (x_max > high)
+    if not outside.any():
+        return None
+    samples = int(np.count_nonzero(np.any((x < low) | (x > high), axis=1)))
+    parts = [f"{name} spans {x_min[i]:.3g} … {x_max[i]:.3g} (the data: {lo[i]:.3g} … {hi[i]:.3g})"
+             for i, name in enumerate(names) if outside[i]]
+    return (f"the reference leaves the range of the training data the network was fitted on: {', '.join(parts)}, at "
+            f"{samples:,} of {x.shape[0]:,} samples; the network's part of the feedforward is extrapolated there")
