@@ -272,25 +272,30 @@ _COMMANDS = {"dataset": _cmd_dataset, "train": _cmd_train, "predict": _cmd_predi
              "record": _cmd_record, "reproduce": _cmd_reproduce, "emps": _cmd_emps, "demo": _cmd_demo}
 
 
+def _one_line(exc: BaseException) -> str:
+    """An error's text on one line: a library's message can span several (a YAML parser's points at the column)."""
+    return " ".join(str(exc).split())
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``pgnn-ffw``; returns the exit status."""
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except UsageError as exc:
-        print(f"pgnn-ffw: error: {exc}", file=sys.stderr)
+        print(f"pgnn-ffw: error: {_one_line(exc)}", file=sys.stderr)
         return USAGE_ERROR_STATUS
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(name)s: %(message)s")
     try:
         return _COMMANDS[args.command](args)
     except PGNNError as exc:
-        print(f"pgnn-ffw: error: {exc}", file=sys.stderr)
+        print(f"pgnn-ffw: error: {_one_line(exc)}", file=sys.stderr)
         return exc.exit_status
     except KeyboardInterrupt:
         print("pgnn-ffw: interrupted", file=sys.stderr)
         return INTERRUPTED_STATUS
     except Exception as exc:  # a bug; one line, and the status that says so
-        print(f"pgnn-ffw: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        print(f"pgnn-ffw: internal error: {type(exc).__name__}: {_one_line(exc)}", file=sys.stderr)
         return INTERNAL_ERROR_STATUS
 
 

@@ -269,6 +269,35 @@ def test_unreadable_csv_gives_one_line_from_every_command(tmp_path, capsys, cont
         read_dataset(p)
 
 
+def _damage_metadata(bag):
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: [unclosed\n  version: 5\n")
+
+
+def _damage_storage(bag):
+    data = next(p for p in bag.iterdir() if p.name != "metadata.yaml")
+    data.write_bytes(data.read_bytes()[:len(data.read_bytes()) // 2])
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+@pytest.mark.parametrize("damage,needle", [
+    (_damage_metadata, "Could not load YAML"),  # the parser's message spans five lines
+    (_damage_storage, "cannot read as rosbag2"),
+    (lambda bag: (bag / "metadata.yaml").write_text(""), "cannot read as rosbag2"),
+    (lambda bag: (bag / "metadata.yaml").unlink(), "no metadata.yaml"),
+])
+def test_a_damaged_bag_gives_one_line_from_every_command(tmp_path, capsys, small_dataset, storage, damage, needle):
+    bag = tmp_path / "bag"
+    write_dataset(small_dataset, bag, format=storage)
+    damage(bag)
+    for argv in (["train", "--dataset", str(bag), "--out", str(tmp_path / "m")],
+                 ["evaluate", "--model", str(tmp_path / "m"), "--dataset", str(bag)]):
+        code = main(argv)
+        err = capsys.readouterr().err.strip()
+        assert code == 1 and len(err.splitlines()) == 1 and "Traceback" not in err, (argv, err)
+    with pytest.raises(DatasetError, match=needle):
+        read_dataset(bag)
+
+
 def test_a_utf8_bom_is_accepted(tmp_path, small_dataset):
     write_dataset(small_dataset, tmp_path / "d.csv")
     bom = tmp_path / "bom.csv"
