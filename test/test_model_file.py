@@ -3,6 +3,8 @@
 """Model files: round trip, atomic writes, no code execution, and clear mismatch errors."""
 
 import json
+import os
+import threading
 
 import numpy as np
 import pytest
@@ -11,7 +13,7 @@ from safetensors.numpy import save
 
 from pgnn_ffw_ros.core.errors import ModelFileError
 from pgnn_ffw_ros.core.model import Approximator, FeedforwardFilter
-from pgnn_ffw_ros.core.model_file import load_model, save_model
+from pgnn_ffw_ros.core.model_file import MAX_MODEL_BYTES, load_model, save_model
 from pgnn_ffw_ros.core.references import MoveBounds
 
 
@@ -77,6 +79,33 @@ def test_version_and_shape_mismatches_are_explained(tmp_path):
         load_model(p)
     with pytest.raises(ModelFileError, match="no such model file"):
         load_model(tmp_path / "missing.safetensors")
+
+
+def test_a_path_that_is_not_a_regular_file_is_refused_at_once(tmp_path):
+    """A FIFO used to block the load until some writer opened it: a node on it hung, serving nothing."""
+    os.mkfifo(tmp_path / "fifo.safetensors")
+    done = []
+    loader = threading.Thread(target=lambda: done.append(_error_of(lambda: load_model(tmp_path / "fifo.safetensors"))),
+                              daemon=True)
+    loader.start()
+    loader.join(timeout=10.0)
+    if not done:  # unblock the reader so that the test process can end
+        with open(tmp_path / "fifo.safetensors", "wb"):
+            pass
+        loader.join(timeout=10.0)
+    assert done and "not a regular file" in done[0], done
+    assert "not a regular file" in _error_of(lambda: load_model("/dev/zero"))
+    assert "is a directory" in _error_of(lambda: load_model(tmp_path))
+    big = tmp_path / "big.safetensors"
+    with open(big, "wb") as fh:
+        fh.truncate(MAX_MODEL_BYTES + 1)  # sparse: no 64 MiB written
+    assert f"larger than the {MAX_MODEL_BYTES}-byte limit" in _error_of(lambda: load_model(big))
+
+
+def _error_of(call) -> str:
+    with pytest.raises(ModelFileError) as caught:
+        call()
+    return str(caught.value)
 
 
 def test_the_training_data_s_range_round_trips_exactly_and_a_file_without_it_loads_without_the_check(tmp_path):

@@ -12,6 +12,7 @@ longer exist.  Errors name the target, never the temporary.
 from __future__ import annotations
 
 import os
+import stat
 from pathlib import Path
 from typing import Callable
 
@@ -97,10 +98,16 @@ def read_bytes_limited(path: "str | os.PathLike", *, limit: int, what: str, erro
     """
     path = Path(path)
     try:
-        with open(path, "rb") as fh:
-            size = os.fstat(fh.fileno()).st_size
-            if size > limit:
-                raise error(f"{path}: {size} bytes, larger than the {limit}-byte limit for a {what}")
+        # Non-blocking, so that opening a FIFO returns at once instead of waiting for a writer (a node would hang).
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+        with os.fdopen(fd, "rb") as fh:
+            info = os.fstat(fd)
+            if stat.S_ISDIR(info.st_mode):
+                raise IsADirectoryError
+            if not stat.S_ISREG(info.st_mode):  # a FIFO or a device (/dev/zero never ends)
+                raise error(f"{path}: not a regular file, so not a {what}")
+            if info.st_size > limit:
+                raise error(f"{path}: {info.st_size} bytes, larger than the {limit}-byte limit for a {what}")
             data = fh.read(limit + 1)
     except FileNotFoundError:
         raise error(f"{path}: no such {what}") from None
