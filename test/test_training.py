@@ -1,6 +1,6 @@
 # Copyright 2026 pgnn_ffw_ros maintainers
 # SPDX-License-Identifier: Apache-2.0
-"""Training: where θ starts, the closed-form step of every cost, variable projection, and failures."""
+"""Training: where θ starts, the closed-form step of every cost, variable projection, failures, and the units of f."""
 
 import numpy as np
 import pytest
@@ -11,8 +11,9 @@ from pgnn_ffw_ros.core.data import Dataset, Trajectory
 from pgnn_ffw_ros.core.errors import DatasetError, TrainingConfigError, TrainingError
 from pgnn_ffw_ros.core.plant import StribeckPlant
 from pgnn_ffw_ros.core.region import RegionSpec, sample_outside
-from pgnn_ffw_ros.core.training import (TrainingOptions, _NormalEquations, least_squares_theta,
-                                        solve_theta_and_output_layer, stack_dataset, train)
+from pgnn_ffw_ros.core.references import back_and_forth
+from pgnn_ffw_ros.core.training import (RESIDUAL_RMS, TrainingOptions, _NormalEquations, least_squares_theta,
+                                        solve_theta_and_output_layer, stack_dataset, target_scale, train, train_once)
 
 INPUTS = ("r", "dr", "d2r")
 
@@ -197,3 +198,62 @@ def test_an_input_that_never_changes_is_refused_before_training(small_dataset):
                    small_dataset.sample_rate, source="flat.bag")
     with pytest.raises(DatasetError, match=r"flat.bag: f is 0.0 at every sample of every trajectory.*no effort"):
         train(flat, options=TrainingOptions(cost="model"))
+
+
+# ------------------------------------------------------------------ units of f
+
+def _in_units(dataset: Dataset, c: float) -> Dataset:
+    """The same data with ``f`` in units ``1/c`` times as large (``f · c``)."""
+    return Dataset([Trajectory(t.trajectory_id, t.t, t.r, t.f * c) for t in dataset.trajectories],
+                   dataset.sample_rate, source=f"{dataset.source} × {c:g}")
+
+
+def _same_filter_in_units(a, b, c: float) -> None:
+    """``b`` is ``a`` with f, θ and the output layer ``c`` times as large, to the bit."""
+    np.testing.assert_array_equal(b.theta, a.theta * c)
+    out = "layers.%d.weight" % (len(a.network.layers) - 1)
+    for (name, va), vb in zip(a.network.state_dict().items(), b.network.state_dict().values()):
+        assert torch.equal(vb, va * c if name == out else va), name
+    assert b.metadata["training"]["final_loss"] == a.metadata["training"]["final_loss"] * c * c
+    assert b.metadata["training"]["target_scale"] == a.metadata["training"]["target_scale"] * c
+
+
+@pytest.mark.parametrize("case", NETWORK_CASES + [("ls", {"variable_projection": False, "theta_init": "zero",
+                                                          "max_iterations": 30})], ids=_ids)
+def test_training_in_other_units_of_f_gives_the_same_filter_to_the_bit(small_dataset, case):
+    """f in units 2²⁰ times smaller (a 5 g stage's forces are 1e-5 N): every phase takes the same steps."""
+    cost, extra = case
+    c = 2.0 ** -20
+    options = TrainingOptions(cost=cost, lbfgs_iterations=15, **extra)
+    scaled = options if options.fixed_theta is None else options.replace(
+        fixed_theta=tuple(v * c for v in options.fixed_theta))
+    a = train_once(small_dataset, options=options)
+    b = train_once(_in_units(small_dataset, c), options=scaled)
+    _same_filter_in_units(a, b, c)
+    # A warm start is a filter in the data's own units.
+    _same_filter_in_units(train_once(small_dataset, options=options, warm_start=a),
+                          train_once(_in_units(small_dataset, c), options=scaled, warm_start=b), c)
+
+
+def test_forces_a_hundred_thousand_times_smaller_are_fitted_as_well():
+    """Unscaled, L-BFGS stopped after 6 of 60 iterations on f · 1e-5 and the network fitted nothing (loss 0.97 of
+    the model-only loss, against 8.5e-4 in newtons)."""
+    fs, plant = 200.0, StribeckPlant()
+    trajs = []
+    for j, (p, v) in enumerate([(0.3, 0.4), (0.5, 0.8), (0.4, 0.6)]):
+        r = back_and_forth(p, v, 2.0, 20.0, 300.0, fs, dwell=0.05)
+        trajs.append(Trajectory(str(j), np.arange(r.size) / fs, r, plant.inverse(r, fs) * 1e-5))
+    data = Dataset(trajs, fs, source="f in units of 1e5 N")
+    model_only = train_once(data, options=TrainingOptions(cost="model")).metadata["training"]["final_loss"]
+    stats = train_once(data, options=TrainingOptions(cost="p", lbfgs_iterations=60)).metadata["training"]
+    assert stats["lbfgs_iterations"] == 60 and stats["final_loss"] < 1e-2 * model_only
+
+
+def test_the_target_scale_is_the_power_of_two_that_brings_the_residual_nearest_its_rms():
+    f = np.linspace(-3.0, 3.0, 101)
+    for k in (-10, -1, 0, 1, 30):
+        e = RESIDUAL_RMS * 2.0 ** k * np.where(np.arange(101) % 2, 1.0, -1.0)  # RMS exactly R · 2^k
+        assert target_scale(f, e) == 2.0 ** k
+        assert target_scale(f, e * 1.4) == 2.0 ** k and target_scale(f, e * 1.42) == 2.0 ** (k + 1)  # √2 ≈ 1.414
+    rms_f = np.sqrt(np.mean(f ** 2))  # a linear plant: the residual is round-off, scaled no further than its floor
+    assert target_scale(f, np.zeros_like(f)) == 2.0 ** round(np.log2(1e-6 * rms_f / RESIDUAL_RMS))

@@ -31,7 +31,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Sequence
 
 import numpy as np
@@ -50,7 +50,7 @@ from .signals import DERIVATIVE_NAMES, START_SHARE_WARNING, Basis, discrete_deri
 from .training_options import THETA_INITS, TrainingOptions
 
 __all__ = ["TrainingOptions", "THETA_INITS", "train", "train_once", "stack_dataset", "least_squares_theta",
-           "solve_theta_and_output_layer"]
+           "solve_theta_and_output_layer", "target_scale"]
 
 log = logging.getLogger("pgnn_ffw_ros.training")
 
@@ -310,9 +310,42 @@ class _Problem:
                 p.copy_(saved)
 
 
+#: The RMS, in training units, of the model-only residual ``f̂ − Mθ_LS`` (what the network must fit): training
+#: scales ``f̂`` by the power of two that brings it nearest this, within a factor √2.  The problems on which the
+#: optimiser's defaults were chosen (the paper's dataset and the study's, 0.14–0.27 N) train in their own units.
+RESIDUAL_RMS = 0.2
+#: A residual below this share of ``f̂``'s RMS is round-off (a linear plant): it is not scaled up further.
+_RESIDUAL_FLOOR = 1e-6
+
+
+def target_scale(target, residual) -> float:
+    r"""``σ``, the power of two by which training divides ``f̂``; ``θ`` and ``W_L`` are scaled back by it.
+
+    .. math:: \sigma = 2^{\operatorname{round}(\log_2(\mathrm{rms}(\hat f - M\theta_{LS}) / R))},\qquad
+              R = \text{RESIDUAL\_RMS}
+
+    The optimisers have absolute constants: torch's L-BFGS takes its first step
+    as ``min(1, 1/‖g‖₁)·g``, which depends on the units of ``f̂`` while
+    ``‖g‖₁ < 1`` (4e-3 on the paper's data), keeps a curvature pair only when
+    ``yᵀs > 1e-10``, and Adam adds ``ε = 1e-8``.  Without the scaling, the
+    paper's data in units 2⁸ times smaller ended at 2–26 times the loss (4
+    seeds), and 2¹⁶ times smaller after about 30 iterations at 120–3,300 times
+    (the forces of a 5 g stage, about 1e-5 N, stopped after one).  With it, training gives the same filter, to the bit,
+    in any units: a power of two makes the scaling exact in floating point.
+    """
+    f = np.asarray(target, dtype=np.float64)
+    e = np.asarray(residual, dtype=np.float64)
+    rms = max(float(np.sqrt(np.mean(np.square(e)))), _RESIDUAL_FLOOR * float(np.sqrt(np.mean(np.square(f)))))
+    return math.ldexp(1.0, round(math.log2(rms / RESIDUAL_RMS))) if rms > 0 and math.isfinite(rms) else 1.0
+
+
 def _initial_parameters(spec: CostSpec, options: TrainingOptions, data: StackedData, theta_ls: np.ndarray,
-                        warm_start: FeedforwardFilter | None = None) -> _Problem:
-    """Phase 1: θ as the cost and options say, the network from the seed (or ``warm_start``), the virtual samples."""
+                        warm_start: FeedforwardFilter | None = None, *, scale: float = 1.0) -> _Problem:
+    """Phase 1: θ as the cost and options say, the network from the seed (or ``warm_start``), the virtual samples.
+
+    ``data``, ``theta_ls`` and ``options.fixed_theta`` are in units of ``scale`` (:func:`target_scale`);
+    ``warm_start``, a trained filter, is in the data's own units.
+    """
     generator = torch.Generator().manual_seed(options.seed)
     names = options.input_names
     network = Approximator(len(names), options.hidden, options.activation, input_names=names, generator=generator)
@@ -320,6 +353,8 @@ def _initial_parameters(spec: CostSpec, options: TrainingOptions, data: StackedD
     if warm_start is not None:
         weights = {k: v for k, v in warm_start.network.state_dict().items() if not k.startswith("input_")}
         network.load_state_dict(weights, strict=False)
+        with torch.no_grad():
+            network.output_layer.weight.div_(scale)
         network.requires_grad_(True)
     if not spec.trains_theta:  # Theorem 3: θ* of J_P,∞ is the model-only least squares; φ is fit alone
         theta, trainable = torch.from_numpy(theta_ls.copy()), list(network.parameters())
@@ -328,7 +363,7 @@ def _initial_parameters(spec: CostSpec, options: TrainingOptions, data: StackedD
     else:
         start = theta_ls.copy() if options.theta_init == "least_squares" else np.zeros(theta_ls.size)
         if warm_start is not None:
-            start = warm_start.theta.copy()
+            start = warm_start.theta / scale
         theta = torch.from_numpy(start).requires_grad_(True)
         trainable = [theta, *network.parameters()]
     problem = _Problem(spec, options, data, network, theta, trainable)
@@ -420,7 +455,18 @@ def _closed_form(problem: _Problem, final: float, report) -> float:
 
 def _train_network(spec: CostSpec, options: TrainingOptions, data: StackedData, theta_ls: np.ndarray,
                    report, warm_start: FeedforwardFilter | None = None) -> tuple[np.ndarray, Approximator, float, dict]:
-    problem = _initial_parameters(spec, options, data, theta_ls, warm_start)
+    """Phases 1–6 on ``f̂/σ`` (:func:`target_scale`); θ, ``W_L`` and the losses are returned in the data's units."""
+    target = data.target.numpy()
+    sigma = target_scale(target, target - data.M.numpy() @ theta_ls)
+    if options.fixed_theta is not None:
+        options = options.replace(fixed_theta=tuple(v / sigma for v in options.fixed_theta))
+    unscaled_report = report
+
+    def report(phase: str, it: int, loss: float) -> None:
+        unscaled_report(phase, it, loss * sigma ** 2)
+
+    data = replace(data, target=data.target / sigma)
+    problem = _initial_parameters(spec, options, data, theta_ls / sigma, warm_start, scale=sigma)
     lbfgs_done = _lbfgs(problem, options.lbfgs_iterations, "lbfgs", report)
     adam_done, best_loss, stop_reason = _adam(problem, report)
     best_state = problem.snapshot()
@@ -438,7 +484,10 @@ def _train_network(spec: CostSpec, options: TrainingOptions, data: StackedData, 
     problem.stats.update(iterations=lbfgs_done + adam_done + polish_done, lbfgs_iterations=lbfgs_done,
                          adam_iterations=adam_done, polish_iterations=polish_done, stop_reason=stop_reason)
     problem.network.requires_grad_(False)
-    return problem.theta.detach().numpy().copy(), problem.network, final, problem.stats
+    with torch.no_grad():
+        problem.network.output_layer.weight.mul_(sigma)
+    problem.stats["target_scale"] = sigma
+    return problem.theta.detach().numpy() * sigma, problem.network, final * sigma ** 2, problem.stats
 
 
 def _check_finite(theta: np.ndarray, network: Approximator | None, final: float) -> None:
