@@ -23,7 +23,9 @@ Per cost: ``model`` is the closed-form least squares (no network); ``pinf``
 ``ls`` and ``p`` train θ and φ jointly, or only φ with ``fixed_theta``.
 
 All trajectories are stacked into one batch, so every step is a handful of
-vectorised tensor operations whatever the number of trajectories.
+vectorised tensor operations whatever the number of trajectories.  The network
+is trained on ``f̂`` in units where its model-only residual is near 0.2
+(:func:`target_scale`), so that the result does not depend on the units of f.
 """
 
 from __future__ import annotations
@@ -330,8 +332,9 @@ def target_scale(target, residual) -> float:
     ``yᵀs > 1e-10``, and Adam adds ``ε = 1e-8``.  Without the scaling, the
     paper's data in units 2⁸ times smaller ended at 2–26 times the loss (4
     seeds), and 2¹⁶ times smaller after about 30 iterations at 120–3,300 times
-    (the forces of a 5 g stage, about 1e-5 N, stopped after one).  With it, training gives the same filter, to the bit,
-    in any units: a power of two makes the scaling exact in floating point.
+    (the forces of a 5 g stage, about 1e-5 N, stopped after one).  With it,
+    training gives the same filter, to the bit, in any units: a power of two
+    makes the scaling exact in floating point.
     """
     f = np.asarray(target, dtype=np.float64)
     e = np.asarray(residual, dtype=np.float64)
