@@ -192,6 +192,11 @@ def _cmd_train(args) -> int:
     return 0
 
 
+def _warn(path, trajectory_id: str, warning: str) -> None:
+    """One warning of the filter on one trajectory of a file, on stderr."""
+    print(f"pgnn-ffw: warning: {path}: trajectory {trajectory_id!r}: {warning}", file=sys.stderr)
+
+
 def _cmd_predict(args) -> int:
     model = load_model(args.model)
     refs = read_reference_csv(args.reference, sample_rate=model.sample_rate if args.resample_waypoints else None)
@@ -199,12 +204,12 @@ def _cmd_predict(args) -> int:
         print(f"pgnn-ffw: {args.reference}: trajectory {tid!r}: {how['waypoints']} waypoints, {how['method']}, "
               f"sampled at {model.sample_rate:g} Hz", file=sys.stderr)
         for warning in how["warnings"]:
-            print(f"pgnn-ffw: warning: {args.reference}: trajectory {tid!r}: {warning}", file=sys.stderr)
+            _warn(args.reference, tid, warning)
     with_id = refs.preprocessing.get("has_trajectory_id", False)
     rows = []
     for tr, out in predict_dataset(model, refs, project_network_output=args.project_network_output):
         for warning in out.warnings:
-            print(f"pgnn-ffw: warning: {args.reference}: trajectory {tr.trajectory_id!r}: {warning}", file=sys.stderr)
+            _warn(args.reference, tr.trajectory_id, warning)
         for k in range(len(tr)):
             row = [repr(float(tr.t[k])), repr(float(out.f[k])), repr(float(out.f_M[k])), repr(float(out.f_C[k]))]
             rows.append(([tr.trajectory_id] if with_id else []) + row)
@@ -227,6 +232,9 @@ def _cmd_evaluate(args) -> int:
             ([f"decimated by {conditioning['decimate']}"] if conditioning["decimate"] > 1 else [])
         print(f"pgnn-ffw: {args.dataset}: {' and '.join(how)}, as the model's training data were", file=sys.stderr)
     res = evaluate_model(model, ds, project_network_output=args.project_network_output)
+    for tid, warnings in res["warnings"].items():
+        for warning in warnings:
+            _warn(args.dataset, tid, warning)
     if args.json:
         print(json.dumps(res, allow_nan=False))
     else:

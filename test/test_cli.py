@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from pgnn_ffw_ros.cli import build_parser, main
-from pgnn_ffw_ros.core.data import DatasetOptions, read_dataset, read_reference_csv, write_dataset
+from pgnn_ffw_ros.core.data import Dataset, DatasetOptions, Trajectory, read_dataset, read_reference_csv, write_dataset
 from pgnn_ffw_ros.core.model_file import load_model
 from pgnn_ffw_ros.core.options import specs_of
 from pgnn_ffw_ros.core.signals import discrete_derivatives
@@ -159,6 +159,22 @@ def test_evaluate_reports_per_trajectory_and_overall(workdir, capsys):
     assert set(res["trajectories"]) == {"0", "1", "2"}
     for e in list(res["trajectories"].values()) + [res["overall"]]:
         assert e["rms"] > 0 and e["max_abs"] >= e["rms"] and 0 < e["relative"] < 1
+    assert res["warnings"] == {}
+
+
+def test_evaluate_warns_of_trajectories_beyond_the_training_data(workdir, tmp_path, capsys):
+    """The training data's trajectory 1, twice as far and fast, beside the data themselves."""
+    _train(workdir, capsys, "--cost", "p", out="p.safetensors")
+    data = read_dataset(workdir / "data.csv")
+    farther = Dataset([*data.trajectories, Trajectory("far", data.trajectories[1].t, 2 * data.trajectories[1].r,
+                                                      2 * data.trajectories[1].f)], data.sample_rate, source="x")
+    write_dataset(farther, tmp_path / "farther.csv")
+    assert main(["evaluate", "--model", str(workdir / "p.safetensors"), "--dataset", str(tmp_path / "farther.csv"),
+                 "--json"]) == 0
+    captured = capsys.readouterr()
+    assert list(json.loads(captured.out)["warnings"]) == ["far"]
+    (line,) = captured.err.splitlines()
+    assert line.startswith(f"pgnn-ffw: warning: {tmp_path / 'farther.csv'}: trajectory 'far': the reference leaves")
 
 
 def test_evaluate_json_is_valid_when_an_input_is_all_zero(workdir, tmp_path, capsys):

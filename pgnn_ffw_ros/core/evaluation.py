@@ -63,7 +63,10 @@ def training_conditioning(model: "FeedforwardFilter") -> dict:
 
 def evaluate_model(model: "FeedforwardFilter", dataset: "Dataset", *,
                    project_network_output: "bool | str | None" = None, condition: bool = True) -> dict:
-    """Feedforward errors ``f − f̂`` per trajectory and overall (see :func:`error_metrics`).
+    """Feedforward errors ``f − f̂`` per trajectory and overall (see :func:`error_metrics`), and the filter's warnings.
+
+    ``warnings`` maps a trajectory id to the filter's warnings on it (a
+    trajectory that starts moving, or leaves the training data's range).
 
     With ``condition`` (the default) the measured data are first low-passed and
     decimated as the model's training data were (:func:`training_conditioning`):
@@ -75,10 +78,12 @@ def evaluate_model(model: "FeedforwardFilter", dataset: "Dataset", *,
         from .data import preprocess
 
         dataset = preprocess(dataset, **training_conditioning(model))
-    per, fs, fhs = {}, [], []
+    per, warnings, fs, fhs = {}, {}, [], []
     for tr, out in predict_dataset(model, dataset, project_network_output=project_network_output):
         per[tr.trajectory_id] = error_metrics(out.f - tr.f, tr.f)
+        if out.warnings:
+            warnings[tr.trajectory_id] = list(out.warnings)
         fs.append(out.f)
         fhs.append(tr.f)
     f, f_hat = np.concatenate(fs), np.concatenate(fhs)
-    return {"trajectories": per, "overall": error_metrics(f - f_hat, f_hat)}
+    return {"trajectories": per, "overall": error_metrics(f - f_hat, f_hat), "warnings": warnings}
