@@ -125,3 +125,9 @@ def test_training_records_the_box_of_its_network_inputs_and_the_paper_s_referenc
     assert model(reference(SIMILAR)[1]).warnings == ()
     (warning,) = model(reference(DISSIMILAR)[1]).warnings
     assert "dr spans -5 … 5" in warning and "d2r spans -100 … 100" in warning
+
+
+@pytest.mark.parametrize("box", [[[0.0, 1.0]], [[0.0, 1.0], [1.0, -1.0]], [[0.0, np.nan], [0.0, 1.0]]])
+def test_an_input_range_that_is_not_a_box_of_the_inputs_is_refused(box):
+    with pytest.raises(TrainingConfigError, match="input_range needs a finite"):
+        _filter(box)
