@@ -117,6 +117,7 @@ def test_the_training_data_s_range_round_trips_exactly_and_a_file_without_it_loa
     far = MoveBounds(distance=3.0, velocity=0.6, acceleration=1.5, jerk=15.0, snap=200.0).sample(1000.0)
     (warning,) = back(far).warnings  # r up to 3, beyond the data's 1/3; dr and d2r inside theirs
     assert "r spans 0 … 3 (the data: 0 … 0.333)" in warning and "dr spans" not in warning
+    assert warning.endswith("or train with network_inputs dr,d2r where no force depends on position)")
     m.network.input_range = None  # as a file written before the range was recorded
     save_model(m, tmp_path / "old.safetensors")
     data = (tmp_path / "old.safetensors").read_bytes()

@@ -112,6 +112,7 @@ def test_a_reversal_on_one_directional_data_and_a_faster_move_are_warned_of_and_
         out, plain = forward(r), blind(r)
         (warning,) = out.warnings
         assert signal in warning and "d2r" not in warning and "extrapolated" in warning, warning
+        assert "never visited" not in warning  # the hint is for positions only
         np.testing.assert_array_equal(out.f, plain.f)  # a warning, not another answer
         assert plain.warnings == ()
 

@@ -157,5 +157,9 @@ def beyond_data_range(inputs: np.ndarray, names: Sequence[str], box: np.ndarray,
     samples = int(np.count_nonzero(np.any((x < low) | (x > high), axis=1)))
     parts = [f"{name} spans {x_min[i]:.3g} … {x_max[i]:.3g} (the data: {lo[i]:.3g} … {hi[i]:.3g})"
              for i, name in enumerate(names) if outside[i]]
-    return (f"the reference leaves the range of the training data the network was fitted on: {', '.join(parts)}, at "
-            f"{samples:,} of {x.shape[0]:,} samples; the network's part of the feedforward is extrapolated there")
+    message = (f"the reference leaves the range of the training data the network was fitted on: {', '.join(parts)}, "
+               f"at {samples:,} of {x.shape[0]:,} samples; the network's part of the feedforward is extrapolated there")
+    if "r" in [name for i, name in enumerate(names) if outside[i]]:
+        message += (" (positions the training data never visited: record over the whole stroke, or train with "
+                    "network_inputs dr,d2r where no force depends on position)")
+    return message
