@@ -330,7 +330,7 @@ def test_single_joint_messages_of_two_joints_are_not_mixed_into_one_signal(tmp_p
 
 
 @pytest.mark.parametrize("case,needle", [
-    ("no effort", "joint 'joint' has no effort, nor in any message after it"),
+    ("no effort", "joint 'joint' has no effort, nor in any message after it; .* exports an effort state interface"),
     ("repeat", r"samples 498 and 499 share the stamp t = .* but not their values"),
     ("off grid", "lies 50% of a period off the uniform grid"),
     ("too short", "no segment long enough"),

@@ -153,8 +153,10 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
         raise DatasetError(f"{path}: topic {topic!r} holds no messages")
     for field_name, n in lacking.items():
         if n == len(stamps):
+            why = (" (joint_state_broadcaster publishes effort only for hardware that exports an effort state "
+                   "interface)" if field_name == "effort" else "")
             raise DatasetError(f"{first_lacking[field_name]}: joint {joint_name!r} has no {field_name}, nor in any "
-                               "message after it; a recording for training needs position and effort")
+                               f"message after it; a recording for training needs position and effort{why}")
     stamps_a = np.array(stamps, dtype=np.int64)
     pos_a, vel_a, eff_a = (np.array(x, dtype=np.float64) for x in (pos, vel, eff))
     name = f"{path}: joint {joint_name!r} on {topic!r}"
