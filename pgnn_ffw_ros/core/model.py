@@ -28,7 +28,7 @@ from .costs import cost_spec
 from .checks import as_int
 from .errors import SignalError, TrainingConfigError
 from .projection import ModelSpaceProjector
-from .region import beyond_data_range, data_range
+from .region import beyond_data_range, check_data_range, data_range
 from .signals import (DERIVATIVE_NAMES, Basis, check_sample_rate, check_signal, moving_start,
                       derivative_order, discrete_derivatives, model_output_of_derivatives, regressor_of_derivatives)
 from .timebase import check_rate
@@ -193,13 +193,7 @@ class Approximator(nn.Module):
         self.register_buffer("input_mean", mean.clone())
         self.register_buffer("input_scale", scale.clone())
         # Not a buffer: the state dict, and so the model file's tensors, stay as they were; the header holds it.
-        self.input_range = None
-        if input_range is not None:
-            box = np.asarray(input_range, dtype=np.float64)
-            if box.shape != (self.n_inputs, 2) or not np.all(np.isfinite(box)) or np.any(box[:, 0] > box[:, 1]):
-                raise TrainingConfigError(f"input_range needs a finite [lo, hi] with lo <= hi for each of the "
-                                          f"{self.n_inputs} inputs, got {box.tolist()}"[:300])
-            self.input_range = box
+        self.input_range = None if input_range is None else check_data_range(input_range, self.n_inputs)
 
     def fit_normalisation(self, inputs: np.ndarray) -> None:
         """``μ, s``: the mean and standard deviation of ``inputs`` (N×n_inputs); the input range: their box."""

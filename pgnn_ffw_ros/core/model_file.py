@@ -36,9 +36,10 @@ import torch
 
 from .._version import __version__
 from .costs import COST_NAMES
-from .errors import ModelFileError, PGNNError
+from .errors import ModelFileError, PGNNError, TrainingConfigError
 from .files import atomic_write, read_bytes_limited
 from .options import AUTO, spec_named
+from .region import check_data_range
 from .training_options import TrainingOptions
 from .model import ACTIVATIONS, MAX_HIDDEN_LAYERS, MAX_LAYER_WIDTH, Approximator, FeedforwardFilter
 from .signals import BASIS_NAMES, DERIVATIVE_NAMES, Basis
@@ -178,7 +179,13 @@ def _parse_input_range(sub: _Field, inputs: list[str]) -> list[list[float]] | No
     for name in inputs:
         pair = box[name]
         values = [_finite(v) for v in pair] if isinstance(pair, list) and len(pair) == 2 else [None]
-        if None in values or values[0] > values[1]:
+        ok = None not in values  # JSON's own types first: a bool, text or an integer beyond a float
+        if ok:
+            try:
+                check_data_range([values], 1)  # then the range's rule, which the network applies too
+            except TrainingConfigError:
+                ok = False
+        if not ok:
             raise sub.fail(f"input_range.{name}", f"must be [lo, hi], finite, lo <= hi, got {str(pair)[:60]}")
         rows.append(values)
     return rows

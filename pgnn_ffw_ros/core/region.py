@@ -35,7 +35,8 @@ import numpy as np
 from .errors import TrainingConfigError
 from typing import Sequence
 
-__all__ = ["RegionSpec", "sample_outside", "data_range", "beyond_data_range", "EXTRAPOLATION_MARGIN"]
+__all__ = ["RegionSpec", "sample_outside", "data_range", "check_data_range", "beyond_data_range",
+           "EXTRAPOLATION_MARGIN"]
 
 #: How far a reference's network input may pass the training data's range, as a share of that range's width,
 #: before the filter warns that the network extrapolates: far enough that a reference like the data (the paper's
@@ -121,6 +122,15 @@ def sample_outside(spec: RegionSpec, data_inputs: np.ndarray, inputs: Sequence[s
         u = rng.uniform(0.0, below + above)
         v[k, i] = s_lo[i] + u if u < below else hi_b[j] + (u - below)
     return v
+
+
+def check_data_range(box, n_inputs: int) -> np.ndarray:
+    """``box`` as a ``(n_inputs, 2)`` float array of finite ``[lo, hi]`` with ``lo <= hi``, else TrainingConfigError."""
+    arr = np.asarray(box, dtype=np.float64)
+    if arr.shape != (n_inputs, 2) or not np.all(np.isfinite(arr)) or np.any(arr[:, 0] > arr[:, 1]):
+        raise TrainingConfigError(f"input_range needs a finite [lo, hi] with lo <= hi for each of the {n_inputs} "
+                                  f"inputs, got {arr.tolist()}"[:300], option="input_range")
+    return arr
 
 
 def data_range(inputs: np.ndarray) -> np.ndarray:
