@@ -15,7 +15,7 @@ module                what
 ``training_options``  the training options, declared once
 ``selection``         choices made from the data: λ, the region's coordinates, projection
 ``identifiability``   the profile of a cost along θ; J_P's closed-form floor
-``region``            the region X and virtual samples outside it
+``region``            the region X, virtual samples outside it; the data's box
 ``plant``             the Stribeck plant (eq. 23): exact inverse, forward simulation
 ``control``           the plant in closed loop, as ros2_control runs an axis
 ``references``        fourth-order references (make4) and excitations
