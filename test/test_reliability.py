@@ -207,7 +207,8 @@ def test_random_json_headers_are_accepted_whole_or_refused(good_model, tmp_path_
 
 _number = (st.floats() | st.integers() | st.integers(min_value=10 ** 300, max_value=10 ** 400)
            | st.sampled_from(["auto", "50", True]))
-_pair = st.lists(_number, min_size=2, max_size=2)
+_pair = st.lists(_number, min_size=2, max_size=2) | st.tuples(st.floats(-5, 0), st.floats(0, 5)).map(list)
+_conditioning = _number | _json | st.floats(1.0, 400.0) | st.integers(1, 3)
 
 
 @pytest.fixture(scope="module")
@@ -219,29 +220,43 @@ def one_move():
     return Dataset([Trajectory("0", np.arange(r.size) / 1000.0, r, 5.0 * r)], 1000.0, source="one move")
 
 
-@SETTINGS
-@given(st.dictionaries(st.sampled_from(["lowpass_hz", "decimate", "x"]), _number | _json, max_size=3),
-       st.sampled_from(["preprocessing", "dataset", "metadata"]),
-       _json | st.fixed_dictionaries({"r": _pair, "dr": _pair, "d2r": _pair}))
 def test_a_model_file_s_conditioning_and_input_range_are_used_whole_or_refused(good_model, tmp_path_factory,
-                                                                               one_move, record, level, box):
-    """``evaluate`` low-passes and decimates the data as the file records, and the filter reads its input range."""
-    header, tensors = _parts(good_model)
-    if level == "preprocessing":
-        header["metadata"]["dataset"]["preprocessing"] = record
-    elif level == "dataset":
-        header["metadata"]["dataset"] = record
-    else:
-        header["metadata"] = record
-    header["network"]["input_range"] = box
-    p = tmp_path_factory.getbasetemp() / "conditioning.safetensors"
-    p.write_bytes(save(tensors, metadata={"pgnn_ffw": json.dumps(header)}))
-    try:
-        model = load_model(p)
-        metrics = evaluate_model(model, one_move, project_network_output=False)
-    except (ModelFileError, DatasetError):  # DatasetError: a recorded cut-off the data's rate cannot take
-        return
-    assert np.isfinite(metrics["overall"]["rms"])
+                                                                               one_move):
+    """``evaluate`` low-passes and decimates the data as the file records, and the filter reads its input range:
+    random values give finite errors or the package's own error (a ModelFileError; a DatasetError or SignalError
+    where the recorded cut-off or decimation does not fit the data's rate), and both outcomes occur."""
+    seen = set()
+
+    @SETTINGS
+    @given(st.dictionaries(st.sampled_from(["lowpass_hz", "decimate", "x"]), _conditioning, max_size=3),
+           st.sampled_from(["preprocessing", "dataset", "metadata"]),
+           st.none() | _json | st.fixed_dictionaries({"r": _pair, "dr": _pair, "d2r": _pair}))
+    def check(record, level, box):
+        header, tensors = _parts(good_model)
+        if level == "preprocessing":
+            header["metadata"]["dataset"]["preprocessing"] = record
+        elif level == "dataset":
+            header["metadata"]["dataset"] = record
+        else:
+            header["metadata"] = record
+        if box is None:  # a file written before the range was recorded
+            del header["network"]["input_range"]
+        else:
+            header["network"]["input_range"] = box
+        p = tmp_path_factory.getbasetemp() / "conditioning.safetensors"
+        p.write_bytes(save(tensors, metadata={"pgnn_ffw": json.dumps(header)}))
+        try:
+            model = load_model(p)
+            metrics = evaluate_model(model, one_move, project_network_output=False)
+        except PGNNError:
+            seen.add("refused")
+            return
+        seen.add("evaluated")
+        assert np.isfinite(metrics["overall"]["rms"])
+        assert all(isinstance(w, str) for ws in metrics["warnings"].values() for w in ws)
+
+    check()
+    assert seen == {"refused", "evaluated"}
 
 
 # ---------------------------------------------------------------------- CSV

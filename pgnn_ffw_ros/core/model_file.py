@@ -35,6 +35,7 @@ import numpy as np
 import torch
 
 from .._version import __version__
+from .checks import as_float
 from .costs import COST_NAMES
 from .errors import ModelFileError, PGNNError, TrainingConfigError
 from .files import atomic_write, read_bytes_limited
@@ -99,13 +100,12 @@ def save_model(model: FeedforwardFilter, path: "str | os.PathLike") -> Path:
 
 def _finite(value) -> float | None:
     """A JSON number as a finite float, else ``None`` (also for an integer too large for a float, and a bool)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):  # JSON's types: text is not a number here
         return None
     try:
-        v = float(value)
-    except OverflowError:
+        return as_float(value, "value", error=ModelFileError)
+    except ModelFileError:
         return None
-    return v if math.isfinite(v) else None
 
 
 class _Field:

@@ -169,7 +169,7 @@ def beyond_data_range(inputs: np.ndarray, names: Sequence[str], box: np.ndarray,
              for i, name in enumerate(names) if outside[i]]
     message = (f"the reference leaves the range of the training data the network was fitted on: {', '.join(parts)}, "
                f"at {samples:,} of {x.shape[0]:,} samples; the network's part of the feedforward is extrapolated there")
-    if "r" in [name for i, name in enumerate(names) if outside[i]]:
+    if any(name == "r" and out for name, out in zip(names, outside)):
         message += (" (positions the training data never visited: record over the whole stroke, or train with "
                     "network_inputs dr,d2r where no force depends on position)")
     return message
