@@ -7,8 +7,12 @@
 feedforward_node (its own process, ``stream_rate_hz: 1000``) plays a 12 s
 reference out on ``commands``; the client records each message's source
 timestamp and measures 10 s of intervals, once with the pacing thread sleeping
-between ticks (the default), once with ``stream_busy_wait: true``, and once
-busy-waiting with ``commands`` made best effort by the standard QoS override
+between ticks (the default), once sleeping at real-time priority
+(``stream_thread_priority: 40``, below controller_manager's 50; this machine
+runs the benchmarks as root, so SCHED_FIFO is permitted; where it is refused,
+the row and its targets say so and count as missed), once with
+``stream_busy_wait: true``, and once busy-waiting with ``commands`` made best
+effort by the standard QoS override
 (``qos_overrides./commands.publisher.reliability``; the client's reader is best
 effort too).  A reliable keep-all writer's ``publish`` blocked for 1.5-4.5 ms
 now and then while thousands of its samples waited for acknowledgement; the
@@ -24,7 +28,8 @@ over 1.5 ms).
 The platform's own floor, also in the same run: a bare Python loop in a
 process of its own, no ROS, on the same 1 ms grid through the package's
 :func:`~pgnn_ffw_ros.nodes.pacing.paced` (the pacer's ``sleep_until``),
-sleeping and then busy-waiting.  Its late intervals are the operating system's wake-ups alone.
+sleeping, sleeping at the same real-time priority, and busy-waiting.  Its
+late intervals are the operating system's wake-ups alone.
 """
 
 from __future__ import annotations
@@ -68,18 +73,26 @@ except (KeyboardInterrupt, ExternalShutdownException):
 
 BARE_LOOP = """
 import json, sys, time
-from pgnn_ffw_ros.nodes.pacing import paced
-n, busy = int(sys.argv[1]), sys.argv[2] == "busy"
+from pgnn_ffw_ros.nodes.pacing import paced, set_realtime_priority
+n, busy, priority = int(sys.argv[1]), sys.argv[2] == "busy", int(sys.argv[3])
+refused = set_realtime_priority(priority) if priority else None
 stamps = []
 paced(n, 1000.0, lambda k: stamps.append(time.perf_counter_ns()), busy_wait=busy)
-print(json.dumps(stamps))
+print(json.dumps({"stamps": stamps, "refused": refused}))
 """
 
 
-def _bare_loop(n: int, env: dict, *, busy: bool) -> np.ndarray:
-    out = subprocess.run([sys.executable, "-c", BARE_LOOP, str(n), "busy" if busy else "sleep"], env=env,
-                         capture_output=True, text=True, check=True, timeout=n / 1000.0 + 60)
-    return np.array(json.loads(out.stdout), dtype=np.int64)
+# The stream thread's real-time priority measured: below ros2_control's controller_manager (50).
+PRIORITY = 40
+
+
+def _bare_loop(n: int, env: dict, refused: list, *, busy: bool, priority: int = 0) -> np.ndarray:
+    out = subprocess.run([sys.executable, "-c", BARE_LOOP, str(n), "busy" if busy else "sleep", str(priority)],
+                         env=env, capture_output=True, text=True, check=True, timeout=n / 1000.0 + 60)
+    res = json.loads(out.stdout)
+    if res["refused"]:
+        refused.append(priority)
+    return np.array(res["stamps"], dtype=np.int64)
 
 
 def _collect(n: int, env: dict, start_node, reference, *, best_effort: bool = False) -> np.ndarray:
@@ -143,19 +156,27 @@ def main(argv=None) -> list[Target]:
     n, skip = int(seconds * 1000), (100 if args.smoke else 1000)
     env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain()), OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    refused: list[int] = []  # priorities this machine refused (the rows are then at normal priority)
     with tempfile.TemporaryDirectory() as d:
         from bench_transport import PROFILE, _model
 
         model = _model(Path(d))
 
-        def start_node(busy_wait: bool, best_effort: bool = False):
+        def start_node(busy_wait: bool, best_effort: bool = False, priority: int = 0):
             qos = ["-p", "qos_overrides./commands.publisher.reliability:=best_effort"] if best_effort else []
+            log = Path(d) / f"ff_{busy_wait}_{best_effort}_{priority}.log"
 
             def start():
                 p = NodeProcess("feedforward_node", "-p", f"model_path:={model}", "-p", "stream_rate_hz:=1000.0",
                                 "-p", f"stream_busy_wait:={str(busy_wait).lower()}", *qos,
-                                "-p", "project_network_output:=false", env=env, log_path=Path(d) / "ff.log")
-                return p.stop
+                                "-p", f"stream_thread_priority:={priority}",
+                                "-p", "project_network_output:=false", env=env, log_path=log)
+
+                def stop():
+                    p.stop()
+                    if priority and "normal priority" in log.read_text():
+                        refused.append(priority)
+                return stop
             return start
 
         def start_timer():
@@ -163,23 +184,30 @@ def main(argv=None) -> list[Target]:
                                  env=dict(env, FASTRTPS_DEFAULT_PROFILES_FILE=str(PROFILE)))
             return lambda: (p.send_signal(2), p.wait(10))
 
-        bare_sleep = _summary(_bare_loop(n, env, busy=False), n, skip)
-        bare_busy = _summary(_bare_loop(n, env, busy=True), n, skip)
+        bare_sleep = _summary(_bare_loop(n, env, refused, busy=False), n, skip)
+        bare_fifo = _summary(_bare_loop(n, env, refused, busy=False, priority=PRIORITY), n, skip)
+        bare_busy = _summary(_bare_loop(n, env, refused, busy=True), n, skip)
         timer = _summary(_collect(n, env, start_timer, None), n, skip)
         sleeping = _summary(_collect(n, env, start_node(False), _send_reference(n)), n, skip)
+        fifo = _summary(_collect(n, env, start_node(False, priority=PRIORITY), _send_reference(n)), n, skip)
         busy = _summary(_collect(n, env, start_node(True), _send_reference(n)), n, skip)
         busy_be = _summary(_collect(n, env, start_node(True, True), _send_reference(n), best_effort=True), n, skip)
+    refusal = " (REFUSED here: normal priority)" if refused else ""
     rows = [[name, *(f"{s[q]:.3f}" for q in ("p1", "p50", "p99", "max")), s["missed"],
              f"{s['received']}/{s['expected']}"]
             for name, s in (("bare Python loop, no ROS, sleeping (the platform)", bare_sleep),
+                            (f"bare Python loop, no ROS, sleeping at SCHED_FIFO {PRIORITY} (the platform){refusal}",
+                             bare_fifo),
                             ("bare Python loop, no ROS, busy-waiting (the platform)", bare_busy),
                             ("rclpy timer (baseline)", timer), ("pacing thread, sleeping (default)", sleeping),
+                            (f"pacing thread, sleeping, stream_thread_priority {PRIORITY}{refusal}", fifo),
                             ("pacing thread, stream_busy_wait", busy),
                             ("pacing thread, stream_busy_wait, best-effort commands", busy_be))]
     print(table(["mechanism", "p1 [ms]", "p50 [ms]", "p99 [ms]", "max [ms]", "intervals > 1.5 ms", "received"],
                 rows))
     targets = []
-    for label, s, bare in (("default", sleeping, bare_sleep), ("busy wait", busy, bare_busy),
+    for label, s, bare in (("default", sleeping, bare_sleep), ("real-time priority", fifo, bare_fifo),
+                           ("busy wait", busy, bare_busy),
                            ("busy wait, best effort", busy_be, bare_busy)):
         targets += [Target(f"1 kHz stream ({label}): p1 and p99 interval within ±0.5 ms of 1 ms",
                            f"{s['p1']:.3f}–{s['p99']:.3f} ms (timer: {timer['p1']:.3f}–{timer['p99']:.3f} ms)",
@@ -188,6 +216,9 @@ def main(argv=None) -> list[Target]:
                            f"{s['missed']} late (timer: {timer['missed']}; the bare loop: {bare['missed']}), "
                            f"{s['received']}/{n} received",
                            s["missed"] == 0 and s["received"] == n)]
+        if s is fifo and refused:
+            for t in targets[-2:]:
+                t.figure, t.met = f"{t.figure}; SCHED_FIFO was refused here", False
     return targets
 
 

@@ -2,11 +2,13 @@
 # SPDX-License-Identifier: Apache-2.0
 """The pacing of streamed samples on an absolute grid (``nodes/pacing.py``), without ROS."""
 
+import os
 import threading
 import time
 
 import pytest
 
+from pgnn_ffw_ros.core.errors import OptionError
 from pgnn_ffw_ros.nodes import pacing
 
 
@@ -41,3 +43,55 @@ def test_a_stop_ends_the_stream_early():
 
     pacing.paced(100, 1000.0, emit, stop=stop)
     assert emitted == [0, 1, 2, 3]
+
+
+def _stream(pacer_kwargs, n=20):
+    """Items through a Pacer at 1 kHz; each emit records the thread's scheduling policy and priority."""
+    seen, done = [], threading.Event()
+
+    def emit(item):
+        seen.append((item, os.sched_getscheduler(0), os.sched_getparam(0).sched_priority))
+        if item == n - 1:
+            done.set()
+
+    p = pacing.Pacer(emit, 1000.0, max_queued=100, **pacer_kwargs)
+    try:
+        assert p.extend(range(n))
+        assert done.wait(10)
+    finally:
+        p.stop()
+    return p, seen
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="no SCHED_FIFO on this platform")
+def test_a_priority_runs_the_stream_thread_under_sched_fifo_or_says_why_not():
+    main_policy = os.sched_getscheduler(0)
+    p, seen = _stream({"priority": 7})
+    assert [item for item, _, _ in seen] == list(range(20))
+    if p.priority_error is None:  # permitted here (root, CAP_SYS_NICE or an rtprio limit)
+        assert {(policy, prio) for _, policy, prio in seen} == {(os.SCHED_FIFO, 7)}
+    else:
+        assert "rtprio" in p.priority_error and all(policy == main_policy for _, policy, _ in seen)
+    assert os.sched_getscheduler(0) == main_policy  # the thread's own, not the process's
+    _, seen = _stream({})
+    assert {policy for _, policy, _ in seen} == {main_policy}
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="no SCHED_FIFO on this platform")
+def test_a_refused_priority_still_plays_every_sample_and_names_the_remedy(monkeypatch):
+    def refuse(pid, policy, param):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(pacing.os, "sched_setscheduler", refuse)
+    p, seen = _stream({"priority": 40})
+    assert [item for item, _, _ in seen] == list(range(20))
+    assert p.priority_error.startswith("SCHED_FIFO at priority 40 was refused (Operation not permitted)")
+    assert "rtprio limit of at least 40" in p.priority_error
+
+
+@pytest.mark.parametrize("kwargs, match", [({"priority": 100}, "1–99, got 100"), ({"priority": -1}, "got -1"),
+                                           ({"priority": 10, "busy_wait": True}, "does not go with busy waiting")])
+def test_a_pacing_that_cannot_work_is_refused(kwargs, match):
+    with pytest.raises(OptionError, match=match) as err:
+        pacing.Pacer(lambda item: None, 1000.0, max_queued=10, **kwargs)
+    assert err.value.option == "stream_thread_priority"

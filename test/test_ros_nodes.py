@@ -400,10 +400,12 @@ def test_a_joint_both_modelled_and_unmodelled_is_refused():
         FeedforwardParameters(joint_names=("x", "y"), model_paths=("a", "b"), unmodelled_joints=("x", "z"))
 
 
-@pytest.mark.parametrize("busy_wait", [False, True])
-def test_streaming_plays_every_setpoint_in_order(ros, trained_models, busy_wait):
-    ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"]), "stream_rate_hz": 500.0,
-                                         "stream_busy_wait": busy_wait})
+@pytest.mark.parametrize("pacing", [{}, {"stream_busy_wait": True}, {"stream_thread_priority": 5}])
+def test_streaming_plays_every_setpoint_in_order(ros, trained_models, pacing):
+    ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"]), "stream_rate_hz": 500.0,
+                                              **pacing})
+    assert ff._pacer.busy_wait == pacing.get("stream_busy_wait", False)
+    assert ff._pacer.priority == pacing.get("stream_thread_priority", 0)
     tester = ros.node("tester")
     pub = tester.create_publisher(JointTrajectory, "reference", 10)
     cmds = Collector(ros, Float64MultiArray, "commands", STREAM_QOS)
@@ -415,6 +417,34 @@ def test_streaming_plays_every_setpoint_in_order(ros, trained_models, busy_wait)
     assert len(cmds.msgs) == 300 and len(cmds.msgs[0].data) == 1
     expected = load_model(trained_models["model"])(r[:300]).f
     np.testing.assert_allclose([m.data[0] for m in cmds.msgs], expected, atol=1e-12)
+
+
+def test_a_refused_stream_priority_is_a_warning_and_busy_waiting_with_one_is_refused(
+        ros, trained_models, monkeypatch):
+    from pgnn_ffw_ros.core.errors import OptionError
+    from pgnn_ffw_ros.nodes import pacing
+    from pgnn_ffw_ros.nodes.feedforward_node import FeedforwardParameters
+
+    def refuse(pid, policy, param):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(pacing.os, "sched_setscheduler", refuse)
+    diags = Collector(ros, DiagnosticArray, "/diagnostics", 100)
+    ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"]), "stream_rate_hz": 1000.0})
+    assert ff._pacer.priority == 0 and ff._pacer.priority_error is None
+    assert ff.set_parameters([Parameter("stream_thread_priority", value=30)])[0].successful
+
+    def warned():
+        return [s.message for s in diags.statuses("feedforward_node", DiagnosticStatus.WARN) if "priority" in s.message]
+
+    ros.spin_until(warned, 10, "the WARN")
+    (warn,) = warned()
+    assert "normal priority" in warn and "rtprio limit of at least 30" in warn
+    assert ff._pacer.priority == 30  # the stream was restarted with it, and still plays
+    res = ff.set_parameters([Parameter("stream_busy_wait", value=True)])
+    assert not res[0].successful and "does not go with busy waiting" in res[0].reason
+    with pytest.raises(OptionError, match="does not go with busy waiting"):
+        FeedforwardParameters(stream_busy_wait=True, stream_thread_priority=1)
 
 
 def test_qos_overrides_per_topic_the_ros_way(ros, trained_models):

@@ -59,7 +59,7 @@ from ..core.timebase import nanoseconds, nanoseconds_to_sec_nanosec, rates_match
 from .common import DeliveryError, advertise, guarded, listen, publish_blocking, run_node
 from .conversions import (MessageError, array_to_samples, components_message, decoded_from_message,
                           message_from_decoded, reference_values, samples_to_array, waypoint_values)
-from .pacing import Pacer
+from .pacing import MAX_PRIORITY, Pacer, check_pacing
 from .parameters import check_update, declare_options, read_options
 from .qos import ANNOUNCE_QOS, ANNOUNCE_READER_QOS, OUTPUT_QOS, REFERENCE_QOS, STREAM_QOS
 from .status import ERROR, OK, WARN, Counters, StatusReporter
@@ -87,6 +87,10 @@ class FeedforwardParameters:
                                    "float", low=0.0, high=100_000.0)
     stream_busy_wait: bool = option(False, "spin between stream ticks instead of sleeping: immune to wake-up "
                                            "latency, costs one core while streaming", "bool")
+    stream_thread_priority: int = option(0, f"1–{MAX_PRIORITY}: run the stream thread under SCHED_FIFO at this "
+                                            "priority (needs an rtprio limit, as ros2_control's "
+                                            "controller_manager does; refused: a WARN, normal scheduling); "
+                                            "not with stream_busy_wait", "int", low=0, high=MAX_PRIORITY)
     max_samples: int = option(DEFAULT_MAX_SAMPLES, "refuse references with more samples", "int", low=2,
                               high=10**9)
     model_directory: str | None = option(None, "model_updated may name only files under this directory (default: "
@@ -105,6 +109,7 @@ class FeedforwardParameters:
 
     def __post_init__(self) -> None:
         validate_fields(self, OptionError)
+        check_pacing(busy_wait=self.stream_busy_wait, priority=self.stream_thread_priority)
         if self.model_path and (self.joint_names or self.model_paths):
             raise OptionError("set either model_path or joint_names with model_paths, not both", option="model_path")
         if len(self.joint_names) != len(self.model_paths):
@@ -183,7 +188,8 @@ class FeedforwardNode(Node):
     def _after_set_parameters(self, params) -> None:
         old = self.params
         self.params = read_options(self, FeedforwardParameters)
-        if (self.params.stream_rate_hz, self.params.stream_busy_wait) != (old.stream_rate_hz, old.stream_busy_wait):
+        stream = ("stream_rate_hz", "stream_busy_wait", "stream_thread_priority")
+        if any(getattr(self.params, k) != getattr(old, k) for k in stream):
             self._configure_stream(self.params.stream_rate_hz)
 
     def model_for(self, joint: str):
@@ -399,7 +405,10 @@ class FeedforwardNode(Node):
             self._pacer = None
         if rate > 0:
             self._pacer = Pacer(self._publish_command, rate, max_queued=self.params.max_samples, name="stream",
-                                busy_wait=self.params.stream_busy_wait)
+                                busy_wait=self.params.stream_busy_wait, priority=self.params.stream_thread_priority)
+            if self._pacer.priority_error:
+                self.status.event(WARN, f"commands: the stream thread runs at normal priority: "
+                                        f"{self._pacer.priority_error}")
 
     def _publish_command(self, row: np.ndarray) -> None:
         msg = Float64MultiArray()

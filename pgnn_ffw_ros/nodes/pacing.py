@@ -18,22 +18,72 @@ at the price of one core while samples are queued.  It also shortens the
 interpreter's GIL switch interval (process-wide) to 0.1 ms, so that another
 thread busy in Python gives the GIL back to the spinning one within that time
 rather than the default 5 ms.
+
+With ``priority`` (1–99) the thread runs under Linux's ``SCHED_FIFO`` at that
+priority, as ros2_control's controller_manager runs its loop: a waking
+real-time thread takes its core from every normal thread at once, where a
+normal one may queue behind them.  On the 2-core CI machine it left a sixth
+to a half as many late 1 kHz intervals (benchmarks/README.md).  It shortens the GIL
+switch interval too, or the punctual thread would wait for the GIL instead.
+It needs permission (root, CAP_SYS_NICE or an ``rtprio`` limit); without it the
+thread runs as before and :attr:`Pacer.priority_error` says why.  It is not
+combined with ``busy_wait``: a thread spinning at real-time priority starves
+the DDS threads that deliver its samples (50 ms gaps, measured there).
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
 import time
 from collections import deque
 from typing import Callable
 
-__all__ = ["Pacer", "sleep_until", "paced"]
+from ..core.errors import OptionError
+
+__all__ = ["Pacer", "sleep_until", "paced", "check_pacing", "set_realtime_priority", "MAX_PRIORITY"]
 
 # Sleep until this long before a deadline, then spin: sleep overshoots by ~0.1 ms.
 _SPIN = 3e-4
-# The GIL switch interval while busy-waiting [s].
+# The GIL switch interval while busy-waiting or at real-time priority [s].
 _BUSY_SWITCH_INTERVAL = 1e-4
+# SCHED_FIFO's highest priority on Linux.
+MAX_PRIORITY = 99
+
+
+def check_pacing(*, busy_wait: bool, priority: int) -> None:
+    """Refuse a pacing that cannot work: a priority outside 0–99, or a priority with busy waiting.
+
+    Raises
+    ------
+    OptionError
+        Naming ``priority`` (the node's ``stream_thread_priority``).
+    """
+    if not 0 <= priority <= MAX_PRIORITY:
+        raise OptionError(f"the stream thread's priority must be 0 (normal scheduling) or 1–{MAX_PRIORITY}, got "
+                          f"{priority}", option="stream_thread_priority")
+    if priority and busy_wait:
+        raise OptionError("a real-time priority for the stream thread does not go with busy waiting: a thread "
+                          "spinning at real-time priority starves the DDS threads that deliver its samples; "
+                          "choose one", option="stream_thread_priority")
+
+
+def set_realtime_priority(priority: int) -> str | None:
+    """Run the calling thread under ``SCHED_FIFO`` at ``priority``; returns why not, or None.
+
+    On Linux, ``sched_setscheduler`` with pid 0 applies to the calling thread
+    only.  The refusal is returned, not raised: a stream that is not real time
+    still plays every sample.
+    """
+    if not hasattr(os, "sched_setscheduler"):
+        return "this platform has no SCHED_FIFO"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+    except OSError as exc:
+        return (f"SCHED_FIFO at priority {priority} was refused ({exc.strerror or exc}): give the user an rtprio "
+                f"limit of at least {priority} (/etc/security/limits.conf, as for ros2_control) or CAP_SYS_NICE")
+    return None
 
 
 def sleep_until(deadline: float, *, busy_wait: bool = False) -> None:
@@ -76,15 +126,21 @@ class Pacer:
     Items are queued with :meth:`extend`; the thread starts on the first one and
     keeps the grid while the queue is not empty.  ``max_queued`` bounds the
     queue: :meth:`extend` refuses what does not fit (returns False).
-    ``busy_wait``: spin between ticks instead of sleeping (see the module).
+    ``busy_wait``: spin between ticks instead of sleeping; ``priority`` (1–99):
+    run the thread under ``SCHED_FIFO`` (see the module; not both).
+    :attr:`priority_error` is None once the priority holds, or says why it
+    does not; the constructor returns after the thread has tried.
     """
 
     def __init__(self, emit: Callable, rate: float, *, max_queued: int, name: str = "pacer",
-                 busy_wait: bool = False):
+                 busy_wait: bool = False, priority: int = 0):
+        check_pacing(busy_wait=busy_wait, priority=priority)
         self._emit = emit
         self.rate = float(rate)
         self.busy_wait = bool(busy_wait)
-        if self.busy_wait and sys.getswitchinterval() > _BUSY_SWITCH_INTERVAL:
+        self.priority = int(priority)
+        self.priority_error: str | None = None
+        if (self.busy_wait or self.priority) and sys.getswitchinterval() > _BUSY_SWITCH_INTERVAL:
             sys.setswitchinterval(_BUSY_SWITCH_INTERVAL)
         self.max_queued = int(max_queued)
         self._queue: deque = deque()
@@ -92,8 +148,10 @@ class Pacer:
         self._stop = False
         self.missed = 0
         self.sent = 0
-        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        started = threading.Event()
+        self._thread = threading.Thread(target=self._run, args=(started,), name=name, daemon=True)
         self._thread.start()
+        started.wait()
 
     def extend(self, items) -> bool:
         items = list(items)
@@ -121,7 +179,10 @@ class Pacer:
                 self._cond.wait()
             return None if self._stop else self._queue.popleft()
 
-    def _run(self) -> None:
+    def _run(self, started: threading.Event) -> None:
+        if self.priority:
+            self.priority_error = set_realtime_priority(self.priority)
+        started.set()
         period = 1.0 / self.rate if self.rate > 0 else 0.0
         start, k = None, 0
         while True:
