@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import Target, emit, parser, table  # noqa: E402
+from common import MEASURED_MALLOC_ENV, Target, emit, parser, reset_peak_rss, status_bytes, table  # noqa: E402
 
 
 def _best(fn, repeat: int) -> float:
@@ -47,13 +47,6 @@ def _reference(n: int) -> np.ndarray:
     return 0.25 * (1 - np.cos(2 * np.pi * 5 * np.arange(n) / n))
 
 
-def _status_bytes(field: str) -> int:
-    for line in Path("/proc/self/status").read_text().splitlines():
-        if line.startswith(field + ":"):
-            return int(line.split()[1]) * 1024
-    raise RuntimeError(f"no {field} in /proc/self/status")
-
-
 def _peak_child(model_path: str, n: int) -> None:
     """In a fresh process: the peak RSS one projected call on N samples adds above the RSS before it."""
     import torch
@@ -64,15 +57,13 @@ def _peak_child(model_path: str, n: int) -> None:
     model = load_model(model_path)
     model(_reference(1000), project_network_output=True)  # every library loaded and initialised first
     r = _reference(n)
-    Path("/proc/self/clear_refs").write_text("5")  # resets VmHWM to the current RSS (Linux ≥ 4.0)
-    before = _status_bytes("VmRSS")
+    before = reset_peak_rss()
     model(r, project_network_output=True)
-    print(_status_bytes("VmHWM") - before)
+    print(status_bytes("VmHWM") - before)
 
 
 def _peak_bytes(model_path: Path, n: int) -> int:
-    # A fixed threshold turns off glibc's adaptive one, which would keep large freed blocks in the heap.
-    env = dict(os.environ, MALLOC_MMAP_THRESHOLD_="65536")
+    env = dict(os.environ, **MEASURED_MALLOC_ENV)
     out = subprocess.run([sys.executable, __file__, "--peak-child", str(model_path), str(n)], env=env,
                          check=True, capture_output=True, text=True, timeout=300)
     return int(out.stdout.split()[-1])

@@ -21,12 +21,15 @@
 * **Scale**: 100 trajectories of 1e4 samples, trained with the defaults
   (``train``, including the projection recommendation), in a subprocess; and
   the peak RSS of three subprocesses, side by side, training 1e5, 1e6 and 2e6 samples (20 L-BFGS
-  iterations: the memory does not depend on how many).
+  iterations: the memory does not depend on how many), each above its RSS just before training, after a
+  warm-up training on two trajectories (the peak is reset there, as bench_core does, so that the imports'
+  and the data's own peak cannot hide the training's).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -35,12 +38,14 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import Target, emit, parser, table  # noqa: E402
+from common import MEASURED_MALLOC_ENV, Target, emit, parser, table  # noqa: E402
 
 SCALE = """
-import json, resource, sys, time
+import json, sys, time
 import numpy as np, torch
 torch.set_num_threads(1)
+sys.path.insert(0, sys.argv[4])
+from common import reset_peak_rss, status_bytes
 from pgnn_ffw_ros.core.data import Dataset, Trajectory
 from pgnn_ffw_ros.core.plant import StribeckPlant
 from pgnn_ffw_ros.core.training import TrainingOptions, train
@@ -52,18 +57,23 @@ for j, b in enumerate(dataset_bounds(n_traj, seed=7)):
     r = np.concatenate([r, np.full(length - r.size, r[-1])])  # the move, then at rest
     trajs.append(Trajectory(str(j), np.arange(length) / 1000.0, r, plant.inverse(r, 1000.0)))
 data = Dataset(trajs, 1000.0, source="scale")
-before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 options = TrainingOptions() if full else TrainingOptions(lbfgs_iterations=20, validation_folds=0)
+if not full:  # torch's and the package's lazy set-up first, so that the peak is the data's alone
+    train(Dataset(trajs[:2], 1000.0, source="warm-up"), options=TrainingOptions(lbfgs_iterations=2,
+                                                                                validation_folds=0))
+before = reset_peak_rss()
 t = time.perf_counter()
 model = train(data, options=options)
 print(json.dumps({"samples": data.n_samples, "seconds": time.perf_counter() - t,
-                  "rss_before_mb": before, "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                  "rss_before_mb": before / 2**20, "peak_rss_mb": status_bytes("VmHWM") / 2**20,
                   "iterations": model.metadata["training"]["iterations"]}))
 """
 
 
 def _scale(n_traj: int, length: int, full: bool) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-c", SCALE, str(n_traj), str(length), "full" if full else "memory"],
+    return subprocess.Popen([sys.executable, "-c", SCALE, str(n_traj), str(length), "full" if full else "memory",
+                             str(Path(__file__).parent)],
+                            env=dict(os.environ, **({} if full else MEASURED_MALLOC_ENV)),
                             stdout=subprocess.PIPE, text=True)
 
 
@@ -240,13 +250,14 @@ def main(argv=None) -> list[Target]:
     print()
     rows = [[f"{m['samples']:,}", f"{m['rss_before_mb']:.0f}", f"{m['peak_rss_mb']:.0f}",
              f"{(m['peak_rss_mb'] - m['rss_before_mb']) * 2**20 / m['samples']:.0f}"] for m in memory]
-    print(table(["samples", "RSS with the data [MB]", "peak RSS training [MB]", "training bytes / sample"], rows))
+    print(table(["samples", "RSS before training [MB]", "peak RSS training [MB]", "training bytes / sample"],
+                rows))
     per_sample = [(m["peak_rss_mb"] - m["rss_before_mb"]) / m["samples"] for m in memory]
     targets += [Target(f"scale: {run['samples']:,} samples train within 5 minutes",
                        f"{run['seconds']:.0f} s ({run['iterations']} iterations)", run["seconds"] <= 300),
-                Target("memory linear in the data (bytes/sample at the two largest sizes within 25%)",
+                Target("memory linear in the data (training bytes/sample at every size within 25% of each other)",
                        " / ".join(f"{p * 2**20:.0f}" for p in per_sample) + " B/sample",
-                       abs(per_sample[-1] - per_sample[-2]) <= 0.25 * max(per_sample[-2], 1e-12))]
+                       max(per_sample) <= 1.25 * min(per_sample) and min(per_sample) > 0)]
     return targets
 
 

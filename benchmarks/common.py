@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Target", "table", "percentiles", "rss_mb", "peak_rss_mb", "timed", "parser", "private_domain", "emit"]
+__all__ = ["Target", "table", "percentiles", "rss_mb", "peak_rss_mb", "status_bytes",
+           "reset_peak_rss", "MEASURED_MALLOC_ENV", "timed", "parser", "private_domain", "emit"]
 
 
 @dataclass
@@ -47,6 +48,32 @@ def rss_mb(pid: int | None = None) -> float:
             if line.startswith("VmRSS:"):
                 return int(line.split()[1]) / 1024.0
     raise RuntimeError("no VmRSS")
+
+
+def status_bytes(field: str) -> int:
+    """A memory field of this process's /proc/self/status (``VmRSS``, ``VmHWM``) [bytes]."""
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith(field + ":"):
+                return int(line.split()[1]) * 1024
+    raise RuntimeError(f"no {field} in /proc/self/status")
+
+
+def reset_peak_rss() -> int:
+    """Reset this process's peak RSS (VmHWM) to its current RSS (Linux ≥ 4.0); returns that RSS [bytes].
+
+    ``status_bytes("VmHWM")`` afterwards, less what this returns, is the peak
+    that what runs in between added: what ran before (imports, building the
+    input) no longer hides it under an earlier, higher peak.
+    """
+    with open("/proc/self/clear_refs", "w") as fh:
+        fh.write("5")
+    return status_bytes("VmRSS")
+
+
+# A fixed mmap threshold turns off glibc's adaptive one, which would keep large freed blocks in the heap
+# and so count memory that is free as held: set it in the environment of a process whose peak is measured.
+MEASURED_MALLOC_ENV = {"MALLOC_MMAP_THRESHOLD_": "65536"}
 
 
 def peak_rss_mb() -> float:
