@@ -182,6 +182,31 @@ def test_a_constant_load_the_basis_lacks_is_warned_of_and_the_warning_names_the_
     assert "warnings" not in train(small_dataset, options=TrainingOptions(cost="model")).metadata
 
 
+@pytest.mark.parametrize("share, warned", [(1e-12, False), (1e-4, True)])
+def test_a_constant_at_round_off_is_no_load_but_a_small_real_one_is(small_dataset, share, warned):
+    """f = Mθ + c on a linear plant: the model-only residual is c alone, and the constant would take all of it.
+
+    At 1e-12 of f's RMS that residual is round-off (a linear plant's exact data, f = 5r, warned before of
+    "a constant part of about 1.2e-14"); at 1e-4 it is a load, and reported.
+    """
+    from pgnn_ffw_ros.core.signals import Basis, discrete_derivatives
+    from pgnn_ffw_ros.core.training import constant_load, roundoff_rms
+
+    fs = small_dataset.sample_rate
+    exact = [5.0 * d[0] + 2.0 * d[1] + 3.0 * d[2]
+             for d in (discrete_derivatives(tr.r, fs, 2) for tr in small_dataset.trajectories)]
+    c = share * float(np.sqrt(np.mean(np.concatenate(exact) ** 2)))
+    data = Dataset([Trajectory(tr.trajectory_id, tr.t, tr.r, f + c) for tr, f in zip(small_dataset.trajectories, exact)],
+                   fs, source="mem")
+    basis = Basis.parse("r,dr,d2r")
+    stacked = stack_dataset(data, basis, ())
+    load = constant_load(stacked, basis)
+    assert load["loss_with_constant"] < 1e-3 * load["loss"]  # the relative rule alone would warn at both
+    assert (np.sqrt(load["loss"]) > roundoff_rms(stacked.target.numpy())) == warned
+    warnings = train(data, options=TrainingOptions(cost="model")).metadata.get("warnings", [])
+    assert [w for w in warnings if "constant part" in w] == (warnings if warned else []) and len(warnings) == warned
+
+
 def test_a_training_trajectory_that_starts_moving_is_warned_of(small_dataset):
     """Cut in the middle of a move, its first acceleration is a velocity times f_s: an outlier that moves θ."""
     tr = small_dataset.trajectories[0]

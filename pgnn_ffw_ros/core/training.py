@@ -316,8 +316,15 @@ class _Problem:
 #: scales ``f̂`` by the power of two that brings it nearest this, within a factor √2.  The problems on which the
 #: optimiser's defaults were chosen (the paper's dataset and the study's, 0.14–0.27 N) train in their own units.
 RESIDUAL_RMS = 0.2
-#: A residual below this share of ``f̂``'s RMS is round-off (a linear plant): it is not scaled up further.
+#: A residual below this share of ``f̂``'s RMS is round-off (a linear plant): it is not scaled up further,
+#: and nothing is read into it (:func:`roundoff_rms`).
 _RESIDUAL_FLOOR = 1e-6
+
+
+def roundoff_rms(target) -> float:
+    """The RMS below which a residual of ``target`` (``f̂``) is round-off, not something the model missed."""
+    f = np.asarray(target, dtype=np.float64)
+    return _RESIDUAL_FLOOR * float(np.sqrt(np.mean(np.square(f))))
 
 
 def target_scale(target, residual) -> float:
@@ -336,9 +343,8 @@ def target_scale(target, residual) -> float:
     training gives the same filter, to the bit, in any units: a power of two
     makes the scaling exact in floating point.
     """
-    f = np.asarray(target, dtype=np.float64)
     e = np.asarray(residual, dtype=np.float64)
-    rms = max(float(np.sqrt(np.mean(np.square(e)))), _RESIDUAL_FLOOR * float(np.sqrt(np.mean(np.square(f)))))
+    rms = max(float(np.sqrt(np.mean(np.square(e)))), roundoff_rms(target))
     return math.ldexp(1.0, round(math.log2(rms / RESIDUAL_RMS))) if rms > 0 and math.isfinite(rms) else 1.0
 
 
@@ -594,7 +600,9 @@ def _training_warnings(prepared: Dataset, data: StackedData, options: TrainingOp
         warnings.append(f"{len(moving)} of {len(prepared)} training trajectories do not start at rest, which can "
                         f"bias θ: {moving[0]}; cut each where the axis is still (recordings are cut so)")
     load = constant_load(data, options.basis_spec, theta_ls=theta_ls)
-    if load is not None and load["loss_with_constant"] < CONSTANT_LOAD_WARNING * load["loss"]:
+    # A model-only residual at round-off (a linear plant) is no load, whatever share a constant takes of it.
+    if (load is not None and load["loss_with_constant"] < CONSTANT_LOAD_WARNING * load["loss"]
+            and math.sqrt(load["loss"]) > roundoff_rms(data.target.numpy())):
         warnings.append(
             f"f has a constant part that the basis {','.join(options.basis_spec.names)} cannot express, about "
             f"{load['constant']:.3g} (a load such as gravity, or an offset of the effort): the model-only loss "
