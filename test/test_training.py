@@ -196,8 +196,8 @@ def test_a_constant_at_round_off_is_no_load_but_a_small_real_one_is(small_datase
     exact = [5.0 * d[0] + 2.0 * d[1] + 3.0 * d[2]
              for d in (discrete_derivatives(tr.r, fs, 2) for tr in small_dataset.trajectories)]
     c = share * float(np.sqrt(np.mean(np.concatenate(exact) ** 2)))
-    data = Dataset([Trajectory(tr.trajectory_id, tr.t, tr.r, f + c) for tr, f in zip(small_dataset.trajectories, exact)],
-                   fs, source="mem")
+    data = Dataset([Trajectory(tr.trajectory_id, tr.t, tr.r, f + c)
+                    for tr, f in zip(small_dataset.trajectories, exact)], fs, source="mem")
     basis = Basis.parse("r,dr,d2r")
     stacked = stack_dataset(data, basis, ())
     load = constant_load(stacked, basis)
