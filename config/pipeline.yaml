@@ -98,7 +98,7 @@ trainer_node:
     dataset_joint: ""
     dataset_max_gap: 5.0
     dataset_split_at_rest: 0.5
-    dataset_grid_tolerance: 0.1
+    dataset_grid_tolerance: 0.25
     dataset_min_samples: 200
 
 reference_node:

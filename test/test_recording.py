@@ -55,11 +55,58 @@ def test_the_topic_matches_with_or_without_its_slash(tmp_path, machine):
     assert len(read_dataset(_bag(tmp_path, machine, topic="/joint_states"))) == 3
 
 
-def test_jittered_stamps_are_accepted(tmp_path, machine):
+def test_jittered_stamps_are_accepted_at_the_loops_whole_rate(tmp_path, machine):
+    """The median interval of jittered stamps is off the rate by ~1e-4, and a model trained at 999.909 Hz
+    refused every 1 kHz reference: the rate is the least-squares fit, a whole number of Hz where it is one."""
     x, _ = machine
     rng = np.random.default_rng(0)
     stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000 + rng.integers(-50_000, 50_000, x.size)  # ±5%
-    assert len(read_dataset(_bag(tmp_path, machine, stamps=stamps, name="jitter"))) == 3
+    assert np.median(np.diff(stamps)) != 1_000_000
+    ds = read_dataset(_bag(tmp_path, machine, stamps=stamps, name="jitter"))
+    assert len(ds) == 3 and ds.sample_rate == 1000.0
+
+
+@pytest.mark.parametrize("rate", [1000.0, 1e9 / 1_500_000, 1000.3])
+def test_the_recorded_rate_is_the_fit_of_the_stamps(rate):
+    from pgnn_ffw_ros.core.data.recording import _grid_steps, recorded_rate
+
+    rng = np.random.default_rng(3)
+    n, period = 20_000, 1e9 / rate
+    stamps = T0 + np.round(np.arange(n) * period + rng.normal(0, 0.03 * period, n)).astype(np.int64)
+    stamps = np.delete(stamps, [5000, 5001])  # two missing samples
+    stamps[10_000:] += 7 * 10**9  # and a pause of 7 s, whose length is no whole number of periods
+    _, steps, rounded = _grid_steps(stamps, DatasetOptions(), "x")
+    fitted = recorded_rate(stamps, steps, max_gap=5.0)
+    assert rounded.size == 0 and steps[4999] == 3
+    if rate == 1000.0:
+        assert fitted == 1000.0
+    else:  # not taken for a whole number of Hz, and within 1e-6 (RATE_RTOL) of the truth
+        assert fitted != round(fitted) and fitted == pytest.approx(rate, rel=5e-7)
+
+
+def test_a_late_sample_is_taken_as_missing_and_a_moved_grid_is_rounded(tmp_path, machine):
+    """A control loop that ran late stamps one sample 45% of a period late; a clock step moves the grid."""
+    x, loop = machine
+    stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000
+    late = [900, 2300, 4100]
+    stamps[late] += 450_000
+    ds = read_dataset(_bag(tmp_path, machine, stamps=stamps, name="late"))
+    assert ds.sample_rate == 1000.0 and len(ds) == 3
+    assert any(note.startswith("took 3 sample(s) stamped more than 25% of a period off the grid") for note in
+               ds.preprocessing["notes"])
+    assert any("filled 3 missing or non-finite sample(s)" in note for note in ds.preprocessing["notes"])
+    # filled from its neighbours: within what a cubic through a 1 µm encoder's samples can be off
+    for tr in ds.trajectories:
+        start = int(round(tr.t[0] * 1000.0))
+        for k in late:
+            if start <= k < start + len(tr):
+                assert abs(tr.r[k - start] - loop.y_measured[k]) < 1e-5
+    moved = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000
+    moved[1500:] += 400_000
+    ds = read_dataset(_bag(tmp_path, machine, stamps=moved, name="moved"))
+    assert len(ds) == 3 and ds.sample_rate == 1000.0
+    assert any(note.startswith("rounded 1 interval(s) more than 25% of a period off the grid") for note in
+               ds.preprocessing["notes"])
 
 
 def _dropped(tmp_path, machine, drop, name):
@@ -332,7 +379,8 @@ def test_single_joint_messages_of_two_joints_are_not_mixed_into_one_signal(tmp_p
 @pytest.mark.parametrize("case,needle", [
     ("no effort", "joint 'joint' has no effort, nor in any message after it; .* exports an effort state interface"),
     ("repeat", r"samples 498 and 499 share the stamp t = .* but not their values"),
-    ("off grid", "lies 50% of a period off the uniform grid"),
+    ("off grid", r"intervals lie more than 25% of a period off the uniform grid .* the stamps are not a sampled "
+                 r"signal .* --grid-tolerance"),
     ("too short", "no segment long enough"),
 ])
 def test_bad_recordings_are_refused_naming_the_place(tmp_path, machine, case, needle):
@@ -340,8 +388,8 @@ def test_bad_recordings_are_refused_naming_the_place(tmp_path, machine, case, ne
     stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000
     if case == "repeat":  # the bag orders it next to its twin
         stamps[500] = stamps[498]
-    if case == "off grid":
-        stamps[700:] += 500_000
+    if case == "off grid":  # stamped whenever: intervals of 0.5 to 1.5 periods
+        stamps = T0 + np.cumsum(np.random.default_rng(1).integers(500_000, 1_500_000, x.size))
     options = DatasetOptions(min_samples=10**8) if case == "too short" else None
     bag = _bag(tmp_path, machine, stamps=stamps, effort=case != "no effort")
     with pytest.raises(DatasetError, match=needle):

@@ -13,9 +13,15 @@ controller produced it, so ``r := y`` (measured position) and ``f := u``
 * a sample that repeats the one before it, stamp and values, is a message
   logged twice and is left out (counted in a note); one stamp with two sets of
   values is refused, and so are stamps that go backwards;
-* the sample period ``T`` is the median interval of the stamps;
 * each interval must lie within ``grid_tolerance · T`` of a whole number of
-  periods (real stamps jitter); otherwise the stamp is refused, naming it;
+  periods, ``T`` the median interval (real stamps jitter); otherwise the stamp
+  is refused, naming it;
+* the sample rate is :func:`recorded_rate`: the least-squares slope of the
+  stamps on their grid index, taken as a whole number of Hz where it is one
+  within three standard errors (controller_manager's ``update_rate`` is an
+  integer).  The median interval of jittered stamps is off by about 1e-4 (10 µs
+  of jitter at 1 kHz), and a model trained at 999.909 Hz refused every
+  reference at 1 kHz;
 * an interval of more than ``max_gap`` periods separates two stretches (a
   gap between moves, or a pause of the recorder);
 * a hole, that is missing samples (an interval of 2 to ``max_gap`` periods) or
@@ -48,7 +54,7 @@ import numpy as np
 from ..errors import DatasetError
 from ..options import option, validate_fields
 
-__all__ = ["DatasetOptions", "Segment", "Segmentation", "segment_recording", "noise_level"]
+__all__ = ["DatasetOptions", "Segment", "Segmentation", "segment_recording", "noise_level", "recorded_rate"]
 
 #: Valid samples on either side of a hole that its interpolation passes through.
 FILL_NEIGHBOURS = 3
@@ -83,8 +89,9 @@ class DatasetOptions:
     split_at_rest: float | None = option(0.5, "recording: split at rests longer than this [s], where the axis is "
                                               "still and the effort constant", "float", low=0.0, low_open=True, off=0.0,
                                          ros_name="dataset_split_at_rest")
-    grid_tolerance: float = option(0.1, "recording: how far a stamp may lie from the uniform grid, as a fraction of "
-                                        "a period", "float", low=0.0, high=0.5, high_open=True,
+    grid_tolerance: float = option(0.25, "recording: how far an interval of the stamps may lie from a whole number of "
+                                         "periods, as a fraction of a period (a late sample beyond it is taken as "
+                                         "missing)", "float", low=0.0, high=0.5, high_open=True,
                                    ros_name="dataset_grid_tolerance")
     min_samples: int = option(200, "recording: drop segments with fewer samples", "int", low=2, high=10**9,
                               ros_name="dataset_min_samples")
@@ -160,8 +167,57 @@ def still_samples(velocity: np.ndarray, fs: float) -> np.ndarray:
     return np.abs(v) <= max(noise_level(v, lag=w), floor)
 
 
-def _grid_steps(stamps_ns: np.ndarray, options: DatasetOptions, name: str) -> tuple[float, np.ndarray]:
-    """The period [ns] and each interval in whole periods (1 on the grid; 2 or more past missing samples)."""
+#: A recording with more intervals off the grid than this share is refused: its stamps are not a sampled signal.
+MAX_OFF_GRID_SHARE = 0.05
+
+
+def _off_grid(d: np.ndarray, period: float, options: DatasetOptions) -> np.ndarray:
+    """Which intervals ``d`` [ns] lie more than ``grid_tolerance`` off a whole number of periods (gaps aside)."""
+    q = d / period
+    # A gap of more than max_gap periods separates two stretches and need not fall on the grid: thousands of
+    # periods of a pause carry the median period's error times thousands.
+    return (np.abs(q - np.rint(q)) > options.grid_tolerance) & (q <= options.max_gap)
+
+
+def _late_samples(stamps: np.ndarray, columns: list, options: DatasetOptions) -> tuple[np.ndarray, list, int]:
+    """Leave out each sample stamped off the grid between neighbours on it (a control loop that ran late).
+
+    Such a sample makes two intervals off the grid, ``1 + δ`` and ``1 − δ``
+    periods, whose sum is on it; left out, it is a missing sample, which the
+    hole filling interpolates from its neighbours (its value was read at the
+    late time, not at the grid's).  A first or last sample off the grid is left
+    out too.  Returns the stamps and columns without them, and their number.
+    """
+    d = np.diff(stamps).astype(np.float64)
+    if d.size < 2:
+        return stamps, columns, 0
+    period = float(np.median(d))
+    off = _off_grid(d, period, options)
+    if not off.any():
+        return stamps, columns, 0
+    merged = _off_grid(d[:-1] + d[1:], period, options)
+    late = np.zeros(stamps.size, dtype=bool)
+    late[1:-1] = off[:-1] & off[1:] & ~merged
+    late[0] = off[0] and not off[1]
+    late[-1] = off[-1] and not off[-2]
+    # two late samples in a row are not one late sample: leave those intervals to _grid_steps
+    late[1:] &= ~late[:-1]
+    if not late.any():
+        return stamps, columns, 0
+    keep = ~late
+    return stamps[keep], [None if c is None else c[keep] for c in columns], int(late.sum())
+
+
+def _grid_steps(stamps_ns: np.ndarray, options: DatasetOptions, name: str) -> tuple[float, np.ndarray, np.ndarray]:
+    """The median period [ns], each interval in whole periods (at least 1), and the indices of those off the grid.
+
+    A step is 1 on the grid and 2 or more past missing samples.  An interval
+    more than ``grid_tolerance`` off a whole number of periods that no late
+    sample explains (:func:`_late_samples`) is rounded all the same: splitting
+    there would cut a move, and the pieces of a jittered recording, ending
+    mid-move, took a model-only mass of 5 to 4.3 (one of them to -0.02).  More
+    than :data:`MAX_OFF_GRID_SHARE` of the intervals off the grid is refused.
+    """
     d = np.diff(stamps_ns).astype(np.float64)
     back = np.flatnonzero(d <= 0)
     if back.size:
@@ -170,14 +226,59 @@ def _grid_steps(stamps_ns: np.ndarray, options: DatasetOptions, name: str) -> tu
                            f"(sample {i}, after {stamps_ns[i - 1] * 1e-9:.9f} s)")
     period = float(np.median(d))
     q = d / period
-    k = np.rint(q)
-    off = np.flatnonzero(np.abs(q - k) > options.grid_tolerance)
-    if off.size:
+    k = np.rint(q).astype(np.int64)
+    off = np.flatnonzero(_off_grid(d, period, options))
+    if off.size > MAX_OFF_GRID_SHARE * d.size:
         i = int(off[0]) + 1
-        raise DatasetError(f"{name}: the stamp at t = {stamps_ns[i] * 1e-9:.9f} s lies {abs(q[i - 1] - k[i - 1]):.0%} "
-                           f"of a period off the uniform grid of {1e9 / period:.6g} Hz "
-                           f"(tolerance {options.grid_tolerance:.0%}); the stamps are not a sampled signal")
-    return period, k.astype(np.int64)
+        raise DatasetError(f"{name}: {off.size} of {d.size} intervals lie more than {options.grid_tolerance:.0%} of a "
+                           f"period off the uniform grid of {1e9 / period:.6g} Hz, the first at t = "
+                           f"{stamps_ns[i] * 1e-9:.9f} s ({abs(q[i - 1] - k[i - 1]):.0%}); the stamps are not a "
+                           f"sampled signal (more than {MAX_OFF_GRID_SHARE:.0%} of them; a loop that jitters more "
+                           "needs a larger --grid-tolerance, parameter dataset_grid_tolerance, below 0.5)")
+    return period, np.maximum(k, 1), off
+
+
+def recorded_rate(stamps_ns: np.ndarray, steps: np.ndarray, *, max_gap: float, off_grid=()) -> float:
+    r"""The sample rate [Hz] of stamps on a grid: a least-squares fit, a whole number of Hz where it is one.
+
+    With :math:`k_i` the grid index of sample :math:`i` (the cumulative
+    ``steps``) and :math:`s_i` its stamp, within each stretch between gaps of
+    more than ``max_gap`` periods (whose length is not known to a period) and
+    the intervals ``off_grid`` (indices; a clock step there would tilt the fit),
+
+    .. math:: \hat T = \frac{\sum_i (k_i - \bar k)(s_i - \bar s)}{\sum_i (k_i - \bar k)^2}
+
+    with the means taken per stretch.  :math:`f_s = 10^9 / \hat T`, and the
+    nearest integer instead when it lies within three standard errors of the
+    fit (or 1e-9 of it, for stamps exactly on the grid).
+    """
+    num = den = 0.0
+    breaks = steps > max_gap
+    breaks[np.asarray(off_grid, dtype=np.int64)] = True
+    pieces = np.split(np.arange(stamps_ns.size), np.flatnonzero(breaks) + 1)
+    residual_sq, dof = 0.0, 0
+    fits = []
+    for piece in pieces:
+        if piece.size < 2:
+            continue
+        k = np.concatenate([[0], np.cumsum(steps[piece[:-1]])]).astype(np.float64)
+        s = (stamps_ns[piece] - stamps_ns[piece[0]]).astype(np.float64)
+        k -= k.mean()
+        s -= s.mean()
+        num, den = num + float(k @ s), den + float(k @ k)
+        fits.append((k, s))
+    if den == 0:  # no stretch of two samples: nothing to fit, and nothing that will be kept
+        return 1e9 / float(np.median(np.diff(stamps_ns)))
+    period = num / den
+    for k, s in fits:
+        residual_sq += float(np.sum((s - period * k) ** 2))
+        dof += k.size - 1
+    dof -= 1
+    se_period = math.sqrt(residual_sq / max(dof, 1) / den)
+    fs = 1e9 / period
+    nearest = float(round(fs))
+    tolerance = max(3.0 * fs * se_period / period, 1e-9 * fs)
+    return nearest if nearest > 0 and abs(fs - nearest) <= tolerance else fs
 
 
 def _without_repeats(stamps: np.ndarray, columns: list, name: str) -> tuple[np.ndarray, list, int]:
@@ -281,8 +382,16 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
                      "logged twice)")
     if stamps.size < 2:
         raise DatasetError(f"{name}: {stamps.size} distinct sample(s); a recording needs at least 2")
-    period, steps = _grid_steps(stamps, options, name)
-    fs = 1e9 / period
+    stamps, (position, effort, velocity), late = _late_samples(stamps, [position, effort, velocity], options)
+    if late:
+        notes.append(f"took {late} sample(s) stamped more than {options.grid_tolerance:.0%} of a period off the grid, "
+                     "between neighbours on it (a control loop that ran late), as missing")
+    _, steps, off_grid = _grid_steps(stamps, options, name)
+    if off_grid.size:
+        notes.append(f"rounded {off_grid.size} interval(s) more than {options.grid_tolerance:.0%} of a period off the "
+                     "grid to whole periods")
+    fs = recorded_rate(stamps, steps, max_gap=options.max_gap, off_grid=off_grid)
+    period = 1e9 / fs
     max_fill = int(math.floor(options.max_gap)) - 1  # missing samples in a jump of up to max_gap periods
     if velocity is not None:
         known, moved = velocity[np.isfinite(velocity)], position[np.isfinite(position)]
