@@ -64,6 +64,12 @@ def test_jittered_stamps_are_accepted_at_the_loops_whole_rate(tmp_path, machine)
     assert np.median(np.diff(stamps)) != 1_000_000
     ds = read_dataset(_bag(tmp_path, machine, stamps=stamps, name="jitter"))
     assert len(ds) == 3 and ds.sample_rate == 1000.0
+    # the same samples on exact stamps: the same physics, to within what the jitter's rounding costs
+    from pgnn_ffw_ros.core.training import TrainingOptions, train
+
+    exact = read_dataset(_bag(tmp_path, machine, name="exact"))
+    theta = [train(d, options=TrainingOptions(cost="model")).theta_by_name for d in (ds, exact)]
+    assert theta[0]["d2r"] == pytest.approx(theta[1]["d2r"], rel=1e-2)
 
 
 @pytest.mark.parametrize("rate", [1000.0, 1e9 / 1_500_000, 1000.3])
