@@ -72,6 +72,32 @@ def test_jittered_stamps_are_accepted_at_the_loops_whole_rate(tmp_path, machine)
     assert theta[0]["d2r"] == pytest.approx(theta[1]["d2r"], rel=1e-2)
 
 
+def test_a_continuous_joints_wrapped_angle_is_unwrapped(tmp_path, machine):
+    """A driver that wraps a rotary joint to [-π, π): each wrap would be a velocity of 2π·f_s."""
+    from pgnn_ffw_ros.core.data.recording import unwrap_turns
+
+    x, loop = machine
+    angle = (loop.y_measured - loop.y_measured[0]) * (10.0 / np.ptp(loop.y_measured))  # 10 rad: over a turn
+    wrapped = (angle + np.pi) % (2 * np.pi) - np.pi
+    assert np.max(np.abs(np.diff(wrapped))) > np.pi
+    stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000
+    read = []
+    for name, p in (("angle", angle), ("wrapped", wrapped)):
+        write_recording_bag(tmp_path / name, stamps, ["joint"], p[:, None], None, loop.effort_measured[:, None])
+        read.append(read_dataset(tmp_path / name))
+    (a, b) = read
+    assert len(a) == len(b) >= 1
+    for ta, tb in zip(a.trajectories, b.trajectories):
+        np.testing.assert_allclose(tb.r, ta.r, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(tb.f, ta.f)
+    assert any(note.startswith("unwrapped ") for note in b.preprocessing["notes"])
+    assert not any(note.startswith("unwrapped ") for note in a.preprocessing["notes"])
+    # a linear axis's glitch is no wrap: more than a turn of span, or no jump of half a turn
+    line = np.linspace(0.0, 7.0, 100)
+    line[50] += 4.0
+    assert unwrap_turns(line)[1] == 0 and unwrap_turns(np.linspace(-3.0, 3.0, 100))[1] == 0
+
+
 @pytest.mark.parametrize("rate", [1000.0, 1e9 / 1_500_000, 1000.3])
 def test_the_recorded_rate_is_the_fit_of_the_stamps(rate):
     from pgnn_ffw_ros.core.data.recording import _grid_steps, recorded_rate

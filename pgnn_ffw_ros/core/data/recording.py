@@ -54,7 +54,8 @@ import numpy as np
 from ..errors import DatasetError
 from ..options import option, validate_fields
 
-__all__ = ["DatasetOptions", "Segment", "Segmentation", "segment_recording", "noise_level", "recorded_rate"]
+__all__ = ["DatasetOptions", "Segment", "Segmentation", "segment_recording", "noise_level", "recorded_rate",
+           "unwrap_turns"]
 
 #: Valid samples on either side of a hole that its interpolation passes through.
 FILL_NEIGHBOURS = 3
@@ -206,6 +207,28 @@ def _late_samples(stamps: np.ndarray, columns: list, options: DatasetOptions) ->
         return stamps, columns, 0
     keep = ~late
     return stamps[keep], [None if c is None else c[keep] for c in columns], int(late.sum())
+
+
+def unwrap_turns(position: np.ndarray) -> tuple[np.ndarray, int]:
+    """A continuous joint's angle wrapped to one turn, unwrapped; returns it and the number of wraps undone.
+
+    A position that spans at most one turn (2π, as ``[-π, π)`` or ``[0, 2π)``)
+    and jumps by more than half a turn between two samples is an angle that a
+    driver wraps: each such jump is taken back by whole turns (``numpy.unwrap``).
+    Left wrapped, each jump is a velocity of 2π·f_s, whose derivatives wreck θ
+    (a simulated rotary joint trained a mass of 0.0 for 0.01).  NaN samples are
+    skipped; anything else is returned as it is, with 0.
+    """
+    finite = np.isfinite(position)
+    x = position[finite]
+    if x.size < 2 or np.ptp(x) > 2 * np.pi * (1 + 1e-9):
+        return position, 0
+    wraps = int(np.count_nonzero(np.abs(np.diff(x)) > np.pi))
+    if not wraps:
+        return position, 0
+    out = position.copy()
+    out[finite] = np.unwrap(x)
+    return out, wraps
 
 
 def _grid_steps(stamps_ns: np.ndarray, options: DatasetOptions, name: str) -> tuple[float, np.ndarray, np.ndarray]:
@@ -382,6 +405,10 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
                      "logged twice)")
     if stamps.size < 2:
         raise DatasetError(f"{name}: {stamps.size} distinct sample(s); a recording needs at least 2")
+    position, wraps = unwrap_turns(position)
+    if wraps:
+        notes.append(f"unwrapped {wraps} jump(s) of a whole turn: the position is a continuous joint's angle, "
+                     "wrapped to one turn by its driver")
     stamps, (position, effort, velocity), late = _late_samples(stamps, [position, effort, velocity], options)
     if late:
         notes.append(f"took {late} sample(s) stamped more than {options.grid_tolerance:.0%} of a period off the grid, "
