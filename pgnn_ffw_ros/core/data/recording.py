@@ -13,9 +13,14 @@ controller produced it, so ``r := y`` (measured position) and ``f := u``
 * a sample that repeats the one before it, stamp and values, is a message
   logged twice and is left out (counted in a note); one stamp with two sets of
   values is refused, and so are stamps that go backwards;
-* each interval must lie within ``grid_tolerance · T`` of a whole number of
-  periods, ``T`` the median interval (real stamps jitter); otherwise the stamp
-  is refused, naming it;
+* a continuous joint's angle that its driver wraps to one turn is unwrapped
+  (:func:`unwrap_turns`);
+* each interval is rounded to a whole number of periods ``T``, the median
+  interval: real stamps jitter.  A sample stamped more than
+  ``grid_tolerance · T`` off the grid between neighbours on it (a control loop
+  that ran late) is taken as missing; other intervals that far off are rounded
+  all the same and counted, and more than :data:`MAX_OFF_GRID_SHARE` of them is
+  refused as not a sampled signal;
 * the sample rate is :func:`recorded_rate`: the least-squares slope of the
   stamps on their grid index, taken as a whole number of Hz where it is one
   within three standard errors (controller_manager's ``update_rate`` is an
@@ -193,7 +198,7 @@ def _late_samples(stamps: np.ndarray, columns: list, options: DatasetOptions) ->
     if d.size < 2:
         return stamps, columns, 0
     period = float(np.median(d))
-    off = _off_grid(d, period, options)
+    off = _off_grid(d, period, options) & (d > 0)  # stamps that go backwards are refused, not mended
     if not off.any():
         return stamps, columns, 0
     merged = _off_grid(d[:-1] + d[1:], period, options)
