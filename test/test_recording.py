@@ -72,6 +72,29 @@ def test_jittered_stamps_are_accepted_at_the_loops_whole_rate(tmp_path, machine)
     assert theta[0]["d2r"] == pytest.approx(theta[1]["d2r"], rel=1e-2)
 
 
+def test_messages_stamped_0_among_stamped_ones_are_left_out_and_all_unstamped_take_their_bag_times(tmp_path,
+                                                                                                     machine):
+    """A simulation's broadcaster stamps 0 until its clock runs; the recorder logs on the wall clock."""
+    x, loop = machine
+    sim = np.arange(x.size, dtype=np.int64) * 1_000_000  # sim time from 0
+    wall = T0 + 123_456_789 + sim
+    headers = sim.copy()
+    headers[:5] = 0
+    reads = []
+    for name, h in (("sim", headers), ("unstamped", np.zeros_like(sim))):
+        write_recording_bag(tmp_path / name, h, ["joint"], loop.y_measured[:, None], loop.v_measured[:, None],
+                            loop.effort_measured[:, None], bag_times_ns=wall)
+        reads.append(read_dataset(tmp_path / name))
+    sim_ds, unstamped = reads
+    assert sim_ds.sample_rate == 1000.0 and len(sim_ds) == 3
+    assert any(note.startswith("left out 5 message(s) stamped 0 among stamped ones (the first: ")
+               and "message 0" in note for note in sim_ds.preprocessing["notes"])
+    assert unstamped.sample_rate == 1000.0 and len(unstamped) == 3
+    assert any(note.startswith("no message is stamped") for note in unstamped.preprocessing["notes"])
+    for a, b in zip(sim_ds.trajectories[1:], unstamped.trajectories[1:]):  # the first starts 5 samples later
+        np.testing.assert_array_equal(a.r, b.r)
+
+
 def test_a_continuous_joints_wrapped_angle_is_unwrapped(tmp_path, machine):
     """A driver that wraps a rotary joint to [-π, π): each wrap would be a velocity of 2π·f_s."""
     from pgnn_ffw_ros.core.data.recording import unwrap_turns

@@ -122,7 +122,8 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
     # Several publishers may share the topic (an arm's broadcaster and a gripper's driver on joint_states):
     # with --joint, the messages that do not name it belong to another publisher and are left out, counted.
     skipped, skipped_names = 0, []
-    lacking, first_lacking = {}, {}
+    lacks: dict[str, list[bool]] = {"position": [], "effort": []}
+    wheres, stamped = [], []
     for k, (conn, t_log, raw) in enumerate(_messages(reader, connections, path)):
         where = f"{path}: topic {topic!r}, message {k} (bag time {t_log * 1e-9:.6f} s)"
         msg = _decode(raw, JOINT_STATE, where)
@@ -137,20 +138,31 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
                                "choose one with --joint (parameter dataset_joint)")
         joint_name, first_where = msg.name[j], first_where or f"message {k}"
         stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-        stamps.append(stamp if stamp > 0 else int(t_log))  # an unstamped message: its bag time
+        stamps.append(stamp if stamp > 0 else int(t_log))  # an unstamped message: its bag time, unless others are
+        stamped.append(stamp > 0)
+        wheres.append(where)
         # A message without the joint's position or effort is a missing sample, as a sensor's NaN is:
         # filled or split where the recording is cut (segment_recording), and counted.
         for values, out, field_name in ((msg.position, pos, "position"), (msg.effort, eff, "effort")):
             out.append(values[j] if len(values) > j else np.nan)
-            if len(values) <= j:
-                lacking[field_name] = lacking.get(field_name, 0) + 1
-                first_lacking.setdefault(field_name, where)
+            lacks[field_name].append(len(values) <= j)
         vel.append(msg.velocity[j] if len(msg.velocity) > j else np.nan)
     if not stamps and skipped:
         raise DatasetError(f"{path}: no message on {topic!r} names joint {options.joint!r}; its {skipped} messages "
                            f"name {skipped_names}")
     if not stamps:
         raise DatasetError(f"{path}: topic {topic!r} holds no messages")
+    # Among stamped messages, one stamped 0 (a simulation's before its clock ran) has no time on their clock:
+    # its bag time is another clock's, and would put it decades away.
+    keep = np.array(stamped)
+    unstamped = int(np.count_nonzero(~keep))
+    if not unstamped or not keep.any():
+        keep[:] = True
+    first_unstamped = wheres[int(np.argmin(stamped))] if unstamped else ""
+    stamps, pos, vel, eff, wheres = ([x for x, kept in zip(c, keep) if kept] for c in (stamps, pos, vel, eff, wheres))
+    lacking = {f: int(np.count_nonzero(np.array(v)[keep])) for f, v in lacks.items()}
+    lacking = {f: n for f, n in lacking.items() if n}
+    first_lacking = {f: next(w for w, lack in zip(wheres, np.array(lacks[f])[keep]) if lack) for f in lacking}
     for field_name, n in lacking.items():
         if n == len(stamps):
             why = (" (joint_state_broadcaster publishes effort only for hardware that exports an effort state "
@@ -171,6 +183,12 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
               f"publisher's: they name {skipped_names})"] if skipped else [])
     notes += [f"{n} message(s) carry no {field_name} for joint {joint_name!r} (the first: "
               f"{first_lacking[field_name]}): missing samples" for field_name, n in lacking.items()]
+    if unstamped and unstamped < len(stamped):
+        notes.append(f"left out {unstamped} message(s) stamped 0 among stamped ones (the first: {first_unstamped}): "
+                     "a simulation's before its clock ran, with no time on the others' clock")
+    elif unstamped:
+        notes.append("no message is stamped (header.stamp 0): their bag times are taken, which carry the "
+                     "recorder's delivery jitter")
     notes += list(seg.notes)
     ds.preprocessing.update(layout="recording", topic=topic, joint=joint_name, notes=notes,
                             sample_rate_from_stamps=seg.sample_rate, messages_left_out=skipped)
@@ -311,8 +329,12 @@ def write_pairs_bag(dataset: Dataset, path: Path, storage: str) -> None:
 
 
 def write_recording_bag(path: Path, stamps_ns, names, position, velocity, effort, *, topic: str = "joint_states",
-                        storage: str = "mcap") -> None:
-    """Write a JointState recording (samples × joints arrays) as a new bag, one message per sample."""
+                        storage: str = "mcap", bag_times_ns=None) -> None:
+    """Write a JointState recording (samples × joints arrays) as a new bag, one message per sample.
+
+    ``bag_times_ns``: when each message was logged (default: its stamp), as a
+    recorder on another clock than the stamps' logs them.
+    """
     ts = _typestore()
     T = ts.types
     Time, Header, Msg = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"], T[JOINT_STATE]
@@ -320,9 +342,10 @@ def write_recording_bag(path: Path, stamps_ns, names, position, velocity, effort
               for a in (position, velocity, effort)]
     with BagWriter(path, storage=storage) as bag:
         bag.add_topic(topic, JOINT_STATE)
-        for k, stamp in enumerate(np.asarray(stamps_ns, dtype=np.int64)):
-            stamp = int(stamp)
+        stamps = np.asarray(stamps_ns, dtype=np.int64)
+        logged = stamps if bag_times_ns is None else np.asarray(bag_times_ns, dtype=np.int64)
+        for k, (stamp, t_log) in enumerate(zip(stamps.tolist(), logged.tolist())):
             header = Header(stamp=Time(sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000), frame_id="")
             row = [a[k] if a is not None else np.empty(0) for a in arrays]
             msg = Msg(header=header, name=list(names), position=row[0], velocity=row[1], effort=row[2])
-            bag.write(topic, stamp, ts.serialize_cdr(msg, JOINT_STATE))
+            bag.write(topic, t_log, ts.serialize_cdr(msg, JOINT_STATE))
