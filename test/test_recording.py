@@ -72,8 +72,8 @@ def test_jittered_stamps_are_accepted_at_the_loops_whole_rate(tmp_path, machine)
     assert theta[0]["d2r"] == pytest.approx(theta[1]["d2r"], rel=1e-2)
 
 
-def test_messages_stamped_0_among_stamped_ones_are_left_out_and_all_unstamped_take_their_bag_times(tmp_path,
-                                                                                                     machine):
+def test_messages_stamped_0_among_stamped_ones_are_left_out_and_all_unstamped_take_their_bag_times(
+        tmp_path, machine):
     """A simulation's broadcaster stamps 0 until its clock runs; the recorder logs on the wall clock."""
     x, loop = machine
     sim = np.arange(x.size, dtype=np.int64) * 1_000_000  # sim time from 0
