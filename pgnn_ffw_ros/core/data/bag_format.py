@@ -18,6 +18,8 @@ recorder), and closes the bag so that ``ros2 bag info`` and this reader read it.
 
 from __future__ import annotations
 
+from array import array
+
 import functools
 from pathlib import Path
 
@@ -123,9 +125,14 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
     # with --joint, the messages that do not name it belong to another publisher and are left out, counted.
     skipped, skipped_names = 0, []
     lacks: dict[str, list[bool]] = {"position": [], "effort": []}
-    wheres, stamped = [], []
+    # Each sample's message index and bag time, 16 bytes a message, to name a message without keeping its text.
+    kept_k, kept_t, stamped = array("q"), array("q"), []
+
+    def where_of(k: int, t_log: int) -> str:
+        return f"{path}: topic {topic!r}, message {k} (bag time {t_log * 1e-9:.6f} s)"
+
     for k, (conn, t_log, raw) in enumerate(_messages(reader, connections, path)):
-        where = f"{path}: topic {topic!r}, message {k} (bag time {t_log * 1e-9:.6f} s)"
+        where = where_of(k, t_log)
         msg = _decode(raw, JOINT_STATE, where)
         if options.joint is not None and options.joint not in msg.name:
             skipped += 1
@@ -140,7 +147,8 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
         stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
         stamps.append(stamp if stamp > 0 else int(t_log))  # an unstamped message: its bag time, unless others are
         stamped.append(stamp > 0)
-        wheres.append(where)
+        kept_k.append(k)
+        kept_t.append(int(t_log))
         # A message without the joint's position or effort is a missing sample, as a sensor's NaN is:
         # filled or split where the recording is cut (segment_recording), and counted.
         for values, out, field_name in ((msg.position, pos, "position"), (msg.effort, eff, "effort")):
@@ -158,11 +166,13 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
     unstamped = int(np.count_nonzero(~keep))
     if not unstamped or not keep.any():
         keep[:] = True
-    first_unstamped = wheres[int(np.argmin(stamped))] if unstamped else ""
-    stamps, pos, vel, eff, wheres = ([x for x, kept in zip(c, keep) if kept] for c in (stamps, pos, vel, eff, wheres))
-    lacking = {f: int(np.count_nonzero(np.array(v)[keep])) for f, v in lacks.items()}
-    lacking = {f: n for f, n in lacking.items() if n}
-    first_lacking = {f: next(w for w, lack in zip(wheres, np.array(lacks[f])[keep]) if lack) for f in lacking}
+    ks, ts = np.frombuffer(kept_k, dtype=np.int64)[keep], np.frombuffer(kept_t, dtype=np.int64)[keep]
+    first_unstamped = where_of(kept_k[int(np.argmin(stamped))], kept_t[int(np.argmin(stamped))]) if unstamped else ""
+    stamps, pos, vel, eff = ([x for x, keep_it in zip(c, keep) if keep_it] for c in (stamps, pos, vel, eff))
+    lacking = {f: np.array(v)[keep] for f, v in lacks.items()}
+    first_lacking = {f: where_of(int(ks[i]), int(ts[i])) for f, lack in lacking.items() if lack.any()
+                     for i in [int(np.argmax(lack))]}
+    lacking = {f: int(np.count_nonzero(lack)) for f, lack in lacking.items() if lack.any()}
     for field_name, n in lacking.items():
         if n == len(stamps):
             why = (" (joint_state_broadcaster publishes effort only for hardware that exports an effort state "
