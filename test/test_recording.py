@@ -594,5 +594,5 @@ def test_a_sensors_nan_is_a_missing_sample_filled_not_a_refused_recording(tmp_pa
                in note for note in ds.preprocessing["notes"])
     write_recording_bag(tmp_path / "all", stamps, ["joint"], loop.y_measured[:, None], loop.v_measured[:, None],
                         np.full((x.size, 1), np.nan))
-    with pytest.raises(DatasetError, match=rf"no segment long enough.*left out {x.size} non-finite sample\(s\)"):
+    with pytest.raises(DatasetError, match=rf"the effort is NaN or inf in every one of its {x.size} messages"):
         read_dataset(tmp_path / "all")

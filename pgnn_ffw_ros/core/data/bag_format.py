@@ -173,14 +173,23 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
     first_lacking = {f: where_of(int(ks[i]), int(ts[i])) for f, lack in lacking.items() if lack.any()
                      for i in [int(np.argmax(lack))]}
     lacking = {f: int(np.count_nonzero(lack)) for f, lack in lacking.items() if lack.any()}
+
+    def why(field_name: str) -> str:
+        return (" (joint_state_broadcaster publishes effort only for hardware that exports an effort state "
+                "interface)" if field_name == "effort" else "")
+
     for field_name, n in lacking.items():
         if n == len(stamps):
-            why = (" (joint_state_broadcaster publishes effort only for hardware that exports an effort state "
-                   "interface)" if field_name == "effort" else "")
             raise DatasetError(f"{first_lacking[field_name]}: joint {joint_name!r} has no {field_name}, nor in any "
-                               f"message after it; a recording for training needs position and effort{why}")
+                               f"message after it; a recording for training needs position and "
+                               f"effort{why(field_name)}")
     stamps_a = np.array(stamps, dtype=np.int64)
     pos_a, vel_a, eff_a = (np.array(x, dtype=np.float64) for x in (pos, vel, eff))
+    for field_name, values in (("position", pos_a), ("effort", eff_a)):
+        if not np.isfinite(values).any():  # a driver that fills the field with NaN: as good as none
+            raise DatasetError(f"{path}: joint {joint_name!r} on {topic!r}: the {field_name} is NaN or inf in every "
+                               f"one of its {values.size} messages; a recording for training needs position and "
+                               f"effort{why(field_name)}")
     name = f"{path}: joint {joint_name!r} on {topic!r}"
     seg = segment_recording(stamps_a, pos_a, eff_a, vel_a, options=options, name=name)
     trajs = []
