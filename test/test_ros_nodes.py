@@ -619,6 +619,25 @@ def test_a_training_on_noisy_data_warns_on_diagnostics(ros, tmp_path, small_data
     assert load_model(tmp_path / "m.safetensors").metadata["options"]["lowpass_hz"] is None
 
 
+def test_a_training_that_ends_after_its_node_is_destroyed_raises_nothing(ros, tmp_path, small_csv, monkeypatch):
+    """A shut-down node whose training thread finishes later: its announcement must not die in the thread."""
+    import threading
+
+    from rclpy.parameter import Parameter
+
+    raised = []
+    monkeypatch.setattr(threading, "excepthook", raised.append)
+    params = {"dataset_path": str(small_csv), "model_path": str(tmp_path / "m.safetensors"), "cost": "p",
+              "lbfgs_iterations": 30, "train_on_start": True}
+    trainer = TrainerNode(context=ros.context, namespace=ros.namespace,
+                          parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+    assert trainer.busy()
+    trainer.destroy_node()
+    trainer._worker.join(120)
+    assert not trainer._worker.is_alive() and raised == []
+    assert trainer.last_result["state"] == "succeeded" and (tmp_path / "m.safetensors").exists()
+
+
 def test_a_failing_training_is_reported_and_the_node_lives_on(ros, tmp_path):
     garbage = tmp_path / "garbage.csv"
     garbage.write_bytes(bytes(range(256)) * 40)

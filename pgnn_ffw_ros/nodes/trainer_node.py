@@ -165,7 +165,10 @@ class TrainerNode(Node):
             self.last_result = {"state": "succeeded", "message": msg, "theta": model.theta_by_name,
                                 "model_path": model_path, "dataset": dataset_path}
             self.status.event(OK, msg)
-            self._pub_updated.publish(String(data=model_path))
+            try:
+                self._pub_updated.publish(String(data=model_path))
+            except Exception as exc:  # the node was destroyed while it trained (shut down): no one to announce to
+                log.warning(f"model_updated not announced for {model_path}: {type(exc).__name__}: {exc}")
 
 
 def main(args=None):
