@@ -167,7 +167,8 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
     if not unstamped or not keep.any():
         keep[:] = True
     ks, ts = np.frombuffer(kept_k, dtype=np.int64)[keep], np.frombuffer(kept_t, dtype=np.int64)[keep]
-    first_unstamped = where_of(kept_k[int(np.argmin(stamped))], kept_t[int(np.argmin(stamped))]) if unstamped else ""
+    i = int(np.argmin(stamped))  # the first message stamped 0
+    first_unstamped = where_of(kept_k[i], kept_t[i]) if unstamped else ""
     stamps, pos, vel, eff = ([x for x, keep_it in zip(c, keep) if keep_it] for c in (stamps, pos, vel, eff))
     lacking = {f: np.array(v)[keep] for f, v in lacks.items()}
     first_lacking = {f: where_of(int(ks[i]), int(ts[i])) for f, lack in lacking.items() if lack.any()
