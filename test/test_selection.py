@@ -13,7 +13,7 @@ from pgnn_ffw_ros.core.errors import TrainingConfigError
 from pgnn_ffw_ros.core.model_file import load_model, save_model
 from pgnn_ffw_ros.core.plant import StribeckPlant
 from pgnn_ffw_ros.core.references import back_and_forth
-from pgnn_ffw_ros.core.selection import LAMBDA_GRID, PROJECTION_GAIN, trajectory_folds
+from pgnn_ffw_ros.core.selection import LAMBDA_GRID, PROJECTION_GAIN, network_gain_warning, trajectory_folds
 from pgnn_ffw_ros.core.training import TrainingOptions, train
 
 QUICK = dict(lbfgs_iterations=40)
@@ -117,6 +117,7 @@ def test_projection_needs_a_clear_gain_in_every_fold(monkeypatch, small_dataset,
     errors = iter(e for pair in fold_errors for e in pair)
     monkeypatch.setattr(training, "train_once", lambda *a, **k: None)
     monkeypatch.setattr(selection, "validation_error", lambda model, held_out, *, project: next(errors))
+    monkeypatch.setattr(selection, "model_only_error", lambda *a: 1.0)
     rec = selection.recommend_projection(small_dataset, TrainingOptions(validation_folds=2))
     assert rec["project"] is project
     np.testing.assert_allclose(rec["fold_ratios"], [p / u for u, p in fold_errors])
@@ -130,12 +131,40 @@ def test_lam_auto_recommends_projection_by_the_same_rule_as_validation_folds(fol
     data = _dataset(StribeckPlant())
 
     def sweep(path_of_fold, folds):  # stands in for the K-fold trainings: every λ scores alike, so λ = 1e2
-        return [[(lam, *fold_errors[i]) for lam in LAMBDA_GRID] for i, _ in enumerate(folds)]
+        return [(1.0, [(lam, *fold_errors[i]) for lam in LAMBDA_GRID]) for i, _ in enumerate(folds)]
 
     model = train(data, options=TrainingOptions(lam="auto", **QUICK), map=sweep)
     rec = model.metadata["projection"]
     assert model.lam == LAMBDA_GRID[0] and rec["project"] is project and rec["folds"] == 4
     np.testing.assert_allclose(rec["fold_ratios"], [p / u for u, p in fold_errors])
+
+
+@pytest.mark.parametrize("record, projected, warns", [
+    ({"error_unprojected": 0.2, "error_projected": 0.1, "error_model_only": 0.15}, True, False),
+    ({"error_unprojected": 0.2, "error_projected": 0.1, "error_model_only": 0.15}, False, True),  # as inference runs
+    ({"error_unprojected": 0.15, "error_projected": 0.3, "error_model_only": 0.15}, False, True),  # equal: no gain
+    ({"error_unprojected": 0.2, "error_projected": 0.3}, False, False),  # no model-only figure: nothing to say
+])
+def test_the_network_is_warned_of_where_it_does_not_beat_the_model_alone_held_out(record, projected, warns):
+    warning = network_gain_warning({**record, "folds": 2}, projected=projected)
+    assert (warning is not None) is warns
+    if warns:
+        which = record["error_projected" if projected else "error_unprojected"]
+        assert f"{which:.3g} with it" in warning and f"against {record['error_model_only']:.3g}" in warning
+
+
+def test_a_network_that_cannot_learn_the_nonlinearity_is_warned_of_and_one_that_can_is_not():
+    # A cogging period of 2 cm over moves of 25-50 cm is too fine for a 5-5 tanh network: it fits the
+    # training trajectories and does worse than the model alone on the held-out ones.
+    cogging = train(_dataset(StribeckPlant(cogging_amplitude=3.0, cogging_period=0.02)),
+                    options=TrainingOptions(**QUICK))
+    rec = cogging.metadata["projection"]
+    assert rec["error_unprojected"] > 1.05 * rec["error_model_only"]
+    assert any(w.startswith("the network does not lower the error") for w in cogging.metadata["warnings"])
+    friction = train(_dataset(StribeckPlant()), options=TrainingOptions(**QUICK))
+    rec = friction.metadata["projection"]
+    assert rec["error_unprojected"] < 0.5 * rec["error_model_only"]
+    assert not any("network does not lower" in w for w in friction.metadata.get("warnings", []))
 
 
 def test_folds_hold_out_whole_trajectories():

@@ -26,6 +26,11 @@ trajectory (Π₂(r) depends on all of it):
   only if it lowers the error clearly in every fold (:data:`PROJECTION_GAIN`).
   With ``lam auto`` the sweep's folds at the chosen λ give the errors, under
   the same rule.
+* **whether the network helps at all**: the same folds also fit the physics
+  model alone (closed form; ``fixed_theta`` if given) and score it on the same held-out trajectories.
+  Where the network's held-out error, as inference will run it, is not below
+  that (:func:`network_gain_warning`), the training warns: on new references
+  the filter would do worse than its model alone.
 
 What was chosen, and why, goes into ``metadata["selection"]`` and
 ``metadata["projection"]``.
@@ -47,7 +52,7 @@ from .training_options import TrainingOptions
 
 __all__ = ["LAMBDA_GRID", "REGION_SCORE_THRESHOLD", "REGION_NOISE_FLOOR", "trajectory_folds", "validation_error",
            "choose_lambda", "choose_region", "recommend_projection", "projection_from_fold_errors", "region_scores",
-           "PROJECTION_GAIN", "choices_made"]
+           "PROJECTION_GAIN", "choices_made", "model_only_error", "network_gain_warning"]
 
 #: λ swept by ``lam auto``: one per decade, 1e-4 … 1e2.
 LAMBDA_GRID = (1e2, 1e1, 1.0, 1e-1, 1e-2, 1e-3, 1e-4)
@@ -82,13 +87,26 @@ def _require_folds(dataset: Dataset, what: str) -> int:
     return min(5, len(dataset))
 
 
-def _lambda_path(args) -> list[tuple[float, float, float]]:
-    """One fold: J_P along the λ grid, warm-started; (λ, error unprojected, error projected) per λ."""
+def model_only_error(train_part: Dataset, held_out: Dataset, options: TrainingOptions) -> float:
+    """The held-out error of the physics model alone: fitted in closed form on ``train_part``, or ``fixed_theta``."""
+    from .model import FeedforwardFilter
+    from .training import train_once
+
+    if options.fixed_theta is not None:
+        model = FeedforwardFilter(options.basis, train_part.sample_rate, np.asarray(options.fixed_theta))
+    else:
+        model = train_once(train_part, options=options.replace(cost="model", region=None, validation_folds=0))
+    return validation_error(model, held_out, project=False)
+
+
+def _lambda_path(args) -> tuple[float, list[tuple[float, float, float]]]:
+    """One fold: the model-only error, and J_P along the λ grid, warm-started (λ, error unprojected, projected)."""
     dataset, train_idx, val_idx, options = args
     from .training import train_once
 
     torch.set_num_threads(1)
     train_part, held_out = dataset.subset(train_idx), dataset.subset(val_idx)
+    baseline = model_only_error(train_part, held_out, options)
     out, previous = [], None
     warm_iterations = max(1, int(round(options.lbfgs_iterations * _WARM_FRACTION)))
     for lam in LAMBDA_GRID:
@@ -97,7 +115,7 @@ def _lambda_path(args) -> list[tuple[float, float, float]]:
         previous = train_once(train_part, options=opts, warm_start=previous)
         out.append((lam, validation_error(previous, held_out, project=False),
                     validation_error(previous, held_out, project=True)))
-    return out
+    return baseline, out
 
 
 def choose_lambda(dataset: Dataset, options: TrainingOptions, *, map: Callable = map) -> tuple[float, dict]:
@@ -105,7 +123,7 @@ def choose_lambda(dataset: Dataset, options: TrainingOptions, *, map: Callable =
     k = _require_folds(dataset, "lam auto")
     folds = trajectory_folds(len(dataset), k)
     base = options.replace(lam=0.01, validation_folds=0)
-    paths = list(map(_lambda_path, [(dataset, tr, va, base) for tr, va in folds]))
+    baselines, paths = zip(*map(_lambda_path, [(dataset, tr, va, base) for tr, va in folds]))
     errors = np.array([[e for _, e, _ in path] for path in paths])  # folds × λ
     projected = np.array([[p for _, _, p in path] for path in paths])
     mean = errors.mean(axis=0)
@@ -115,7 +133,8 @@ def choose_lambda(dataset: Dataset, options: TrainingOptions, *, map: Callable =
     chosen = max(within, key=lambda i: LAMBDA_GRID[i])
     record = {"grid": list(LAMBDA_GRID), "folds": k, "mean_error": mean.tolist(), "standard_error": se.tolist(),
               "mean_error_projected": projected.mean(axis=0).tolist(), "fold_errors": errors.tolist(),
-              "fold_errors_projected": projected.tolist(), "best": LAMBDA_GRID[best],
+              "fold_errors_projected": projected.tolist(), "fold_errors_model_only": list(baselines),
+              "best": LAMBDA_GRID[best],
               "chosen": LAMBDA_GRID[chosen], "rule": "one-standard-error: the largest λ within one standard error "
                                                      "of the lowest mean validation error"}
     return float(LAMBDA_GRID[chosen]), record
@@ -177,25 +196,51 @@ def recommend_projection(dataset: Dataset, options: TrainingOptions) -> dict:
     if k < 2:
         return {"project": False, "note": f"{len(dataset)} trajectory(ies): nothing to hold out, so no "
                                           "recommendation; auto does not project"}
-    errs = {False: [], True: []}
+    errs = {False: [], True: [], "model": []}
     for train_idx, val_idx in trajectory_folds(len(dataset), k):
-        model = train_once(dataset.subset(train_idx), options=options.replace(validation_folds=0))
+        train_part, held_out = dataset.subset(train_idx), dataset.subset(val_idx)
+        model = train_once(train_part, options=options.replace(validation_folds=0))
         for project in (False, True):
-            errs[project].append(validation_error(model, dataset.subset(val_idx), project=project))
-    return projection_from_fold_errors(errs[False], errs[True], source="held-out trajectories")
+            errs[project].append(validation_error(model, held_out, project=project))
+        errs["model"].append(model_only_error(train_part, held_out, options))
+    return projection_from_fold_errors(errs[False], errs[True], source="held-out trajectories",
+                                       model_only=errs["model"])
 
 
-def projection_from_fold_errors(unprojected, projected, *, source: str) -> dict:
+def projection_from_fold_errors(unprojected, projected, *, source: str, model_only=None) -> dict:
     """The recommendation from each fold's held-out error without and with Π₂(r).
 
-    The rule of :func:`recommend_projection`; ``source`` says which folds measured the errors.
+    The rule of :func:`recommend_projection`; ``source`` says which folds measured the errors, and
+    ``model_only`` (optional) are the same folds' errors of the physics model alone.
     """
     unprojected, projected = [float(e) for e in unprojected], [float(e) for e in projected]
     ratios = [p / u if u > 0 else math.inf for p, u in zip(projected, unprojected)]
-    return {"project": all(q <= PROJECTION_GAIN for q in ratios), "error_projected": float(np.mean(projected)),
-            "error_unprojected": float(np.mean(unprojected)), "fold_ratios": ratios, "folds": len(ratios),
-            "method": f"{source}, relative error ‖f − f̂‖/‖f̂‖; projects only if every fold's error "
-                      f"projected is at most {PROJECTION_GAIN:g}× its error not projected"}
+    out = {"project": all(q <= PROJECTION_GAIN for q in ratios), "error_projected": float(np.mean(projected)),
+           "error_unprojected": float(np.mean(unprojected)), "fold_ratios": ratios, "folds": len(ratios),
+           "method": f"{source}, relative error ‖f − f̂‖/‖f̂‖; projects only if every fold's error "
+                     f"projected is at most {PROJECTION_GAIN:g}× its error not projected"}
+    if model_only is not None:
+        out["error_model_only"] = float(np.mean([float(e) for e in model_only]))
+    return out
+
+
+def network_gain_warning(projection: dict, *, projected: bool) -> str | None:
+    """A warning when the network, run as inference will run it, does not beat the model alone on held-out data.
+
+    ``projection`` is the record of :func:`projection_from_fold_errors`; the
+    comparison is of the mean held-out errors over the same folds.
+    """
+    baseline = projection.get("error_model_only")
+    if baseline is None:
+        return None
+    with_network = projection["error_projected" if projected else "error_unprojected"]
+    if with_network < baseline:
+        return None
+    how = "projected" if projected else "not projected"
+    return (f"the network does not lower the error on held-out trajectories: {with_network:.3g} with it ({how}) "
+            f"against {baseline:.3g} for the physics model alone ({projection['folds']} folds), so on new references "
+            "this filter can do worse than its model alone; more varied training moves, other network_inputs or "
+            "a larger network may help, or train cost model")
 
 
 def choices_made(model) -> list[str]:
