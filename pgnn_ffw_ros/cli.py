@@ -199,7 +199,8 @@ def _warn(path, trajectory_id: str, warning: str) -> None:
 
 def _cmd_predict(args) -> int:
     model = load_model(args.model)
-    refs = read_reference_csv(args.reference, sample_rate=model.sample_rate if args.resample_waypoints else None)
+    refs = read_reference_csv(args.reference, sample_rate=model.sample_rate if args.resample_waypoints else None,
+                              hint="a planner's waypoints are taken with --resample-waypoints")
     for tid, how in refs.preprocessing["resampled"].items():
         print(f"pgnn-ffw: {args.reference}: trajectory {tid!r}: {how['waypoints']} waypoints, {how['method']}, "
               f"sampled at {model.sample_rate:g} Hz", file=sys.stderr)

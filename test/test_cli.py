@@ -123,7 +123,7 @@ def test_predict_samples_waypoints_as_feedforward_node_does(workdir, capsys):
     args = ["predict", "--model", str(workdir / "w.safetensors"), "--reference", str(ref),
             "--out", str(workdir / "wpred.csv")]
     assert main(args) == 1  # a bad input file
-    assert "not uniform" in capsys.readouterr().err
+    assert "not uniform" in (err := capsys.readouterr().err) and "taken with --resample-waypoints" in err
     assert main(args + ["--resample-waypoints"]) == 0
     assert f"{index.size} waypoints, cubic, sampled at {model.sample_rate:g} Hz" in capsys.readouterr().err
     with open(workdir / "wpred.csv") as fh:

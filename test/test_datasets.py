@@ -52,7 +52,8 @@ HEADER = "trajectory_id,t,r,f\n"
 
 @pytest.mark.parametrize("body,match", [
     ("a,0,0,0\na,0.1,1,1\na,0.1,2,2\n", r"trajectory 'a'.*not increasing at row 4"),
-    ("a,0,0,0\na,0.1,1,1\na,0.3,2,2\na,0.4,2,2\n", r"trajectory 'a'.*not uniform at row 4"),
+    ("a,0,0,0\na,0.1,1,1\na,0.3,2,2\na,0.4,2,2\n",
+     r"trajectory 'a'.*not uniform at row 4 .*\); a CSV dataset holds samples on one grid.*rosbag2 JointState"),
     ("a,0,0,0\na,0.1,nan,1\na,0.2,2,2\n", r"trajectory 'a': r: row 3 is nan"),
     ("a,0,0,0\na,0.1,1,inf\na,0.2,2,2\n", r"f: row 3 is inf"),
     ("a,0,0,0\na,0.1,x,1\n", r"row 3, column r: 'x' is not a number"),

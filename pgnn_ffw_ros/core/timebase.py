@@ -41,14 +41,16 @@ NANOSECOND = 1e-9
 
 
 def uniform_sample_rate(t, *, name: str, where=lambda i: f"sample {i}", resolution: float | None = None,
-                        error: type[PGNNError] = DatasetError) -> float:
+                        error: type[PGNNError] = DatasetError, hint: str = "") -> float:
     """``f_s = (N − 1) / (t_{N−1} − t_0)`` of strictly increasing, uniform times.
 
     A step may deviate from the median step by ``UNIFORM_RTOL`` of it plus the
     stamps' ``resolution`` (default: 8 float64 ulps of the largest ``|t|``).
 
-    Raises ``error`` naming ``where(i)``, the first sample that breaks the rule.
+    Raises ``error`` naming ``where(i)``, the first sample that breaks the rule,
+    followed by ``hint`` (what the caller accepts instead).
     """
+    then = f"; {hint}" if hint else ""
     t = np.asarray(t, dtype=np.float64)
     if t.size < 2:
         raise error(f"{name}: needs at least 2 samples to know its sample rate, got {t.size}")
@@ -64,14 +66,15 @@ def uniform_sample_rate(t, *, name: str, where=lambda i: f"sample {i}", resoluti
     bad = np.flatnonzero(~(dt > 0))
     if bad.size:
         i = int(bad[0]) + 1
-        raise error(f"{name}: time is not increasing at {where(i)} (t = {float(t[i])!r} after {float(t[i - 1])!r})")
+        raise error(f"{name}: time is not increasing at {where(i)} (t = {float(t[i])!r} after {float(t[i - 1])!r})"
+                    + then)
     # The median step is robust to the one bad step the message should point at.
     step = float(np.median(dt))
     off = np.flatnonzero(np.abs(dt - step) > UNIFORM_RTOL * step + resolution)
     if off.size:
         i = int(off[0]) + 1
         raise error(f"{name}: sampling is not uniform at {where(i)} "
-                    f"(step {float(dt[i - 1]):.9g} s, expected {step:.9g} s)")
+                    f"(step {float(dt[i - 1]):.9g} s, expected {step:.9g} s){then}")
     # f_s from the whole span: more accurate than one rounded step.
     return (t.size - 1) / float(rel[-1])
 

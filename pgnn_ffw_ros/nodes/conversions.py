@@ -117,13 +117,8 @@ def reference_values(d: DecodedTrajectory, *, field: str = "positions", max_samp
     """
     values = _joint_values(d, field, max_samples)
     t = d.time_from_start
-    try:
-        fs = uniform_sample_rate(t, name="time_from_start", where=lambda i: f"point {i}",
-                                 resolution=2 * NANOSECOND, error=MessageError)
-    except MessageError as exc:
-        if not hint:
-            raise
-        raise MessageError(f"{exc}; {hint}") from None
+    fs = uniform_sample_rate(t, name="time_from_start", where=lambda i: f"point {i}", resolution=2 * NANOSECOND,
+                             error=MessageError, hint=hint)
     return t, values, fs
 
 

@@ -37,6 +37,9 @@ __all__ = ["read_csv_dataset", "read_reference_csv", "write_csv_dataset", "write
 #: optional waypoint velocities and accelerations (``read_reference_csv`` with ``sample_rate``).
 ROLES = ("trajectory_id", "t", "r", "f", "dr", "d2r")
 _DATASET_ROLES = ("trajectory_id", "t", "r", "f")
+#: Follows the refusal of a dataset whose ``t`` is not uniform: where jittered stamps are read instead.
+CSV_GRID_HINT = ("a CSV dataset holds samples on one grid, t = t₀ + k/f_s; a logger's jittered stamps are read from "
+                 "a rosbag2 JointState recording, which puts them on the loop's grid")
 _NUMERIC = ("t", "r", "f", "dr", "d2r")
 _CHUNK = 100_000
 # Bytes per block of the id scan, and the longest id it compares as bytes.
@@ -330,11 +333,11 @@ def read_csv_dataset(path: "str | os.PathLike", *, columns: str | None = None) -
     roles = {k: v for k, v in parse_columns(columns).items() if k in _DATASET_ROLES}
     table, index = _read_table(path, roles, ("t", "r", "f"))
     trajs, row_of, _ = _trajectories(path, table, need_f=True)
-    return assemble(trajs, source=str(path), row_of=row_of, need_input=True)
+    return assemble(trajs, source=str(path), row_of=row_of, need_input=True, hint=CSV_GRID_HINT)
 
 
 def read_reference_csv(path: "str | os.PathLike", *, columns: str | None = None,
-                       sample_rate: float | None = None) -> Dataset:
+                       sample_rate: float | None = None, hint: str = "") -> Dataset:
     """Read references to run the filter on: a CSV with ``t,r`` and optionally ``trajectory_id``.
 
     With ``sample_rate``, a trajectory that is not uniform at it is taken as
@@ -342,7 +345,8 @@ def read_reference_csv(path: "str | os.PathLike", *, columns: str | None = None,
     and accelerations, and sampled at it on the spline JointTrajectoryController
     runs (:func:`~pgnn_ffw_ros.core.waypoints.resample_waypoints`).  What was
     resampled is in ``preprocessing["resampled"]``: per trajectory, the number
-    of waypoints, the method and the warnings.
+    of waypoints, the method and the warnings.  ``hint`` follows the refusal of
+    a ``t`` that is not uniform (what the caller offers for waypoints).
 
     Returns a :class:`Dataset` whose trajectories have ``f = None``.
     """
@@ -366,7 +370,7 @@ def read_reference_csv(path: "str | os.PathLike", *, columns: str | None = None,
                 row_of.pop(tr.trajectory_id, None)  # its samples are no longer the file's rows
                 resampled[tr.trajectory_id] = {"waypoints": tr.t.size, "method": w.method,
                                                "warnings": list(w.warnings)}
-    ds = assemble(trajs, source=str(path), row_of=row_of, need_input=False)
+    ds = assemble(trajs, source=str(path), row_of=row_of, need_input=False, hint=hint)
     ds.preprocessing["has_trajectory_id"] = "trajectory_id" in index
     ds.preprocessing["resampled"] = resampled
     return ds

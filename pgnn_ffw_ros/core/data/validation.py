@@ -25,11 +25,12 @@ __all__ = ["assemble", "validate_for_basis"]
 
 
 def assemble(trajectories: list[Trajectory], *, source: str, row_of: dict[str, Callable[[int], str]] | None,
-             need_input: bool, resolution: float | None = None) -> Dataset:
+             need_input: bool, resolution: float | None = None, hint: str = "") -> Dataset:
     """Validate ``trajectories`` and return them as one :class:`Dataset`.
 
     ``row_of[id](i)`` names sample ``i`` of trajectory ``id`` in messages
-    (default ``point i``); ``resolution`` is that of the time stamps (see
+    (default ``point i``); ``resolution`` is that of the time stamps and
+    ``hint`` follows the refusal of times that are not uniform (see
     :func:`~pgnn_ffw_ros.core.timebase.uniform_sample_rate`).
     """
     if not trajectories:
@@ -46,7 +47,8 @@ def assemble(trajectories: list[Trajectory], *, source: str, row_of: dict[str, C
             values = getattr(tr, column)
             if values is not None:
                 finite_array(values, f"{name}: {column}", where=where, error=DatasetError)
-        rates.append(uniform_sample_rate(tr.t, name=name, where=where, resolution=resolution, error=DatasetError))
+        rates.append(uniform_sample_rate(tr.t, name=name, where=where, resolution=resolution, error=DatasetError,
+                                         hint=hint))
     fs = rates[0]
     for tr, rate in zip(trajectories, rates):
         if not rates_match(rate, fs):
