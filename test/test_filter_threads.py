@@ -1,6 +1,11 @@
 # Copyright 2026 pgnn_ffw_ros maintainers
 # SPDX-License-Identifier: Apache-2.0
-"""The network evaluated in blocks on several threads gives the numbers one call gives, to the bit."""
+"""The network evaluated in blocks on several threads gives the numbers one call gives, to round-off.
+
+torch's vectorised CPU kernels take the last few rows of a call through a scalar tail, and that can differ
+from the vector path in the last bit: on an AMD EPYC with torch 2.13, 4–7 rows of 40,000 by 1–2 ulps.  So
+the blocks are held to 8 ulps of the largest output, not to the bit.
+"""
 
 import numpy as np
 import pytest
@@ -9,6 +14,16 @@ import torch
 from pgnn_ffw_ros.core.errors import OptionError
 from pgnn_ffw_ros.core.model import (MAX_THREADS, MIN_SAMPLES_PER_THREAD, Approximator, FeedforwardFilter,
                                      evaluate_network)
+
+ULPS = 8
+
+
+def assert_round_off(actual, expected) -> None:
+    """Equal within ``ULPS`` units in the last place of the largest |expected|."""
+    expected, actual = np.asarray(expected), np.asarray(actual)
+    assert actual.shape == expected.shape
+    tolerance = ULPS * np.spacing(max(float(np.abs(expected).max(initial=0.0)), np.finfo(float).tiny))
+    np.testing.assert_allclose(actual, expected, rtol=0, atol=tolerance)
 
 
 def _network(seed: int = 0) -> Approximator:
@@ -19,12 +34,13 @@ def _network(seed: int = 0) -> Approximator:
 @pytest.mark.parametrize("n", [1, MIN_SAMPLES_PER_THREAD - 1, 2 * MIN_SAMPLES_PER_THREAD - 1,
                                2 * MIN_SAMPLES_PER_THREAD, 3 * MIN_SAMPLES_PER_THREAD + 7, 100_003])
 @pytest.mark.parametrize("threads", [1, 2, 3, 4])
-def test_blocks_on_threads_give_the_single_call_bit_for_bit(n, threads):
+def test_blocks_on_threads_give_the_single_call_to_round_off(n, threads):
     net = _network()
     x = torch.from_numpy(np.random.default_rng(n).standard_normal((n, 3)) * [0.5, 3.0, 40.0])
     with torch.no_grad():
         whole, blocks = net(x), evaluate_network(net, x, threads=threads)
-    assert blocks.shape == (n,) and torch.equal(blocks, whole)
+    assert blocks.shape == (n,)
+    assert_round_off(blocks.numpy(), whole.numpy())
 
 
 def test_every_block_runs_in_the_callers_autograd_mode_and_gradients_match():
@@ -53,8 +69,9 @@ def test_the_filter_with_threads_gives_the_same_setpoints_projected_or_not():
     r = 0.2 * np.sin(2 * np.pi * 0.3 * t) + 0.05 * np.sin(2 * np.pi * 2.1 * t)
     for project in (False, True):
         one, two = (model(r, project_network_output=project, threads=k) for k in (1, 2))
-        for a, b in ((one.f, two.f), (one.f_M, two.f_M), (one.f_C, two.f_C)):
-            np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(one.f_M, two.f_M)  # the model's part does not use the threads
+        for a, b in ((one.f, two.f), (one.f_C, two.f_C)):
+            assert_round_off(b, a)
         assert np.abs(one.f_C).max() > 0
 
 

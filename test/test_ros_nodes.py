@@ -225,6 +225,41 @@ def test_waypoints_with_positions_only_are_interpolated_linearly_and_warned_of(r
     assert ff.counts.snapshot()["resampled"] == 1
 
 
+def test_the_plant_runs_waypoints_on_its_grid_and_refuses_a_field_given_for_some_joints(ros):
+    """As JointTrajectoryController: the spline through the waypoints at the loop's rate, effort between them."""
+    plant = ros.add(PlantNode, parameters={**PD, **FAST, "sample_rate": 500.0})
+    tester = ros.node("tester")
+    pub = tester.create_publisher(JointTrajectory, "feedforward", 10)
+    response = Collector(ros, JointTrajectory, "response")
+    diags = Collector(ros, DiagnosticArray, "/diagnostics")
+    ros.wait_for_subscribers(pub, 1)
+    _, r = reference(SIMILAR)
+    waypoints = _waypoints(r, 4, "velocities")
+    d = decoded_from_message(waypoints)
+    effort = 5.0 * d.velocities[:, 0]  # some feedforward on the waypoints
+    for point, e in zip(waypoints.points, effort):
+        point.effort = [float(e)]
+    pub.publish(waypoints)
+    ros.spin_until(lambda: len(plant.results) == 1 and len(response.msgs) == 1, 30, "the waypoints' run")
+    grid = resample_waypoints(d.time_from_start, d.positions, velocities=d.velocities, sample_rate=500.0)
+    x = grid.positions[:, 0]
+    loop = simulate_loop(StribeckPlant(), x, discrete_derivatives(x, 500.0, 1)[1],
+                         np.interp(grid.time, d.time_from_start, effort), 500.0, gains=FeedbackGains(**PD))
+    assert plant.results[0]["n_samples"] == x.size
+    assert plant.results[0]["rms"] == pytest.approx(float(np.sqrt(np.mean(loop.error ** 2))), rel=1e-12)
+    t, y, fs = trajectory_to_array(response.msgs[0])
+    assert fs == pytest.approx(500.0, rel=1e-9) and t[0] == pytest.approx(d.time_from_start[0], abs=1e-9)
+    np.testing.assert_allclose(y[:, 0], loop.y, rtol=0, atol=1e-12)
+    header = Header()
+    two = array_to_trajectory(header, ["a", "b"], np.arange(r.size) / 1000.0, positions=np.c_[r, r])
+    for point in two.points:
+        point.effort = [1.0]  # one effort for two joints: refused, never run as feedback only
+    pub.publish(two)
+    ros.spin_until(lambda: diags.statuses("plant_node", DiagnosticStatus.ERROR), 20, "the refusal")
+    (refusal,) = [s.message for s in diags.statuses("plant_node", DiagnosticStatus.ERROR)]
+    assert "point 0 has 1 effort for 2 joint(s)" in refusal and len(plant.results) == 1
+
+
 def test_joints_whose_models_differ_in_rate_cannot_share_a_resampled_grid(ros, trained_models):
     ff = ros.add(FeedforwardNode, parameters={"joint_names": ["x", "y"], "resample_waypoints": True,
                                               "model_paths": [str(trained_models["model"]), str(trained_models["p"])]})
@@ -551,7 +586,9 @@ def test_compute_threads_give_the_filter_setpoints_on_a_long_reference(ros, trai
     assert asked == [2]  # the node's parameter reached the network's evaluation
     expected = load_model(trained_models["p"])(r, project_network_output=ff.params.project_network_output).f
     assert asked == [2, 1]
-    np.testing.assert_array_equal(samples_to_array(out.msgs[0])[:, 0], expected)
+    # to round-off: torch's vector kernels may take a block's last rows through their scalar tail
+    np.testing.assert_allclose(samples_to_array(out.msgs[0])[:, 0], expected, rtol=0,
+                               atol=8 * np.spacing(np.abs(expected).max()))
 
 
 def test_the_plant_records_one_joint_state_per_control_sample(ros):

@@ -108,8 +108,10 @@ def evaluate_network(network: "Approximator", inputs: torch.Tensor, *, threads: 
     """``C_φ`` on each row of ``inputs`` (N × n_inputs), in up to ``threads`` contiguous blocks at once.
 
     Each output depends on its own row alone, so the blocks give the numbers
-    one call gives (tested to the bit), and torch releases the GIL inside its
-    kernels, so the blocks run in parallel: on 2 cores the network at 1e5
+    one call gives, to round-off: torch's vectorised kernels take a call's last
+    few rows through a scalar tail, which may differ in the last bit (1–2 ulps
+    in 4–7 rows of 40,000 on an AMD EPYC; tested within 8).  Torch releases
+    the GIL inside its kernels, so the blocks run in parallel: on 2 cores the network at 1e5
     samples took 2.5–3.0 ms in two blocks against 4.8–5.6 ms in one (median,
     one process).  A block has at least :data:`MIN_SAMPLES_PER_THREAD` samples.
     """

@@ -27,7 +27,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ..core.checks import DEFAULT_MAX_SAMPLES, finite_array
 from ..core.errors import SignalError
-from ..core.timebase import NANOSECOND, nanoseconds_to_sec_nanosec, uniform_sample_rate
+from ..core.timebase import NANOSECOND, nanoseconds, nanoseconds_to_sec_nanosec, uniform_sample_rate
 from ..core.waypoints import ResampledWaypoints, resample_unless_sampled
 from .trajectory_codec import FIELDS, CodecError, DecodedTrajectory
 
@@ -37,7 +37,10 @@ __all__ = [
     "decoded_from_arrays",
     "message_from_decoded",
     "reference_values",
+    "optional_values",
     "waypoint_values",
+    "grid_time_from_start",
+    "is_waypoints",
     "trajectory_to_array",
     "array_to_trajectory",
     "samples_to_array",
@@ -106,6 +109,14 @@ def _joint_values(d: DecodedTrajectory, field: str, max_points: int | None) -> n
                         where=lambda i: f"point {i // len(names)}, joint {names[i % len(names)]!r}")
 
 
+def optional_values(d: DecodedTrajectory, field: str, *, max_samples: int | None = None) -> np.ndarray | None:
+    """``field`` (points × joints) where the points give it, ``None`` where none does; else :class:`MessageError`.
+
+    A field given for some joints only, or with NaN or inf, is refused (naming the point), never ignored.
+    """
+    return _joint_values(d, field, max_samples) if getattr(d, field).shape[1] else None
+
+
 def reference_values(d: DecodedTrajectory, *, field: str = "positions", max_samples: int | None = None,
                      hint: str = "") -> tuple[np.ndarray, np.ndarray, float]:
     """``(t, values, f_s)`` of a trajectory: ``values`` is samples × joints of ``field``.
@@ -141,6 +152,28 @@ def waypoint_values(d: DecodedTrajectory, *, sample_rate: float,
     if resampled is None:
         return t, positions, None
     return resampled.time, resampled.positions, resampled
+
+
+def grid_time_from_start(d: DecodedTrajectory, resampled: ResampledWaypoints) -> tuple[np.ndarray, np.ndarray]:
+    """The resampled grid ``t₀ + k/f_s`` as ``time_from_start`` ``(sec, nanosec)``.
+
+    In integer nanoseconds from the first point's: uniform to the nanosecond however late ``t₀`` is.
+    """
+    first_ns = nanoseconds(int(d.sec[0]), int(d.nanosec[0]))
+    steps = np.rint(np.arange(resampled.time.size) * (1e9 / resampled.sample_rate)).astype(np.int64)
+    return nanoseconds_to_sec_nanosec(first_ns + steps)
+
+
+def is_waypoints(d: DecodedTrajectory) -> bool:
+    """Whether ``time_from_start`` increases but not uniformly: a planner's waypoints, not samples."""
+    t = d.time_from_start
+    if t.size < 2 or not np.all(np.diff(t) > 0):
+        return False
+    try:
+        uniform_sample_rate(t, name="time_from_start", resolution=2 * NANOSECOND, error=MessageError)
+    except MessageError:
+        return True
+    return False
 
 
 def trajectory_to_array(msg: JointTrajectory, *, field: str = "positions") -> tuple[np.ndarray, np.ndarray, float]:

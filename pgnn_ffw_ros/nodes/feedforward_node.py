@@ -55,10 +55,11 @@ from ..core.model import DEFAULT_PROJECTION, MAX_THREADS, MIN_SAMPLES_PER_THREAD
 from ..core.model_file import load_model
 from ..core.options import option, validate_fields
 from ..core.signals import discrete_derivatives
-from ..core.timebase import nanoseconds, nanoseconds_to_sec_nanosec, rates_match
+from ..core.timebase import rates_match
 from .common import DeliveryError, advertise, guarded, listen, publish_blocking, run_node
 from .conversions import (MessageError, array_to_samples, components_message, decoded_from_message,
-                          message_from_decoded, reference_values, samples_to_array, waypoint_values)
+                          grid_time_from_start, message_from_decoded, reference_values, samples_to_array,
+                          waypoint_values)
 from .pacing import MAX_PRIORITY, Pacer, check_pacing
 from .parameters import check_update, declare_options, read_options
 from .qos import ANNOUNCE_QOS, ANNOUNCE_READER_QOS, OUTPUT_QOS, REFERENCE_QOS, STREAM_QOS
@@ -338,7 +339,8 @@ class FeedforwardNode(Node):
                 fs = self._sample_rate_for(d.joint_names)
                 t, r, resampled = waypoint_values(d, sample_rate=fs, max_samples=self.params.max_samples)
                 if resampled is not None:
-                    sec, nsec = self._resampled(source, resampled, nanoseconds(d.sec[0], d.nanosec[0]))
+                    self._report_resampled(source, resampled)
+                    sec, nsec = grid_time_from_start(d, resampled)
             else:
                 t, r, fs = reference_values(d, field="positions", max_samples=self.params.max_samples,
                                             hint=RESAMPLE_HINT)
@@ -354,17 +356,11 @@ class FeedforwardNode(Node):
             return
         self._answered(source, info, f, f_m, f_c)
 
-    def _resampled(self, source: str, resampled, first_ns: int) -> tuple[np.ndarray, np.ndarray]:
-        """Count and report a resampled reference; its grid ``t₀ + k/f_s`` as ``time_from_start`` ``(sec, nanosec)``.
-
-        In integer nanoseconds from the first point's: uniform to the nanosecond however late ``t₀`` is.
-        """
+    def _report_resampled(self, source: str, resampled) -> None:
         self.counts.add("resampled")
         for warning in resampled.warnings:
             self.counts.add("warned")
             self.status.event(WARN, f"{source}: {warning}", {"source": source})
-        steps = np.rint(np.arange(resampled.time.size) * (1e9 / resampled.sample_rate)).astype(np.int64)
-        return nanoseconds_to_sec_nanosec(first_ns + steps)
 
     def _encode(self, d: DecodedTrajectory):
         if self.params.use_codec:

@@ -13,6 +13,13 @@ sample (measured position, backward-difference velocity, applied effort),
 stamped at the simulated sample time and paced at ``realtime_factor`` times
 real time, as a ros2_control machine records it.
 
+A trajectory whose ``time_from_start`` is uniform runs at its own rate.  One
+that is not (a planner's waypoints) runs at ``sample_rate``, sampled on the
+spline JointTrajectoryController runs through the same points
+(:mod:`~pgnn_ffw_ros.core.waypoints`: linear, cubic or quintic by the fields
+given), its effort interpolated linearly; ``response`` answers on that grid.
+A field given for some joints only, or with NaN or inf, is refused.
+
 * in: ``feedforward`` (JointTrajectory: one message is a whole move),
   ``feedforward_samples`` paired in order with ``reference_samples``
   (Float64MultiArray, samples × joints; a rejected reference is answered with an
@@ -48,7 +55,8 @@ from ..core.plant import StribeckPlant
 from ..core.signals import discrete_derivatives
 from ..core.timebase import nanoseconds_to_sec_nanosec
 from .common import advertise, guarded, listen, publish_blocking, run_node
-from .conversions import MessageError, array_to_samples, decoded_from_message, reference_values, samples_to_array
+from .conversions import (MessageError, array_to_samples, decoded_from_message, grid_time_from_start, is_waypoints,
+                          optional_values, reference_values, samples_to_array, waypoint_values)
 from .pacing import paced
 from .parameters import check_update, declare_options, read_options
 from .qos import OUTPUT_QOS, REFERENCE_QOS, STREAM_QOS
@@ -250,18 +258,37 @@ class PlantNode(Node):
         try:
             d = self._decode(data)
             source = f"trajectory stamp {d.stamp_sec}.{d.stamp_nanosec:09d}"
-            _, r, fs = reference_values(d, field="positions", max_samples=self.params.max_samples)
+            if is_waypoints(d):  # run on the controller's grid, as JointTrajectoryController interpolates
+                d, r, fs = self._resampled(d, source)
+            else:
+                _, r, fs = reference_values(d, field="positions", max_samples=self.params.max_samples)
             self.plant.check_solvable(fs)
-            n, J = r.shape
-            rd = d.velocities if d.velocities.shape[1] == J else \
-                np.stack([discrete_derivatives(r[:, j], fs, 1)[1] for j in range(J)], axis=1)
-            ff = d.effort if d.effort.shape[1] == J else np.zeros_like(r)
-            for name, a in (("velocities", rd), ("effort", ff)):
-                if not np.all(np.isfinite(a)):
-                    raise MessageError(f"{name} holds NaN or inf")
-            self._submit(_Job(source, list(d.joint_names), r, rd, ff, fs, d))
+            rd = optional_values(d, "velocities", max_samples=self.params.max_samples)
+            if rd is None:
+                rd = np.stack([discrete_derivatives(r[:, j], fs, 1)[1] for j in range(r.shape[1])], axis=1)
+            ff = optional_values(d, "effort", max_samples=self.params.max_samples)
+            self._submit(_Job(source, list(d.joint_names), r, rd, np.zeros_like(r) if ff is None else ff, fs, d))
         except Exception as exc:
             self._reject(source, exc)
+
+    def _resampled(self, d: DecodedTrajectory, source: str) -> tuple[DecodedTrajectory, np.ndarray, float]:
+        """Waypoints sampled at ``sample_rate`` on JointTrajectoryController's spline; effort linearly between them.
+
+        Returns the trajectory on that grid (its velocities from eq. 3), the positions and the rate.
+        """
+        fs = self.params.sample_rate
+        _, r, resampled = waypoint_values(d, sample_rate=fs, max_samples=self.params.max_samples)
+        for warning in resampled.warnings:
+            self.status.event(WARN, f"{source}: {warning}", {"source": source})
+        effort = np.empty((r.shape[0], 0))
+        if (given := optional_values(d, "effort", max_samples=self.params.max_samples)) is not None:
+            # past the last waypoint the last effort holds, as the position does
+            effort = np.stack([np.interp(resampled.time, d.time_from_start, given[:, j]) for j in range(r.shape[1])],
+                              axis=1)
+        sec, nsec = grid_time_from_start(d, resampled)
+        return DecodedTrajectory(d.stamp_sec, d.stamp_nanosec, d.frame_id, d.joint_names, sec, nsec, positions=r,
+                                 velocities=np.empty((r.shape[0], 0)), accelerations=np.empty((r.shape[0], 0)),
+                                 effort=effort), r, fs
 
     # --------------------------------------------------------------- samples
     def _expire_locked(self) -> None:
