@@ -5,7 +5,8 @@
     python benchmarks/bench_csv.py [--smoke]
 
 Writes a CSV of 4.5 M rows (450 trajectories of 1e4 samples, 12 significant
-digits, about 200 MB: a large machine recording), then reads it in fresh subprocesses with
+digits, about 200 MB: a large machine recording; 50 distinct trajectories
+cycled under new ids), then reads it in fresh subprocesses with
 ``read_dataset`` and, as the baseline, with the reader this package used
 before: the ``csv`` module row by row, one Python float per field, grouped in
 dicts of lists (transcribed below).  Peak RSS is the subprocess's
@@ -56,16 +57,24 @@ print(json.dumps({"rows": n, "seconds": time.perf_counter() - t, "before_mb": be
 """
 
 
+#: Distinct trajectories formatted; the file cycles through them under new ids (formatting floats is
+#: what took the time, and the readers parse every row whatever its values).
+DISTINCT = 50
+
+
 def _write(path: Path, n_traj: int, length: int) -> None:
     rng = np.random.default_rng(0)
     t = np.arange(length) / 1000.0
+    blocks = []
+    for _ in range(min(n_traj, DISTINCT)):
+        r = np.cumsum(rng.standard_normal(length)) * 1e-3
+        f = rng.standard_normal(length)
+        blocks.append([f"{a:.10g},{b:.12g},{c:.12g}\n" for a, b, c in zip(t.tolist(), r.tolist(), f.tolist())])
     with open(path, "w") as fh:
         fh.write("trajectory_id,t,r,f\n")
         for j in range(n_traj):
-            r = np.cumsum(rng.standard_normal(length)) * 1e-3
-            f = rng.standard_normal(length)
-            block = np.column_stack([np.full(length, j), t, r, f])
-            np.savetxt(fh, block, delimiter=",", fmt=["%d", "%.10g", "%.12g", "%.12g"])
+            prefix = f"{j},"
+            fh.write("".join([prefix + line for line in blocks[j % len(blocks)]]))
 
 
 def _read(path: Path, reader: str) -> dict:

@@ -4,7 +4,7 @@
 
     python benchmarks/bench_stream.py [--smoke]
 
-feedforward_node (its own process, ``stream_rate_hz: 1000``) plays a 12 s
+feedforward_node (its own process, ``stream_rate_hz: 1000``) plays an 11 s
 reference out on ``commands``; the client records each message's source
 timestamp and measures 10 s of intervals, once with the pacing thread sleeping
 between ticks (the default), once sleeping at real-time priority
@@ -152,7 +152,7 @@ def main(argv=None) -> list[Target]:
 
     from pgnn_ffw_ros.launcher import NodeProcess
 
-    seconds = 1.0 if args.smoke else 12.0
+    seconds = 1.0 if args.smoke else 11.0
     n, skip = int(seconds * 1000), (100 if args.smoke else 1000)
     env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain()), OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")

@@ -20,10 +20,11 @@
   default J_P training, on the paper dataset.
 * **Scale**: 100 trajectories of 1e4 samples, trained with the defaults
   (``train``, including the projection recommendation), in a subprocess; and
-  the peak RSS of three subprocesses, side by side, training 1e5, 1e6 and 2e6 samples (20 L-BFGS
-  iterations: the memory does not depend on how many), each above its RSS just before training, after a
-  warm-up training on two trajectories (the peak is reset there, as bench_core does, so that the imports'
-  and the data's own peak cannot hide the training's).
+  the peak RSS of three subprocesses, side by side, training 1e5, 1e6 and 2e6 samples (5 L-BFGS
+  iterations: the memory does not depend on how many, 360.4 B/sample at 1e6 against 360.5 with 20),
+  each above its RSS just before training, after a warm-up training on two trajectories (the peak is
+  reset there, as bench_core does, so that the imports' and the data's own peak cannot hide the
+  training's).
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ for j, b in enumerate(dataset_bounds(n_traj, seed=7)):
     r = np.concatenate([r, np.full(length - r.size, r[-1])])  # the move, then at rest
     trajs.append(Trajectory(str(j), np.arange(length) / 1000.0, r, plant.inverse(r, 1000.0)))
 data = Dataset(trajs, 1000.0, source="scale")
-options = TrainingOptions() if full else TrainingOptions(lbfgs_iterations=20, validation_folds=0)
+options = TrainingOptions() if full else TrainingOptions(lbfgs_iterations=5, validation_folds=0)
 if not full:  # torch's and the package's lazy set-up first, so that the peak is the data's alone
     train(Dataset(trajs[:2], 1000.0, source="warm-up"), options=TrainingOptions(lbfgs_iterations=2,
                                                                                 validation_folds=0))
