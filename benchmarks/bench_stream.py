@@ -69,6 +69,9 @@ try:
     rclpy.spin(node)
 except (KeyboardInterrupt, ExternalShutdownException):
     pass
+except Exception:
+    if rclpy.ok():  # else Ctrl-C shut the context down under spin, as run_node allows too
+        raise
 """
 
 BARE_LOOP = """
