@@ -3,7 +3,6 @@
 """The main job, `pgnn-ffw demo`: record → train → deploy in closed loop, each node its own process."""
 
 import json
-import time
 
 import pytest
 
@@ -17,14 +16,13 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo")
-    t = time.monotonic()
     assert main(["demo", "--out", str(out)]) == 0
-    return out, time.monotonic() - t, json.loads((out / "tracking.json").read_text())
+    return out, json.loads((out / "tracking.json").read_text())
 
 
 def test_jp_feedforward_tracks_far_better_than_the_model_and_than_feedback_alone(demo):
     """Thresholds set from an independent implementation of this loop (0.013x and 0.0013x there)."""
-    _, _, res = demo
+    _, res = demo
     sim = {k: v["similar"] for k, v in res["results"].items()}
     assert sim["p"]["rms"] <= 0.05 * sim["model"]["rms"], sim
     assert sim["p"]["rms"] <= 0.005 * sim["feedback"]["rms"], sim
@@ -33,9 +31,10 @@ def test_jp_feedforward_tracks_far_better_than_the_model_and_than_feedback_alone
     assert sim["p"]["feedback_share"] < sim["model"]["feedback_share"] < 0.1
 
 
-def test_the_workflow_stays_under_three_minutes_and_records_its_phases(demo):
-    out, seconds, res = demo
-    assert seconds < 180 and set(res["phases_sec"]) == {"excite", "train", "deploy"}
+def test_the_workflow_records_its_phases_and_logs_no_error(demo):
+    """The three minutes are bench_demo's target: a timed test would fail on a slow machine, not on slow code."""
+    out, res = demo
+    assert set(res["phases_sec"]) == {"excite", "train", "deploy"} and all(v > 0 for v in res["phases_sec"].values())
     assert (out / "recording" / "metadata.yaml").exists() and (out / "tracking.png").stat().st_size > 10_000
     for log in (out / "logs").glob("*.log"):
         text = log.read_text()
@@ -55,7 +54,7 @@ def test_the_demo_benchmark_reports_this_run(demo, tmp_path):
     import sys
     from pathlib import Path
 
-    out, _, _ = demo
+    out, _ = demo
     bench = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_demo.py"
     targets = tmp_path / "targets.json"
     proc = subprocess.run([sys.executable, str(bench), "--from", str(out), "--targets-json", str(targets)],

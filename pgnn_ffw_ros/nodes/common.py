@@ -33,7 +33,7 @@ import time
 import rclpy
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos_overriding_options import InvalidQosOverridesError
 
@@ -222,8 +222,12 @@ def is_qos_override_error(exc: BaseException) -> bool:
         isinstance(exc, RuntimeError) and str(exc).startswith("Unexpected QoS override"))
 
 
-def run_node(node_class, args=None, *, threads: int = 1) -> int:
-    """Init, spin until Ctrl-C or shutdown, and clean up; returns the exit status."""
+def run_node(node_class, args=None) -> int:
+    """Init, spin until Ctrl-C or shutdown, and clean up; returns the exit status.
+
+    One thread spins: a node's long work has its own daemon thread (the trainer's training), so no
+    executor pool's non-daemon worker can hold the interpreter's exit after Ctrl-C.
+    """
     name = getattr(node_class, "default_name", node_class.__name__)
     reuse_freed_memory()
     profile = use_large_message_profile()
@@ -240,7 +244,7 @@ def run_node(node_class, args=None, *, threads: int = 1) -> int:
         if profile:
             node.get_logger().info(f"Fast DDS: the package's large-message profile {profile} (set "
                                    "FASTDDS_BUILTIN_TRANSPORTS=DEFAULT or FASTRTPS_DEFAULT_PROFILES_FILE to choose)")
-        executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else SingleThreadedExecutor()
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         # The start-up's objects (torch, rclpy, the messages' types) are never garbage: freezing them keeps
         # the collector off them, so that a full collection, should one come, does not stall a callback or

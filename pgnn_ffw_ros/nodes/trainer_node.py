@@ -172,7 +172,7 @@ class TrainerNode(Node):
 
 
 def main(args=None):
-    return run_node(TrainerNode, args, threads=2)
+    return run_node(TrainerNode, args)
 
 
 if __name__ == "__main__":
