@@ -133,15 +133,24 @@ def test_bad_references_are_rejected_counted_and_the_next_one_is_served(ros, tra
                                     "late": 0, "fallback": 0, "held_back": 0, "stream_dropped": 0}
 
 
+def _reference_warnings(diags) -> list[str]:
+    """feedforward_node's warnings about the references themselves.
+
+    Left out: "answered … after it was sent", which a loaded machine raises for any reference
+    (one answer took 0.538 s against late_after_sec 0.5 in a suite run); it is counted as late, not warned.
+    """
+    return [s.message for s in diags.statuses("feedforward_node", DiagnosticStatus.WARN)
+            if "after it was sent" not in s.message]
+
+
 def test_a_reference_that_starts_moving_is_answered_as_eq_3_defines_it_and_warned_of(ros, trained_models):
     """A piece cut from the middle of a move: its first acceleration is a velocity times f_s, a force spike."""
     ff, pub, out, diags = _serving_trajectories(ros, trained_models["model"])
     _, r = reference(SIMILAR)
     moving = r[np.argmax(np.abs(np.diff(r))):]  # from where it moves fastest
     pub.publish(_traj(moving, 1000.0, 1))
-    ros.spin_until(lambda: len(out.msgs) == 1 and diags.statuses("feedforward_node", DiagnosticStatus.WARN), 20,
-                   "the answer and its warning")
-    (warning,) = [s.message for s in diags.statuses("feedforward_node", DiagnosticStatus.WARN)]
+    ros.spin_until(lambda: len(out.msgs) == 1 and _reference_warnings(diags), 20, "the answer and its warning")
+    (warning,) = _reference_warnings(diags)
     assert "joint 'joint'" in warning and "does not start at rest" in warning and "d2r jumps to" in warning
     _, effort, _ = trajectory_to_array(out.msgs[0], field="effort")
     expected = load_model(trained_models["model"])(moving)
@@ -157,9 +166,8 @@ def test_a_reference_beyond_the_training_data_is_answered_and_warned_of_one_like
     _, dissimilar = reference(DISSIMILAR)
     pub.publish(_traj(similar, 1000.0, 1))
     pub.publish(_traj(dissimilar, 1000.0, 2))
-    ros.spin_until(lambda: len(out.msgs) == 2 and diags.statuses("feedforward_node", DiagnosticStatus.WARN), 20,
-                   "both answers and one warning")
-    (warning,) = [s.message for s in diags.statuses("feedforward_node", DiagnosticStatus.WARN)]
+    ros.spin_until(lambda: len(out.msgs) == 2 and _reference_warnings(diags), 20, "both answers and one warning")
+    (warning,) = _reference_warnings(diags)
     assert "joint 'joint'" in warning and "leaves the range of the training data" in warning
     assert "dr spans -5 … 5" in warning and "d2r spans -100 … 100" in warning
     model = load_model(trained_models["p"])
