@@ -76,7 +76,7 @@ def _claims_jobs():
     by_key = {m.key: m for m in METHODS + INSIDE_METHODS + HARD_METHODS}
     seeds, hard_seeds = range(CLAIMS_SEEDS), range(HARD_CASE_SEEDS)
     jobs = [Job(by_key["model"], 0), Job(by_key["pinf"], 0), Job(by_key["p"], 0, linear=True)]
-    jobs += [Job(by_key[k], s) for k in ("p", "ls") for s in seeds]
+    jobs += [Job(by_key["p"], s) for s in seeds]
     jobs += [Job(by_key["model"], 0, dataset="inside"), Job(by_key["region"], 0, dataset="inside", linear=True)]
     jobs += [Job(by_key[k], s, dataset="inside") for k in ("region", "p", "ls") for s in seeds]
     jobs += [Job(by_key["model"], 0, dataset="inside", stiffness=100.0)]

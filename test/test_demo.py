@@ -15,8 +15,13 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
+    """The quick demo: the same processes, messages and steps as the main job, with 4 excitation moves of 9.
+
+    The full run is bench_demo's (its three minutes and its phases): in this suite it took 226 s of the
+    machine's two cores, where the quick one takes a third of that, and the claims below hold on both.
+    """
     out = tmp_path_factory.mktemp("demo")
-    assert main(["demo", "--out", str(out)]) == 0
+    assert main(["demo", "--out", str(out), "--quick"]) == 0
     return out, json.loads((out / "tracking.json").read_text())
 
 

@@ -32,16 +32,16 @@ def test_theorem_3_pinf_gives_the_model_only_theta(claims):
 def test_jp_theta_is_unique_across_seeds(claims):
     """Every seed's J_P θ is the model-only θ to 2%.
 
-    J_LS's θ is not compared across seeds: its minimisers are a continuum, but which of them the
+    J_LS's θ is not trained here across seeds: its minimisers are a continuum, but which of them the
     optimiser reaches from different seeds is the optimiser's bias, not the cost's. On an AMD EPYC the
     5 seeds' J_LS θ spread by 0.018 on one coefficient, as J_P's by 0.017, where another machine's
     spread far more. The claim's robust form is the flat J_LS profile of the next test.
     """
     theta_model = _theta(claims, "model")
-    dev = {k: [_dev(_theta(claims, k, s), theta_model) for s in SEEDS] for k in ("p", "ls")}
-    spread = {k: float(np.max(np.ptp([_theta(claims, k, s) for s in SEEDS], axis=0))) for k in ("p", "ls")}
-    print(f"\n‖Δθ‖/‖θ_model‖ over seeds: {dev}\nlargest spread of a coefficient over seeds: {spread}")
-    assert max(dev["p"]) < 0.02
+    dev = [_dev(_theta(claims, "p", s), theta_model) for s in SEEDS]
+    spread = float(np.max(np.ptp([_theta(claims, "p", s) for s in SEEDS], axis=0)))
+    print(f"\nJ_P ‖Δθ‖/‖θ_model‖ over seeds: {dev}\nlargest spread of a coefficient over seeds: {spread}")
+    assert max(dev) < 0.02
 
 
 def test_jp_pins_each_coefficient_far_more_sharply_than_jls(claims):

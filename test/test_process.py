@@ -231,3 +231,31 @@ def test_a_spinning_node_has_its_start_up_objects_frozen_out_of_the_collector():
     proc = subprocess.run([sys.executable, "-c", FROZEN], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert int(proc.stdout.split()[0]) > 10_000  # rclpy and the node: tens of thousands of objects
+
+
+# A node that sends itself Ctrl-C, and a second one at the worst moment: after the first one's
+# KeyboardInterrupt was caught, before run_node's cleanup ignores signals (as `ros2 launch` can).
+SECOND_SIGINT = """
+import os, signal, sys
+from rclpy.node import Node
+from pgnn_ffw_ros.nodes import common
+
+class Interrupted(Node):
+    def __init__(self):
+        super().__init__("interrupted")
+        self.create_timer(0.05, lambda: os.kill(os.getpid(), signal.SIGINT))
+
+ignore = common.ignore_signals
+def second_sigint_then_ignore():
+    os.kill(os.getpid(), signal.SIGINT)
+    sum(range(100_000))  # bytecodes, at which Python runs a pending signal's handler
+    ignore()
+
+common.ignore_signals = second_sigint_then_ignore
+sys.exit(common.run_node(Interrupted))
+"""
+
+
+def test_a_second_sigint_before_the_cleanup_ignores_signals_is_ignored_too():
+    proc = subprocess.run([sys.executable, "-c", SECOND_SIGINT], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr, (proc.returncode, proc.stderr)

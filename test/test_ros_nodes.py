@@ -739,6 +739,41 @@ def test_a_recording_whose_writes_fail_says_so_and_is_not_announced(ros, tmp_pat
     assert level == DiagnosticStatus.ERROR and "7 message(s) lost" in message
 
 
+def test_the_recorder_takes_a_backlog_in_few_wakeups_and_logs_each_message_at_its_reception(ros, tmp_path):
+    """500 joint states sent while the recorder's executor does not spin: all in the bag, in order.
+
+    Taken one per executor wake-up, they would need 500 spins, and their bag times would all be the time
+    of the spins, after the last one was sent.
+    """
+    import time
+
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    from pgnn_ffw_ros.nodes.recorder_node import RecorderNode
+
+    recorder = ros.add(RecorderNode, parameters={"out": str(tmp_path / "bag")})
+    pub = ros.node("machine").create_publisher(JointState, "joint_states", STREAM_QOS)
+    ros.spin_until(lambda: recorder._subscribed, 10, "the recorder's subscription")
+    ros.spin_until(lambda: pub.get_subscription_count() >= 1, 10, "the recorder matched")
+    first_sent = time.time_ns()
+    for k in range(500):
+        pub.publish(JointState(name=["joint"], position=[float(k)], velocity=[0.0], effort=[0.0]))
+    last_sent = time.time_ns()
+    spins, deadline = 0, time.monotonic() + 20
+    while recorder._queue.qsize() + sum(recorder.bag.counts.values()) < 500 and time.monotonic() < deadline:
+        ros.executor.spin_once(timeout_sec=0.05)
+        spins += 1
+    recorder.finish()
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(tmp_path / "bag") as bag:
+        logged = [(t, typestore.deserialize_cdr(raw, c.msgtype).position[0]) for c, t, raw in bag.messages()]
+    assert [p for _, p in logged] == [float(k) for k in range(500)]
+    assert spins <= 20, spins
+    times = np.array([t for t, _ in logged])
+    assert np.all(np.diff(times) >= 0) and first_sent <= times[0] and times[-1] <= last_sent
+
+
 def test_announcements_from_several_nodes_at_once_all_reach_a_listener():
     """Three trainers finishing together: the demo's client (which waits for all three) misses none."""
     import os

@@ -46,8 +46,8 @@ UnknownROSArgsError = _rclpy.UnknownROSArgsError
 _HISTORY_FULL = "cannot publish data"
 _RETRY_PAUSE_SEC = 1e-3
 
-__all__ = ["run_node", "guarded", "ignore_signals", "reuse_freed_memory", "use_large_message_profile", "other_nodes",
-           "LARGE_MESSAGE_PROFILE"]
+__all__ = ["run_node", "guarded", "ignore_signals", "interrupt_once", "reuse_freed_memory", "use_large_message_profile",
+           "other_nodes", "LARGE_MESSAGE_PROFILE"]
 
 #: glibc ``mallopt`` settings of :func:`reuse_freed_memory`: blocks below 32 MB come from the heap,
 #: and up to 256 MB of freed heap is kept rather than returned to the system.
@@ -119,6 +119,27 @@ def use_large_message_profile(environ: "dict | None" = None) -> "str | None":
         return None
     env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(path)
     return str(path)
+
+
+def interrupt_once() -> None:
+    """Let the first SIGINT raise KeyboardInterrupt, and ignore every later one.
+
+    ``ros2 launch`` forwards the terminal's Ctrl-C, so a node can get two in a row: the second, raised
+    between the first one's ``except`` and :func:`ignore_signals`, broke into the cleanup with a
+    traceback.  Installed before ``rclpy.init``, whose own handler calls this one after its own work.
+    """
+    interrupted = []
+
+    def handler(signum, frame):
+        if interrupted:
+            return
+        interrupted.append(signum)
+        raise KeyboardInterrupt
+
+    try:
+        signal.signal(signal.SIGINT, handler)
+    except (ValueError, OSError):  # not the main thread: the embedding program handles its signals
+        pass
 
 
 def ignore_signals() -> None:
@@ -231,6 +252,7 @@ def run_node(node_class, args=None) -> int:
     name = getattr(node_class, "default_name", node_class.__name__)
     reuse_freed_memory()
     profile = use_large_message_profile()
+    interrupt_once()
     try:
         rclpy.init(args=args)
     except (RCLError, UnknownROSArgsError) as exc:  # a malformed or unknown --ros-args

@@ -17,6 +17,7 @@ On closing it announces the bag's path on ``recording_done`` (for the trainer's
 
 from __future__ import annotations
 
+import functools
 import importlib
 import queue
 import sys
@@ -36,6 +37,18 @@ from .qos import ANNOUNCE_QOS, STREAM_QOS
 from .status import ERROR, OK, WARN, StatusReporter
 
 __all__ = ["RecorderNode", "RecorderParameters", "main", "message_class"]
+
+#: Messages taken from a reader per executor wake-up beyond the first: a bound, so that the timer (the
+#: stop rules, new topics) and the status keep being served under any stream.
+TAKE_PER_WAKE = 1000
+#: How long the executor waits after a wake-up that took messages [s]: at 1 kHz, five messages gather.  The
+#: reader keeps them all (STREAM_QOS), and their bag times are their reception times.
+WAKE_PERIOD_SEC = 0.005
+
+
+def _received_ns(info: dict) -> int:
+    """The middleware's reception time of a message [ns since the epoch], or now if it gives none."""
+    return info.get("received_timestamp") or time.time_ns()
 
 
 @dataclass(frozen=True)
@@ -75,6 +88,7 @@ class RecorderNode(Node):
         self._started = time.monotonic()
         self._last_message: float | None = None
         self._subscribed: dict[str, str] = {}
+        self._readers: dict = {}  # topic: its subscription
         self.finished = threading.Event()
         # The callback only queues: writing to the bag happens in its own thread, so that the executor takes
         # the next message at once and the reader's queue never fills (nodes/qos.py: STREAM_QOS).
@@ -113,7 +127,7 @@ class RecorderNode(Node):
                 continue
             with self._lock:
                 self.bag.add_topic(name, type_name)
-            listen(self, cls, name, lambda data, n=name: self._write(n, data), STREAM_QOS, raw=True)
+            self._readers[name] = listen(self, cls, name, functools.partial(self._write, name), STREAM_QOS, raw=True)
             self._subscribed[name] = type_name
             self.status.event(OK, f"recording {name} ({type_name})")
         now = time.monotonic()
@@ -123,9 +137,24 @@ class RecorderNode(Node):
                 and now - self._last_message >= p.stop_after_idle_sec):
             self.finish()
 
-    def _write(self, topic: str, data: bytes) -> None:
-        self._queue.put((topic, time.time_ns(), data))
+    def _write(self, topic: str, data: bytes, info: dict) -> None:
+        """Queue this message, then every other one the topic's reader holds (up to :data:`TAKE_PER_WAKE`).
+
+        One executor wake-up per message costs far more than the message (rclpy builds its wait set in
+        Python each time): a 1 kHz stream kept a core busy and fell behind on a loaded machine.  So each
+        wake-up takes what the reader holds, then leaves the stream :data:`WAKE_PERIOD_SEC` to gather.  The
+        bag time is the middleware's reception time, which neither the wait nor a backlog moves.
+        """
+        self._queue.put((topic, _received_ns(info), data))
+        reader = self._readers[topic]
+        for _ in range(TAKE_PER_WAKE):
+            with reader.handle:
+                taken = reader.handle.take_message(reader.msg_type, reader.raw)
+            if taken is None:
+                break
+            self._queue.put((topic, _received_ns(taken[1]), taken[0]))
         self._last_message = time.monotonic()
+        time.sleep(WAKE_PERIOD_SEC)
 
     def _drain(self) -> None:
         while True:
