@@ -57,10 +57,10 @@ class DemoSettings:
     """What the demo runs; ``quick`` makes a smoke run of the same workflow."""
 
     moves: int = 9
-    # The excitation is paced at this many times real time.  Twice keeps the recorder well ahead: a reader
-    # that falls thousands of samples behind a keep-all stream slows down further (nodes/qos.py), and at
-    # four times real time the excitation phase took 23 s in most runs but 55 and 95 s in two of five.
-    realtime_factor: float = 2.0
+    # The excitation and the tracking are paced at this many times real time: the recorder keeps up with
+    # the 4 kHz of joint states because it takes them in batches (recorder_node.TAKE_PER_WAKE).  The
+    # simulation is the same at any pace: the demo's numbers do not change with it.
+    realtime_factor: float = 4.0
     encoder_resolution: float = 1e-6
     lowpass_hz: float = 50.0  # 100 Hz leaves the twice-differentiated 1 µm steps in d2r (README)
     bandwidth_hz: float = 5.0

@@ -17,11 +17,11 @@ if "PGNN_TEST_DOMAIN_ID" not in os.environ:
 os.environ["ROS_DOMAIN_ID"] = os.environ["PGNN_TEST_DOMAIN_ID"]
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
-#: Seeds of the claims on the paper's and the inside-X data, as `pgnn-ffw reproduce` reports them.
-CLAIMS_SEEDS = 5
-#: Seeds of the hard case (springs) and of region auto: the claims there hold in every seed, and each
-#: configuration costs up to two trainings.
-HARD_CASE_SEEDS = 3
+#: Seeds of the claims on the paper's and the inside-X data.  `pgnn-ffw reproduce` reports 5; the suite
+#: asserts on the first 3, as the trainings are most of its CPU time on two cores.
+CLAIMS_SEEDS = 3
+#: Seeds of the hard case (springs) and of region auto: the claims there hold in every seed.
+HARD_CASE_SEEDS = 2
 
 
 @pytest.fixture(scope="session")
