@@ -22,6 +22,9 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 CLAIMS_SEEDS = 3
 #: Seeds of the hard case (springs) and of region auto: the claims there hold in every seed.
 HARD_CASE_SEEDS = 2
+#: Where the θ profiles hold each coefficient, as fractions of ‖θ_model‖: one side, where reproduce goes ±10%
+#: and ±20%; there J_P's rise at −10% and +10% agreed within 0.5% on every coefficient, J_LS's stayed flat.
+PROFILE_OFFSETS = (0.1,)
 
 
 @pytest.fixture(scope="session")
@@ -108,7 +111,8 @@ def _train_claims():
         runs = run_jobs(_claims_jobs(), 2, pool=pool)
         profiles = {cost: prof for (cost, _, _), prof in zip(
             (("ls", 0.0, ""), ("p", 0.01, "")),
-            run_profiles((("ls", 0.0, ""), ("p", 0.01, "")), quick=False, offsets=(-0.1, 0.1), workers=2, pool=pool))}
+            run_profiles((("ls", 0.0, ""), ("p", 0.01, "")), quick=False, offsets=PROFILE_OFFSETS, workers=2,
+                         pool=pool))}
     out = {(r["key"], r["dataset"], r["stiffness"], r["linear"], r["seed"]): r for r in runs}
     out["profiles"] = profiles
     return out

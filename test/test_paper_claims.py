@@ -5,7 +5,7 @@
 import numpy as np
 import pytest
 
-from conftest import CLAIMS_SEEDS
+from conftest import CLAIMS_SEEDS, PROFILE_OFFSETS
 from pgnn_ffw_ros.core.plant import StribeckPlant
 
 pytestmark = pytest.mark.slow
@@ -45,12 +45,12 @@ def test_jp_theta_is_unique_across_seeds(claims):
 
 
 def test_jp_pins_each_coefficient_far_more_sharply_than_jls(claims):
-    """Held 10% of ‖θ‖ off along any coefficient, J_P's cost rises more than twice as much as J_LS's.
+    """Held 10% of ‖θ‖ above θ_model along any coefficient, J_P's cost rises more than twice as much as J_LS's.
 
     And J_P never goes below its closed-form floor λ/(1+λ)·mean‖Π₁(f̂ − Mθ)‖².
     """
     ls, p = claims["profiles"]["ls"], claims["profiles"]["p"]
-    print(f"\nθ profile at δ = ±10%, cost / cost at θ_model:\n  J_LS {np.round(ls.rise, 2).tolist()}"
+    print(f"\nθ profile at δ = {PROFILE_OFFSETS}, cost / cost at θ_model:\n  J_LS {np.round(ls.rise, 2).tolist()}"
           f"\n  J_P  {np.round(p.rise, 2).tolist()}\n  J_P floor {np.round(p.floors / p.center_loss, 2).tolist()}")
     assert np.all(p.losses >= p.floors)
     assert np.all(p.rise > 2 * ls.rise)

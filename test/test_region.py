@@ -46,7 +46,7 @@ def test_virtual_samples_lie_outside_the_region_and_are_reproducible():
 
 
 def test_region_penalty_drives_the_network_to_zero_outside(small_dataset):
-    opts = dict(cost="p", seed=0)
+    opts = dict(cost="p", seed=0, validation_folds=0)  # the filters alone: no projection recommendation
     plain = train(small_dataset, options=TrainingOptions(**opts))
     pen = train(small_dataset, options=TrainingOptions(**opts, region="dr=-0.6:0.6", outside_weight=10.0))
     data = stack_dataset(small_dataset, "r,dr,d2r")

@@ -16,7 +16,7 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce")
-    report = run_study(out, seeds=1, quick=True, scenario=StudyScenario(n_references=3))
+    report = run_study(out, seeds=1, quick=True, scenario=StudyScenario(n_references=3, sample_rate=500.0))
     return out, report, json.loads((out / "results.json").read_text())
 
 
