@@ -16,12 +16,16 @@ stamp="$VENV/.pgnn-installed"
 want="$(cat setup.py requirements/*.txt | sha256sum | cut -c1-16)"
 if [ "$(cat "$stamp" 2>/dev/null || true)" != "$want" ]; then
   echo "installing into $VENV (log: $VENV/pip-install.log) ..." >&2
-  if ! "$VENV/bin/pip" install --disable-pip-version-check \
+  # pip compiles each installed module to bytecode in one process (torch's alone: about a minute on 2
+  # cores); compileall does the same on every core, afterwards. Files that do not compile (none needed
+  # here) are skipped by both alike.
+  if ! "$VENV/bin/pip" install --disable-pip-version-check --no-compile \
       -c requirements/constraints.txt \
       -r requirements/ros-pypi.txt -r requirements/test.txt -e . > "$VENV/pip-install.log" 2>&1; then
     grep -v "^WARNING: Location" "$VENV/pip-install.log" | tail -40 >&2
     exit 1
   fi
+  "$VENV/bin/python" -m compileall -q -j 0 "$VENV/lib" >> "$VENV/pip-install.log" 2>&1 || true
   echo "$want" > "$stamp"
 fi
 export PATH="$PWD/$VENV/bin:$PATH"
