@@ -17,8 +17,8 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 def demo(tmp_path_factory):
     """The quick demo: the same processes, messages and steps as the main job, with 4 excitation moves of 9.
 
-    The full run is bench_demo's (its three minutes and its phases): in this suite it took 226 s of the
-    machine's two cores, where the quick one takes a third of that, and the claims below hold on both.
+    The full run is bench_demo's (its three minutes and its phases): in this suite on a slow 2-core machine
+    it took 226 s, the quick one 55-63 s, and the tracking assertions below hold on both.
     """
     out = tmp_path_factory.mktemp("demo")
     assert main(["demo", "--out", str(out), "--quick"]) == 0

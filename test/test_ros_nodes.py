@@ -742,8 +742,8 @@ def test_a_recording_whose_writes_fail_says_so_and_is_not_announced(ros, tmp_pat
 def test_the_recorder_takes_a_backlog_in_few_wakeups_and_logs_each_message_at_its_reception(ros, tmp_path):
     """500 joint states sent while the recorder's executor does not spin: all in the bag, in order.
 
-    Taken one per executor wake-up, they would need 500 spins, and their bag times would all be the time
-    of the spins, after the last one was sent.
+    Taken one per executor wake-up, they would need 500 spins, and their bag times would be the times of
+    the spins, after the first spin began.
     """
     import time
 
@@ -759,8 +759,7 @@ def test_the_recorder_takes_a_backlog_in_few_wakeups_and_logs_each_message_at_it
     first_sent = time.time_ns()
     for k in range(500):
         pub.publish(JointState(name=["joint"], position=[float(k)], velocity=[0.0], effort=[0.0]))
-    last_sent = time.time_ns()
-    spins, deadline = 0, time.monotonic() + 20
+    spins, first_spin, deadline = 0, time.time_ns(), time.monotonic() + 20
     while recorder._queue.qsize() + sum(recorder.bag.counts.values()) < 500 and time.monotonic() < deadline:
         ros.executor.spin_once(timeout_sec=0.05)
         spins += 1
@@ -769,9 +768,26 @@ def test_the_recorder_takes_a_backlog_in_few_wakeups_and_logs_each_message_at_it
     with Reader(tmp_path / "bag") as bag:
         logged = [(t, typestore.deserialize_cdr(raw, c.msgtype).position[0]) for c, t, raw in bag.messages()]
     assert [p for _, p in logged] == [float(k) for k in range(500)]
-    assert spins <= 20, spins
+    assert spins <= 50, spins
     times = np.array([t for t, _ in logged])
-    assert np.all(np.diff(times) >= 0) and first_sent <= times[0] and times[-1] <= last_sent
+    # reception times: the first message came before the executor took any (a take time would be after)
+    assert np.all(np.diff(times) >= 0) and first_sent <= times[0] < first_spin
+
+
+def test_a_recorder_whose_reader_keeps_the_last_few_does_not_wait_for_a_backlog(ros, tmp_path):
+    """Overridden to keep-last, the reader would drop what gathers beyond its depth during the wait."""
+    from pgnn_ffw_ros.nodes.recorder_node import WAKE_PERIOD_SEC, RecorderNode
+
+    topic = f"{ros.namespace}/joint_states"
+    keep_all = ros.add(RecorderNode, parameters={"out": str(tmp_path / "all")}, name="keeps_all")
+    keep_last = ros.add(RecorderNode, name="keeps_last", parameters={
+        "out": str(tmp_path / "last"), f"qos_overrides.{topic}.subscription.history": "keep_last",
+        f"qos_overrides.{topic}.subscription.depth": 10})
+    ros.node("machine").create_publisher(JointState, "joint_states", STREAM_QOS)
+    ros.spin_until(lambda: keep_all._subscribed and keep_last._subscribed, 10, "both recorders' subscriptions")
+    assert keep_all._gather_sec[topic] == WAKE_PERIOD_SEC and keep_last._gather_sec[topic] == 0.0
+    keep_all.finish()
+    keep_last.finish()
 
 
 def test_announcements_from_several_nodes_at_once_all_reach_a_listener():

@@ -26,6 +26,7 @@ import time
 from dataclasses import dataclass
 
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy
 from std_msgs.msg import String
 
 from ..core.data import BagWriter
@@ -41,8 +42,9 @@ __all__ = ["RecorderNode", "RecorderParameters", "main", "message_class"]
 #: Messages taken from a reader per executor wake-up beyond the first: a bound, so that the timer (the
 #: stop rules, new topics) and the status keep being served under any stream.
 TAKE_PER_WAKE = 1000
-#: How long the executor waits after a wake-up that took messages [s]: at 1 kHz, five messages gather.  The
-#: reader keeps them all (STREAM_QOS), and their bag times are their reception times.
+#: How long the executor waits after a wake-up that took messages [s]: at 1 kHz, five messages gather, and
+#: their bag times are their reception times.  Only for a keep-all reader (STREAM_QOS): one overridden to
+#: keep-last could drop what gathers beyond its depth, so it is taken as fast as the executor wakes.
 WAKE_PERIOD_SEC = 0.005
 
 
@@ -89,6 +91,7 @@ class RecorderNode(Node):
         self._last_message: float | None = None
         self._subscribed: dict[str, str] = {}
         self._readers: dict = {}  # topic: its subscription
+        self._gather_sec: dict[str, float] = {}  # topic: the wait after each wake-up (WAKE_PERIOD_SEC or 0)
         self.finished = threading.Event()
         # The callback only queues: writing to the bag happens in its own thread, so that the executor takes
         # the next message at once and the reader's queue never fills (nodes/qos.py: STREAM_QOS).
@@ -127,7 +130,9 @@ class RecorderNode(Node):
                 continue
             with self._lock:
                 self.bag.add_topic(name, type_name)
-            self._readers[name] = listen(self, cls, name, functools.partial(self._write, name), STREAM_QOS, raw=True)
+            reader = listen(self, cls, name, functools.partial(self._write, name), STREAM_QOS, raw=True)
+            keeps_all = reader.qos_profile.history == HistoryPolicy.KEEP_ALL
+            self._readers[name], self._gather_sec[name] = reader, WAKE_PERIOD_SEC if keeps_all else 0.0
             self._subscribed[name] = type_name
             self.status.event(OK, f"recording {name} ({type_name})")
         now = time.monotonic()
@@ -142,7 +147,7 @@ class RecorderNode(Node):
 
         One executor wake-up per message costs far more than the message (rclpy builds its wait set in
         Python each time): a 1 kHz stream kept a core busy and fell behind on a loaded machine.  So each
-        wake-up takes what the reader holds, then leaves the stream :data:`WAKE_PERIOD_SEC` to gather.  The
+        wake-up takes what the reader holds, then leaves a keep-all stream :data:`WAKE_PERIOD_SEC` to gather.  The
         bag time is the middleware's reception time, which neither the wait nor a backlog moves.
         """
         self._queue.put((topic, _received_ns(info), data))
@@ -154,7 +159,8 @@ class RecorderNode(Node):
                 break
             self._queue.put((topic, _received_ns(taken[1]), taken[0]))
         self._last_message = time.monotonic()
-        time.sleep(WAKE_PERIOD_SEC)
+        if self._gather_sec[topic]:
+            time.sleep(self._gather_sec[topic])
 
     def _drain(self) -> None:
         while True:
