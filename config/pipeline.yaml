@@ -75,7 +75,7 @@ trainer_node:
     activation: "tanh"
     network_inputs: ""              # "": every derivative the basis uses (README: defaults)
     seed: 0
-    lbfgs_iterations: 300
+    lbfgs_iterations: 400
     variable_projection: true
     polish_iterations: 0
     adam_lr: 0.01

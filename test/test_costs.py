@@ -102,6 +102,18 @@ def test_gradcheck_through_the_network():
     assert torch.autograd.gradcheck(g, ps)
 
 
+def test_the_networks_tanh_is_torchs_to_round_off_with_its_gradients():
+    """``σ = tanh`` by numpy's kernel: torch's values to 2 ulps, and ``σ' = 1 − σ²`` (first and second order)."""
+    from pgnn_ffw_ros.core.model import Tanh
+
+    x = torch.from_numpy(np.random.default_rng(8).standard_normal((6, 40_000)) * 3.0)
+    y = Tanh()(x)
+    np.testing.assert_allclose(y.numpy(), torch.tanh(x).numpy(), rtol=2 * np.finfo(float).eps, atol=0)
+    small = torch.linspace(-4.0, 4.0, 33, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(Tanh(), (small,))
+    assert torch.autograd.gradgradcheck(Tanh(), (small,))
+
+
 def test_network_is_definition_2_with_its_normalisation_inside():
     """``C_φ(x) = W_L σ(W_1 σ(W_0 (x − μ)/s + b_0) + b_1)``, written out, for each activation.
 

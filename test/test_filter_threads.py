@@ -43,23 +43,27 @@ def test_blocks_on_threads_give_the_single_call_to_round_off(n, threads):
     assert_round_off(blocks.numpy(), whole.numpy())
 
 
-def test_every_block_runs_in_the_callers_autograd_mode_and_gradients_match():
+def test_every_block_runs_without_autograd_whatever_the_callers_mode():
     net = _network(2)
-    modes = []
-    net.register_forward_pre_hook(lambda module, args: modes.append(torch.is_grad_enabled()))
     x = torch.from_numpy(np.random.default_rng(5).standard_normal((4 * MIN_SAMPLES_PER_THREAD, 3)))
-    with torch.no_grad():
-        out = evaluate_network(net, x, threads=4)
-    assert modes == [False] * 4 and not out.requires_grad  # no graph built in the pool's threads
-    modes.clear()
-    grads = []
     for threads in (1, 4):
-        net.zero_grad()
-        evaluate_network(net, x, threads=threads).square().sum().backward()
-        grads.append([p.grad.clone() for p in net.parameters()])
-    assert modes == [True] * 5
-    for a, b in zip(*grads):
-        torch.testing.assert_close(a, b, rtol=1e-12, atol=1e-12)
+        out = evaluate_network(net, x, threads=threads)  # autograd is on here
+        assert not out.requires_grad and out.grad_fn is None  # no graph built, in this thread or the pool's
+
+
+@pytest.mark.parametrize("activation", ["tanh", "relu", "sigmoid"])
+def test_inference_gives_the_training_forward_to_the_bit(activation):
+    """``infer`` (in place, no autograd) and ``forward`` with autograd use the same kernels."""
+    net = Approximator(3, (7, 5), activation, input_mean=[0.1, 0.2, 0.3], input_scale=[1.0, 2.0, 3.0],
+                       generator=torch.Generator().manual_seed(4))
+    x = torch.from_numpy(np.random.default_rng(6).standard_normal((50_001, 3)) * [0.5, 3.0, 40.0])
+    inputs = x.clone()
+    expected = net(x)
+    assert expected.requires_grad
+    inferred = net.infer(x)
+    assert torch.equal(x, inputs)  # the caller's inputs untouched
+    assert not inferred.requires_grad
+    assert torch.equal(inferred, expected.detach())
 
 
 def test_the_filter_with_threads_gives_the_same_setpoints_projected_or_not():

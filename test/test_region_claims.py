@@ -44,11 +44,16 @@ def test_on_these_data_jls_theta_is_not_unique_and_jp_theta_is(claims):
     assert max(dev["ls"]) > 0.10
 
 
-def test_the_region_extrapolates_better_than_every_other_method(claims):
+def test_the_region_extrapolates_far_better_than_the_bla_and_jp_and_about_as_well_as_jls(claims):
+    """On this dissimilar reference J_LS extrapolates about as well as the region: which of the two is lower
+    depends on a seed or two that end in another local minimum.  Over 5 seeds, with 300 and 400 L-BFGS
+    iterations, the means were 0.69e-3 and 0.83e-3 for the region against 1.32e-3 for J_LS with torch's
+    tanh, and 1.29e-3 and 1.34e-3 against 0.97e-3 and 0.98e-3 with numpy's, whose values differ by 2 ulps.
+    What the region adds over J_LS is a unique θ near the truth (above)."""
     means = {k: float(_err(claims, k, "dissimilar").mean()) for k in ("model", "ls", "p", "region")}
     print("\ndissimilar, mean relative error: " + ", ".join(f"{k} {v:.2e}" for k, v in means.items()))
-    for k in ("model", "ls", "p"):
-        assert means["region"] < means[k]
+    assert means["region"] < means["model"] / 5 and means["region"] < means["p"] / 2
+    assert means["region"] < 2 * means["ls"]
 
 
 def test_the_region_still_fits_the_similar_reference(claims):

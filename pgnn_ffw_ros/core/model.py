@@ -48,10 +48,45 @@ __all__ = [
     "MAX_THREADS",
 ]
 
+
+class _NumpyTanh(torch.autograd.Function):
+    r"""``σ(x) = tanh x`` by numpy's kernel, with torch's ``σ'(x) = 1 − σ(x)²`` for autograd.
+
+    numpy's float64 tanh takes a third of torch's time on this CPU (0.95 ms
+    against 2.9 ms for 5 × 1e5 values, one thread, AMD EPYC); torch's was 30%
+    of a J_P training's time and most of the filter's.  The two agree to 2 ulps.
+    """
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor) -> torch.Tensor:
+        y = torch.from_numpy(np.tanh(x.detach().numpy()))
+        ctx.save_for_backward(y)
+        return y
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
+        (y,) = ctx.saved_tensors
+        return torch.ops.aten.tanh_backward(grad, y)  # nn.Tanh's own backward kernel
+
+
+class Tanh(nn.Module):
+    """``nn.Tanh``'s function by numpy's kernel (:class:`_NumpyTanh`)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return _NumpyTanh.apply(x)
+
+
+def _tanh_(h: torch.Tensor) -> torch.Tensor:
+    np.tanh(h.numpy(), out=h.numpy())  # the tensor's own memory: in place
+    return h
+
+
 #: Activation functions ``σ`` of Definition 2.
-ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU, "sigmoid": nn.Sigmoid}
-#: The same activations applied in place, for inference: no width × N tensor allocated per layer.
-_IN_PLACE = {nn.Tanh: torch.Tensor.tanh_, nn.ReLU: torch.Tensor.relu_, nn.Sigmoid: torch.Tensor.sigmoid_}
+ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": Tanh, "relu": nn.ReLU, "sigmoid": nn.Sigmoid}
+#: The same activations applied in place, without autograd: no width × N tensor allocated per layer
+#: (the same kernels as with autograd: the same values, to the bit).  torch's relu and sigmoid were faster
+#: than numpy's and scipy's here.
+_IN_PLACE = {Tanh: _tanh_, nn.ReLU: torch.Tensor.relu_, nn.Sigmoid: torch.Tensor.sigmoid_}
 #: Most threads one network evaluation may use.
 MAX_THREADS = 64
 #: Fewest samples worth a thread of their own: below that, handing a block to a thread costs more than it saves.
@@ -105,34 +140,30 @@ def check_threads(threads) -> int:
 
 
 def evaluate_network(network: "Approximator", inputs: torch.Tensor, *, threads: int = 1) -> torch.Tensor:
-    """``C_φ`` on each row of ``inputs`` (N × n_inputs), in up to ``threads`` contiguous blocks at once.
+    """``C_φ`` for inference on each row of ``inputs`` (N × n_inputs), in up to ``threads`` blocks at once.
 
-    Each output depends on its own row alone, so the blocks give the numbers
-    one call gives, to round-off: torch's vectorised kernels take a call's last
-    few rows through a scalar tail, which may differ in the last bit (1–2 ulps
-    in 4–7 rows of 40,000 on an AMD EPYC; tested within 8).  Torch releases
-    the GIL inside its kernels, so the blocks run in parallel: on 2 cores the network at 1e5
-    samples took 2.5–3.0 ms in two blocks against 4.8–5.6 ms in one (median,
-    one process).  A block has at least :data:`MIN_SAMPLES_PER_THREAD` samples.
+    :meth:`Approximator.infer` on each contiguous block, without autograd.  Each output
+    depends on its own row alone, so the blocks give the numbers one call
+    gives, to round-off: vectorised kernels take a call's last few rows
+    through a scalar tail, which may differ in the last bit (1–2 ulps in 4–7
+    rows of 40,000 on an AMD EPYC; tested within 8).  numpy and torch release
+    the GIL inside their kernels, so the blocks run in parallel: on 2 cores the
+    network at 1e5 samples took 2.5–3.0 ms in two blocks against 4.8–5.6 ms in
+    one (median, one process, with torch's tanh then).  A block has at least
+    :data:`MIN_SAMPLES_PER_THREAD` samples.
     """
     n = int(inputs.shape[0])
     blocks = min(check_threads(threads), max(1, n // MIN_SAMPLES_PER_THREAD))
     if blocks == 1:
-        return network(inputs)
+        return network.infer(inputs)
     with _POOLS_LOCK:
         pool = _POOLS.get(blocks)
         if pool is None:
             pool = _POOLS[blocks] = ThreadPoolExecutor(blocks - 1, thread_name_prefix="network")
     edges = [n * k // blocks for k in range(blocks + 1)]
-    grad = torch.is_grad_enabled()
-
-    def block(a: int, b: int) -> torch.Tensor:
-        with torch.set_grad_enabled(grad):  # autograd's mode is per thread: the caller's holds in the pool too
-            return network(inputs[a:b])
-
     # This thread evaluates the first block while the pool does the others.
-    rest = [pool.submit(block, a, b) for a, b in zip(edges[1:-1], edges[2:])]
-    return torch.cat([network(inputs[:edges[1]]), *(f.result() for f in rest)])
+    rest = [pool.submit(network.infer, inputs[a:b]) for a, b in zip(edges[1:-1], edges[2:])]
+    return torch.cat([network.infer(inputs[:edges[1]]), *(f.result() for f in rest)])
 
 
 class Approximator(nn.Module):
@@ -251,6 +282,11 @@ class Approximator(nn.Module):
     def forward(self, inputs: torch.Tensor) -> torch.Tensor:
         """Network output for each row of ``inputs`` (N×n_inputs), shape ``(N,)``."""
         return (self.output_layer.weight @ self.last_hidden(inputs)).squeeze(0)
+
+    def infer(self, inputs: torch.Tensor) -> torch.Tensor:
+        """:meth:`forward` without autograd, whatever the caller's mode: the activations work in place."""
+        with torch.no_grad():
+            return self(inputs)
 
     def forward_normalised(self, z: torch.Tensor) -> torch.Tensor:
         """The output for inputs already normalised by :meth:`normalise` (training normalises its data once)."""

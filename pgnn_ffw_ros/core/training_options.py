@@ -57,7 +57,7 @@ class TrainingOptions:
         None, "the signals C_φ sees, among r, dr, d2r, d3r, d4r (default: every derivative the basis uses)",
         "names", choices=DERIVATIVE_NAMES, off="")
     seed: int = option(0, "seeds the network's initial weights and the virtual samples", "int", low=0, high=MAX_SEED)
-    lbfgs_iterations: int = option(300, "L-BFGS iterations before Adam (the paper: 50)", "int", low=0, high=10**7)
+    lbfgs_iterations: int = option(400, "L-BFGS iterations before Adam (the paper: 50)", "int", low=0, high=10**7)
     variable_projection: bool = option(True, "L-BFGS moves only the hidden layers, with θ and the output layer "
                                              "solved exactly at every evaluation (the paper: false)", "bool")
     polish_iterations: int = option(0, "L-BFGS iterations after Adam (not in the paper)", "int", low=0, high=10**7)
