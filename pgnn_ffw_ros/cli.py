@@ -26,7 +26,7 @@ from .core.data import DATASET_FORMATS, DatasetOptions, read_dataset, read_refer
 from .core.errors import INTERNAL_ERROR_STATUS, INTERRUPTED_STATUS, USAGE_ERROR_STATUS, OptionError, PGNNError
 from .core.evaluation import evaluate_model, predict_dataset, training_conditioning
 from .core.files import atomic_write
-from .core.model import DEFAULT_PROJECTION, PROJECTION_CHOICES
+from .core.filter_options import DEFAULT_PROJECTION, PROJECTION_CHOICES
 from .core.model_file import load_model, save_model
 from .core.options import specs_of
 from .core.selection import choices_made

@@ -175,6 +175,25 @@ def test_bad_parameters_stop_the_process_with_one_line(ros_env, tmp_path):
         assert len(lines) == 1 and lines[0].startswith(f"{exe}: "), log
 
 
+TORCH_FREE_CHECK = """
+import sys
+from pgnn_ffw_ros.core.errors import OptionError
+from pgnn_ffw_ros.nodes.feedforward_node import FeedforwardParameters, FeedforwardNode
+try:
+    FeedforwardParameters(compute_threads=0)
+except OptionError:
+    pass
+print(sorted(m for m in ("torch", "pgnn_ffw_ros.core.model", "pgnn_ffw_ros.core.model_file") if m in sys.modules))
+"""
+
+
+def test_feedforward_node_checks_its_parameters_before_it_imports_torch():
+    """torch loads with the first model: a bad parameter is refused without the seconds of importing it."""
+    out = subprocess.run([sys.executable, "-c", TORCH_FREE_CHECK], capture_output=True, text=True, check=True,
+                         timeout=60).stdout
+    assert out.strip() == "[]", out
+
+
 @pytest.mark.slow  # real-time runs of several node processes
 def test_a_second_sigint_during_shutdown_ends_every_node_cleanly(ros_env, tmp_path):
     """`ros2 launch` forwards the terminal's SIGINT, so each node gets two: exit 0, no traceback."""

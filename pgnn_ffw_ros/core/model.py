@@ -25,8 +25,9 @@ import torch
 from torch import nn
 
 from .costs import cost_spec
-from .checks import as_int
 from .errors import SignalError, TrainingConfigError
+from .filter_options import (DEFAULT_PROJECTION, MAX_THREADS, MIN_SAMPLES_PER_THREAD,
+                             PROJECTION_CHOICES, check_threads)
 from .projection import ModelSpaceProjector
 from .region import beyond_data_range, check_data_range, data_range
 from .signals import (DERIVATIVE_NAMES, Basis, check_sample_rate, check_signal, moving_start,
@@ -87,20 +88,11 @@ ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": Tanh, "relu": nn.ReLU, "sigmo
 #: (the same kernels as with autograd: the same values, to the bit).  torch's relu and sigmoid were faster
 #: than numpy's and scipy's here.
 _IN_PLACE = {Tanh: _tanh_, nn.ReLU: torch.Tensor.relu_, nn.Sigmoid: torch.Tensor.sigmoid_}
-#: Most threads one network evaluation may use.
-MAX_THREADS = 64
-#: Fewest samples worth a thread of their own: below that, handing a block to a thread costs more than it saves.
-MIN_SAMPLES_PER_THREAD = 16_384
 _POOLS: dict[int, ThreadPoolExecutor] = {}
 _POOLS_LOCK = threading.Lock()
 #: Bounds on the architecture: far above any feedforward network, far below what exhausts memory.
 MAX_HIDDEN_LAYERS = 16
 MAX_LAYER_WIDTH = 1024
-#: Whether inference projects the network output with Π₂(r): ``auto`` follows the model
-#: (always for a J_P,∞ model; otherwise its recorded recommendation, else no).
-PROJECTION_CHOICES = ("auto", "true", "false")
-#: The one default of the node and the command line.
-DEFAULT_PROJECTION = "auto"
 
 
 def network_inputs(reference, sample_rate: float, names: Sequence[str]) -> np.ndarray:
@@ -132,11 +124,6 @@ def _linear(n_in: int, n_out: int, *, bias: bool, generator: torch.Generator | N
         bound = 1.0 / math.sqrt(n_in)
         nn.init.uniform_(layer.bias, -bound, bound, generator=generator)
     return layer
-
-
-def check_threads(threads) -> int:
-    """``threads`` as an int in ``1 … MAX_THREADS``, else :class:`OptionError` (the project's integer rule)."""
-    return as_int(threads, "threads", low=1, high=MAX_THREADS)
 
 
 def evaluate_network(network: "Approximator", inputs: torch.Tensor, *, threads: int = 1) -> torch.Tensor:

@@ -51,8 +51,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..core.checks import DEFAULT_MAX_SAMPLES
 from ..core.errors import OptionError, PGNNError
-from ..core.model import DEFAULT_PROJECTION, MAX_THREADS, MIN_SAMPLES_PER_THREAD, PROJECTION_CHOICES
-from ..core.model_file import load_model
+from ..core.filter_options import DEFAULT_PROJECTION, MAX_THREADS, MIN_SAMPLES_PER_THREAD, PROJECTION_CHOICES
 from ..core.options import option, validate_fields
 from ..core.signals import discrete_derivatives
 from ..core.timebase import rates_match
@@ -205,6 +204,10 @@ class FeedforwardNode(Node):
             raise OptionError("no model configured: set model_path, or joint_names with model_paths")
         if only_path is not None and only_path not in wanted.values():
             raise OptionError(f"model_updated names {only_path!r}, which no joint of this node uses")
+        # Here, not at the top: torch loads with the first model, so that a bad parameter is refused in
+        # the second a node takes to start, not after the three that importing torch takes.
+        from ..core.model_file import load_model
+
         loaded = {}
         for joint, path in wanted.items():
             try:
