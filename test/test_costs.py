@@ -121,12 +121,13 @@ def test_network_is_definition_2_with_its_normalisation_inside():
     data once (``forward_normalised``): both must be this one function.
     """
     from pgnn_ffw_ros.core.model import ACTIVATIONS, Approximator
+    from pgnn_ffw_ros.core.network_options import ACTIVATION_NAMES
 
     rng = np.random.default_rng(3)
     x = rng.standard_normal((257, 3)) * [0.2, 3.0, 40.0] + [0.5, -1.0, 7.0]
     mean, scale = x.mean(axis=0) + [0.1, -0.3, 2.0], x.std(axis=0) * [0.7, 1.9, 3.1]
     sigma = {"tanh": np.tanh, "relu": lambda v: np.maximum(v, 0.0), "sigmoid": lambda v: 1 / (1 + np.exp(-v))}
-    assert set(sigma) == set(ACTIVATIONS)
+    assert set(sigma) == set(ACTIVATIONS) and tuple(ACTIVATIONS) == ACTIVATION_NAMES  # the options offer each
     for name, act in sigma.items():
         net = Approximator(3, (5, 4), name, input_mean=mean, input_scale=scale,
                            generator=torch.Generator().manual_seed(1))

@@ -176,22 +176,37 @@ def test_bad_parameters_stop_the_process_with_one_line(ros_env, tmp_path):
 
 
 TORCH_FREE_CHECK = """
-import sys
+import importlib, json, sys
+import rclpy
+from rclpy.parameter import Parameter
 from pgnn_ffw_ros.core.errors import OptionError
-from pgnn_ffw_ros.nodes.feedforward_node import FeedforwardParameters, FeedforwardNode
+module, cls, name, value = sys.argv[1], sys.argv[2], sys.argv[3], json.loads(sys.argv[4])
+node_class = getattr(importlib.import_module(module), cls)
+rclpy.init()
 try:
-    FeedforwardParameters(compute_threads=0)
-except OptionError:
-    pass
-print(sorted(m for m in ("torch", "pgnn_ffw_ros.core.model", "pgnn_ffw_ros.core.model_file") if m in sys.modules))
+    node_class(parameter_overrides=[Parameter(name, value=value)])
+except OptionError as exc:
+    print("refused:", exc)
+else:
+    print("accepted")
+print(sorted(m for m in ("torch", "pgnn_ffw_ros.core.model", "pgnn_ffw_ros.core.model_file",
+                         "pgnn_ffw_ros.core.training") if m in sys.modules))
+rclpy.try_shutdown()
 """
 
 
-def test_feedforward_node_checks_its_parameters_before_it_imports_torch():
-    """torch loads with the first model: a bad parameter is refused without the seconds of importing it."""
-    out = subprocess.run([sys.executable, "-c", TORCH_FREE_CHECK], capture_output=True, text=True, check=True,
-                         timeout=60).stdout
-    assert out.strip() == "[]", out
+@pytest.mark.parametrize("module, cls, name, value", [
+    ("pgnn_ffw_ros.nodes.feedforward_node", "FeedforwardNode", "compute_threads", 0),
+    ("pgnn_ffw_ros.nodes.trainer_node", "TrainerNode", "lam", -1.0),
+])
+def test_a_node_checks_its_parameters_before_it_imports_torch(module, cls, name, value):
+    """torch loads with the first model or training: a bad parameter is refused without the seconds it takes."""
+    out = subprocess.run([sys.executable, "-c", TORCH_FREE_CHECK, module, cls, name, str(value)],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr[-3000:]
+    lines = out.stdout.strip().splitlines()
+    assert lines[0].startswith("refused:") and name in lines[0], out.stdout
+    assert lines[-1] == "[]", out.stdout
 
 
 @pytest.mark.slow  # real-time runs of several node processes

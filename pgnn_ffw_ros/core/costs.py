@@ -28,12 +28,14 @@ nonlinearity may live (:mod:`~pgnn_ffw_ros.core.region`).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
-
-import torch
+from typing import TYPE_CHECKING, Callable
 
 from .errors import TrainingConfigError
-from .projection import ModelSpaceProjector
+
+if TYPE_CHECKING:  # the costs use only tensor methods: the registry imports without torch (trainer_node's checks)
+    import torch
+
+    from .projection import ModelSpaceProjector
 
 __all__ = [
     "StackedData",

@@ -28,6 +28,7 @@ from .costs import cost_spec
 from .errors import SignalError, TrainingConfigError
 from .filter_options import (DEFAULT_PROJECTION, MAX_THREADS, MIN_SAMPLES_PER_THREAD,
                              PROJECTION_CHOICES, check_threads)
+from .network_options import MAX_HIDDEN_LAYERS, MAX_LAYER_WIDTH
 from .projection import ModelSpaceProjector
 from .region import beyond_data_range, check_data_range, data_range
 from .signals import (DERIVATIVE_NAMES, Basis, check_sample_rate, check_signal, moving_start,
@@ -82,7 +83,7 @@ def _tanh_(h: torch.Tensor) -> torch.Tensor:
     return h
 
 
-#: Activation functions ``σ`` of Definition 2.
+#: Activation functions ``σ`` of Definition 2, keyed by :data:`~pgnn_ffw_ros.core.network_options.ACTIVATION_NAMES`.
 ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": Tanh, "relu": nn.ReLU, "sigmoid": nn.Sigmoid}
 #: The same activations applied in place, without autograd: no width × N tensor allocated per layer
 #: (the same kernels as with autograd: the same values, to the bit).  torch's relu and sigmoid were faster
@@ -90,9 +91,6 @@ ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": Tanh, "relu": nn.ReLU, "sigmo
 _IN_PLACE = {Tanh: _tanh_, nn.ReLU: torch.Tensor.relu_, nn.Sigmoid: torch.Tensor.sigmoid_}
 _POOLS: dict[int, ThreadPoolExecutor] = {}
 _POOLS_LOCK = threading.Lock()
-#: Bounds on the architecture: far above any feedforward network, far below what exhausts memory.
-MAX_HIDDEN_LAYERS = 16
-MAX_LAYER_WIDTH = 1024
 
 
 def network_inputs(reference, sample_rate: float, names: Sequence[str]) -> np.ndarray:

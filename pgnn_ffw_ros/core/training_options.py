@@ -8,7 +8,7 @@ from dataclasses import asdict, dataclass, replace
 
 from .costs import COST_NAMES, cost_spec
 from .errors import TrainingConfigError
-from .model import ACTIVATIONS, MAX_HIDDEN_LAYERS, MAX_LAYER_WIDTH
+from .network_options import ACTIVATION_NAMES, MAX_HIDDEN_LAYERS, MAX_LAYER_WIDTH
 from .options import AUTO, option, validate_fields
 from .region import RegionSpec
 from .signals import BASIS_NAMES, DEFAULT_BASIS, DERIVATIVE_NAMES, Basis, derivative_order
@@ -52,7 +52,7 @@ class TrainingOptions:
                               "float", low=0.0, auto=True)
     hidden: tuple[int, ...] = option((5, 5), "hidden layer widths of C_φ (the paper: 5,5)", "ints", low=1,
                                      high=MAX_LAYER_WIDTH, max_items=MAX_HIDDEN_LAYERS)
-    activation: str = option("tanh", "the activation σ of C_φ", "choice", choices=lambda: tuple(ACTIVATIONS))
+    activation: str = option("tanh", "the activation σ of C_φ", "choice", choices=ACTIVATION_NAMES)
     network_inputs: tuple[str, ...] | None = option(
         None, "the signals C_φ sees, among r, dr, d2r, d3r, d4r (default: every derivative the basis uses)",
         "names", choices=DERIVATIVE_NAMES, off="")

@@ -36,10 +36,8 @@ from std_srvs.srv import Trigger
 
 from ..core.data import DatasetOptions, read_dataset
 from ..core.errors import OptionError, PGNNError
-from ..core.model_file import save_model
 from ..core.options import option, validate_fields
-from ..core.selection import choices_made
-from ..core.training import TrainingOptions, train
+from ..core.training_options import TrainingOptions
 from .common import advertise, listen, run_node
 from .parameters import check_update, declare_options, read_options
 from .qos import ANNOUNCE_QOS, ANNOUNCE_READER_QOS
@@ -141,6 +139,11 @@ class TrainerNode(Node):
             log.info(f"{phase} iteration {it}: loss {loss:.6e}")
 
         try:
+            # torch loads with the first training: a bad parameter is refused without the seconds it takes.
+            from ..core.model_file import save_model
+            from ..core.selection import choices_made
+            from ..core.training import train
+
             log.info(f"training {opts.cost} (λ={opts.lam}) on {dataset_path}")
             dataset = read_dataset(dataset_path, options=data_opts)
             for note in dataset.preprocessing.get("notes", []):
