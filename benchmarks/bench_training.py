@@ -20,8 +20,9 @@
   default J_P training, on the paper dataset.
 * **Scale**: 100 trajectories of 1e4 samples, trained with the defaults
   (``train``, including the projection recommendation), in a subprocess; and
-  the peak RSS of three subprocesses, side by side, training 1e5, 1e6 and 2e6 samples (5 L-BFGS
-  iterations: the memory does not depend on how many, 360.4 B/sample at 1e6 against 360.5 with 20),
+  the peak RSS of three subprocesses, one after another on the first core while the scale run
+  finishes on the second, training 1e5, 1e6 and 2e6 samples (5 L-BFGS iterations: the memory does
+  not depend on how many, 360.4 B/sample at 1e6 against 360.5 with 20),
   each above its RSS just before training, after a warm-up training on two trajectories (the peak is
   reset there, as bench_core does, so that the imports' and the data's own peak cannot hide the
   training's).
@@ -242,12 +243,12 @@ def main(argv=None) -> list[Target]:
                  "loss continued", "loss default"],
                 quality_rows))
     targets = quality_targets
+    # One after another on this core while the scale run finishes on the other: each reports its own
+    # process's peak RSS, which does not depend on what runs beside it.
+    memory = [_result(_scale(n_traj, length, False)) for n_traj, length in
+              (((2, 1000), (4, 1000)) if smoke else ((10, 10_000), (100, 10_000), (200, 10_000)))]
     run = _result(scale)
-    targets.append(_lam_auto(dataset, smoke))
-    # Side by side: each reports its own process's peak RSS, and nothing else is timed meanwhile.
-    memory = [_result(proc) for proc in [_scale(n_traj, length, False) for n_traj, length in
-                                         (((2, 1000), (4, 1000)) if smoke else
-                                          ((10, 10_000), (100, 10_000), (200, 10_000)))]]
+    targets.append(_lam_auto(dataset, smoke))  # both cores: after the scale run
     print()
     rows = [[f"{m['samples']:,}", f"{m['rss_before_mb']:.0f}", f"{m['peak_rss_mb']:.0f}",
              f"{(m['peak_rss_mb'] - m['rss_before_mb']) * 2**20 / m['samples']:.0f}"] for m in memory]
