@@ -7,7 +7,9 @@
 A client sends references of 1,000 samples one after another (each waits for
 its setpoints) to feedforward_node in its own process, and reads the node's
 RSS from ``/proc`` after 1,000 and after 10,000 references.  The baseline, in
-the same run, is the RSS after the first 100 (the node warmed up).
+the same run, is the RSS after the first 100 (the node warmed up).  The two
+paths run at once, each node in a namespace of its own: a resident set does
+not depend on what runs beside it, and no figure here is a time.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import Target, emit, parser, private_domain, rss_mb, table  # noqa: E402
 
 
-def _soak(path: str, checkpoints: list[int], env: dict, model: Path, log: Path) -> dict[int, float]:
+def _soak(path: str, checkpoints: list[int], env: dict, model: Path, log: Path) -> dict:
     from bench_transport import _handshake
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -36,11 +38,13 @@ def _soak(path: str, checkpoints: list[int], env: dict, model: Path, log: Path) 
     from pgnn_ffw_ros.nodes.qos import OUTPUT_QOS, REFERENCE_QOS
     from pgnn_ffw_ros.nodes.trajectory_codec import encode_joint_trajectory
 
-    node_proc = NodeProcess("feedforward_node", "-p", f"model_path:={model}", "-p", "project_network_output:=false",
-                            env=env, log_path=log)
+    started = time.perf_counter()
+    namespace = f"/soak_{path}"  # the other path's node, beside this one, must not answer these references
+    node_proc = NodeProcess("feedforward_node", "-r", f"__ns:={namespace}", "-p", f"model_path:={model}",
+                            "-p", "project_network_output:=false", env=env, log_path=log)
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=int(env["ROS_DOMAIN_ID"]))
-    node = rclpy.create_node("soak_client", context=ctx)
+    node = rclpy.create_node("soak_client", namespace=namespace, context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     got: list = []
@@ -79,6 +83,7 @@ def _soak(path: str, checkpoints: list[int], env: dict, model: Path, log: Path) 
         ex.shutdown()
         rclpy.try_shutdown(context=ctx)
         node_proc.stop()
+    rss["seconds"] = time.perf_counter() - started
     return rss
 
 
@@ -89,13 +94,14 @@ def main(argv=None) -> list[Target]:
     checkpoints = [10, 100, 200] if args.smoke else [100, 1000, 10_000]
     env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain()), OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    results = {}
+    from concurrent.futures import ThreadPoolExecutor
+
+    paths = ("samples", "trajectory")
     with tempfile.TemporaryDirectory() as d:
         model = _model(Path(d))
-        for path in ("samples", "trajectory"):
-            t = time.perf_counter()
-            results[path] = _soak(path, checkpoints, env, model, Path(d) / f"{path}.log")
-            results[path]["seconds"] = time.perf_counter() - t
+        with ThreadPoolExecutor(len(paths)) as pool:
+            results = dict(zip(paths, pool.map(
+                lambda path: _soak(path, checkpoints, env, model, Path(d) / f"{path}.log"), paths)))
     rows = [[path, *(f"{r[k]:.1f}" for k in checkpoints), f"{100 * (r[checkpoints[2]] / r[checkpoints[1]] - 1):+.2f}%",
              f"{r['seconds']:.0f}"] for path, r in results.items()]
     print(table(["path", *(f"RSS after {k:,} [MB]" for k in checkpoints), f"{checkpoints[1]:,} → {checkpoints[2]:,}",
