@@ -197,6 +197,50 @@ def test_ctrl_c_while_a_node_starts_is_a_clean_exit_and_a_bug_is_one_line():
     assert bug.stderr.strip() == "Starting: internal error: ValueError: a bug"
 
 
+# A node that refuses its parameters after rclpy built it: what run_node destroys, in which order.
+REFUSING = """
+import sys
+import rclpy
+from rclpy.node import Node
+from std_msgs.msg import String
+from pgnn_ffw_ros.core.errors import OptionError
+from pgnn_ffw_ros.nodes import common
+
+class Refusing(Node):
+    def __init__(self):
+        super().__init__("refusing")
+        self.create_publisher(String, "out", 1)
+        raise OptionError("parameter x must be >= 0, got -1", option="x")
+
+    def destroy_node(self):  # the subclass's clean-up, which a failed constructor never prepared for
+        raise AssertionError("the subclass's destroy_node ran on a node it never finished building")
+
+events = []
+destroy, shutdown = Node.destroy_node, rclpy.try_shutdown
+def destroy_node(self):
+    events.append(("node destroyed", len(list(self.publishers))))
+    return destroy(self)
+def try_shutdown(*args, **kwargs):
+    events.append(("context shut down",))
+    return shutdown(*args, **kwargs)
+Node.destroy_node, rclpy.try_shutdown = destroy_node, try_shutdown
+status = common.run_node(Refusing)
+print(events)
+sys.exit(status)
+"""
+
+
+def test_a_node_that_refuses_its_parameters_is_destroyed_before_its_context():
+    """What rclpy built before the refusal goes first, not in the interpreter's exit."""
+    from pgnn_ffw_ros.core.errors import USAGE_ERROR_STATUS
+
+    proc = subprocess.run([sys.executable, "-c", REFUSING], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == USAGE_ERROR_STATUS, proc.stderr
+    assert proc.stderr.strip() == "Refusing: parameter x must be >= 0, got -1"
+    # two publishers: rclpy's parameter events and the node's own
+    assert proc.stdout.strip() == "[('node destroyed', 2), ('context shut down',)]", proc.stdout
+
+
 def test_malformed_or_unknown_ros_arguments_are_a_usage_error_not_a_traceback():
     from pgnn_ffw_ros.core.errors import USAGE_ERROR_STATUS
     from pgnn_ffw_ros.launcher import find_executable

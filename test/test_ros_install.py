@@ -162,8 +162,12 @@ def test_bad_parameters_stop_the_process_with_one_line(ros_env, tmp_path):
         args = [a for p in params for a in ("-p", p)]
         procs.append(NodeProcess(exe, *args, env=ros_env, log_path=tmp_path / f"{k}.log"))
     try:
-        for p in procs:
-            p.proc.wait(60)
+        for p, (exe, params, _) in zip(procs, BAD_PARAMETERS):
+            try:
+                p.proc.wait(60)
+            except subprocess.TimeoutExpired:
+                pytest.fail(f"{exe} {params} did not exit within 60 s; its log:\n{p.log_path.read_text()}\n"
+                            f"its threads:\n{python_stacks(p.proc.pid)}")
     finally:
         for p in procs:
             p.stop()

@@ -35,6 +35,7 @@ from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallba
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
 from rclpy.qos_overriding_options import InvalidQosOverridesError
 
 from ..core.errors import INTERNAL_ERROR_STATUS, USAGE_ERROR_STATUS, PGNNError
@@ -260,9 +261,13 @@ def run_node(node_class, args=None) -> int:
         return USAGE_ERROR_STATUS
     except KeyboardInterrupt:
         return 0
-    node, status = None, 0
+    # Built in two steps so that a constructor that refuses its parameters still leaves its node to destroy:
+    # its rcl node, services and publishers then go before the context does, as rclpy orders a clean exit,
+    # not in whatever order the interpreter's exit collects them.
+    node, built, status = node_class.__new__(node_class), False, 0
     try:
-        node = node_class()
+        node.__init__()
+        built = True
         if profile:
             node.get_logger().info(f"Fast DDS: the package's large-message profile {profile} (set "
                                    "FASTDDS_BUILTIN_TRANSPORTS=DEFAULT or FASTRTPS_DEFAULT_PROFILES_FILE to choose)")
@@ -293,11 +298,21 @@ def run_node(node_class, args=None) -> int:
     finally:
         ignore_signals()
         try:
-            if node is not None:
-                node.destroy_node()
+            _destroy(node, built)
         finally:
             rclpy.try_shutdown()
     return status
+
+
+def _destroy(node: Node, built: bool) -> None:
+    """Destroy ``node``; one whose constructor failed loses what ``Node.__init__`` created, if anything."""
+    if built:
+        node.destroy_node()
+        return
+    try:
+        Node.destroy_node(node)  # the subclass's own clean-up would meet attributes its constructor never set
+    except Exception:  # Node.__init__ itself failed, or the context is gone: the exit is the one clean-up left
+        pass
 
 
 def guarded(report):
