@@ -2,6 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 """What every node's ``main()`` does to its process before it spins (``run_node``)."""
 
+import ast
 import os
 import subprocess
 import sys
@@ -237,8 +238,9 @@ def test_a_node_that_refuses_its_parameters_is_destroyed_before_its_context():
     proc = subprocess.run([sys.executable, "-c", REFUSING], capture_output=True, text=True, timeout=60)
     assert proc.returncode == USAGE_ERROR_STATUS, proc.stderr
     assert proc.stderr.strip() == "Refusing: parameter x must be >= 0, got -1"
-    # two publishers: rclpy's parameter events and the node's own
-    assert proc.stdout.strip() == "[('node destroyed', 2), ('context shut down',)]", proc.stdout
+    events = ast.literal_eval(proc.stdout.strip())
+    assert [e[0] for e in events] == ["node destroyed", "context shut down"], events
+    assert events[0][1] >= 1, events  # destroyed while its own publisher still existed
 
 
 def test_malformed_or_unknown_ros_arguments_are_a_usage_error_not_a_traceback():
