@@ -4,6 +4,9 @@
 
     python benchmarks/bench_training.py [--smoke]
 
+The trainings in this process keep freed memory for reuse, as trainer_node and
+``pgnn-ffw`` do (:func:`~pgnn_ffw_ros.allocator.reuse_freed_memory`).
+
 * **Every cost**: the default training's wall time and iterations on the
   paper dataset, and the optimiser itself (L-BFGS, every parameter, the same
   iterations) on the stacked data beside the baseline: the same optimiser on a
@@ -226,9 +229,11 @@ def main(argv=None) -> list[Target]:
     args = parser(__doc__).parse_args(argv)
     import torch
 
+    from pgnn_ffw_ros.allocator import reuse_freed_memory
     from pgnn_ffw_ros.scenario import paper_dataset
 
     torch.set_num_threads(1)
+    reuse_freed_memory()  # as the trainer node and pgnn-ffw train their models
     smoke = args.smoke
     dataset = paper_dataset(n=3) if smoke else paper_dataset()
     # The scale run takes the second core while this process measures on the first.

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Sequence
 
 from ._version import __version__
+from .allocator import reuse_freed_memory
 from .core.data import DATASET_FORMATS, DatasetOptions, read_dataset, read_reference_csv, write_dataset, \
     write_reference_csv
 from .core.errors import INTERNAL_ERROR_STATUS, INTERRUPTED_STATUS, USAGE_ERROR_STATUS, OptionError, PGNNError
@@ -295,6 +296,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"pgnn-ffw: error: {_one_line(exc)}", file=sys.stderr)
         return USAGE_ERROR_STATUS
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(name)s: %(message)s")
+    reuse_freed_memory()  # a training's steps, like a node's messages, reuse the memory the last one freed
     try:
         return _COMMANDS[args.command](args)
     except PGNNError as exc:

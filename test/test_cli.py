@@ -10,6 +10,7 @@ import sys
 import numpy as np
 import pytest
 
+from pgnn_ffw_ros import cli
 from pgnn_ffw_ros.cli import build_parser, main
 from pgnn_ffw_ros.core.data import Dataset, DatasetOptions, Trajectory, read_dataset, read_reference_csv, write_dataset
 from pgnn_ffw_ros.core.model_file import load_model
@@ -45,6 +46,13 @@ def test_dataset_command_writes_data_and_two_references(tmp_path, capsys):
     dis = read_reference_csv(tmp_path / "paper_dissimilar.csv").trajectories[0].r
     assert vmax(dis) > 2 * max(vmax(t.r) for t in ds.trajectories)
     assert np.ptp(dis) > max(np.ptp(t.r) for t in ds.trajectories)
+
+
+def test_the_command_line_keeps_freed_memory_for_reuse_as_the_nodes_do(tmp_path, monkeypatch, capsys):
+    calls = []
+    monkeypatch.setattr(cli, "reuse_freed_memory", lambda: calls.append("applied") or True)
+    assert main(["dataset", "--out", str(tmp_path / "paper.csv")]) == 0
+    assert calls == ["applied"]
 
 
 def test_dataset_command_writes_bags(tmp_path, capsys):

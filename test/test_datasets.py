@@ -199,10 +199,15 @@ _LINE_END = st.sampled_from(["\n", "\r\n"])
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(rows=st.lists(st.tuples(_ID, st.integers(1, 3)), min_size=0, max_size=12), end=_LINE_END,
        blanks=st.sampled_from(["", "\n", "\n\n", "  \n", "\n1,0,0,0\n"]), block=st.sampled_from([8, 64, 1 << 22]),
-       id_col=st.sampled_from([0, 3, None]))
+       id_col=st.sampled_from([0, 3, None]),
+       ragged=st.lists(st.tuples(st.integers(0, 40), st.sampled_from([-1, 1, 2])), max_size=2))
 def test_the_byte_scan_of_ids_agrees_with_the_line_scan(tmp_path_factory, monkeypatch, rows, end, blanks, block,
-                                                        id_col):
-    """Both id scans give the same runs, or the byte scan hands the file to the line scan (any block size)."""
+                                                        id_col, ragged):
+    """Both id scans give the same runs, or the byte scan hands the file to the line scan (any block size).
+
+    ``ragged`` gives up to two lines fewer or more fields (both scans refuse the file: the csv module names the
+    line), also when one line's extra field makes up for another's missing one.
+    """
     from pgnn_ffw_ros.core.data import csv_format
 
     by_line_scan = csv_format._id_runs_by_line
@@ -213,6 +218,9 @@ def test_the_byte_scan_of_ids_agrees_with_the_line_scan(tmp_path_factory, monkey
             if id_col is not None:
                 fields.insert(id_col if id_col == 0 else len(fields), tid)
             lines.append(",".join(fields))
+    for line, extra in ragged if lines else ():
+        k = line % len(lines)
+        lines[k] = lines[k] + ",3" * extra if extra > 0 else lines[k].rsplit(",", 1)[0]
     n_columns = 4 if id_col is not None else 3
     path = tmp_path_factory.mktemp("ids") / "ids.csv"
     path.write_bytes(("h" + ",h" * (n_columns - 1) + end + end.join(lines) + (end if lines else "") + blanks)
@@ -224,5 +232,7 @@ def test_the_byte_scan_of_ids_agrees_with_the_line_scan(tmp_path_factory, monkey
     assert csv_format._id_runs(path, id_col, n_columns) == by_line
     monkeypatch.setattr(csv_format, "_id_runs_by_line", by_line_scan)
     clean = (id_col is None or all(tid and set(tid) <= set("ab1é") for tid, _ in rows)) and blanks in ("", "\n", "\n\n")
-    if clean:
+    if clean and any(line.count(",") != n_columns - 1 for line in lines):
+        assert by_line is None
+    elif clean:
         assert not handed_over  # the byte scan settled it alone

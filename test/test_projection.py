@@ -159,3 +159,32 @@ def test_an_overflowing_column_is_named_even_given_the_triangle():
     triangle = ModelSpaceProjector([M]).triangles[0]
     with pytest.raises(SignalError, match="basis function 'dr' overflows"):
         check_full_rank(M, Basis(), triangle=triangle)
+
+
+@pytest.mark.parametrize("shape", [(7, 1), (50, 3), (5000, 4), (100_003, 3)])
+def test_thin_qr_gives_numpys_reduced_qr_on_any_layout(shape):
+    """scipy's LAPACK call and numpy's agree (same algorithm), for C- and Fortran-ordered and strided inputs."""
+    from pgnn_ffw_ros.core.projection import thin_qr
+
+    rng = np.random.default_rng(shape[0])
+    M = rng.standard_normal(shape) * np.logspace(0, 4, shape[1])
+    U_np, R_np = np.linalg.qr(M, mode="reduced")
+    for layout in (M, np.asfortranarray(M), np.repeat(M, 2, axis=1)[:, ::2]):
+        before = layout.copy()
+        U, R = thin_qr(layout)
+        np.testing.assert_allclose(U, U_np, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(R, R_np, rtol=1e-13, atol=1e-13 * np.abs(R_np).max())
+        np.testing.assert_array_equal(layout, before)  # the factorisation overwrites its own copy only
+
+
+def test_column_norms_are_numpys_and_name_an_overflowing_column():
+    from pgnn_ffw_ros.core.errors import SignalError
+    from pgnn_ffw_ros.core.signals import Basis, column_norms
+
+    rng = np.random.default_rng(3)
+    M = rng.standard_normal((20_001, 3)) * [1.0, 1e3, 1e-6]
+    np.testing.assert_allclose(column_norms(M, Basis()), np.linalg.norm(M, axis=0), rtol=1e-13)
+    np.testing.assert_array_equal(column_norms(np.zeros((4, 3)), Basis()), np.zeros(3))
+    M[:, 2] = 1e200  # finite, but its square is not
+    with pytest.raises(SignalError, match="basis function 'd2r' overflows"):
+        column_norms(M, Basis())

@@ -22,6 +22,7 @@ from __future__ import annotations
 from typing import Sequence
 
 import numpy as np
+import scipy.linalg
 import torch
 
 from .errors import SignalError
@@ -38,11 +39,15 @@ def thin_qr(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ``R`` has ``M``'s singular values, so the rank check can use it
     (:func:`~pgnn_ffw_ros.core.signals.check_full_rank`).
 
-    numpy's LAPACK on purpose: torch's is faster on 1e5×3 (1 ms against
-    5.7 ms), but its other round-off sends J_P trainings to other local
+    LAPACK's Householder QR (``geqrf``, ``orgqr``) through scipy, on a
+    column-major copy it may overwrite: the same factors as
+    ``numpy.linalg.qr(mode="reduced")``, to the bit on the shapes tested, in
+    0.7 ms against 6.8 ms on 1e5×3 (numpy's reduced mode is slow there).
+    Not torch's: its other round-off sends J_P trainings to other local
     minima (one seed of the paper study 2.5% away in θ).
     """
-    return np.linalg.qr(np.asarray(M, dtype=np.float64), mode="reduced")
+    column_major = np.array(M, dtype=np.float64, order="F")
+    return scipy.linalg.qr(column_major, mode="economic", overwrite_a=True, check_finite=False)
 
 
 def orthonormal_model_basis(M: np.ndarray) -> np.ndarray:

@@ -22,7 +22,6 @@ anything else is reported as an internal error, in one line.
 
 from __future__ import annotations
 
-import ctypes
 import functools
 import gc
 import os
@@ -38,6 +37,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos_overriding_options import InvalidQosOverridesError
 
+from ..allocator import reuse_freed_memory
 from ..core.errors import INTERNAL_ERROR_STATUS, USAGE_ERROR_STATUS, PGNNError
 from .qos import overridable
 
@@ -49,38 +49,6 @@ _RETRY_PAUSE_SEC = 1e-3
 
 __all__ = ["run_node", "guarded", "ignore_signals", "interrupt_once", "reuse_freed_memory", "use_large_message_profile",
            "other_nodes", "LARGE_MESSAGE_PROFILE"]
-
-#: glibc ``mallopt`` settings of :func:`reuse_freed_memory`: blocks below 32 MB come from the heap,
-#: and up to 256 MB of freed heap is kept rather than returned to the system.
-_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
-_MMAP_THRESHOLD_BYTES = 32 << 20
-_TRIM_THRESHOLD_BYTES = 256 << 20
-
-
-def reuse_freed_memory() -> bool:
-    """Have glibc reuse freed large blocks instead of mapping fresh pages for every message.
-
-    By default glibc gives every block of more than 128 kB its own mapping and
-    unmaps it when freed, so each large message (a 1e5-sample reference is
-    0.8 MB, its JointTrajectory answer 7 MB) and each temporary array of the
-    filter pays a page fault per 4 kB, on every message: at N = 1e5 that was
-    most of the JointTrajectory encoder's time.  Kept on the heap, the same
-    memory serves the next message.  The resident set then stays at its high
-    water mark, which a node serving references of a bounded size reaches
-    after the first ones.  Nothing is changed where the C library is not
-    glibc, or where a ``MALLOC_*`` variable or ``GLIBC_TUNABLES`` already says
-    how to allocate.  Returns whether it applied.
-    """
-    if not sys.platform.startswith("linux") or "GLIBC_TUNABLES" in os.environ or any(
-            name.startswith("MALLOC_") for name in os.environ):
-        return False
-    try:
-        mallopt = ctypes.CDLL(None).mallopt
-    except (OSError, AttributeError):  # not glibc (musl has no mallopt)
-        return False
-    return bool(mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_BYTES)) and bool(
-        mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD_BYTES))
-
 
 #: The package's Fast DDS profile for large messages (under ``share/pgnn_ffw_ros``).
 LARGE_MESSAGE_PROFILE = "config/fastdds_large_messages.xml"

@@ -149,14 +149,12 @@ def _id_runs(path: Path, id_col: int | None, n_columns: int) -> list[tuple[str, 
 
 def _block_ids(buf: bytes, id_col: int | None, n_columns: int, ended: bool):
     """``(ids, first row of each, rows, ended)`` of a block of whole lines, or ``None`` if unsure."""
-    a = np.frombuffer(buf, dtype=np.uint8)
-    if (a == _QUOTE).any():
+    if b'"' in buf:
         return None
+    a = np.frombuffer(buf, dtype=np.uint8)
     newline = np.flatnonzero(a == _NEWLINE)
     starts = np.concatenate(([0], newline[:-1] + 1))
-    ends = newline.copy()
-    has_cr = newline > starts
-    ends[has_cr] -= a[newline[has_cr] - 1] == _CR
+    ends = newline - ((newline > starts) & (a[np.maximum(newline - 1, 0)] == _CR))
     blank = ends == starts
     if blank.any():  # blank lines may only close the file (loadtxt skips them; row numbers must stay right)
         first_blank = int(np.argmax(blank))
@@ -166,25 +164,32 @@ def _block_ids(buf: bytes, id_col: int | None, n_columns: int, ended: bool):
         ended = True
     elif ended and newline.size:
         return None
-    commas = np.flatnonzero(a == _COMMA)
-    per_line = np.searchsorted(commas, newline) - np.searchsorted(commas, starts)
-    if (per_line != n_columns - 1).any():
+    n_rows, per_line = int(newline.size), n_columns - 1
+    commas = np.flatnonzero(a == _COMMA)  # none past the kept lines: what follows them is blank
+    if commas.size != n_rows * per_line:
         return None
-    n_rows = int(newline.size)
+    commas = commas.reshape(n_rows, per_line)
+    # The lines partition the block and the commas are sorted, so with the total right, every line has
+    # exactly per_line commas when each line holds its own row of them.
+    if per_line and ((commas[:, 0] < starts).any() or (commas[:, -1] >= newline).any()):
+        return None
     if id_col is None or n_rows == 0:
         return (["0"] if n_rows else []), ([0] if n_rows else []), n_rows, ended
-    commas = commas[:n_rows * (n_columns - 1)].reshape(n_rows, n_columns - 1)
     lo = starts if id_col == 0 else commas[:, id_col - 1] + 1
     hi = ends if id_col == n_columns - 1 else commas[:, id_col]
     width = hi - lo
     if (width <= 0).any() or (width > _ID_WIDTH).any():
         return None
-    span = np.arange(int(width.max()))
-    inside = span < width[:, None]
-    field = np.where(inside, a[np.minimum(lo[:, None] + span, a.size - 1)], 0)
-    if (inside & ((field == _SPACE) | (field == _TAB))).any():
-        return None
-    change = np.flatnonzero((width[1:] != width[:-1]) | (field[1:] != field[:-1]).any(axis=1)) + 1
+    # An id differs from the line before's if its width does, or one of its bytes: one column of bytes at a
+    # time, each position k read only where the id has it (zero elsewhere, as past the block's end).
+    differs = width[1:] != width[:-1]
+    for k in range(int(width.max())):
+        inside = width > k
+        byte = np.where(inside, a[np.minimum(lo + k, a.size - 1)], 0)
+        if ((byte == _SPACE) | (byte == _TAB)).any():
+            return None
+        differs |= byte[1:] != byte[:-1]
+    change = np.flatnonzero(differs) + 1
     firsts = [0, *change.tolist()]
     try:
         names = [buf[lo[i]:hi[i]].decode("utf-8") for i in firsts]
