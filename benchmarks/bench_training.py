@@ -4,8 +4,8 @@
 
     python benchmarks/bench_training.py [--smoke]
 
-The trainings in this process keep freed memory for reuse, as trainer_node and
-``pgnn-ffw`` do (:func:`~pgnn_ffw_ros.allocator.reuse_freed_memory`).
+The trainings in this process and the scale run keep freed memory for reuse, as
+trainer_node and ``pgnn-ffw`` do (:func:`~pgnn_ffw_ros.allocator.reuse_freed_memory`).
 
 * **Every cost**: the default training's wall time and iterations on the
   paper dataset, and the optimiser itself (L-BFGS, every parameter, the same
@@ -56,6 +56,9 @@ from pgnn_ffw_ros.core.plant import StribeckPlant
 from pgnn_ffw_ros.core.training import TrainingOptions, train
 from pgnn_ffw_ros.scenario import dataset_bounds
 n_traj, length, full = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3] == "full"
+if full:  # as trainer_node and pgnn-ffw train (the peak-RSS runs set their own allocator in the environment)
+    from pgnn_ffw_ros.allocator import reuse_freed_memory
+    reuse_freed_memory()
 plant, trajs = StribeckPlant(), []
 for j, b in enumerate(dataset_bounds(n_traj, seed=7)):
     r = b.sample(1000.0)[:length]

@@ -15,28 +15,31 @@ import sys
 
 __all__ = ["reuse_freed_memory"]
 
-#: glibc ``mallopt`` settings of :func:`reuse_freed_memory`: blocks below 32 MB come from the heap,
-#: and up to 256 MB of freed heap is kept rather than returned to the system.
-_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
-_MMAP_THRESHOLD_BYTES = 32 << 20
+#: glibc ``mallopt`` settings of :func:`reuse_freed_memory`: no block gets a mapping of its own, so every
+#: block comes from the heap, and up to 256 MB of freed heap is kept rather than returned to the system.
+_M_TRIM_THRESHOLD, _M_MMAP_MAX = -1, -4
 _TRIM_THRESHOLD_BYTES = 256 << 20
 
 
 def reuse_freed_memory() -> bool:
     """Have glibc reuse freed large blocks instead of mapping fresh pages for every message.
 
-    By default glibc gives every block of more than 128 kB its own mapping and
-    unmaps it when freed, so each large message (a 1e5-sample reference is
-    0.8 MB, its JointTrajectory answer 7 MB) and each temporary array of the
-    filter pays a page fault per 4 kB, on every message: at N = 1e5 that was
-    most of the JointTrajectory encoder's time.  Training is the same: one J_P
-    training on the paper's dataset took 50,000 page faults in its 400 L-BFGS
-    iterations, and 7 with this.  Kept on the heap, the same memory serves the
-    next message or step.  The resident set then stays at its high water mark,
-    which a node serving references of a bounded size reaches after the first
-    ones.  Nothing is changed where the C library is not
-    glibc, or where a ``MALLOC_*`` variable or ``GLIBC_TUNABLES`` already says
-    how to allocate.  Returns whether it applied.
+    By default glibc gives every block of more than 128 kB (of more than 32 MB
+    once its threshold has adapted) its own mapping and unmaps it when freed,
+    so each large message (a 1e5-sample reference is 0.8 MB, its
+    JointTrajectory answer 7 MB) and each temporary array of the filter pays a
+    page fault per 4 kB, on every message: at N = 1e5 that was most of the
+    JointTrajectory encoder's time.  Training is the same: one J_P training on
+    the paper's dataset took 50,000 page faults in 400 L-BFGS iterations, and
+    7 with this; at 1e6 samples, whose activations (40 MB each) pass any
+    threshold, 15 iterations took 1.24–1.27 M faults and 5.6–6.1 s of system
+    time, against 0.1 M and 0.8 s.  So no block is mapped on its own: kept on
+    the heap, the same memory serves the next message or step.  The resident
+    set then stays at its high water mark, which a node serving references of
+    a bounded size reaches after the first ones; beyond 256 MB, freed memory at
+    the heap's top goes back to the system.  Nothing is changed where the C
+    library is not glibc, or where a ``MALLOC_*`` variable or ``GLIBC_TUNABLES``
+    already says how to allocate.  Returns whether it applied.
     """
     if not sys.platform.startswith("linux") or "GLIBC_TUNABLES" in os.environ or any(
             name.startswith("MALLOC_") for name in os.environ):
@@ -45,5 +48,4 @@ def reuse_freed_memory() -> bool:
         mallopt = ctypes.CDLL(None).mallopt
     except (OSError, AttributeError):  # not glibc (musl has no mallopt)
         return False
-    return bool(mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_BYTES)) and bool(
-        mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD_BYTES))
+    return bool(mallopt(_M_MMAP_MAX, 0)) and bool(mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD_BYTES))

@@ -11,35 +11,38 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-# A large message's worth of memory, allocated, copied and freed 20 times; prints the page faults per round.
+# A block of argv[1] bytes (a large message's worth, or an activation of a large training), allocated, copied
+# and freed 20 times; prints whether the setting applied and the page faults per round.
 PROBE = """
 import resource, sys
 from pgnn_ffw_ros.nodes.common import reuse_freed_memory
 applied = reuse_freed_memory()
+size = int(sys.argv[1])
 def faults():
     return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
 for _ in range(3):
-    bytes(bytearray(7_000_000))
+    bytes(bytearray(size))
 before = faults()
 for _ in range(20):
-    buf = bytearray(7_000_000)
+    buf = bytearray(size)
     out = bytes(buf)
     del buf, out
 print(applied, (faults() - before) / 20)
 """
 
 
-def _probe(**env):
-    out = subprocess.run([sys.executable, "-c", PROBE], env=dict(os.environ, **env), capture_output=True, text=True,
-                         timeout=60, check=True).stdout.split()
+def _probe(size=7_000_000, **env):
+    out = subprocess.run([sys.executable, "-c", PROBE, str(size)], env=dict(os.environ, **env), capture_output=True,
+                         text=True, timeout=60, check=True).stdout.split()
     return out[0] == "True", float(out[1])
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
-def test_freed_message_memory_is_reused_instead_of_faulted_in_again():
-    applied, faults = _probe()
+@pytest.mark.parametrize("size", [7_000_000, 48_000_000])  # below and above glibc's largest mmap threshold, 32 MB
+def test_freed_message_memory_is_reused_instead_of_faulted_in_again(size):
+    applied, faults = _probe(size)
     assert applied
-    # 14 MB of fresh pages would be about 3,400 faults a round; reused heap memory needs none.
+    # Two blocks of fresh pages would be 2 × size / 4 kB faults a round (3,400 at 7 MB); reused heap memory needs none.
     assert faults < 100
 
 
