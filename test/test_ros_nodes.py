@@ -608,8 +608,8 @@ def test_the_plant_records_one_joint_state_per_control_sample(ros):
     states = Collector(ros, JointState, "joint_states", STREAM_QOS)
     ros.spin_until(lambda: len(plant.results) == 1, 30, "the excitation's report")
     n = plant.results[0]["n_samples"]
-    try:
-        ros.spin_until(lambda: len(states.msgs) >= n, 30, f"{n} joint states")
+    try:  # a generous deadline: in the 2-core VM's slow phases the last hundred took more than 30 s
+        ros.spin_until(lambda: len(states.msgs) >= n, 60, f"{n} joint states")
     except AssertionError as exc:
         raise AssertionError(f"{exc}; {len(states.msgs)} arrived") from None
     assert len(states.msgs) == n
