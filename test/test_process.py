@@ -54,6 +54,32 @@ def test_a_malloc_setting_of_the_user_is_left_alone():
     assert not _probe(MALLOC_ARENA_MAX="2")[0] and not _probe(GLIBC_TUNABLES="glibc.malloc.tcache_count=0")[0]
 
 
+# 200 blocks of 1 MB on the heap, freed, each with a small block allocated after it still held (so that none is
+# at the heap's top): prints the resident MB with the blocks, once freed, and after release_freed_memory.
+RELEASE_PROBE = """
+from pgnn_ffw_ros.allocator import release_freed_memory, reuse_freed_memory
+def rss():
+    return next(int(line.split()[1]) // 1024 for line in open("/proc/self/status") if line.startswith("VmRSS"))
+assert reuse_freed_memory()
+pairs = [(bytearray(1 << 20), bytearray(600)) for _ in range(200)]
+pins = [small for _, small in pairs]
+held = rss()
+del pairs
+freed = rss()
+assert release_freed_memory()
+print(held, freed, rss())
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc_trim")
+def test_release_gives_freed_heap_memory_back_to_the_system():
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_") and k != "GLIBC_TUNABLES"}
+    held, freed, released = map(int, subprocess.run([sys.executable, "-c", RELEASE_PROBE], env=env, check=True,
+                                                    capture_output=True, text=True, timeout=60).stdout.split())
+    assert freed > held - 20  # kept for reuse
+    assert released < held - 150
+
+
 # Starts a participant and prints whether the profile applied and the largest shared-memory segment it created.
 SEGMENT_PROBE = """
 from pathlib import Path

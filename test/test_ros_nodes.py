@@ -646,6 +646,19 @@ def test_trainer_trains_without_blocking_announces_and_reports(ros, tmp_path, sm
     assert not trainer.busy()
 
 
+def test_the_trainer_gives_freed_memory_back_after_every_training(ros, tmp_path, small_csv, monkeypatch):
+    import pgnn_ffw_ros.nodes.trainer_node as trainer_module
+
+    released = []
+    monkeypatch.setattr(trainer_module, "release_freed_memory", lambda: released.append(trainer.last_result) or True)
+    trainer = ros.add(TrainerNode, parameters={"dataset_path": str(small_csv), "cost": "model",
+                                               "model_path": str(tmp_path / "m.safetensors")})
+    for path, state in ((str(small_csv), "succeeded"), (str(tmp_path / "missing.csv"), "failed")):
+        assert trainer.start_training(path)[0]
+        ros.spin_until(lambda: not trainer.busy() and trainer.last_result["state"] == state, 60, state)
+    assert len(released) == 2  # once per training, whatever its end
+
+
 def test_a_training_on_noisy_data_warns_on_diagnostics(ros, tmp_path, small_dataset):
     """Quantised positions with the low-pass off (``lowpass_hz: 0.0``, against the ``auto`` default)."""
     from pgnn_ffw_ros.core.data import Dataset, Trajectory, write_dataset

@@ -34,6 +34,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from ..allocator import release_freed_memory
 from ..core.data import DatasetOptions, read_dataset
 from ..core.errors import OptionError, PGNNError
 from ..core.options import option, validate_fields
@@ -132,6 +133,21 @@ class TrainerNode(Node):
         started, reason = self.start_training(msg.data)
         self.status.event(OK if started else WARN, f"recording_done {msg.data!r}: {reason}")
 
+    def _train_and_save(self, dataset_path: str, model_path: str, opts: TrainingOptions, data_opts: DatasetOptions,
+                        progress):
+        # torch loads with the first training: a bad parameter is refused without the seconds it takes.
+        from ..core.model_file import save_model
+        from ..core.training import train
+
+        log = self.get_logger()
+        log.info(f"training {opts.cost} (λ={opts.lam}) on {dataset_path}")
+        dataset = read_dataset(dataset_path, options=data_opts)
+        for note in dataset.preprocessing.get("notes", []):
+            log.info(f"{dataset_path}: {note}")
+        model = train(dataset, options=opts, progress=progress)
+        save_model(model, model_path)
+        return model
+
     def _run(self, dataset_path: str, model_path: str, opts: TrainingOptions, data_opts: DatasetOptions):
         log = self.get_logger()
 
@@ -139,23 +155,17 @@ class TrainerNode(Node):
             log.info(f"{phase} iteration {it}: loss {loss:.6e}")
 
         try:
-            # torch loads with the first training: a bad parameter is refused without the seconds it takes.
-            from ..core.model_file import save_model
-            from ..core.selection import choices_made
-            from ..core.training import train
-
-            log.info(f"training {opts.cost} (λ={opts.lam}) on {dataset_path}")
-            dataset = read_dataset(dataset_path, options=data_opts)
-            for note in dataset.preprocessing.get("notes", []):
-                log.info(f"{dataset_path}: {note}")
-            model = train(dataset, options=opts, progress=progress)
-            save_model(model, model_path)
+            model = self._train_and_save(dataset_path, model_path, opts, data_opts, progress)
         except Exception as exc:  # every failure is reported, whatever its type
             kind = "" if isinstance(exc, PGNNError) else f"internal error: {type(exc).__name__}: "
             with self._lock:
                 self.last_result = {"state": "failed", "message": f"{kind}{exc}", "dataset": dataset_path}
                 self.status.event(ERROR, f"training failed: {kind}{exc}")
             return
+        finally:  # the dataset and the training's temporaries are freed: the idle node gives their memory back
+            release_freed_memory()
+        from ..core.selection import choices_made
+
         for line in choices_made(model):
             log.info(line)
         for warning in model.metadata.get("warnings", []):
