@@ -201,7 +201,11 @@ def test_random_json_headers_are_accepted_whole_or_refused(good_model, tmp_path_
         model = load_model(p)
     except ModelFileError:
         return
-    out = model(np.sin(np.linspace(0, 3, 100)), project_network_output=False)
+    try:
+        out = model(np.sin(np.linspace(0, 3, 100)), project_network_output=False)
+    except SignalError as exc:  # a finite but huge θ or sample rate: the reference is refused, as for θ = 1e308
+        assert "not finite" in str(exc)
+        return
     assert np.all(np.isfinite(out.f))
 
 

@@ -604,11 +604,14 @@ def test_the_plant_records_one_joint_state_per_control_sample(ros):
     # Paced in real time: a reader in this process may not fall 5,000 samples behind (nodes/qos.py), and
     # this executor also serves the plant; at twice real time it fell behind once on a loaded CI machine.
     plant = ros.add(PlantNode, parameters={**PD, "realtime_factor": 1.0, "encoder_resolution": 1e-6})
-    ros.add(ReferenceNode, parameters={"mode": "excitation", "excitation_moves": 1, "start_delay": 0.1})
+    # The reader is matched before the excitation starts: joint_states is volatile, so a sample published
+    # before the match is not this reader's (in a slow phase of the VM, the first 116 of 7301 were not).
     states = Collector(ros, JointState, "joint_states", STREAM_QOS)
+    ros.wait_for_subscribers(plant._pub_states, 1)
+    ros.add(ReferenceNode, parameters={"mode": "excitation", "excitation_moves": 1, "start_delay": 0.1})
     ros.spin_until(lambda: len(plant.results) == 1, 30, "the excitation's report")
     n = plant.results[0]["n_samples"]
-    try:  # a generous deadline: in the 2-core VM's slow phases the last hundred took more than 30 s
+    try:
         ros.spin_until(lambda: len(states.msgs) >= n, 60, f"{n} joint states")
     except AssertionError as exc:
         raise AssertionError(f"{exc}; {len(states.msgs)} arrived") from None

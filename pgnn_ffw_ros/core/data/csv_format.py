@@ -237,7 +237,7 @@ def _fast_table(path: Path, header, index, roles) -> _Table | None:
         return None
     if data.shape[0] != n_rows or any(not tid for tid, _, _ in runs):
         return None
-    return _Table({r: np.ascontiguousarray(data[:, i]) for i, r in enumerate(numeric)}, runs, None)
+    return _Table({r: data[:, i] for i, r in enumerate(numeric)}, runs, None)
 
 
 def _number_error(path: Path, column: str, values, lines) -> DatasetError:
