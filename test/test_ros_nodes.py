@@ -718,8 +718,10 @@ def test_a_failing_training_is_reported_and_the_node_lives_on(ros, tmp_path):
 
 
 def test_reference_node_publishes_make4_reference(ros):
-    ref = ros.add(ReferenceNode, parameters={"start_delay": 0.2, "format": "samples"})
+    # The reader first, and the node's default delay before its one volatile send: in a slow phase of the VM
+    # a reader took more than 0.1 s to be matched (test_the_plant_records_one_joint_state_per_control_sample).
     got = Collector(ros, Float64MultiArray, "reference_samples")
+    ref = ros.add(ReferenceNode, parameters={"format": "samples"})
     ros.spin_until(lambda: got.msgs, 10, "a reference")
     np.testing.assert_array_equal(samples_to_array(got.msgs[0])[:, 0], reference(SIMILAR)[1])
     assert ref.sent == 1
