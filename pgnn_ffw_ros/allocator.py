@@ -32,8 +32,8 @@ def reuse_freed_memory() -> bool:
     JointTrajectory encoder's time.  Training is the same: one J_P training on
     the paper's dataset took 50,000 page faults in 400 L-BFGS iterations, and
     7 with this; at 1e6 samples, whose activations (40 MB each) pass any
-    threshold, 15 iterations took 1.24–1.27 M faults and 5.6–6.1 s of system
-    time, against 0.1 M and 0.8 s.  So no block is mapped on its own: kept on
+    threshold, 15 iterations took 1.15–1.27 M faults and 5.6–6.1 s of system
+    time, against 0.10–0.18 M and 0.75–0.88 s.  So no block is mapped on its own: kept on
     the heap, the same memory serves the next message or step.  The resident
     set then stays at its high water mark, which a node serving references of
     a bounded size reaches after the first ones; beyond 256 MB, freed memory at
@@ -41,14 +41,11 @@ def reuse_freed_memory() -> bool:
     library is not glibc, or where a ``MALLOC_*`` variable or ``GLIBC_TUNABLES``
     already says how to allocate.  Returns whether it applied.
     """
-    if not sys.platform.startswith("linux") or "GLIBC_TUNABLES" in os.environ or any(
-            name.startswith("MALLOC_") for name in os.environ):
+    if "GLIBC_TUNABLES" in os.environ or any(name.startswith("MALLOC_") for name in os.environ):
         return False
-    try:
-        mallopt = ctypes.CDLL(None).mallopt
-    except (OSError, AttributeError):  # not glibc (musl has no mallopt)
-        return False
-    return bool(mallopt(_M_MMAP_MAX, 0)) and bool(mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD_BYTES))
+    mallopt = _glibc("mallopt")
+    return mallopt is not None and bool(mallopt(_M_MMAP_MAX, 0)) and bool(
+        mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD_BYTES))
 
 
 def release_freed_memory() -> bool:
@@ -60,10 +57,15 @@ def release_freed_memory() -> bool:
     ends, not per message.  Returns whether memory was released; ``False``
     where the C library is not glibc.
     """
+    malloc_trim = _glibc("malloc_trim")
+    return malloc_trim is not None and bool(malloc_trim(0))
+
+
+def _glibc(name: str):
+    """The function ``name`` of glibc in this process, or ``None`` where the C library is another (musl has neither)."""
     if not sys.platform.startswith("linux"):
-        return False
+        return None
     try:
-        malloc_trim = ctypes.CDLL(None).malloc_trim
+        return getattr(ctypes.CDLL(None), name)
     except (OSError, AttributeError):
-        return False
-    return bool(malloc_trim(0))
+        return None
