@@ -10,7 +10,8 @@ floats, a safeguarded Newton step) inside :meth:`StribeckPlant.simulate` and
 The baseline, in the same run, is the same algorithm written plainly: numpy
 scalar arithmetic (``np.tanh``, ``np.exp`` on ``float64``), indexing the
 arrays sample by sample.  Both run on the same 10 s references at 1 kHz and
-must give the same output.
+must give the same output.  Each runs 5 times, taking turns with the others,
+and its fastest run counts.
 """
 
 from __future__ import annotations
@@ -73,13 +74,19 @@ def plain_closed_loop(plant, r, rd, ff, fs: float, kp: float, kd: float, resolut
     return out
 
 
-def _rate(fn, n: int, repeat: int) -> tuple[float, object]:
-    best, out = np.inf, None
+def _rates(functions: dict, n: int, repeat: int) -> dict:
+    """Samples/s (the best of ``repeat`` runs) and the output of each function; they take turns.
+
+    In turns, the package and its baseline see the same stretch of a noisy
+    machine, so that a slow second hits both rather than one.
+    """
+    best, out = {k: np.inf for k in functions}, {}
     for _ in range(repeat):
-        t = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t)
-    return n / best, out
+        for name, fn in functions.items():
+            t = time.perf_counter()
+            out[name] = fn()
+            best[name] = min(best[name], time.perf_counter() - t)
+    return {k: (n / best[k], out[k]) for k in functions}
 
 
 def main(argv=None) -> list[Target]:
@@ -96,15 +103,16 @@ def main(argv=None) -> list[Target]:
     force = plant.inverse(r, fs)
     gains = pd_gains(plant.mass, 20.0)
     resolution = 1e-6
-    repeat = 1 if args.smoke else 3
-
-    open_rate, y_open = _rate(lambda: plant.simulate(force, fs), n, repeat)
-    plain_open_rate, y_plain = _rate(lambda: plain_open_loop(plant, force, fs), n, repeat)
+    repeat = 1 if args.smoke else 5
     loop = lambda: simulate_loop(plant, r, d[1], force, fs, gains=FeedbackGains(kp=gains.kp, kd=gains.kd),  # noqa
                                  measurement=MeasurementModel(encoder_resolution=resolution)).y
-    closed_rate, y_closed = _rate(loop, n, repeat)
-    plain_closed_rate, y_plain_closed = _rate(
-        lambda: plain_closed_loop(plant, r, d[1], force, fs, gains.kp, gains.kd, resolution), n, repeat)
+    runs = _rates({"open": lambda: plant.simulate(force, fs),
+                   "plain open": lambda: plain_open_loop(plant, force, fs),
+                   "closed": loop,
+                   "plain closed": lambda: plain_closed_loop(plant, r, d[1], force, fs, gains.kp, gains.kd,
+                                                             resolution)}, n, repeat)
+    (open_rate, y_open), (plain_open_rate, y_plain) = runs["open"], runs["plain open"]
+    (closed_rate, y_closed), (plain_closed_rate, y_plain_closed) = runs["closed"], runs["plain closed"]
     agree_open = float(np.max(np.abs(y_open - y_plain)))
     agree_closed = float(np.max(np.abs(y_closed - y_plain_closed)))
     rows = [["open loop", f"{plain_open_rate:,.0f}", f"{open_rate:,.0f}", f"{open_rate / plain_open_rate:.1f}×",
