@@ -20,7 +20,8 @@ trainer_node and ``pgnn-ffw`` do (:func:`~pgnn_ffw_ros.allocator.reuse_freed_mem
   minimum of the network, and which of the two has the lower loss.
 * **λ auto**: ``train`` with ``lam auto`` (K-fold over trajectories, the λ
   grid warm-started, folds in a pool of 2 one-thread workers) against one
-  default J_P training, on the paper dataset.
+  default J_P training on the paper dataset, the mean of one just before and
+  one just after.
 * **Scale**: 100 trajectories of 1e4 samples, trained with the defaults
   (``train``, including the projection recommendation), in a subprocess; and
   the peak RSS of three subprocesses, one after another on the first core while the scale run
@@ -210,22 +211,35 @@ def _quality(dataset, seeds: int, smoke: bool) -> tuple[list, list[Target]]:
 
 
 def _lam_auto(dataset, smoke: bool) -> Target:
+    """``lam auto`` against one default training, measured just before it and again just after.
+
+    The baseline is the mean of the two, so that a phase of the machine that
+    slows the minute of the sweep slows its baseline too.
+    """
     from concurrent.futures import ProcessPoolExecutor
 
     from pgnn_ffw_ros.core.training import TrainingOptions, train, train_once
     from pgnn_ffw_ros.study.runner import one_thread
 
     options = TrainingOptions(lbfgs_iterations=20) if smoke else TrainingOptions()
-    single = train_once(dataset, options=options).metadata["training"]["seconds"]
+
+    def single() -> float:
+        return train_once(dataset, options=options).metadata["training"]["seconds"]
+
+    before = single()
     with ProcessPoolExecutor(max_workers=2, initializer=one_thread) as pool:
         t = time.perf_counter()
         model = train(dataset, options=options.replace(lam="auto"), map=pool.map)
         auto = time.perf_counter() - t
+    after = single()
+    baseline = (before + after) / 2
     sweep = model.metadata["selection"]["lam"]
-    print(f"\nlam auto: {auto:.1f} s (one training {single:.1f} s), chose λ = {sweep['chosen']:g} "
-          f"from {len(sweep['grid'])} values on {sweep['folds']} folds (the one-standard-error rule)")
-    return Target("lam auto within 10× one training (2 workers)", f"{auto:.1f} s vs {single:.1f} s "
-                  f"({auto / single:.1f}×)", auto <= 10 * single)
+    print(f"\nlam auto: {auto:.1f} s (one training {before:.1f} s before it, {after:.1f} s after), chose "
+          f"λ = {sweep['chosen']:g} from {len(sweep['grid'])} values on {sweep['folds']} folds (the one-standard-error "
+          "rule)")
+    return Target("lam auto within 10× one training (2 workers)", f"{auto:.1f} s vs {baseline:.1f} s "
+                  f"({auto / baseline:.1f}×; one training {before:.1f} s before, {after:.1f} s after)",
+                  auto <= 10 * baseline)
 
 
 def main(argv=None) -> list[Target]:
