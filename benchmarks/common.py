@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["Target", "table", "percentiles", "rss_mb", "peak_rss_mb", "status_bytes",
-           "reset_peak_rss", "MEASURED_MALLOC_ENV", "timed", "parser", "private_domain", "emit"]
+           "reset_peak_rss", "MEASURED_MALLOC_ENV", "timed", "parser", "private_domain", "emit", "machine_speed"]
 
 
 @dataclass
@@ -33,6 +33,25 @@ def table(headers, rows) -> str:
     lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
     lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
     return "\n".join(lines)
+
+
+#: The fixed pure-Python workload of :func:`machine_speed`: this many additions.
+SPEED_LOOP_ADDITIONS = 2_000_000
+
+
+def machine_speed(repeat: int = 3) -> float:
+    """Milliseconds (the best of ``repeat``) of :data:`SPEED_LOOP_ADDITIONS` additions in a Python loop.
+
+    A figure of the machine alone, no package code: a virtual machine's speed
+    comes and goes in phases, and this tells a reader which phase a run met.
+    """
+    best = float("inf")
+    for _ in range(repeat):
+        t, total = time.perf_counter(), 0
+        for i in range(SPEED_LOOP_ADDITIONS):
+            total += i
+        best = min(best, time.perf_counter() - t)
+    return best * 1e3
 
 
 def percentiles(samples) -> dict:

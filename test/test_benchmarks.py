@@ -8,6 +8,7 @@ measurements, reported by run_all, never timed unit tests.  bench_demo's smoke
 is in test_demo.py, on the suite's own demo run.
 """
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -31,6 +32,8 @@ def test_every_benchmark_runs_at_its_smallest_size(tmp_path):
     for name in SMOKED:
         assert f"## bench_{name}" in text and f"| bench_{name} " in summary, name
     assert "did not finish" not in summary and "0 benchmark(s) failed" in summary
+    speed = re.search(r"additions in a Python loop took (\d+) ms at the start and (\d+) ms at the end", summary)
+    assert speed and all(int(ms) > 0 for ms in speed.groups()), summary[-500:]
 
 
 def test_run_all_lists_every_benchmark():
