@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["Target", "table", "percentiles", "rss_mb", "peak_rss_mb", "status_bytes",
-           "reset_peak_rss", "MEASURED_MALLOC_ENV", "timed", "parser", "private_domain", "emit", "machine_speed"]
+           "reset_peak_rss", "MEASURED_MALLOC_ENV", "timed", "parser", "private_domain", "emit", "machine_speed",
+           "SPEED_LOOP_ADDITIONS"]
 
 
 @dataclass
