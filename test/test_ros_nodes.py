@@ -551,7 +551,9 @@ def test_an_overridden_depth_is_checked_before_the_middleware_sees_it():
         return check_overridden_qos(QoSProfile(history=history, depth=depth)).successful
 
     assert ok(HistoryPolicy.KEEP_LAST, 1) and ok(HistoryPolicy.KEEP_ALL, 0)
-    assert not ok(HistoryPolicy.KEEP_LAST, 0) and not ok(HistoryPolicy.KEEP_ALL, -1)
+    with pytest.warns(UserWarning, match="zero depth"):  # rclpy's own warning on building such a profile
+        assert not ok(HistoryPolicy.KEEP_LAST, 0)
+    assert not ok(HistoryPolicy.KEEP_ALL, -1)
     reason = check_overridden_qos(QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=-1)).reason
     assert "depth must be >= 1" in reason and "-1" in reason
 
