@@ -140,8 +140,9 @@ def test_the_papers_procedure_is_still_available(small_dataset):
 def test_a_non_finite_loss_fails_the_training(small_dataset):
     with pytest.raises(TrainingError, match="not finite"):
         train(small_dataset, options=TrainingOptions(lam=1e308, lbfgs_iterations=3))
-    huge = Dataset([Trajectory(t.trajectory_id, t.t, t.r, t.f * 1e308) for t in small_dataset.trajectories],
-                   small_dataset.sample_rate, source="mem")
+    with np.errstate(over="ignore"):  # the infinite forces are the point
+        huge = Dataset([Trajectory(t.trajectory_id, t.t, t.r, t.f * 1e308) for t in small_dataset.trajectories],
+                       small_dataset.sample_rate, source="mem")
     with pytest.raises(DatasetError, match=r"trajectory '0': f: sample \d+ is (inf|-inf|.*overflow)"):
         train(huge, options=TrainingOptions(lbfgs_iterations=3))
 
