@@ -174,6 +174,9 @@ def test_a_paused_reader_holds_the_plant_back_and_no_joint_state_is_lost():
         reader = subprocess.Popen([sys.executable, "-c", PAUSED_READER, f"{ros.namespace}/joint_states",
                                    str(r.size)], stdout=subprocess.PIPE, text=True)
         assert reader.stdout.readline().strip() == "ready"
+        # Matching is not symmetric: the reader lists the plant's writer, and the writer must list the
+        # reader too before it stops, or the writer would not hold samples for it.
+        ros.wait_for_subscribers(plant._pub_states, 1, timeout=60.0)
         reader.send_signal(signal.SIGSTOP)
         pub = ros.node("client").create_publisher(JointTrajectory, "feedforward", 10)
         ros.wait_for_subscribers(pub, 1)
