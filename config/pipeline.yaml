@@ -76,6 +76,7 @@ trainer_node:
     network_inputs: ""              # "": every derivative the basis uses (README: defaults)
     seed: 0
     lbfgs_iterations: 400
+    starts: "auto"                  # initial networks tried (auto: 2 with a region, 1 without)
     variable_projection: true
     polish_iterations: 0
     adam_lr: 0.01

@@ -59,6 +59,8 @@ def test_region_auto_with_nothing_to_bound_trains_without_the_penalty_and_says_s
     record = model.metadata["selection"]["region"]
     assert record["chosen"] == [] and "without the outside-region penalty" in record["note"]
     assert "region" not in model.metadata["training"] and model.metadata["options"]["region"] is None
+    # Exact to round-off with and without the network: nothing to warn of.
+    assert not any("network does not lower" in w for w in model.metadata.get("warnings", []))
     write_dataset(linear, tmp_path / "linear.csv")
     assert main(["train", "--dataset", str(tmp_path / "linear.csv"), "--out", str(tmp_path / "m.safetensors"),
                  "--region", "auto", "--lbfgs-iterations", "20"]) == 0
@@ -144,6 +146,11 @@ def test_lam_auto_recommends_projection_by_the_same_rule_as_validation_folds(fol
     ({"error_unprojected": 0.2, "error_projected": 0.1, "error_model_only": 0.15}, False, True),  # as inference runs
     ({"error_unprojected": 0.15, "error_projected": 0.3, "error_model_only": 0.15}, False, True),  # equal: no gain
     ({"error_unprojected": 0.2, "error_projected": 0.3}, False, False),  # no model-only figure: nothing to say
+    # A linear plant: both exact to round-off (as measured on one, 7.2e-16 against 4.7e-16), so no warning ...
+    ({"error_unprojected": 7.2e-16, "error_projected": 6.9e-16, "error_model_only": 4.7e-16}, False, False),
+    ({"error_unprojected": 0.9e-6, "error_projected": 0.9e-6, "error_model_only": 1e-9}, False, False),
+    # ... but a network that adds more than round-off to an exact model is warned of.
+    ({"error_unprojected": 2e-6, "error_projected": 2e-6, "error_model_only": 1e-15}, False, True),
 ])
 def test_the_network_is_warned_of_where_it_does_not_beat_the_model_alone_held_out(record, projected, warns):
     warning = network_gain_warning({**record, "folds": 2}, projected=projected)

@@ -12,6 +12,7 @@ from pgnn_ffw_ros.core.errors import DatasetError, TrainingConfigError, Training
 from pgnn_ffw_ros.core.plant import StribeckPlant
 from pgnn_ffw_ros.core.region import RegionSpec, sample_outside
 from pgnn_ffw_ros.core.references import back_and_forth
+from pgnn_ffw_ros.core.training_options import START_SCREEN_ITERATIONS
 from pgnn_ffw_ros.core.training import (RESIDUAL_RMS, TrainingOptions, _NormalEquations, least_squares_theta,
                                         solve_theta_and_output_layer, stack_dataset, target_scale, train, train_once)
 
@@ -283,3 +284,96 @@ def test_the_target_scale_is_the_power_of_two_that_brings_the_residual_nearest_i
         assert target_scale(f, e * 1.4) == 2.0 ** k and target_scale(f, e * 1.42) == 2.0 ** (k + 1)  # √2 ≈ 1.414
     rms_f = np.sqrt(np.mean(f ** 2))  # a linear plant: the residual is round-off, scaled no further than its floor
     assert target_scale(f, np.zeros_like(f)) == 2.0 ** round(np.log2(1e-6 * rms_f / RESIDUAL_RMS))
+
+
+@pytest.mark.parametrize("variable_projection", [True, False])
+def test_an_lbfgs_run_in_two_legs_is_the_run_in_one_to_the_bit(small_dataset, variable_projection):
+    """What lets the best of several starts go on as if it had never stopped."""
+    from pgnn_ffw_ros.core import training
+
+    options = TrainingOptions(variable_projection=variable_projection, lbfgs_iterations=90)
+    data = stack_dataset(small_dataset, options.basis_spec, options.input_names)
+    theta_ls = least_squares_theta(data)
+    runs = []
+    for legs in ((90,), (20, 90)):
+        problem = training._initial_parameters(cost_spec("p"), options, data, theta_ls)
+        training._prepare_projection(problem)
+        run = training._LBFGSRun(problem, 90)
+        for leg in legs:
+            run.advance(leg)
+        runs.append((run.done, problem.snapshot(), problem.value()))
+    (done_one, state_one, loss_one), (done_two, state_two, loss_two) = runs
+    assert done_one == done_two == 90 and loss_one == loss_two
+    assert all(torch.equal(a, b) for a, b in zip(state_one, state_two))
+
+
+def test_starts_auto_tries_two_networks_with_a_region_and_one_without():
+    assert TrainingOptions().resolved_starts == 1
+    assert TrainingOptions(region="dr=-0.6:0.6").resolved_starts == 2
+    assert TrainingOptions(starts=3).resolved_starts == 3 and TrainingOptions(starts="3").resolved_starts == 3
+    for bad in (0, 17, "two", 1.5):
+        with pytest.raises(TrainingConfigError, match="starts"):
+            TrainingOptions(starts=bad)
+
+
+def test_the_start_of_lowest_loss_goes_on_and_the_first_start_is_the_one_start_training(small_dataset):
+    quick = dict(lbfgs_iterations=80, validation_folds=0, seed=4)  # here: start 0 of 2, start 2 of 3
+    one = train(small_dataset, options=TrainingOptions(starts=1, **quick))
+    for starts in (2, 3):
+        model = train(small_dataset, options=TrainingOptions(starts=starts, **quick))
+        st = model.metadata["training"]
+        losses = st["start_losses"]
+        assert st["starts"] == starts and len(losses) == starts and st["start_chosen"] == int(np.argmin(losses))
+        assert START_SCREEN_ITERATIONS < st["lbfgs_iterations"] <= 80 and "starts" not in one.metadata["training"]
+        if st["start_chosen"] == 0:  # the first start is the seed's own network, run on as one run
+            np.testing.assert_array_equal(model.theta, one.theta)
+        else:  # another start: another network
+            assert not np.array_equal(model.theta, one.theta)
+    # Three starts include the two of two: the chosen screened loss cannot rise.
+    assert min(train(small_dataset, options=TrainingOptions(starts=3, **quick)).metadata["training"]["start_losses"]) \
+        <= min(train(small_dataset, options=TrainingOptions(starts=2, **quick)).metadata["training"]["start_losses"])
+
+
+def test_the_stop_reason_of_an_lbfgs_only_training_is_lbfgs_s(small_dataset):
+    """All iterations done, or fewer: torch's L-BFGS also ends on its evaluation budget (5/4 per iteration)."""
+    done = {}
+    for iterations in (1, 2, 15):
+        st = train(small_dataset, options=TrainingOptions(lbfgs_iterations=iterations, validation_folds=0)
+                   ).metadata["training"]
+        done[iterations] = st["lbfgs_iterations"]
+        assert st["stop_reason"] == ("lbfgs_iterations" if done[iterations] == iterations else "lbfgs_ended_early")
+    # Two iterations have a budget of 2 evaluations: the start's and the first line search's.
+    assert done[1] == 1 and done[2] == 1
+    st = train(small_dataset, options=TrainingOptions(lbfgs_iterations=5, max_iterations=3, validation_folds=0)
+               ).metadata["training"]
+    assert st["stop_reason"] == "max_iterations" and st["adam_iterations"] == 3
+
+
+def test_the_singular_normal_equations_do_not_depend_on_where_their_inputs_lie(small_dataset):
+    """Two equal hidden units make the system singular (its Cholesky fails): the answer must not move with
+    the addresses of the inputs, or a training would depend on the heap it ran on (torch's gelsy did)."""
+    options = TrainingOptions()
+    data = stack_dataset(small_dataset, options.basis_spec, options.input_names)
+    equations = _NormalEquations(cost_spec("p"), options, data)
+    rng = np.random.default_rng(0)
+    h = torch.from_numpy(np.tanh(rng.normal(size=(5, data.n_samples))))
+    h[4] = h[3]
+    theta = torch.zeros(3, dtype=torch.float64)
+    expected = equations.solve(h, None, theta)
+    for offset in (2, 4, 6):  # 16, 32 and 48 bytes: allocators give 16-byte alignment at least
+        moved = torch.empty(h.numel() + 8, dtype=h.dtype)[offset:offset + h.numel()].view(h.shape)
+        moved.copy_(h)
+        got = equations.solve(moved, None, theta)
+        assert torch.equal(got[0], expected[0]) and torch.equal(got[1], expected[1])
+
+
+def test_a_training_is_the_same_on_another_heap(small_dataset):
+    """Reproducible from its seed within one process, whatever was allocated before it (here seed 4 of
+    80 iterations met a singular system on the Zen 3 EPYC, and came out otherwise before the fix)."""
+    options = TrainingOptions(lbfgs_iterations=80, validation_folds=0, seed=4)
+    first = train(small_dataset, options=options)
+    litter = [np.empty(int(n)) for n in np.random.default_rng(1).integers(1, 50_000, 50)]
+    litter += [torch.empty(int(n), dtype=torch.float64) for n in np.random.default_rng(2).integers(1, 5_000, 50)]
+    again = train(small_dataset, options=options)
+    np.testing.assert_array_equal(again.theta, first.theta)
+    assert len(litter) == 100

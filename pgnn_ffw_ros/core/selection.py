@@ -48,6 +48,7 @@ from .data import Dataset
 from .errors import TrainingConfigError
 from .options import AUTO
 from .region import RegionSpec
+from .signals import ROUNDOFF_SHARE
 from .training_options import TrainingOptions
 
 __all__ = ["LAMBDA_GRID", "REGION_SCORE_THRESHOLD", "REGION_NOISE_FLOOR", "trajectory_folds", "validation_error",
@@ -59,7 +60,7 @@ LAMBDA_GRID = (1e2, 1e1, 1.0, 1e-1, 1e-2, 1e-3, 1e-4)
 #: A coordinate is bounded when its score reaches this fraction of the largest.
 REGION_SCORE_THRESHOLD = 0.05
 #: Below this fraction of std(f̂), the network's largest score is round-off: nothing to bound.
-REGION_NOISE_FLOOR = 1e-6
+REGION_NOISE_FLOOR = ROUNDOFF_SHARE
 #: Iterations of each warm-started λ after the first, as a fraction of ``lbfgs_iterations``.
 _WARM_FRACTION = 1 / 3
 
@@ -228,13 +229,15 @@ def network_gain_warning(projection: dict, *, projected: bool) -> str | None:
     """A warning when the network, run as inference will run it, does not beat the model alone on held-out data.
 
     ``projection`` is the record of :func:`projection_from_fold_errors`; the
-    comparison is of the mean held-out errors over the same folds.
+    comparison is of the mean held-out errors over the same folds.  Relative
+    errors at round-off (:data:`~pgnn_ffw_ros.core.signals.ROUNDOFF_SHARE`: a
+    linear plant, fitted exactly either way) say nothing, whichever is larger.
     """
     baseline = projection.get("error_model_only")
     if baseline is None:
         return None
     with_network = projection["error_projected" if projected else "error_unprojected"]
-    if with_network < baseline:
+    if with_network < baseline or with_network <= ROUNDOFF_SHARE:
         return None
     how = "projected" if projected else "not projected"
     return (f"the network does not lower the error on held-out trajectories: {with_network:.3g} with it ({how}) "

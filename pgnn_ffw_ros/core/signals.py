@@ -38,6 +38,7 @@ __all__ = [
     "moving_start",
     "DERIVATIVE_NAMES",
     "derivative_order",
+    "ROUNDOFF_SHARE",
 ]
 
 #: Every basis function the physics model understands, with the highest
@@ -124,6 +125,9 @@ def discrete_derivatives(signal, sample_rate: float, order: int) -> np.ndarray:
 START_SPIKE_FACTOR = 2.0
 #: Training data: the share of a derivative's energy in that start above which θ is at stake.
 START_SHARE_WARNING = 0.05
+#: A force error, residual or network output whose RMS is below this share of the measured force's RMS is
+#: round-off (a linear plant fitted exactly): nothing is read into it.
+ROUNDOFF_SHARE = 1e-6
 
 
 def moving_start(derivatives: np.ndarray, *, name: str = "the reference", min_share: float = 0.0) -> str | None:

@@ -10,7 +10,8 @@ float64.  :func:`train` runs it as phases:
    state is not touched);
 2. **objective**: the cost of :data:`~pgnn_ffw_ros.core.costs.COSTS`, plus the
    outside-region penalty when a region is given;
-3. **L-BFGS**, ``lbfgs_iterations``;
+3. **L-BFGS**, ``lbfgs_iterations``, from the best of ``starts`` initial
+   networks after their first iterations (an addition);
 4. **Adam**, until the relative improvement of the best loss over the last
    ``window`` iterations falls below ``tolerance``, or ``max_iterations``;
 5. **polish**: ``polish_iterations`` more of L-BFGS (an addition);
@@ -48,8 +49,8 @@ from .options import AUTO
 from .model import Approximator, FeedforwardFilter, network_inputs
 from .projection import ModelSpaceProjector
 from .region import RegionSpec, sample_outside
-from .signals import DERIVATIVE_NAMES, START_SHARE_WARNING, Basis, discrete_derivatives, moving_start
-from .training_options import THETA_INITS, TrainingOptions
+from .signals import DERIVATIVE_NAMES, ROUNDOFF_SHARE, START_SHARE_WARNING, Basis, discrete_derivatives, moving_start
+from .training_options import MAX_SEED, START_SCREEN_ITERATIONS, THETA_INITS, TrainingOptions
 
 __all__ = ["TrainingOptions", "THETA_INITS", "train", "train_once", "stack_dataset", "least_squares_theta",
            "solve_theta_and_output_layer", "target_scale"]
@@ -235,8 +236,10 @@ class _NormalEquations:
         scale = torch.sqrt(torch.clamp(torch.diagonal(A), min=1e-300))
         As = A / scale[:, None] / scale[None, :]
         L, info = torch.linalg.cholesky_ex(As)
+        # Not torch's default driver for the singular case, gelsy: its result moved with the addresses of
+        # its inputs (60 of 60 random singular systems), so a training depended on the heap it ran on.
         x = torch.cholesky_solve((b / scale).unsqueeze(1), L).squeeze(1) if int(info) == 0 else \
-            torch.linalg.lstsq(As, (b / scale).unsqueeze(1)).solution.squeeze(1)
+            torch.linalg.lstsq(As, (b / scale).unsqueeze(1), driver="gelsd").solution.squeeze(1)
         x = x / scale
         n_theta = data.M.shape[1] if self.solve_theta else 0
         return (x[:n_theta] if self.solve_theta else theta), x[n_theta:]
@@ -316,15 +319,15 @@ class _Problem:
 #: scales ``f̂`` by the power of two that brings it nearest this, within a factor √2.  The problems on which the
 #: optimiser's defaults were chosen (the paper's dataset and the study's, 0.14–0.27 N) train in their own units.
 RESIDUAL_RMS = 0.2
-#: A residual below this share of ``f̂``'s RMS is round-off (a linear plant): it is not scaled up further,
-#: and nothing is read into it (:func:`roundoff_rms`).
-_RESIDUAL_FLOOR = 1e-6
 
 
 def roundoff_rms(target) -> float:
-    """The RMS below which a residual of ``target`` (``f̂``) is round-off, not something the model missed."""
+    """The RMS below which a residual of ``target`` (``f̂``) is round-off, not something the model missed.
+
+    A round-off residual (a linear plant) is not scaled up further, and nothing is read into it.
+    """
     f = np.asarray(target, dtype=np.float64)
-    return _RESIDUAL_FLOOR * float(np.sqrt(np.mean(np.square(f))))
+    return ROUNDOFF_SHARE * float(np.sqrt(np.mean(np.square(f))))
 
 
 def target_scale(target, residual) -> float:
@@ -348,14 +351,22 @@ def target_scale(target, residual) -> float:
     return math.ldexp(1.0, round(math.log2(rms / RESIDUAL_RMS))) if rms > 0 and math.isfinite(rms) else 1.0
 
 
+def start_seed(seed: int, start: int) -> int:
+    """The seed of start ``start`` of ``starts``: the seed itself for the first, one derived from both after."""
+    if start == 0:
+        return seed
+    return int(np.random.SeedSequence([seed, start]).generate_state(1, np.uint64)[0]) & MAX_SEED
+
+
 def _initial_parameters(spec: CostSpec, options: TrainingOptions, data: StackedData, theta_ls: np.ndarray,
-                        warm_start: FeedforwardFilter | None = None, *, scale: float = 1.0) -> _Problem:
+                        warm_start: FeedforwardFilter | None = None, *, scale: float = 1.0, start: int = 0) -> _Problem:
     """Phase 1: θ as the cost and options say, the network from the seed (or ``warm_start``), the virtual samples.
 
     ``data``, ``theta_ls`` and ``options.fixed_theta`` are in units of ``scale`` (:func:`target_scale`);
-    ``warm_start``, a trained filter, is in the data's own units.
+    ``warm_start``, a trained filter, is in the data's own units.  Start ``start`` draws the network from
+    :func:`start_seed`; the virtual samples are the seed's own for every start (one cost for all).
     """
-    generator = torch.Generator().manual_seed(options.seed)
+    generator = torch.Generator().manual_seed(start_seed(options.seed, start))
     names = options.input_names
     network = Approximator(len(names), options.hidden, options.activation, input_names=names, generator=generator)
     network.fit_normalisation(data.inputs.numpy())
@@ -385,36 +396,105 @@ def _initial_parameters(spec: CostSpec, options: TrainingOptions, data: StackedD
     return problem
 
 
-def _lbfgs(problem: _Problem, iterations: int, phase: str, report) -> int:
-    """Phases 3 and 5: L-BFGS with a strong-Wolfe line search; returns the iterations done.
+class _LBFGSRun:
+    """L-BFGS with a strong-Wolfe line search over ``iterations``, run in one or more legs (phases 3 and 5).
 
     With ``variable_projection`` it moves only the hidden layers, θ and the
     output layer being solved exactly at every evaluation
-    (:meth:`_Problem.projected_objective`); otherwise every parameter.
+    (:meth:`_Problem.projected_objective`); otherwise every parameter.  The
+    legs give the iterates of one uninterrupted run: torch's L-BFGS keeps its
+    curvature pairs between calls, and each leg gets what is left of the
+    whole run's evaluation budget (torch's default, 5/4 of ``iterations``).
     """
+
+    def __init__(self, problem: _Problem, iterations: int):
+        self.problem, self.iterations = problem, iterations
+        self.projected = problem.options.variable_projection
+        self.params = problem.hidden_parameters if self.projected else problem.trainable
+        self.objective = problem.projected_objective if self.projected else problem.objective
+        self.budget = iterations * 5 // 4
+        self.optimizer = torch.optim.LBFGS(self.params, max_iter=iterations, history_size=50,
+                                           line_search_fn="strong_wolfe", tolerance_grad=0.0, tolerance_change=0.0)
+
+    @property
+    def done(self) -> int:
+        """Iterations done so far."""
+        return int(self.optimizer.state[self.params[0]].get("n_iter", 0))
+
+    @property
+    def evaluations(self) -> int:
+        """Evaluations of the objective so far."""
+        return int(self.optimizer.state[self.params[0]].get("func_evals", 0))
+
+    def advance(self, iterations: int) -> int:
+        """Up to ``iterations`` more iterations; returns the iterations done so far."""
+        iterations = min(iterations, self.iterations - self.done)
+        if iterations <= 0 or self.evaluations >= self.budget:
+            return self.done
+        group = self.optimizer.param_groups[0]
+        # A leg's own first evaluation repeats the last one of the leg before it, so it is not charged.
+        group["max_iter"], group["max_eval"] = iterations, self.budget - max(self.evaluations - 1, 0)
+        optimizer, objective = self.optimizer, self.objective
+
+        def closure():
+            optimizer.zero_grad()
+            loss = objective()
+            loss.backward()
+            return loss
+
+        optimizer.step(closure)
+        if self.projected:
+            with torch.no_grad():
+                objective()  # θ and W_L at the optimum of the final hidden layers, not of the last line-search trial
+        return self.done
+
+
+def _lbfgs(problem: _Problem, iterations: int, phase: str, report) -> int:
+    """``iterations`` of L-BFGS in one leg (:class:`_LBFGSRun`); returns the iterations done."""
     if iterations <= 0:
         return 0
-    projected = problem.options.variable_projection
-    if projected and problem.normal_equations is None:
-        problem.normal_equations = _NormalEquations(problem.spec, problem.options, problem.data)
-    params = problem.hidden_parameters if projected else problem.trainable
-    objective = problem.projected_objective if projected else problem.objective
-    opt = torch.optim.LBFGS(params, max_iter=iterations, history_size=50,
-                            line_search_fn="strong_wolfe", tolerance_grad=0.0, tolerance_change=0.0)
-
-    def closure():
-        opt.zero_grad()
-        loss = objective()
-        loss.backward()
-        return loss
-
-    opt.step(closure)
-    if projected:
-        with torch.no_grad():
-            objective()  # θ and W_L at the optimum of the final hidden layers, not of the last line-search trial
-    done = int(opt.state[params[0]].get("n_iter", iterations))
+    _prepare_projection(problem)
+    done = _LBFGSRun(problem, iterations).advance(iterations)
     report(phase, done, problem.value())
     return done
+
+
+def _prepare_projection(problem: _Problem, normal_equations: "_NormalEquations | None" = None) -> None:
+    if problem.options.variable_projection and problem.normal_equations is None:
+        problem.normal_equations = normal_equations or _NormalEquations(problem.spec, problem.options, problem.data)
+
+
+def _lbfgs_from_best_start(spec: CostSpec, options: TrainingOptions, data: StackedData, theta_ls: np.ndarray,
+                           warm_start: FeedforwardFilter | None, scale: float, report) -> tuple[_Problem, int]:
+    """Phases 1 and 3 from the best of ``starts`` initial networks; returns the problem and its L-BFGS iterations.
+
+    Each start runs :data:`~pgnn_ffw_ros.core.training_options.START_SCREEN_ITERATIONS`
+    iterations; the start of lowest loss (the first among equals) then goes on
+    in its own L-BFGS run to ``lbfgs_iterations``.
+    """
+    starts = 1 if warm_start is not None else options.resolved_starts
+    iterations = options.lbfgs_iterations
+    if starts == 1 or iterations <= START_SCREEN_ITERATIONS:
+        problem = _initial_parameters(spec, options, data, theta_ls, warm_start, scale=scale)
+        return problem, _lbfgs(problem, iterations, "lbfgs", report)
+    runs, losses, normal_equations = [], [], None
+    for start in range(starts):
+        problem = _initial_parameters(spec, options, data, theta_ls, scale=scale, start=start)
+        _prepare_projection(problem, normal_equations)
+        normal_equations = problem.normal_equations  # the same data and cost for every start
+        run = _LBFGSRun(problem, iterations)
+        report("start", run.advance(START_SCREEN_ITERATIONS), problem.value())
+        value = problem.value()
+        runs.append(run)
+        losses.append(value if math.isfinite(value) else math.inf)
+    best = int(np.argmin(losses))
+    run = runs[best]
+    del runs  # the other starts' networks and curvature pairs
+    problem = run.problem
+    problem.stats.update(starts=starts, start_losses=[loss * scale ** 2 for loss in losses], start_chosen=best)
+    done = run.advance(iterations)
+    report("lbfgs", done, problem.value())
+    return problem, done
 
 
 def _adam(problem: _Problem, report) -> tuple[int, float, str]:
@@ -475,9 +555,10 @@ def _train_network(spec: CostSpec, options: TrainingOptions, data: StackedData, 
         unscaled_report(phase, it, loss * sigma ** 2)
 
     data = replace(data, target=data.target / sigma)
-    problem = _initial_parameters(spec, options, data, theta_ls / sigma, warm_start, scale=sigma)
-    lbfgs_done = _lbfgs(problem, options.lbfgs_iterations, "lbfgs", report)
+    problem, lbfgs_done = _lbfgs_from_best_start(spec, options, data, theta_ls / sigma, warm_start, sigma, report)
     adam_done, best_loss, stop_reason = _adam(problem, report)
+    if options.max_iterations == 0:  # no Adam phase: the reason is L-BFGS's
+        stop_reason = "lbfgs_iterations" if lbfgs_done >= options.lbfgs_iterations else "lbfgs_ended_early"
     best_state = problem.snapshot()
     # Adam settles to within its step size of the optimum; a short
     # quasi-Newton polish removes most of that noise floor.

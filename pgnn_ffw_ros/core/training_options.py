@@ -13,12 +13,18 @@ from .options import AUTO, option, validate_fields
 from .region import RegionSpec
 from .signals import BASIS_NAMES, DEFAULT_BASIS, DERIVATIVE_NAMES, Basis, derivative_order
 
-__all__ = ["TrainingOptions", "THETA_INITS", "MAX_SEED"]
+__all__ = ["TrainingOptions", "THETA_INITS", "MAX_SEED", "START_SCREEN_ITERATIONS", "MAX_STARTS"]
 
 #: Starts of θ for the costs ``ls`` and ``p``, see :class:`TrainingOptions`.
 THETA_INITS = ("least_squares", "zero")
 #: Seeds are non-negative 63-bit integers (numpy's and torch's generators both take them).
 MAX_SEED = 2**63 - 1
+#: L-BFGS iterations each of ``starts`` initial networks runs before the one of lowest loss goes on.  On the
+#: data mostly inside X with the outside-region penalty, the one seed of 8 that ended in a local minimum (at
+#: 59 times the others' loss, however long it ran) was at 6 times their largest loss after 50 iterations.
+START_SCREEN_ITERATIONS = 50
+#: At most this many ``starts``.
+MAX_STARTS = 16
 
 
 @dataclass(frozen=True)
@@ -39,6 +45,14 @@ class TrainingOptions:
     * ``output_layer_solve``: after the iterations, set θ and the output layer
       to the exact minimiser of the cost for the trained hidden layers (a
       linear least squares; not in the paper).
+    * ``starts``: the cost of a network has local minima, and which one a
+      seed reaches can turn on the last bit of a vectorised kernel (another
+      CPU).  With the outside-region penalty, 1 seed in 8 of the study's data
+      mostly inside X ended at 59 times the others' loss; ``auto`` tries 2
+      initial networks there, for 12% more iterations.  The first start is
+      the seed's own network, and the one that goes on continues its own
+      L-BFGS run: when the first wins, the result is that of one start, to
+      the bit.  A warm start is one start.
     * ``fixed_theta`` holds θ and trains only the network: for a coefficient
       known from a datasheet, or to profile the cost along θ
       (:func:`~pgnn_ffw_ros.core.identifiability.theta_profile`).
@@ -58,6 +72,9 @@ class TrainingOptions:
         "names", choices=DERIVATIVE_NAMES, off="")
     seed: int = option(0, "seeds the network's initial weights and the virtual samples", "int", low=0, high=MAX_SEED)
     lbfgs_iterations: int = option(400, "L-BFGS iterations before Adam (the paper: 50)", "int", low=0, high=10**7)
+    starts: int | str = option(AUTO, "initial networks tried: each runs the first "
+                                     f"{START_SCREEN_ITERATIONS} L-BFGS iterations and the lowest loss goes on; "
+                                     "auto: 2 with a region, 1 without", "int", low=1, high=MAX_STARTS, auto=True)
     variable_projection: bool = option(True, "L-BFGS moves only the hidden layers, with θ and the output layer "
                                              "solved exactly at every evaluation (the paper: false)", "bool")
     polish_iterations: int = option(0, "L-BFGS iterations after Adam (not in the paper)", "int", low=0, high=10**7)
@@ -126,6 +143,13 @@ class TrainingOptions:
     def input_names(self) -> tuple[str, ...]:
         """The network's input signals: ``network_inputs``, or every derivative the basis uses."""
         return self.network_inputs or self.basis_spec.network_inputs
+
+    @property
+    def resolved_starts(self) -> int:
+        """``starts``, with ``auto`` resolved: 2 where the outside-region penalty is on, 1 elsewhere."""
+        if self.starts != AUTO:
+            return int(self.starts)
+        return 2 if self.region is not None and self.region != AUTO else 1
 
     @property
     def derivative_order(self) -> int:
