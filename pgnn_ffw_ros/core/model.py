@@ -48,16 +48,36 @@ __all__ = [
     "inputs_of_derivatives",
     "evaluate_network",
     "MAX_THREADS",
+    "NUMPY_TANH",
 ]
 
 
-class _NumpyTanh(torch.autograd.Function):
-    r"""``σ(x) = tanh x`` by numpy's kernel, with torch's ``σ'(x) = 1 − σ(x)²`` for autograd.
+def _numpy_tanh_is_faster() -> bool:
+    """Whether numpy runs float64 tanh with its AVX-512 kernel (``X86_V4``) on this CPU.
 
-    numpy's float64 tanh takes a third of torch's time on this CPU (0.95 ms
-    against 2.9 ms for 5 × 1e5 values, one thread, AMD EPYC); torch's was 30%
-    of a J_P training's time and most of the filter's.  The two agree to 2 ulps.
+    The tanh of the network is most of the filter's time and a third of a
+    training's, and which library is faster depends on the CPU: numpy's
+    AVX-512 kernel took a third of torch's time on an AVX-512 EPYC (0.95 ms
+    against 2.9 ms for 5 × 1e5 values, one thread), and numpy's AVX2 kernel
+    twice torch's on a Zen 3 EPYC without AVX-512 (6.7 ms against 3.1 ms).
+    The choice is read from numpy's own dispatch, not timed, so that it is
+    the same in every process on one machine.  The two agree to 2 ulps.
     """
+    try:
+        from numpy.lib.introspect import opt_func_info
+
+        current = opt_func_info(func_name="^tanh$", signature="^dd$")["tanh"]["dd"]["current"]
+    except (ImportError, KeyError, TypeError, ValueError):
+        return False
+    return "X86_V4" in current or "AVX512" in current
+
+
+#: ``tanh`` by numpy's kernel (:class:`_NumpyTanh`) rather than torch's: where it is the faster one.
+NUMPY_TANH = _numpy_tanh_is_faster()
+
+
+class _NumpyTanh(torch.autograd.Function):
+    r"""``σ(x) = tanh x`` by numpy's kernel, with torch's ``σ'(x) = 1 − σ(x)²`` for autograd."""
 
     @staticmethod
     def forward(ctx, x: torch.Tensor) -> torch.Tensor:
@@ -72,13 +92,16 @@ class _NumpyTanh(torch.autograd.Function):
 
 
 class Tanh(nn.Module):
-    """``nn.Tanh``'s function by numpy's kernel (:class:`_NumpyTanh`)."""
+    """``nn.Tanh``'s function, by numpy's kernel where that is the faster one (:data:`NUMPY_TANH`)."""
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return _NumpyTanh.apply(x)
+        return _NumpyTanh.apply(x) if NUMPY_TANH else torch.tanh(x)
 
 
 def _tanh_(h: torch.Tensor) -> torch.Tensor:
+    """:class:`Tanh` in place, by the same kernel (the same values, to the bit)."""
+    if not NUMPY_TANH:
+        return h.tanh_()
     np.tanh(h.numpy(), out=h.numpy())  # the tensor's own memory: in place
     return h
 

@@ -46,6 +46,7 @@ from .data.preprocessing import NOISE_SHARE_WARNING, derivative_noise, share_aft
 from .checks import finite_array
 from .errors import DatasetError, TrainingConfigError, TrainingError
 from .options import AUTO
+from . import model as model_module
 from .model import Approximator, FeedforwardFilter, network_inputs
 from .projection import ModelSpaceProjector
 from .region import RegionSpec, sample_outside
@@ -751,6 +752,8 @@ def train_once(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" 
         stats = dict(iterations=0, lbfgs_iterations=0, adam_iterations=0, stop_reason="closed form")
     else:
         theta, network, final, stats = _train_network(spec, options, data, theta_ls, report, warm_start)
+        if options.activation == "tanh":  # which library's kernel: their last bits differ (model.NUMPY_TANH)
+            stats["tanh_kernel"] = "numpy" if model_module.NUMPY_TANH else "torch"
     _check_finite(theta, network, final)
     noise = _noise_fitted_on(dataset, prepared, options.derivative_order)
     stats = {"n_trajectories": len(prepared), "n_samples": data.n_samples, **stats, "final_loss": final,
