@@ -484,8 +484,9 @@ def _lbfgs_from_best_start(spec: CostSpec, options: TrainingOptions, data: Stack
         _prepare_projection(problem, normal_equations)
         normal_equations = problem.normal_equations  # the same data and cost for every start
         run = _LBFGSRun(problem, iterations)
-        report("start", run.advance(START_SCREEN_ITERATIONS), problem.value())
+        done = run.advance(START_SCREEN_ITERATIONS)
         value = problem.value()
+        report("start", done, value)
         runs.append(run)
         losses.append(value if math.isfinite(value) else math.inf)
     best = int(np.argmin(losses))

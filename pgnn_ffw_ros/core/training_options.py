@@ -21,7 +21,7 @@ THETA_INITS = ("least_squares", "zero")
 MAX_SEED = 2**63 - 1
 #: L-BFGS iterations each of ``starts`` initial networks runs before the one of lowest loss goes on.  On the
 #: data mostly inside X with the outside-region penalty, the one seed of 8 that ended in a local minimum (at
-#: 59 times the others' loss, however long it ran) was at 6 times their largest loss after 50 iterations.
+#: 59 times the others' loss, however long it ran) was at 7 times their largest loss after 50 iterations.
 START_SCREEN_ITERATIONS = 50
 #: At most this many ``starts``.
 MAX_STARTS = 16
