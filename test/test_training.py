@@ -288,23 +288,27 @@ def test_the_target_scale_is_the_power_of_two_that_brings_the_residual_nearest_i
 
 @pytest.mark.parametrize("variable_projection", [True, False])
 def test_an_lbfgs_run_in_two_legs_is_the_run_in_one_to_the_bit(small_dataset, variable_projection):
-    """What lets the best of several starts go on as if it had never stopped."""
+    """What lets the best of several starts go on as if it had never stopped: the same iterates, and the
+    evaluation budget shared (here cut to 30 evaluations, so that it ends the run before its 80 iterations)."""
     from pgnn_ffw_ros.core import training
 
-    options = TrainingOptions(variable_projection=variable_projection, lbfgs_iterations=90)
+    options = TrainingOptions(variable_projection=variable_projection, lbfgs_iterations=80)
     data = stack_dataset(small_dataset, options.basis_spec, options.input_names)
     theta_ls = least_squares_theta(data)
-    runs = []
-    for legs in ((90,), (20, 90)):
-        problem = training._initial_parameters(cost_spec("p"), options, data, theta_ls)
-        training._prepare_projection(problem)
-        run = training._LBFGSRun(problem, 90)
-        for leg in legs:
-            run.advance(leg)
-        runs.append((run.done, problem.snapshot(), problem.value()))
-    (done_one, state_one, loss_one), (done_two, state_two, loss_two) = runs
-    assert done_one == done_two == 90 and loss_one == loss_two
-    assert all(torch.equal(a, b) for a, b in zip(state_one, state_two))
+    for budget in (None, 30):
+        runs = []
+        for legs in ((80,), (12, 80)):
+            problem = training._initial_parameters(cost_spec("p"), options, data, theta_ls)
+            training._prepare_projection(problem)
+            run = training._LBFGSRun(problem, 80)
+            run.budget = budget or run.budget
+            for leg in legs:
+                run.advance(leg)
+            runs.append((run.done, run.evaluations, problem.snapshot(), problem.value()))
+        (done_one, evals_one, state_one, loss_one), (done_two, evals_two, state_two, loss_two) = runs
+        assert done_one == done_two and loss_one == loss_two and (budget is None or done_one < 80)
+        assert evals_two == evals_one + 1  # the second leg's own first evaluation, not charged to the budget
+        assert all(torch.equal(a, b) for a, b in zip(state_one, state_two))
 
 
 def test_starts_auto_tries_two_networks_with_a_region_and_one_without():
