@@ -3,6 +3,8 @@
 """The outside-region penalty: region specs, virtual samples outside the region, and the penalty in training;
 the training data's range, and the warning for references that leave it."""
 
+import warnings
+
 import numpy as np
 import pytest
 import torch
@@ -81,6 +83,10 @@ def test_beyond_data_range_against_its_closed_form():
     assert beyond_data_range(np.array([[0.5, 2.5]]), ("dr", "d2r"), box, margin=0.2) is None  # 2.5 < 2 + 0.8
     # A signal the data never moved (w = 0) is outside at any other value.
     assert beyond_data_range(np.array([[0.0], [1e-9]]), ("r",), np.array([[0.0, 0.0]])) is not None
+    # A box near the float limits (a model file's) widens to ±inf: everything inside, and no overflow warning.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert beyond_data_range(np.array([[1e308], [-1e308]]), ("r",), np.array([[-1.5e308, 1.5e308]])) is None
 
 
 def test_the_data_range_is_the_box_of_the_samples():

@@ -158,8 +158,9 @@ def beyond_data_range(inputs: np.ndarray, names: Sequence[str], box: np.ndarray,
     """
     x = np.asarray(inputs)
     lo, hi = box[:, 0], box[:, 1]
-    slack = margin * (hi - lo)
-    low, high = lo - slack, hi + slack
+    with np.errstate(over="ignore"):  # a box near the float limits widens to ±inf, which holds everything
+        slack = margin * (hi - lo)
+        low, high = lo - slack, hi + slack
     x_min, x_max = x.min(axis=0), x.max(axis=0)  # the common case, inside, costs two reductions
     outside = (x_min < low) | (x_max > high)
     if not outside.any():
