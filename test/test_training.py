@@ -356,9 +356,12 @@ def test_the_stop_reason_of_an_lbfgs_only_training_is_lbfgs_s(small_dataset):
     assert st["stop_reason"] == "max_iterations" and st["adam_iterations"] == 3
 
 
-def test_the_singular_normal_equations_do_not_depend_on_where_their_inputs_lie(small_dataset):
+def test_the_singular_normal_equations_do_not_depend_on_where_their_inputs_lie(small_dataset, monkeypatch):
     """Two equal hidden units make the system singular (its Cholesky fails): the answer must not move with
     the addresses of the inputs, or a training would depend on the heap it ran on (torch's gelsy did)."""
+    fallbacks = []
+    lstsq = torch.linalg.lstsq
+    monkeypatch.setattr(torch.linalg, "lstsq", lambda *a, **k: fallbacks.append(k.get("driver")) or lstsq(*a, **k))
     options = TrainingOptions()
     data = stack_dataset(small_dataset, options.basis_spec, options.input_names)
     equations = _NormalEquations(cost_spec("p"), options, data)
@@ -372,6 +375,7 @@ def test_the_singular_normal_equations_do_not_depend_on_where_their_inputs_lie(s
         moved.copy_(h)
         got = equations.solve(moved, None, theta)
         assert torch.equal(got[0], expected[0]) and torch.equal(got[1], expected[1])
+    assert fallbacks == ["gelsd"] * 4  # every solve took the singular path, so the test is about it
 
 
 def test_a_training_is_the_same_on_another_heap(small_dataset):
