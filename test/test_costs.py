@@ -120,6 +120,24 @@ def test_the_networks_tanh_is_torchs_to_round_off_with_its_gradients(monkeypatch
     assert torch.autograd.gradgradcheck(Tanh(), (small,))
 
 
+def test_the_logistic_form_of_tanh_is_torchs_within_two_epsilon_in_place():
+    """``tanh x = 2 sigmoid(2x) − 1`` for inference: absolute error ≤ 2 ε (torch's own: 0.5 ε), exact at 0,
+    ``±∞ ↦ ±1``, NaN stays NaN, and the tensor is overwritten in place."""
+    from pgnn_ffw_ros.core.model import _logistic_tanh_
+
+    rng = np.random.default_rng(3)
+    x = torch.from_numpy(np.concatenate([rng.uniform(-25.0, 25.0, 200_000), rng.normal(0.0, 1e-3, 100_000),
+                                         rng.normal(0.0, 1.0, 200_000), [1e-300, -5e-324, 710.0, -710.0]]))
+    reference = np.tanh(x.numpy().astype(np.longdouble))
+    h = x.clone()
+    out = _logistic_tanh_(h)
+    assert out.data_ptr() == h.data_ptr()
+    error = np.abs(out.numpy().astype(np.longdouble) - reference).max()
+    assert error <= 2 * np.finfo(float).eps
+    special = _logistic_tanh_(torch.tensor([0.0, -0.0, np.inf, -np.inf, np.nan], dtype=torch.float64))
+    assert special[:4].tolist() == [0.0, 0.0, 1.0, -1.0] and torch.isnan(special[4])
+
+
 @pytest.mark.parametrize("current, numpy_kernel", [("X86_V4", True), ("AVX512_SKX", True), ("X86_V3", False),
                                                    ("baseline(X86_V2)", False), (None, False)])
 def test_numpys_tanh_is_taken_only_where_numpy_runs_its_avx512_kernel(monkeypatch, current, numpy_kernel):

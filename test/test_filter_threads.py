@@ -37,8 +37,7 @@ def _network(seed: int = 0) -> Approximator:
 def test_blocks_on_threads_give_the_single_call_to_round_off(n, threads):
     net = _network()
     x = torch.from_numpy(np.random.default_rng(n).standard_normal((n, 3)) * [0.5, 3.0, 40.0])
-    with torch.no_grad():
-        whole, blocks = net(x), evaluate_network(net, x, threads=threads)
+    whole, blocks = net.infer(x), evaluate_network(net, x, threads=threads)
     assert blocks.shape == (n,)
     assert_round_off(blocks.numpy(), whole.numpy())
 
@@ -51,9 +50,16 @@ def test_every_block_runs_without_autograd_whatever_the_callers_mode():
         assert not out.requires_grad and out.grad_fn is None  # no graph built, in this thread or the pool's
 
 
-@pytest.mark.parametrize("activation", ["tanh", "relu", "sigmoid"])
-def test_inference_gives_the_training_forward_to_the_bit(activation):
-    """``infer`` (in place, no autograd) and ``forward`` with autograd use the same kernels."""
+@pytest.mark.parametrize("activation, kernel", [("tanh", "training's"), ("tanh", "logistic"), ("relu", None),
+                                                ("sigmoid", None)])
+def test_inference_gives_the_training_forward_to_round_off(monkeypatch, activation, kernel):
+    """``infer`` (in place, no autograd) gives ``forward`` with autograd: to the bit with the training's
+    kernels, and with tanh's logistic form within its 2 ε a unit, carried through the layers."""
+    from pgnn_ffw_ros.core import model
+
+    if kernel is not None:
+        monkeypatch.setitem(model._INFERENCE, model.Tanh,
+                            model._logistic_tanh_ if kernel == "logistic" else model._tanh_)
     net = Approximator(3, (7, 5), activation, input_mean=[0.1, 0.2, 0.3], input_scale=[1.0, 2.0, 3.0],
                        generator=torch.Generator().manual_seed(4))
     x = torch.from_numpy(np.random.default_rng(6).standard_normal((50_001, 3)) * [0.5, 3.0, 40.0])
@@ -63,7 +69,14 @@ def test_inference_gives_the_training_forward_to_the_bit(activation):
     inferred = net.infer(x)
     assert torch.equal(x, inputs)  # the caller's inputs untouched
     assert not inferred.requires_grad
-    assert torch.equal(inferred, expected.detach())
+    if kernel != "logistic":
+        assert torch.equal(inferred, expected.detach())
+        return
+    # |Δh₁| ≤ a, |Δh₂| ≤ (‖W₁‖∞ + 1) a, |Δf| ≤ ‖W_L‖₁ (‖W₁‖∞ + 1) a with a = 2 ε a unit
+    w1, w_out = net.layers[2].weight.detach(), net.output_layer.weight.detach()
+    bound = 2 * np.finfo(float).eps * float(w_out.abs().sum()) * (float(w1.abs().sum(dim=1).max()) + 1)
+    difference = (inferred - expected.detach()).abs().max().item()
+    assert 0 < difference <= bound  # not 0: the two forms differ in the last bits somewhere in 50,001 rows
 
 
 def test_the_filter_with_threads_gives_the_same_setpoints_projected_or_not():

@@ -106,12 +106,41 @@ def _tanh_(h: torch.Tensor) -> torch.Tensor:
     return h
 
 
+_MINUS_ONE = torch.tensor(-1.0, dtype=torch.float64)
+
+
+def _logistic_tanh_(h: torch.Tensor) -> torch.Tensor:
+    r"""``tanh`` in place by its logistic form, for inference (:meth:`Approximator.infer`).
+
+    .. math:: \tanh x = 2\,\mathrm{sigmoid}(2x) - 1,\qquad \mathrm{sigmoid}(v) = \frac{1}{1 + e^{-v}}.
+
+    Where numpy has no AVX-512 kernel, the network's ``tanh`` runs torch's,
+    which is MKL's; on a CPU that is not Intel's, MKL takes its generic
+    code path (``mkl_vml_kernel_dTanh_EX…``), while torch's sigmoid is its
+    own vectorised exp.  On a Zen 3 EPYC (AVX2): 1.43 ms against 3.16 ms for
+    5 × 1e5 float64 values, one thread, best of 30.  The form is exact in
+    real arithmetic (the doublings are exact in floating point too) and
+    within 1.5 ε (3.3e-16) of torch's ``tanh`` in absolute terms, against
+    its 0.5 ε, over 5e5 values in [−20, 20] and near 0.  It keeps that
+    absolute accuracy, not the relative one, where ``|tanh x| ≪ 1``; each
+    hidden activation only feeds a linear layer, whose own round-off is as
+    large.  ``±∞ ↦ ±1``, ``0 ↦ 0`` and NaN stays NaN.  Training keeps the
+    kernel it was tested with, so a training is the same to the bit
+    whichever kernel inference uses.
+    """
+    h.mul_(2).sigmoid_()
+    return torch.add(_MINUS_ONE, h, alpha=2, out=h)  # 2σ − 1 in one pass (2σ is exact)
+
+
 #: Activation functions ``σ`` of Definition 2, keyed by :data:`~pgnn_ffw_ros.core.network_options.ACTIVATION_NAMES`.
 ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": Tanh, "relu": nn.ReLU, "sigmoid": nn.Sigmoid}
 #: The same activations applied in place, without autograd: no width × N tensor allocated per layer
 #: (the same kernels as with autograd: the same values, to the bit).  torch's relu and sigmoid were faster
 #: than numpy's and scipy's here.
 _IN_PLACE = {Tanh: _tanh_, nn.ReLU: torch.Tensor.relu_, nn.Sigmoid: torch.Tensor.sigmoid_}
+#: In place for inference alone: ``tanh`` by the faster of numpy's AVX-512 kernel and the logistic form
+#: (:func:`_logistic_tanh_`), the same values to round-off; the others as :data:`_IN_PLACE`.
+_INFERENCE = {**_IN_PLACE, Tanh: _tanh_ if NUMPY_TANH else _logistic_tanh_}
 _POOLS: dict[int, ThreadPoolExecutor] = {}
 _POOLS_LOCK = threading.Lock()
 
@@ -256,23 +285,25 @@ class Approximator(nn.Module):
         first = self.layers[0]
         return self._hidden_after_first(torch.addmm(first.bias.unsqueeze(1), first.weight, z))
 
-    def _hidden_after_first(self, h: torch.Tensor) -> torch.Tensor:
+    def _hidden_after_first(self, h: torch.Tensor, *, inference: bool = False) -> torch.Tensor:
         # Feature-major (width × N) products: with widths of 3-5 and N ~ 5e4,
         # one float64 GEMM is ~17x faster this way round than on (N × width).
-        # Without autograd, each activation overwrites the product it acts on (same values, to the bit).
-        in_place = not torch.is_grad_enabled()
+        # Without autograd, each activation overwrites the product it acts on: the same values, to the
+        # bit, except that inference may take tanh's faster form (_INFERENCE), the same to round-off.
+        in_place = inference or not torch.is_grad_enabled()
+        kernels = _INFERENCE if inference else _IN_PLACE
         for layer in itertools.islice(self.layers, 1, len(self.layers) - 1):  # no list per call: the hot path
             if isinstance(layer, nn.Linear):
                 h = torch.addmm(layer.bias.unsqueeze(1), layer.weight, h)
             else:
-                h = _IN_PLACE[type(layer)](h) if in_place else layer(h)
+                h = kernels[type(layer)](h) if in_place else layer(h)
         return h
 
     def normalise(self, inputs: torch.Tensor) -> torch.Tensor:
         """``z = (x − μ)/s`` of sample-major inputs (N × n_inputs), feature-major and contiguous: ``(n_inputs, N)``."""
         return ((inputs - self.input_mean) / self.input_scale).T.contiguous()
 
-    def last_hidden(self, inputs: torch.Tensor) -> torch.Tensor:
+    def last_hidden(self, inputs: torch.Tensor, *, inference: bool = False) -> torch.Tensor:
         r"""The last hidden layer's activations, feature-major: shape ``(width, N)``.
 
         ``C_φ(x) = W_L h(x)``, so for fixed hidden layers the network output is
@@ -282,19 +313,27 @@ class Approximator(nn.Module):
         .. math:: W_0 \frac{x - \mu}{s} + b_0 = (W_0 D)\,x + (b_0 - W_0 D \mu),\qquad D = \mathrm{diag}(1/s),
 
         so the raw inputs are read once, with no normalised copy of them.
+        ``inference`` (without autograd) takes the activations' inference
+        kernels (:meth:`infer`).
         """
         first = self.layers[0]
         w = first.weight / self.input_scale
-        return self._hidden_after_first(torch.addmm((first.bias - w @ self.input_mean).unsqueeze(1), w, inputs.T))
+        return self._hidden_after_first(torch.addmm((first.bias - w @ self.input_mean).unsqueeze(1), w, inputs.T),
+                                        inference=inference)
 
     def forward(self, inputs: torch.Tensor) -> torch.Tensor:
         """Network output for each row of ``inputs`` (N×n_inputs), shape ``(N,)``."""
         return (self.output_layer.weight @ self.last_hidden(inputs)).squeeze(0)
 
     def infer(self, inputs: torch.Tensor) -> torch.Tensor:
-        """:meth:`forward` without autograd, whatever the caller's mode: the activations work in place."""
+        """:meth:`forward` without autograd, whatever the caller's mode, for the filter.
+
+        The activations work in place, and ``tanh`` takes its faster form
+        where numpy has no AVX-512 kernel (:func:`_logistic_tanh_`): the
+        training's forward to round-off, not to the bit.
+        """
         with torch.no_grad():
-            return self(inputs)
+            return (self.output_layer.weight @ self.last_hidden(inputs, inference=True)).squeeze(0)
 
     def forward_normalised(self, z: torch.Tensor) -> torch.Tensor:
         """The output for inputs already normalised by :meth:`normalise` (training normalises its data once)."""
