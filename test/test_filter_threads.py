@@ -79,6 +79,16 @@ def test_inference_gives_the_training_forward_to_round_off(monkeypatch, activati
     assert 0 < difference <= bound  # not 0: the two forms differ in the last bits somewhere in 50,001 rows
 
 
+def test_the_inference_kernels_apply_only_without_autograd():
+    """With autograd on, ``last_hidden(inference=True)`` is the training's forward, to the bit: nothing is
+    overwritten in place under a graph."""
+    net = _network(3)
+    x = torch.from_numpy(np.random.default_rng(7).standard_normal((1_000, 3)))
+    h = net.last_hidden(x, inference=True)
+    assert h.requires_grad
+    assert torch.equal(h, net.last_hidden(x))
+
+
 def test_the_filter_with_threads_gives_the_same_setpoints_projected_or_not():
     model = FeedforwardFilter(basis="r,dr,d2r", sample_rate=1000.0, theta=[0.0, 1.1, 5.0], network=_network(1),
                               cost="p", lam=0.01)

@@ -115,11 +115,12 @@ def _logistic_tanh_(h: torch.Tensor) -> torch.Tensor:
     .. math:: \tanh x = 2\,\mathrm{sigmoid}(2x) - 1,\qquad \mathrm{sigmoid}(v) = \frac{1}{1 + e^{-v}}.
 
     Where numpy has no AVX-512 kernel, the network's ``tanh`` runs torch's,
-    which is MKL's; on a CPU that is not Intel's, MKL takes its generic
-    code path (``mkl_vml_kernel_dTanh_EX…``), while torch's sigmoid is its
-    own vectorised exp.  On a Zen 3 EPYC (AVX2): 1.43 ms against 3.16 ms for
-    5 × 1e5 float64 values, one thread, best of 30.  The form is exact in
-    real arithmetic (the doublings are exact in floating point too) and
+    which is MKL's.  On a Zen 3 EPYC (AVX2) MKL ran
+    ``mkl_vml_kernel_dTanh_EXHAynn``, not the AVX2 or AVX-512 kernels it
+    also holds, while torch's sigmoid is its own vectorised exp: this form
+    took 1.43 ms against 3.16 ms for 5 × 1e5 float64 values, one thread,
+    best of 30 (on an Intel CPU without AVX-512: not measured).  The form
+    is exact in real arithmetic (the doublings are exact in floating point too) and
     within 1.5 ε (3.3e-16) of torch's ``tanh`` in absolute terms, against
     its 0.5 ε, over 5e5 values in [−20, 20] and near 0.  It keeps that
     absolute accuracy, not the relative one, where ``|tanh x| ≪ 1``; each
@@ -290,7 +291,7 @@ class Approximator(nn.Module):
         # one float64 GEMM is ~17x faster this way round than on (N × width).
         # Without autograd, each activation overwrites the product it acts on: the same values, to the
         # bit, except that inference may take tanh's faster form (_INFERENCE), the same to round-off.
-        in_place = inference or not torch.is_grad_enabled()
+        in_place = not torch.is_grad_enabled()
         kernels = _INFERENCE if inference else _IN_PLACE
         for layer in itertools.islice(self.layers, 1, len(self.layers) - 1):  # no list per call: the hot path
             if isinstance(layer, nn.Linear):
@@ -313,7 +314,7 @@ class Approximator(nn.Module):
         .. math:: W_0 \frac{x - \mu}{s} + b_0 = (W_0 D)\,x + (b_0 - W_0 D \mu),\qquad D = \mathrm{diag}(1/s),
 
         so the raw inputs are read once, with no normalised copy of them.
-        ``inference`` (without autograd) takes the activations' inference
+        Without autograd, ``inference`` takes the activations' inference
         kernels (:meth:`infer`).
         """
         first = self.layers[0]
