@@ -109,6 +109,25 @@ def test_preprocess_lowpass_removes_noise_and_decimate_changes_rate(small_datase
         preprocess(small_dataset, lowpass_hz=small_dataset.sample_rate)
 
 
+@pytest.mark.parametrize("share", [5e-324, 1e-300, 1e-12, 4.9e-5])
+def test_a_cut_off_too_low_for_the_filter_is_refused(small_dataset, share):
+    """Below ``MIN_LOWPASS_SHARE`` f_s the Butterworth loses its unit gain at DC or scipy fails (a model file
+    that recorded 5e-324 Hz reached scipy's own ValueError before): a DatasetError names the range."""
+    fs = small_dataset.sample_rate
+    with pytest.raises(DatasetError, match=r"lowpass cut-off must be in \[5e-05 f_s, f_s/2\)"):
+        preprocess(small_dataset, lowpass_hz=share * fs)
+
+
+def test_the_lowest_cut_off_keeps_the_unit_gain_at_dc(small_dataset):
+    from pgnn_ffw_ros.core.data.preprocessing import MIN_LOWPASS_SHARE
+
+    fs = small_dataset.sample_rate
+    flat = Dataset([Trajectory(0, np.arange(4000) / fs, np.full(4000, 0.3), np.full(4000, -2.0))], fs)
+    out = preprocess(flat, lowpass_hz=MIN_LOWPASS_SHARE * fs).trajectories[0]
+    np.testing.assert_allclose(out.r, 0.3, rtol=1e-8)
+    np.testing.assert_allclose(out.f, -2.0, rtol=1e-8)
+
+
 def test_derivative_noise_measures_white_noise_and_a_quantum_against_their_closed_forms():
     from pgnn_ffw_ros.core.data.preprocessing import derivative_noise
 

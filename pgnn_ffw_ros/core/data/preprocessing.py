@@ -17,11 +17,16 @@ from ..errors import DatasetError
 from ..signals import DERIVATIVE_NAMES
 from .dataset import Dataset, Trajectory
 
-__all__ = ["preprocess", "FILTER_ORDER", "derivative_noise", "kept_noise", "share_after_lowpass",
+__all__ = ["preprocess", "FILTER_ORDER", "MIN_LOWPASS_SHARE", "derivative_noise", "kept_noise", "share_after_lowpass",
            "NOISE_SHARE_WARNING"]
 
 #: Order of the Butterworth low-pass (applied forward and backward: twice the attenuation, no phase).
 FILTER_ORDER = 4
+#: The lowest cut-off of the low-pass, as a share of ``f_s``.  Below it the filter's second-order sections
+#: lose their unit gain at DC: ``sosfiltfilt`` of a constant (order 4) came out 1.3e-9 off at this cut-off,
+#: 4.9e-5 off at 5e-7 ``f_s``, and scipy failed at 5e-11 ``f_s`` and below (a singular matrix), or refused a
+#: cut-off so small that its share of the Nyquist rate underflowed to 0.
+MIN_LOWPASS_SHARE = 5e-5
 #: Share of the highest derivative's energy that is noise above which ``auto`` filters and training warns:
 #: least squares then shrinks that derivative's coefficient (errors in variables).  The estimate overstates
 #: the shrinkage: 79% for a 1 µm encoder at 1 kHz, whose model-only mass came out 47% low.
@@ -60,8 +65,10 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
     if lowpass_hz == AUTO:
         auto = derivative_noise(dataset, derivative_order)
         lowpass_hz = auto["suggested_lowpass_hz"]
-    if lowpass_hz is not None and not (math.isfinite(lowpass_hz) and 0 < lowpass_hz < fs / 2):
-        raise DatasetError(f"lowpass cut-off must be in (0, f_s/2) = (0, {fs / 2:g}) Hz, got {lowpass_hz!r}")
+    lowest = MIN_LOWPASS_SHARE * fs
+    if lowpass_hz is not None and not (math.isfinite(lowpass_hz) and lowest <= lowpass_hz < fs / 2):
+        raise DatasetError(f"lowpass cut-off must be in [{MIN_LOWPASS_SHARE:g} f_s, f_s/2) = [{lowest:g}, {fs / 2:g}) "
+                           f"Hz, got {lowpass_hz!r}: a lower cut-off loses the filter's unit gain at DC")
     if lowpass_hz is None and decimate == 1:
         if auto is None:
             return dataset
@@ -134,7 +141,7 @@ def kept_noise(cutoff_hz: float, fs: float, order: int, *, filter_order: int = F
 
 def _cutoff_keeping(fraction: float, fs: float, order: int) -> float | None:
     """The cut-off at which :func:`kept_noise` is ``fraction`` (geometric bisection), ``None`` above 0.45 f_s."""
-    lo, hi = 1e-6 * fs, 0.45 * fs
+    lo, hi = MIN_LOWPASS_SHARE * fs, 0.45 * fs
     if kept_noise(hi, fs, order) <= fraction:
         return None
     for _ in range(60):
