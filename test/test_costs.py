@@ -105,36 +105,42 @@ def test_gradcheck_through_the_network():
 
 @pytest.mark.parametrize("numpy_kernel", [True, False])
 def test_the_networks_tanh_is_torchs_to_round_off_with_its_gradients(monkeypatch, numpy_kernel):
-    """``σ = tanh`` by either kernel: torch's values to 2 ulps, ``σ' = 1 − σ²`` (first and second order),
-    and the in-place form of inference the same values to the bit."""
+    """``σ = tanh`` by either kernel: torch's values to 2 ulps (numpy's) or 2 ε (the logistic form),
+    ``σ' = 1 − σ²`` (first and second order), and the in-place form of inference the same values to the
+    bit."""
     from pgnn_ffw_ros.core import model
     from pgnn_ffw_ros.core.model import Tanh
 
     monkeypatch.setattr(model, "NUMPY_TANH", numpy_kernel)
     x = torch.from_numpy(np.random.default_rng(8).standard_normal((6, 40_000)) * 3.0)
     y = Tanh()(x)
-    np.testing.assert_allclose(y.numpy(), torch.tanh(x).numpy(), rtol=2 * np.finfo(float).eps, atol=0)
+    eps = np.finfo(float).eps
+    np.testing.assert_allclose(y.numpy(), torch.tanh(x).numpy(), rtol=2 * eps if numpy_kernel else 0,
+                               atol=0 if numpy_kernel else 2 * eps)
     assert torch.equal(model._tanh_(x.clone()), y)
     small = torch.linspace(-4.0, 4.0, 33, dtype=torch.float64, requires_grad=True)
     assert torch.autograd.gradcheck(Tanh(), (small,))
     assert torch.autograd.gradgradcheck(Tanh(), (small,))
 
 
-def test_the_logistic_form_of_tanh_is_torchs_within_two_epsilon_in_place():
-    """``tanh x = 2 sigmoid(2x) − 1`` for inference: absolute error ≤ 2 ε (torch's own: 0.5 ε), exact at 0,
-    ``±∞ ↦ ±1``, NaN stays NaN, and the tensor is overwritten in place."""
-    from pgnn_ffw_ros.core.model import _logistic_tanh_
+@pytest.mark.parametrize("numpy_kernel", [True, False])
+def test_the_networks_tanh_is_within_two_epsilon_in_place(monkeypatch, numpy_kernel):
+    """numpy's kernel or the logistic form ``2 sigmoid(2x) − 1``: absolute error ≤ 2 ε (torch's own: 0.5 ε),
+    exact at 0, ``±∞ ↦ ±1``, NaN stays NaN, and the tensor is overwritten in place."""
+    from pgnn_ffw_ros.core import model
 
+    monkeypatch.setattr(model, "NUMPY_TANH", numpy_kernel)
+    tanh_ = model._tanh_
     rng = np.random.default_rng(3)
     x = torch.from_numpy(np.concatenate([rng.uniform(-25.0, 25.0, 200_000), rng.normal(0.0, 1e-3, 100_000),
                                          rng.normal(0.0, 1.0, 200_000), [1e-300, -5e-324, 710.0, -710.0]]))
     reference = np.tanh(x.numpy().astype(np.longdouble))
     h = x.clone()
-    out = _logistic_tanh_(h)
+    out = tanh_(h)
     assert out.data_ptr() == h.data_ptr()
     error = np.abs(out.numpy().astype(np.longdouble) - reference).max()
     assert error <= 2 * np.finfo(float).eps
-    special = _logistic_tanh_(torch.tensor([0.0, -0.0, np.inf, -np.inf, np.nan], dtype=torch.float64))
+    special = tanh_(torch.tensor([0.0, -0.0, np.inf, -np.inf, np.nan], dtype=torch.float64))
     assert special[:4].tolist() == [0.0, 0.0, 1.0, -1.0] and torch.isnan(special[4])
 
 

@@ -50,16 +50,9 @@ def test_every_block_runs_without_autograd_whatever_the_callers_mode():
         assert not out.requires_grad and out.grad_fn is None  # no graph built, in this thread or the pool's
 
 
-@pytest.mark.parametrize("activation, kernel", [("tanh", "training's"), ("tanh", "logistic"), ("relu", None),
-                                                ("sigmoid", None)])
-def test_inference_gives_the_training_forward_to_round_off(monkeypatch, activation, kernel):
-    """``infer`` (in place, no autograd) gives ``forward`` with autograd: to the bit with the training's
-    kernels, and with tanh's logistic form within its 2 ε a unit, carried through the layers."""
-    from pgnn_ffw_ros.core import model
-
-    if kernel is not None:
-        monkeypatch.setitem(model._INFERENCE, model.Tanh,
-                            model._logistic_tanh_ if kernel == "logistic" else model._tanh_)
+@pytest.mark.parametrize("activation", ["tanh", "relu", "sigmoid"])
+def test_inference_gives_the_training_forward_to_the_bit(activation):
+    """``infer`` (in place, no autograd) and ``forward`` with autograd use the same kernels."""
     net = Approximator(3, (7, 5), activation, input_mean=[0.1, 0.2, 0.3], input_scale=[1.0, 2.0, 3.0],
                        generator=torch.Generator().manual_seed(4))
     x = torch.from_numpy(np.random.default_rng(6).standard_normal((50_001, 3)) * [0.5, 3.0, 40.0])
@@ -69,24 +62,7 @@ def test_inference_gives_the_training_forward_to_round_off(monkeypatch, activati
     inferred = net.infer(x)
     assert torch.equal(x, inputs)  # the caller's inputs untouched
     assert not inferred.requires_grad
-    if kernel != "logistic":
-        assert torch.equal(inferred, expected.detach())
-        return
-    # |Δh₁| ≤ a, |Δh₂| ≤ (‖W₁‖∞ + 1) a, |Δf| ≤ ‖W_L‖₁ (‖W₁‖∞ + 1) a with a = 2 ε a unit
-    w1, w_out = net.layers[2].weight.detach(), net.output_layer.weight.detach()
-    bound = 2 * np.finfo(float).eps * float(w_out.abs().sum()) * (float(w1.abs().sum(dim=1).max()) + 1)
-    difference = (inferred - expected.detach()).abs().max().item()
-    assert 0 < difference <= bound  # not 0: the two forms differ in the last bits somewhere in 50,001 rows
-
-
-def test_the_inference_kernels_apply_only_without_autograd():
-    """With autograd on, ``last_hidden(inference=True)`` is the training's forward, to the bit: nothing is
-    overwritten in place under a graph."""
-    net = _network(3)
-    x = torch.from_numpy(np.random.default_rng(7).standard_normal((1_000, 3)))
-    h = net.last_hidden(x, inference=True)
-    assert h.requires_grad
-    assert torch.equal(h, net.last_hidden(x))
+    assert torch.equal(inferred, expected.detach())
 
 
 def test_the_filter_with_threads_gives_the_same_setpoints_projected_or_not():

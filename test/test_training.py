@@ -350,7 +350,7 @@ def test_the_stop_reason_of_an_lbfgs_only_training_is_lbfgs_s(small_dataset):
     assert done[1] == 1 and done[2] == 1
     from pgnn_ffw_ros.core import model
 
-    assert st["tanh_kernel"] == ("numpy" if model.NUMPY_TANH else "torch")  # recorded: their last bits differ
+    assert st["tanh_kernel"] == ("numpy" if model.NUMPY_TANH else "logistic")  # recorded: their last bits differ
     st = train(small_dataset, options=TrainingOptions(lbfgs_iterations=5, max_iterations=3, validation_folds=0)
                ).metadata["training"]
     assert st["stop_reason"] == "max_iterations" and st["adam_iterations"] == 3

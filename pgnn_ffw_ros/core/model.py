@@ -49,6 +49,7 @@ __all__ = [
     "evaluate_network",
     "MAX_THREADS",
     "NUMPY_TANH",
+    "TANH_KERNEL",
 ]
 
 
@@ -56,12 +57,12 @@ def _numpy_tanh_is_faster() -> bool:
     """Whether numpy runs float64 tanh with its AVX-512 kernel (``X86_V4``) on this CPU.
 
     The tanh of the network is most of the filter's time and a third of a
-    training's, and which library is faster depends on the CPU: numpy's
+    training's, and which kernel is faster depends on the CPU: numpy's
     AVX-512 kernel took a third of torch's time on an AVX-512 EPYC (0.95 ms
-    against 2.9 ms for 5 × 1e5 values, one thread), and numpy's AVX2 kernel
-    twice torch's on a Zen 3 EPYC without AVX-512 (6.7 ms against 3.1 ms).
-    The choice is read from numpy's own dispatch, not timed, so that it is
-    the same in every process on one machine.  The two agree to 2 ulps.
+    against 2.9 ms for 5 × 1e5 values, one thread).  Elsewhere the network
+    takes the logistic form (:func:`_tanh_`).  The choice is read from
+    numpy's own dispatch, not timed, so that it is the same in every process
+    on one machine.
     """
     try:
         from numpy.lib.introspect import opt_func_info
@@ -72,16 +73,57 @@ def _numpy_tanh_is_faster() -> bool:
     return "X86_V4" in current or "AVX512" in current
 
 
-#: ``tanh`` by numpy's kernel (:class:`_NumpyTanh`) rather than torch's: where it is the faster one.
+#: The network's ``tanh`` by numpy's kernel, where that is the faster one; the logistic form elsewhere.
 NUMPY_TANH = _numpy_tanh_is_faster()
+#: What the model records of its kernel (``metadata["training"]["tanh_kernel"]``): their last bits differ.
+TANH_KERNEL = "numpy" if NUMPY_TANH else "logistic"
+
+_MINUS_ONE = torch.tensor(-1.0, dtype=torch.float64)
 
 
-class _NumpyTanh(torch.autograd.Function):
-    r"""``σ(x) = tanh x`` by numpy's kernel, with torch's ``σ'(x) = 1 − σ(x)²`` for autograd."""
+def _logistic_from_doubled_(y: torch.Tensor) -> torch.Tensor:
+    """``2 sigmoid(y) − 1`` in place: ``tanh x`` for ``y = 2x``."""
+    y.sigmoid_()
+    return torch.add(_MINUS_ONE, y, alpha=2, out=y)  # 2σ − 1 in one pass (2σ is exact)
+
+
+def _tanh_(h: torch.Tensor) -> torch.Tensor:
+    r"""The network's ``tanh`` in place, by numpy's kernel or by its logistic form.
+
+    numpy's kernel where :data:`NUMPY_TANH`, else
+
+    .. math:: \tanh x = 2\,\mathrm{sigmoid}(2x) - 1,\qquad \mathrm{sigmoid}(v) = \frac{1}{1 + e^{-v}},
+
+    by torch's sigmoid.  torch's own ``tanh`` is MKL's: on a Zen 3 EPYC
+    (AVX2) MKL ran ``mkl_vml_kernel_dTanh_EXHAynn``, not the AVX2 or AVX-512
+    kernels it also holds, while torch's sigmoid is its own vectorised exp.
+    There this form took 1.43 ms against torch's 3.16 ms (and numpy's AVX2
+    kernel's 6.7 ms) for 5 × 1e5 float64 values, one thread, best of 30; on
+    an Intel CPU without AVX-512: not measured.  The form is exact in real
+    arithmetic (the doublings are exact in floating point too) and within
+    1.5 ε (3.3e-16) of torch's ``tanh`` in absolute terms, against its
+    0.5 ε, over 5e5 values in [−20, 20] and near 0.  It keeps that absolute
+    accuracy, not the relative one, where ``|tanh x| ≪ 1``; each hidden
+    activation only feeds a linear layer, whose own round-off is as large.
+    ``±∞ ↦ ±1``, ``0 ↦ 0`` and NaN stays NaN.  Training and the filter use
+    this one kernel, so the filter gives the training's forward to the bit.
+    J_P on the paper's dataset took 3.65–4.57 s in this form against
+    5.24–6.40 s with torch's tanh there (seeds 0–4, one thread, in turns).
+    """
+    if NUMPY_TANH:
+        np.tanh(h.numpy(), out=h.numpy())  # the tensor's own memory: in place
+        return h
+    return _logistic_from_doubled_(h.mul_(2))
+
+
+class _Tanh(torch.autograd.Function):
+    r"""``σ(x) = tanh x`` by the network's kernel (:func:`_tanh_`), with torch's ``σ'(x) = 1 − σ(x)²``."""
 
     @staticmethod
     def forward(ctx, x: torch.Tensor) -> torch.Tensor:
-        y = torch.from_numpy(np.tanh(x.detach().numpy()))
+        x = x.detach()
+        # A new tensor in one pass, then in place: the values of _tanh_, to the bit.
+        y = torch.from_numpy(np.tanh(x.numpy())) if NUMPY_TANH else _logistic_from_doubled_(x.mul(2))
         ctx.save_for_backward(y)
         return y
 
@@ -92,45 +134,10 @@ class _NumpyTanh(torch.autograd.Function):
 
 
 class Tanh(nn.Module):
-    """``nn.Tanh``'s function, by numpy's kernel where that is the faster one (:data:`NUMPY_TANH`)."""
+    """``nn.Tanh``'s function by the faster kernel of this CPU (:func:`_tanh_`)."""
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return _NumpyTanh.apply(x) if NUMPY_TANH else torch.tanh(x)
-
-
-def _tanh_(h: torch.Tensor) -> torch.Tensor:
-    """:class:`Tanh` in place, by the same kernel (the same values, to the bit)."""
-    if not NUMPY_TANH:
-        return h.tanh_()
-    np.tanh(h.numpy(), out=h.numpy())  # the tensor's own memory: in place
-    return h
-
-
-_MINUS_ONE = torch.tensor(-1.0, dtype=torch.float64)
-
-
-def _logistic_tanh_(h: torch.Tensor) -> torch.Tensor:
-    r"""``tanh`` in place by its logistic form, for inference (:meth:`Approximator.infer`).
-
-    .. math:: \tanh x = 2\,\mathrm{sigmoid}(2x) - 1,\qquad \mathrm{sigmoid}(v) = \frac{1}{1 + e^{-v}}.
-
-    Where numpy has no AVX-512 kernel, the network's ``tanh`` runs torch's,
-    which is MKL's.  On a Zen 3 EPYC (AVX2) MKL ran
-    ``mkl_vml_kernel_dTanh_EXHAynn``, not the AVX2 or AVX-512 kernels it
-    also holds, while torch's sigmoid is its own vectorised exp: this form
-    took 1.43 ms against 3.16 ms for 5 × 1e5 float64 values, one thread,
-    best of 30 (on an Intel CPU without AVX-512: not measured).  The form
-    is exact in real arithmetic (the doublings are exact in floating point too) and
-    within 1.5 ε (3.3e-16) of torch's ``tanh`` in absolute terms, against
-    its 0.5 ε, over 5e5 values in [−20, 20] and near 0.  It keeps that
-    absolute accuracy, not the relative one, where ``|tanh x| ≪ 1``; each
-    hidden activation only feeds a linear layer, whose own round-off is as
-    large.  ``±∞ ↦ ±1``, ``0 ↦ 0`` and NaN stays NaN.  Training keeps the
-    kernel it was tested with, so a training is the same to the bit
-    whichever kernel inference uses.
-    """
-    h.mul_(2).sigmoid_()
-    return torch.add(_MINUS_ONE, h, alpha=2, out=h)  # 2σ − 1 in one pass (2σ is exact)
+        return _Tanh.apply(x)
 
 
 #: Activation functions ``σ`` of Definition 2, keyed by :data:`~pgnn_ffw_ros.core.network_options.ACTIVATION_NAMES`.
@@ -139,9 +146,6 @@ ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": Tanh, "relu": nn.ReLU, "sigmo
 #: (the same kernels as with autograd: the same values, to the bit).  torch's relu and sigmoid were faster
 #: than numpy's and scipy's here.
 _IN_PLACE = {Tanh: _tanh_, nn.ReLU: torch.Tensor.relu_, nn.Sigmoid: torch.Tensor.sigmoid_}
-#: In place for inference alone: ``tanh`` by the faster of numpy's AVX-512 kernel and the logistic form
-#: (:func:`_logistic_tanh_`), the same values to round-off; the others as :data:`_IN_PLACE`.
-_INFERENCE = {**_IN_PLACE, Tanh: _tanh_ if NUMPY_TANH else _logistic_tanh_}
 _POOLS: dict[int, ThreadPoolExecutor] = {}
 _POOLS_LOCK = threading.Lock()
 
@@ -286,25 +290,23 @@ class Approximator(nn.Module):
         first = self.layers[0]
         return self._hidden_after_first(torch.addmm(first.bias.unsqueeze(1), first.weight, z))
 
-    def _hidden_after_first(self, h: torch.Tensor, *, inference: bool = False) -> torch.Tensor:
+    def _hidden_after_first(self, h: torch.Tensor) -> torch.Tensor:
         # Feature-major (width × N) products: with widths of 3-5 and N ~ 5e4,
         # one float64 GEMM is ~17x faster this way round than on (N × width).
-        # Without autograd, each activation overwrites the product it acts on: the same values, to the
-        # bit, except that inference may take tanh's faster form (_INFERENCE), the same to round-off.
+        # Without autograd, each activation overwrites the product it acts on (same values, to the bit).
         in_place = not torch.is_grad_enabled()
-        kernels = _INFERENCE if inference else _IN_PLACE
         for layer in itertools.islice(self.layers, 1, len(self.layers) - 1):  # no list per call: the hot path
             if isinstance(layer, nn.Linear):
                 h = torch.addmm(layer.bias.unsqueeze(1), layer.weight, h)
             else:
-                h = kernels[type(layer)](h) if in_place else layer(h)
+                h = _IN_PLACE[type(layer)](h) if in_place else layer(h)
         return h
 
     def normalise(self, inputs: torch.Tensor) -> torch.Tensor:
         """``z = (x − μ)/s`` of sample-major inputs (N × n_inputs), feature-major and contiguous: ``(n_inputs, N)``."""
         return ((inputs - self.input_mean) / self.input_scale).T.contiguous()
 
-    def last_hidden(self, inputs: torch.Tensor, *, inference: bool = False) -> torch.Tensor:
+    def last_hidden(self, inputs: torch.Tensor) -> torch.Tensor:
         r"""The last hidden layer's activations, feature-major: shape ``(width, N)``.
 
         ``C_φ(x) = W_L h(x)``, so for fixed hidden layers the network output is
@@ -314,27 +316,19 @@ class Approximator(nn.Module):
         .. math:: W_0 \frac{x - \mu}{s} + b_0 = (W_0 D)\,x + (b_0 - W_0 D \mu),\qquad D = \mathrm{diag}(1/s),
 
         so the raw inputs are read once, with no normalised copy of them.
-        Without autograd, ``inference`` takes the activations' inference
-        kernels (:meth:`infer`).
         """
         first = self.layers[0]
         w = first.weight / self.input_scale
-        return self._hidden_after_first(torch.addmm((first.bias - w @ self.input_mean).unsqueeze(1), w, inputs.T),
-                                        inference=inference)
+        return self._hidden_after_first(torch.addmm((first.bias - w @ self.input_mean).unsqueeze(1), w, inputs.T))
 
     def forward(self, inputs: torch.Tensor) -> torch.Tensor:
         """Network output for each row of ``inputs`` (N×n_inputs), shape ``(N,)``."""
         return (self.output_layer.weight @ self.last_hidden(inputs)).squeeze(0)
 
     def infer(self, inputs: torch.Tensor) -> torch.Tensor:
-        """:meth:`forward` without autograd, whatever the caller's mode, for the filter.
-
-        The activations work in place, and ``tanh`` takes its faster form
-        where numpy has no AVX-512 kernel (:func:`_logistic_tanh_`): the
-        training's forward to round-off, not to the bit.
-        """
+        """:meth:`forward` without autograd, whatever the caller's mode: the activations work in place."""
         with torch.no_grad():
-            return (self.output_layer.weight @ self.last_hidden(inputs, inference=True)).squeeze(0)
+            return self(inputs)
 
     def forward_normalised(self, z: torch.Tensor) -> torch.Tensor:
         """The output for inputs already normalised by :meth:`normalise` (training normalises its data once)."""

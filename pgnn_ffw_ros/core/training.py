@@ -753,8 +753,8 @@ def train_once(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" 
         stats = dict(iterations=0, lbfgs_iterations=0, adam_iterations=0, stop_reason="closed form")
     else:
         theta, network, final, stats = _train_network(spec, options, data, theta_ls, report, warm_start)
-        if options.activation == "tanh":  # which library's kernel: their last bits differ (model.NUMPY_TANH)
-            stats["tanh_kernel"] = "numpy" if model_module.NUMPY_TANH else "torch"
+        if options.activation == "tanh":  # which kernel: their last bits differ (model.TANH_KERNEL)
+            stats["tanh_kernel"] = model_module.TANH_KERNEL
     _check_finite(theta, network, final)
     noise = _noise_fitted_on(dataset, prepared, options.derivative_order)
     stats = {"n_trajectories": len(prepared), "n_samples": data.n_samples, **stats, "final_loss": final,
