@@ -107,8 +107,10 @@ def _tanh_(h: torch.Tensor) -> torch.Tensor:
     activation only feeds a linear layer, whose own round-off is as large.
     ``±∞ ↦ ±1``, ``0 ↦ 0`` and NaN stays NaN.  Training and the filter use
     this one kernel, so the filter gives the training's forward to the bit.
-    J_P on the paper's dataset took 3.65–4.57 s in this form against
-    5.24–6.40 s with torch's tanh there (seeds 0–4, one thread, in turns).
+    J_P on the paper's dataset took 4.53 s in this form against 5.01 s with
+    torch's tanh there (means of 10 trainings each, seeds 0–4 twice,
+    interleaved in one process, one thread; 12.1 against 12.75 ms per
+    iteration).
     """
     if NUMPY_TANH:
         np.tanh(h.numpy(), out=h.numpy())  # the tensor's own memory: in place
