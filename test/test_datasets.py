@@ -105,8 +105,9 @@ def test_preprocess_lowpass_removes_noise_and_decimate_changes_rate(small_datase
     dec = preprocess(small_dataset, decimate=2)
     assert dec.sample_rate == pytest.approx(small_dataset.sample_rate / 2)
     assert len(dec.trajectories[0]) == (len(small_dataset.trajectories[0]) + 1) // 2
-    with pytest.raises(DatasetError, match="cut-off"):
+    with pytest.raises(DatasetError, match="cut-off") as refused:
         preprocess(small_dataset, lowpass_hz=small_dataset.sample_rate)
+    assert "gain at DC" not in str(refused.value)  # the reason given is the lower bound's alone
 
 
 @pytest.mark.parametrize("share", [5e-324, 1e-300, 1e-12, 4.9e-5])
@@ -114,7 +115,7 @@ def test_a_cut_off_too_low_for_the_filter_is_refused(small_dataset, share):
     """Below ``MIN_LOWPASS_SHARE`` f_s the Butterworth loses its unit gain at DC or scipy fails (a model file
     that recorded 5e-324 Hz reached scipy's own ValueError before): a DatasetError names the range."""
     fs = small_dataset.sample_rate
-    with pytest.raises(DatasetError, match=r"lowpass cut-off must be in \[5e-05 f_s, f_s/2\)"):
+    with pytest.raises(DatasetError, match=r"lowpass cut-off must be in \[5e-05 f_s, f_s/2\).*unit gain at DC"):
         preprocess(small_dataset, lowpass_hz=share * fs)
 
 

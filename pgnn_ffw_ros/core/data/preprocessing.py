@@ -67,8 +67,9 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
         lowpass_hz = auto["suggested_lowpass_hz"]
     lowest = MIN_LOWPASS_SHARE * fs
     if lowpass_hz is not None and not (math.isfinite(lowpass_hz) and lowest <= lowpass_hz < fs / 2):
+        why = ": a lower cut-off loses the filter's unit gain at DC" if 0 < lowpass_hz < lowest else ""
         raise DatasetError(f"lowpass cut-off must be in [{MIN_LOWPASS_SHARE:g} f_s, f_s/2) = [{lowest:g}, {fs / 2:g}) "
-                           f"Hz, got {lowpass_hz!r}: a lower cut-off loses the filter's unit gain at DC")
+                           f"Hz, got {lowpass_hz!r}{why}")
     if lowpass_hz is None and decimate == 1:
         if auto is None:
             return dataset
