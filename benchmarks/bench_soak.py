@@ -92,7 +92,7 @@ def main(argv=None) -> list[Target]:
     from bench_transport import _model
 
     checkpoints = [10, 100, 200] if args.smoke else [100, 1000, 10_000]
-    env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain()), OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain()), PYTHONUNBUFFERED="1")
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     from concurrent.futures import ThreadPoolExecutor
 

@@ -157,7 +157,7 @@ def main(argv=None) -> list[Target]:
 
     seconds = 1.0 if args.smoke else 11.0
     n, skip = int(seconds * 1000), (100 if args.smoke else 1000)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain()), OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain()), PYTHONUNBUFFERED="1")
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     refused: list[int] = []  # priorities this machine refused (the rows are then at normal priority)
     with tempfile.TemporaryDirectory() as d:

@@ -14,7 +14,7 @@ trainer_node and ``pgnn-ffw`` do (:func:`~pgnn_ffw_ros.allocator.reuse_freed_mem
 * **Quality**: J_P with the defaults against the schedule it replaced
   (``study.PAPER_SCHEDULE``: 50 L-BFGS, 2000 Adam, 50 polish, no variable
   projection), over 5 seeds: wall time, θ and the similar reference's error.
-  The replaced schedule's result is also continued to convergence (1000
+  The replaced schedule's result is also continued to convergence (:data:`CONTINUED`
   more L-BFGS iterations from it): how far the replaced θ was from its own
   optimum, whether the default lands at that optimum or at another local
   minimum of the network, and which of the two has the lower loss.
@@ -77,6 +77,12 @@ print(json.dumps({"samples": data.n_samples, "seconds": time.perf_counter() - t,
                   "rss_before_mb": before / 2**20, "peak_rss_mb": status_bytes("VmHWM") / 2**20,
                   "iterations": model.metadata["training"]["iterations"]}))
 """
+
+
+#: L-BFGS iterations that continue the replaced schedule's result.  400 moved θ as far as 1000 to within
+#: 0.001 percentage points on seeds 1-3 (0.458/0.150/0.421% against 0.458/0.150/0.422%, 2026-12-23 on the
+#: 2-core EPYC); 200 left seed 3 at 0.151% of its 0.42%.
+CONTINUED = 400
 
 
 def _scale(n_traj: int, length: int, full: bool) -> subprocess.Popen:
@@ -180,7 +186,7 @@ def _quality(dataset, seeds: int, smoke: bool) -> tuple[list, list[Target]]:
         base = TrainingOptions(seed=seed, validation_folds=0)
         today = train_once(dataset, options=base.replace(**schedule))
         new = train_once(dataset, options=base.replace(lbfgs_iterations=20) if smoke else base)
-        continued = train_once(dataset, options=base.replace(lbfgs_iterations=50 if smoke else 1000),
+        continued = train_once(dataset, options=base.replace(lbfgs_iterations=50 if smoke else CONTINUED),
                                warm_start=today)
         err = {k: evaluate_on_references(m, refs)["similar"]["relative"] for k, m in
                (("today", today), ("new", new))}
@@ -192,7 +198,8 @@ def _quality(dataset, seeds: int, smoke: bool) -> tuple[list, list[Target]]:
         moved.append(_theta_distance(today.theta, continued.theta))
         thetas["today"].append(today.theta)
         thetas["new"].append(new.theta)
-        rows.append([seed, f"{t_today:.1f}", f"{t_new:.1f}", f"{100 * d:.2f}%",
+        rows.append([seed, f"{t_today:.1f}", f"{t_new:.1f}", f"{continued.metadata['training']['seconds']:.1f}",
+                     f"{100 * d:.2f}%",
                      f"{100 * _theta_distance(today.theta, continued.theta):.2f}%",
                      f"{100 * _theta_distance(new.theta, continued.theta):.2f}%",
                      f"{err['today']:.2e}", f"{err['new']:.2e}", f"{ratio:.2f}",
@@ -255,12 +262,15 @@ def main(argv=None) -> list[Target]:
     dataset = paper_dataset(n=3) if smoke else paper_dataset()
     # The scale run takes the second core while this process measures on the first.
     scale = _scale(4, 1000, False) if smoke else _scale(100, 10_000, True)
+    phases, t = {}, time.perf_counter()
     cost_rows = _costs(dataset, 10 if smoke else 100, smoke)
+    phases["every cost"], t = time.perf_counter() - t, time.perf_counter()
     print(table(["cost", "default [s]", "iterations", "stacked L-BFGS [s]", "per-trajectory L-BFGS [s]", "speed-up"],
                 cost_rows))
     quality_rows, quality_targets = _quality(dataset, 1 if smoke else 5, smoke)
+    phases["quality"], t = time.perf_counter() - t, time.perf_counter()
     print()
-    print(table(["seed", "replaced [s]", "default [s]", "Δθ default–replaced", "Δθ replaced–continued",
+    print(table(["seed", "replaced [s]", "default [s]", "continued [s]", "Δθ default–replaced", "Δθ replaced–continued",
                  "Δθ default–continued", "error replaced", "error default", "ratio", "loss replaced",
                  "loss continued", "loss default"],
                 quality_rows))
@@ -269,8 +279,11 @@ def main(argv=None) -> list[Target]:
     # process's peak RSS, which does not depend on what runs beside it.
     memory = [_result(_scale(n_traj, length, False)) for n_traj, length in
               (((2, 1000), (4, 1000)) if smoke else ((10, 10_000), (100, 10_000), (200, 10_000)))]
+    phases["peak RSS runs"], t = time.perf_counter() - t, time.perf_counter()
     run = _result(scale)
+    phases["the rest of the scale run"], t = time.perf_counter() - t, time.perf_counter()
     targets.append(_lam_auto(dataset, smoke))  # both cores: after the scale run
+    phases["lam auto"] = time.perf_counter() - t
     print()
     rows = [[f"{m['samples']:,}", f"{m['rss_before_mb']:.0f}", f"{m['peak_rss_mb']:.0f}",
              f"{(m['peak_rss_mb'] - m['rss_before_mb']) * 2**20 / m['samples']:.0f}"] for m in memory]
@@ -282,6 +295,7 @@ def main(argv=None) -> list[Target]:
                 Target("memory linear in the data (training bytes/sample at every size within 25% of each other)",
                        " / ".join(f"{p * 2**20:.0f}" for p in per_sample) + " B/sample",
                        max(per_sample) <= 1.25 * min(per_sample) and min(per_sample) > 0)]
+    print("\nphases: " + ", ".join(f"{k} {v:.0f} s" for k, v in phases.items()))
     return targets
 
 

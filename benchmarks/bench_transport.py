@@ -106,14 +106,17 @@ def _reference(n: int) -> np.ndarray:
     return 0.5 * (1 - np.cos(2 * np.pi * t / t[-1]))
 
 
-def _measure(paths: list[str], n: int, count: int, env: dict, model: Path, log: Path) -> dict[str, list[float]]:
-    """``count`` latencies per path; several paths take turns in blocks of :data:`BLOCK` messages.
+def _measure(paths: list[str], sizes: list[tuple[int, int]], env: dict, model: Path,
+             log: Path) -> dict[str, list[float]]:
+    """``count`` latencies per path at each ``(n, count)`` of ``sizes``, keyed ``"path n"``; one node serves them all.
 
-    In turns, the paths that a ratio compares see the same stretch of a noisy machine instead of two
-    windows of a few seconds each.  Each block starts with :data:`WARM_UP` messages that are not
-    counted, so that no path is measured with the caches the other one left behind (one message at a
-    time, samples would pay for the JointTrajectory messages around them).  ``floor`` and ``objects``
-    need a node of their own, so each is measured alone.
+    Several paths take turns in blocks of :data:`BLOCK` messages: in turns, the paths that a ratio
+    compares see the same stretch of a noisy machine instead of two windows of a few seconds each.
+    Each block starts with :data:`WARM_UP` messages that are not counted, so that no path is measured
+    with the caches the other one left behind (one message at a time, samples would pay for the
+    JointTrajectory messages around them), nor with those of the size before.  ``floor`` and
+    ``objects`` need a node of their own, so each is measured alone.  The sizes run one after another
+    on the same node and client: a process start costs more than the messages of a size.
     """
     from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import JointTrajectory
@@ -134,12 +137,17 @@ def _measure(paths: list[str], n: int, count: int, env: dict, model: Path, log: 
                                 f"compute_threads:={2 if paths == [TWO_THREADS] else 1}", "-p",
                                 "max_samples:=1000000", "-p", "project_network_output:=false", env=env, log_path=log)
         stop = node_proc.stop
-    r = _reference(n)
-    ns = np.arange(n, dtype=np.int64) * 1_000_000
-    trajectory = encode_joint_trajectory(stamp_sec=0, stamp_nanosec=0, frame_id="", joint_names=["joint"],
-                                         sec=ns // 10**9, nanosec=ns % 10**9, positions=r[:, None])
+
+    def messages(n: int) -> dict:
+        r = _reference(n)
+        ns = np.arange(n, dtype=np.int64) * 1_000_000
+        trajectory = encode_joint_trajectory(stamp_sec=0, stamp_nanosec=0, frame_id="", joint_names=["joint"],
+                                             sec=ns // 10**9, nanosec=ns % 10**9, positions=r[:, None])
+        return {path: trajectory if path in ("trajectory", "objects") else array_to_samples(r[:, None])
+                for path in paths}
+
     got = {path: [] for path in paths}
-    latencies = {path: [] for path in paths}
+    latencies = {}
     with ros_client("bench_client", env["ROS_DOMAIN_ID"]) as (node, ex):
         try:
             ends = {}
@@ -149,44 +157,43 @@ def _measure(paths: list[str], n: int, count: int, env: dict, model: Path, log: 
                     pub = node.create_publisher(Float64MultiArray, "reference_samples", REFERENCE_QOS)
                     sub = node.create_subscription(Float64MultiArray, "feedforward_samples",
                                                    lambda m, a=answers: a(time.perf_counter()), OUTPUT_QOS)
-                    msg = array_to_samples(r[:, None])
                 else:
                     pub = node.create_publisher(JointTrajectory, "reference", REFERENCE_QOS)
                     sub = node.create_subscription(JointTrajectory, "feedforward",
                                                    lambda m, a=answers: a(time.perf_counter()), OUTPUT_QOS, raw=True)
-                    msg = trajectory
-                ends[path] = (pub, sub, msg)
+                ends[path] = (pub, sub)
             deadline = time.monotonic() + 60
             # Matched both ways (get_publisher_count, not the graph), so that no answer goes out before we listen.
-            while any(pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1
-                      for pub, sub, _ in ends.values()):
+            while any(pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1 for pub, sub in ends.values()):
                 ex.spin_once(timeout_sec=0.05)
                 if time.monotonic() > deadline:
                     raise TimeoutError(f"{paths}: no node (log: {log})")
-            for path, (pub, _, msg) in ends.items():
-                _handshake(ex, lambda: pub.publish(msg), got[path])
-            for block in range(-(-count // BLOCK)):
-                for path in (paths if block % 2 == 0 else paths[::-1]):
-                    pub, _, msg = ends[path]
-                    answers = got[path]
-                    for k in range(WARM_UP + min(BLOCK, count - block * BLOCK)):
-                        before = len(answers)
-                        sent = time.perf_counter()
-                        pub.publish(msg)
-                        deadline = time.monotonic() + 30
-                        while len(answers) == before:
-                            ex.spin_once(timeout_sec=0.01)
-                            if time.monotonic() > deadline:
-                                raise TimeoutError(f"{path}, N = {n}: a message of block {block} was not answered "
-                                                   f"(log: {log})")
-                        if k >= WARM_UP:
-                            latencies[path].append(answers[-1] - sent)
+            for n, count in sizes:
+                msgs = messages(n)
+                for path, (pub, _) in ends.items():
+                    _handshake(ex, lambda: pub.publish(msgs[path]), got[path])
+                    latencies[f"{path} {n}"] = []
+                for block in range(-(-count // BLOCK)):
+                    for path in (paths if block % 2 == 0 else paths[::-1]):
+                        pub, msg, answers = ends[path][0], msgs[path], got[path]
+                        for k in range(WARM_UP + min(BLOCK, count - block * BLOCK)):
+                            before = len(answers)
+                            sent = time.perf_counter()
+                            pub.publish(msg)
+                            deadline = time.monotonic() + 30
+                            while len(answers) == before:
+                                ex.spin_once(timeout_sec=0.01)
+                                if time.monotonic() > deadline:
+                                    raise TimeoutError(f"{path}, N = {n}: a message of block {block} was not "
+                                                       f"answered (log: {log})")
+                            if k >= WARM_UP:
+                                latencies[f"{path} {n}"].append(answers[-1] - sent)
         finally:
             stop()
     return latencies
 
 
-def _measure_in_a_process(paths: list[str], n: int, count: int, env: dict, model: Path,
+def _measure_in_a_process(paths: list[str], sizes: list[tuple[int, int]], env: dict, model: Path,
                           stem: Path) -> dict[str, list[float]]:
     """:func:`_measure` with the client in a process of its own, under ``env``.
 
@@ -195,9 +202,9 @@ def _measure_in_a_process(paths: list[str], n: int, count: int, env: dict, model
     start with that environment, like the node it talks to.
     """
     out = stem.with_suffix(".json")
-    cmd = [sys.executable, __file__, "--measure", ",".join(paths), str(n), str(count), str(model),
+    cmd = [sys.executable, __file__, "--measure", ",".join(paths), json.dumps(sizes), str(model),
            str(stem.with_suffix(".log")), str(out)]
-    subprocess.run(cmd, env=env, check=True, timeout=30 + count * len(paths) * 5)
+    subprocess.run(cmd, env=env, check=True, timeout=60 + sum(c for _, c in sizes) * len(paths) * 5)
     return json.loads(out.read_text())
 
 
@@ -207,27 +214,30 @@ def main(argv=None) -> list[Target]:
 
     sizes, count = ((1000,), 5) if args.smoke else ((1000, 10_000, 100_000), 200)
     n = 10_000 if not args.smoke else sizes[0]
-    base = dict(os.environ, ROS_DOMAIN_ID=str(private_domain()), OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+    base = dict(os.environ, ROS_DOMAIN_ID=str(private_domain()), PYTHONUNBUFFERED="1")
     base.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     base.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
     base.pop("FASTDDS_DEFAULT_PROFILES_FILE", None)
     base.pop("FASTDDS_BUILTIN_TRANSPORTS", None)
     transports = {"profile": dict(base, FASTRTPS_DEFAULT_PROFILES_FILE=str(PROFILE)), "unset": base,
                   "Fast DDS default": dict(base, FASTDDS_BUILTIN_TRANSPORTS="DEFAULT")}
-    # (transport, paths measured together, size, messages); objects take 0.4 s a message at 1e4, so 50 there
-    plan = [("profile", group, size, count) for size in sizes for group in (["floor"], ["samples", "trajectory"])]
-    plan += [("profile", ["objects"], size, count if size < 10_000 else OBJECT_MESSAGES)
-             for size in sizes if size <= 10_000]  # beyond, the other paths make the point
-    plan += [("profile", [TWO_THREADS], size, count) for size in sizes if size >= 100_000]
+    # (transport, paths measured together, [(size, messages), ...]): one node and one client each;
+    # objects take 0.4 s a message at 1e4, so 50 there, and beyond it the other paths make the point.
+    plan = [("profile", group, [(size, count) for size in sizes]) for group in (["floor"], ["samples", "trajectory"])]
+    plan += [("profile", ["objects"], [(size, count if size < 10_000 else OBJECT_MESSAGES)
+                                       for size in sizes if size <= 10_000])]
     if not args.smoke:
-        plan += [("unset", ["samples", "trajectory"], n, count), ("Fast DDS default", ["trajectory"], n, count)]
+        plan += [("profile", [TWO_THREADS], [(size, count) for size in sizes if size >= 100_000]),
+                 ("unset", ["samples", "trajectory"], [(n, count)]), ("Fast DDS default", ["trajectory"], [(n, count)])]
     results = {}
     with tempfile.TemporaryDirectory() as d:
         model = _model(Path(d))
-        for transport, group, size, messages in plan:
-            measured = _measure_in_a_process(group, size, messages, transports[transport], model,
-                                             Path(d) / re.sub(r"\W+", "_", f"{transport}-{'-'.join(group)}{size}"))
-            results.update({(transport, path, size): percentiles(v) for path, v in measured.items()})
+        for transport, group, group_sizes in plan:
+            measured = _measure_in_a_process(group, group_sizes, transports[transport], model,
+                                             Path(d) / re.sub(r"\W+", "_", f"{transport}-{'-'.join(group)}"))
+            for key, v in measured.items():
+                path, size = key.rsplit(" ", 1)
+                results[(transport, path, int(size))] = percentiles(v)
         order = {path: k for k, path in enumerate(("floor", "samples", TWO_THREADS, "trajectory", "objects"))}
         order_t = {t: k for k, t in enumerate(transports)}
         results = dict(sorted(results.items(), key=lambda kv: (order_t[kv[0][0]], kv[0][2], order[kv[0][1]])))
@@ -267,8 +277,8 @@ def main(argv=None) -> list[Target]:
 
 if __name__ == "__main__":
     if sys.argv[1:2] == ["--measure"]:
-        paths, n, count, model, log, out = sys.argv[2:8]
-        Path(out).write_text(json.dumps(_measure(paths.split(","), int(n), int(count), dict(os.environ), Path(model),
-                                                 Path(log))))
+        paths, sizes, model, log, out = sys.argv[2:7]
+        Path(out).write_text(json.dumps(_measure(paths.split(","), [tuple(s) for s in json.loads(sizes)],
+                                                 dict(os.environ), Path(model), Path(log))))
         sys.exit(0)
     sys.exit(emit(main))

@@ -198,7 +198,7 @@ class _Run:
         self.out, self.settings, self.open_loop = out, settings, open_loop
         self.domain, self.client = _quiet_domain()
         # One torch thread per process: the trainers share the two cores.
-        self.env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain), PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1")
+        self.env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain), PYTHONUNBUFFERED="1")
         self.env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         self.procs: list[NodeProcess] = []
         self.phases: dict[str, float] = {}

@@ -54,6 +54,36 @@ def test_a_malloc_setting_of_the_user_is_left_alone():
     assert not _probe(MALLOC_ARENA_MAX="2")[0] and not _probe(GLIBC_TUNABLES="glibc.malloc.tcache_count=0")[0]
 
 
+# A node whose construction reports torch's thread count as run_node leaves it, then ends the process cleanly.
+THREAD_PROBE = """
+import sys, torch
+from rclpy.node import Node
+from pgnn_ffw_ros.nodes.common import run_node
+class ThreadProbe(Node):
+    def __init__(self):
+        super().__init__("thread_probe")
+        print(torch.get_num_threads(), flush=True)
+        raise KeyboardInterrupt
+sys.exit(run_node(ThreadProbe))
+"""
+
+
+def _node_threads(**env) -> int:
+    from pgnn_ffw_ros.nodes.common import THREAD_VARIABLES
+
+    base = {k: v for k, v in os.environ.items() if k not in THREAD_VARIABLES}
+    out = subprocess.run([sys.executable, "-c", THREAD_PROBE], env=dict(base, **env),
+                         capture_output=True, text=True, timeout=60, check=True).stdout.split()
+    return int(out[0])
+
+
+def test_a_node_process_computes_in_one_torch_thread_unless_the_user_says_otherwise():
+    # torch's default is one thread per core: on a machine of one core the first case cannot tell.
+    assert _node_threads() == 1
+    assert _node_threads(OMP_NUM_THREADS="2") == 2
+    assert _node_threads(MKL_NUM_THREADS="2") == 2
+
+
 # 200 blocks of 1 MB on the heap, freed, each with a small block allocated after it still held (so that none is
 # at the heap's top): prints the resident MB with the blocks, once freed, and after release_freed_memory.
 RELEASE_PROBE = """

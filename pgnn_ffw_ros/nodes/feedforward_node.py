@@ -104,7 +104,8 @@ class FeedforwardParameters:
                                              "JointTrajectoryController runs (linear, cubic or quintic by the "
                                              "fields given), and answered on that grid", "bool")
     compute_threads: int = option(1, f"threads for the network on a long reference (from "
-                                     f"{MIN_SAMPLES_PER_THREAD:,} samples a thread); the same setpoints", "int",
+                                     f"{MIN_SAMPLES_PER_THREAD:,} samples a thread); the same setpoints. torch's own "
+                                     f"pool is one thread (unless OMP_NUM_THREADS is set)", "int",
                                   low=1, high=MAX_THREADS)
 
     def __post_init__(self) -> None:
@@ -290,19 +291,26 @@ class FeedforwardNode(Node):
         """
         models = self._models_for(joint_names)
         project = self.params.project_network_output
-        f, f_m, f_c = (np.zeros_like(r) for _ in range(3))
+        outputs = []
         for j, (joint, model) in enumerate(zip(joint_names, models)):
             if model is None:
-                continue  # unmodelled: no feedforward
+                outputs.append(None)  # unmodelled: no feedforward
+                continue
             try:
                 out = model(r[:, j], sample_rate=sample_rate, project_network_output=project,
                             threads=self.params.compute_threads)
             except PGNNError as exc:
                 raise MessageError(f"joint {joint!r}: {exc}") from None
-            f[:, j], f_m[:, j], f_c[:, j] = out.f, out.f_M, out.f_C
+            outputs.append(out)
             for warning in out.warnings:
                 self.counts.add("warned")
                 self.status.event(WARN, f"{source}, joint {joint!r}: {warning}", {"source": source})
+        if len(outputs) == 1 and outputs[0] is not None:  # one joint: its own arrays as columns, no copies
+            return tuple(a[:, None] for a in (outputs[0].f, outputs[0].f_M, outputs[0].f_C))
+        f, f_m, f_c = (np.zeros_like(r) for _ in range(3))
+        for j, out in enumerate(outputs):
+            if out is not None:
+                f[:, j], f_m[:, j], f_c[:, j] = out.f, out.f_M, out.f_C
         return f, f_m, f_c
 
     def _reject(self, source: str, exc: Exception) -> None:
