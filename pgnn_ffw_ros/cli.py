@@ -32,6 +32,7 @@ from .core.model_file import load_model, save_model
 from .core.options import specs_of
 from .core.selection import choices_made
 from .core.training import TrainingOptions, train
+from .threads import one_torch_thread
 
 __all__ = ["main", "build_parser", "add_options", "options_from_args"]
 
@@ -297,6 +298,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return USAGE_ERROR_STATUS
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(name)s: %(message)s")
     reuse_freed_memory()  # a training's steps, like a node's messages, reuse the memory the last one freed
+    one_torch_thread()  # as in a node: the same model as trainer_node's, whatever the core count
     try:
         return _COMMANDS[args.command](args)
     except PGNNError as exc:

@@ -17,6 +17,12 @@ if "PGNN_TEST_DOMAIN_ID" not in os.environ:
 os.environ["ROS_DOMAIN_ID"] = os.environ["PGNN_TEST_DOMAIN_ID"]
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
+# The suite computes as the package's processes do (and ``pgnn-ffw``'s main, called here in-process, would set
+# it halfway through): one torch thread unless the environment sets the count.
+from pgnn_ffw_ros.threads import one_torch_thread  # noqa: E402
+
+one_torch_thread()
+
 #: Seeds of the claims on the paper's and the inside-X data.  `pgnn-ffw reproduce` reports 5; the suite
 #: asserts on the first 3, as the trainings are most of its CPU time on two cores.
 CLAIMS_SEEDS = 3

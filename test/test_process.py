@@ -1,6 +1,6 @@
 # Copyright 2026 pgnn_ffw_ros maintainers
 # SPDX-License-Identifier: Apache-2.0
-"""What every node's ``main()`` does to its process before it spins (``run_node``)."""
+"""What every node's ``main()`` (``run_node``) and ``pgnn-ffw`` do to their process before they work."""
 
 import ast
 import os
@@ -68,20 +68,30 @@ sys.exit(run_node(ThreadProbe))
 """
 
 
-def _node_threads(**env) -> int:
-    from pgnn_ffw_ros.nodes.common import THREAD_VARIABLES
+# pgnn-ffw's main on a model that does not exist (status 1), then torch's thread count as main left it.
+CLI_THREAD_PROBE = """
+import torch
+from pgnn_ffw_ros import cli
+status = cli.main(["predict", "--model", "/nonexistent.safetensors", "--reference", "/nonexistent.csv", "--out", "x"])
+print(status, torch.get_num_threads())
+"""
+
+
+def _process_threads(probe: str, **env) -> list[int]:
+    from pgnn_ffw_ros.threads import THREAD_VARIABLES
 
     base = {k: v for k, v in os.environ.items() if k not in THREAD_VARIABLES}
-    out = subprocess.run([sys.executable, "-c", THREAD_PROBE], env=dict(base, **env),
-                         capture_output=True, text=True, timeout=60, check=True).stdout.split()
-    return int(out[0])
+    out = subprocess.run([sys.executable, "-c", probe], env=dict(base, **env), capture_output=True, text=True,
+                         timeout=60, check=True).stdout.split()
+    return [int(v) for v in out]
 
 
-def test_a_node_process_computes_in_one_torch_thread_unless_the_user_says_otherwise():
+@pytest.mark.parametrize("probe", [THREAD_PROBE, CLI_THREAD_PROBE], ids=["run_node", "pgnn-ffw"])
+def test_a_process_computes_in_one_torch_thread_unless_the_user_says_otherwise(probe):
     # torch's default is one thread per core: on a machine of one core the first case cannot tell.
-    assert _node_threads() == 1
-    assert _node_threads(OMP_NUM_THREADS="2") == 2
-    assert _node_threads(MKL_NUM_THREADS="2") == 2
+    assert _process_threads(probe)[-1] == 1
+    assert _process_threads(probe, OMP_NUM_THREADS="2")[-1] == 2
+    assert _process_threads(probe, MKL_NUM_THREADS="2")[-1] == 2
 
 
 # 200 blocks of 1 MB on the heap, freed, each with a small block allocated after it still held (so that none is

@@ -40,6 +40,7 @@ from rclpy.node import Node
 from rclpy.qos_overriding_options import InvalidQosOverridesError
 
 from ..allocator import reuse_freed_memory
+from ..threads import THREAD_VARIABLES, one_torch_thread
 from ..core.errors import INTERNAL_ERROR_STATUS, USAGE_ERROR_STATUS, PGNNError
 from .qos import overridable
 
@@ -51,32 +52,6 @@ _RETRY_PAUSE_SEC = 1e-3
 
 __all__ = ["run_node", "guarded", "ignore_signals", "interrupt_once", "reuse_freed_memory", "use_large_message_profile",
            "one_torch_thread", "other_nodes", "LARGE_MESSAGE_PROFILE", "THREAD_VARIABLES"]
-
-#: Variables by which a user sets torch's thread count for a process; where one is set, it is left alone.
-THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS")
-
-
-def one_torch_thread(environ: "dict | None" = None) -> bool:
-    """Have torch compute in one thread in this process, unless a variable of :data:`THREAD_VARIABLES` is set.
-
-    By default torch's own pool takes every core for each operation on more
-    than 32,768 values, one hidden layer of a 1e4-sample reference: on the
-    2-core machine a feedforward_node with ``compute_threads: 1`` used both
-    cores, and with ``compute_threads: 2`` ran four threads on them.  A node
-    process keeps to the threads its parameters give it (feedforward_node's
-    ``compute_threads``), since the machine's other nodes need their cores.
-    A training's result then does not depend on the machine's core count
-    either: J_P on the paper's dataset ended 6e-4 apart in θ with one thread
-    and with two.  Returns whether it applied.
-    """
-    environ = os.environ if environ is None else environ
-    if any(name in environ for name in THREAD_VARIABLES):
-        return False
-    import torch  # every node process has imported it already: the core is built on it
-
-    torch.set_num_threads(1)
-    return True
-
 
 #: The package's Fast DDS profile for large messages (under ``share/pgnn_ffw_ros``).
 LARGE_MESSAGE_PROFILE = "config/fastdds_large_messages.xml"

@@ -1,0 +1,40 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
+"""torch's thread pool, set for a process of this package (a node, ``pgnn-ffw``).
+
+A setting for the whole process, so the library's functions never apply it:
+the process entry points do (:func:`~pgnn_ffw_ros.nodes.common.run_node`,
+:func:`~pgnn_ffw_ros.cli.main`).
+"""
+
+from __future__ import annotations
+
+import os
+
+__all__ = ["one_torch_thread", "THREAD_VARIABLES"]
+
+#: Variables by which a user sets torch's thread count for a process; where one is set, it is left alone.
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def one_torch_thread(environ: "dict | None" = None) -> bool:
+    """Have torch compute in one thread in this process, unless a variable of :data:`THREAD_VARIABLES` is set.
+
+    By default torch's own pool takes every core for each operation on more
+    than 32,768 values, one hidden layer of a 1e4-sample reference: on the
+    2-core machine a feedforward_node with ``compute_threads: 1`` used both
+    cores, and with ``compute_threads: 2`` ran four threads on them.  A node
+    process keeps to the threads its parameters give it (feedforward_node's
+    ``compute_threads``), since the machine's other nodes need their cores.
+    A training's result then does not depend on the machine's core count
+    either, and ``pgnn-ffw train`` gives trainer_node's model: J_P on the
+    paper's dataset ended 6e-4 apart in θ with one thread and with two.
+    Returns whether it applied.
+    """
+    environ = os.environ if environ is None else environ
+    if any(name in environ for name in THREAD_VARIABLES):
+        return False
+    import torch  # every such process has imported it already: the core is built on it
+
+    torch.set_num_threads(1)
+    return True
