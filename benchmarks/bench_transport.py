@@ -13,6 +13,8 @@ Float64MultiArray, the cost of the transport alone; at N = 1e5 also ``samples``
 with ``compute_threads: 2``.  ``samples`` and
 ``trajectory`` go to one node and take turns, 25 messages at a time after 3
 not counted, so that their ratio compares the same stretch of the machine.
+A path group's sizes run one after another through the same node and client
+(a pair of process starts costs more than most sizes' messages).
 
 Every path runs with the shipped Fast DDS profile
 (``config/fastdds_large_messages.xml``, a 32 MB shared-memory segment) in the
