@@ -197,7 +197,8 @@ class _Run:
     def __init__(self, out: Path, settings: DemoSettings, open_loop: bool):
         self.out, self.settings, self.open_loop = out, settings, open_loop
         self.domain, self.client = _quiet_domain()
-        # One torch thread per process: the trainers share the two cores.
+        # Each node process computes in one torch thread by itself (threads.one_torch_thread): the trainers
+        # share the two cores.
         self.env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain), PYTHONUNBUFFERED="1")
         self.env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         self.procs: list[NodeProcess] = []

@@ -21,9 +21,11 @@ def one_torch_thread(environ: "dict | None" = None) -> bool:
     """Have torch compute in one thread in this process, unless a variable of :data:`THREAD_VARIABLES` is set.
 
     By default torch's own pool takes every core for each operation on more
-    than 32,768 values, one hidden layer of a 1e4-sample reference: on the
-    2-core machine a feedforward_node with ``compute_threads: 1`` used both
-    cores, and with ``compute_threads: 2`` ran four threads on them.  A node
+    than 32,768 values, one hidden layer of a 1e4-sample reference.  On the
+    2-core machine its pool had two threads, and the network at 1e5 samples
+    took 3.2–5.3 ms in them against 4.7–8.0 ms in one (medians of 100 calls in
+    turns, three runs): a feedforward_node with ``compute_threads: 1`` computed on both
+    cores, and with ``compute_threads: 2`` its two blocks each split again.  A node
     process keeps to the threads its parameters give it (feedforward_node's
     ``compute_threads``), since the machine's other nodes need their cores.
     A training's result then does not depend on the machine's core count

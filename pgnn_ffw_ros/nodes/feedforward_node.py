@@ -105,7 +105,7 @@ class FeedforwardParameters:
                                              "fields given), and answered on that grid", "bool")
     compute_threads: int = option(1, f"threads for the network on a long reference (from "
                                      f"{MIN_SAMPLES_PER_THREAD:,} samples a thread); the same setpoints. torch's own "
-                                     f"pool is one thread (unless OMP_NUM_THREADS is set)", "int",
+                                     f"pool is one thread (unless OMP_NUM_THREADS or MKL_NUM_THREADS is set)", "int",
                                   low=1, high=MAX_THREADS)
 
     def __post_init__(self) -> None:
