@@ -54,44 +54,52 @@ def test_a_malloc_setting_of_the_user_is_left_alone():
     assert not _probe(MALLOC_ARENA_MAX="2")[0] and not _probe(GLIBC_TUNABLES="glibc.malloc.tcache_count=0")[0]
 
 
-# A node whose construction reports torch's thread count as run_node leaves it, then ends the process cleanly.
+# Each entry point in turn, from torch at two threads (its default on two cores, whatever this machine has):
+# run_node with a node that ends as it starts, then pgnn-ffw's main on a model that does not exist (status 1).
+# Prints torch's thread count after each.
 THREAD_PROBE = """
-import sys, torch
+import torch
 from rclpy.node import Node
+from pgnn_ffw_ros import cli
 from pgnn_ffw_ros.nodes.common import run_node
 class ThreadProbe(Node):
     def __init__(self):
         super().__init__("thread_probe")
-        print(torch.get_num_threads(), flush=True)
-        raise KeyboardInterrupt
-sys.exit(run_node(ThreadProbe))
+        raise KeyboardInterrupt  # run_node's clean exit
+entries = [lambda: run_node(ThreadProbe),
+           lambda: cli.main(["predict", "--model", "/nonexistent.safetensors", "--reference", "/nonexistent.csv",
+                             "--out", "x"])]
+seen = []
+for entry in entries:
+    torch.set_num_threads(2)
+    entry()
+    seen.append(torch.get_num_threads())
+print(*seen)
 """
 
 
-# pgnn-ffw's main on a model that does not exist (status 1), then torch's thread count as main left it.
-CLI_THREAD_PROBE = """
-import torch
-from pgnn_ffw_ros import cli
-status = cli.main(["predict", "--model", "/nonexistent.safetensors", "--reference", "/nonexistent.csv", "--out", "x"])
-print(status, torch.get_num_threads())
-"""
-
-
-def _process_threads(probe: str, **env) -> list[int]:
+def test_node_processes_and_pgnn_ffw_compute_in_one_torch_thread():
     from pgnn_ffw_ros.threads import THREAD_VARIABLES
 
-    base = {k: v for k, v in os.environ.items() if k not in THREAD_VARIABLES}
-    out = subprocess.run([sys.executable, "-c", probe], env=dict(base, **env), capture_output=True, text=True,
-                         timeout=60, check=True).stdout.split()
-    return [int(v) for v in out]
+    env = {k: v for k, v in os.environ.items() if k not in THREAD_VARIABLES}
+    out = subprocess.run([sys.executable, "-c", THREAD_PROBE], env=env, capture_output=True, text=True, timeout=60,
+                         check=True).stdout.split()
+    assert out == ["1", "1"]  # run_node's, then pgnn-ffw's
 
 
-@pytest.mark.parametrize("probe", [THREAD_PROBE, CLI_THREAD_PROBE], ids=["run_node", "pgnn-ffw"])
-def test_a_process_computes_in_one_torch_thread_unless_the_user_says_otherwise(probe):
-    # torch's default is one thread per core: on a machine of one core the first case cannot tell.
-    assert _process_threads(probe)[-1] == 1
-    assert _process_threads(probe, OMP_NUM_THREADS="2")[-1] == 2
-    assert _process_threads(probe, MKL_NUM_THREADS="2")[-1] == 2
+def test_a_thread_count_the_user_set_is_left_alone():
+    import torch
+
+    from pgnn_ffw_ros.threads import one_torch_thread
+
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        assert not one_torch_thread({"OMP_NUM_THREADS": "2"}) and torch.get_num_threads() == 2
+        assert not one_torch_thread({"MKL_NUM_THREADS": "2"}) and torch.get_num_threads() == 2
+        assert one_torch_thread({"PATH": "/usr/bin"}) and torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)
 
 
 # 200 blocks of 1 MB on the heap, freed, each with a small block allocated after it still held (so that none is
