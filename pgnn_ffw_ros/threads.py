@@ -30,7 +30,8 @@ def one_torch_thread(environ: "dict | None" = None) -> bool:
     ``compute_threads``), since the machine's other nodes need their cores.
     A training's result then does not depend on the machine's core count
     either, and ``pgnn-ffw train`` gives trainer_node's model: J_P on the
-    paper's dataset ended 6e-4 apart in θ with one thread and with two.
+    paper's dataset (100 L-BFGS iterations) ended 6e-4 apart in θ with one
+    thread and with two.
     Returns whether it applied.
     """
     environ = os.environ if environ is None else environ

@@ -78,7 +78,7 @@ def test_a_writer_killed_fifty_times_leaves_the_old_or_the_new_model(tmp_path, t
 
 @pytest.mark.slow  # real-time runs of several node processes
 def test_the_plant_recovers_when_the_feedforward_node_restarts_under_traffic(tmp_path, trained_models):
-    env = dict(os.environ, PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1")
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
     plant = NodeProcess("plant_node", "-p", "realtime_factor:=0.0", env=env, log_path=tmp_path / "plant.log")
     ff = NodeProcess("feedforward_node", "-p", f"model_path:={trained_models['model']}", env=env,
                      log_path=tmp_path / "ff1.log")

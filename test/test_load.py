@@ -32,7 +32,7 @@ N_REFERENCES, N_POINTS, RATE = 1000, 1000, 100.0
 
 @pytest.fixture(scope="module")
 def node(tmp_path_factory, trained_models):
-    env = dict(os.environ, PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1")
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
     log = tmp_path_factory.mktemp("load") / "ff.log"
     proc = NodeProcess("feedforward_node", "-p", f"model_path:={trained_models['p']}", env=env, log_path=log)
     yield proc
