@@ -37,7 +37,7 @@ def one_torch_thread(environ: "dict | None" = None) -> bool:
     environ = os.environ if environ is None else environ
     if any(name in environ for name in THREAD_VARIABLES):
         return False
-    import torch  # every such process has imported it already: the core is built on it
+    import torch  # the callers are processes that compute with it (see run_node)
 
     torch.set_num_threads(1)
     return True

@@ -55,18 +55,16 @@ def test_a_malloc_setting_of_the_user_is_left_alone():
 
 
 # Each entry point in turn, from torch at two threads (its default on two cores, whatever this machine has):
-# run_node with a node that ends as it starts, then pgnn-ffw's main on a model that does not exist (status 1).
-# Prints torch's thread count after each.
+# run_node with each node that computes with torch, on a parameter it refuses (status 2), then pgnn-ffw's main
+# on a model that does not exist (status 1).  Prints torch's thread count after each.
 THREAD_PROBE = """
 import torch
-from rclpy.node import Node
 from pgnn_ffw_ros import cli
 from pgnn_ffw_ros.nodes.common import run_node
-class ThreadProbe(Node):
-    def __init__(self):
-        super().__init__("thread_probe")
-        raise KeyboardInterrupt  # run_node's clean exit
-entries = [lambda: run_node(ThreadProbe),
+from pgnn_ffw_ros.nodes.feedforward_node import FeedforwardNode
+from pgnn_ffw_ros.nodes.trainer_node import TrainerNode
+entries = [lambda: run_node(FeedforwardNode, ["--ros-args", "-p", "stream_rate_hz:=-1.0"]),
+           lambda: run_node(TrainerNode, ["--ros-args", "-p", "lam:=-1.0"]),
            lambda: cli.main(["predict", "--model", "/nonexistent.safetensors", "--reference", "/nonexistent.csv",
                              "--out", "x"])]
 seen = []
@@ -78,13 +76,31 @@ print(*seen)
 """
 
 
-def test_node_processes_and_pgnn_ffw_compute_in_one_torch_thread():
+def test_the_torch_nodes_and_pgnn_ffw_compute_in_one_torch_thread():
     from pgnn_ffw_ros.threads import THREAD_VARIABLES
 
     env = {k: v for k, v in os.environ.items() if k not in THREAD_VARIABLES}
     out = subprocess.run([sys.executable, "-c", THREAD_PROBE], env=env, capture_output=True, text=True, timeout=60,
                          check=True).stdout.split()
-    assert out == ["1", "1"]  # run_node's, then pgnn-ffw's
+    assert out == ["1", "1", "1"]  # run_node's for both nodes, then pgnn-ffw's
+
+
+# The nodes that do not compute with torch, each started by run_node on a parameter it refuses (status 2):
+# prints the statuses, then whether torch was imported.
+NO_TORCH_PROBE = """
+import sys
+from pgnn_ffw_ros.nodes.common import run_node
+from pgnn_ffw_ros.nodes.plant_node import PlantNode
+from pgnn_ffw_ros.nodes.recorder_node import RecorderNode
+from pgnn_ffw_ros.nodes.reference_node import ReferenceNode
+bad = {PlantNode: "mass:=0.0", RecorderNode: "duration:=-1.0", ReferenceNode: "max_velocity:=-1.0"}
+print(*(run_node(cls, ["--ros-args", "-p", param]) for cls, param in bad.items()), "torch" in sys.modules)
+"""
+
+
+def test_the_nodes_that_do_not_compute_with_torch_never_import_it():
+    out = subprocess.run([sys.executable, "-c", NO_TORCH_PROBE], capture_output=True, text=True, timeout=60)
+    assert out.stdout.split() == ["2", "2", "2", "False"], out.stdout + out.stderr
 
 
 def test_a_thread_count_the_user_set_is_left_alone():

@@ -14,8 +14,10 @@
   what its start-up allocated is frozen out of the garbage collector's passes;
 * under Fast DDS with no configuration of its own, the process sends through
   the package's large-message profile (:func:`use_large_message_profile`);
-* torch computes in one thread unless the environment says otherwise
+* in a node that computes with torch (its class sets ``uses_torch``), torch
+  computes in one thread unless the environment says otherwise
   (:func:`one_torch_thread`): a node's parallelism is its parameters' to set.
+  The other nodes never import torch.
 
 :func:`guarded` wraps a callback so that nothing it raises kills the node: a
 :class:`~pgnn_ffw_ros.core.errors.PGNNError` is the caller's to report, and
@@ -223,7 +225,8 @@ def run_node(node_class, args=None) -> int:
     """
     name = getattr(node_class, "default_name", node_class.__name__)
     reuse_freed_memory()
-    one_torch_thread()
+    if getattr(node_class, "uses_torch", False):  # torch's import: 2 s and 190 MB of a plant_node's start
+        one_torch_thread()
     profile = use_large_message_profile()
     interrupt_once()
     try:

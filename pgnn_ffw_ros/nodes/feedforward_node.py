@@ -138,6 +138,8 @@ class FeedforwardNode(Node):
     """Serves a trained filter per joint on reference messages."""
 
     default_name = "feedforward_node"
+    #: Its filters compute with torch: the process sets torch's threads (:func:`~.common.run_node`).
+    uses_torch = True
 
     def __init__(self, node_name: str = "feedforward_node", **kwargs):
         super().__init__(node_name, **kwargs)

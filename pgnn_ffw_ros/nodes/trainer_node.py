@@ -63,6 +63,8 @@ class TrainerParameters:
 
 class TrainerNode(Node):
     default_name = "trainer_node"
+    #: It trains with torch: the process sets torch's threads (:func:`~.common.run_node`).
+    uses_torch = True
 
     def __init__(self, node_name: str = "trainer_node", **kwargs):
         super().__init__(node_name, **kwargs)
