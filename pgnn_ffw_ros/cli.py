@@ -28,10 +28,8 @@ from .core.errors import INTERNAL_ERROR_STATUS, INTERRUPTED_STATUS, USAGE_ERROR_
 from .core.evaluation import evaluate_model, predict_dataset, training_conditioning
 from .core.files import atomic_write
 from .core.filter_options import DEFAULT_PROJECTION, PROJECTION_CHOICES
-from .core.model_file import load_model, save_model
 from .core.options import specs_of
-from .core.selection import choices_made
-from .core.training import TrainingOptions, train
+from .core.training_options import TrainingOptions
 from .threads import one_torch_thread
 
 __all__ = ["main", "build_parser", "add_options", "options_from_args"]
@@ -162,6 +160,10 @@ def _cmd_dataset(args) -> int:
 
 
 def _cmd_train(args) -> int:
+    from .core.model_file import save_model
+    from .core.selection import choices_made
+    from .core.training import train
+
     options = options_from_args(args, TrainingOptions)
     data_options = options_from_args(args, DatasetOptions)
     ds = read_dataset(args.dataset, options=data_options)
@@ -200,6 +202,8 @@ def _warn(path, trajectory_id: str, warning: str) -> None:
 
 
 def _cmd_predict(args) -> int:
+    from .core.model_file import load_model
+
     model = load_model(args.model)
     refs = read_reference_csv(args.reference, sample_rate=model.sample_rate if args.resample_waypoints else None,
                               hint="a planner's waypoints are taken with --resample-waypoints")
@@ -227,6 +231,8 @@ def _cmd_predict(args) -> int:
 
 
 def _cmd_evaluate(args) -> int:
+    from .core.model_file import load_model
+
     model = load_model(args.model)
     ds = read_dataset(args.dataset, options=options_from_args(args, DatasetOptions))
     conditioning = training_conditioning(model)
@@ -279,6 +285,9 @@ def _cmd_demo(args) -> int:
     return run_demo(args.out, quick=args.quick, open_loop=args.open_loop)
 
 
+#: The commands that never compute with torch: they do not import it (``pgnn-ffw --version`` took 0.8 s and
+#: 79 MB, against 2.4 s and 268 MB with torch).
+TORCH_FREE_COMMANDS = frozenset({"dataset", "record"})
 _COMMANDS = {"dataset": _cmd_dataset, "train": _cmd_train, "predict": _cmd_predict, "evaluate": _cmd_evaluate,
              "record": _cmd_record, "reproduce": _cmd_reproduce, "emps": _cmd_emps, "demo": _cmd_demo}
 
@@ -298,7 +307,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return USAGE_ERROR_STATUS
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(name)s: %(message)s")
     reuse_freed_memory()  # a training's steps, like a node's messages, reuse the memory the last one freed
-    one_torch_thread()  # as in a node: the same model as trainer_node's, whatever the core count
+    if args.command not in TORCH_FREE_COMMANDS:
+        one_torch_thread()  # as in a node: the same model as trainer_node's, whatever the core count
     try:
         return _COMMANDS[args.command](args)
     except PGNNError as exc:

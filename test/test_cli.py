@@ -242,6 +242,29 @@ def test_rate_mismatch_and_unwritable_output(workdir, tmp_path, capsys):
     assert "no_dir/o.csv" in err and ".tmp" not in err  # the error names --out, not the temporary
 
 
+# The commands that do not compute with torch, in one process: their statuses, then whether torch was imported.
+TORCH_FREE_PROBE = """
+import sys
+from pgnn_ffw_ros import cli
+out = sys.argv[1]
+statuses = [cli.main(["dataset", "--out", out + "/paper.csv"]),
+            cli.main(["record", "--out", out + "/bag", "--topics", "joint_states", "--duration", "0.2"])]
+try:
+    cli.main(["--version"])
+except SystemExit as exc:
+    statuses.append(exc.code)
+print(*statuses, "torch" in sys.modules)
+"""
+
+
+def test_the_commands_that_do_not_compute_with_torch_never_import_it(tmp_path):
+    assert cli.TORCH_FREE_COMMANDS == {"dataset", "record"}
+    proc = subprocess.run([sys.executable, "-c", TORCH_FREE_PROBE, str(tmp_path)], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.stdout.splitlines()[-1].split() == ["0", "0", "0", "False"], proc.stdout + proc.stderr
+    assert (tmp_path / "paper.csv").is_file() and (tmp_path / "bag").is_dir()
+
+
 def test_module_entry_point_runs(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "pgnn_ffw_ros", "--version"], capture_output=True, text=True)
     assert proc.returncode == 0 and proc.stdout.startswith("pgnn-ffw ")
