@@ -76,6 +76,8 @@ trainer_node:
     network_inputs: ""              # "": every derivative the basis uses (README: defaults)
     seed: 0
     lbfgs_iterations: 400
+    lbfgs_tolerance: 0.0
+    lbfgs_window: 25
     starts: "auto"                  # initial networks tried (auto: 2 with a region, 1 without)
     variable_projection: true
     polish_iterations: 0

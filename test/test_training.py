@@ -287,9 +287,10 @@ def test_the_target_scale_is_the_power_of_two_that_brings_the_residual_nearest_i
 
 
 @pytest.mark.parametrize("variable_projection", [True, False])
-def test_an_lbfgs_run_in_two_legs_is_the_run_in_one_to_the_bit(small_dataset, variable_projection):
-    """What lets the best of several starts go on as if it had never stopped: the same iterates, and the
-    evaluation budget shared (here cut to 30 evaluations, so that it ends the run before its 80 iterations)."""
+def test_an_lbfgs_run_in_legs_is_the_run_in_one_to_the_bit(small_dataset, variable_projection):
+    """What lets the best of several starts go on as if it had never stopped, and the convergence rule check
+    the loss every few iterations: the same iterates, and the evaluation budget shared (here also cut to 30
+    evaluations, so that it ends the run before its 80 iterations)."""
     from pgnn_ffw_ros.core import training
 
     options = TrainingOptions(variable_projection=variable_projection, lbfgs_iterations=80)
@@ -297,18 +298,60 @@ def test_an_lbfgs_run_in_two_legs_is_the_run_in_one_to_the_bit(small_dataset, va
     theta_ls = least_squares_theta(data)
     for budget in (None, 30):
         runs = []
-        for legs in ((80,), (12, 80)):
+        for legs in ((80,), (12, 80), (12, 7, 9, 80)):
             problem = training._initial_parameters(cost_spec("p"), options, data, theta_ls)
             training._prepare_projection(problem)
             run = training._LBFGSRun(problem, 80)
             run.budget = budget or run.budget
             for leg in legs:
                 run.advance(leg)
-            runs.append((run.done, run.evaluations, problem.snapshot(), problem.value()))
-        (done_one, evals_one, state_one, loss_one), (done_two, evals_two, state_two, loss_two) = runs
-        assert done_one == done_two and loss_one == loss_two and (budget is None or done_one < 80)
-        assert evals_two == evals_one + 1  # the second leg's own first evaluation, not charged to the budget
-        assert all(torch.equal(a, b) for a, b in zip(state_one, state_two))
+            runs.append((run.done, run.evaluations, problem.snapshot(), problem.value(), run.loss, run.repeated))
+        (done_one, evals_one, state_one, loss_one, last_one, _) = runs[0]
+        assert budget is None or done_one < 80
+        assert last_one == loss_one  # where the run ended, as the objective gives it
+        for legs, (done, evals, state, loss, _, repeated) in zip(((12, 80), (12, 7, 9, 80)), runs[1:]):
+            assert done == done_one and loss == loss_one
+            # Each later leg's own first evaluation, not charged; a leg after the budget is spent does not run.
+            assert evals == evals_one + repeated and (repeated == len(legs) - 1 if budget is None else repeated >= 1)
+            assert all(torch.equal(a, b) for a, b in zip(state_one, state))
+
+
+def test_lbfgs_stops_after_the_first_window_that_lowers_the_loss_by_less_than_the_tolerance(small_dataset):
+    """The rule of ``_converge``, against legs of ``lbfgs_window`` run by hand; tolerance 0 is one run."""
+    from pgnn_ffw_ros.core import training
+
+    def run_of(**extra):
+        options = TrainingOptions(lbfgs_iterations=300, **extra)
+        data = stack_dataset(small_dataset, options.basis_spec, options.input_names)
+        problem = training._initial_parameters(cost_spec("p"), options, data, least_squares_theta(data))
+        training._prepare_projection(problem)
+        return training._LBFGSRun(problem, 300)
+
+    run = run_of(lbfgs_tolerance=0.02, lbfgs_window=10)
+    done, converged = training._converge(run, 300)
+    by_hand = run_of(lbfgs_tolerance=0.02, lbfgs_window=10)
+    before, stop = by_hand.problem.value(), None
+    while stop is None:
+        by_hand.advance(10)
+        if before - by_hand.loss <= 0.02 * abs(before):
+            stop = by_hand.done
+        before = by_hand.loss
+    assert converged and done == stop and done % 10 == 0 and 10 < done < 300
+    assert all(torch.equal(a, b) for a, b in zip(run.problem.snapshot(), by_hand.problem.snapshot()))
+    one = run_of(lbfgs_tolerance=0.0)
+    assert training._converge(one, 300) == (one.done, False) and one.evaluations <= one.budget
+    for bad in (-1e-3, float("nan")):
+        with pytest.raises(TrainingConfigError, match="lbfgs_tolerance"):
+            TrainingOptions(lbfgs_tolerance=bad)
+
+
+def test_a_converged_training_says_so_and_ends_where_its_loss_stopped_falling(small_dataset):
+    st = train(small_dataset, options=TrainingOptions(lbfgs_iterations=300, lbfgs_tolerance=0.02, lbfgs_window=10,
+                                                      validation_folds=0)).metadata["training"]
+    assert st["stop_reason"] == "lbfgs_converged" and st["lbfgs_converged"] and st["lbfgs_iterations"] % 10 == 0
+    st = train(small_dataset, options=TrainingOptions(lbfgs_iterations=15, lbfgs_tolerance=0.0, validation_folds=0)
+               ).metadata["training"]
+    assert not st["lbfgs_converged"] and st["stop_reason"] in ("lbfgs_iterations", "lbfgs_ended_early")
 
 
 def test_starts_auto_tries_two_networks_with_a_region_and_one_without():

@@ -414,6 +414,8 @@ class _LBFGSRun:
         self.params = problem.hidden_parameters if self.projected else problem.trainable
         self.objective = problem.projected_objective if self.projected else problem.objective
         self.budget = iterations * 5 // 4
+        self.repeated = 0  # evaluations that repeated the last one of the leg before
+        self.loss = math.nan  # the objective where the last leg ended
         self.optimizer = torch.optim.LBFGS(self.params, max_iter=iterations, history_size=50,
                                            line_search_fn="strong_wolfe", tolerance_grad=0.0, tolerance_change=0.0)
 
@@ -430,11 +432,13 @@ class _LBFGSRun:
     def advance(self, iterations: int) -> int:
         """Up to ``iterations`` more iterations; returns the iterations done so far."""
         iterations = min(iterations, self.iterations - self.done)
-        if iterations <= 0 or self.evaluations >= self.budget:
+        spent = self.evaluations - self.repeated  # what one uninterrupted run would have spent
+        if iterations <= 0 or spent >= self.budget:
             return self.done
         group = self.optimizer.param_groups[0]
         # A leg's own first evaluation repeats the last one of the leg before it, so it is not charged.
-        group["max_iter"], group["max_eval"] = iterations, self.budget - max(self.evaluations - 1, 0)
+        again = 1 if self.evaluations else 0
+        group["max_iter"], group["max_eval"] = iterations, self.budget - spent + again
         optimizer, objective = self.optimizer, self.objective
 
         def closure():
@@ -444,10 +448,42 @@ class _LBFGSRun:
             return loss
 
         optimizer.step(closure)
-        if self.projected:
-            with torch.no_grad():
-                objective()  # θ and W_L at the optimum of the final hidden layers, not of the last line-search trial
+        self.repeated += again
+        with torch.no_grad():
+            # With variable projection, θ and W_L at the optimum of the final hidden layers, not of the last
+            # line-search trial.
+            self.loss = float(objective())
         return self.done
+
+
+def _converge(run: _LBFGSRun, iterations: int) -> tuple[int, bool]:
+    r"""Phase 3: ``run`` to ``iterations``, or until the loss stops falling; returns (iterations done, converged).
+
+    In legs of ``lbfgs_window`` iterations (the iterates of one uninterrupted
+    run, :class:`_LBFGSRun`), stopping after the first leg that lowers the loss
+    by less than ``lbfgs_tolerance`` of it,
+
+    .. math:: J_{k-w} - J_k \le \tau\,|J_{k-w}|,\qquad w = \text{lbfgs\_window},\ \tau = \text{lbfgs\_tolerance}.
+
+    Each leg costs two evaluations more: its first repeats the last one of the
+    leg before (torch's L-BFGS starts every call so), and its loss is taken
+    without the gradient.  Off by default (``lbfgs_tolerance`` 0): on data
+    mostly inside the nonlinearity the loss flattened while the references'
+    errors still improved (README, *How training runs*).
+    """
+    options = run.problem.options
+    if options.lbfgs_tolerance <= 0:
+        return run.advance(iterations), False
+    # The start's loss (with variable projection, θ and W_L not solved yet: higher than the run's own start).
+    before = run.problem.value() if run.done == 0 else run.loss
+    while run.done < iterations:
+        done = run.done
+        if run.advance(options.lbfgs_window) == done:  # the evaluation budget is spent
+            break
+        if not before - run.loss > options.lbfgs_tolerance * abs(before):  # a NaN stops it too
+            return run.done, run.done < iterations
+        before = run.loss
+    return run.done, False
 
 
 def _lbfgs(problem: _Problem, iterations: int, phase: str, report) -> int:
@@ -477,7 +513,12 @@ def _lbfgs_from_best_start(spec: CostSpec, options: TrainingOptions, data: Stack
     iterations = options.lbfgs_iterations
     if starts == 1 or iterations <= START_SCREEN_ITERATIONS:
         problem = _initial_parameters(spec, options, data, theta_ls, warm_start, scale=scale)
-        return problem, _lbfgs(problem, iterations, "lbfgs", report)
+        if iterations <= 0:
+            return problem, 0
+        _prepare_projection(problem)
+        done, problem.stats["lbfgs_converged"] = _converge(_LBFGSRun(problem, iterations), iterations)
+        report("lbfgs", done, problem.value())
+        return problem, done
     runs, losses, normal_equations = [], [], None
     for start in range(starts):
         problem = _initial_parameters(spec, options, data, theta_ls, scale=scale, start=start)
@@ -494,7 +535,7 @@ def _lbfgs_from_best_start(spec: CostSpec, options: TrainingOptions, data: Stack
     del runs  # the other starts' networks and curvature pairs
     problem = run.problem
     problem.stats.update(starts=starts, start_losses=[loss * scale ** 2 for loss in losses], start_chosen=best)
-    done = run.advance(iterations)
+    done, problem.stats["lbfgs_converged"] = _converge(run, iterations)
     report("lbfgs", done, problem.value())
     return problem, done
 
@@ -560,7 +601,8 @@ def _train_network(spec: CostSpec, options: TrainingOptions, data: StackedData, 
     problem, lbfgs_done = _lbfgs_from_best_start(spec, options, data, theta_ls / sigma, warm_start, sigma, report)
     adam_done, best_loss, stop_reason = _adam(problem, report)
     if options.max_iterations == 0:  # no Adam phase: the reason is L-BFGS's
-        stop_reason = "lbfgs_iterations" if lbfgs_done >= options.lbfgs_iterations else "lbfgs_ended_early"
+        stop_reason = "lbfgs_converged" if problem.stats.get("lbfgs_converged") else \
+            "lbfgs_iterations" if lbfgs_done >= options.lbfgs_iterations else "lbfgs_ended_early"
     best_state = problem.snapshot()
     # Adam settles to within its step size of the optimum; a short
     # quasi-Newton polish removes most of that noise floor.

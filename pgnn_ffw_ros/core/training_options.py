@@ -72,6 +72,10 @@ class TrainingOptions:
         "names", choices=DERIVATIVE_NAMES, off="")
     seed: int = option(0, "seeds the network's initial weights and the virtual samples", "int", low=0, high=MAX_SEED)
     lbfgs_iterations: int = option(400, "L-BFGS iterations before Adam (the paper: 50)", "int", low=0, high=10**7)
+    lbfgs_tolerance: float = option(0.0, "L-BFGS stops early when the loss improves by less than this fraction "
+                                         "over lbfgs_window iterations; 0: never (see the README)", "float",
+                                    low=0.0)
+    lbfgs_window: int = option(25, "iterations over which lbfgs_tolerance is measured", "int", low=1, high=10**7)
     starts: int | str = option(AUTO, "initial networks tried: each runs the first "
                                      f"{START_SCREEN_ITERATIONS} L-BFGS iterations and the lowest loss goes on; "
                                      "auto: 2 with a region, 1 without", "int", low=1, high=MAX_STARTS, auto=True)
