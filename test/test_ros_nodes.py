@@ -133,6 +133,43 @@ def test_bad_references_are_rejected_counted_and_the_next_one_is_served(ros, tra
                                     "late": 0, "fallback": 0, "held_back": 0, "stream_dropped": 0}
 
 
+def test_durations_give_the_last_and_the_longest_of_each_status_period():
+    from pgnn_ffw_ros.nodes.status import Durations
+
+    d = Durations("answer")
+    for seconds in (0.002, 0.0125, 0.001):
+        d.add(seconds)
+    assert d.values() == {"answer_ms_last": "1.000", "answer_ms_max": "12.500"}
+    assert d.values() == {"answer_ms_last": "1.000", "answer_ms_max": "none"}
+    d.add(0.0005)
+    assert d.values() == {"answer_ms_last": "0.500", "answer_ms_max": "0.500"}
+
+
+def test_the_status_gives_the_last_answer_time_and_the_longest_since_the_status_before(ros, trained_models):
+    ff, pub, out, diags = _serving_trajectories(ros, trained_models["model"])
+    assert ff.answer_times.values() == {"answer_ms_last": "none", "answer_ms_max": "none"}
+    _, r = reference(SIMILAR)
+    pub.publish(_traj(r, 1000.0, 1))
+    ros.spin_until(lambda: len(out.msgs) == 1, 20, "the answer")
+
+    def answer_times():
+        for status in reversed(diags.statuses("feedforward_node", DiagnosticStatus.OK)):
+            values = {kv.key: kv.value for kv in status.values}
+            if values.get("answer_ms_last", "none") != "none":
+                return values
+        return None
+
+    ros.spin_until(lambda: answer_times() is not None, 5, "a status with the answer's time")
+    last = answer_times()["answer_ms_last"]
+    assert 0.0 < float(last) < 20_000.0
+    bad = r.copy()
+    bad[10] = np.nan
+    pub.publish(_traj(bad, 1000.0, 2))
+    ros.spin_until(lambda: ff.counts["rejected"] == 1, 20, "the rejection")
+    ff.answer_times.values()  # a status period ends; in the next, nothing was answered
+    assert ff.answer_times.values() == {"answer_ms_last": last, "answer_ms_max": "none"}  # a rejection is no answer
+
+
 def _reference_warnings(diags) -> list[str]:
     """feedforward_node's warnings about the references themselves.
 

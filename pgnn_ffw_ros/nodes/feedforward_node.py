@@ -62,7 +62,7 @@ from .conversions import (MessageError, array_to_samples, components_message, de
 from .pacing import MAX_PRIORITY, Pacer, check_pacing
 from .parameters import check_update, declare_options, read_options
 from .qos import ANNOUNCE_QOS, ANNOUNCE_READER_QOS, OUTPUT_QOS, REFERENCE_QOS, STREAM_QOS
-from .status import ERROR, OK, WARN, Counters, StatusReporter
+from .status import ERROR, OK, WARN, Counters, Durations, StatusReporter
 from .trajectory_codec import DecodedTrajectory, UnsupportedEncoding, decode_joint_trajectory, encode_joint_trajectory
 
 __all__ = ["FeedforwardNode", "FeedforwardParameters", "main"]
@@ -153,6 +153,8 @@ class FeedforwardNode(Node):
         self._paths: dict[str, str] = {}
         self.counts = Counters("received", "answered", "rejected", "warned", "resampled", "late", "fallback",
                                "held_back", "stream_dropped")
+        # From a reference's callback to its setpoints' publication: what the node adds to the transport's time.
+        self.answer_times = Durations("answer")
         self.status = StatusReporter(self, self._summary)
         self._pub_traj = advertise(self, JointTrajectory, "feedforward", OUTPUT_QOS)
         self._pub_samples = advertise(self, Float64MultiArray, "feedforward_samples", OUTPUT_QOS)
@@ -177,7 +179,7 @@ class FeedforwardNode(Node):
         with self._lock:
             paths = dict(self._paths)
             models = dict(self._models)
-        values = {**counts, "project_network_output": self.params.project_network_output}
+        values = {**counts, **self.answer_times.values(), "project_network_output": self.params.project_network_output}
         values.update({f"model[{j}]": p for j, p in paths.items()})
         if self._pacer is not None:
             values.update(stream_queued=self._pacer.queued, stream_missed=self._pacer.missed)
@@ -342,6 +344,7 @@ class FeedforwardNode(Node):
         return decoded_from_message(msg)
 
     def _on_reference(self, data: bytes, info):  # two arguments: rclpy then passes the message info
+        start = time.perf_counter()
         self.counts.add("received")
         source = "reference"
         try:
@@ -367,7 +370,7 @@ class FeedforwardNode(Node):
         except Exception as exc:
             self._reject(source, exc)
             return
-        self._answered(source, info, f, f_m, f_c)
+        self._answered(source, info, f, f_m, f_c, start)
 
     def _report_resampled(self, source: str, resampled) -> None:
         self.counts.add("resampled")
@@ -384,6 +387,7 @@ class FeedforwardNode(Node):
         return message_from_decoded(d)
 
     def _on_samples(self, msg: Float64MultiArray, info):
+        start = time.perf_counter()
         self.counts.add("received")
         with self._lock:
             joints = ["joint"] if "*" in self._models or not self._paths else list(self._paths)
@@ -396,9 +400,10 @@ class FeedforwardNode(Node):
             # an empty answer keeps in-order pairing of the two streams aligned
             self._pub_samples.publish(array_to_samples(np.empty((0, len(joints)))))
             return
-        self._answered("reference_samples", info, f, f_m, f_c)
+        self._answered("reference_samples", info, f, f_m, f_c, start)
 
-    def _answered(self, source: str, info, f, f_m, f_c) -> None:
+    def _answered(self, source: str, info, f, f_m, f_c, start: float) -> None:
+        self.answer_times.add(time.perf_counter() - start)  # the setpoints are out
         if self._pub_components.get_subscription_count():  # twice the setpoints' size: only when someone listens
             self._pub_components.publish(components_message(f_m, f_c))
         self.counts.add("answered")

@@ -18,7 +18,7 @@ from typing import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-__all__ = ["StatusReporter", "OK", "WARN", "ERROR", "diagnostic", "Counters"]
+__all__ = ["StatusReporter", "OK", "WARN", "ERROR", "diagnostic", "Counters", "Durations"]
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 _MAX_MESSAGE = 1000
@@ -51,6 +51,34 @@ class Counters:
     def snapshot(self) -> dict[str, int]:
         with self._lock:
             return dict(self._counts)
+
+
+class Durations:
+    """How long one kind of work took: the last time, and the longest since the status before (thread-safe).
+
+    :meth:`values` gives ``NAME_ms_last`` and ``NAME_ms_max`` for the periodic
+    status (``none`` before the first, and for a period without any) and starts
+    the next period, as controller_manager reports its execution times.
+    """
+
+    def __init__(self, name: str):
+        self._name = name
+        self._lock = threading.Lock()
+        self._last: float | None = None
+        self._longest: float | None = None
+
+    def add(self, seconds: float) -> None:
+        with self._lock:
+            self._last = seconds
+            self._longest = seconds if self._longest is None else max(self._longest, seconds)
+
+    def values(self) -> dict[str, str]:
+        with self._lock:
+            last, longest, self._longest = self._last, self._longest, None
+
+        def ms(seconds: float | None) -> str:
+            return "none" if seconds is None else f"{seconds * 1e3:.3f}"
+        return {f"{self._name}_ms_last": ms(last), f"{self._name}_ms_max": ms(longest)}
 
 
 class StatusReporter:
