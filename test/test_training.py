@@ -352,6 +352,9 @@ def test_a_converged_training_says_so_and_ends_where_its_loss_stopped_falling(sm
     st = train(small_dataset, options=TrainingOptions(lbfgs_iterations=15, lbfgs_tolerance=0.0, validation_folds=0)
                ).metadata["training"]
     assert not st["lbfgs_converged"] and st["stop_reason"] in ("lbfgs_iterations", "lbfgs_ended_early")
+    st = train(small_dataset, options=TrainingOptions(lbfgs_iterations=0, max_iterations=3, validation_folds=0)
+               ).metadata["training"]
+    assert st["lbfgs_converged"] is False and st["stop_reason"] == "max_iterations"
 
 
 def test_starts_auto_tries_two_networks_with_a_region_and_one_without():

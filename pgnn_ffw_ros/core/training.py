@@ -514,6 +514,7 @@ def _lbfgs_from_best_start(spec: CostSpec, options: TrainingOptions, data: Stack
     if starts == 1 or iterations <= START_SCREEN_ITERATIONS:
         problem = _initial_parameters(spec, options, data, theta_ls, warm_start, scale=scale)
         if iterations <= 0:
+            problem.stats["lbfgs_converged"] = False
             return problem, 0
         _prepare_projection(problem)
         done, problem.stats["lbfgs_converged"] = _converge(_LBFGSRun(problem, iterations), iterations)
