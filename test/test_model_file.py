@@ -114,6 +114,7 @@ def test_the_training_data_s_range_round_trips_exactly_and_a_file_without_it_loa
     save_model(m, tmp_path / "m.safetensors")
     back = load_model(tmp_path / "m.safetensors")
     np.testing.assert_array_equal(back.network.input_range, m.network.input_range)  # JSON keeps float64 exactly
+    assert back.network.output_range is None  # none was recorded
     far = MoveBounds(distance=3.0, velocity=0.6, acceleration=1.5, jerk=15.0, snap=200.0).sample(1000.0)
     (warning,) = back(far).warnings  # r up to 3, beyond the data's 1/3; dr and d2r inside theirs
     assert "r spans 0 … 3 (the data: 0 … 0.333)" in warning and "dr spans" not in warning
@@ -126,3 +127,17 @@ def test_the_training_data_s_range_round_trips_exactly_and_a_file_without_it_loa
     old = load_model(tmp_path / "old.safetensors")
     assert old.network.input_range is None and old(far).warnings == ()
     np.testing.assert_array_equal(old(far).f, back(far).f)
+
+
+def test_the_network_s_output_range_round_trips_exactly_and_a_file_without_it_is_not_held(tmp_path):
+    m = _model()
+    far = MoveBounds(distance=3.0, velocity=3.0, acceleration=60.0, jerk=3000.0, snap=2e5).sample(1000.0)
+    free = m(far)
+    m.network.output_range = (-0.1 / 3.0, 0.02)
+    save_model(m, tmp_path / "m.safetensors")
+    back = load_model(tmp_path / "m.safetensors")
+    assert back.network.output_range == m.network.output_range  # JSON keeps float64 exactly
+    held = back(far)
+    assert any("held at" in w for w in held.warnings) and not np.array_equal(held.f, free.f)
+    lo, hi = m.network.output_range
+    np.testing.assert_array_equal(held.f_C, np.clip(free.f_C, lo - (hi - lo), hi + (hi - lo)))  # OUTPUT_MARGIN 1

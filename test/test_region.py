@@ -10,9 +10,11 @@ import pytest
 import torch
 
 from pgnn_ffw_ros.core.errors import TrainingConfigError
-from pgnn_ffw_ros.core.model import Approximator, FeedforwardFilter
+from pgnn_ffw_ros.core.model import Approximator, FeedforwardFilter, evaluate_network, inputs_of_derivatives
 from pgnn_ffw_ros.core.references import MoveBounds
-from pgnn_ffw_ros.core.region import EXTRAPOLATION_MARGIN, RegionSpec, beyond_data_range, data_range, sample_outside
+from pgnn_ffw_ros.core.region import (EXTRAPOLATION_MARGIN, OUTPUT_MARGIN, RegionSpec, beyond_data_range,
+                                      check_output_range, data_range, hold_within_output_range, sample_outside)
+from pgnn_ffw_ros.core.signals import discrete_derivatives
 from pgnn_ffw_ros.core.training import TrainingOptions, stack_dataset, train
 from pgnn_ffw_ros.scenario import DISSIMILAR, SIMILAR, reference
 
@@ -129,6 +131,10 @@ def test_training_records_the_box_of_its_network_inputs_and_the_paper_s_referenc
     model = train(paper_data, options=options)
     data = stack_dataset(paper_data, options.basis_spec, options.input_names)
     np.testing.assert_array_equal(model.network.input_range, data_range(data.inputs.numpy()))
+    c = evaluate_network(model.network, data.inputs)
+    assert model.network.output_range == (float(c.min()), float(c.max()))
+    for trajectory in paper_data.trajectories:  # its own data: within its output range, nothing held
+        assert model(trajectory.r).warnings == ()
     assert model(reference(SIMILAR)[1]).warnings == ()
     (warning,) = model(reference(DISSIMILAR)[1]).warnings
     assert "dr spans -5 … 5" in warning and "d2r spans -100 … 100" in warning
@@ -138,3 +144,55 @@ def test_training_records_the_box_of_its_network_inputs_and_the_paper_s_referenc
 def test_an_input_range_that_is_not_a_box_of_the_inputs_is_refused(box):
     with pytest.raises(TrainingConfigError, match="input_range needs a finite"):
         _filter(box)
+
+
+def test_the_network_s_output_is_held_within_its_training_range_widened_by_the_margin():
+    """``C ← min(max(C, c₋ − m w), c₊ + m w)``: with the range [0, 1] and m = 1, the bounds are −1 and 2."""
+    c = torch.tensor([-0.5, 0.0, 0.25, 1.0, 3.0, -2.0, 2.0], dtype=torch.float64)
+    message = hold_within_output_range(c, (0.0, 1.0))
+    assert torch.equal(c, torch.tensor([-0.5, 0.0, 0.25, 1.0, 2.0, -1.0, 2.0], dtype=torch.float64))
+    assert "spans -2 … 3" in message and "(0 … 1)" in message and "at 2 of 7 samples" in message
+    assert "held at -1 … 2" in message
+    tight = torch.tensor([-2.0, 0.5, 3.0], dtype=torch.float64)
+    assert "held at 0 … 1" in hold_within_output_range(tight, (0.0, 1.0), margin=0.0)
+    assert torch.equal(tight, torch.tensor([0.0, 0.5, 1.0], dtype=torch.float64))
+    inside = torch.tensor([-1.0, 0.3, 2.0], dtype=torch.float64)  # on the bounds themselves: nothing held
+    assert hold_within_output_range(inside, (0.0, 1.0)) is None
+    assert torch.equal(inside, torch.tensor([-1.0, 0.3, 2.0], dtype=torch.float64))
+
+
+@pytest.mark.parametrize("bad", [[1.0, 0.0], [0.0, float("nan")], [0.0, float("inf")], [0.0], [0.0, 1.0, 2.0]])
+def test_an_output_range_that_is_not_an_interval_is_refused(bad):
+    with pytest.raises(TrainingConfigError, match="output_range needs a finite"):
+        check_output_range(bad)
+
+
+def _runaway_filter() -> FeedforwardFilter:
+    """Two hidden units whose output weights cancel: ``C = 10⁴ (tanh(a/10) − 2 tanh(a/20)) ≈ −2.5 a³`` for small
+    ``a = d2r``, and −10⁴ once both saturate, as one seed's training on a noisy closed-loop recording put them."""
+    net = Approximator(2, (2,), "tanh", input_names=("dr", "d2r"))
+    with torch.no_grad():
+        net.layers[0].weight.copy_(torch.tensor([[0.0, 0.1], [0.0, 0.05]], dtype=torch.float64))
+        net.layers[0].bias.zero_()
+        net.output_layer.weight.copy_(torch.tensor([[1e4, -2e4]], dtype=torch.float64))
+    return FeedforwardFilter(basis="dr,d2r", sample_rate=1000.0, theta=[1.0, 5.0], network=net, cost="p", lam=0.01)
+
+
+def test_the_filter_holds_a_network_that_runs_away_beyond_its_data_and_answers_as_before_within_it():
+    """A network fitted on slow moves, asked for a fast one: its output there is held, nothing else changes."""
+    slow = reference(SIMILAR)[1]  # |d2r| ≤ 1.5: |C| ≤ 8.4
+    fast = reference(MoveBounds(distance=1.0, velocity=3.0, acceleration=60.0, jerk=3000.0, snap=2e5))[1]
+    held, free = _runaway_filter(), _runaway_filter()  # free: no output range, a file from before it was recorded
+    slow_inputs = torch.from_numpy(inputs_of_derivatives(discrete_derivatives(slow, 1000.0, 2), ("dr", "d2r")))
+    held.network.fit_output_range(slow_inputs)
+    lo, hi = held.network.output_range
+    assert (lo, hi) == (float(free.network.infer(slow_inputs).min()), float(free.network.infer(slow_inputs).max()))
+    np.testing.assert_array_equal(held(slow).f, free(slow).f)  # within its range: to the bit
+    assert held(slow).warnings == ()
+    out, plain = held(fast), free(fast)
+    low, high = lo - OUTPUT_MARGIN * (hi - lo), hi + OUTPUT_MARGIN * (hi - lo)
+    beyond = (plain.f_C < low) | (plain.f_C > high)
+    assert beyond.sum() > 100 and np.abs(plain.f_C).max() > 5000  # the premise: it runs away on the fast move
+    np.testing.assert_array_equal(out.f_C, np.clip(plain.f_C, low, high))
+    np.testing.assert_array_equal(out.f, out.f_M + out.f_C)
+    assert any(f"at {int(beyond.sum()):,} of {fast.size:,} samples" in w for w in out.warnings), out.warnings

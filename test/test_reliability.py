@@ -87,6 +87,12 @@ def _write(tmp_path, header, tensors, name="bad.safetensors"):
     (lambda h, t: h["network"]["input_range"].update(dr=[0, True]), "network.input_range.dr must be"),
     (lambda h, t: h["network"]["input_range"].update(dr=[0, float("nan")]), "network.input_range.dr must be"),
     (lambda h, t: h["network"].update(input_range=[[0, 1]] * 3), "network.input_range has the wrong type"),
+    (lambda h, t: h["network"].update(output_range=[1, -1]), "network.output_range must be .lo, hi."),
+    (lambda h, t: h["network"].update(output_range=[0, float("nan")]), "network.output_range must be"),
+    (lambda h, t: h["network"].update(output_range=[0, 10 ** 400]), "network.output_range must be"),
+    (lambda h, t: h["network"].update(output_range=[0, True]), "network.output_range must be"),
+    (lambda h, t: h["network"].update(output_range=[0, 1, 2]), "network.output_range must be"),
+    (lambda h, t: h["network"].update(output_range={"lo": 0}), "network.output_range has the wrong type"),
     # What evaluate applies to the data it judges the model on: text, a list or a huge integer was an internal
     # error (ValueError, TypeError, OverflowError) before the schema checked them.
     (lambda h, t: h["metadata"].update(dataset="abc"), "metadata.dataset must be an object, got str"),

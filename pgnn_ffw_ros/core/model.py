@@ -30,7 +30,7 @@ from .filter_options import (DEFAULT_PROJECTION, MAX_THREADS, MIN_SAMPLES_PER_TH
                              PROJECTION_CHOICES, check_threads)
 from .network_options import MAX_HIDDEN_LAYERS, MAX_LAYER_WIDTH
 from .projection import ModelSpaceProjector
-from .region import beyond_data_range, check_data_range, data_range
+from .region import beyond_data_range, check_data_range, check_output_range, data_range, hold_within_output_range
 from .signals import (DERIVATIVE_NAMES, Basis, check_sample_rate, check_signal, moving_start,
                       derivative_order, discrete_derivatives, model_output_of_derivatives, regressor_of_derivatives)
 from .timebase import check_rate
@@ -227,6 +227,9 @@ class Approximator(nn.Module):
     input_range : array_like, shape (n_inputs, 2), optional
         The training data's ``[min, max]`` of each input (:func:`~pgnn_ffw_ros.core.region.data_range`),
         fitted with the normalisation; the filter warns of references beyond it.
+    output_range : array_like, shape (2,), optional
+        The ``[min, max]`` of the network's output on its training data (:meth:`fit_output_range`); the
+        filter holds the output within it, widened (:func:`~pgnn_ffw_ros.core.region.hold_within_output_range`).
     generator : torch.Generator, optional
         Draws the initial weights (``nn.Linear``'s scheme) without touching the
         global random state.
@@ -239,7 +242,7 @@ class Approximator(nn.Module):
 
     def __init__(self, n_inputs: int, hidden: Sequence[int] = (5, 5), activation: str = "tanh",
                  input_mean=None, input_scale=None, *, input_names: Sequence[str] | None = None,
-                 input_range=None, generator: torch.Generator | None = None):
+                 input_range=None, output_range=None, generator: torch.Generator | None = None):
         super().__init__()
         hidden = tuple(int(h) for h in hidden)
         if not hidden or len(hidden) > MAX_HIDDEN_LAYERS or any(not 1 <= h <= MAX_LAYER_WIDTH for h in hidden):
@@ -271,6 +274,7 @@ class Approximator(nn.Module):
         self.register_buffer("input_scale", scale.clone())
         # Not a buffer: the state dict, and so the model file's tensors, stay as they were; the header holds it.
         self.input_range = None if input_range is None else check_data_range(input_range, self.n_inputs)
+        self.output_range = None if output_range is None else check_output_range(output_range)
 
     def fit_normalisation(self, inputs: np.ndarray) -> None:
         """``μ, s``: the mean and standard deviation of ``inputs`` (N×n_inputs); the input range: their box."""
@@ -281,6 +285,11 @@ class Approximator(nn.Module):
         std = np.where(std > 1e-12 * np.maximum(1.0, np.abs(x).max(axis=0)), std, 1.0)
         self.input_mean.copy_(torch.from_numpy(x.mean(axis=0)))
         self.input_scale.copy_(torch.from_numpy(std))
+
+    def fit_output_range(self, inputs: torch.Tensor) -> None:
+        """The output's ``[min, max]`` over ``inputs`` (N×n_inputs, the training data), as inference computes it."""
+        c = evaluate_network(self, inputs)
+        self.output_range = check_output_range([float(c.min()), float(c.max())])
 
     @property
     def output_layer(self) -> nn.Linear:
@@ -481,6 +490,9 @@ class FeedforwardFilter:
                 warnings += (outside,) if outside else ()
             with torch.no_grad():
                 c = evaluate_network(self.network, torch.from_numpy(x), threads=threads)
+                if self.network.output_range is not None:
+                    held = hold_within_output_range(c, self.network.output_range)
+                    warnings += (held,) if held else ()
                 if self.projects(project_network_output):
                     M = regressor_of_derivatives(d, self.basis)  # only Π₂ needs the matrix itself
                     c = ModelSpaceProjector.of_reference(M, self.basis).project_out_model_space(c)

@@ -40,7 +40,7 @@ from .costs import COST_NAMES
 from .errors import ModelFileError, PGNNError, TrainingConfigError
 from .files import atomic_write, read_bytes_limited
 from .options import AUTO, spec_named
-from .region import check_data_range
+from .region import check_data_range, check_output_range
 from .training_options import TrainingOptions
 from .model import ACTIVATIONS, MAX_HIDDEN_LAYERS, MAX_LAYER_WIDTH, Approximator, FeedforwardFilter
 from .signals import BASIS_NAMES, DERIVATIVE_NAMES, Basis
@@ -82,6 +82,8 @@ def save_model(model: FeedforwardFilter, path: "str | os.PathLike") -> Path:
         if model.network.input_range is not None:
             network["input_range"] = {name: [float(lo), float(hi)]
                                       for name, (lo, hi) in zip(model.network.input_names, model.network.input_range)}
+        if model.network.output_range is not None:
+            network["output_range"] = [float(v) for v in model.network.output_range]
     header = {
         "format_version": FORMAT_VERSION,
         "package_version": __version__,
@@ -165,7 +167,24 @@ def _parse_network(fields: _Field, basis: Basis) -> dict | None:
     if len(inputs) != n_inputs:
         raise sub.fail("inputs", f"names {len(inputs)} signals but n_inputs is {n_inputs}")
     return {"n_inputs": n_inputs, "hidden": [int(h) for h in hidden], "activation": activation, "inputs": inputs,
-            "input_range": _parse_input_range(sub, inputs)}
+            "input_range": _parse_input_range(sub, inputs), "output_range": _parse_output_range(sub)}
+
+
+def _parse_output_range(sub: _Field) -> list[float] | None:
+    """``network.output_range``, ``[lo, hi]`` of the network's output on its training data; optional."""
+    pair = sub.get("output_range", list, optional=True)
+    if pair is None:
+        return None
+    values = [_finite(v) for v in pair] if len(pair) == 2 else [None]
+    ok = None not in values
+    if ok:
+        try:
+            check_output_range(values)  # the rule the network applies too
+        except TrainingConfigError:
+            ok = False
+    if not ok:
+        raise sub.fail("output_range", f"must be [lo, hi], finite, lo <= hi, got {str(pair)[:60]}")
+    return values
 
 
 def _parse_input_range(sub: _Field, inputs: list[str]) -> list[list[float]] | None:
@@ -361,7 +380,8 @@ def load_model(path: "str | os.PathLike") -> FeedforwardFilter:
     if arch is not None:
         # The weights come from the file: a generator of its own, so no draw from the global state.
         network = Approximator(arch["n_inputs"], arch["hidden"], arch["activation"], input_names=arch["inputs"],
-                               input_range=arch["input_range"], generator=torch.Generator())
+                               input_range=arch["input_range"], output_range=arch["output_range"],
+                               generator=torch.Generator())
         network.load_state_dict({k[len("network."):]: torch.from_numpy(v) for k, v in tensors.items()
                                  if k.startswith("network.")})
         network.requires_grad_(False)

@@ -36,13 +36,21 @@ from .errors import TrainingConfigError
 from typing import Sequence
 
 __all__ = ["RegionSpec", "sample_outside", "data_range", "check_data_range", "beyond_data_range",
-           "EXTRAPOLATION_MARGIN"]
+           "EXTRAPOLATION_MARGIN", "check_output_range", "hold_within_output_range", "OUTPUT_MARGIN"]
 
 #: How far a reference's network input may pass the training data's range, as a share of that range's width,
 #: before the filter warns that the network extrapolates: far enough that a reference like the data (the paper's
 #: similar reference, a test move of the excitation's bounds) is quiet, near enough that a reversal on
 #: one-directional data or a faster move is not.
 EXTRAPOLATION_MARGIN = 0.1
+#: How far the network's output may pass the range it took on its training data, as a share of that range's
+#: width, before the filter holds it there (:func:`hold_within_output_range`).  A bound against a network
+#: that extrapolates without limit, not a fit: trained on a noisy closed-loop recording (a 0.8 kg axis), one
+#: seed of six gave two hidden units output weights of 2.4e4 that cancel on the data, and a reference 1.3×
+#: faster and 2.3× harder than the data got 48 kN of feedforward.  At this margin no test reference of the
+#: study's families and of three simulated machines (6 seeds each) lost more than 1.1% of accuracy; at 0 one
+#: lost 29%, at 0.5 11%.
+OUTPUT_MARGIN = 1.0
 
 
 @dataclass(frozen=True)
@@ -137,6 +145,40 @@ def data_range(inputs: np.ndarray) -> np.ndarray:
     """The box of the data: each input signal's ``[min, max]`` over the samples (N × n_in), shape ``(n_in, 2)``."""
     x = np.asarray(inputs, dtype=np.float64)
     return np.stack([x.min(axis=0), x.max(axis=0)], axis=1)
+
+
+def check_output_range(output_range) -> tuple[float, float]:
+    """``output_range`` as a finite ``(lo, hi)`` with ``lo <= hi``, else TrainingConfigError."""
+    arr = np.asarray(output_range, dtype=np.float64)
+    if arr.shape != (2,) or not np.all(np.isfinite(arr)) or arr[0] > arr[1]:
+        raise TrainingConfigError(f"output_range needs a finite [lo, hi] with lo <= hi, got {arr.tolist()}"[:300],
+                                  option="output_range")
+    return float(arr[0]), float(arr[1])
+
+
+def hold_within_output_range(output, output_range: tuple[float, float], *,
+                             margin: float = OUTPUT_MARGIN) -> str | None:
+    r"""Hold the network's output (a float64 tensor, in place) within its training range widened by ``margin``.
+
+    .. math:: C \leftarrow \min\bigl(\max(C,\ c_- - m w),\ c_+ + m w\bigr),\qquad w = c_+ - c_-
+
+    with ``[c₋, c₊]`` the range of ``C_φ`` on its training data and ``m`` =
+    ``margin``.  Where the network stays within it, the output is unchanged to
+    the bit.  Returns one sentence where it held any sample, else ``None``.
+    """
+    lo, hi = output_range
+    with np.errstate(over="ignore"):
+        slack = margin * (hi - lo)
+        low, high = lo - slack, hi + slack
+    c_min, c_max = float(output.min()), float(output.max())
+    if c_min >= low and c_max <= high:
+        return None
+    samples = int(((output < low) | (output > high)).sum())
+    output.clamp_(low, high)
+    return (f"the network's part of the feedforward spans {c_min:.3g} … {c_max:.3g}, beyond the range it took on "
+            f"its training data ({lo:.3g} … {hi:.3g}) by more than {margin:g}× that width, at {samples:,} of "
+            f"{output.numel():,} samples: it was held at {low:.3g} … {high:.3g} there (the reference is unlike the "
+            f"training data: retrain on data that cover it)")
 
 
 def beyond_data_range(inputs: np.ndarray, names: Sequence[str], box: np.ndarray, *,

@@ -796,6 +796,7 @@ def train_once(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" 
         stats = dict(iterations=0, lbfgs_iterations=0, adam_iterations=0, stop_reason="closed form")
     else:
         theta, network, final, stats = _train_network(spec, options, data, theta_ls, report, warm_start)
+        network.fit_output_range(data.inputs)  # what the filter holds the network's output to, widened
         if options.activation == "tanh":  # which kernel: their last bits differ (model.TANH_KERNEL)
             stats["tanh_kernel"] = model_module.TANH_KERNEL
     _check_finite(theta, network, final)
