@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .core.data import Dataset, DatasetOptions, Trajectory, read_dataset
+from .core.data import Dataset, DatasetOptions, read_dataset
 
 
 __all__ = ["EMPS_CSV", "EMPS_COLUMNS", "EMPS_BASIS", "EMPS_LOWPASS_HZ", "PUBLISHED", "emps_dataset", "first_part",
@@ -49,11 +49,7 @@ def emps_dataset(path: "str | Path" = EMPS_CSV) -> Dataset:
 
 def first_part(dataset: Dataset, fraction: float = 0.8) -> Dataset:
     """The first ``fraction`` of each trajectory: the training part of a split in time."""
-    trajs = []
-    for tr in dataset.trajectories:
-        k = int(round(fraction * len(tr)))
-        trajs.append(Trajectory(tr.trajectory_id, tr.t[:k], tr.r[:k], tr.f[:k]))
-    return Dataset(trajs, dataset.sample_rate, source=f"{dataset.source} [first {fraction:.0%}]")
+    return dataset.first_part(fraction)
 
 
 def relative_force_error(model, dataset: Dataset, *, since: float = 0.0,

@@ -13,7 +13,8 @@ from pgnn_ffw_ros.core.errors import TrainingConfigError
 from pgnn_ffw_ros.core.model_file import load_model, save_model
 from pgnn_ffw_ros.core.plant import StribeckPlant
 from pgnn_ffw_ros.core.references import back_and_forth
-from pgnn_ffw_ros.core.selection import LAMBDA_GRID, PROJECTION_GAIN, network_gain_warning, trajectory_folds
+from pgnn_ffw_ros.core.selection import (LAMBDA_GRID, PROJECTION_GAIN, TIME_SPLIT, network_gain_warning,
+                                         trajectory_folds)
 from pgnn_ffw_ros.core.training import TrainingOptions, train
 
 QUICK = dict(lbfgs_iterations=40)
@@ -179,3 +180,59 @@ def test_folds_hold_out_whole_trajectories():
     assert [sorted(v) for _, v in folds] == [[0, 3, 6], [1, 4], [2, 5]]
     for tr, va in folds:
         assert not set(tr) & set(va) and sorted(tr + va) == list(range(7))
+
+
+def _one_trajectory(plant, **kw):
+    """The moves of :func:`_dataset` one after another, as a recording without long rests: one trajectory."""
+    data = _dataset(plant, **kw)
+    r = np.concatenate([tr.r for tr in data.trajectories])  # each move ends at rest where it started
+    fs = data.sample_rate
+    return Dataset([Trajectory("0", np.arange(r.size) / fs, r, plant.inverse(r, fs))], fs, source="one")
+
+
+def test_one_trajectory_is_validated_by_a_split_in_time_scored_with_the_filter_run_over_all_of_it():
+    data = _one_trajectory(StribeckPlant())
+    options = TrainingOptions(**QUICK)
+    model = train(data, options=options)
+    rec = model.metadata["projection"]
+    assert rec["folds"] == 1 and rec["method"].startswith("one trajectory split in time: trained on its first 80%")
+    part = train(data.first_part(TIME_SPLIT), options=options.replace(validation_folds=0))
+    tr = data.trajectories[0]
+    k = int(round(TIME_SPLIT * len(tr)))
+    for project, key in ((False, "error_unprojected"), (True, "error_projected")):
+        f = part(tr.r, project_network_output=project).f  # over the whole trajectory: no warm-up at k
+        assert rec[key] == pytest.approx(np.linalg.norm(f[k:] - tr.f[k:]) / np.linalg.norm(tr.f[k:]), rel=1e-12)
+    assert rec["error_unprojected"] < 0.5 * rec["error_model_only"]  # the network learns the friction
+    assert not any("network does not lower" in w for w in model.metadata.get("warnings", []))
+
+
+def test_one_trajectory_whose_network_does_not_help_later_on_is_warned_of():
+    cogging = train(_one_trajectory(StribeckPlant(cogging_amplitude=3.0, cogging_period=0.02)),
+                    options=TrainingOptions(**QUICK))
+    rec = cogging.metadata["projection"]
+    assert rec["folds"] == 1 and rec["error_unprojected"] > rec["error_model_only"]
+    (warning,) = [w for w in cogging.metadata["warnings"] if w.startswith("the network does not lower")]
+    assert "on held-out data" in warning
+    assert "(trained on the first 80% of one trajectory, the rest held out)" in warning
+
+
+def test_one_trajectory_whose_first_part_cannot_be_trained_on_gets_no_recommendation():
+    fs = 200.0
+    move = back_and_forth(0.3, 0.4, 2.0, 20.0, 300.0, fs, dwell=0.05)
+    r = np.concatenate([np.zeros(9 * move.size), move])  # at rest for 90%: the first 80% excites nothing
+    plant = StribeckPlant()
+    data = Dataset([Trajectory("0", np.arange(r.size) / fs, r, plant.inverse(r, fs))], fs, source="late")
+    rec = train(data, options=TrainingOptions(**QUICK)).metadata["projection"]
+    assert rec["project"] is False and "cannot be trained on alone" in rec["note"]
+
+
+def test_the_first_part_of_a_dataset_is_each_trajectory_cut_in_time():
+    data = _dataset(StribeckPlant())
+    part = data.first_part(0.8)
+    assert part.source == "small [first 80%]" and len(part) == len(data)
+    for a, b in zip(part.trajectories, data.trajectories):
+        k = int(round(0.8 * len(b)))
+        assert len(a) == k and a.trajectory_id == b.trajectory_id
+        np.testing.assert_array_equal(a.r, b.r[:k])
+        np.testing.assert_array_equal(a.f, b.f[:k])
+        np.testing.assert_array_equal(a.t, b.t[:k])

@@ -26,6 +26,10 @@ trajectory (Π₂(r) depends on all of it):
   only if it lowers the error clearly in every fold (:data:`PROJECTION_GAIN`).
   With ``lam auto`` the sweep's folds at the chosen λ give the errors, under
   the same rule.
+  A dataset of one trajectory (a continuous excitation, a recording without
+  rests) is split in time instead: the filter is trained on its first
+  :data:`TIME_SPLIT` and scored on the rest, run over the whole trajectory so
+  that the scored part starts without a derivative's warm-up.
 * **whether the network helps at all**: the same folds also fit the physics
   model alone (closed form; ``fixed_theta`` if given) and score it on the same held-out trajectories.
   Where the network's held-out error, as inference will run it, is not below
@@ -45,7 +49,7 @@ import numpy as np
 import torch
 
 from .data import Dataset
-from .errors import TrainingConfigError
+from .errors import PGNNError, TrainingConfigError
 from .options import AUTO
 from .region import RegionSpec
 from .signals import ROUNDOFF_SHARE
@@ -65,19 +69,28 @@ REGION_NOISE_FLOOR = ROUNDOFF_SHARE
 _WARM_FRACTION = 1 / 3
 
 
+#: The share of a one-trajectory dataset that validation trains on; the rest is held out (a split in time).
+TIME_SPLIT = 0.8
+
+
 def trajectory_folds(n_trajectories: int, k: int) -> list[tuple[list[int], list[int]]]:
     """``k`` (training, held-out) splits of whole trajectories; trajectory ``j`` is held out in fold ``j mod k``."""
     return [([j for j in range(n_trajectories) if j % k != fold], [j for j in range(n_trajectories) if j % k == fold])
             for fold in range(k)]
 
 
-def validation_error(model, held_out: Dataset, *, project: bool) -> float:
-    """``‖f − f̂‖ / ‖f̂‖`` over the held-out trajectories, the filter projected or not."""
+def validation_error(model, held_out: Dataset, *, project: bool, since: float = 0.0) -> float:
+    """``‖f − f̂‖ / ‖f̂‖`` over the held-out trajectories, the filter projected or not.
+
+    With ``since``, the filter runs over each whole trajectory and only its
+    samples from ``round(since · N_j)`` on are counted (a split in time).
+    """
     err = norm = 0.0
     for tr in held_out.trajectories:
+        k = int(round(since * len(tr)))
         f = model(tr.r, sample_rate=held_out.sample_rate, project_network_output=project).f
-        err += float(np.sum((f - tr.f) ** 2))
-        norm += float(np.sum(tr.f ** 2))
+        err += float(np.sum((f[k:] - tr.f[k:]) ** 2))
+        norm += float(np.sum(tr.f[k:] ** 2))
     return math.sqrt(err / norm) if norm > 0 else math.sqrt(err)
 
 
@@ -88,7 +101,8 @@ def _require_folds(dataset: Dataset, what: str) -> int:
     return min(5, len(dataset))
 
 
-def model_only_error(train_part: Dataset, held_out: Dataset, options: TrainingOptions) -> float:
+def model_only_error(train_part: Dataset, held_out: Dataset, options: TrainingOptions, *,
+                     since: float = 0.0) -> float:
     """The held-out error of the physics model alone: fitted in closed form on ``train_part``, or ``fixed_theta``."""
     from .model import FeedforwardFilter
     from .training import train_once
@@ -97,7 +111,7 @@ def model_only_error(train_part: Dataset, held_out: Dataset, options: TrainingOp
         model = FeedforwardFilter(options.basis, train_part.sample_rate, np.asarray(options.fixed_theta))
     else:
         model = train_once(train_part, options=options.replace(cost="model", region=None, validation_folds=0))
-    return validation_error(model, held_out, project=False)
+    return validation_error(model, held_out, project=False, since=since)
 
 
 def _lambda_path(args) -> tuple[float, list[tuple[float, float, float]]]:
@@ -193,6 +207,8 @@ def recommend_projection(dataset: Dataset, options: TrainingOptions) -> dict:
     """
     from .training import train_once
 
+    if len(dataset) == 1 and options.validation_folds > 0:
+        return _recommend_projection_in_time(dataset, options)
     k = min(options.validation_folds, len(dataset))
     if k < 2:
         return {"project": False, "note": f"{len(dataset)} trajectory(ies): nothing to hold out, so no "
@@ -206,6 +222,24 @@ def recommend_projection(dataset: Dataset, options: TrainingOptions) -> dict:
         errs["model"].append(model_only_error(train_part, held_out, options))
     return projection_from_fold_errors(errs[False], errs[True], source="held-out trajectories",
                                        model_only=errs["model"])
+
+
+def _recommend_projection_in_time(dataset: Dataset, options: TrainingOptions) -> dict:
+    """:func:`recommend_projection` on one trajectory: trained on its first :data:`TIME_SPLIT`, scored on the rest."""
+    from .training import train_once
+
+    train_part = dataset.first_part(TIME_SPLIT)
+    try:
+        model = train_once(train_part, options=options.replace(validation_folds=0))
+        errs = {project: validation_error(model, dataset, project=project, since=TIME_SPLIT)
+                for project in (False, True)}
+        model_only = model_only_error(train_part, dataset, options, since=TIME_SPLIT)
+    except PGNNError as exc:  # a part too short, or one that does not excite the basis (Assumption 3)
+        return {"project": False, "note": f"one trajectory, and its first {TIME_SPLIT:.0%} cannot be trained on "
+                                          f"alone ({exc}); no recommendation, auto does not project"}
+    return projection_from_fold_errors(
+        [errs[False]], [errs[True]], model_only=[model_only],
+        source=f"one trajectory split in time: trained on its first {TIME_SPLIT:.0%}, the rest held out")
 
 
 def projection_from_fold_errors(unprojected, projected, *, source: str, model_only=None) -> dict:
@@ -240,8 +274,10 @@ def network_gain_warning(projection: dict, *, projected: bool) -> str | None:
     if with_network < baseline or with_network <= ROUNDOFF_SHARE:
         return None
     how = "projected" if projected else "not projected"
-    return (f"the network does not lower the error on held-out trajectories: {with_network:.3g} with it ({how}) "
-            f"against {baseline:.3g} for the physics model alone ({projection['folds']} folds), so on new references "
+    held_out, where = (("held-out trajectories", f"{projection['folds']} folds") if projection["folds"] > 1 else
+                       ("held-out data", f"trained on the first {TIME_SPLIT:.0%} of one trajectory, the rest held out"))
+    return (f"the network does not lower the error on {held_out}: {with_network:.3g} with it ({how}) "
+            f"against {baseline:.3g} for the physics model alone ({where}), so on new references "
             "this filter can do worse than its model alone; more varied training moves, other network_inputs or "
             "a larger network may help, or train cost model")
 

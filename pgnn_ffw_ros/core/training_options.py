@@ -110,7 +110,8 @@ class TrainingOptions:
         None, "hold θ at these values, one per basis function, and train only the network (cost ls or p)", "floats",
         off="")
     validation_folds: int = option(2, "folds of held-out trajectories that decide whether inference projects the "
-                                      "network output (project_network_output auto); 0: no recommendation", "int",
+                                      "network output (project_network_output auto) and check that the network "
+                                      "helps; one trajectory is split in time instead; 0: neither", "int",
                                    low=0, high=100)
     log_every: int = option(1000, "log progress every this many iterations", "int", low=1, high=10**9)
 

@@ -56,6 +56,15 @@ class Dataset:
         return Dataset([self.trajectories[i] for i in indices], self.sample_rate,
                        source=self.source + source_suffix, preprocessing=dict(self.preprocessing))
 
+    def first_part(self, fraction: float, *, source_suffix: str | None = None) -> "Dataset":
+        """The first ``fraction`` of every trajectory (``round(fraction · N_j)`` samples): a split in time."""
+        trajs = []
+        for tr in self.trajectories:
+            k = int(round(fraction * len(tr)))
+            trajs.append(Trajectory(tr.trajectory_id, tr.t[:k], tr.r[:k], None if tr.f is None else tr.f[:k]))
+        suffix = f" [first {fraction:.0%}]" if source_suffix is None else source_suffix
+        return Dataset(trajs, self.sample_rate, source=self.source + suffix, preprocessing=dict(self.preprocessing))
+
     def fingerprint(self) -> str:
         """SHA-256 of the sample rate, ids and samples: names the data a model was trained on."""
         h = hashlib.sha256()
