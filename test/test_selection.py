@@ -13,8 +13,8 @@ from pgnn_ffw_ros.core.errors import TrainingConfigError
 from pgnn_ffw_ros.core.model_file import load_model, save_model
 from pgnn_ffw_ros.core.plant import StribeckPlant
 from pgnn_ffw_ros.core.references import back_and_forth
-from pgnn_ffw_ros.core.selection import (LAMBDA_GRID, PROJECTION_GAIN, TIME_SPLIT, network_gain_warning,
-                                         trajectory_folds)
+from pgnn_ffw_ros.core.selection import (LAMBDA_GRID, PROJECTION_GAIN, TIME_SPLIT, direction_groups,
+                                         network_gain_warning, trajectory_folds)
 from pgnn_ffw_ros.core.training import TrainingOptions, train
 
 QUICK = dict(lbfgs_iterations=40)
@@ -180,6 +180,51 @@ def test_folds_hold_out_whole_trajectories():
     assert [sorted(v) for _, v in folds] == [[0, 3, 6], [1, 4], [2, 5]]
     for tr, va in folds:
         assert not set(tr) & set(va) and sorted(tr + va) == list(range(7))
+
+
+def test_folds_deal_each_direction_round_the_folds():
+    """Moves there and back cut at their rests alternate: j mod 2 would put each direction in a fold of its own."""
+    groups = ["+", "-"] * 4
+    folds = trajectory_folds(8, 2, groups=groups)
+    assert [sorted(v) for _, v in folds] == [[0, 1, 4, 5], [2, 3, 6, 7]]
+    for tr, va in folds:
+        assert {groups[j] for j in tr} == {groups[j] for j in va} == {"+", "-"}
+        assert not set(tr) & set(va) and sorted(tr + va) == list(range(8))
+    assert trajectory_folds(7, 3, groups=["+-"] * 7) == trajectory_folds(7, 3)  # one group: j mod k
+    with pytest.raises(ValueError, match="groups names 3 trajectories, not 4"):
+        trajectory_folds(4, 2, groups=["+"] * 3)
+
+
+def _moves(fs=200.0):
+    """A move forward, one back, one there and back, and a rest with a little noise."""
+    from pgnn_ffw_ros.core.references import point_to_point
+
+    plant = StribeckPlant()
+    rest = 1e-4 * np.random.default_rng(0).standard_normal(200)
+    refs = [point_to_point(0.3, 0.4, 2.0, 20.0, 300.0, fs, rest_before=0.1, rest_after=0.1),
+            point_to_point(-0.3, 0.4, 2.0, 20.0, 300.0, fs, rest_before=0.1, rest_after=0.1),
+            back_and_forth(0.3, 0.4, 2.0, 20.0, 300.0, fs, dwell=0.05), rest]
+    return Dataset([Trajectory(str(j), np.arange(r.size) / fs, r, plant.inverse(r, fs)) for j, r in enumerate(refs)],
+                   fs, source="moves")
+
+
+def test_each_trajectory_s_directions_are_judged_against_the_dataset_s_peak_speed():
+    assert direction_groups(_moves()) == ["+", "-", "+-", ""]
+
+
+def test_validation_trains_every_fold_on_both_directions_of_alternating_moves(monkeypatch):
+    import pgnn_ffw_ros.core.selection as selection
+    import pgnn_ffw_ros.core.training as training
+
+    data = _moves()
+    alternating = Dataset([data.trajectories[j % 2] for j in range(6)], data.sample_rate, source="alternating")
+    trained_on = []
+    monkeypatch.setattr(training, "train_once", lambda part, **k: trained_on.append(direction_groups(part)))
+    monkeypatch.setattr(selection, "validation_error", lambda *a, **k: 1.0)
+    monkeypatch.setattr(selection, "model_only_error", lambda *a, **k: 1.0)
+    selection.recommend_projection(alternating, TrainingOptions(validation_folds=2))
+    assert len(trained_on) == 2 and all(sorted(groups) == ["+", "+", "-"] or sorted(groups) == ["+", "-", "-"]
+                                        for groups in trained_on), trained_on
 
 
 def _one_trajectory(plant, **kw):

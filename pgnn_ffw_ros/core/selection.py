@@ -43,7 +43,7 @@ What was chosen, and why, goes into ``metadata["selection"]`` and
 from __future__ import annotations
 
 import math
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 import torch
@@ -55,9 +55,9 @@ from .region import RegionSpec
 from .signals import ROUNDOFF_SHARE
 from .training_options import TrainingOptions
 
-__all__ = ["LAMBDA_GRID", "REGION_SCORE_THRESHOLD", "REGION_NOISE_FLOOR", "trajectory_folds", "validation_error",
-           "choose_lambda", "choose_region", "recommend_projection", "projection_from_fold_errors", "region_scores",
-           "PROJECTION_GAIN", "choices_made", "model_only_error", "network_gain_warning"]
+__all__ = ["LAMBDA_GRID", "REGION_SCORE_THRESHOLD", "REGION_NOISE_FLOOR", "trajectory_folds", "direction_groups",
+           "validation_error", "choose_lambda", "choose_region", "recommend_projection", "projection_from_fold_errors",
+           "region_scores", "PROJECTION_GAIN", "choices_made", "model_only_error", "network_gain_warning"]
 
 #: λ swept by ``lam auto``: one per decade, 1e-4 … 1e2.
 LAMBDA_GRID = (1e2, 1e1, 1.0, 1e-1, 1e-2, 1e-3, 1e-4)
@@ -73,9 +73,46 @@ _WARM_FRACTION = 1 / 3
 TIME_SPLIT = 0.8
 
 
-def trajectory_folds(n_trajectories: int, k: int) -> list[tuple[list[int], list[int]]]:
-    """``k`` (training, held-out) splits of whole trajectories; trajectory ``j`` is held out in fold ``j mod k``."""
-    return [([j for j in range(n_trajectories) if j % k != fold], [j for j in range(n_trajectories) if j % k == fold])
+#: A trajectory moves in a direction when it travels that way by this share of the dataset's longest travel.
+DIRECTION_SHARE = 0.1
+
+
+def direction_groups(dataset: Dataset) -> list[str]:
+    """Which directions each trajectory moves in: ``"+"``, ``"-"``, ``"+-"`` or ``""`` (it holds still).
+
+    A trajectory moves forward when its largest forward travel, ``max_k (r_k − min_{i≤k} r_i)``, passes
+    :data:`DIRECTION_SHARE` of the longest travel in the dataset, either way; backward likewise.  Travel,
+    not velocity: a sensor's noise at rest travels nowhere.
+    """
+    travel = [(float(np.max(tr.r - np.minimum.accumulate(tr.r))), float(np.max(np.maximum.accumulate(tr.r) - tr.r)))
+              if len(tr) else (0.0, 0.0) for tr in dataset.trajectories]
+    threshold = DIRECTION_SHARE * max((max(t) for t in travel), default=0.0)
+    return [("+" if forward > threshold else "") + ("-" if backward > threshold else "")
+            for forward, backward in travel]
+
+
+def trajectory_folds(n_trajectories: int, k: int, *, groups: Sequence[str] | None = None
+                     ) -> list[tuple[list[int], list[int]]]:
+    """``k`` (training, held-out) splits of whole trajectories, dealt round the folds group by group.
+
+    The trajectories are taken group by group (groups in order of first
+    appearance, each in its own order), and the ``p``-th goes to fold
+    ``p mod k``: with one group (the default), trajectory ``j`` is held out in
+    fold ``j mod k``.  With ``groups`` from :func:`direction_groups`, every fold
+    holds out, and trains on, each direction the data move in: moves there and
+    back cut at their rests alternate, and ``j mod 2`` would train each fold
+    on one direction and score it on the other, whose friction its network
+    never saw (held-out errors 10× the model alone's, for a filter 10× better
+    than it on new moves).
+    """
+    groups = list(groups) if groups is not None else [""] * n_trajectories
+    if len(groups) != n_trajectories:
+        raise ValueError(f"groups names {len(groups)} trajectories, not {n_trajectories}")
+    order = sorted(range(n_trajectories), key=lambda j: (groups.index(groups[j]), j))
+    fold_of = [0] * n_trajectories
+    for p, j in enumerate(order):
+        fold_of[j] = p % k
+    return [([j for j, f in enumerate(fold_of) if f != fold], [j for j, f in enumerate(fold_of) if f == fold])
             for fold in range(k)]
 
 
@@ -136,7 +173,7 @@ def _lambda_path(args) -> tuple[float, list[tuple[float, float, float]]]:
 def choose_lambda(dataset: Dataset, options: TrainingOptions, *, map: Callable = map) -> tuple[float, dict]:
     """λ by K-fold validation and the one-standard-error rule; returns λ and the record of the sweep."""
     k = _require_folds(dataset, "lam auto")
-    folds = trajectory_folds(len(dataset), k)
+    folds = trajectory_folds(len(dataset), k, groups=direction_groups(dataset))
     base = options.replace(lam=0.01, validation_folds=0)
     baselines, paths = zip(*map(_lambda_path, [(dataset, tr, va, base) for tr, va in folds]))
     errors = np.array([[e for _, e, _ in path] for path in paths])  # folds × λ
@@ -214,7 +251,7 @@ def recommend_projection(dataset: Dataset, options: TrainingOptions) -> dict:
         return {"project": False, "note": f"{len(dataset)} trajectory(ies): nothing to hold out, so no "
                                           "recommendation; auto does not project"}
     errs = {False: [], True: [], "model": []}
-    for train_idx, val_idx in trajectory_folds(len(dataset), k):
+    for train_idx, val_idx in trajectory_folds(len(dataset), k, groups=direction_groups(dataset)):
         train_part, held_out = dataset.subset(train_idx), dataset.subset(val_idx)
         model = train_once(train_part, options=options.replace(validation_folds=0))
         for project in (False, True):
