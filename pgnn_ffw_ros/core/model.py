@@ -435,7 +435,8 @@ class FeedforwardFilter:
 
         .. math:: f = M(\underline r)\theta + \Pi_2(\underline r)^{p}\,C_\phi(\underline r)
 
-        where the projection ``Π₂`` is applied (``p = 1``) as :meth:`projects` says.
+        where the projection ``Π₂`` is applied (``p = 1``) as :meth:`projects` says, and ``C_φ`` is held
+        within the range it took on the training data, widened, where the model file records that range.
 
         Parameters
         ----------
@@ -450,9 +451,11 @@ class FeedforwardFilter:
         -------
         FeedforwardOutput
             With a warning when the reference does not start at rest
-            (:func:`~pgnn_ffw_ros.core.signals.moving_start`), and one when its
+            (:func:`~pgnn_ffw_ros.core.signals.moving_start`), one when its
             network inputs leave the training data's range
-            (:func:`~pgnn_ffw_ros.core.region.beyond_data_range`).
+            (:func:`~pgnn_ffw_ros.core.region.beyond_data_range`), and one
+            where the network's output was held within its training range,
+            widened (:func:`~pgnn_ffw_ros.core.region.hold_within_output_range`).
 
         Raises
         ------
