@@ -68,7 +68,8 @@ class TrainingOptions:
                                      high=MAX_LAYER_WIDTH, max_items=MAX_HIDDEN_LAYERS)
     activation: str = option("tanh", "the activation σ of C_φ", "choice", choices=ACTIVATION_NAMES)
     network_inputs: tuple[str, ...] | None = option(
-        None, "the signals C_φ sees, among r, dr, d2r, d3r, d4r (default: every derivative the basis uses)",
+        None, "the signals C_φ sees, among r, dr, d2r, d3r, d4r (default: every derivative the basis uses; dr "
+              "alone where the nonlinearity is friction, above all on a noisy recording: see the README)",
         "names", choices=DERIVATIVE_NAMES, off="")
     seed: int = option(0, "seeds the network's initial weights and the virtual samples", "int", low=0, high=MAX_SEED)
     lbfgs_iterations: int = option(400, "L-BFGS iterations before Adam (the paper: 50)", "int", low=0, high=10**7)
