@@ -434,3 +434,20 @@ def test_a_training_is_the_same_on_another_heap(small_dataset):
     again = train(small_dataset, options=options)
     np.testing.assert_array_equal(again.theta, first.theta)
     assert len(litter) == 100
+
+
+def test_a_training_that_diverges_is_a_training_error_not_a_bad_output_range(monkeypatch, small_dataset):
+    """The network's output range is fitted after the finite check: NaN weights are named as what they are."""
+    import pgnn_ffw_ros.core.training as training
+
+    real = training._train_network
+
+    def diverged(*args, **kwargs):
+        theta, network, final, stats = real(*args, **kwargs)
+        with torch.no_grad():
+            network.output_layer.weight.fill_(float("nan"))
+        return theta, network, final, stats
+
+    monkeypatch.setattr(training, "_train_network", diverged)
+    with pytest.raises(TrainingError, match="non-finite parameters"):
+        training.train_once(small_dataset, options=TrainingOptions(lbfgs_iterations=3, validation_folds=0))

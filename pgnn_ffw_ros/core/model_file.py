@@ -40,7 +40,7 @@ from .costs import COST_NAMES
 from .errors import ModelFileError, PGNNError, TrainingConfigError
 from .files import atomic_write, read_bytes_limited
 from .options import AUTO, spec_named
-from .region import check_data_range, check_output_range
+from .region import check_output_range
 from .training_options import TrainingOptions
 from .model import ACTIVATIONS, MAX_HIDDEN_LAYERS, MAX_LAYER_WIDTH, Approximator, FeedforwardFilter
 from .signals import BASIS_NAMES, DERIVATIVE_NAMES, Basis
@@ -170,21 +170,24 @@ def _parse_network(fields: _Field, basis: Basis) -> dict | None:
             "input_range": _parse_input_range(sub, inputs), "output_range": _parse_output_range(sub)}
 
 
-def _parse_output_range(sub: _Field) -> list[float] | None:
-    """``network.output_range``, ``[lo, hi]`` of the network's output on its training data; optional."""
-    pair = sub.get("output_range", list, optional=True)
-    if pair is None:
-        return None
-    values = [_finite(v) for v in pair] if len(pair) == 2 else [None]
-    ok = None not in values
+def _interval(sub: _Field, name: str, pair) -> list[float]:
+    """``pair`` as ``[lo, hi]``: two JSON numbers, finite, ``lo <= hi``, else the field's ModelFileError."""
+    values = [_finite(v) for v in pair] if isinstance(pair, list) and len(pair) == 2 else [None]
+    ok = None not in values  # JSON's own types first: a bool, text or an integer beyond a float
     if ok:
         try:
-            check_output_range(values)  # the rule the network applies too
+            check_output_range(values)  # then the interval's rule, which the network applies too
         except TrainingConfigError:
             ok = False
     if not ok:
-        raise sub.fail("output_range", f"must be [lo, hi], finite, lo <= hi, got {str(pair)[:60]}")
+        raise sub.fail(name, f"must be [lo, hi], finite, lo <= hi, got {str(pair)[:60]}")
     return values
+
+
+def _parse_output_range(sub: _Field) -> list[float] | None:
+    """``network.output_range``, ``[lo, hi]`` of the network's output on its training data; optional."""
+    pair = sub.get("output_range", list, optional=True)
+    return None if pair is None else _interval(sub, "output_range", pair)
 
 
 def _parse_input_range(sub: _Field, inputs: list[str]) -> list[list[float]] | None:
@@ -194,20 +197,7 @@ def _parse_input_range(sub: _Field, inputs: list[str]) -> list[list[float]] | No
         return None
     if sorted(box) != sorted(inputs):
         raise sub.fail("input_range", f"must name the inputs {inputs}, got {sorted(box)[:8]}")
-    rows = []
-    for name in inputs:
-        pair = box[name]
-        values = [_finite(v) for v in pair] if isinstance(pair, list) and len(pair) == 2 else [None]
-        ok = None not in values  # JSON's own types first: a bool, text or an integer beyond a float
-        if ok:
-            try:
-                check_data_range([values], 1)  # then the range's rule, which the network applies too
-            except TrainingConfigError:
-                ok = False
-        if not ok:
-            raise sub.fail(f"input_range.{name}", f"must be [lo, hi], finite, lo <= hi, got {str(pair)[:60]}")
-        rows.append(values)
-    return rows
+    return [_interval(sub, f"input_range.{name}", box[name]) for name in inputs]
 
 
 def _parse_conditioning(fields: _Field, metadata: dict) -> dict:

@@ -796,10 +796,11 @@ def train_once(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" 
         stats = dict(iterations=0, lbfgs_iterations=0, adam_iterations=0, stop_reason="closed form")
     else:
         theta, network, final, stats = _train_network(spec, options, data, theta_ls, report, warm_start)
-        network.fit_output_range(data.inputs)  # what the filter holds the network's output to, widened
         if options.activation == "tanh":  # which kernel: their last bits differ (model.TANH_KERNEL)
             stats["tanh_kernel"] = model_module.TANH_KERNEL
     _check_finite(theta, network, final)
+    if network is not None:  # after the check: a diverged training is a TrainingError, not a bad range
+        network.fit_output_range(data.inputs)  # what the filter holds the network's output to, widened
     noise = _noise_fitted_on(dataset, prepared, options.derivative_order)
     stats = {"n_trajectories": len(prepared), "n_samples": data.n_samples, **stats, "final_loss": final,
              "seconds": time.perf_counter() - started,
