@@ -298,14 +298,40 @@ def encode_joint_trajectory(*, stamp_sec: int, stamp_nanosec: int, frame_id: str
     head += struct.pack("<I", n)
     counts = tuple(a.shape[1] for a in arrays)
     runs, end = _runs(len(head) - 4, n, counts)
-    buf = bytearray(4 + end)
-    buf[:len(head)] = head
+    buf = np.empty(4 + end, dtype=np.uint8)  # every byte is written below
+    buf[:len(head)] = np.frombuffer(head, dtype=np.uint8)
+    _write_counts(buf, runs, end, counts)
     for run in (block for whole in runs for block in _blocks(whole)):
         fields, tfs, _ = run.layout
-        for (count_at, data_at), a, c in zip(fields, arrays, counts):
-            _view(buf, count_at, run, "<u4")[:, 0] = c
+        for (_, data_at), a, c in zip(fields, arrays, counts):
             if c:
                 _view(buf, data_at, run, "<f8", c)[...] = a[run.index]
-        _view(buf, tfs, run, "<u4")[:, 0] = (sec[run.index] & 0xFFFFFFFF).astype(np.uint32)
-        _view(buf, tfs + 4, run, "<u4")[:, 0] = nanosec[run.index].astype(np.uint32)
-    return bytes(buf)
+        # int32 sec as its two's complement: the cast is modulo 2**32
+        np.copyto(_view(buf, tfs, run, "<u4")[:, 0], sec[run.index], casting="unsafe")
+        np.copyto(_view(buf, tfs + 4, run, "<u4")[:, 0], nanosec[run.index], casting="unsafe")
+    return buf.tobytes()
+
+
+def _write_counts(buf: np.ndarray, runs: list[_Run], end: int, counts: tuple[int, ...]) -> None:
+    """Every point's sequence counts and zero padding (the values and times are written over the zeros).
+
+    From the last run's first point on, the bytes repeat with that run's
+    stride (:func:`_runs`), so the points up to one stride past it are written
+    one by one and the rest is copied from them in doublings: a dozen
+    contiguous copies at 1e4 points instead of one strided pass per field.
+    """
+    if not runs:
+        return
+    repeat_from, period = runs[-1].start, runs[-1].stride
+    written = min(repeat_from + period, end)
+    buf[4 + runs[0].start:4 + written] = 0
+    for run in runs:
+        for start in range(run.start, written, run.stride)[:run.count]:
+            for (count_at, _), c in zip(run.layout[0], counts):
+                struct.pack_into("<I", buf, 4 + start + count_at, c)
+    done = written - repeat_from  # a whole period, unless the points end sooner
+    while repeat_from + done < end:
+        k = min(done, end - repeat_from - done)
+        at = 4 + repeat_from
+        buf[at + done:at + done + k] = buf[at:at + k]
+        done += k
