@@ -85,16 +85,6 @@ def test_lam_auto_chooses_by_the_one_standard_error_rule_and_records_the_sweep(t
     assert isinstance(summary["lam"], float) and summary["lam"] == summary["selection"]["lam"]["chosen"]
 
 
-def test_lam_auto_needs_two_trajectories(tmp_path, capsys):
-    one = _dataset(StribeckPlant(), moves=((0.4, 0.5),))
-    with pytest.raises(TrainingConfigError, match="holds out whole trajectories, and the dataset has 1"):
-        train(one, options=TrainingOptions(lam="auto", **QUICK))
-    write_dataset(one, tmp_path / "one.csv")
-    assert main(["train", "--dataset", str(tmp_path / "one.csv"), "--out", str(tmp_path / "m"), "--lam", "auto"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "at least 2" in err
-
-
 def test_projection_auto_follows_the_recommendation_recorded_at_training(tmp_path):
     model = train(_dataset(StribeckPlant()), options=TrainingOptions(**QUICK))
     rec = model.metadata["projection"]
@@ -269,6 +259,47 @@ def test_one_trajectory_whose_first_part_cannot_be_trained_on_gets_no_recommenda
     data = Dataset([Trajectory("0", np.arange(r.size) / fs, r, plant.inverse(r, fs))], fs, source="late")
     rec = train(data, options=TrainingOptions(**QUICK)).metadata["projection"]
     assert rec["project"] is False and "cannot be trained on alone" in rec["note"]
+
+
+def test_lam_auto_on_one_trajectory_takes_the_lowest_error_of_a_split_in_time(tmp_path, capsys):
+    data = _one_trajectory(StribeckPlant())
+    model = train(data, options=TrainingOptions(lam="auto", **QUICK))
+    sweep = model.metadata["selection"]["lam"]
+    assert sweep["folds"] == 1 and sweep["standard_error"] == [0.0] * len(LAMBDA_GRID)
+    assert model.lam == sweep["chosen"] == LAMBDA_GRID[int(np.argmin(sweep["mean_error"]))]
+    assert "one split in time" in sweep["rule"]
+    # The split's errors, as a training on the first 80% scores the rest, by hand: the sweep's first λ
+    # (trained cold) and the model alone.
+    tr, k = data.trajectories[0], int(round(TIME_SPLIT * len(data.trajectories[0])))
+    part = data.first_part(TIME_SPLIT)
+
+    def held_out_error(m):
+        f = m(tr.r, project_network_output=False).f
+        return np.linalg.norm(f[k:] - tr.f[k:]) / np.linalg.norm(tr.f[k:])
+
+    first = train(part, options=TrainingOptions(lam=LAMBDA_GRID[0], validation_folds=0, **QUICK))
+    assert sweep["fold_errors"][0][0] == pytest.approx(held_out_error(first), rel=1e-12)
+    alone = train(part, options=TrainingOptions(cost="model", validation_folds=0))
+    assert sweep["fold_errors_model_only"][0] == pytest.approx(held_out_error(alone), rel=1e-12)
+    assert model.metadata["projection"]["method"].startswith("the lam auto split in time at the chosen λ")
+    write_dataset(data, tmp_path / "one.csv")
+    assert main(["train", "--dataset", str(tmp_path / "one.csv"), "--out", str(tmp_path / "m.safetensors"),
+                 "--lam", "auto", "--lbfgs-iterations", "20"]) == 0
+    assert "(one trajectory split in time at 80%, the lowest held-out error)" in capsys.readouterr().err
+
+
+def test_lam_auto_refuses_one_trajectory_whose_first_part_cannot_be_trained_on(tmp_path, capsys):
+    fs = 200.0
+    move = back_and_forth(0.3, 0.4, 2.0, 20.0, 300.0, fs, dwell=0.05)
+    r = np.concatenate([np.zeros(9 * move.size), move])  # at rest for 90%: the first 80% excites nothing
+    data = Dataset([Trajectory("0", np.arange(r.size) / fs, r, StribeckPlant().inverse(r, fs))], fs, source="late")
+    with pytest.raises(TrainingConfigError, match="lam auto on one trajectory trains on its first 80%") as info:
+        train(data, options=TrainingOptions(lam="auto", **QUICK))
+    assert "cannot be trained on alone" in str(info.value) and info.value.option == "lam"
+    write_dataset(data, tmp_path / "late.csv")
+    assert main(["train", "--dataset", str(tmp_path / "late.csv"), "--out", str(tmp_path / "m"), "--lam", "auto"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "give lam a value" in err
 
 
 def test_the_first_part_of_a_dataset_is_each_trajectory_cut_in_time():

@@ -79,13 +79,14 @@ def test_the_projection_study_covers_every_family_and_filter(study):
     assert "Projection at inference across reference families" in report
 
 
-def test_the_defaults_study_reports_every_setting_and_refuses_lam_auto_on_one_trajectory(study):
+def test_the_defaults_study_reports_every_setting_and_lam_auto_on_the_one_trajectory_of_emps(study):
     _, report, res = study
     table, verdicts = res["defaults"]["table"], res["defaults"]["verdicts"]
     assert len(table) == 5 and len(verdicts) == 4
     lam_auto = next(label for label in table if label.endswith("λ auto"))
-    assert "trajectories" in table[lam_auto]["emps"]["failed"]
-    assert not verdicts[lam_auto]["qualifies"]
+    emps = table[lam_auto]["emps"]  # one trajectory: λ from a split in time, and a held-out error
+    assert "failed" not in emps and emps["held-out error"] > 0 and len(emps["λ chosen"]) == 1
+    assert all("failed" not in cell for cells in table.values() for cell in cells.values())
     assert "Candidate defaults" in report
 
 

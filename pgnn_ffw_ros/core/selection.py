@@ -3,7 +3,7 @@
 """Choices made from the data: λ, the coordinates of the region, and whether to project at inference.
 
 Each choice holds out whole trajectories, as a new reference is a whole new
-trajectory (Π₂(r) depends on all of it):
+trajectory (Π₂(r) depends on all of it), or the end of the only one:
 
 * **λ** (``lam auto``): K-fold over trajectories, ``K = min(5, N_D)``; J_P is
   trained for every λ of :data:`LAMBDA_GRID` on each fold's training part,
@@ -11,7 +11,9 @@ trajectory (Π₂(r) depends on all of it):
   error ``‖f − f̂‖ / ‖f̂‖`` on its held-out part.  The chosen λ is the largest
   whose mean error is within one standard error of the best (the
   one-standard-error rule: the most regularised model that the data cannot
-  tell from the best).  Then J_P is trained on all data with it.
+  tell from the best).  Then J_P is trained on all data with it.  One
+  trajectory is split in time, as below: one split has no standard error, so
+  its λ is the one of the lowest held-out error.
 * **the region** (``region auto``): J_P is trained once without the penalty, and
   each network input scores its influence on the output,
   ``s_i = mean_k |∂C_φ/∂x_i| · std(x_i)`` (a change of one standard deviation,
@@ -27,8 +29,8 @@ trajectory (Π₂(r) depends on all of it):
   With ``lam auto`` the sweep's folds at the chosen λ give the errors, under
   the same rule.
   A dataset of one trajectory (a continuous excitation, a recording without
-  rests) is split in time instead: the filter is trained on its first
-  :data:`TIME_SPLIT` and scored on the rest, run over the whole trajectory so
+  rests) is split in time instead, for λ, projection and the check below:
+  the filter is trained on its first :data:`TIME_SPLIT` and scored on the rest, run over the whole trajectory so
   that the scored part starts without a derivative's warm-up.
 * **whether the network helps at all**: the same folds also fit the physics
   model alone (closed form; ``fixed_theta`` if given) and score it on the same held-out trajectories.
@@ -131,13 +133,6 @@ def validation_error(model, held_out: Dataset, *, project: bool, since: float = 
     return math.sqrt(err / norm) if norm > 0 else math.sqrt(err)
 
 
-def _require_folds(dataset: Dataset, what: str) -> int:
-    if len(dataset) < 2:
-        raise TrainingConfigError(f"{what} holds out whole trajectories, and the dataset has {len(dataset)}; it needs "
-                                  "at least 2 (a recording is cut at rests: see --split-at-rest)", option="lam")
-    return min(5, len(dataset))
-
-
 def model_only_error(train_part: Dataset, held_out: Dataset, options: TrainingOptions, *,
                      since: float = 0.0) -> float:
     """The held-out error of the physics model alone: fitted in closed form on ``train_part``, or ``fixed_theta``."""
@@ -152,30 +147,62 @@ def model_only_error(train_part: Dataset, held_out: Dataset, options: TrainingOp
 
 
 def _lambda_path(args) -> tuple[float, list[tuple[float, float, float]]]:
-    """One fold: the model-only error, and J_P along the λ grid, warm-started (λ, error unprojected, projected)."""
-    dataset, train_idx, val_idx, options = args
+    """One split: the model-only error, and J_P along the λ grid, warm-started (λ, error unprojected, projected).
+
+    ``args`` is ``(train_part, held_out, since, options)``: ``since`` as in :func:`validation_error`.
+    """
+    train_part, held_out, since, options = args
     from .training import train_once
 
     torch.set_num_threads(1)
-    train_part, held_out = dataset.subset(train_idx), dataset.subset(val_idx)
-    baseline = model_only_error(train_part, held_out, options)
+    baseline = model_only_error(train_part, held_out, options, since=since)
     out, previous = [], None
     warm_iterations = max(1, int(round(options.lbfgs_iterations * _WARM_FRACTION)))
     for lam in LAMBDA_GRID:
         opts = options.replace(lam=lam, lbfgs_iterations=options.lbfgs_iterations if previous is None
                                else warm_iterations)
         previous = train_once(train_part, options=opts, warm_start=previous)
-        out.append((lam, validation_error(previous, held_out, project=False),
-                    validation_error(previous, held_out, project=True)))
+        out.append((lam, validation_error(previous, held_out, project=False, since=since),
+                    validation_error(previous, held_out, project=True, since=since)))
     return baseline, out
 
 
+def _lambda_splits(dataset: Dataset, options: TrainingOptions) -> list[tuple]:
+    """The ``(train_part, held_out, since, options)`` of each split ``lam auto`` scores λ on.
+
+    ``K = min(5, N_D)`` folds of whole trajectories, dealt by direction; one
+    trajectory is split in time (:data:`TIME_SPLIT`).
+    """
+    if len(dataset) == 1:
+        return [(dataset.first_part(TIME_SPLIT), dataset, TIME_SPLIT, options)]
+    folds = trajectory_folds(len(dataset), min(5, len(dataset)), groups=direction_groups(dataset))
+    return [(dataset.subset(tr), dataset.subset(va), 0.0, options) for tr, va in folds]
+
+
 def choose_lambda(dataset: Dataset, options: TrainingOptions, *, map: Callable = map) -> tuple[float, dict]:
-    """λ by K-fold validation and the one-standard-error rule; returns λ and the record of the sweep."""
-    k = _require_folds(dataset, "lam auto")
-    folds = trajectory_folds(len(dataset), k, groups=direction_groups(dataset))
-    base = options.replace(lam=0.01, validation_folds=0)
-    baselines, paths = zip(*map(_lambda_path, [(dataset, tr, va, base) for tr, va in folds]))
+    """λ by validation and the one-standard-error rule; returns λ and the record of the sweep.
+
+    On ``K`` folds of whole trajectories the chosen λ is the largest whose mean
+    held-out error is within one standard error of the lowest.  A dataset of one
+    trajectory has one split, in time, and no standard error: λ is the one of the
+    lowest error on the held-out rest.
+
+    Raises
+    ------
+    TrainingConfigError
+        For one trajectory whose first part cannot be trained on alone (it does not excite the basis).
+    """
+    splits = _lambda_splits(dataset, options.replace(lam=0.01, validation_folds=0))
+    k = len(splits)
+    try:
+        baselines, paths = zip(*map(_lambda_path, splits))
+    except PGNNError as exc:
+        if k > 1:
+            raise
+        raise TrainingConfigError(f"lam auto on one trajectory trains on its first {TIME_SPLIT:.0%} and scores the "
+                                  f"rest, and that part cannot be trained on alone ({exc}); give lam a value, or "
+                                  "record more trajectories (a recording is cut at rests: see --split-at-rest)",
+                                  option="lam") from None
     errors = np.array([[e for _, e, _ in path] for path in paths])  # folds × λ
     projected = np.array([[p for _, _, p in path] for path in paths])
     mean = errors.mean(axis=0)
@@ -183,12 +210,13 @@ def choose_lambda(dataset: Dataset, options: TrainingOptions, *, map: Callable =
     best = int(np.argmin(mean))
     within = [i for i in range(len(LAMBDA_GRID)) if mean[i] <= mean[best] + se[best]]
     chosen = max(within, key=lambda i: LAMBDA_GRID[i])
+    rule = ("one-standard-error: the largest λ within one standard error of the lowest mean validation error"
+            if k > 1 else f"the lowest validation error on one split in time (trained on the first {TIME_SPLIT:.0%}, "
+                          "the rest held out), which has no standard error")
     record = {"grid": list(LAMBDA_GRID), "folds": k, "mean_error": mean.tolist(), "standard_error": se.tolist(),
               "mean_error_projected": projected.mean(axis=0).tolist(), "fold_errors": errors.tolist(),
               "fold_errors_projected": projected.tolist(), "fold_errors_model_only": list(baselines),
-              "best": LAMBDA_GRID[best],
-              "chosen": LAMBDA_GRID[chosen], "rule": "one-standard-error: the largest λ within one standard error "
-                                                     "of the lowest mean validation error"}
+              "best": LAMBDA_GRID[best], "chosen": LAMBDA_GRID[chosen], "rule": rule}
     return float(LAMBDA_GRID[chosen]), record
 
 
@@ -333,6 +361,7 @@ def choices_made(model) -> list[str]:
         r = chosen["region"]
         lines.append(r.get("note") or f"region auto bounded {r['chosen']}: {r['region']} (scores {r['scores']})")
     if "lam" in chosen:
-        lines.append(f"lam auto chose λ = {chosen['lam']['chosen']:g} ({chosen['lam']['folds']}-fold, "
-                     "one-standard-error rule)")
+        how = (f"{chosen['lam']['folds']}-fold, one-standard-error rule" if chosen["lam"]["folds"] > 1 else
+               f"one trajectory split in time at {TIME_SPLIT:.0%}, the lowest held-out error")
+        lines.append(f"lam auto chose λ = {chosen['lam']['chosen']:g} ({how})")
     return lines

@@ -683,7 +683,9 @@ def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" = Non
             i = sweep["grid"].index(sweep["chosen"])
             model.metadata["projection"] = selection.projection_from_fold_errors(
                 [fold[i] for fold in sweep["fold_errors"]], [fold[i] for fold in sweep["fold_errors_projected"]],
-                source="the lam auto folds at the chosen λ", model_only=sweep["fold_errors_model_only"])
+                source="the lam auto folds at the chosen λ" if sweep["folds"] > 1 else
+                f"the lam auto split in time at the chosen λ (trained on the first {selection.TIME_SPLIT:.0%})",
+                model_only=sweep["fold_errors_model_only"])
         else:
             model.metadata["projection"] = selection.recommend_projection(prepared, plain)
         if warning := selection.network_gain_warning(model.metadata["projection"], projected=model.projects()):

@@ -62,8 +62,8 @@ class TrainingOptions:
                                     "names", choices=lambda: tuple(BASIS_NAMES))
     cost: str = option("p", "the parametrisation and its cost: model (M_θ alone), ls (J_LS), p (J_P), pinf (J_P,∞)",
                        "choice", choices=lambda: COST_NAMES)
-    lam: float | str = option(0.01, "λ of J_P (the paper: 0.01); auto: K-fold validation over trajectories",
-                              "float", low=0.0, auto=True)
+    lam: float | str = option(0.01, "λ of J_P (the paper: 0.01); auto: K-fold validation over trajectories "
+                              "(one trajectory: a split in time)", "float", low=0.0, auto=True)
     hidden: tuple[int, ...] = option((5, 5), "hidden layer widths of C_φ (the paper: 5,5)", "ints", low=1,
                                      high=MAX_LAYER_WIDTH, max_items=MAX_HIDDEN_LAYERS)
     activation: str = option("tanh", "the activation σ of C_φ", "choice", choices=ACTIVATION_NAMES)

@@ -87,7 +87,7 @@ def run_job(job: Job) -> dict:
             "linear": job.linear, "cost": m.cost, "lam": m.lam, "seed": job.seed}
     try:
         model = train(ds, options=job.scenario.options_for(job.dataset, m.options(seed=job.seed, quick=job.quick)))
-    except PGNNError as exc:  # a choice the data cannot support (lam auto on one trajectory): a finding
+    except PGNNError as exc:  # a choice the data cannot support (lam auto on a record it cannot split): a finding
         return head | {"error": str(exc)}
     st = model.metadata["training"]
     region = model.metadata.get("selection", {}).get("region", {})

@@ -124,7 +124,7 @@ def defaults_summary(runs: list[dict]) -> dict:
 
     A setting qualifies when no measure is worse than the old defaults' by
     more than :data:`TOLERANCE` and some measure is better; a setting that
-    cannot train on some dataset (λ auto on one trajectory) does not.
+    cannot train on some dataset (a choice its data cannot support) does not.
     """
     table: dict = {}
     for dataset, ks in DEFAULT_DATASETS:
