@@ -317,8 +317,8 @@ def _write_counts(buf: np.ndarray, runs: list[_Run], end: int, counts: tuple[int
 
     From the last run's first point on, the bytes repeat with that run's
     stride (:func:`_runs`), so the points up to one stride past it are written
-    one by one and the rest is copied from them in doublings: a dozen
-    contiguous copies at 1e4 points instead of one strided pass per field.
+    one by one and the rest is copied from them in doublings: log₂ N
+    contiguous copies (14 at 1e4 points) instead of one strided pass per field.
     """
     if not runs:
         return
