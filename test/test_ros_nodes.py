@@ -709,11 +709,15 @@ def test_a_training_on_noisy_data_warns_on_diagnostics(ros, tmp_path, small_data
     coarse = Dataset([Trajectory(t.trajectory_id, t.t, np.round(t.r / q) * q, t.f) for t in small_dataset.trajectories],
                      small_dataset.sample_rate)
     write_dataset(coarse, tmp_path / "coarse.csv")
-    ros.add(TrainerNode, parameters={"dataset_path": str(tmp_path / "coarse.csv"), "cost": "model",
-                                     "model_path": str(tmp_path / "m.safetensors"), "lowpass_hz": 0.0,
-                                     "train_on_start": True})
+    trainer = ros.add(TrainerNode, parameters={"dataset_path": str(tmp_path / "coarse.csv"), "cost": "model",
+                                               "model_path": str(tmp_path / "m.safetensors"), "lowpass_hz": 0.0,
+                                               "train_on_start": True})
     diags = Collector(ros, DiagnosticArray, "/diagnostics")
     ros.spin_until(lambda: diags.statuses("trainer_node", DiagnosticStatus.WARN), 30, "the warning")
+    # The warning goes out before the training's result and announcement: the thread must end before the
+    # node is destroyed, or it reports into a destroyed node.
+    trainer._worker.join(30)
+    assert not trainer._worker.is_alive() and trainer.last_result["state"] == "succeeded"
     message = diags.statuses("trainer_node", DiagnosticStatus.WARN)[0].message
     assert "d2r of the training data is about" in message and "lowpass_hz" in message
     assert load_model(tmp_path / "m.safetensors").metadata["options"]["lowpass_hz"] is None
