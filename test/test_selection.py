@@ -109,8 +109,8 @@ def test_projection_needs_a_clear_gain_in_every_fold(monkeypatch, small_dataset,
 
     errors = iter(e for pair in fold_errors for e in pair)
     monkeypatch.setattr(training, "train_once", lambda *a, **k: None)
-    monkeypatch.setattr(selection, "validation_error", lambda model, held_out, *, project: next(errors))
-    monkeypatch.setattr(selection, "model_only_error", lambda *a: 1.0)
+    monkeypatch.setattr(selection, "validation_error", lambda model, held_out, *, project, since: next(errors))
+    monkeypatch.setattr(selection, "model_only_error", lambda *a, since: 1.0)
     rec = selection.recommend_projection(small_dataset, TrainingOptions(validation_folds=2))
     assert rec["project"] is project
     np.testing.assert_allclose(rec["fold_ratios"], [p / u for u, p in fold_errors])

@@ -58,8 +58,9 @@ from .signals import ROUNDOFF_SHARE
 from .training_options import TrainingOptions
 
 __all__ = ["LAMBDA_GRID", "REGION_SCORE_THRESHOLD", "REGION_NOISE_FLOOR", "trajectory_folds", "direction_groups",
-           "validation_error", "choose_lambda", "choose_region", "recommend_projection", "projection_from_fold_errors",
-           "region_scores", "PROJECTION_GAIN", "choices_made", "model_only_error", "network_gain_warning"]
+           "validation_splits", "validation_error", "choose_lambda", "choose_region", "recommend_projection",
+           "projection_from_fold_errors", "region_scores", "PROJECTION_GAIN", "choices_made", "model_only_error",
+           "network_gain_warning"]
 
 #: λ swept by ``lam auto``: one per decade, 1e-4 … 1e2.
 LAMBDA_GRID = (1e2, 1e1, 1.0, 1e-1, 1e-2, 1e-3, 1e-4)
@@ -167,16 +168,16 @@ def _lambda_path(args) -> tuple[float, list[tuple[float, float, float]]]:
     return baseline, out
 
 
-def _lambda_splits(dataset: Dataset, options: TrainingOptions) -> list[tuple]:
-    """The ``(train_part, held_out, since, options)`` of each split ``lam auto`` scores λ on.
+def validation_splits(dataset: Dataset, k: int) -> list[tuple[Dataset, Dataset, float]]:
+    """The ``(train_part, held_out, since)`` of each validation split; ``since`` as in :func:`validation_error`.
 
-    ``K = min(5, N_D)`` folds of whole trajectories, dealt by direction; one
-    trajectory is split in time (:data:`TIME_SPLIT`).
+    ``k`` folds of whole trajectories, dealt by direction (:func:`trajectory_folds`); a dataset of one
+    trajectory has one split, in time: its first :data:`TIME_SPLIT` against the rest.
     """
     if len(dataset) == 1:
-        return [(dataset.first_part(TIME_SPLIT), dataset, TIME_SPLIT, options)]
-    folds = trajectory_folds(len(dataset), min(5, len(dataset)), groups=direction_groups(dataset))
-    return [(dataset.subset(tr), dataset.subset(va), 0.0, options) for tr, va in folds]
+        return [(dataset.first_part(TIME_SPLIT), dataset, TIME_SPLIT)]
+    folds = trajectory_folds(len(dataset), k, groups=direction_groups(dataset))
+    return [(dataset.subset(tr), dataset.subset(va), 0.0) for tr, va in folds]
 
 
 def choose_lambda(dataset: Dataset, options: TrainingOptions, *, map: Callable = map) -> tuple[float, dict]:
@@ -192,7 +193,8 @@ def choose_lambda(dataset: Dataset, options: TrainingOptions, *, map: Callable =
     TrainingConfigError
         For one trajectory whose first part cannot be trained on alone (it does not excite the basis).
     """
-    splits = _lambda_splits(dataset, options.replace(lam=0.01, validation_folds=0))
+    base = options.replace(lam=0.01, validation_folds=0)
+    splits = [(*split, base) for split in validation_splits(dataset, min(5, len(dataset)))]
     k = len(splits)
     try:
         baselines, paths = zip(*map(_lambda_path, splits))
@@ -267,44 +269,32 @@ PROJECTION_GAIN = 0.9
 def recommend_projection(dataset: Dataset, options: TrainingOptions) -> dict:
     """Held-out errors with and without Π₂(r) on ``validation_folds`` folds, and whether to project.
 
-    Projects when, in every fold, the held-out error projected is at most
-    :data:`PROJECTION_GAIN` times the error not projected.
+    The folds are :func:`validation_splits`' (one trajectory: one split in time).  Projects
+    when, in every fold, the held-out error projected is at most :data:`PROJECTION_GAIN` times
+    the error not projected.
     """
     from .training import train_once
 
-    if len(dataset) == 1 and options.validation_folds > 0:
-        return _recommend_projection_in_time(dataset, options)
+    one = len(dataset) == 1
     k = min(options.validation_folds, len(dataset))
-    if k < 2:
+    if k < 1 or (k < 2 and not one):
         return {"project": False, "note": f"{len(dataset)} trajectory(ies): nothing to hold out, so no "
                                           "recommendation; auto does not project"}
     errs = {False: [], True: [], "model": []}
-    for train_idx, val_idx in trajectory_folds(len(dataset), k, groups=direction_groups(dataset)):
-        train_part, held_out = dataset.subset(train_idx), dataset.subset(val_idx)
-        model = train_once(train_part, options=options.replace(validation_folds=0))
-        for project in (False, True):
-            errs[project].append(validation_error(model, held_out, project=project))
-        errs["model"].append(model_only_error(train_part, held_out, options))
-    return projection_from_fold_errors(errs[False], errs[True], source="held-out trajectories",
-                                       model_only=errs["model"])
-
-
-def _recommend_projection_in_time(dataset: Dataset, options: TrainingOptions) -> dict:
-    """:func:`recommend_projection` on one trajectory: trained on its first :data:`TIME_SPLIT`, scored on the rest."""
-    from .training import train_once
-
-    train_part = dataset.first_part(TIME_SPLIT)
     try:
-        model = train_once(train_part, options=options.replace(validation_folds=0))
-        errs = {project: validation_error(model, dataset, project=project, since=TIME_SPLIT)
-                for project in (False, True)}
-        model_only = model_only_error(train_part, dataset, options, since=TIME_SPLIT)
-    except PGNNError as exc:  # a part too short, or one that does not excite the basis (Assumption 3)
+        for train_part, held_out, since in validation_splits(dataset, k):
+            model = train_once(train_part, options=options.replace(validation_folds=0))
+            for project in (False, True):
+                errs[project].append(validation_error(model, held_out, project=project, since=since))
+            errs["model"].append(model_only_error(train_part, held_out, options, since=since))
+    except PGNNError as exc:  # one trajectory's first part: too short, or it does not excite the basis (Assumption 3)
+        if not one:
+            raise
         return {"project": False, "note": f"one trajectory, and its first {TIME_SPLIT:.0%} cannot be trained on "
                                           f"alone ({exc}); no recommendation, auto does not project"}
-    return projection_from_fold_errors(
-        [errs[False]], [errs[True]], model_only=[model_only],
-        source=f"one trajectory split in time: trained on its first {TIME_SPLIT:.0%}, the rest held out")
+    source = (f"one trajectory split in time: trained on its first {TIME_SPLIT:.0%}, the rest held out" if one
+              else "held-out trajectories")
+    return projection_from_fold_errors(errs[False], errs[True], source=source, model_only=errs["model"])
 
 
 def projection_from_fold_errors(unprojected, projected, *, source: str, model_only=None) -> dict:
