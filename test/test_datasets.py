@@ -6,8 +6,8 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings, strategies as st
 import pytest
 
-from pgnn_ffw_ros.core.data import (Dataset, Trajectory, preprocess, read_dataset, read_reference_csv,
-                                    validate_for_basis, write_dataset)
+from pgnn_ffw_ros.core.data import (Dataset, Trajectory, preprocess, read_csv_dataset, read_dataset,
+                                    read_reference_csv, validate_for_basis, write_dataset)
 from pgnn_ffw_ros.core.errors import DatasetError
 
 
@@ -70,8 +70,31 @@ def test_csv_validation_names_trajectory_and_row(tmp_path, body, match):
 def test_missing_column_and_file(tmp_path):
     with pytest.raises(DatasetError, match=r"missing column\(s\) \['f'\]"):
         read_dataset(_write(tmp_path, "trajectory_id,t,r\na,0,0\n"))
+    with pytest.raises(DatasetError, match=r"the header is \['t;r;f'\] \(separated by ';'\? the columns must be "
+                                           r"separated by commas\)$"):  # a spreadsheet's export in some locales
+        read_dataset(_write(tmp_path, "t;r;f\n0;0,5;1\n"))
+    with pytest.raises(DatasetError, match=r"missing column\(s\) \['f'\]; the header is \['t', 'r'\]$"):
+        read_dataset(_write(tmp_path, "t,r\n0,1\n"))
     with pytest.raises(DatasetError, match="no such file"):
         read_dataset(tmp_path / "nope.csv")
+
+
+def test_two_trajectories_written_without_ids_are_refused_with_the_id_column_named(tmp_path):
+    """Without the id column a second trajectory reads as time jumping back: the refusal says what is missing."""
+    two = "0,0,0\n0.1,1,1\n0.2,2,2\n0,0,0\n0.1,1,1\n0.2,2,2\n"
+    with pytest.raises(DatasetError, match=r"not increasing at row 5 .*the file has no trajectory_id column, so it "
+                                           r"reads as one trajectory: give each trajectory its own trajectory_id$"):
+        read_dataset(_write(tmp_path, "t,r,f\n" + two))
+    with pytest.raises(DatasetError, match=r"has no run column.*its own run$"):  # the name --columns gives it
+        read_csv_dataset(_write(tmp_path, "t,r,f\n" + two), columns="trajectory_id=run")
+    for waypoints in (None, 10.0):  # refused by the grid check, and as waypoints
+        with pytest.raises(DatasetError, match=r"has no trajectory_id column"):
+            read_reference_csv(_write(tmp_path, "t,r\n" + "".join(line.rsplit(",", 1)[0] + "\n"
+                                                                  for line in two.splitlines())),
+                               sample_rate=waypoints)
+    with pytest.raises(DatasetError) as with_ids:  # the ids are there: the hint would be wrong
+        read_dataset(_write(tmp_path, HEADER + "".join(f"a,{line}\n" for line in two.splitlines())))
+    assert "not increasing" in str(with_ids.value) and "trajectory_id column" not in str(with_ids.value)
 
 
 def test_rank_and_length_checks_name_the_trajectory():

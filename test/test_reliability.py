@@ -173,7 +173,8 @@ def test_a_finite_but_huge_model_gives_a_rejected_reference_not_inf(tmp_path, ca
     model = _model(theta=(1e308, 1.0, 5.0))
     save_model(model, tmp_path / "huge.safetensors")
     r = 1.5 + np.sin(np.linspace(0, 3, 200))  # θ₀ r overflows where r > 1
-    with pytest.raises(SignalError, match="not finite"):
+    # The values as plain floats, as everywhere a message quotes a number.
+    with pytest.raises(SignalError, match=r"not finite at sample \d+ \(f_M = -?inf, f_C = -?[0-9.e+-]+\)"):
         load_model(tmp_path / "huge.safetensors")(r)
     (tmp_path / "r.csv").write_text("t,r\n" + "".join(f"{k / 1000},{float(x)!r}\n" for k, x in enumerate(r)))
     assert main(["predict", "--model", str(tmp_path / "huge.safetensors"), "--reference", str(tmp_path / "r.csv"),

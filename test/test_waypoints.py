@@ -73,7 +73,7 @@ def test_positions_only_warn_of_the_linear_interpolation_and_a_still_joint_does_
 @pytest.mark.parametrize("change, message", [
     (dict(time=[0.0]), "at least 2"),
     (dict(time=[0.0, 0.1, 0.1]), "do not increase at waypoint 2"),
-    (dict(time=[0.0, 0.2, 0.1]), "do not increase at waypoint 2"),
+    (dict(time=[0.0, 0.2, 0.1]), r"do not increase at waypoint 2 \(t = 0\.1 after 0\.2\)$"),
     (dict(time=[0.0, np.nan, 0.2]), "waypoint 1"),
     (dict(positions=[[0.0, 1.0], [1.0, np.inf], [2.0, 0.0]], joint_names=["x", "y"]), "waypoint 1, joint 'y'"),
     (dict(positions=["a", "b", "c"]), "not numbers"),

@@ -504,6 +504,7 @@ class FeedforwardFilter:
             f = f_M + f_C
         bad = np.flatnonzero(~np.isfinite(f))
         if bad.size:
-            raise SignalError(f"the filter's output is not finite at sample {int(bad[0])} (f_M = {f_M[bad[0]]!r}, "
-                              f"f_C = {f_C[bad[0]]!r}): the model or the reference overflows")
+            k = int(bad[0])
+            raise SignalError(f"the filter's output is not finite at sample {k} (f_M = {float(f_M[k])!r}, "
+                              f"f_C = {float(f_C[k])!r}): the model or the reference overflows")
         return FeedforwardOutput(f=f, f_M=f_M, f_C=f_C, warnings=warnings)

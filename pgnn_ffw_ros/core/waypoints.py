@@ -152,7 +152,8 @@ def resample_waypoints(time, positions, *, sample_rate: float, velocities=None, 
     steps = np.diff(t)
     if not np.all(steps > 0):
         i = int(np.flatnonzero(~(steps > 0))[0]) + 1
-        raise SignalError(f"waypoint times do not increase at waypoint {i} (t = {t[i]!r} after {t[i - 1]!r})")
+        raise SignalError(f"waypoint times do not increase at waypoint {i} "
+                          f"(t = {float(t[i])!r} after {float(t[i - 1])!r})")
     span = (float(t[-1]) - float(t[0])) * fs
     # A last waypoint within the uniform tolerance (and ROS's 1 ns stamps) of a sample is on it: no held sample.
     on_sample = UNIFORM_RTOL + 2 * NANOSECOND * fs

@@ -40,6 +40,9 @@ _DATASET_ROLES = ("trajectory_id", "t", "r", "f")
 #: Follows the refusal of a dataset whose ``t`` is not uniform: where jittered stamps are read instead.
 CSV_GRID_HINT = ("a CSV dataset holds samples on one grid, t = t₀ + k/f_s; a logger's jittered stamps are read from "
                  "a rosbag2 JointState recording, which puts them on the loop's grid")
+#: Follows a grid refusal in a file without the id column, where two trajectories written one after the other
+#: read as one whose time jumps back or skips.
+NO_ID_HINT = "the file has no {column} column, so it reads as one trajectory: give each trajectory its own {column}"
 _NUMERIC = ("t", "r", "f", "dr", "d2r")
 _CHUNK = 100_000
 # Bytes per block of the id scan, and the longest id it compares as bytes.  A block and its scan's arrays
@@ -97,7 +100,9 @@ def _header(path: Path, roles: dict[str, str], required: Sequence[str]) -> tuple
         raise DatasetError(f"{path}: line 1: {exc}") from None
     missing = [roles[r] for r in required if roles[r] not in header]
     if missing:
-        raise DatasetError(f"{path}: missing column(s) {missing}; the header is {header}")
+        other = [sep for sep in ";\t|" if len(header) == 1 and sep in header[0]]
+        why = f" (separated by {other[0]!r}? the columns must be separated by commas)" if other else ""
+        raise DatasetError(f"{path}: missing column(s) {missing}; the header is {header}{why}")
     index = {role: header.index(name) for role, name in roles.items() if name in header}
     return header, index
 
@@ -334,13 +339,21 @@ def _trajectories(path: Path, table: _Table, need_f: bool) -> tuple[list[Traject
     return trajs, row_of, derivatives
 
 
+def _grid_hint(hint: str, index: dict[str, int], roles: dict[str, str]) -> str:
+    """``hint``, and :data:`NO_ID_HINT` where the file has no id column."""
+    if "trajectory_id" in index:
+        return hint
+    return "; ".join(filter(None, (hint, NO_ID_HINT.format(column=roles["trajectory_id"]))))
+
+
 def read_csv_dataset(path: "str | os.PathLike", *, columns: str | None = None) -> Dataset:
     """Read and validate a CSV dataset (``trajectory_id,t,r,f`` unless ``columns`` says otherwise)."""
     path = Path(path)
     roles = {k: v for k, v in parse_columns(columns).items() if k in _DATASET_ROLES}
     table, index = _read_table(path, roles, ("t", "r", "f"))
     trajs, row_of, _ = _trajectories(path, table, need_f=True)
-    return assemble(trajs, source=str(path), row_of=row_of, need_input=True, hint=CSV_GRID_HINT)
+    return assemble(trajs, source=str(path), row_of=row_of, need_input=True,
+                    hint=_grid_hint(CSV_GRID_HINT, index, roles))
 
 
 def read_reference_csv(path: "str | os.PathLike", *, columns: str | None = None,
@@ -371,13 +384,16 @@ def read_reference_csv(path: "str | os.PathLike", *, columns: str | None = None,
                 w = resample_unless_sampled(tr.t, tr.r, sample_rate=sample_rate, velocities=given.get("dr"),
                                             accelerations=given.get("d2r"))
             except SignalError as exc:
-                raise DatasetError(f"{path}: trajectory {tr.trajectory_id!r}: {exc}") from None
+                backwards = not np.all(np.diff(tr.t) > 0)  # a second trajectory without its own id, maybe
+                no_id = _grid_hint("", index, roles) if backwards else ""
+                raise DatasetError(f"{path}: trajectory {tr.trajectory_id!r}: {exc}"
+                                   + (f"; {no_id}" if no_id else "")) from None
             if w is not None:
                 trajs[k] = Trajectory(tr.trajectory_id, w.time, w.positions[:, 0], None)
                 row_of.pop(tr.trajectory_id, None)  # its samples are no longer the file's rows
                 resampled[tr.trajectory_id] = {"waypoints": tr.t.size, "method": w.method,
                                                "warnings": list(w.warnings)}
-    ds = assemble(trajs, source=str(path), row_of=row_of, need_input=False, hint=hint)
+    ds = assemble(trajs, source=str(path), row_of=row_of, need_input=False, hint=_grid_hint(hint, index, roles))
     ds.preprocessing["has_trajectory_id"] = "trajectory_id" in index
     ds.preprocessing["resampled"] = resampled
     return ds
