@@ -13,7 +13,6 @@ data, never a traceback.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import logging
 import sys
@@ -26,7 +25,8 @@ from .core.data import DATASET_FORMATS, DatasetOptions, read_dataset, read_refer
     write_reference_csv
 from .core.errors import INTERNAL_ERROR_STATUS, INTERRUPTED_STATUS, USAGE_ERROR_STATUS, OptionError, PGNNError
 from .core.evaluation import evaluate_model, predict_dataset, training_conditioning
-from .core.files import atomic_write
+from .core.data.csv_format import csv_writer
+from .core.files import atomic_write, check_output
 from .core.filter_options import DEFAULT_PROJECTION, PROJECTION_CHOICES
 from .core.options import specs_of
 from .core.training_options import TrainingOptions
@@ -79,6 +79,32 @@ def options_from_args(args: argparse.Namespace, cls, **fixed):
         raise OptionError(f"{spec.flag}: {message}", option=spec.name) from None
 
 
+#: The columns of ``pgnn-ffw predict``'s output, after ``trajectory_id`` where the reference file has one.
+PREDICTION_COLUMNS = ("t", "f", "f_M", "f_C")
+
+
+def _add_overwrite(parser: argparse.ArgumentParser, what: str) -> None:
+    parser.add_argument("--overwrite", action="store_true",
+                        help=f"replace {what}; without it such a file is refused, so that no data is lost")
+
+
+def _output(args, *, what: str, replaceable, inputs=(), path: "Path | None" = None) -> Path:
+    """``--out`` (or ``path``) checked before anything is computed (:func:`~pgnn_ffw_ros.core.files.check_output`)."""
+    return check_output(args.out if path is None else path, what=what, inputs=inputs,
+                        replaceable=True if args.overwrite else replaceable,
+                        hint="" if args.overwrite else "pass --overwrite")
+
+
+def _is_prediction_csv(path: Path) -> bool:
+    """Whether ``path`` starts with the header of :data:`PREDICTION_COLUMNS` (a previous ``predict``'s output)."""
+    try:
+        with open(path, encoding="utf-8", newline="") as fh:
+            first = fh.readline(256).strip().split(",")
+    except (OSError, UnicodeDecodeError):
+        return False
+    return first in (list(PREDICTION_COLUMNS), ["trajectory_id", *PREDICTION_COLUMNS])
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="pgnn-ffw", description="Physics-guided neural-network feedforward (Kon et al.)")
     parser.add_argument("--version", action="version", version=f"pgnn-ffw {__version__}")
@@ -89,11 +115,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--format", choices=DATASET_FORMATS, default=None, help="default: from --out's suffix, else csv")
     p.add_argument("--seed", type=int, default=0)
+    _add_overwrite(p, "the CSV files it writes")
 
     p = sub.add_parser("train", help="train a feedforward filter")
     p.add_argument("--dataset", required=True, type=Path, help="CSV file or rosbag2 directory")
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_overwrite(p, "a file at --out that is not a model file (a model file is replaced anyway)")
     add_options(p, TrainingOptions, title="training options")
     add_options(p, DatasetOptions, title="dataset options")
 
@@ -108,6 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--project-network-output", choices=PROJECTION_CHOICES, default=DEFAULT_PROJECTION,
                    help="apply Π₂ to the network output; auto follows the model (a pinf model is always "
                         f"projected; default {DEFAULT_PROJECTION}, as feedforward_node)")
+    _add_overwrite(p, "a file at --out that is not a prediction CSV (a prediction CSV is replaced anyway)")
 
     p = sub.add_parser("evaluate", help="errors of a model on a dataset")
     p.add_argument("--model", required=True, type=Path)
@@ -146,26 +175,32 @@ def _cmd_dataset(args) -> int:
         out = out.with_suffix("")  # a bag is a directory
     if not out.parent.exists():
         raise PGNNError(f"{out.parent}: directory does not exist")
+    stem = out.with_suffix("") if fmt == "csv" else out
+    references = {name: stem.parent / f"{stem.name}_{name}.csv" for name in ("similar", "dissimilar")}
+    # Its files are in the format of a recording, so none is recognisably its own: each must be new.
+    if fmt == "csv":
+        _output(args, what="dataset CSV", replaceable=False)
+    for path in references.values():
+        _output(args, what="reference CSV", replaceable=False, path=path)
     ds = paper_dataset(seed=args.seed)
     write_dataset(ds, out, format=fmt)
-    stem = out.with_suffix("") if fmt == "csv" else out
     written = [str(out)]
     for name, bounds in (("similar", SIMILAR), ("dissimilar", DISSIMILAR)):
         t, r = reference(bounds, ds.sample_rate)
-        path = stem.parent / f"{stem.name}_{name}.csv"
-        write_reference_csv(path, t, r)
-        written.append(str(path))
+        write_reference_csv(references[name], t, r)
+        written.append(str(references[name]))
     print("\n".join(written))
     return 0
 
 
 def _cmd_train(args) -> int:
-    from .core.model_file import save_model
+    from .core.model_file import is_model_file, save_model
     from .core.selection import choices_made
     from .core.training import train
 
     options = options_from_args(args, TrainingOptions)
     data_options = options_from_args(args, DatasetOptions)
+    _output(args, what="model file", replaceable=is_model_file, inputs=[args.dataset])
     ds = read_dataset(args.dataset, options=data_options)
     for note in ds.preprocessing.get("notes", []):
         print(f"pgnn-ffw: {args.dataset}: {note}", file=sys.stderr)
@@ -204,6 +239,7 @@ def _warn(path, trajectory_id: str, warning: str) -> None:
 def _cmd_predict(args) -> int:
     from .core.model_file import load_model
 
+    _output(args, what="prediction CSV", replaceable=_is_prediction_csv, inputs=[args.reference, args.model])
     model = load_model(args.model)
     refs = read_reference_csv(args.reference, sample_rate=model.sample_rate if args.resample_waypoints else None,
                               hint="a planner's waypoints are taken with --resample-waypoints")
@@ -222,8 +258,8 @@ def _cmd_predict(args) -> int:
             rows.append(([tr.trajectory_id] if with_id else []) + row)
 
     def write(fh):
-        w = csv.writer(fh)
-        w.writerow((["trajectory_id"] if with_id else []) + ["t", "f", "f_M", "f_C"])
+        w = csv_writer(fh)
+        w.writerow((["trajectory_id"] if with_id else []) + list(PREDICTION_COLUMNS))
         w.writerows(rows)
 
     atomic_write(args.out, write, error=PGNNError)

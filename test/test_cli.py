@@ -12,7 +12,8 @@ import pytest
 
 from pgnn_ffw_ros import cli
 from pgnn_ffw_ros.cli import build_parser, main
-from pgnn_ffw_ros.core.data import Dataset, DatasetOptions, Trajectory, read_dataset, read_reference_csv, write_dataset
+from pgnn_ffw_ros.core.data import (Dataset, DatasetOptions, Trajectory, read_dataset, read_reference_csv,
+                                    write_dataset, write_reference_csv)
 from pgnn_ffw_ros.core.model_file import load_model
 from pgnn_ffw_ros.core.options import specs_of
 from pgnn_ffw_ros.core.signals import discrete_derivatives
@@ -271,3 +272,89 @@ def test_module_entry_point_runs(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "pgnn_ffw_ros", "evaluate", "--model", "x", "--dataset", "y"],
                           capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode == 1 and proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+
+
+def _contents(*paths):
+    return [p.read_bytes() for p in paths]
+
+
+def test_no_output_destroys_an_input_or_a_file_it_did_not_make(workdir, tmp_path, capsys):
+    """``--out`` replaces a file only where it is recognisably the kind being written, and never an input."""
+    data, ref, model = tmp_path / "data.csv", tmp_path / "ref.csv", tmp_path / "m.safetensors"
+    data.write_bytes((workdir / "data.csv").read_bytes())
+    first = read_dataset(data).trajectories[0]
+    write_reference_csv(ref, first.t, first.r)
+    before = _contents(data, ref)
+    for argv, needle in [
+        (["train", "--dataset", str(data), "--out", str(data)], f"{data}: is also an input of this command"),
+        (["train", "--dataset", str(data), "--out", str(ref)],
+         f"{ref}: exists and is not a model file, so writing would destroy it: write to another path, remove the "
+         "file first, or pass --overwrite"),
+    ]:
+        assert main([*argv, "--cost", "model"]) == 1
+        err = capsys.readouterr().err
+        assert needle in err and len(err.strip().splitlines()) == 1, err
+    assert _contents(data, ref) == before
+
+    # A model over a model, and a prediction over a prediction, need no flag: that is the workflow.
+    for _ in range(2):
+        assert main(["train", "--dataset", str(data), "--out", str(model), "--cost", "model"]) == 0
+    out = tmp_path / "f.csv"
+    for _ in range(2):
+        assert main(["predict", "--model", str(model), "--reference", str(ref), "--out", str(out)]) == 0
+    capsys.readouterr()
+    for argv, needle in [
+        (["predict", "--model", str(model), "--reference", str(ref), "--out", str(ref)], "is also an input"),
+        (["predict", "--model", str(model), "--reference", str(ref), "--out", str(model)], "is also an input"),
+        (["predict", "--model", str(model), "--reference", str(ref), "--out", str(data)],
+         "exists and is not a prediction CSV"),
+        (["predict", "--model", str(model), "--reference", str(ref), "--out", str(ref), "--overwrite"],
+         "is also an input"),  # --overwrite never reaches an input
+        (["train", "--dataset", str(data), "--out", str(out), "--cost", "model"], "exists and is not a model file"),
+        (["train", "--dataset", str(data), "--out", str(tmp_path), "--cost", "model"], "is a directory"),
+    ]:
+        assert main(argv) == 1, argv
+        err = capsys.readouterr().err
+        assert needle in err, (argv, err)
+    assert _contents(data, ref) == before and load_model(model).cost == "model"
+
+    # With --overwrite a file that is not an input is replaced; an empty file holds nothing to lose.
+    victim, empty = tmp_path / "victim.csv", tmp_path / "empty.safetensors"
+    victim.write_text("t,r\n0,0\n")
+    empty.touch()
+    assert main(["predict", "--model", str(model), "--reference", str(ref), "--out", str(victim), "--overwrite"]) == 0
+    assert victim.read_text().startswith("t,f,f_M,f_C\n")
+    assert main(["train", "--dataset", str(data), "--out", str(empty), "--cost", "model"]) == 0
+    assert load_model(empty).cost == "model"
+
+
+def test_the_dataset_command_replaces_nothing_without_overwrite(tmp_path, capsys):
+    """Its files are in a recording's format: a recording of the same name must not be lost."""
+    out = tmp_path / "paper.csv"
+    assert main(["dataset", "--out", str(out)]) == 0
+    recording = tmp_path / "paper_similar.csv"
+    recording.write_text("t,r\n0,1\n")
+    first = out.read_bytes()
+    out.write_text("trajectory_id,t,r,f\n")  # a user's file of the same name
+    assert main(["dataset", "--out", str(out), "--seed", "1"]) == 1
+    err = capsys.readouterr().err
+    assert f"{out}: exists, so writing would destroy it" in err and "--overwrite" in err
+    assert out.read_text() == "trajectory_id,t,r,f\n" and recording.read_text() == "t,r\n0,1\n"
+    out.unlink()
+    assert main(["dataset", "--out", str(out)]) == 1  # the references are checked before anything is written
+    assert f"{recording}: exists" in capsys.readouterr().err and not out.exists()
+    assert main(["dataset", "--out", str(out), "--overwrite"]) == 0
+    assert out.read_bytes() == first and recording.read_text().startswith("t,r\n0.0,")
+
+
+def test_written_csv_files_end_their_lines_with_newline_only(workdir, tmp_path, capsys):
+    assert main(["dataset", "--out", str(tmp_path / "paper.csv")]) == 0
+    capsys.readouterr()
+    _train(workdir, capsys, "--cost", "model", out="lf.safetensors")
+    first = read_dataset(workdir / "data.csv").trajectories[0]
+    write_reference_csv(tmp_path / "r.csv", first.t, first.r)
+    assert main(["predict", "--model", str(workdir / "lf.safetensors"), "--reference", str(tmp_path / "r.csv"),
+                 "--out", str(tmp_path / "f.csv")]) == 0
+    for name in ("paper.csv", "paper_similar.csv", "paper_dissimilar.csv", "r.csv", "f.csv"):
+        text = (tmp_path / name).read_bytes()
+        assert b"\r" not in text and text.endswith(b"\n") and text.count(b"\n") > 100, name

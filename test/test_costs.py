@@ -165,7 +165,7 @@ def test_network_is_definition_2_with_its_normalisation_inside():
     Inference folds ``μ, s`` into the first layer and training normalises its
     data once (``forward_normalised``): both must be this one function.
     """
-    from pgnn_ffw_ros.core.model import ACTIVATIONS, Approximator
+    from pgnn_ffw_ros.core.model import _FOLD_MIN_SAMPLES, ACTIVATIONS, Approximator
     from pgnn_ffw_ros.core.network_options import ACTIVATION_NAMES
 
     rng = np.random.default_rng(3)
@@ -192,6 +192,12 @@ def test_network_is_definition_2_with_its_normalisation_inside():
         assert torch.equal(net(xt).detach(), inference) and torch.equal(xt, inputs)
         assert torch.equal(net.forward_normalised(z).detach(), inference_normalised)
         assert torch.equal(z, net.normalise(xt))
+        # On long inputs the logistic tanh's doubling goes into the layers' weights: still to the bit.
+        long = torch.from_numpy(rng.standard_normal((_FOLD_MIN_SAMPLES + 3, 3)) * [0.2, 3.0, 40.0])
+        with torch.no_grad():
+            inference, inference_normalised = net(long), net.forward_normalised(net.normalise(long))
+        assert torch.equal(net(long).detach(), inference)
+        assert torch.equal(net.forward_normalised(net.normalise(long)).detach(), inference_normalised)
 
     # and the gradient in the parameters passes through the folded normalisation
     from torch.func import functional_call

@@ -73,10 +73,20 @@ def test_missing_column_and_file(tmp_path):
     with pytest.raises(DatasetError, match=r"the header is \['t;r;f'\] \(separated by ';'\? the columns must be "
                                            r"separated by commas\)$"):  # a spreadsheet's export in some locales
         read_dataset(_write(tmp_path, "t;r;f\n0;0,5;1\n"))
-    with pytest.raises(DatasetError, match=r"missing column\(s\) \['f'\]; the header is \['t', 'r'\]$"):
+    with pytest.raises(DatasetError, match=r"missing column\(s\) \['f'\]; the header is \['t', 'r'\] \(name the "
+                                           r"file's own columns with the dataset option columns, ROLE=COLUMN, "
+                                           r"e\.g\. r=position,f=force\)$"):
         read_dataset(_write(tmp_path, "t,r\n0,1\n"))
-    with pytest.raises(DatasetError, match="no such file"):
+    with pytest.raises(DatasetError, match=r"missing column\(s\) \['r'\]; the header is \['t', 'x'\]$"):
+        read_reference_csv(_write(tmp_path, "t,x\n0,1\n"))  # no columns option where references are read
+    with pytest.raises(DatasetError, match="nope.csv: no such file or directory$"):
         read_dataset(tmp_path / "nope.csv")
+    (tmp_path / "loop").symlink_to(tmp_path / "loop")
+    (tmp_path / "dangling").symlink_to(tmp_path / "gone.csv")
+    for link in ("loop", "dangling"):
+        with pytest.raises(DatasetError, match=f"{link}: a symbolic link to no file \\(its target is missing, or the "
+                                               "links loop\\)$"):
+            read_dataset(tmp_path / link)
 
 
 def test_two_trajectories_written_without_ids_are_refused_with_the_id_column_named(tmp_path):

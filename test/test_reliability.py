@@ -7,6 +7,7 @@ import json
 import os
 import struct
 import threading
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,9 +20,9 @@ from pgnn_ffw_ros.cli import main
 from pgnn_ffw_ros.core.data import Dataset, Trajectory, read_dataset, write_dataset
 from pgnn_ffw_ros.core.errors import DatasetError, ModelFileError, PGNNError, SignalError
 from pgnn_ffw_ros.core.evaluation import evaluate_model
-from pgnn_ffw_ros.core.files import atomic_write
+from pgnn_ffw_ros.core.files import atomic_write, check_output
 from pgnn_ffw_ros.core.model import Approximator, FeedforwardFilter
-from pgnn_ffw_ros.core.model_file import load_model, save_model
+from pgnn_ffw_ros.core.model_file import is_model_file, load_model, save_model
 
 EXAMPLES = int(os.environ.get("PGNN_HYPOTHESIS_EXAMPLES", "1000"))
 SETTINGS = settings(max_examples=EXAMPLES, deadline=None,
@@ -423,6 +424,41 @@ def test_stale_temporaries_of_dead_processes_are_removed_on_the_next_write(tmp_p
     dead.write_bytes(b"half a model")
     atomic_write(p, lambda fh: fh.write(b"new"), binary=True, error=PGNNError)
     assert p.read_bytes() == b"new" and not dead.exists()
+
+
+def test_an_output_never_replaces_an_input_or_a_file_of_another_kind(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    model, recording, empty = tmp_path / "m.safetensors", tmp_path / "rec.csv", tmp_path / "new.safetensors"
+    save_model(_model(), model)
+    recording.write_text("t,r,f\n0,0,0\n")
+    empty.touch()
+    (tmp_path / "link.csv").symlink_to(recording)
+    assert is_model_file(model) and not is_model_file(recording) and not is_model_file(empty)
+
+    def refused(path, needle, **kw):
+        with pytest.raises(ModelFileError) as exc:
+            check_output(path, what="model file", error=ModelFileError, **{"replaceable": is_model_file, **kw})
+        assert str(exc.value) == needle
+
+    # The same file through a link, and by another spelling, is still the input; whatever may be replaced.
+    for out, named in ((tmp_path / "link.csv", recording), (Path("rec.csv"), tmp_path / "rec.csv"),
+                       (tmp_path / "sub" / ".." / "rec.csv", "rec.csv")):
+        (tmp_path / "sub").mkdir(exist_ok=True)
+        refused(out, f"{out}: is also an input of this command ({named}), and writing would destroy it: write the "
+                     "model file to another path", inputs=[named], replaceable=True)
+    refused(recording, f"{recording}: exists and is not a model file, so writing would destroy it: write to another "
+                       "path or remove the file first")
+    refused(recording, f"{recording}: exists, so writing would destroy it: write to another path, remove the file "
+                       "first, or pass --force", replaceable=False, hint="pass --force")
+    refused(tmp_path, f"{tmp_path}: is a directory; give the path of the model file to write")
+    refused(tmp_path / "no" / "m", f"{tmp_path / 'no' / 'm'}: directory {tmp_path / 'no'} does not exist")
+    # A model over a model, anything over an empty file or where a caller allows it, and a new path.
+    for path, replaceable in ((model, is_model_file), (empty, False), (recording, True), (tmp_path / "n", False)):
+        assert check_output(path, what="model file", replaceable=replaceable, inputs=[tmp_path / "other"]) == path
+    assert recording.read_text() == "t,r,f\n0,0,0\n"
+    (tmp_path / "gone").symlink_to(tmp_path / "missing.safetensors")
+    with pytest.raises(ModelFileError, match=r"gone: a symbolic link to no file \(its target is missing\)$"):
+        load_model(tmp_path / "gone")
 
 
 def test_read_only_inputs_are_enough(tmp_path, small_dataset):

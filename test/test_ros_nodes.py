@@ -701,6 +701,25 @@ def test_the_trainer_gives_freed_memory_back_after_every_training(ros, tmp_path,
     assert len(released) == 2  # once per training, whatever its end
 
 
+def test_a_model_path_that_would_destroy_a_file_fails_the_training_before_it_starts(
+        ros, tmp_path, small_csv, monkeypatch):
+    import pgnn_ffw_ros.core.training as training
+
+    trained = []
+    monkeypatch.setattr(training, "train", lambda *a, **k: trained.append(a))
+    before = small_csv.read_bytes()
+    other = tmp_path / "notes.txt"
+    other.write_text("a user's file")
+    trainer = ros.add(TrainerNode, parameters={"dataset_path": str(small_csv), "model_path": str(small_csv)})
+    for path, needle in ((small_csv, "is also an input of this command"), (other, "exists and is not a model file")):
+        trainer.set_parameters([Parameter("model_path", value=str(path))])
+        assert trainer.start_training()[0]
+        ros.spin_until(lambda: not trainer.busy(), 30, "the training's end")
+        assert trainer.last_result["state"] == "failed" and needle in trainer.last_result["message"], \
+            trainer.last_result
+    assert trained == [] and small_csv.read_bytes() == before and other.read_text() == "a user's file"
+
+
 def test_a_training_on_noisy_data_warns_on_diagnostics(ros, tmp_path, small_dataset):
     """Quantised positions with the low-pass off (``lowpass_hz: 0.0``, against the ``auto`` default)."""
     from pgnn_ffw_ros.core.data import Dataset, Trajectory, write_dataset

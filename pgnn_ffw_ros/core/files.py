@@ -1,12 +1,17 @@
 # Copyright 2026 pgnn_ffw_ros maintainers
 # SPDX-License-Identifier: Apache-2.0
-r"""Writing and reading files safely: atomic replacement, stale temporaries, bounded reads.
+r"""Writing and reading files safely: outputs that lose nothing, atomic replacement, stale temporaries, bounded reads.
 
 A reader never sees half a file: :func:`atomic_write` writes a temporary file
 beside the target (``.NAME.tmpPID``), ``fsync``\ s it and renames it over the
 target.  A process killed during the write leaves its temporary behind; the
 next write to the same target removes the temporaries of processes that no
 longer exist.  Errors name the target, never the temporary.
+
+What may be replaced is one rule, :func:`check_output`, which the adapters
+apply before they compute: never one of the command's inputs, and an existing
+file only where it is recognisably the kind of file being written (a model
+over a model), so that a mistyped ``--out`` cannot destroy a recording.
 """
 
 from __future__ import annotations
@@ -14,11 +19,11 @@ from __future__ import annotations
 import os
 import stat
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Sequence
 
 from .errors import PGNNError
 
-__all__ = ["atomic_write", "remove_stale_temporaries", "read_bytes_limited"]
+__all__ = ["atomic_write", "check_output", "remove_stale_temporaries", "read_bytes_limited"]
 
 
 def _temporary(path: Path, pid: int) -> Path:
@@ -57,6 +62,51 @@ def remove_stale_temporaries(path: "str | os.PathLike") -> list[Path]:
         except OSError:
             pass
     return removed
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them does not exist (or cannot be examined): not the same existing file
+        return False
+
+
+def check_output(path: "str | os.PathLike", *, what: str, replaceable: "bool | Callable[[Path], bool]",
+                 inputs: "Sequence[str | os.PathLike | None]" = (), error: type[PGNNError] = PGNNError,
+                 hint: str = "") -> Path:
+    """Refuse an output path whose write would lose data or fail, before anything is computed.
+
+    Refused, with a message naming ``path`` (and ``hint``, one more way out, where a file would be destroyed):
+
+    * one of ``inputs`` (the same file, through links and other spellings);
+    * a directory, or a path whose directory does not exist;
+    * an existing, non-empty file, unless ``replaceable`` is ``True`` or a
+      function that recognises it as a ``what`` (``replaceable(path)``).  An
+      empty file holds nothing to lose.
+
+    Returns ``path``.  The write itself is still :func:`atomic_write`'s.
+    """
+    path = Path(path)
+    for given in inputs:
+        if given is not None and (_same_file(path, Path(given)) or path.absolute() == Path(given).absolute()):
+            raise error(f"{path}: is also an input of this command ({given}), and writing would destroy it: "
+                        f"write the {what} to another path")
+    if path.is_dir():
+        raise error(f"{path}: is a directory; give the path of the {what} to write")
+    if not path.parent.is_dir():
+        raise error(f"{path}: directory {path.parent} does not exist")
+    try:
+        existing = path.stat()
+    except FileNotFoundError:
+        return path
+    except OSError as exc:
+        raise error(f"{path}: cannot examine it ({exc.strerror or exc})") from None
+    if not existing.st_size or replaceable is True or (callable(replaceable) and replaceable(path)):
+        return path
+    why = "exists" if replaceable is False else f"exists and is not a {what}"
+    ways = ["write to another path", "remove the file first", *([hint] if hint else [])]
+    advice = ", ".join(ways[:-1]) + ("," if len(ways) > 2 else "") + f" or {ways[-1]}"
+    raise error(f"{path}: {why}, so writing would destroy it: {advice}")
 
 
 def atomic_write(path: "str | os.PathLike", write: Callable, *, binary: bool = False,
@@ -110,7 +160,8 @@ def read_bytes_limited(path: "str | os.PathLike", *, limit: int, what: str, erro
                 raise error(f"{path}: {info.st_size} bytes, larger than the {limit}-byte limit for a {what}")
             data = fh.read(limit + 1)
     except FileNotFoundError:
-        raise error(f"{path}: no such {what}") from None
+        why = "a symbolic link to no file (its target is missing)" if path.is_symlink() else f"no such {what}"
+        raise error(f"{path}: {why}") from None
     except IsADirectoryError:
         raise error(f"{path}: is a directory, not a {what}") from None
     except OSError as exc:

@@ -13,7 +13,6 @@
 
 from __future__ import annotations
 
-import itertools
 import math
 import threading
 from concurrent.futures import ThreadPoolExecutor
@@ -148,6 +147,9 @@ ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": Tanh, "relu": nn.ReLU, "sigmo
 #: (the same kernels as with autograd: the same values, to the bit).  torch's relu and sigmoid were faster
 #: than numpy's and scipy's here.
 _IN_PLACE = {Tanh: _tanh_, nn.ReLU: torch.Tensor.relu_, nn.Sigmoid: torch.Tensor.sigmoid_}
+#: From how many samples the logistic tanh's doubling goes into the layer's weights: the pass it saves over
+#: 5 × 8192 values costs what doubling a 5 × 5 layer does (4 µs each on a Zen 3 EPYC).
+_FOLD_MIN_SAMPLES = 8192
 _POOLS: dict[int, ThreadPoolExecutor] = {}
 _POOLS_LOCK = threading.Lock()
 
@@ -299,18 +301,26 @@ class Approximator(nn.Module):
     def hidden_of_normalised(self, z: torch.Tensor) -> torch.Tensor:
         """The last hidden layer on normalised, feature-major inputs ``z`` (n_inputs × N): ``(width, N)``."""
         first = self.layers[0]
-        return self._hidden_after_first(torch.addmm(first.bias.unsqueeze(1), first.weight, z))
+        return self._hidden(z, first.weight, first.bias)
 
-    def _hidden_after_first(self, h: torch.Tensor) -> torch.Tensor:
+    def _hidden(self, h: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+        """The hidden layers on feature-major ``h``; the first layer's ``weight`` and ``bias`` are given (folded)."""
         # Feature-major (width × N) products: with widths of 3-5 and N ~ 5e4,
         # one float64 GEMM is ~17x faster this way round than on (N × width).
-        # Without autograd, each activation overwrites the product it acts on (same values, to the bit).
+        # Without autograd, each activation overwrites the product it acts on (same values, to the bit), and
+        # on long inputs the logistic tanh's doubling, tanh x = 2σ(2x) − 1, is folded into its layer: (2W) h + 2b
+        # is 2(W h + b) exactly, so a pass over the width × N product is saved per layer, with the same values.
         in_place = not torch.is_grad_enabled()
-        for layer in itertools.islice(self.layers, 1, len(self.layers) - 1):  # no list per call: the hot path
-            if isinstance(layer, nn.Linear):
-                h = torch.addmm(layer.bias.unsqueeze(1), layer.weight, h)
+        doubled = in_place and self.activation == "tanh" and not NUMPY_TANH and h.shape[1] >= _FOLD_MIN_SAMPLES
+        for k in range(0, len(self.layers) - 1, 2):  # (linear, activation) pairs; the output layer is the last
+            if k:
+                weight, bias = self.layers[k].weight, self.layers[k].bias
+            if doubled:
+                h = _logistic_from_doubled_(torch.addmm((bias * 2).unsqueeze(1), weight * 2, h))
+            elif in_place:
+                h = _IN_PLACE[type(self.layers[k + 1])](torch.addmm(bias.unsqueeze(1), weight, h))
             else:
-                h = _IN_PLACE[type(layer)](h) if in_place else layer(h)
+                h = self.layers[k + 1](torch.addmm(bias.unsqueeze(1), weight, h))
         return h
 
     def normalise(self, inputs: torch.Tensor) -> torch.Tensor:
@@ -330,7 +340,7 @@ class Approximator(nn.Module):
         """
         first = self.layers[0]
         w = first.weight / self.input_scale
-        return self._hidden_after_first(torch.addmm((first.bias - w @ self.input_mean).unsqueeze(1), w, inputs.T))
+        return self._hidden(inputs.T, w, first.bias - w @ self.input_mean)
 
     def forward(self, inputs: torch.Tensor) -> torch.Tensor:
         """Network output for each row of ``inputs`` (N×n_inputs), shape ``(N,)``."""

@@ -45,7 +45,7 @@ from .training_options import TrainingOptions
 from .model import ACTIVATIONS, MAX_HIDDEN_LAYERS, MAX_LAYER_WIDTH, Approximator, FeedforwardFilter
 from .signals import BASIS_NAMES, DERIVATIVE_NAMES, Basis
 
-__all__ = ["save_model", "load_model", "FORMAT_VERSION", "MAX_MODEL_BYTES"]
+__all__ = ["save_model", "load_model", "is_model_file", "FORMAT_VERSION", "MAX_MODEL_BYTES"]
 
 FORMAT_VERSION = 1
 #: A filter of the largest allowed architecture is far smaller; anything bigger is not a model.
@@ -348,6 +348,19 @@ def _tensors(path: Path, data: bytes, expected: dict) -> dict[str, np.ndarray]:
         raise ModelFileError(f"{path}: tensor network.input_scale has a value <= 0 ({float(scale.min())!r}); the input "
                              "normalisation divides by it")
     return out
+
+
+def is_model_file(path: "str | os.PathLike") -> bool:
+    """Whether ``path`` is a safetensors file with this package's model header (readable or not by this version).
+
+    What an output may replace (:func:`~pgnn_ffw_ros.core.files.check_output`):
+    a model over a model, never a recording or another file given by mistake.
+    """
+    try:
+        _split(Path(path), read_bytes_limited(path, limit=MAX_MODEL_BYTES, what="model file", error=ModelFileError))
+    except ModelFileError:
+        return False
+    return True
 
 
 def load_model(path: "str | os.PathLike") -> FeedforwardFilter:

@@ -16,7 +16,9 @@ dataset options (:class:`~pgnn_ffw_ros.core.data.DatasetOptions`, prefixed
 * with ``train_on_recording``, a bag path announced on ``recording_done`` (the
   recorder's) becomes the dataset and is trained on at once.
 
-When a training succeeds, the model is written atomically, its path published
+A ``model_path`` that is the dataset, or an existing file other than a model
+file, fails the training before it starts (nothing is lost).  When a training
+succeeds, the model is written atomically, its path published
 on ``model_updated`` and a status goes to ``/diagnostics``.  When it fails, for
 whatever reason, the failure goes to ``/diagnostics`` as an ERROR, to the log,
 and to ``~/status``; nothing is written.
@@ -36,7 +38,8 @@ from std_srvs.srv import Trigger
 
 from ..allocator import release_freed_memory
 from ..core.data import DatasetOptions, read_dataset
-from ..core.errors import OptionError, PGNNError
+from ..core.errors import ModelFileError, OptionError, PGNNError
+from ..core.files import check_output
 from ..core.options import option, validate_fields
 from ..core.training_options import TrainingOptions
 from .common import advertise, listen, run_node
@@ -53,7 +56,8 @@ class TrainerParameters:
 
     dataset_path: str | None = option(None, "the dataset: a CSV file or a rosbag2 directory (opened read-only)",
                                       "text", off="")
-    model_path: str = option("model.safetensors", "where the trained model is written (atomically)", "text")
+    model_path: str = option("model.safetensors", "where the trained model is written (atomically); a file already "
+                             "there is replaced only if it is a model file", "text")
     train_on_start: bool = option(False, "train once at start-up", "bool")
     train_on_recording: bool = option(False, "train on each bag announced on recording_done", "bool")
 
@@ -138,9 +142,12 @@ class TrainerNode(Node):
     def _train_and_save(self, dataset_path: str, model_path: str, opts: TrainingOptions, data_opts: DatasetOptions,
                         progress):
         # torch loads with the first training: a bad parameter is refused without the seconds it takes.
-        from ..core.model_file import save_model
+        from ..core.model_file import is_model_file, save_model
         from ..core.training import train
 
+        # Before the training's seconds: a model_path that would overwrite the dataset or another file is refused.
+        check_output(model_path, what="model file", replaceable=is_model_file, inputs=[dataset_path],
+                     error=ModelFileError)
         log = self.get_logger()
         log.info(f"training {opts.cost} (λ={opts.lam}) on {dataset_path}")
         dataset = read_dataset(dataset_path, options=data_opts)

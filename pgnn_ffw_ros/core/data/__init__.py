@@ -61,7 +61,10 @@ def read_dataset(path: "str | os.PathLike", *, format: str | None = None,
     path = Path(path)
     options = options or DatasetOptions()
     if not path.exists():
-        raise DatasetError(f"{path}: no such file or directory")
+        # exists() follows links, and says False for a missing target or a loop of links
+        why = "a symbolic link to no file (its target is missing, or the links loop)" if path.is_symlink() \
+            else "no such file or directory"
+        raise DatasetError(f"{path}: {why}")
     fmt = format_of(path, format)
     if fmt == "csv":
         return read_csv_dataset(path, columns=options.columns)

@@ -30,8 +30,8 @@ from ..waypoints import resample_unless_sampled
 from .dataset import Dataset, Trajectory
 from .validation import assemble
 
-__all__ = ["read_csv_dataset", "read_reference_csv", "write_csv_dataset", "write_reference_csv", "parse_columns",
-           "ROLES"]
+__all__ = ["read_csv_dataset", "read_reference_csv", "write_csv_dataset", "write_reference_csv", "csv_writer",
+           "parse_columns", "ROLES"]
 
 #: The roles a column can play, and their default names.  ``dr`` and ``d2r`` are a reference file's
 #: optional waypoint velocities and accelerations (``read_reference_csv`` with ``sample_rate``).
@@ -43,6 +43,9 @@ CSV_GRID_HINT = ("a CSV dataset holds samples on one grid, t = t₀ + k/f_s; a l
 #: Follows a grid refusal in a file without the id column, where two trajectories written one after the other
 #: read as one whose time jumps back or skips.
 NO_ID_HINT = "the file has no {column} column, so it reads as one trajectory: give each trajectory its own {column}"
+#: How a dataset with other column names is read (the dataset option ``columns``: ``--columns`` on the command
+#: line, ``dataset_columns`` for trainer_node).
+COLUMNS_HINT = "name the file's own columns with the dataset option columns, ROLE=COLUMN, e.g. r=position,f=force"
 _NUMERIC = ("t", "r", "f", "dr", "d2r")
 _CHUNK = 100_000
 # Bytes per block of the id scan, and the longest id it compares as bytes.  A block and its scan's arrays
@@ -86,7 +89,8 @@ def _open(path: Path):
         raise DatasetError(f"{path}: cannot open ({exc.strerror or exc})") from None
 
 
-def _header(path: Path, roles: dict[str, str], required: Sequence[str]) -> tuple[list[str], dict[str, int]]:
+def _header(path: Path, roles: dict[str, str], required: Sequence[str],
+            missing_hint: str = "") -> tuple[list[str], dict[str, int]]:
     with _open(path) as fh:
         try:
             first = fh.readline(_FIELD_LIMIT)
@@ -102,6 +106,7 @@ def _header(path: Path, roles: dict[str, str], required: Sequence[str]) -> tuple
     if missing:
         other = [sep for sep in ";\t|" if len(header) == 1 and sep in header[0]]
         why = f" (separated by {other[0]!r}? the columns must be separated by commas)" if other else ""
+        why = why or (f" ({missing_hint})" if missing_hint else "")
         raise DatasetError(f"{path}: missing column(s) {missing}; the header is {header}{why}")
     index = {role: header.index(name) for role, name in roles.items() if name in header}
     return header, index
@@ -309,8 +314,9 @@ def _slow_table(path: Path, header, index, roles) -> _Table:
     return _Table(numbers, runs, np.concatenate(lines_all) if lines_all else np.empty(0, dtype=np.int64))
 
 
-def _read_table(path: Path, roles: dict[str, str], required: Sequence[str]) -> tuple[_Table, dict[str, int]]:
-    header, index = _header(path, roles, required)
+def _read_table(path: Path, roles: dict[str, str], required: Sequence[str],
+                missing_hint: str = "") -> tuple[_Table, dict[str, int]]:
+    header, index = _header(path, roles, required, missing_hint)
     old_limit = csv.field_size_limit()
     csv.field_size_limit(_FIELD_LIMIT)
     try:
@@ -350,7 +356,7 @@ def read_csv_dataset(path: "str | os.PathLike", *, columns: str | None = None) -
     """Read and validate a CSV dataset (``trajectory_id,t,r,f`` unless ``columns`` says otherwise)."""
     path = Path(path)
     roles = {k: v for k, v in parse_columns(columns).items() if k in _DATASET_ROLES}
-    table, index = _read_table(path, roles, ("t", "r", "f"))
+    table, index = _read_table(path, roles, ("t", "r", "f"), COLUMNS_HINT)
     trajs, row_of, _ = _trajectories(path, table, need_f=True)
     return assemble(trajs, source=str(path), row_of=row_of, need_input=True,
                     hint=_grid_hint(CSV_GRID_HINT, index, roles))
@@ -399,10 +405,15 @@ def read_reference_csv(path: "str | os.PathLike", *, columns: str | None = None,
     return ds
 
 
+def csv_writer(fh):
+    r"""The csv module's writer with ``\n`` line ends, not its default ``\r\n`` (the readers take both)."""
+    return csv.writer(fh, lineterminator="\n")
+
+
 def write_reference_csv(path: "str | os.PathLike", t, r, *, trajectory_id: str | None = None) -> None:
     """Write one reference as a ``t,r`` CSV (with ``trajectory_id`` if given), atomically."""
     def write(fh):
-        w = csv.writer(fh)
+        w = csv_writer(fh)
         w.writerow((["trajectory_id"] if trajectory_id is not None else []) + ["t", "r"])
         for ti, ri in zip(np.asarray(t), np.asarray(r)):
             w.writerow(([trajectory_id] if trajectory_id is not None else []) + [repr(float(ti)), repr(float(ri))])
@@ -413,7 +424,7 @@ def write_reference_csv(path: "str | os.PathLike", t, r, *, trajectory_id: str |
 def write_csv_dataset(dataset: Dataset, path: "str | os.PathLike") -> None:
     """Write a dataset as ``trajectory_id,t,r,f`` rows, atomically (full float64 precision)."""
     def write(fh):
-        w = csv.writer(fh)
+        w = csv_writer(fh)
         w.writerow(["trajectory_id", "t", "r", "f"])
         for tr in dataset.trajectories:
             for row in zip(tr.t, tr.r, tr.f):
