@@ -18,7 +18,9 @@
 With ``open_loop`` it runs the comparison of the paper's setting instead: the
 filters trained on the paper's dataset of optimal inputs, the plant open loop.
 Everything runs under a private, random ``ROS_DOMAIN_ID``, and every process it
-starts is ended.
+starts is ended.  The demo replaces its own files of an earlier run in the same
+directory (:data:`DEMO_MARKER` says which directory is its own); a ``recording``
+or ``paper_dataset.csv`` in another directory is refused, never deleted.
 """
 
 from __future__ import annotations
@@ -35,12 +37,18 @@ import numpy as np
 
 from .core.control import pd_gains
 from .core.data import write_dataset
+from .core.errors import PGNNError
 from .core.plant import StribeckPlant
 from .core.signals import discrete_derivatives
 from .launcher import NodeProcess
 from .scenario import DISSIMILAR, SIMILAR, paper_dataset, reference
 
 __all__ = ["run_demo", "FILTERS", "DemoSettings"]
+
+#: The file that marks ``--out`` as the demo's own directory: the next run replaces the recording there.
+DEMO_MARKER = ".pgnn-ffw-demo"
+#: What a run deletes or replaces in ``--out`` that could be a user's data in a directory not the demo's.
+_REPLACED = ("recording", "paper_dataset.csv")
 
 #: The filters compared, by cost, with their labels.
 FILTERS = [("model", "FB + M_θ (model only)"), ("ls", "FB + J_LS"), ("p", "FB + J_P (λ=0.01)")]
@@ -371,6 +379,7 @@ def run_demo(out_dir: "str | os.PathLike", *, quick: bool = False, open_loop: bo
     started = time.monotonic()
     settings = settings or (DemoSettings.quick() if quick else DemoSettings())
     out = Path(out_dir).resolve()
+    _claim(out)
     (out / "logs").mkdir(parents=True, exist_ok=True)
     run = _Run(out, settings, open_loop)
     print(f"pgnn-ffw demo ({'open' if open_loop else 'closed'} loop): ROS_DOMAIN_ID={run.domain}, results in {out}")
@@ -393,6 +402,30 @@ def run_demo(out_dir: "str | os.PathLike", *, quick: bool = False, open_loop: bo
     phases = ", ".join(f"{k} {v:.0f} s" for k, v in run.phases.items())
     print(f"wrote {out / 'tracking.png'}; the demo took {total:.0f} s ({phases})")
     return 0
+
+
+def _is_demo_directory(out: Path) -> bool:
+    """Whether ``out`` holds the demo's marker, or the report of a run before the marker (``tracking.json``)."""
+    if (out / DEMO_MARKER).is_file():
+        return True
+    try:
+        report = json.loads((out / "tracking.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(report, dict) and {"closed_loop", "results", "settings"} <= set(report)
+
+
+def _claim(out: Path) -> None:
+    """Refuse an ``--out`` where the run would delete what another made; then mark it as the demo's."""
+    if out.exists() and not out.is_dir():
+        raise PGNNError(f"{out}: is not a directory; give --out a directory for the demo's results")
+    found = [name for name in _REPLACED if (out / name).exists()]
+    if found and not _is_demo_directory(out):
+        raise PGNNError(f"{out / found[0]}: exists, and {out} is not an earlier demo's directory (it has no "
+                        f"{DEMO_MARKER}), so the demo would destroy it: give --out a new or empty directory")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / DEMO_MARKER).write_text("pgnn-ffw demo's results: its next run here replaces the recording, the filters "
+                                   "and the reports\n")
 
 
 def _remove_tree(path: Path) -> None:

@@ -358,3 +358,34 @@ def test_written_csv_files_end_their_lines_with_newline_only(workdir, tmp_path, 
     for name in ("paper.csv", "paper_similar.csv", "paper_dissimilar.csv", "r.csv", "f.csv"):
         text = (tmp_path / name).read_bytes()
         assert b"\r" not in text and text.endswith(b"\n") and text.count(b"\n") > 100, name
+
+
+def test_the_demo_never_deletes_a_recording_it_did_not_make(tmp_path, capsys):
+    from pgnn_ffw_ros.core.errors import PGNNError
+    from pgnn_ffw_ros.demo import DEMO_MARKER, _claim
+
+    users = tmp_path / "data"
+    (users / "recording").mkdir(parents=True)
+    (users / "recording" / "metadata.yaml").write_text("a user's bag")
+    assert main(["demo", "--out", str(users), "--quick"]) == 1  # refused before any process starts
+    err = capsys.readouterr().err
+    assert f"{users / 'recording'}: exists, and {users} is not an earlier demo's directory (it has no " \
+           f"{DEMO_MARKER}), so the demo would destroy it: give --out a new or empty directory" in err
+    assert (users / "recording" / "metadata.yaml").read_text() == "a user's bag" and not (users / DEMO_MARKER).exists()
+    (users / "paper_dataset.csv").write_text("t,r,f\n")
+    (users / "recording" / "metadata.yaml").unlink()
+    (users / "recording").rmdir()
+    with pytest.raises(PGNNError, match="paper_dataset.csv: exists"):
+        _claim(users)
+    # The demo's own directories: one it marked, and one of a run before the marker (its report).
+    (users / "tracking.json").write_text(json.dumps({"closed_loop": True, "results": {}, "settings": {}}))
+    _claim(users)
+    assert (users / DEMO_MARKER).is_file()
+    (users / "tracking.json").unlink()
+    _claim(users)
+    new = tmp_path / "new" / "results"
+    _claim(new)
+    assert (new / DEMO_MARKER).is_file()
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(PGNNError, match="is not a directory"):
+        _claim(tmp_path / "file")
