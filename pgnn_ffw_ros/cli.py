@@ -115,7 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--format", choices=DATASET_FORMATS, default=None, help="default: from --out's suffix, else csv")
     p.add_argument("--seed", type=int, default=0)
-    _add_overwrite(p, "the CSV files it writes")
+    _add_overwrite(p, "existing files at the paths of the CSV files it writes")
 
     p = sub.add_parser("train", help="train a feedforward filter")
     p.add_argument("--dataset", required=True, type=Path, help="CSV file or rosbag2 directory")
