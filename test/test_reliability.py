@@ -461,6 +461,28 @@ def test_an_output_never_replaces_an_input_or_a_file_of_another_kind(tmp_path, m
         load_model(tmp_path / "gone")
 
 
+def test_a_write_goes_through_a_link_and_into_a_fifo_never_replacing_either(tmp_path):
+    """``--out /dev/null`` or ``/dev/stdout`` must not put a regular file in the device's place (as root it could)."""
+    model, link = tmp_path / "v3.safetensors", tmp_path / "current.safetensors"
+    save_model(_model(), model)
+    link.symlink_to(model.name)
+    save_model(_model("ls"), link)
+    assert link.is_symlink() and os.readlink(link) == model.name and load_model(model).cost == "ls"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["current.safetensors", "v3.safetensors"]
+
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    got = []
+    reader = threading.Thread(target=lambda: got.append(fifo.read_bytes()), daemon=True)
+    reader.start()
+    atomic_write(fifo, lambda fh: fh.write(b"through the pipe"), binary=True, error=PGNNError)
+    reader.join(10)
+    assert got == [b"through the pipe"] and fifo.is_fifo()
+    (tmp_path / "loop").symlink_to(tmp_path / "loop")
+    with pytest.raises(PGNNError, match="loop: cannot examine it"):
+        atomic_write(tmp_path / "loop", lambda fh: fh.write(b"x"), binary=True, error=PGNNError)
+
+
 def test_read_only_inputs_are_enough(tmp_path, small_dataset):
     """Datasets and models are opened read-only: read-only files in a read-only directory work."""
     d = tmp_path / "ro"

@@ -4,9 +4,10 @@ r"""Writing and reading files safely: outputs that lose nothing, atomic replacem
 
 A reader never sees half a file: :func:`atomic_write` writes a temporary file
 beside the target (``.NAME.tmpPID``), ``fsync``\ s it and renames it over the
-target.  A process killed during the write leaves its temporary behind; the
-next write to the same target removes the temporaries of processes that no
-longer exist.  Errors name the target, never the temporary.
+target (the file a link names; a device or a FIFO is written into instead).
+A process killed during the write leaves its temporary behind; the next write
+to the same target removes the temporaries of processes that no longer exist.
+Errors name the target, never the temporary.
 
 What may be replaced is one rule, :func:`check_output`, which the adapters
 apply before they compute: never one of the command's inputs, and an existing
@@ -113,22 +114,42 @@ def atomic_write(path: "str | os.PathLike", write: Callable, *, binary: bool = F
                  error: type[PGNNError] = PGNNError) -> Path:
     """Create or replace ``path`` with what ``write(file)`` writes, atomically.
 
+    A symbolic link is written through: the file it names is replaced, and
+    the link stays.  What cannot be replaced, a device or a FIFO
+    (``/dev/null``, ``/dev/stdout`` on a terminal or a pipe), is written into
+    as it is: replacing it would put a regular file in its place.
+
     Raises ``error`` naming ``path`` when the directory is missing or the
     write fails (a full disk, no permission); the old file is then intact.
     """
     path = Path(path)
-    if not path.parent.is_dir():
-        raise error(f"{path}: directory {path.parent} does not exist")
-    if path.is_dir():
-        raise error(f"{path}: is a directory")
-    remove_stale_temporaries(path)
-    tmp = _temporary(path, os.getpid())
+    options = {} if binary else {"newline": "", "encoding": "utf-8"}
     try:
-        with open(tmp, "wb" if binary else "w", **({} if binary else {"newline": "", "encoding": "utf-8"})) as fh:
+        info = path.stat()  # through links
+    except FileNotFoundError:
+        info = None
+    except OSError as exc:  # a loop of links
+        raise error(f"{path}: cannot examine it ({exc.strerror or exc})") from None
+    if info is not None and stat.S_ISDIR(info.st_mode):
+        raise error(f"{path}: is a directory")
+    if info is not None and not stat.S_ISREG(info.st_mode):
+        try:
+            with open(path, "wb" if binary else "w", **options) as fh:
+                write(fh)
+        except OSError as exc:
+            raise error(f"{path}: cannot write ({exc.strerror or exc})") from None
+        return path
+    target = Path(os.path.realpath(path)) if path.is_symlink() else path
+    if not target.parent.is_dir():
+        raise error(f"{path}: directory {target.parent} does not exist")
+    remove_stale_temporaries(target)
+    tmp = _temporary(target, os.getpid())
+    try:
+        with open(tmp, "wb" if binary else "w", **options) as fh:
             write(fh)
             fh.flush()
             os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        os.replace(tmp, target)
     except OSError as exc:
         raise error(f"{path}: cannot write ({exc.strerror or exc})") from None
     finally:
