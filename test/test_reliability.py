@@ -483,6 +483,46 @@ def test_a_write_goes_through_a_link_and_into_a_fifo_never_replacing_either(tmp_
         atomic_write(tmp_path / "loop", lambda fh: fh.write(b"x"), binary=True, error=PGNNError)
 
 
+def _refused_within(seconds, read):
+    """What ``read()`` raised, from a daemon thread: a read that blocks (a FIFO) fails the test, not the suite."""
+    raised = []
+
+    def run():
+        try:
+            read()
+        except Exception as exc:  # any type: the test says which it must be
+            raised.append(exc)
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    thread.join(seconds)
+    assert not thread.is_alive(), "the read blocked"
+    return raised[0] if raised else None
+
+
+def test_a_fifo_or_a_device_as_an_input_is_refused_at_once(tmp_path, small_dataset):
+    """Opening a FIFO waits for a writer: trainer_node's training would hang on a dataset_path that is one."""
+    from pgnn_ffw_ros.core.data import read_reference_csv
+
+    fifo = tmp_path / "data.csv"
+    os.mkfifo(fifo)
+    for read in (lambda: read_dataset(fifo), lambda: read_reference_csv(fifo), lambda: read_dataset("/dev/zero")):
+        exc = _refused_within(10, read)
+        assert isinstance(exc, DatasetError) and str(exc).endswith(
+            ": not a regular file (a FIFO, a device or a socket), so not a CSV file"), exc
+    bag = tmp_path / "bag"
+    write_dataset(small_dataset, bag, format="mcap")
+    (bag / "metadata.yaml").unlink()
+    os.mkfifo(bag / "metadata.yaml")
+    exc = _refused_within(10, lambda: read_dataset(bag))
+    assert isinstance(exc, DatasetError) and "metadata.yaml is not a regular file" in str(exc), exc
+    # A binary file's first "line" can be a megabyte: the refusal quotes its start only.
+    (tmp_path / "long.csv").write_text("x" * 100_000 + "\n")
+    with pytest.raises(DatasetError, match=r"the header is \['x{290,}… \(name the file's own columns") as long:
+        read_dataset(tmp_path / "long.csv")
+    assert len(str(long.value)) < 600
+
+
 def test_read_only_inputs_are_enough(tmp_path, small_dataset):
     """Datasets and models are opened read-only: read-only files in a read-only directory work."""
     d = tmp_path / "ro"

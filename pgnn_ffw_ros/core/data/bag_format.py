@@ -52,6 +52,11 @@ def _open_reader(path: Path):
     if path.is_dir() and not (path / "metadata.yaml").exists():
         raise DatasetError(f"{path}: no metadata.yaml, so not a complete rosbag2 bag (a recorder that was killed "
                            "before closing the bag leaves this; `ros2 bag reindex` may recover it)")
+    # The reader opens its files blocking: a FIFO among them would wait for a writer for ever.
+    odd = sorted(p.name for p in path.iterdir() if not p.is_dir() and not p.is_file()) if path.is_dir() else []
+    if odd:
+        raise DatasetError(f"{path}: {odd[0]} is not a regular file (a FIFO, a device, a socket or a broken "
+                           "link), so the directory is not a rosbag2 bag")
     try:
         reader = Reader(path)
         reader.open()

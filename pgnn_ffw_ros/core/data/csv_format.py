@@ -18,6 +18,7 @@ from __future__ import annotations
 import csv
 import itertools
 import os
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -47,6 +48,8 @@ NO_ID_HINT = "the file has no {column} column, so it reads as one trajectory: gi
 #: line, ``dataset_columns`` for trainer_node).
 COLUMNS_HINT = "name the file's own columns with the dataset option columns, ROLE=COLUMN, e.g. r=position,f=force"
 _NUMERIC = ("t", "r", "f", "dr", "d2r")
+#: The longest header a refusal quotes [characters]: a binary file's first "line" can be a megabyte.
+_SHOWN_HEADER = 300
 _CHUNK = 100_000
 # Bytes per block of the id scan, and the longest id it compares as bytes.  A block and its scan's arrays
 # stay in a core's cache and under glibc's trim threshold, so no block pays fresh pages: the scan of a
@@ -82,6 +85,9 @@ class _Table:
 
 def _open(path: Path):
     try:
+        if not stat.S_ISREG(path.stat().st_mode) and not path.is_dir():
+            # Opening a FIFO waits for a writer (a node's training would hang), and a device never ends.
+            raise DatasetError(f"{path}: not a regular file (a FIFO, a device or a socket), so not a CSV file")
         return open(path, newline="", encoding="utf-8-sig")
     except IsADirectoryError:
         raise DatasetError(f"{path}: is a directory, expected a CSV file") from None
@@ -107,7 +113,8 @@ def _header(path: Path, roles: dict[str, str], required: Sequence[str],
         other = [sep for sep in ";\t|" if len(header) == 1 and sep in header[0]]
         why = f" (separated by {other[0]!r}? the columns must be separated by commas)" if other else ""
         why = why or (f" ({missing_hint})" if missing_hint else "")
-        raise DatasetError(f"{path}: missing column(s) {missing}; the header is {header}{why}")
+        shown = repr(header) if len(repr(header)) <= _SHOWN_HEADER else repr(header)[:_SHOWN_HEADER] + "…"
+        raise DatasetError(f"{path}: missing column(s) {missing}; the header is {shown}{why}")
     index = {role: header.index(name) for role, name in roles.items() if name in header}
     return header, index
 
