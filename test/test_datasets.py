@@ -289,3 +289,42 @@ def test_the_byte_scan_of_ids_agrees_with_the_line_scan(tmp_path_factory, monkey
         assert by_line is None
     elif clean:
         assert not handed_over  # the byte scan settled it alone
+
+
+def test_column_mix_ups_are_refused_with_their_cause(tmp_path):
+    from pgnn_ffw_ros.core.data import DatasetOptions
+    from pgnn_ffw_ros.core.data.csv_format import parse_columns
+    from pgnn_ffw_ros.core.errors import OptionError
+
+    body = "".join(f"{k / 100},{k},{k}\n" for k in range(5))
+    # Two columns of one name: which is r is not known (the first one was taken before).
+    with pytest.raises(DatasetError, match=r"column 'r' appears 2 times in the header, so which one is meant is not "
+                                           r"known: rename the others$"):
+        read_reference_csv(_write(tmp_path, "t,r,r\n" + body))
+    with pytest.raises(DatasetError, match=r"the header is \['T', 'R', 'F'\] \(column names are case-sensitive: "
+                                           r"the file has \['T', 'R', 'F'\]\)$"):
+        read_dataset(_write(tmp_path, "T,R,F\n" + body))
+    # One column for two roles (f := r) is a slip, refused with the options themselves.
+    for text, pair in (("r=f", "r and f the same column 'f'"), ("r=pos,f=pos", "r and f the same column 'pos'"),
+                       ("dr=v,d2r=v", "dr and d2r the same column 'v'")):
+        with pytest.raises(OptionError, match=f"columns gives roles {pair}; each role needs its own$"):
+            parse_columns(text)
+        with pytest.raises(OptionError) as exc:
+            DatasetOptions(columns=text)
+        assert exc.value.option == "columns"
+    assert parse_columns("r=dr")["r"] == "dr"  # the waypoint roles count only where they are given
+
+
+@pytest.mark.parametrize("actual,hint", [
+    (1.0, " (a factor of 1000: are its times in milliseconds? They must be in seconds)"),
+    (1e-3, " (a factor of 1e6: are its times in microseconds? They must be in seconds)"),
+    (1e-6 * 0.999, " (a factor of 1e9: are its times in nanoseconds? They must be in seconds)"),
+    (500.0, ""),  # 2×: a real mismatch of rates, no unit to suspect
+    (0.5, ""),
+])
+def test_a_rate_off_by_a_power_of_1000_names_the_time_unit(actual, hint):
+    from pgnn_ffw_ros.core.timebase import check_rate
+
+    with pytest.raises(DatasetError) as exc:
+        check_rate(actual, 1000.0, what="the reference", expected_what="the model was trained", error=DatasetError)
+    assert str(exc.value) == f"the reference is sampled at {actual:.9g} Hz but the model was trained at 1000 Hz{hint}"

@@ -88,7 +88,20 @@ def check_rate(actual: float, expected: float, *, what: str, expected_what: str,
                error: type[PGNNError]) -> None:
     """Raise ``error`` unless ``actual`` matches ``expected`` (:func:`rates_match`), naming both."""
     if not rates_match(actual, expected):
-        raise error(f"{what} is sampled at {actual:.9g} Hz but {expected_what} at {expected:.9g} Hz")
+        raise error(f"{what} is sampled at {actual:.9g} Hz but {expected_what} at {expected:.9g} Hz"
+                    + _unit_hint(expected / actual))
+
+
+#: Time units a logger may write instead of seconds, by how much they make a rate look lower.
+_TIME_UNITS = {1e3: ("1000", "milliseconds"), 1e6: ("1e6", "microseconds"), 1e9: ("1e9", "nanoseconds")}
+
+
+def _unit_hint(ratio: float) -> str:
+    """Where a rate is off by a power of 1000 within 1%: the unit its times were likely written in."""
+    for factor, (label, unit) in _TIME_UNITS.items():
+        if abs(ratio / factor - 1.0) < 0.01:
+            return f" (a factor of {label}: are its times in {unit}? They must be in seconds)"
+    return ""
 
 
 def seconds_to_sec_nanosec(t: float) -> tuple[int, int]:

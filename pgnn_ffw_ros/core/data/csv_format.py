@@ -63,7 +63,7 @@ _FIELD_LIMIT = 1 << 17
 
 def parse_columns(text: str | None) -> dict[str, str]:
     """``"r=measured_position,f=force"`` → the column name of every role (defaults for the rest)."""
-    names = {role: role for role in ROLES}
+    names, given = {role: role for role in ROLES}, set()
     for item in filter(None, (s.strip() for s in (text or "").split(","))):
         role, sep, column = item.partition("=")
         role, column = role.strip(), column.strip()
@@ -71,6 +71,14 @@ def parse_columns(text: str | None) -> dict[str, str]:
             raise OptionError(f"columns item {item!r} is not ROLE=COLUMN with ROLE one of {list(ROLES)}",
                               option="columns")
         names[role] = column
+        given.add(role)
+    # Two roles read from one column is a slip (f := r); the waypoint roles count only where given.
+    used = [role for role in ROLES if role in given or role in _DATASET_ROLES]
+    shared = [(a, b) for a, b in itertools.combinations(used, 2) if names[a] == names[b]]
+    if shared:
+        a, b = shared[0]
+        raise OptionError(f"columns gives roles {a} and {b} the same column {names[a]!r}; each role needs its own",
+                          option="columns")
     return names
 
 
@@ -112,9 +120,15 @@ def _header(path: Path, roles: dict[str, str], required: Sequence[str],
     if missing:
         other = [sep for sep in ";\t|" if len(header) == 1 and sep in header[0]]
         why = f" (separated by {other[0]!r}? the columns must be separated by commas)" if other else ""
+        cased = [h for h in header if h.casefold() in {m.casefold() for m in missing}][:3]
+        why = why or (f" (column names are case-sensitive: the file has {cased})" if cased else "")
         why = why or (f" ({missing_hint})" if missing_hint else "")
         shown = repr(header) if len(repr(header)) <= _SHOWN_HEADER else repr(header)[:_SHOWN_HEADER] + "…"
         raise DatasetError(f"{path}: missing column(s) {missing}; the header is {shown}{why}")
+    twice = sorted({name for name in roles.values() if header.count(name) > 1})
+    if twice:
+        raise DatasetError(f"{path}: column {twice[0]!r} appears {header.count(twice[0])} times in the header, so "
+                           "which one is meant is not known: rename the others")
     index = {role: header.index(name) for role, name in roles.items() if name in header}
     return header, index
 

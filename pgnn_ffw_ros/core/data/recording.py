@@ -104,6 +104,10 @@ class DatasetOptions:
 
     def __post_init__(self) -> None:
         validate_fields(self)
+        if self.columns is not None:
+            from .csv_format import parse_columns  # csv_format reads with these options: no import at the top
+
+            parse_columns(self.columns)  # a bad mapping is refused with the options, not at the first read
 
     def replace(self, **changes) -> "DatasetOptions":
         return replace(self, **changes)
