@@ -130,9 +130,9 @@ def test_the_recorded_rate_is_the_fit_of_the_stamps(rate):
     stamps = T0 + np.round(np.arange(n) * period + rng.normal(0, 0.03 * period, n)).astype(np.int64)
     stamps = np.delete(stamps, [5000, 5001])  # two missing samples
     stamps[10_000:] += 7 * 10**9  # and a pause of 7 s, whose length is no whole number of periods
-    _, steps, rounded = _grid_steps(stamps, DatasetOptions(), "x")
+    _, steps, rounded, back = _grid_steps(stamps, DatasetOptions(), "x")
     fitted = recorded_rate(stamps, steps, max_gap=5.0)
-    assert rounded.size == 0 and steps[4999] == 3
+    assert rounded.size == 0 and back.size == 0 and steps[4999] == 3
     if rate == 1000.0:
         assert fitted == 1000.0
     else:  # not taken for a whole number of Hz, and within 1e-6 (RATE_RTOL) of the truth
@@ -200,10 +200,41 @@ def test_stamps_that_go_backwards_and_columns_of_another_length_are_refused(mach
     x, loop = machine
     stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000
     stamps[500] = stamps[498]
-    with pytest.raises(DatasetError, match=r"the stamps go backwards at t = .* \(sample 500"):
+    with pytest.raises(DatasetError, match=r"the stamps go backwards at t = .* \(sample 500, after .*\): messages "
+                                           r"out of order$"):
         segment_recording(stamps, loop.y_measured, loop.effort_measured, loop.v_measured)
     with pytest.raises(DatasetError, match=f"{x.size - 1} effort sample\\(s\\) for {x.size} stamps"):
         segment_recording(stamps, loop.y_measured, loop.effort_measured[1:])
+
+
+def _moving(position, values=None):
+    """``values`` (default: ``position``) from the first to the last change of ``position``: a move without its rests."""
+    changes = np.flatnonzero(np.diff(position))
+    return (position if values is None else values)[changes[0]:changes[-1] + 2]
+
+
+def test_a_clock_set_back_while_recording_splits_the_recording_and_loses_no_move(machine):
+    """A simulation restarted, or a clock stepped back, between two moves: each side is a stretch of its own."""
+    from pgnn_ffw_ros.core.data import segment_recording
+
+    x, loop = machine
+    stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000
+    whole = segment_recording(stamps, loop.y_measured, loop.effort_measured, loop.v_measured)
+    # Half-way through the rest after the second move's start: the rest is cut, not a move.
+    rests = [s.start_ns for s in whole.segments]
+    k = int((rests[2] - T0) // 1_000_000) - 200
+    for back_s in (30.0, 6.0e-3):  # back by far more than max_gap (5) periods, and by 6 periods
+        stepped = stamps.copy()
+        stepped[k:] -= int(back_s * 1e9) + 1_000_000  # the sample after the step is stamped back_s before the one before
+        seg = segment_recording(stepped, loop.y_measured, loop.effort_measured, loop.v_measured)
+        assert seg.sample_rate == whole.sample_rate and len(seg.segments) == len(whole.segments)
+        for a, b in zip(seg.segments, whole.segments):  # every move whole; only the cut rest differs
+            np.testing.assert_array_equal(_moving(a.position), _moving(b.position))
+            np.testing.assert_array_equal(_moving(a.position, a.effort), _moving(b.position, b.effort))
+        (note,) = [n for n in seg.notes if "step(s) back" in n]
+        assert note == (f"split at 1 step(s) back of the stamps, by more than max_gap periods (a clock set back, or a "
+                        f"simulation restarted): the first by {back_s:.6g} s, at sample {k}; each side is a stretch "
+                        "of its own")
 
 
 def test_missing_samples_inside_a_move_are_filled_not_split(tmp_path, machine):

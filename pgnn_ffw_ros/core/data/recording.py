@@ -12,7 +12,10 @@ controller produced it, so ``r := y`` (measured position) and ``f := u``
 
 * a sample that repeats the one before it, stamp and values, is a message
   logged twice and is left out (counted in a note); one stamp with two sets of
-  values is refused, and so are stamps that go backwards;
+  values is refused, and so are stamps that go back by up to ``max_gap``
+  periods (messages out of order);
+* stamps that go back by more (a clock set back, a simulation restarted)
+  separate two stretches, as a gap does, with a note: no sample is lost;
 * a continuous joint's angle that its driver wraps to one turn is unwrapped
   (:func:`unwrap_turns`);
 * each interval is rounded to a whole number of periods ``T``, the median
@@ -202,7 +205,7 @@ def _late_samples(stamps: np.ndarray, columns: list, options: DatasetOptions) ->
     if d.size < 2:
         return stamps, columns, 0
     period = float(np.median(d))
-    off = _off_grid(d, period, options) & (d > 0)  # stamps that go backwards are refused, not mended
+    off = _off_grid(d, period, options) & (d > 0)  # a step back is _grid_steps's: a break or a refusal
     if not off.any():
         return stamps, columns, 0
     merged = _off_grid(d[:-1] + d[1:], period, options)
@@ -240,8 +243,12 @@ def unwrap_turns(position: np.ndarray) -> tuple[np.ndarray, int]:
     return out, wraps
 
 
-def _grid_steps(stamps_ns: np.ndarray, options: DatasetOptions, name: str) -> tuple[float, np.ndarray, np.ndarray]:
-    """The median period [ns], each interval in whole periods (at least 1), and the indices of those off the grid.
+def _grid_steps(stamps_ns: np.ndarray, options: DatasetOptions,
+                name: str) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """The median period [ns], each interval in whole periods (at least 1), and where the grid breaks.
+
+    Returns the period, the steps, the indices of the intervals off the grid,
+    and those of the steps back (each a break: more than ``max_gap`` periods).
 
     A step is 1 on the grid and 2 or more past missing samples.  An interval
     more than ``grid_tolerance`` off a whole number of periods that no late
@@ -251,23 +258,29 @@ def _grid_steps(stamps_ns: np.ndarray, options: DatasetOptions, name: str) -> tu
     than :data:`MAX_OFF_GRID_SHARE` of the intervals off the grid is refused.
     """
     d = np.diff(stamps_ns).astype(np.float64)
-    back = np.flatnonzero(d <= 0)
-    if back.size:
-        i = int(back[0]) + 1
+    forward = d > 0
+    period = float(np.median(d[forward])) if forward.any() else 1.0
+    back = np.flatnonzero(~forward)
+    # Out of order by a few periods is refused (which sample came when is not known); a clock set back by more
+    # than max_gap periods starts a stretch of its own, as a gap does.
+    reordered = back[-d[back] <= options.max_gap * period]
+    if reordered.size or back.size == d.size:
+        i = int((reordered if reordered.size else back)[0]) + 1
         raise DatasetError(f"{name}: the stamps go backwards at t = {stamps_ns[i] * 1e-9:.9f} s "
-                           f"(sample {i}, after {stamps_ns[i - 1] * 1e-9:.9f} s)")
-    period = float(np.median(d))
-    q = d / period
+                           f"(sample {i}, after {stamps_ns[i - 1] * 1e-9:.9f} s): messages out of order")
+    q = np.where(forward, d, 0.0) / period
     k = np.rint(q).astype(np.int64)
-    off = np.flatnonzero(_off_grid(d, period, options))
+    k[back] = int(math.floor(options.max_gap)) + 1
+    off = np.flatnonzero(_off_grid(d, period, options) & forward)
     if off.size > MAX_OFF_GRID_SHARE * d.size:
         i = int(off[0]) + 1
         raise DatasetError(f"{name}: {off.size} of {d.size} intervals lie more than {options.grid_tolerance:.0%} of a "
                            f"period off the uniform grid of {1e9 / period:.6g} Hz, the first at t = "
                            f"{stamps_ns[i] * 1e-9:.9f} s ({abs(q[i - 1] - k[i - 1]):.0%}); the stamps are not a "
                            f"sampled signal (more than {MAX_OFF_GRID_SHARE:.0%} of them; a loop that jitters more "
-                           "needs a larger --grid-tolerance, parameter dataset_grid_tolerance, below 0.5)")
-    return period, np.maximum(k, 1), off
+                           "needs a larger --grid-tolerance, parameter dataset_grid_tolerance, below 0.5; a clock set "
+                           "back while recording interleaves two stretches in the bag's order)")
+    return period, np.maximum(k, 1), off, back
 
 
 def recorded_rate(stamps_ns: np.ndarray, steps: np.ndarray, *, max_gap: float, off_grid=()) -> float:
@@ -331,7 +344,8 @@ def _without_repeats(stamps: np.ndarray, columns: list, name: str) -> tuple[np.n
     if not same.all():
         i = int(repeat[~same][0])
         raise DatasetError(f"{name}: samples {i - 1} and {i} share the stamp t = {stamps[i] * 1e-9:.9f} s but not "
-                           "their values (two publishers of the joint, or a clock that stood still?)")
+                           "their values (two publishers of the joint, or a clock that stood still or was set back "
+                           "while recording?)")
     keep = np.ones(stamps.size, dtype=bool)
     keep[repeat] = False
     return stamps[keep], [None if c is None else c[keep] for c in columns], int(repeat.size)
@@ -422,7 +436,12 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
     if late:
         notes.append(f"took {late} sample(s) stamped more than {options.grid_tolerance:.0%} of a period off the grid, "
                      "between neighbours on it (a control loop that ran late), as missing")
-    _, steps, off_grid = _grid_steps(stamps, options, name)
+    _, steps, off_grid, back = _grid_steps(stamps, options, name)
+    if back.size:
+        i = int(back[0]) + 1
+        notes.append(f"split at {back.size} step(s) back of the stamps, by more than max_gap periods (a clock set "
+                     f"back, or a simulation restarted): the first by {(stamps[i - 1] - stamps[i]) * 1e-9:.6g} s, at "
+                     f"sample {i}; each side is a stretch of its own")
     if off_grid.size:
         notes.append(f"rounded {off_grid.size} interval(s) more than {options.grid_tolerance:.0%} of a period off the "
                      "grid to whole periods")
