@@ -208,7 +208,7 @@ def test_stamps_that_go_backwards_and_columns_of_another_length_are_refused(mach
 
 
 def _moving(position, values=None):
-    """``values`` (default: ``position``) from the first to the last change of ``position``: a move without its rests."""
+    """``values`` (default ``position``) from the first to the last change of ``position``: a move, no rests."""
     changes = np.flatnonzero(np.diff(position))
     return (position if values is None else values)[changes[0]:changes[-1] + 2]
 
@@ -225,7 +225,7 @@ def test_a_clock_set_back_while_recording_splits_the_recording_and_loses_no_move
     k = int((rests[2] - T0) // 1_000_000) - 200
     for back_s in (30.0, 6.0e-3):  # back by far more than max_gap (5) periods, and by 6 periods
         stepped = stamps.copy()
-        stepped[k:] -= int(back_s * 1e9) + 1_000_000  # the sample after the step is stamped back_s before the one before
+        stepped[k:] -= int(back_s * 1e9) + 1_000_000  # sample k is stamped back_s before sample k - 1
         seg = segment_recording(stepped, loop.y_measured, loop.effort_measured, loop.v_measured)
         assert seg.sample_rate == whole.sample_rate and len(seg.segments) == len(whole.segments)
         for a, b in zip(seg.segments, whole.segments):  # every move whole; only the cut rest differs
