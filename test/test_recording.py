@@ -417,8 +417,13 @@ def _shared_topic_bag(path, machine, *, arm="joint", gripper="gripper"):
     return path, gripper_messages
 
 
-def test_messages_without_the_joint_s_effort_or_position_are_missing_samples(tmp_path, machine):
-    """A driver that leaves a field out now and then: holes filled as a sensor's NaN is, counted, not a refusal."""
+@pytest.mark.parametrize("left_out", ["empty", "misshapen"])
+def test_messages_without_the_joint_s_effort_or_position_are_missing_samples(tmp_path, machine, left_out):
+    """A driver that leaves a field out now and then: holes filled as a sensor's NaN is, counted, not a refusal.
+
+    A field with another number of values than names (JointState allows none or one per name) is as good as
+    left out: which value is whose is not known.
+    """
     x, loop = machine
     ts = _typestore()
     T = ts.types
@@ -428,7 +433,8 @@ def test_messages_without_the_joint_s_effort_or_position_are_missing_samples(tmp
         bag.add_topic("joint_states", JOINT_STATE)
         for k in range(x.size):
             stamp = T0 + k * 1_000_000
-            fields = {f: np.array([] if k in lacking[f] else [v]) for f, v in
+            missing = [] if left_out == "empty" else [0.5, 0.5]  # two values for one name
+            fields = {f: np.array(missing if k in lacking[f] else [v]) for f, v in
                       (("position", loop.y_measured[k]), ("effort", loop.effort_measured[k]))}
             msg = Msg(header=Header(stamp=Time(sec=stamp // 10**9, nanosec=stamp % 10**9), frame_id=""),
                       name=["joint"], velocity=np.array([loop.v_measured[k]]), **fields)
@@ -441,6 +447,24 @@ def test_messages_without_the_joint_s_effort_or_position_are_missing_samples(tmp
     assert len(ds) == len(whole)
     for a, b in zip(ds.trajectories, whole.trajectories):  # the fills are close to what was not logged
         assert a.trajectory_id == b.trajectory_id and np.max(np.abs(a.r - b.r)) < 1e-5
+
+
+def test_a_field_that_never_has_one_value_per_name_is_refused_saying_so(tmp_path):
+    ts = _typestore()
+    T = ts.types
+    Time, Header, Msg = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"], T[JOINT_STATE]
+    with BagWriter(tmp_path / "bag") as bag:
+        bag.add_topic("joint_states", JOINT_STATE)
+        for k in range(500):
+            stamp = T0 + k * 1_000_000
+            msg = Msg(header=Header(stamp=Time(sec=stamp // 10**9, nanosec=stamp % 10**9), frame_id=""),
+                      name=["other", "joint"], position=np.array([float(k)]), velocity=np.zeros(2),
+                      effort=np.zeros(2))
+            bag.write("joint_states", stamp, ts.serialize_cdr(msg, JOINT_STATE))
+    with pytest.raises(DatasetError, match=r"message 0 .*: no message gives joint 'joint' a usable position: the "
+                                           r"first holds 1 value\(s\) for 2 names, and JointState needs one per name "
+                                           r"\(or none\)$"):
+        read_dataset(tmp_path / "bag", options=DatasetOptions(joint="joint"))
 
 
 def test_another_publishers_messages_on_the_topic_are_left_out_for_the_joint_counted(tmp_path, machine):

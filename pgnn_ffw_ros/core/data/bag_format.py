@@ -130,6 +130,7 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
     # with --joint, the messages that do not name it belong to another publisher and are left out, counted.
     skipped, skipped_names = 0, []
     lacks: dict[str, list[bool]] = {"position": [], "effort": []}
+    misshapen: dict[str, tuple[int, int]] = {}  # per field, the first (values, names) of an array of another length
     # Each sample's message index and bag time, 16 bytes a message, to name a message without keeping its text.
     kept_k, kept_t, stamped = array("q"), array("q"), []
 
@@ -155,11 +156,15 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
         kept_k.append(k)
         kept_t.append(int(t_log))
         # A message without the joint's position or effort is a missing sample, as a sensor's NaN is:
-        # filled or split where the recording is cut (segment_recording), and counted.
+        # filled or split where the recording is cut (segment_recording), and counted.  So is an array
+        # without one value per name, which JointState does not allow: whose value is whose is not known.
+        n_names = len(msg.name)
         for values, out, field_name in ((msg.position, pos, "position"), (msg.effort, eff, "effort")):
-            out.append(values[j] if len(values) > j else np.nan)
-            lacks[field_name].append(len(values) <= j)
-        vel.append(msg.velocity[j] if len(msg.velocity) > j else np.nan)
+            out.append(values[j] if len(values) == n_names else np.nan)
+            lacks[field_name].append(len(values) != n_names)
+            if len(values) and len(values) != n_names:
+                misshapen.setdefault(field_name, (len(values), n_names))
+        vel.append(msg.velocity[j] if len(msg.velocity) == n_names else np.nan)
     if not stamps and skipped:
         raise DatasetError(f"{path}: no message on {topic!r} names joint {options.joint!r}; its {skipped} messages "
                            f"name {skipped_names}")
@@ -185,6 +190,11 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
                 "interface)" if field_name == "effort" else "")
 
     for field_name, n in lacking.items():
+        if n == len(stamps) and field_name in misshapen:
+            values, names = misshapen[field_name]
+            raise DatasetError(f"{first_lacking[field_name]}: no message gives joint {joint_name!r} a usable "
+                               f"{field_name}: the first holds {values} value(s) for {names} names, and JointState "
+                               "needs one per name (or none)")
         if n == len(stamps):
             raise DatasetError(f"{first_lacking[field_name]}: joint {joint_name!r} has no {field_name}, nor in any "
                                f"message after it; a recording for training needs position and "
