@@ -19,6 +19,8 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+import numpy as np
+
 from ._version import __version__
 from .allocator import reuse_freed_memory
 from .core.data import DATASET_FORMATS, DatasetOptions, read_dataset, read_reference_csv, write_dataset, \
@@ -95,6 +97,17 @@ def _output(args, *, what: str, replaceable, inputs=(), path: "Path | None" = No
                         hint="" if args.overwrite else "pass --overwrite")
 
 
+def _holds(read, path: Path, expected) -> bool:
+    """Whether ``read(path)`` gives exactly the trajectories ``expected``, ``(id or None, t, r, f or None)`` each."""
+    try:
+        found = read(path).trajectories
+    except PGNNError:
+        return False
+    return len(found) == len(expected) and all(
+        (tid is None or tr.trajectory_id == tid) and np.array_equal(tr.t, t) and np.array_equal(tr.r, r)
+        and (f is None or np.array_equal(tr.f, f)) for tr, (tid, t, r, f) in zip(found, expected))
+
+
 def _is_prediction_csv(path: Path) -> bool:
     """Whether ``path`` starts with the header of :data:`PREDICTION_COLUMNS` (a previous ``predict``'s output)."""
     try:
@@ -115,7 +128,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--format", choices=DATASET_FORMATS, default=None, help="default: from --out's suffix, else csv")
     p.add_argument("--seed", type=int, default=0)
-    _add_overwrite(p, "existing files at the paths of the CSV files it writes")
+    _add_overwrite(p, "existing files at the paths of the CSV files it writes that hold other data (a copy of "
+                      "what it writes is replaced anyway)")
 
     p = sub.add_parser("train", help="train a feedforward filter")
     p.add_argument("--dataset", required=True, type=Path, help="CSV file or rosbag2 directory")
@@ -176,19 +190,23 @@ def _cmd_dataset(args) -> int:
     if not out.parent.exists():
         raise PGNNError(f"{out.parent}: directory does not exist")
     stem = out.with_suffix("") if fmt == "csv" else out
-    references = {name: stem.parent / f"{stem.name}_{name}.csv" for name in ("similar", "dissimilar")}
-    # Its files are in the format of a recording, so none is recognisably its own: each must be new.
-    if fmt == "csv":
-        _output(args, what="dataset CSV", replaceable=False)
-    for path in references.values():
-        _output(args, what="reference CSV", replaceable=False, path=path)
     ds = paper_dataset(seed=args.seed)
+    bounds = {"similar": SIMILAR, "dissimilar": DISSIMILAR}
+    paths = {name: stem.parent / f"{stem.name}_{name}.csv" for name in bounds}
+    references = {name: reference(b, ds.sample_rate) for name, b in bounds.items()}
+    # Its files are in a recording's format, so only a file that holds the very data it writes (a run before
+    # with the same seed) is its own to replace; a recording of the same name is refused.
+    if fmt == "csv":
+        rows = [(tr.trajectory_id, tr.t, tr.r, tr.f) for tr in ds.trajectories]
+        _output(args, what="copy of this dataset", replaceable=lambda p: _holds(read_dataset, p, rows))
+    for name, path in paths.items():
+        _output(args, what="copy of this reference", path=path,
+                replaceable=lambda p, tr=references[name]: _holds(read_reference_csv, p, [(None, *tr, None)]))
     write_dataset(ds, out, format=fmt)
     written = [str(out)]
-    for name, bounds in (("similar", SIMILAR), ("dissimilar", DISSIMILAR)):
-        t, r = reference(bounds, ds.sample_rate)
-        write_reference_csv(references[name], t, r)
-        written.append(str(references[name]))
+    for name, (t, r) in references.items():
+        write_reference_csv(paths[name], t, r)
+        written.append(str(paths[name]))
     print("\n".join(written))
     return 0
 

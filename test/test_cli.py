@@ -328,21 +328,22 @@ def test_no_output_destroys_an_input_or_a_file_it_did_not_make(workdir, tmp_path
     assert load_model(empty).cost == "model"
 
 
-def test_the_dataset_command_replaces_nothing_without_overwrite(tmp_path, capsys):
+def test_the_dataset_command_replaces_only_a_copy_of_what_it_writes(tmp_path, capsys):
     """Its files are in a recording's format: a recording of the same name must not be lost."""
     out = tmp_path / "paper.csv"
     assert main(["dataset", "--out", str(out)]) == 0
-    recording = tmp_path / "paper_similar.csv"
-    recording.write_text("t,r\n0,1\n")
     first = out.read_bytes()
-    out.write_text("trajectory_id,t,r,f\n")  # a user's file of the same name
-    assert main(["dataset", "--out", str(out), "--seed", "1"]) == 1
+    assert main(["dataset", "--out", str(out)]) == 0 and out.read_bytes() == first  # a run again: its own data
+    assert main(["dataset", "--out", str(out), "--seed", "1"]) == 1  # other data there: not its own
     err = capsys.readouterr().err
-    assert f"{out}: exists, so writing would destroy it" in err and "--overwrite" in err
-    assert out.read_text() == "trajectory_id,t,r,f\n" and recording.read_text() == "t,r\n0,1\n"
+    assert f"{out}: exists and is not a copy of this dataset, so writing would destroy it: write to another " \
+           "path, remove the file first, or pass --overwrite" in err and out.read_bytes() == first
+    recording = tmp_path / "paper_similar.csv"
+    recording.write_text("t,r\n0,1\n")  # a user's file of a reference's name
     out.unlink()
     assert main(["dataset", "--out", str(out)]) == 1  # the references are checked before anything is written
-    assert f"{recording}: exists" in capsys.readouterr().err and not out.exists()
+    assert f"{recording}: exists and is not a copy of this reference" in capsys.readouterr().err
+    assert not out.exists() and recording.read_text() == "t,r\n0,1\n"
     assert main(["dataset", "--out", str(out), "--overwrite"]) == 0
     assert out.read_bytes() == first and recording.read_text().startswith("t,r\n0.0,")
 
