@@ -328,3 +328,13 @@ def test_a_rate_off_by_a_power_of_1000_names_the_time_unit(actual, hint):
     with pytest.raises(DatasetError) as exc:
         check_rate(actual, 1000.0, what="the reference", expected_what="the model was trained", error=DatasetError)
     assert str(exc.value) == f"the reference is sampled at {actual:.9g} Hz but the model was trained at 1000 Hz{hint}"
+
+
+def test_two_trajectories_of_one_id_are_refused():
+    """Every report, fold and figure names a trajectory by its id: two of one id would merge or overwrite."""
+    from pgnn_ffw_ros.core.data.validation import assemble
+
+    t = np.arange(10) / 100.0
+    with pytest.raises(DatasetError, match=r"^src: 2 trajectories share the id 'a'; each needs its own$"):
+        assemble([Trajectory("a", t, t, t), Trajectory("b", t, t, t), Trajectory("a", t, t, t)], source="src",
+                 row_of=None, need_input=True)

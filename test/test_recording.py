@@ -237,6 +237,21 @@ def test_a_clock_set_back_while_recording_splits_the_recording_and_loses_no_move
                         "of its own")
 
 
+def test_a_simulation_restarted_while_recording_gives_moves_of_their_own_ids(tmp_path, machine):
+    """Its clock starts again where it started: a later move starts at an earlier one's time, not its id."""
+    x, loop = machine
+    n = x.size
+    stamps = T0 + np.concatenate([np.arange(n), np.arange(n)]).astype(np.int64) * 1_000_000
+    logged = T0 + np.arange(2 * n, dtype=np.int64) * 1_000_000  # the recorder's clock goes on
+    twice = [np.concatenate([c, c])[:, None] for c in (loop.y_measured, loop.v_measured, loop.effort_measured)]
+    write_recording_bag(tmp_path / "restarted", stamps, ["joint"], *twice, bag_times_ns=logged)
+    ds, once = read_dataset(tmp_path / "restarted"), read_dataset(_bag(tmp_path, machine))
+    ids = [tr.trajectory_id for tr in ds.trajectories]
+    assert ids == [tr.trajectory_id for tr in once.trajectories] + [f"{i}#2" for i in ids[:len(once)]]
+    for a, b in zip(ds.trajectories, once.trajectories + once.trajectories):
+        np.testing.assert_array_equal(a.r, b.r)
+
+
 def test_missing_samples_inside_a_move_are_filled_not_split(tmp_path, machine):
     x, loop = machine
     moving = np.flatnonzero(np.abs(loop.v_measured) > 0.5 * np.abs(loop.v_measured).max())

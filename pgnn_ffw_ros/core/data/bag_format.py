@@ -21,6 +21,7 @@ from __future__ import annotations
 from array import array
 
 import functools
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -208,11 +209,15 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
                                f"effort{why(field_name)}")
     name = f"{path}: joint {joint_name!r} on {topic!r}"
     seg = segment_recording(stamps_a, pos_a, eff_a, vel_a, options=options, name=name)
-    trajs = []
+    trajs, named = [], set()
     for s in seg.segments:
         start = (s.start_ns - stamps_a[0]) * 1e-9
         t = start + np.arange(s.position.size) / seg.sample_rate
-        trajs.append(Trajectory(f"{joint_name}@{start:.3f}s", t, s.position, s.effort))
+        tid = f"{joint_name}@{start:.3f}s"
+        # After a clock set back, a later move can start at an earlier move's time: the id must still be its own.
+        tid = next(f"{tid}#{n}" for n in itertools.count(2) if f"{tid}#{n}" not in named) if tid in named else tid
+        named.add(tid)
+        trajs.append(Trajectory(tid, t, s.position, s.effort))
     ds = assemble(trajs, source=str(path), row_of=None, need_input=True)
     notes = ([f"left out {skipped} message(s) on {topic!r} that do not name joint {joint_name!r} (another "
               f"publisher's: they name {skipped_names})"] if skipped else [])
