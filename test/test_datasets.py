@@ -332,9 +332,9 @@ def test_a_rate_off_by_a_power_of_1000_names_the_time_unit(actual, hint):
 
 def test_two_trajectories_of_one_id_are_refused():
     """Every report, fold and figure names a trajectory by its id: two of one id would merge or overwrite."""
-    from pgnn_ffw_ros.core.data.validation import assemble
-
     t = np.arange(10) / 100.0
+    trajectories = [Trajectory("a", t, t, t), Trajectory("b", t, t, t), Trajectory("a", t, t, t)]
     with pytest.raises(DatasetError, match=r"^src: 2 trajectories share the id 'a'; each needs its own$"):
-        assemble([Trajectory("a", t, t, t), Trajectory("b", t, t, t), Trajectory("a", t, t, t)], source="src",
-                 row_of=None, need_input=True)
+        Dataset(trajectories, 100.0, source="src")
+    with pytest.raises(DatasetError, match=r"^dataset: 2 trajectories share"):  # built by hand, without a source
+        Dataset(trajectories, 100.0)

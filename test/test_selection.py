@@ -2,6 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 """Choices made from the data: the network's inputs, the region's coordinates, λ, and projection at inference."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -207,7 +208,8 @@ def test_validation_trains_every_fold_on_both_directions_of_alternating_moves(mo
     import pgnn_ffw_ros.core.training as training
 
     data = _moves()
-    alternating = Dataset([data.trajectories[j % 2] for j in range(6)], data.sample_rate, source="alternating")
+    alternating = Dataset([dataclasses.replace(data.trajectories[j % 2], trajectory_id=str(j)) for j in range(6)],
+                          data.sample_rate, source="alternating")
     trained_on = []
     monkeypatch.setattr(training, "train_once", lambda part, **k: trained_on.append(direction_groups(part)))
     monkeypatch.setattr(selection, "validation_error", lambda *a, **k: 1.0)

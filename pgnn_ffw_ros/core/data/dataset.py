@@ -9,6 +9,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import DatasetError
+
 __all__ = ["Trajectory", "Dataset"]
 
 
@@ -43,6 +45,13 @@ class Dataset:
     sample_rate: float
     source: str = ""
     preprocessing: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        ids = [tr.trajectory_id for tr in self.trajectories]
+        if len(set(ids)) != len(ids):  # every report, fold and figure names a trajectory by its id
+            twice = next(i for i in ids if ids.count(i) > 1)
+            raise DatasetError(f"{self.source or 'dataset'}: {ids.count(twice)} trajectories share the id "
+                               f"{twice!r}; each needs its own")
 
     def __len__(self) -> int:
         return len(self.trajectories)

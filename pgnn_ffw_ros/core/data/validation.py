@@ -35,10 +35,6 @@ def assemble(trajectories: list[Trajectory], *, source: str, row_of: dict[str, C
     """
     if not trajectories:
         raise DatasetError(f"{source}: the dataset holds no trajectories")
-    ids = [tr.trajectory_id for tr in trajectories]
-    if len(set(ids)) != len(ids):  # every report and fold names a trajectory by its id
-        twice = next(i for i in ids if ids.count(i) > 1)
-        raise DatasetError(f"{source}: {ids.count(twice)} trajectories share the id {twice!r}; each needs its own")
     rates = []
     for tr in trajectories:
         name = f"{source}: trajectory {tr.trajectory_id!r}"
