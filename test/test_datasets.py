@@ -102,6 +102,9 @@ def test_two_trajectories_written_without_ids_are_refused_with_the_id_column_nam
             read_reference_csv(_write(tmp_path, "t,r\n" + "".join(line.rsplit(",", 1)[0] + "\n"
                                                                   for line in two.splitlines())),
                                sample_rate=waypoints)
+    with pytest.raises(DatasetError) as repeated:  # a waypoint time given twice: no second trajectory to suspect
+        read_reference_csv(_write(tmp_path, "t,r\n0,0\n0.5,1\n0.5,2\n1,3\n"), sample_rate=10.0)
+    assert str(repeated.value).endswith("waypoint times do not increase at waypoint 2 (t = 0.5 after 0.5)")
     with pytest.raises(DatasetError) as with_ids:  # the ids are there: the hint would be wrong
         read_dataset(_write(tmp_path, HEADER + "".join(f"a,{line}\n" for line in two.splitlines())))
     assert "not increasing" in str(with_ids.value) and "trajectory_id column" not in str(with_ids.value)
