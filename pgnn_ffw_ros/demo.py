@@ -38,6 +38,7 @@ import numpy as np
 from .core.control import pd_gains
 from .core.data import write_dataset
 from .core.errors import PGNNError
+from .core.files import output_directory
 from .core.plant import StribeckPlant
 from .core.signals import discrete_derivatives
 from .launcher import NodeProcess
@@ -417,13 +418,12 @@ def _is_demo_directory(out: Path) -> bool:
 
 def _claim(out: Path) -> None:
     """Refuse an ``--out`` where the run would delete what another made; then mark it as the demo's."""
-    if out.exists() and not out.is_dir():
-        raise PGNNError(f"{out}: is not a directory; give --out a directory for the demo's results")
-    found = [name for name in _REPLACED if (out / name).exists()]
-    if found and not _is_demo_directory(out):
-        raise PGNNError(f"{out / found[0]}: exists, and {out} is not an earlier demo's directory (it has no "
-                        f"{DEMO_MARKER}), so the demo would destroy it: give --out a new or empty directory")
-    out.mkdir(parents=True, exist_ok=True)
+    if out.is_dir():
+        found = [name for name in _REPLACED if (out / name).exists()]
+        if found and not _is_demo_directory(out):
+            raise PGNNError(f"{out / found[0]}: exists, and {out} is not an earlier demo's directory (it has no "
+                            f"{DEMO_MARKER}), so the demo would destroy it: give --out a new or empty directory")
+    output_directory(out, what="the demo's results")
     (out / DEMO_MARKER).write_text("pgnn-ffw demo's results: its next run here replaces the recording, the filters "
                                    "and the reports\n")
 

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .core.data import Dataset, DatasetOptions, read_dataset
+from .core.files import output_directory
 
 
 __all__ = ["EMPS_CSV", "EMPS_COLUMNS", "EMPS_BASIS", "EMPS_LOWPASS_HZ", "PUBLISHED", "emps_dataset", "first_part",
@@ -88,8 +89,7 @@ def emps_report(out_dir: "str | Path", *, options=None, fits: dict | None = None
 
     from .core.training import TrainingOptions, train
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_directory(out_dir, what="the EMPS report")
     options = options or TrainingOptions(basis=EMPS_BASIS, lowpass_hz=EMPS_LOWPASS_HZ, validation_folds=0)
     record = emps_dataset()
     results, models = {}, {}

@@ -217,6 +217,9 @@ def test_evaluate_json_is_valid_when_an_input_is_all_zero(workdir, tmp_path, cap
     (["predict", "--model", "missing.safetensors", "--reference", "r.csv", "--out", "o.csv"], 1, "no such model file"),
     (["predict", "--model", "m", "--reference", "r", "--out", "o", "--project-network-output", "maybe"], 2,
      "invalid choice"),
+    (["reproduce", "--out", "d", "--quick"], 1, "d: is not a directory; give a directory for the study's report"),
+    (["emps", "--out", "d"], 1, "d: is not a directory; give a directory for the EMPS report"),
+    (["demo", "--out", "d", "--quick"], 1, "d: is not a directory; give a directory for the demo's results"),
     (["frobnicate"], 2, "invalid choice"),
     ([], 2, "required"),
 ])

@@ -24,7 +24,7 @@ from typing import Callable, Sequence
 
 from .errors import PGNNError
 
-__all__ = ["atomic_write", "check_output", "remove_stale_temporaries", "read_bytes_limited"]
+__all__ = ["atomic_write", "check_output", "output_directory", "remove_stale_temporaries", "read_bytes_limited"]
 
 
 def _temporary(path: Path, pid: int) -> Path:
@@ -108,6 +108,22 @@ def check_output(path: "str | os.PathLike", *, what: str, replaceable: "bool | C
     ways = ["write to another path", "remove the file first", *([hint] if hint else [])]
     advice = ", ".join(ways[:-1]) + ("," if len(ways) > 2 else "") + f" or {ways[-1]}"
     raise error(f"{path}: {why}, so writing would destroy it: {advice}")
+
+
+def output_directory(path: "str | os.PathLike", *, what: str, error: type[PGNNError] = PGNNError) -> Path:
+    """``path`` as a directory to write ``what`` into, made with its parents where missing.
+
+    Refused with ``error`` naming ``path``: a file (or anything else that is not a directory) there, or a
+    directory that cannot be made (no permission, a full disk).
+    """
+    path = Path(path)
+    if (path.exists() or path.is_symlink()) and not path.is_dir():
+        raise error(f"{path}: is not a directory; give a directory for {what}")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise error(f"{path}: cannot make the directory for {what} ({exc.strerror or exc})") from None
+    return path
 
 
 def atomic_write(path: "str | os.PathLike", write: Callable, *, binary: bool = False,

@@ -35,8 +35,8 @@ from __future__ import annotations
 
 import json
 import os
-from pathlib import Path
 
+from ..core.files import output_directory
 from .definitions import (DEFAULT_CANDIDATES, DEFAULT_DATASETS, FAMILIES, FIGURE_METHODS, HARD_METHODS,
                           INSIDE_METHODS, LAMBDA_GRID, METHODS, PAPER_SCENARIO, PROFILE_COSTS, PROFILE_OFFSETS,
                           PROJECTION_METHODS, REGION, SPRINGS, Method, StudyScenario)
@@ -82,8 +82,7 @@ def _strip(r: dict) -> dict:
 def run_study(out_dir: "str | os.PathLike", *, seeds: int = 5, quick: bool = False, workers: int | None = None,
               scenario: StudyScenario = PAPER_SCENARIO) -> str:
     """Run the study, write its files into ``out_dir`` and return the Markdown report."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_directory(out_dir, what="the study's report")
     workers = workers or min(2, os.cpu_count() or 1)
     everything = run_jobs(study_jobs(seeds, quick=quick, scenario=scenario), workers)
     results = [r for r in everything if r["section"] == "main"]
