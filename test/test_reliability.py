@@ -452,6 +452,7 @@ def test_an_output_never_replaces_an_input_or_a_file_of_another_kind(tmp_path, m
                        "first, or pass --force", replaceable=False, hint="pass --force")
     refused(tmp_path, f"{tmp_path}: is a directory; give the path of the model file to write")
     refused(tmp_path / "no" / "m", f"{tmp_path / 'no' / 'm'}: directory {tmp_path / 'no'} does not exist")
+    refused(recording / "m", f"{recording / 'm'}: {recording} is not a directory")
     # A model over a model, anything over an empty file or where a caller allows it, and a new path.
     for path, replaceable in ((model, is_model_file), (empty, False), (recording, True), (tmp_path / "n", False)):
         assert check_output(path, what="model file", replaceable=replaceable, inputs=[tmp_path / "other"]) == path

@@ -24,7 +24,8 @@ from typing import Callable, Sequence
 
 from .errors import PGNNError
 
-__all__ = ["atomic_write", "check_output", "output_directory", "remove_stale_temporaries", "read_bytes_limited"]
+__all__ = ["atomic_write", "check_output", "missing_directory", "output_directory", "remove_stale_temporaries",
+           "read_bytes_limited"]
 
 
 def _temporary(path: Path, pid: int) -> Path:
@@ -65,6 +66,13 @@ def remove_stale_temporaries(path: "str | os.PathLike") -> list[Path]:
     return removed
 
 
+def missing_directory(path: Path) -> str:
+    """Why ``path``'s directory cannot take it: it does not exist, or it is a file."""
+    parent = path.parent
+    return f"{path}: {parent} is not a directory" if parent.exists() else \
+        f"{path}: directory {parent} does not exist"
+
+
 def _same_file(a: Path, b: Path) -> bool:
     try:
         return os.path.samefile(a, b)
@@ -95,7 +103,7 @@ def check_output(path: "str | os.PathLike", *, what: str, replaceable: "bool | C
     if path.is_dir():
         raise error(f"{path}: is a directory; give the path of the {what} to write")
     if not path.parent.is_dir():
-        raise error(f"{path}: directory {path.parent} does not exist")
+        raise error(missing_directory(path))
     try:
         existing = path.stat()
     except FileNotFoundError:
@@ -157,7 +165,7 @@ def atomic_write(path: "str | os.PathLike", write: Callable, *, binary: bool = F
         return path
     target = Path(os.path.realpath(path)) if path.is_symlink() else path
     if not target.parent.is_dir():
-        raise error(f"{path}: directory {target.parent} does not exist")
+        raise error(missing_directory(target) if target == path else f"{path}: {missing_directory(target)}")
     remove_stale_temporaries(target)
     tmp = _temporary(target, os.getpid())
     try:

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import DatasetError
+from ..files import missing_directory
 from .dataset import Dataset, Trajectory
 from .recording import DatasetOptions, segment_recording
 from .validation import assemble
@@ -309,7 +310,7 @@ class BagWriter:
         if self.path.exists():
             raise DatasetError(f"{self.path}: exists already; a bag is always written new")
         if not self.path.parent.is_dir():
-            raise DatasetError(f"{self.path}: directory {self.path.parent} does not exist")
+            raise DatasetError(missing_directory(self.path))
         plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
         self._writer = Writer(self.path, version=9, storage_plugin=plugin)
         try:
