@@ -187,8 +187,6 @@ def _cmd_dataset(args) -> int:
     out = args.out
     if fmt != "csv" and out.suffix in (".mcap", ".db3"):
         out = out.with_suffix("")  # a bag is a directory
-    if not out.parent.exists():
-        raise PGNNError(f"{out.parent}: directory does not exist")
     stem = out.with_suffix("") if fmt == "csv" else out
     ds = paper_dataset(seed=args.seed)
     bounds = {"similar": SIMILAR, "dissimilar": DISSIMILAR}

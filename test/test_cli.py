@@ -220,6 +220,8 @@ def test_evaluate_json_is_valid_when_an_input_is_all_zero(workdir, tmp_path, cap
     (["reproduce", "--out", "d", "--quick"], 1, "d: is not a directory; give a directory for the study's report"),
     (["emps", "--out", "d"], 1, "d: is not a directory; give a directory for the EMPS report"),
     (["demo", "--out", "d", "--quick"], 1, "d: is not a directory; give a directory for the demo's results"),
+    (["dataset", "--out", "no_dir/p.csv"], 1, "no_dir/p.csv: directory no_dir does not exist"),
+    (["dataset", "--out", "no_dir/bag", "--format", "mcap"], 1, "no_dir/bag_similar.csv: directory no_dir does not"),
     (["frobnicate"], 2, "invalid choice"),
     ([], 2, "required"),
 ])
