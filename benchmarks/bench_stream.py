@@ -7,11 +7,12 @@
 feedforward_node (its own process, ``stream_rate_hz: 1000``) plays an 11 s
 reference out on ``commands``; the client records each message's source
 timestamp and measures 10 s of intervals, once with the pacing thread sleeping
-between ticks (the default), once sleeping at real-time priority
-(``stream_thread_priority: 40``, below controller_manager's 50; this machine
-runs the benchmarks as root, so SCHED_FIFO is permitted; where it is refused,
-the row and its targets say so and count as missed), once with
-``stream_busy_wait: true``, and once busy-waiting with ``commands`` made best
+between ticks at real-time priority (the default, ``stream_thread_priority:
+40``, below controller_manager's 50; this machine runs the benchmarks as root,
+so SCHED_FIFO is permitted; where it is refused, the row and its targets say so
+and count as missed), once sleeping at normal priority
+(``stream_thread_priority: 0``), once with ``stream_busy_wait: true`` (which
+runs at normal priority), and once busy-waiting with ``commands`` made best
 effort by the standard QoS override
 (``qos_overrides./commands.publisher.reliability``; the client's reader is best
 effort too).  A reliable keep-all writer's ``publish`` blocked for 1.5-4.5 ms
@@ -45,6 +46,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import Target, emit, parser, percentiles, private_domain, ros_client, table  # noqa: E402
+
+from pgnn_ffw_ros.nodes.pacing import DEFAULT_PRIORITY  # noqa: E402
 
 TIMER_STREAM = """
 import sys, rclpy
@@ -85,8 +88,8 @@ print(json.dumps({"stamps": stamps, "refused": refused}))
 """
 
 
-# The stream thread's real-time priority measured: below ros2_control's controller_manager (50).
-PRIORITY = 40
+# The stream thread's real-time priority: the node's default, below ros2_control's controller_manager (50).
+PRIORITY = DEFAULT_PRIORITY
 
 
 def _bare_loop(n: int, env: dict, refused: list, *, busy: bool, priority: int = 0) -> np.ndarray:
@@ -165,19 +168,20 @@ def main(argv=None) -> list[Target]:
 
         model = _model(Path(d))
 
-        def start_node(busy_wait: bool, best_effort: bool = False, priority: int = 0):
+        def start_node(busy_wait: bool, best_effort: bool = False, priority: int | None = None):
+            """``priority`` None: the node's default."""
             qos = ["-p", "qos_overrides./commands.publisher.reliability:=best_effort"] if best_effort else []
+            qos += ["-p", f"stream_thread_priority:={priority}"] if priority is not None else []
             log = Path(d) / f"ff_{busy_wait}_{best_effort}_{priority}.log"
 
             def start():
                 p = NodeProcess("feedforward_node", "-p", f"model_path:={model}", "-p", "stream_rate_hz:=1000.0",
                                 "-p", f"stream_busy_wait:={str(busy_wait).lower()}", *qos,
-                                "-p", f"stream_thread_priority:={priority}",
                                 "-p", "project_network_output:=false", env=env, log_path=log)
 
                 def stop():
                     p.stop()
-                    if priority and "normal priority" in log.read_text():
+                    if "was refused" in log.read_text():
                         refused.append(priority)
                 return stop
             return start
@@ -191,8 +195,8 @@ def main(argv=None) -> list[Target]:
         bare_fifo = _summary(_bare_loop(n, env, refused, busy=False, priority=PRIORITY), n, skip)
         bare_busy = _summary(_bare_loop(n, env, refused, busy=True), n, skip)
         timer = _summary(_collect(n, env, start_timer, None), n, skip)
-        sleeping = _summary(_collect(n, env, start_node(False), _send_reference(n)), n, skip)
-        fifo = _summary(_collect(n, env, start_node(False, priority=PRIORITY), _send_reference(n)), n, skip)
+        fifo = _summary(_collect(n, env, start_node(False), _send_reference(n)), n, skip)
+        sleeping = _summary(_collect(n, env, start_node(False, priority=0), _send_reference(n)), n, skip)
         busy = _summary(_collect(n, env, start_node(True), _send_reference(n)), n, skip)
         busy_be = _summary(_collect(n, env, start_node(True, True), _send_reference(n), best_effort=True), n, skip)
     refusal = " (REFUSED here: normal priority)" if refused else ""
@@ -202,14 +206,15 @@ def main(argv=None) -> list[Target]:
                             (f"bare Python loop, no ROS, sleeping at SCHED_FIFO {PRIORITY} (the platform){refusal}",
                              bare_fifo),
                             ("bare Python loop, no ROS, busy-waiting (the platform)", bare_busy),
-                            ("rclpy timer (baseline)", timer), ("pacing thread, sleeping (default)", sleeping),
-                            (f"pacing thread, sleeping, stream_thread_priority {PRIORITY}{refusal}", fifo),
+                            ("rclpy timer (baseline)", timer),
+                            (f"pacing thread, sleeping at SCHED_FIFO {PRIORITY} (default){refusal}", fifo),
+                            ("pacing thread, sleeping at normal priority (stream_thread_priority 0)", sleeping),
                             ("pacing thread, stream_busy_wait", busy),
                             ("pacing thread, stream_busy_wait, best-effort commands", busy_be))]
     print(table(["mechanism", "p1 [ms]", "p50 [ms]", "p99 [ms]", "max [ms]", "intervals > 1.5 ms", "received"],
                 rows))
     targets = []
-    for label, s, bare in (("default", sleeping, bare_sleep), ("real-time priority", fifo, bare_fifo),
+    for label, s, bare in (("default: real-time priority", fifo, bare_fifo), ("normal priority", sleeping, bare_sleep),
                            ("busy wait", busy, bare_busy),
                            ("busy wait, best effort", busy_be, bare_busy)):
         targets += [Target(f"1 kHz stream ({label}): p1 and p99 interval within ±0.5 ms of 1 ms",

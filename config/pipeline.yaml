@@ -16,8 +16,8 @@ feedforward_node:
     project_network_output: "auto"  # Π₂(r) on the network output as the model recommends: auto | true | false
     stream_rate_hz: 0.0             # > 0: also play setpoints on 'commands'
     stream_busy_wait: false         # spin between ticks: no wake-up latency, one core while streaming
-    stream_thread_priority: 0       # 1-99: SCHED_FIFO for the stream thread (needs rtprio), e.g. 40, below
-                                    # controller_manager's 50; not with stream_busy_wait
+    stream_thread_priority: 40      # SCHED_FIFO for the sleeping stream thread (needs rtprio; refused: a WARN),
+                                    # below controller_manager's 50; 0: normal scheduling
     max_samples: 2000000
     model_directory: "."            # model_updated may name files only under here (the trainer writes here)
     late_after_sec: 0.5

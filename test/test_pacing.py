@@ -89,9 +89,23 @@ def test_a_refused_priority_still_plays_every_sample_and_names_the_remedy(monkey
     assert "rtprio limit of at least 40" in p.priority_error
 
 
-@pytest.mark.parametrize("kwargs, match", [({"priority": 100}, "1–99, got 100"), ({"priority": -1}, "got -1"),
-                                           ({"priority": 10, "busy_wait": True}, "does not go with busy waiting")])
+@pytest.mark.parametrize("kwargs, match", [({"priority": 100}, "1–99, got 100"), ({"priority": -1}, "got -1")])
 def test_a_pacing_that_cannot_work_is_refused(kwargs, match):
     with pytest.raises(OptionError, match=match) as err:
         pacing.Pacer(lambda item: None, 1000.0, max_queued=10, **kwargs)
     assert err.value.option == "stream_thread_priority"
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="no SCHED_FIFO on this platform")
+def test_a_busy_waiting_thread_stays_at_normal_priority_whatever_the_priority():
+    main_policy = os.sched_getscheduler(0)
+    p, seen = _stream({"priority": pacing.DEFAULT_PRIORITY, "busy_wait": True})
+    assert p.priority == 0 and p.priority_error is None
+    assert [item for item, _, _ in seen] == list(range(20))
+    assert {policy for _, policy, _ in seen} == {main_policy}
+
+
+@pytest.mark.parametrize("rate, spin", [(100.0, 3e-4), (1000.0, 3e-4), (2000.0, 1.5e-4), (10_000.0, 3e-5)])
+def test_the_spin_before_a_deadline_is_at_most_a_share_of_the_period(rate, spin):
+    """A real-time thread spinning most of each period would starve the threads that deliver its samples."""
+    assert pacing.spin_time(1.0 / rate) == pytest.approx(spin, rel=1e-12)

@@ -26,6 +26,7 @@ from pgnn_ffw_ros.core.waypoints import resample_waypoints  # noqa: E402
 from pgnn_ffw_ros.nodes.conversions import (MessageError, array_to_samples, array_to_trajectory,  # noqa: E402
                                             decoded_from_message, samples_to_array, trajectory_to_array)
 from pgnn_ffw_ros.nodes.feedforward_node import FeedforwardNode  # noqa: E402
+from pgnn_ffw_ros.nodes.pacing import DEFAULT_PRIORITY  # noqa: E402
 from pgnn_ffw_ros.nodes.plant_node import PlantNode  # noqa: E402
 from pgnn_ffw_ros.nodes.qos import ANNOUNCE_QOS, DEPTH, STREAM_QOS  # noqa: E402
 from pgnn_ffw_ros.nodes.reference_node import ReferenceNode  # noqa: E402
@@ -480,12 +481,13 @@ def test_a_joint_both_modelled_and_unmodelled_is_refused():
         FeedforwardParameters(joint_names=("x", "y"), model_paths=("a", "b"), unmodelled_joints=("x", "z"))
 
 
-@pytest.mark.parametrize("pacing", [{}, {"stream_busy_wait": True}, {"stream_thread_priority": 5}])
-def test_streaming_plays_every_setpoint_in_order(ros, trained_models, pacing):
+@pytest.mark.parametrize("pacing, priority", [({}, DEFAULT_PRIORITY), ({"stream_busy_wait": True}, 0),
+                                              ({"stream_thread_priority": 5}, 5), ({"stream_thread_priority": 0}, 0)])
+def test_streaming_plays_every_setpoint_in_order(ros, trained_models, pacing, priority):
     ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"]), "stream_rate_hz": 500.0,
                                               **pacing})
     assert ff._pacer.busy_wait == pacing.get("stream_busy_wait", False)
-    assert ff._pacer.priority == pacing.get("stream_thread_priority", 0)
+    assert ff._pacer.priority == priority  # a busy-waiting thread stays at normal priority
     tester = ros.node("tester")
     pub = tester.create_publisher(JointTrajectory, "reference", 10)
     cmds = Collector(ros, Float64MultiArray, "commands", STREAM_QOS)
@@ -499,11 +501,8 @@ def test_streaming_plays_every_setpoint_in_order(ros, trained_models, pacing):
     np.testing.assert_allclose([m.data[0] for m in cmds.msgs], expected, atol=1e-12)
 
 
-def test_a_refused_stream_priority_is_a_warning_and_busy_waiting_with_one_is_refused(
-        ros, trained_models, monkeypatch):
-    from pgnn_ffw_ros.core.errors import OptionError
+def test_a_refused_stream_priority_is_a_warning_naming_the_remedy(ros, trained_models, monkeypatch):
     from pgnn_ffw_ros.nodes import pacing
-    from pgnn_ffw_ros.nodes.feedforward_node import FeedforwardParameters
 
     def refuse(pid, policy, param):
         raise PermissionError(1, "Operation not permitted")
@@ -511,20 +510,25 @@ def test_a_refused_stream_priority_is_a_warning_and_busy_waiting_with_one_is_ref
     monkeypatch.setattr(pacing.os, "sched_setscheduler", refuse)
     diags = Collector(ros, DiagnosticArray, "/diagnostics", 100)
     ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"]), "stream_rate_hz": 1000.0})
-    assert ff._pacer.priority == 0 and ff._pacer.priority_error is None
-    assert ff.set_parameters([Parameter("stream_thread_priority", value=30)])[0].successful
 
     def warned():
         return [s.message for s in diags.statuses("feedforward_node", DiagnosticStatus.WARN) if "priority" in s.message]
 
     ros.spin_until(warned, 10, "the WARN")
     (warn,) = warned()
-    assert "normal priority" in warn and "rtprio limit of at least 30" in warn
-    assert ff._pacer.priority == 30  # the stream was restarted with it, and still plays
-    res = ff.set_parameters([Parameter("stream_busy_wait", value=True)])
-    assert not res[0].successful and "does not go with busy waiting" in res[0].reason
-    with pytest.raises(OptionError, match="does not go with busy waiting"):
-        FeedforwardParameters(stream_busy_wait=True, stream_thread_priority=1)
+    assert "normal priority" in warn and f"rtprio limit of at least {DEFAULT_PRIORITY}" in warn
+    assert "stream_thread_priority to 0" in warn
+    assert ff._pacer.priority == DEFAULT_PRIORITY and ff._pacer.priority_error  # and it still plays
+    assert ff.set_parameters([Parameter("stream_thread_priority", value=30)])[0].successful
+    ros.spin_until(lambda: len(warned()) == 2, 10, "the second WARN")
+    assert "at least 30" in warned()[1] and ff._pacer.priority == 30  # the stream was restarted with it
+    assert ff.set_parameters([Parameter("stream_busy_wait", value=True)])[0].successful
+    assert ff._pacer.busy_wait and ff._pacer.priority == 0  # spinning at real-time priority would starve DDS
+    assert ff.set_parameters_atomically([Parameter("stream_busy_wait", value=False),
+                                         Parameter("stream_thread_priority", value=0)]).successful
+    assert not ff._pacer.busy_wait and ff._pacer.priority == 0 and ff._pacer.priority_error is None
+    ros.spin_for(0.3)
+    assert len(warned()) == 2  # neither asked for SCHED_FIFO
 
 
 def test_qos_overrides_per_topic_the_ros_way(ros, trained_models):

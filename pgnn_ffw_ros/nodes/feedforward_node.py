@@ -59,7 +59,7 @@ from .common import DeliveryError, advertise, guarded, listen, publish_blocking,
 from .conversions import (MessageError, array_to_samples, components_message, decoded_from_message,
                           grid_time_from_start, message_from_decoded, reference_values, samples_to_array,
                           waypoint_values)
-from .pacing import MAX_PRIORITY, Pacer, check_pacing
+from .pacing import DEFAULT_PRIORITY, MAX_PRIORITY, Pacer
 from .parameters import check_update, declare_options, read_options
 from .qos import ANNOUNCE_QOS, ANNOUNCE_READER_QOS, OUTPUT_QOS, REFERENCE_QOS, STREAM_QOS
 from .status import ERROR, OK, WARN, Counters, Durations, StatusReporter
@@ -87,10 +87,12 @@ class FeedforwardParameters:
                                    "float", low=0.0, high=100_000.0)
     stream_busy_wait: bool = option(False, "spin between stream ticks instead of sleeping: immune to wake-up "
                                            "latency, costs one core while streaming", "bool")
-    stream_thread_priority: int = option(0, f"1–{MAX_PRIORITY}: run the stream thread under SCHED_FIFO at this "
-                                            "priority (needs an rtprio limit, as ros2_control's "
-                                            "controller_manager does; refused: a WARN, normal scheduling); "
-                                            "not with stream_busy_wait", "int", low=0, high=MAX_PRIORITY)
+    stream_thread_priority: int = option(DEFAULT_PRIORITY, f"1–{MAX_PRIORITY}: the stream thread sleeps under "
+                                                           "SCHED_FIFO at this priority, below controller_manager's "
+                                                           "50 (it needs an rtprio limit, as ros2_control does; "
+                                                           "refused: a WARN, normal scheduling); 0: normal "
+                                                           "scheduling. A busy-waiting thread always runs at normal "
+                                                           "priority", "int", low=0, high=MAX_PRIORITY)
     max_samples: int = option(DEFAULT_MAX_SAMPLES, "refuse references with more samples", "int", low=2,
                               high=10**9)
     model_directory: str | None = option(None, "model_updated may name only files under this directory (default: "
@@ -110,7 +112,6 @@ class FeedforwardParameters:
 
     def __post_init__(self) -> None:
         validate_fields(self, OptionError)
-        check_pacing(busy_wait=self.stream_busy_wait, priority=self.stream_thread_priority)
         if self.model_path and (self.joint_names or self.model_paths):
             raise OptionError("set either model_path or joint_names with model_paths, not both", option="model_path")
         if len(self.joint_names) != len(self.model_paths):
@@ -423,6 +424,11 @@ class FeedforwardNode(Node):
             if self._pacer.priority_error:
                 self.status.event(WARN, f"commands: the stream thread runs at normal priority: "
                                         f"{self._pacer.priority_error}")
+            else:
+                how = ("busy-waiting at normal priority" if self._pacer.busy_wait else
+                       f"sleeping under SCHED_FIFO at priority {self._pacer.priority}" if self._pacer.priority else
+                       "sleeping at normal priority")
+                self.get_logger().info(f"commands: streaming at {rate:g} Hz from a thread {how}")
 
     def _publish_command(self, row: np.ndarray) -> None:
         msg = Float64MultiArray()

@@ -19,16 +19,21 @@ interpreter's GIL switch interval (process-wide) to 0.1 ms, so that another
 thread busy in Python gives the GIL back to the spinning one within that time
 rather than the default 5 ms.
 
-With ``priority`` (1–99) the thread runs under Linux's ``SCHED_FIFO`` at that
-priority, as ros2_control's controller_manager runs its loop: a waking
+With ``priority`` (1–99) the sleeping thread runs under Linux's ``SCHED_FIFO``
+at that priority, as ros2_control's controller_manager runs its loop: a waking
 real-time thread takes its core from every normal thread at once, where a
 normal one may queue behind them.  On the 2-core CI machine it left a sixth
-to a half as many late 1 kHz intervals (benchmarks/README.md).  It shortens the GIL
-switch interval too, or the punctual thread would wait for the GIL instead.
-It needs permission (root, CAP_SYS_NICE or an ``rtprio`` limit); without it the
-thread runs as before and :attr:`Pacer.priority_error` says why.  It is not
-combined with ``busy_wait``: a thread spinning at real-time priority starves
-the DDS threads that deliver its samples (50 ms gaps, measured there).
+to a half as many late 1 kHz intervals, and none in its latest runs
+(benchmarks/README.md), so it is the node's default (:data:`DEFAULT_PRIORITY`),
+tried as controller_manager tries its own: refused, the thread runs at normal
+priority and :attr:`Pacer.priority_error` says why.  It needs permission (root,
+CAP_SYS_NICE or an ``rtprio`` limit).  It shortens the GIL switch interval too,
+or the punctual thread would wait for the GIL instead.  The spin before each
+deadline takes at most :data:`_SPIN_SHARE` of a period, so that a real-time
+thread leaves its core to the others most of the time at any rate.  A
+busy-waiting thread stays at normal priority whatever ``priority`` says: a
+thread spinning at real-time priority starves the DDS threads that deliver
+its samples (50 ms gaps, measured there).
 """
 
 from __future__ import annotations
@@ -42,18 +47,24 @@ from typing import Callable
 
 from ..core.errors import OptionError
 
-__all__ = ["Pacer", "sleep_until", "paced", "check_pacing", "set_realtime_priority", "MAX_PRIORITY"]
+__all__ = ["Pacer", "sleep_until", "spin_time", "paced", "check_pacing", "set_realtime_priority", "MAX_PRIORITY",
+           "DEFAULT_PRIORITY"]
 
 # Sleep until this long before a deadline, then spin: sleep overshoots by ~0.1 ms.
 _SPIN = 3e-4
+# ...but spin for at most this share of a period.
+_SPIN_SHARE = 0.3
 # The GIL switch interval while busy-waiting or at real-time priority [s].
 _BUSY_SWITCH_INTERVAL = 1e-4
 # SCHED_FIFO's highest priority on Linux.
 MAX_PRIORITY = 99
+# The stream thread's priority unless told otherwise: below controller_manager's 50, so that the
+# controllers it feeds are never held up by it.
+DEFAULT_PRIORITY = 40
 
 
-def check_pacing(*, busy_wait: bool, priority: int) -> None:
-    """Refuse a pacing that cannot work: a priority outside 0–99, or a priority with busy waiting.
+def check_pacing(*, priority: int) -> None:
+    """Refuse a priority outside 0 (normal scheduling) and 1–99 (``SCHED_FIFO``).
 
     Raises
     ------
@@ -63,10 +74,6 @@ def check_pacing(*, busy_wait: bool, priority: int) -> None:
     if not 0 <= priority <= MAX_PRIORITY:
         raise OptionError(f"the stream thread's priority must be 0 (normal scheduling) or 1–{MAX_PRIORITY}, got "
                           f"{priority}", option="stream_thread_priority")
-    if priority and busy_wait:
-        raise OptionError("a real-time priority for the stream thread does not go with busy waiting: a thread "
-                          "spinning at real-time priority starves the DDS threads that deliver its samples; "
-                          "choose one", option="stream_thread_priority")
 
 
 def set_realtime_priority(priority: int) -> str | None:
@@ -82,12 +89,18 @@ def set_realtime_priority(priority: int) -> str | None:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
     except OSError as exc:
         return (f"SCHED_FIFO at priority {priority} was refused ({exc.strerror or exc}): give the user an rtprio "
-                f"limit of at least {priority} (/etc/security/limits.conf, as for ros2_control) or CAP_SYS_NICE")
+                f"limit of at least {priority} (/etc/security/limits.conf, as for ros2_control) or CAP_SYS_NICE, "
+                f"or set stream_thread_priority to 0 for normal scheduling")
     return None
 
 
-def sleep_until(deadline: float, *, busy_wait: bool = False) -> None:
-    """Wait until ``time.perf_counter()`` reaches ``deadline``: a coarse sleep, then a short spin.
+def spin_time(period: float) -> float:
+    """How long before a deadline :func:`sleep_until` stops sleeping: ``min(_SPIN, _SPIN_SHARE · period)``."""
+    return min(_SPIN, _SPIN_SHARE * period)
+
+
+def sleep_until(deadline: float, *, busy_wait: bool = False, spin: float = _SPIN) -> None:
+    """Wait until ``time.perf_counter()`` reaches ``deadline``: a coarse sleep, then a spin of ``spin`` seconds.
 
     ``busy_wait`` spins all the way, never giving the CPU away.
     """
@@ -95,8 +108,8 @@ def sleep_until(deadline: float, *, busy_wait: bool = False) -> None:
         left = deadline - time.perf_counter()
         if left <= 0:
             return
-        if left > _SPIN and not busy_wait:
-            time.sleep(left - _SPIN)
+        if left > spin and not busy_wait:
+            time.sleep(left - spin)
 
 
 def paced(n: int, rate: float, emit: Callable[[int], None], *, stop: threading.Event | None = None,
@@ -107,7 +120,7 @@ def paced(n: int, rate: float, emit: Callable[[int], None], *, stop: threading.E
     early when ``stop`` is set.  ``busy_wait``: spin between ticks (:func:`sleep_until`).
     """
     period = 1.0 / rate if rate > 0 else 0.0
-    start, missed = time.perf_counter(), 0
+    start, missed, spin = time.perf_counter(), 0, spin_time(period)
     for k in range(n):
         if stop is not None and stop.is_set():
             break
@@ -115,7 +128,7 @@ def paced(n: int, rate: float, emit: Callable[[int], None], *, stop: threading.E
             deadline = start + k * period
             if time.perf_counter() - deadline > period:
                 missed += 1
-            sleep_until(deadline, busy_wait=busy_wait)
+            sleep_until(deadline, busy_wait=busy_wait, spin=spin)
         emit(k)
     return missed
 
@@ -127,18 +140,19 @@ class Pacer:
     keeps the grid while the queue is not empty.  ``max_queued`` bounds the
     queue: :meth:`extend` refuses what does not fit (returns False).
     ``busy_wait``: spin between ticks instead of sleeping; ``priority`` (1–99):
-    run the thread under ``SCHED_FIFO`` (see the module; not both).
+    run the sleeping thread under ``SCHED_FIFO`` (see the module; a busy-waiting
+    thread stays at normal priority, and :attr:`priority` is then 0).
     :attr:`priority_error` is None once the priority holds, or says why it
     does not; the constructor returns after the thread has tried.
     """
 
     def __init__(self, emit: Callable, rate: float, *, max_queued: int, name: str = "pacer",
                  busy_wait: bool = False, priority: int = 0):
-        check_pacing(busy_wait=busy_wait, priority=priority)
+        check_pacing(priority=priority)
         self._emit = emit
         self.rate = float(rate)
         self.busy_wait = bool(busy_wait)
-        self.priority = int(priority)
+        self.priority = 0 if self.busy_wait else int(priority)
         self.priority_error: str | None = None
         if (self.busy_wait or self.priority) and sys.getswitchinterval() > _BUSY_SWITCH_INTERVAL:
             sys.setswitchinterval(_BUSY_SWITCH_INTERVAL)
@@ -184,7 +198,7 @@ class Pacer:
             self.priority_error = set_realtime_priority(self.priority)
         started.set()
         period = 1.0 / self.rate if self.rate > 0 else 0.0
-        start, k = None, 0
+        start, k, spin = None, 0, spin_time(period)
         while True:
             item = self._next()
             if item is None:
@@ -195,7 +209,7 @@ class Pacer:
                     self.missed += int((now - (start + k * period)) / period)
                 start, k = now, 0  # a fresh grid after an idle queue or a missed tick
             if period:
-                sleep_until(start + k * period, busy_wait=self.busy_wait)
+                sleep_until(start + k * period, busy_wait=self.busy_wait, spin=spin)
             try:
                 self._emit(item)
             except Exception:  # the context is shutting down
