@@ -37,8 +37,7 @@ import numpy as np
 
 from .core.control import pd_gains
 from .core.data import write_dataset
-from .core.errors import PGNNError
-from .core.files import output_directory
+from .core.files import results_directory
 from .core.plant import StribeckPlant
 from .core.signals import discrete_derivatives
 from .launcher import NodeProcess
@@ -46,13 +45,11 @@ from .scenario import DISSIMILAR, SIMILAR, paper_dataset, reference
 
 __all__ = ["run_demo", "FILTERS", "DemoSettings"]
 
-#: The file that marks ``--out`` as the demo's own directory: the next run replaces the recording there.
-DEMO_MARKER = ".pgnn-ffw-demo"
-#: What a run deletes or replaces in ``--out`` that could be a user's data in a directory not the demo's.
-_REPLACED = ("recording", "paper_dataset.csv")
-
 #: The filters compared, by cost, with their labels.
 FILTERS = [("model", "FB + M_θ (model only)"), ("ls", "FB + J_LS"), ("p", "FB + J_P (λ=0.01)")]
+#: What a run deletes or replaces in ``--out``.
+REPLACED = ("recording", "paper_dataset.csv", "logs", "tracking.md", "tracking.json", "tracking.png",
+            *(f"filter_{cost}.safetensors" for cost, _ in FILTERS))
 FEEDBACK_ONLY = ("feedback", "feedback only")
 REFERENCES = {"similar": SIMILAR, "dissimilar": DISSIMILAR}
 #: The recorder stops after this long without a joint state.  A keep-all writer that runs ahead of its
@@ -279,7 +276,7 @@ def _recorded_count(bag: Path) -> int:
 def _train(run: _Run, dataset: Path) -> dict[str, Path]:
     """Phase 2: one trainer_node process per filter, two at a time; returns the model files."""
     c, t0 = run.client, time.monotonic()
-    paths = {cost: run.out / f"filter_{cost}.safetensors" for cost, _ in FILTERS}
+    paths = {cost: run.out / f"filter_{cost}.safetensors" for cost, _ in FILTERS}  # as REPLACED names them
     trainers = []
     for cost, _ in FILTERS:
         paths[cost].unlink(missing_ok=True)
@@ -379,8 +376,8 @@ def run_demo(out_dir: "str | os.PathLike", *, quick: bool = False, open_loop: bo
     """Run the demo; returns the exit status."""
     started = time.monotonic()
     settings = settings or (DemoSettings.quick() if quick else DemoSettings())
-    out = Path(out_dir).resolve()
-    _claim(out)
+    out = results_directory(Path(out_dir).resolve(), replaces=REPLACED, what="the demo's results",
+                            earlier_run=_is_earlier_run)
     (out / "logs").mkdir(parents=True, exist_ok=True)
     run = _Run(out, settings, open_loop)
     print(f"pgnn-ffw demo ({'open' if open_loop else 'closed'} loop): ROS_DOMAIN_ID={run.domain}, results in {out}")
@@ -405,27 +402,13 @@ def run_demo(out_dir: "str | os.PathLike", *, quick: bool = False, open_loop: bo
     return 0
 
 
-def _is_demo_directory(out: Path) -> bool:
-    """Whether ``out`` holds the demo's marker, or the report of a run before the marker (``tracking.json``)."""
-    if (out / DEMO_MARKER).is_file():
-        return True
+def _is_earlier_run(out: Path) -> bool:
+    """Whether ``out`` holds the report of an earlier run (``tracking.json``)."""
     try:
         report = json.loads((out / "tracking.json").read_text())
     except (OSError, ValueError):
         return False
     return isinstance(report, dict) and {"closed_loop", "results", "settings"} <= set(report)
-
-
-def _claim(out: Path) -> None:
-    """Refuse an ``--out`` where the run would delete what another made; then mark it as the demo's."""
-    if out.is_dir():
-        found = [name for name in _REPLACED if (out / name).exists()]
-        if found and not _is_demo_directory(out):
-            raise PGNNError(f"{out / found[0]}: exists, and {out} is not an earlier demo's directory (it has no "
-                            f"{DEMO_MARKER}), so the demo would destroy it: give --out a new or empty directory")
-    output_directory(out, what="the demo's results")
-    (out / DEMO_MARKER).write_text("pgnn-ffw demo's results: its next run here replaces the recording, the filters "
-                                   "and the reports\n")
 
 
 def _remove_tree(path: Path) -> None:

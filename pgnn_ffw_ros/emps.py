@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .core.data import Dataset, DatasetOptions, read_dataset
-from .core.files import output_directory
+from .core.files import results_directory
 
 
 __all__ = ["EMPS_CSV", "EMPS_COLUMNS", "EMPS_BASIS", "EMPS_LOWPASS_HZ", "PUBLISHED", "emps_dataset", "first_part",
@@ -41,6 +41,8 @@ EMPS_BASIS = ("d2r", "dr", "sign(dr)", "1")
 EMPS_LOWPASS_HZ = 100.0
 #: The published IDIM-LS coefficients, in the order of :data:`EMPS_BASIS`.
 PUBLISHED = {"d2r": 95.1089, "dr": 203.5034, "sign(dr)": 20.3935, "1": -3.1648}
+#: What :func:`emps_report` writes or replaces in its directory.
+REPORT_FILES = ("emps.md", "emps.json", "emps_force.png")
 
 
 def emps_dataset(path: "str | Path" = EMPS_CSV) -> Dataset:
@@ -89,7 +91,7 @@ def emps_report(out_dir: "str | Path", *, options=None, fits: dict | None = None
 
     from .core.training import TrainingOptions, train
 
-    out = output_directory(out_dir, what="the EMPS report")
+    out = results_directory(out_dir, replaces=REPORT_FILES, what="the EMPS report", earlier_run=_is_earlier_run)
     options = options or TrainingOptions(basis=EMPS_BASIS, lowpass_hz=EMPS_LOWPASS_HZ, validation_folds=0)
     record = emps_dataset()
     results, models = {}, {}
@@ -109,10 +111,22 @@ def emps_report(out_dir: "str | Path", *, options=None, fits: dict | None = None
         lines.append(f"| {labels[cost]} | " + " | ".join(f"{res['theta'][n]:.4g}" for n in names) +
                      f" | {res['error_record']:.2%} | {res['error_last_20']:.2%} |")
     text = "\n".join(lines) + "\n"
-    (out / "emps.md").write_text(text)
-    (out / "emps.json").write_text(json.dumps({"published": PUBLISHED, "results": results}, indent=2))
-    _force_figure(out / "emps_force.png", record, models, labels)
+    table, report, figure = (out / name for name in REPORT_FILES)
+    table.write_text(text)
+    report.write_text(json.dumps({"published": PUBLISHED, "results": results}, indent=2))
+    _force_figure(figure, record, models, labels)
     return text
+
+
+def _is_earlier_run(out: Path) -> bool:
+    """Whether ``out`` holds the ``emps.json`` of an earlier report."""
+    import json
+
+    try:
+        report = json.loads((out / REPORT_FILES[1]).read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(report, dict) and {"published", "results"} <= set(report)
 
 
 def _force_figure(path: Path, record: Dataset, models: dict, labels: dict) -> None:

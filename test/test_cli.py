@@ -367,31 +367,30 @@ def test_written_csv_files_end_their_lines_with_newline_only(workdir, tmp_path, 
 
 
 def test_the_demo_never_deletes_a_recording_it_did_not_make(tmp_path, capsys):
-    from pgnn_ffw_ros.core.errors import PGNNError
-    from pgnn_ffw_ros.demo import DEMO_MARKER, _claim
+    from pgnn_ffw_ros.core.files import RESULTS_MARKER
 
     users = tmp_path / "data"
     (users / "recording").mkdir(parents=True)
     (users / "recording" / "metadata.yaml").write_text("a user's bag")
     assert main(["demo", "--out", str(users), "--quick"]) == 1  # refused before any process starts
     err = capsys.readouterr().err
-    assert f"{users / 'recording'}: exists, and {users} is not an earlier demo's directory (it has no " \
-           f"{DEMO_MARKER}), so the demo would destroy it: give --out a new or empty directory" in err
-    assert (users / "recording" / "metadata.yaml").read_text() == "a user's bag" and not (users / DEMO_MARKER).exists()
-    (users / "paper_dataset.csv").write_text("t,r,f\n")
-    (users / "recording" / "metadata.yaml").unlink()
-    (users / "recording").rmdir()
-    with pytest.raises(PGNNError, match="paper_dataset.csv: exists"):
-        _claim(users)
-    # The demo's own directories: one it marked, and one of a run before the marker (its report).
-    (users / "tracking.json").write_text(json.dumps({"closed_loop": True, "results": {}, "settings": {}}))
-    _claim(users)
-    assert (users / DEMO_MARKER).is_file()
-    (users / "tracking.json").unlink()
-    _claim(users)
-    new = tmp_path / "new" / "results"
-    _claim(new)
-    assert (new / DEMO_MARKER).is_file()
-    (tmp_path / "file").write_text("x")
-    with pytest.raises(PGNNError, match="is not a directory"):
-        _claim(tmp_path / "file")
+    assert f"{users / 'recording'}: exists, and {users} is not a directory of pgnn-ffw's results (it has no " \
+           f"{RESULTS_MARKER}), so the demo's results would replace it: give --out a new or empty directory" in err
+    assert (users / "recording" / "metadata.yaml").read_text() == "a user's bag"
+    assert not (users / RESULTS_MARKER).exists()
+
+
+@pytest.mark.parametrize("command, name", [("reproduce", "report.md"), ("reproduce", "fig3_friction.png"),
+                                           ("emps", "emps.md"), ("emps", "emps_force.png"),
+                                           ("demo", "tracking.md"), ("demo", "filter_p.safetensors")])
+def test_a_results_command_never_replaces_a_file_it_did_not_make(tmp_path, capsys, command, name):
+    """reproduce, emps and the demo write files of fixed names: a user's file of one of them is refused, kept."""
+    from pgnn_ffw_ros.core.files import RESULTS_MARKER
+
+    users = tmp_path / "notes"
+    users.mkdir()
+    (users / name).write_text("a user's notes")
+    assert main([command, "--out", str(users), *([] if command == "emps" else ["--quick"])]) == 1
+    err = capsys.readouterr().err
+    assert f"{users / name}: exists, and {users} is not a directory of pgnn-ffw's results" in err
+    assert (users / name).read_text() == "a user's notes" and sorted(p.name for p in users.iterdir()) == [name]

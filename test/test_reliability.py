@@ -20,7 +20,7 @@ from pgnn_ffw_ros.cli import main
 from pgnn_ffw_ros.core.data import Dataset, Trajectory, read_dataset, write_dataset
 from pgnn_ffw_ros.core.errors import DatasetError, ModelFileError, PGNNError, SignalError
 from pgnn_ffw_ros.core.evaluation import evaluate_model
-from pgnn_ffw_ros.core.files import atomic_write, check_output
+from pgnn_ffw_ros.core.files import RESULTS_MARKER, atomic_write, check_output, results_directory
 from pgnn_ffw_ros.core.model import Approximator, FeedforwardFilter
 from pgnn_ffw_ros.core.model_file import is_model_file, load_model, save_model
 
@@ -537,3 +537,37 @@ def test_read_only_inputs_are_enough(tmp_path, small_dataset):
         assert len(read_dataset(d / "d.csv")) == 3 and load_model(d / "m.safetensors").cost == "p"
     finally:
         d.chmod(0o755)
+
+
+def test_a_results_directory_is_claimed_only_where_its_files_are_its_own(tmp_path):
+    """The rule of reproduce, emps and the demo: their fixed names are replaced only in pgnn-ffw's directory."""
+    names = ("report.md", "figure.png")
+    users = tmp_path / "notes"
+    users.mkdir()
+    (users / "figure.png").write_text("a user's figure")
+    (users / "other.txt").write_text("untouched")
+    with pytest.raises(PGNNError, match=r"figure.png: exists, and .*notes is not a directory of pgnn-ffw's results "
+                                        r"\(it has no \.pgnn-ffw\), so the report would replace it"):
+        results_directory(users, replaces=names, what="the report")
+    assert not (users / RESULTS_MARKER).exists()
+    # An earlier run's directory from before the marker is recognised, then marked.
+    assert results_directory(users, replaces=names, what="the report", earlier_run=lambda p: True) == users
+    assert (users / RESULTS_MARKER).is_file()
+    assert results_directory(users, replaces=names, what="the report") == users  # marked: claimed again
+    # A dangling link of one of the names counts as a file there.
+    links = tmp_path / "links"
+    links.mkdir()
+    (links / "report.md").symlink_to(tmp_path / "nowhere")
+    with pytest.raises(PGNNError, match="report.md: exists"):
+        results_directory(links, replaces=names, what="the report")
+    # A new directory, or one without any of the names, is made and marked.
+    new = tmp_path / "new" / "results"
+    assert results_directory(new, replaces=names, what="the report") == new and (new / RESULTS_MARKER).is_file()
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("kept")
+    assert results_directory(other, replaces=names, what="the report") == other
+    assert (other / RESULTS_MARKER).is_file() and (other / "notes.txt").read_text() == "kept"
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(PGNNError, match="is not a directory"):
+        results_directory(tmp_path / "file", replaces=names, what="the report")

@@ -12,7 +12,11 @@ Errors name the target, never the temporary.
 What may be replaced is one rule, :func:`check_output`, which the adapters
 apply before they compute: never one of the command's inputs, and an existing
 file only where it is recognisably the kind of file being written (a model
-over a model), so that a mistyped ``--out`` cannot destroy a recording.
+over a model), so that a mistyped ``--out`` cannot destroy a recording.  A
+command that writes files of fixed names into a directory (the study, the
+EMPS report, the demo) claims it with :func:`results_directory`: it replaces
+those files only in a directory that :data:`RESULTS_MARKER` marks as
+pgnn-ffw's results, or that holds an earlier run's report.
 """
 
 from __future__ import annotations
@@ -24,8 +28,11 @@ from typing import Callable, Sequence
 
 from .errors import PGNNError
 
-__all__ = ["atomic_write", "check_output", "missing_directory", "output_directory", "remove_stale_temporaries",
-           "read_bytes_limited"]
+__all__ = ["atomic_write", "check_output", "missing_directory", "output_directory", "results_directory",
+           "RESULTS_MARKER", "remove_stale_temporaries", "read_bytes_limited"]
+
+#: The file that marks a directory as pgnn-ffw's results: its commands replace their own files there.
+RESULTS_MARKER = ".pgnn-ffw"
 
 
 def _temporary(path: Path, pid: int) -> Path:
@@ -131,6 +138,35 @@ def output_directory(path: "str | os.PathLike", *, what: str, error: type[PGNNEr
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise error(f"{path}: cannot make the directory for {what} ({exc.strerror or exc})") from None
+    return path
+
+
+def results_directory(path: "str | os.PathLike", *, replaces: Sequence[str], what: str,
+                      earlier_run: Callable[[Path], bool] = lambda path: False,
+                      error: type[PGNNError] = PGNNError) -> Path:
+    """``path`` as the directory a command writes its files ``replaces`` into, claimed for pgnn-ffw's results.
+
+    Refused with ``error``, before anything is written, where one of those
+    names exists in a directory that is neither marked (:data:`RESULTS_MARKER`)
+    nor one where ``earlier_run(path)`` recognises an earlier run (a report of
+    the command's own, from before the marker): it may be a user's file of the
+    same name.  Otherwise the directory is made (:func:`output_directory`) and
+    marked, so that the command's next run there replaces its files.
+    """
+    path = Path(path)
+    if path.is_dir() and not (path / RESULTS_MARKER).is_file():
+        found = [name for name in replaces if os.path.lexists(path / name)]
+        if found and not earlier_run(path):
+            raise error(f"{path / found[0]}: exists, and {path} is not a directory of pgnn-ffw's results (it has no "
+                        f"{RESULTS_MARKER}), so {what} would replace it: give --out a new or empty directory")
+    output_directory(path, what=what, error=error)
+    marker = path / RESULTS_MARKER
+    if not marker.is_file():
+        try:
+            marker.write_text("pgnn-ffw's results: its commands (demo, reproduce, emps) replace their own files "
+                              "here\n")
+        except OSError as exc:
+            raise error(f"{marker}: cannot write ({exc.strerror or exc})") from None
     return path
 
 

@@ -36,11 +36,11 @@ from __future__ import annotations
 import json
 import os
 
-from ..core.files import output_directory
+from ..core.files import results_directory
 from .definitions import (DEFAULT_CANDIDATES, DEFAULT_DATASETS, FAMILIES, FIGURE_METHODS, HARD_METHODS,
                           INSIDE_METHODS, LAMBDA_GRID, METHODS, PAPER_SCENARIO, PROFILE_COSTS, PROFILE_OFFSETS,
                           PROJECTION_METHODS, REGION, SPRINGS, Method, StudyScenario)
-from .figures import hard_figure, inside_figure, paper_figures, profile_figure, projection_figure
+from .figures import FIGURE_FILES, hard_figure, inside_figure, paper_figures, profile_figure, projection_figure
 from .report import (defaults_markdown, hard_markdown, inside_markdown, main_markdown, profile_markdown,
                      projection_markdown)
 from .runner import Job, evaluate_on_references, run_jobs, run_profiles
@@ -50,6 +50,19 @@ __all__ = ["run_study", "Method", "METHODS", "INSIDE_METHODS", "HARD_METHODS", "
            "FIGURE_METHODS", "PROFILE_COSTS", "PROFILE_OFFSETS", "REGION", "StudyScenario", "PAPER_SCENARIO", "Job",
            "run_jobs", "evaluate_on_references", "FAMILIES", "PROJECTION_METHODS", "DEFAULT_CANDIDATES",
            "DEFAULT_DATASETS"]
+
+
+#: What a run writes or replaces in its directory.
+REPLACED = ("report.md", "results.json", *FIGURE_FILES)
+
+
+def _is_earlier_run(out) -> bool:
+    """Whether ``out`` holds the ``results.json`` of an earlier run."""
+    try:
+        results = json.loads((out / "results.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(results, dict) and {"summary", "runs", "figures"} <= set(results)
 
 
 def study_jobs(seeds: int, *, quick: bool, scenario: StudyScenario) -> list[Job]:
@@ -82,7 +95,7 @@ def _strip(r: dict) -> dict:
 def run_study(out_dir: "str | os.PathLike", *, seeds: int = 5, quick: bool = False, workers: int | None = None,
               scenario: StudyScenario = PAPER_SCENARIO) -> str:
     """Run the study, write its files into ``out_dir`` and return the Markdown report."""
-    out = output_directory(out_dir, what="the study's report")
+    out = results_directory(out_dir, replaces=REPLACED, what="the study's report", earlier_run=_is_earlier_run)
     workers = workers or min(2, os.cpu_count() or 1)
     everything = run_jobs(study_jobs(seeds, quick=quick, scenario=scenario), workers)
     results = [r for r in everything if r["section"] == "main"]

@@ -12,7 +12,18 @@ from ..core.plant import StribeckPlant
 from ..plotting import pyplot, save_figure
 from .definitions import FIGURE_METHODS, PROFILE_COSTS
 
-__all__ = ["paper_figures", "profile_figure", "inside_figure", "hard_figure", "projection_figure"]
+__all__ = ["paper_figures", "profile_figure", "inside_figure", "hard_figure", "projection_figure", "FIGURE_FILES"]
+
+THETA_PROFILE_FIGURE = "theta_profile.png"
+FIG3_FRICTION_FIGURE = "fig3_friction.png"
+FIG4_FEEDFORWARD_FIGURE = "fig4_feedforward.png"
+LAMBDA_SWEEP_FIGURE = "lambda_sweep.png"
+INSIDE_X_FIGURE = "inside_x.png"
+HARD_CASE_FIGURE = "hard_case.png"
+PROJECTION_FAMILIES_FIGURE = "projection_families.png"
+#: Every figure the study writes.
+FIGURE_FILES = (THETA_PROFILE_FIGURE, FIG3_FRICTION_FIGURE, FIG4_FEEDFORWARD_FIGURE, LAMBDA_SWEEP_FIGURE,
+                INSIDE_X_FIGURE, HARD_CASE_FIGURE, PROJECTION_FAMILIES_FIGURE)
 
 
 def profile_figure(out: Path, profiles: list) -> str:
@@ -34,7 +45,7 @@ def profile_figure(out: Path, profiles: list) -> str:
         ax.grid(True, which="both")
     axes[0].set_ylabel("cost reached with θ held")
     axes[0].legend(fontsize=7)
-    return save_figure(fig, out / "theta_profile.png")
+    return save_figure(fig, out / THETA_PROFILE_FIGURE)
 
 
 def paper_figures(out: Path, seed0: dict, sweep: list[dict], theta_model) -> list[str]:
@@ -53,8 +64,8 @@ def paper_figures(out: Path, seed0: dict, sweep: list[dict], theta_model) -> lis
     ax.set_ylabel("friction force [N]")
     ax.grid(True)
     ax.legend(fontsize=7)
-    save_figure(fig, out / "fig3_friction.png", dpi=120)
-    files.append("fig3_friction.png")
+    save_figure(fig, out / FIG3_FRICTION_FIGURE, dpi=120)
+    files.append(FIG3_FRICTION_FIGURE)
 
     fig, axes = plt.subplots(2, len(FIGURE_METHODS), figsize=(4 * len(FIGURE_METHODS), 6), sharey="row")
     for col, (key, label) in enumerate((m.key, m.label) for m in FIGURE_METHODS):
@@ -73,8 +84,8 @@ def paper_figures(out: Path, seed0: dict, sweep: list[dict], theta_model) -> lis
             if col == 0:
                 ax.set_ylabel(f"feedforward [N]\n{ref} reference")
     axes[0, 0].legend(fontsize=7)
-    save_figure(fig, out / "fig4_feedforward.png")
-    files.append("fig4_feedforward.png")
+    save_figure(fig, out / FIG4_FEEDFORWARD_FIGURE)
+    files.append(FIG4_FEEDFORWARD_FIGURE)
 
     lams = np.array([r["lam"] for r in sweep])
     thetas = np.array([r["theta"] for r in sweep])
@@ -92,8 +103,8 @@ def paper_figures(out: Path, seed0: dict, sweep: list[dict], theta_model) -> lis
     a2.set_ylabel("‖f − f̂‖/‖f̂‖")
     a2.grid(True, which="both")
     a2.legend(fontsize=7)
-    save_figure(fig, out / "lambda_sweep.png")
-    files.append("lambda_sweep.png")
+    save_figure(fig, out / LAMBDA_SWEEP_FIGURE)
+    files.append(LAMBDA_SWEEP_FIGURE)
     return files
 
 
@@ -115,7 +126,7 @@ def inside_figure(out: Path, summary: dict) -> str:
     for ax in (a1, a2):
         ax.set_xticks(x, labels, rotation=15, fontsize=7)
         ax.grid(True, axis="y")
-    return save_figure(fig, out / "inside_x.png",
+    return save_figure(fig, out / INSIDE_X_FIGURE,
                        title="The outside-region penalty: data mostly inside X (|dr| < 0.6)")
 
 
@@ -142,7 +153,7 @@ def hard_figure(out: Path, hard: dict) -> str:
         ax.set_title(title, fontsize=9)
         ax.grid(True, axis="y", which="both")
     axes[0].legend(fontsize=7)
-    return save_figure(fig, out / "hard_case.png",
+    return save_figure(fig, out / HARD_CASE_FIGURE,
                        title="Hard case: Stribeck plant with a spring, data mostly inside X (mean ± std over seeds)")
 
 
@@ -164,5 +175,5 @@ def projection_figure(out: Path, summary: dict) -> str:
         ax.grid(True, axis="y", which="both")
     np.atleast_1d(axes)[0].set_ylabel("rel. feedforward error, test reference")
     np.atleast_1d(axes)[0].legend(fontsize=7)
-    return save_figure(fig, out / "projection_families.png",
+    return save_figure(fig, out / PROJECTION_FAMILIES_FIGURE,
                        title="Projecting the network output at inference, by reference family (mean over seeds)")
