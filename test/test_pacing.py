@@ -45,7 +45,7 @@ def test_a_stop_ends_the_stream_early():
     assert emitted == [0, 1, 2, 3]
 
 
-def _stream(pacer_kwargs, n=20):
+def _stream(pacer_kwargs, n=20, rate=1000.0):
     """Items through a Pacer at 1 kHz; each emit records the thread's scheduling policy and priority."""
     seen, done = [], threading.Event()
 
@@ -54,7 +54,7 @@ def _stream(pacer_kwargs, n=20):
         if item == n - 1:
             done.set()
 
-    p = pacing.Pacer(emit, 1000.0, max_queued=100, **pacer_kwargs)
+    p = pacing.Pacer(emit, rate, max_queued=100, **pacer_kwargs)
     try:
         assert p.extend(range(n))
         assert done.wait(10)
@@ -97,12 +97,14 @@ def test_a_pacing_that_cannot_work_is_refused(kwargs, match):
 
 
 @pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="no SCHED_FIFO on this platform")
-def test_a_busy_waiting_thread_stays_at_normal_priority_whatever_the_priority():
+def test_a_thread_that_never_sleeps_stays_at_normal_priority_whatever_the_priority():
     main_policy = os.sched_getscheduler(0)
     p, seen = _stream({"priority": pacing.DEFAULT_PRIORITY, "busy_wait": True})
     assert p.priority == 0 and p.priority_error is None
     assert [item for item, _, _ in seen] == list(range(20))
     assert {policy for _, policy, _ in seen} == {main_policy}
+    p, seen = _stream({"priority": pacing.DEFAULT_PRIORITY}, rate=0.0)  # as fast as possible: never sleeps either
+    assert p.priority == 0 and {policy for _, policy, _ in seen} == {main_policy}
 
 
 @pytest.mark.parametrize("rate, spin", [(100.0, 3e-4), (1000.0, 3e-4), (2000.0, 1.5e-4), (10_000.0, 3e-5)])

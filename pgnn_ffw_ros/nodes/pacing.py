@@ -141,7 +141,8 @@ class Pacer:
     queue: :meth:`extend` refuses what does not fit (returns False).
     ``busy_wait``: spin between ticks instead of sleeping; ``priority`` (1–99):
     run the sleeping thread under ``SCHED_FIFO`` (see the module; a busy-waiting
-    thread stays at normal priority, and :attr:`priority` is then 0).
+    thread, or one at ``rate`` 0, never sleeps: it stays at normal priority, and
+    :attr:`priority` is then 0).
     :attr:`priority_error` is None once the priority holds, or says why it
     does not; the constructor returns after the thread has tried.
     """
@@ -152,7 +153,7 @@ class Pacer:
         self._emit = emit
         self.rate = float(rate)
         self.busy_wait = bool(busy_wait)
-        self.priority = 0 if self.busy_wait else int(priority)
+        self.priority = 0 if self.busy_wait or self.rate <= 0 else int(priority)  # these never sleep
         self.priority_error: str | None = None
         if (self.busy_wait or self.priority) and sys.getswitchinterval() > _BUSY_SWITCH_INTERVAL:
             sys.setswitchinterval(_BUSY_SWITCH_INTERVAL)
