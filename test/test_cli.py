@@ -385,8 +385,6 @@ def test_the_demo_never_deletes_a_recording_it_did_not_make(tmp_path, capsys):
                                            ("demo", "tracking.md"), ("demo", "filter_p.safetensors")])
 def test_a_results_command_never_replaces_a_file_it_did_not_make(tmp_path, capsys, command, name):
     """reproduce, emps and the demo write files of fixed names: a user's file of one of them is refused, kept."""
-    from pgnn_ffw_ros.core.files import RESULTS_MARKER
-
     users = tmp_path / "notes"
     users.mkdir()
     (users / name).write_text("a user's notes")
