@@ -53,6 +53,7 @@ def test_regressor_columns_follow_the_basis():
     np.testing.assert_array_equal(M[:, 1], np.sign(d[1]))
     np.testing.assert_array_equal(M[:, 2], 1.0)
     np.testing.assert_array_equal(M[:, 3], r)
+    np.testing.assert_array_equal(regressor(r, fs, "sin(r),cos(r)"), np.stack([np.sin(r), np.cos(r)], axis=1))
 
 
 @settings(max_examples=100, deadline=None)
@@ -66,7 +67,8 @@ def test_derivatives_are_eq_3_to_the_last_bit(values, fs, order):
     np.testing.assert_array_equal(discrete_derivatives(values, fs, order), np.stack(expected))
 
 
-@pytest.mark.parametrize("spec", ["r,dr,d2r", "d2r,sign(dr),1,r", "1", "sign(dr)", "d4r,d3r", "dr"])
+@pytest.mark.parametrize("spec", ["r,dr,d2r", "d2r,sign(dr),1,r", "1", "sign(dr)", "d4r,d3r", "dr",
+                                  "d2r,dr,sin(r),cos(r)"])
 def test_model_output_without_the_regressor_is_m_theta(spec):
     basis = Basis.parse(spec)
     rng = np.random.default_rng(3)

@@ -131,6 +131,36 @@ def test_corollary_1_exactly_on_a_linear_plant(small_dataset):
     assert np.linalg.norm(out.f_C) / np.linalg.norm(out.f) < 1e-9
 
 
+def test_gravity_on_a_rotary_joint_is_in_the_basis_as_sin_and_cos(tmp_path):
+    """f = J r̈ + b ṙ + m g l sin(r + φ) lies in the basis d2r, dr, sin(r), cos(r): θ = [J, b, mgl cos φ, mgl sin φ].
+
+    Corollary 1 with a basis nonlinear in r: J_P gives the true θ and C_φ = 0 on the data to round-off,
+    and the filter keeps them through its model file.
+    """
+    from pgnn_ffw_ros.core.model_file import load_model, save_model
+    from pgnn_ffw_ros.core.signals import discrete_derivatives
+
+    fs, inertia, damping, mgl, phi = 500.0, 0.05, 0.2, 3.0, 0.3
+    trajectories = []
+    for j, distance in enumerate((1.0, 2.0, 3.0)):  # radians: sin and cos apart over the swings
+        r = back_and_forth(distance, 2.0, 10.0, 200.0, 1e4, fs)
+        d = discrete_derivatives(r, fs, 2)
+        f = inertia * d[2] + damping * d[1] + mgl * np.sin(d[0] + phi)
+        trajectories.append(Trajectory(f"swing{j}", np.arange(r.size) / fs, r, f))
+    joint = Dataset(trajectories, fs)
+    model = train(joint, options=TrainingOptions(cost="p", basis=("d2r", "dr", "sin(r)", "cos(r)"),
+                                                 lbfgs_iterations=30))
+    truth = np.array([inertia, damping, mgl * np.cos(phi), mgl * np.sin(phi)])
+    assert np.linalg.norm(model.theta - truth) / np.linalg.norm(truth) < 1e-9
+    r = trajectories[1].r
+    out = model(r)
+    assert np.linalg.norm(out.f_C) / np.linalg.norm(out.f) < 1e-9
+    np.testing.assert_allclose(out.f, trajectories[1].f, rtol=0, atol=1e-9 * np.abs(trajectories[1].f).max())
+    loaded = load_model(save_model(model, tmp_path / "joint.safetensors"))
+    assert loaded.basis.names == ("d2r", "dr", "sin(r)", "cos(r)")
+    np.testing.assert_array_equal(loaded(r).f, out.f)
+
+
 def test_the_papers_procedure_is_still_available(small_dataset):
     """L-BFGS 50, Adam to the tolerance rule, no variable projection: the options of Section V."""
     opts = TrainingOptions(lbfgs_iterations=50, variable_projection=False, max_iterations=120, polish_iterations=10)

@@ -42,8 +42,11 @@ __all__ = [
 ]
 
 #: Every basis function the physics model understands, with the highest
-#: derivative of ``r`` it needs.  ``sign(dr)`` models Coulomb friction and
-#: ``1`` a constant offset (Remark 1: any model linear in its parameters).
+#: derivative of ``r`` it needs.  ``sign(dr)`` models Coulomb friction,
+#: ``1`` a constant offset, and ``sin(r)`` with ``cos(r)`` the gravity on a
+#: rotary joint, ``m g l sin(r + φ) = θ_s sin r + θ_c cos r`` for any angle φ
+#: of the centre of mass (``r`` in radians) (Remark 1: any model linear in its
+#: parameters).
 BASIS_NAMES: dict[str, int] = {
     "r": 0,
     "dr": 1,
@@ -52,6 +55,8 @@ BASIS_NAMES: dict[str, int] = {
     "d4r": 4,
     "sign(dr)": 1,
     "1": 0,
+    "sin(r)": 0,
+    "cos(r)": 0,
 }
 
 #: The paper's model, ``θ₀ r + θ₁ r⁽¹⁾ + θ₂ r⁽²⁾`` (Section V).
@@ -255,6 +260,10 @@ def _column(name: str, derivatives: np.ndarray) -> np.ndarray:
         return np.ones(derivatives.shape[1])
     if name == "sign(dr)":
         return np.sign(derivatives[1])
+    if name == "sin(r)":
+        return np.sin(derivatives[0])
+    if name == "cos(r)":
+        return np.cos(derivatives[0])
     return derivatives[DERIVATIVE_NAMES.index(name)]
 
 
