@@ -131,6 +131,21 @@ def test_corollary_1_exactly_on_a_linear_plant(small_dataset):
     assert np.linalg.norm(out.f_C) / np.linalg.norm(out.f) < 1e-9
 
 
+def _swinging_joint(inertia=0.05, damping=0.2, mgl=3.0, phi=0.3, friction=None, fs=500.0):
+    """Three back-and-forth swings of a rotary joint under gravity: f = J r̈ + b ṙ + m g l sin(r + φ) (+ friction)."""
+    from pgnn_ffw_ros.core.signals import discrete_derivatives
+
+    trajectories = []
+    for j, distance in enumerate((1.0, 2.0, 3.0)):  # radians: sin and cos apart over the swings
+        r = back_and_forth(distance, 2.0, 10.0, 200.0, 1e4, fs)
+        d = discrete_derivatives(r, fs, 2)
+        f = inertia * d[2] + damping * d[1] + mgl * np.sin(d[0] + phi)
+        if friction is not None:
+            f = f + friction.nonlinearity(d[1], d[0])
+        trajectories.append(Trajectory(f"swing{j}", np.arange(r.size) / fs, r, f))
+    return Dataset(trajectories, fs)
+
+
 def test_gravity_on_a_rotary_joint_is_in_the_basis_as_sin_and_cos(tmp_path):
     """f = J r̈ + b ṙ + m g l sin(r + φ) lies in the basis d2r, dr, sin(r), cos(r): θ = [J, b, mgl cos φ, mgl sin φ].
 
@@ -138,27 +153,31 @@ def test_gravity_on_a_rotary_joint_is_in_the_basis_as_sin_and_cos(tmp_path):
     and the filter keeps them through its model file.
     """
     from pgnn_ffw_ros.core.model_file import load_model, save_model
-    from pgnn_ffw_ros.core.signals import discrete_derivatives
 
-    fs, inertia, damping, mgl, phi = 500.0, 0.05, 0.2, 3.0, 0.3
-    trajectories = []
-    for j, distance in enumerate((1.0, 2.0, 3.0)):  # radians: sin and cos apart over the swings
-        r = back_and_forth(distance, 2.0, 10.0, 200.0, 1e4, fs)
-        d = discrete_derivatives(r, fs, 2)
-        f = inertia * d[2] + damping * d[1] + mgl * np.sin(d[0] + phi)
-        trajectories.append(Trajectory(f"swing{j}", np.arange(r.size) / fs, r, f))
-    joint = Dataset(trajectories, fs)
+    inertia, damping, mgl, phi = 0.05, 0.2, 3.0, 0.3
+    joint = _swinging_joint(inertia, damping, mgl, phi)
     model = train(joint, options=TrainingOptions(cost="p", basis=("d2r", "dr", "sin(r)", "cos(r)"),
                                                  lbfgs_iterations=30))
+    assert "warnings" not in model.metadata
     truth = np.array([inertia, damping, mgl * np.cos(phi), mgl * np.sin(phi)])
     assert np.linalg.norm(model.theta - truth) / np.linalg.norm(truth) < 1e-9
-    r = trajectories[1].r
-    out = model(r)
+    swing = joint.trajectories[1]
+    out = model(swing.r)
     assert np.linalg.norm(out.f_C) / np.linalg.norm(out.f) < 1e-9
-    np.testing.assert_allclose(out.f, trajectories[1].f, rtol=0, atol=1e-9 * np.abs(trajectories[1].f).max())
+    np.testing.assert_allclose(out.f, swing.f, rtol=0, atol=1e-9 * np.abs(swing.f).max())
     loaded = load_model(save_model(model, tmp_path / "joint.safetensors"))
     assert loaded.basis.names == ("d2r", "dr", "sin(r)", "cos(r)")
-    np.testing.assert_array_equal(loaded(r).f, out.f)
+    np.testing.assert_array_equal(loaded(swing.r).f, out.f)
+
+
+def test_a_rotary_joints_gravity_the_basis_lacks_is_warned_of_with_sin_and_cos():
+    """The constant-load warning fires on gravity that varies with the angle, and names sin(r), cos(r)."""
+    joint = _swinging_joint(friction=StribeckPlant(mass=0.05, viscous_damping=0.2, stribeck_damping=2.0))
+    (warning,) = train(joint, options=TrainingOptions(cost="model")).metadata["warnings"]
+    assert "constant part" in warning and "basis 1,r,dr,d2r" in warning
+    assert "If r is the angle of a rotary joint" in warning and "(basis r,dr,d2r,sin(r),cos(r))" in warning
+    fixed = train(joint, options=TrainingOptions(cost="model", basis="r,dr,d2r,sin(r),cos(r)"))
+    assert "warnings" not in fixed.metadata
 
 
 def test_the_papers_procedure_is_still_available(small_dataset):
@@ -208,6 +227,7 @@ def test_a_constant_load_the_basis_lacks_is_warned_of_and_the_warning_names_the_
     plain = train(loaded, options=TrainingOptions(cost="model"))
     (warning,) = plain.metadata["warnings"]
     assert "constant part" in warning and "about 2.0" in warning and "basis 1,r,dr,d2r" in warning
+    assert "rotary" not in warning  # a constant is all there is: sin(r) and cos(r) do no better
     fixed = train(loaded, options=TrainingOptions(cost="model", basis="1,r,dr,d2r"))
     assert "warnings" not in fixed.metadata
     assert fixed.theta_by_name["1"] == pytest.approx(2.0, abs=0.05)
