@@ -36,6 +36,8 @@ plant_node:
     stiffness: 0.0
     cogging_amplitude: 0.0
     cogging_period: 0.01
+    gravity: 0.0                    # > 0: a rotary joint (positions in rad): G sin(y + φ), G = m g l [N m]
+    gravity_angle: 0.0              # φ: the joint hangs at rest at -φ
     # A PD at about 5 Hz on the 5 kg mass: kp = m ω², kd = 2·0.7·m·ω, ω = 2π·5 (core/control.py: pd_gains).
     kp: 4934.802200544679
     ki: 0.0

@@ -32,12 +32,29 @@ def test_inverse_is_equation_23(reference):
     np.testing.assert_allclose(f, expected, rtol=1e-12, atol=1e-12)
 
 
+JOINT = StribeckPlant(mass=0.05, viscous_damping=0.1, stribeck_damping=2.0, gravity=2.0, gravity_angle=0.3)
+
+
 @pytest.mark.parametrize("plant", [StribeckPlant(), StribeckPlant(stribeck_damping=1.0),
-                                   StribeckPlant(stiffness=50.0), StribeckPlant(stribeck_alpha=0.0)])
+                                   StribeckPlant(stiffness=50.0), StribeckPlant(stribeck_alpha=0.0),
+                                   StribeckPlant(cogging_amplitude=0.5, cogging_period=0.2), JOINT])
 def test_simulating_the_exact_inverse_reproduces_the_reference(reference, plant):
     f = plant.inverse(reference, FS)
     y = plant.simulate(f, FS, initial_position=reference[0])
     assert np.max(np.abs(y - reference)) < 1e-9
+
+
+def test_a_rotary_joints_gravity_is_g_sin_of_the_angle_plus_phi(reference):
+    """A rotary joint: eq. (23) with m the inertia, plus G sin(y + φ), G = m g l."""
+    f = JOINT.inverse(reference, FS)
+    d = discrete_derivatives(reference, FS, 2)
+    expected = 0.05 * d[2] + 0.1 * d[1] + 1.9 * d[1] / np.cosh(20 * d[1]) + 2.0 * np.sin(reference + 0.3)
+    np.testing.assert_allclose(f, expected, rtol=1e-12, atol=1e-12)
+    # Held by the torque gravity asks for, it stays at 0; left alone, it swings down and settles at −φ.
+    hold = JOINT.simulate(np.full(500, 2.0 * np.sin(0.3)), FS)
+    assert np.max(np.abs(hold)) < 1e-12
+    fall = JOINT.simulate(np.zeros(20_000), FS)
+    assert np.all(np.diff(fall[:100]) < 0) and abs(fall[-1] + 0.3) < 1e-3
 
 
 def test_linear_plant_is_a_linear_system():

@@ -8,11 +8,14 @@ r"""The mass-damper plant with Stribeck-like friction of Section V (eq. 23).
 
 with the discrete derivatives of eq. (3), plus an optional cogging force
 ``A sin(2π y / P)`` (``cogging_amplitude``, ``cogging_period``; 0 in the paper), a
-nonlinearity of position rather than velocity.  ``k_s`` (``stiffness``) is 0 in
-the paper; it gives the spring of the hard case.  The linear part has
-coefficients ``a = [k_s, c_1, m]`` on the basis ``r, dr, d2r`` and the
-nonlinearity is ``g(y, ẏ) = (c_2 − c_1) ẏ / cosh(α ẏ) + A sin(2π y / P)``.  With
-``c_2 = c_1`` and ``A = 0`` the plant is linear, through the same code.
+nonlinearity of position rather than velocity, and an optional gravity
+``G sin(y + φ)`` (``gravity``, ``gravity_angle``; 0 in the paper): the plant is
+then a rotary joint, ``y`` its angle in radians, ``m`` its inertia and ``G`` its
+``m g l``.  ``k_s`` (``stiffness``) is 0 in the paper; it gives the spring of the
+hard case.  The linear part has coefficients ``a = [k_s, c_1, m]`` on the basis
+``r, dr, d2r`` and the nonlinearity is
+``g(y, ẏ) = (c_2 − c_1) ẏ / cosh(α ẏ) + A sin(2π y / P) + G sin(y + φ)``.  With
+``c_2 = c_1`` and ``A = G = 0`` the plant is linear, through the same code.
 """
 
 from __future__ import annotations
@@ -51,6 +54,9 @@ class StribeckPlant:
     stiffness: float = option(0.0, "k_s [N/m], a spring to ground (0 in the paper)", "float")
     cogging_amplitude: float = option(0.0, "A [N] of a cogging force A sin(2π y / P) (0 in the paper)", "float")
     cogging_period: float = option(0.01, "P [m], the period of the cogging force", "float", low=0.0, low_open=True)
+    gravity: float = option(0.0, "G [N m], a rotary joint's gravity G sin(y + φ) with y in radians and G = m g l "
+                                 "(0 in the paper: a linear axis)", "float")
+    gravity_angle: float = option(0.0, "φ [rad]: with gravity, the joint hangs at rest at y = −φ", "float")
 
     def __post_init__(self) -> None:
         validate_fields(self, OptionError)
@@ -64,11 +70,13 @@ class StribeckPlant:
         return np.array([self.stiffness, self.viscous_damping, self.mass])
 
     def nonlinearity(self, velocity, position=None) -> np.ndarray:
-        """``g(y, ẏ) = (c₂ − c₁) ẏ / cosh(α ẏ) + A sin(2π y / P)``: what the linear model misses."""
+        """``g(y, ẏ) = (c₂ − c₁) ẏ / cosh(α ẏ) + A sin(2π y / P) + G sin(y + φ)``: what the linear model misses."""
         v = np.asarray(velocity, dtype=np.float64)
         out = (self.stribeck_damping - self.viscous_damping) * v * _sech(self.stribeck_alpha * v)
         if self.cogging_amplitude and position is not None:
             out = out + self.cogging_amplitude * np.sin(2 * np.pi * np.asarray(position) / self.cogging_period)
+        if self.gravity and position is not None:
+            out = out + self.gravity * np.sin(np.asarray(position) + self.gravity_angle)
         return out
 
     def friction(self, velocity) -> np.ndarray:
@@ -97,7 +105,7 @@ class StribeckPlant:
         lin = self.mass * fs + self.viscous_damping + self.stiffness / fs
         dc = self.stribeck_damping - self.viscous_damping
         worst = (dc * _MIN_SLOPE_XSECHX if dc > 0 else dc) - abs(self.cogging_amplitude) * 2 * math.pi / (
-            self.cogging_period * fs)
+            self.cogging_period * fs) - abs(self.gravity) / fs
         if lin + worst <= 0:
             raise OptionError(
                 f"the implicit step has no unique solution at f_s = {fs} Hz: "
@@ -125,11 +133,12 @@ class StribeckPlant:
         dc = self.stribeck_damping - self.viscous_damping
         alpha, m_fs, ks = self.stribeck_alpha, self.mass * fs, self.stiffness
         cog, k_cog = self.cogging_amplitude, 2 * math.pi / self.cogging_period
+        grav, grav_angle = self.gravity, self.gravity_angle
         exp, fabs, sin, cos = math.exp, math.fabs, math.sin, math.cos
 
         def step(force: float, y_prev: float, v_prev: float) -> tuple[float, float]:
             rhs = force - ks * y_prev + m_fs * v_prev
-            bound = (fabs(rhs) + fabs(cog)) / min_slope * (1.0 + 1e-12) + 1e-300
+            bound = (fabs(rhs) + fabs(cog) + fabs(grav)) / min_slope * (1.0 + 1e-12) + 1e-300
             lo, hi, v = -bound, bound, v_prev
             if not lo < v < hi:
                 v = 0.0
@@ -145,6 +154,10 @@ class StribeckPlant:
                     phase = k_cog * (y_prev + v * inv_fs)
                     res += cog * sin(phase)
                     slope += cog * k_cog * inv_fs * cos(phase)
+                if grav:
+                    angle = y_prev + v * inv_fs + grav_angle
+                    res += grav * sin(angle)
+                    slope += grav * inv_fs * cos(angle)
                 if res > 0.0:
                     hi = v
                 else:
