@@ -377,7 +377,7 @@ def run_demo(out_dir: "str | os.PathLike", *, quick: bool = False, open_loop: bo
     started = time.monotonic()
     settings = settings or (DemoSettings.quick() if quick else DemoSettings())
     out = results_directory(Path(out_dir).resolve(), replaces=REPLACED, what="the demo's results",
-                            earlier_run=_is_earlier_run)
+                            report=("tracking.json", ("closed_loop", "results", "settings")))
     (out / "logs").mkdir(parents=True, exist_ok=True)
     run = _Run(out, settings, open_loop)
     print(f"pgnn-ffw demo ({'open' if open_loop else 'closed'} loop): ROS_DOMAIN_ID={run.domain}, results in {out}")
@@ -400,15 +400,6 @@ def run_demo(out_dir: "str | os.PathLike", *, quick: bool = False, open_loop: bo
     phases = ", ".join(f"{k} {v:.0f} s" for k, v in run.phases.items())
     print(f"wrote {out / 'tracking.png'}; the demo took {total:.0f} s ({phases})")
     return 0
-
-
-def _is_earlier_run(out: Path) -> bool:
-    """Whether ``out`` holds the report of an earlier run (``tracking.json``)."""
-    try:
-        report = json.loads((out / "tracking.json").read_text())
-    except (OSError, ValueError):
-        return False
-    return isinstance(report, dict) and {"closed_loop", "results", "settings"} <= set(report)
 
 
 def _remove_tree(path: Path) -> None:

@@ -91,7 +91,8 @@ def emps_report(out_dir: "str | Path", *, options=None, fits: dict | None = None
 
     from .core.training import TrainingOptions, train
 
-    out = results_directory(out_dir, replaces=REPORT_FILES, what="the EMPS report", earlier_run=_is_earlier_run)
+    out = results_directory(out_dir, replaces=REPORT_FILES, what="the EMPS report",
+                            report=(REPORT_FILES[1], ("published", "results")))
     options = options or TrainingOptions(basis=EMPS_BASIS, lowpass_hz=EMPS_LOWPASS_HZ, validation_folds=0)
     record = emps_dataset()
     results, models = {}, {}
@@ -116,17 +117,6 @@ def emps_report(out_dir: "str | Path", *, options=None, fits: dict | None = None
     report.write_text(json.dumps({"published": PUBLISHED, "results": results}, indent=2))
     _force_figure(figure, record, models, labels)
     return text
-
-
-def _is_earlier_run(out: Path) -> bool:
-    """Whether ``out`` holds the ``emps.json`` of an earlier report."""
-    import json
-
-    try:
-        report = json.loads((out / REPORT_FILES[1]).read_text())
-    except (OSError, ValueError):
-        return False
-    return isinstance(report, dict) and {"published", "results"} <= set(report)
 
 
 def _force_figure(path: Path, record: Dataset, models: dict, labels: dict) -> None:

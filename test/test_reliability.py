@@ -550,8 +550,13 @@ def test_a_results_directory_is_claimed_only_where_its_files_are_its_own(tmp_pat
                                         r"\(it has no \.pgnn-ffw\), so the report would replace it"):
         results_directory(users, replaces=names, what="the report")
     assert not (users / RESULTS_MARKER).exists()
-    # An earlier run's directory from before the marker is recognised, then marked.
-    assert results_directory(users, replaces=names, what="the report", earlier_run=lambda p: True) == users
+    # An earlier run's directory from before the marker is recognised by its report, then marked.
+    (users / "report.json").write_text('{"results": 1}')
+    with pytest.raises(PGNNError, match="figure.png: exists"):  # a JSON file, but not the report
+        results_directory(users, replaces=names, what="the report", report=("report.json", ("results", "runs")))
+    (users / "report.json").write_text('{"results": 1, "runs": []}')
+    assert results_directory(users, replaces=names, what="the report",
+                             report=("report.json", ("results", "runs"))) == users
     assert (users / RESULTS_MARKER).is_file()
     assert results_directory(users, replaces=names, what="the report") == users  # marked: claimed again
     # A dangling link of one of the names counts as a file there.

@@ -24,7 +24,7 @@ from __future__ import annotations
 import os
 import stat
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, Collection, Sequence
 
 from .errors import PGNNError
 
@@ -142,21 +142,22 @@ def output_directory(path: "str | os.PathLike", *, what: str, error: type[PGNNEr
 
 
 def results_directory(path: "str | os.PathLike", *, replaces: Sequence[str], what: str,
-                      earlier_run: Callable[[Path], bool] = lambda path: False,
+                      report: tuple[str, Collection[str]] | None = None,
                       error: type[PGNNError] = PGNNError) -> Path:
     """``path`` as the directory a command writes its files ``replaces`` into, claimed for pgnn-ffw's results.
 
     Refused with ``error``, before anything is written, where one of those
     names exists in a directory that is neither marked (:data:`RESULTS_MARKER`)
-    nor one where ``earlier_run(path)`` recognises an earlier run (a report of
-    the command's own, from before the marker): it may be a user's file of the
-    same name.  Otherwise the directory is made (:func:`output_directory`) and
-    marked, so that the command's next run there replaces its files.
+    nor holds an earlier run's ``report`` (a JSON file's name, and keys its
+    object has: the command's own report, from before the marker): it may be a
+    user's file of the same name.  Otherwise the directory is made
+    (:func:`output_directory`) and marked, so that the command's next run there
+    replaces its files.
     """
     path = Path(path)
     if path.is_dir() and not (path / RESULTS_MARKER).is_file():
         found = [name for name in replaces if os.path.lexists(path / name)]
-        if found and not earlier_run(path):
+        if found and not (report and _holds_report(path / report[0], report[1])):
             raise error(f"{path / found[0]}: exists, and {path} is not a directory of pgnn-ffw's results (it has no "
                         f"{RESULTS_MARKER}), so {what} would replace it: give --out a new or empty directory")
     output_directory(path, what=what, error=error)
@@ -168,6 +169,17 @@ def results_directory(path: "str | os.PathLike", *, replaces: Sequence[str], wha
         except OSError as exc:
             raise error(f"{marker}: cannot write ({exc.strerror or exc})") from None
     return path
+
+
+def _holds_report(path: Path, keys: Collection[str]) -> bool:
+    """Whether ``path`` is a JSON object with every one of ``keys``."""
+    import json
+
+    try:
+        report = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(report, dict) and set(keys) <= set(report)
 
 
 def atomic_write(path: "str | os.PathLike", write: Callable, *, binary: bool = False,

@@ -56,15 +56,6 @@ __all__ = ["run_study", "Method", "METHODS", "INSIDE_METHODS", "HARD_METHODS", "
 REPLACED = ("report.md", "results.json", *FIGURE_FILES)
 
 
-def _is_earlier_run(out) -> bool:
-    """Whether ``out`` holds the ``results.json`` of an earlier run."""
-    try:
-        results = json.loads((out / "results.json").read_text())
-    except (OSError, ValueError):
-        return False
-    return isinstance(results, dict) and {"summary", "runs", "figures"} <= set(results)
-
-
 def study_jobs(seeds: int, *, quick: bool, scenario: StudyScenario) -> list[Job]:
     """Every training of the study, in the order the summaries expect."""
     lam_grid = (1e-3, 1e-1, 10.0) if quick else LAMBDA_GRID
@@ -95,7 +86,8 @@ def _strip(r: dict) -> dict:
 def run_study(out_dir: "str | os.PathLike", *, seeds: int = 5, quick: bool = False, workers: int | None = None,
               scenario: StudyScenario = PAPER_SCENARIO) -> str:
     """Run the study, write its files into ``out_dir`` and return the Markdown report."""
-    out = results_directory(out_dir, replaces=REPLACED, what="the study's report", earlier_run=_is_earlier_run)
+    out = results_directory(out_dir, replaces=REPLACED, what="the study's report",
+                            report=("results.json", ("summary", "runs", "figures")))
     workers = workers or min(2, os.cpu_count() or 1)
     everything = run_jobs(study_jobs(seeds, quick=quick, scenario=scenario), workers)
     results = [r for r in everything if r["section"] == "main"]
