@@ -134,6 +134,7 @@ class StribeckPlant:
         alpha, m_fs, ks = self.stribeck_alpha, self.mass * fs, self.stiffness
         cog, k_cog = self.cogging_amplitude, 2 * math.pi / self.cogging_period
         grav, grav_angle = self.gravity, self.gravity_angle
+        of_position = bool(cog or grav)
         exp, fabs, sin, cos = math.exp, math.fabs, math.sin, math.cos
 
         def step(force: float, y_prev: float, v_prev: float) -> tuple[float, float]:
@@ -150,14 +151,15 @@ class StribeckPlant:
                 th = (1.0 - e2) / (1.0 + e2)
                 res = lin * v + dc * v * s - rhs
                 slope = lin + dc * s * (1.0 - fabs(a) * th)
-                if cog:
-                    phase = k_cog * (y_prev + v * inv_fs)
-                    res += cog * sin(phase)
-                    slope += cog * k_cog * inv_fs * cos(phase)
-                if grav:
-                    angle = y_prev + v * inv_fs + grav_angle
-                    res += grav * sin(angle)
-                    slope += grav * inv_fs * cos(angle)
+                if of_position:  # one test per iteration for the paper's plant, which has neither
+                    y = y_prev + v * inv_fs
+                    if cog:
+                        phase = k_cog * y
+                        res += cog * sin(phase)
+                        slope += cog * k_cog * inv_fs * cos(phase)
+                    if grav:
+                        res += grav * sin(y + grav_angle)
+                        slope += grav * inv_fs * cos(y + grav_angle)
                 if res > 0.0:
                     hi = v
                 else:
