@@ -100,7 +100,7 @@ def main(argv=None) -> list[Target]:
     print(table(["reader", "rows", "seconds", "peak RSS [MB]", "peak RSS − before reading [MB]", "× file size"], rows))
     growth = (new["peak_mb"] - new["before_mb"]) / size_mb
     return [Target(f"CSV of {size_mb:.0f} MB: ≥ 5× faster than the replaced reader",
-                   f"{new['seconds']:.1f} s vs {old['seconds']:.1f} s ({old['seconds'] / new['seconds']:.1f}×)",
+                   f"{new['seconds']:.1f} s vs {old['seconds']:.1f} s ({old['seconds'] / new['seconds']:.2f}×)",
                    old["seconds"] >= 5 * new["seconds"]),
             Target("CSV: peak RSS ≤ 3× the file size", f"{growth:.2f}× ({new['peak_mb'] - new['before_mb']:.0f} MB "
                    f"for {size_mb:.0f} MB; baseline {(old['peak_mb'] - old['before_mb']) / size_mb:.2f}×)",
