@@ -108,6 +108,21 @@ def test_a_thread_that_never_sleeps_stays_at_normal_priority_whatever_the_priori
 
 
 @pytest.mark.parametrize("rate, spin", [(100.0, 3e-4), (1000.0, 3e-4), (2000.0, 1.5e-4), (10_000.0, 3e-5)])
-def test_the_spin_before_a_deadline_is_at_most_a_share_of_the_period(rate, spin):
+def test_the_spin_before_a_deadline_is_at_most_a_share_of_the_period(rate, spin, monkeypatch):
     """A real-time thread spinning most of each period would starve the threads that deliver its samples."""
     assert pacing.spin_time(1.0 / rate) == pytest.approx(spin, rel=1e-12)
+    spins, real = [], pacing.sleep_until
+
+    def recording(deadline, *, busy_wait=False, spin=pacing._SPIN):
+        spins.append(spin)
+        real(deadline, busy_wait=busy_wait, spin=spin)
+
+    monkeypatch.setattr(pacing, "sleep_until", recording)
+    pacing.paced(3, rate, lambda k: None)
+    done = threading.Event()
+    p = pacing.Pacer(lambda item: item == 2 and done.set(), rate, max_queued=10)
+    try:
+        assert p.extend(range(3)) and done.wait(5)
+    finally:
+        p.stop()
+    assert len(spins) == 6 and spins == pytest.approx([spin] * 6, rel=1e-12)  # both wait so, paced and the Pacer

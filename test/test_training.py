@@ -180,6 +180,19 @@ def test_a_rotary_joints_gravity_the_basis_lacks_is_warned_of_with_sin_and_cos()
     assert "warnings" not in fixed.metadata
 
 
+def test_the_rotary_gravity_loss_is_zero_where_f_is_in_the_basis_with_sin_and_cos():
+    """L_g against its closed form: f = J r̈ + b ṙ + G sin(r + φ) leaves round-off; a constant leaves the rest."""
+    from pgnn_ffw_ros.core.signals import Basis
+    from pgnn_ffw_ros.core.training import constant_load, rotary_gravity_loss
+
+    joint, basis = _swinging_joint(), Basis.parse("r,dr,d2r")
+    stacked = stack_dataset(joint, basis, ())
+    reference = np.concatenate([tr.r for tr in joint.trajectories])
+    rms = float(np.sqrt(np.mean(stacked.target.numpy() ** 2)))
+    assert rotary_gravity_loss(stacked, reference) < (1e-10 * rms) ** 2
+    assert constant_load(stacked, basis)["loss_with_constant"] > (1e-3 * rms) ** 2
+
+
 def test_the_papers_procedure_is_still_available(small_dataset):
     """L-BFGS 50, Adam to the tolerance rule, no variable projection: the options of Section V."""
     opts = TrainingOptions(lbfgs_iterations=50, variable_projection=False, max_iterations=120, polish_iterations=10)

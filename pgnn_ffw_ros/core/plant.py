@@ -109,7 +109,8 @@ class StribeckPlant:
         if lin + worst <= 0:
             raise OptionError(
                 f"the implicit step has no unique solution at f_s = {fs} Hz: "
-                f"m f_s + c₁ + k_s/f_s = {lin:.6g} does not dominate the friction slope {worst:.6g}"
+                f"m f_s + c₁ + k_s/f_s = {lin:.6g} does not dominate the slope {worst:.6g} of the friction, cogging "
+                "and gravity"
             )
         return lin + worst
 

@@ -94,8 +94,7 @@ def least_squares_theta(data: StackedData) -> np.ndarray:
     return theta
 
 
-def constant_load(data: StackedData, basis: Basis, *, theta_ls: np.ndarray | None = None,
-                  reference: np.ndarray | None = None) -> dict | None:
+def constant_load(data: StackedData, basis: Basis, *, theta_ls: np.ndarray | None = None) -> dict | None:
     r"""What a constant term would explain that ``basis`` cannot: a load such as gravity, or an offset.
 
     .. math:: L = \min_\theta \lVert \hat f - M\theta \rVert^2 / N, \qquad
@@ -104,12 +103,7 @@ def constant_load(data: StackedData, basis: Basis, *, theta_ls: np.ndarray | Non
     Returns ``loss`` (L), ``loss_with_constant`` (L₁) and ``constant`` (c), or
     ``None`` when the basis has ``"1"``.  On the study's families without a load
     L₁/L is 0.999 or more; a load of 0.5 N takes it to 0.08–0.4.  ``theta_ls``
-    is :func:`least_squares_theta`'s, if the caller has it already.  With
-    ``reference``, the stacked ``r`` of the data, and a basis without
-    ``sin(r)`` and ``cos(r)``, also ``loss_with_gravity``, the loss with the
-    gravity of a rotary joint instead of the constant:
-
-    .. math:: L_g = \min_{\theta, a, b} \lVert \hat f - M\theta - a \sin r - b \cos r \rVert^2 / N
+    is :func:`least_squares_theta`'s, if the caller has it already.
     """
     if "1" in basis.names:
         return None
@@ -117,14 +111,22 @@ def constant_load(data: StackedData, basis: Basis, *, theta_ls: np.ndarray | Non
     with_constant = np.hstack([M, np.ones((f.size, 1))])
     solution = np.linalg.lstsq(with_constant, f, rcond=None)[0]
     theta_ls = least_squares_theta(data) if theta_ls is None else theta_ls
-    load = {"loss": float(np.mean((f - M @ theta_ls) ** 2)),
+    return {"loss": float(np.mean((f - M @ theta_ls) ** 2)),
             "loss_with_constant": float(np.mean((f - with_constant @ solution) ** 2)),
             "constant": float(solution[-1])}
-    if reference is not None and not {"sin(r)", "cos(r)"} & set(basis.names):
-        with_gravity = np.hstack([M, np.sin(reference)[:, None], np.cos(reference)[:, None]])
-        fit = np.linalg.lstsq(with_gravity, f, rcond=None)[0]
-        load["loss_with_gravity"] = float(np.mean((f - with_gravity @ fit) ** 2))
-    return load
+
+
+def rotary_gravity_loss(data: StackedData, reference: np.ndarray) -> float:
+    r"""The model-only loss with a rotary joint's gravity added to the basis, ``r`` the stacked reference.
+
+    .. math:: L_g = \min_{\theta, a, b} \lVert \hat f - M\theta - a \sin r - b \cos r \rVert^2 / N
+
+    ``m g l sin(r + φ)`` is ``a sin r + b cos r`` for any φ (``core.signals``' ``sin(r)``, ``cos(r)``).
+    """
+    M, f = data.M.numpy(), data.target.numpy()
+    with_gravity = np.hstack([M, np.sin(reference)[:, None], np.cos(reference)[:, None]])
+    fit = np.linalg.lstsq(with_gravity, f, rcond=None)[0]
+    return float(np.mean((f - with_gravity @ fit) ** 2))
 
 
 def solve_theta_and_output_layer(network: Approximator, theta: np.ndarray, data: StackedData,
@@ -740,9 +742,7 @@ def _training_warnings(prepared: Dataset, data: StackedData, options: TrainingOp
     if moving:
         warnings.append(f"{len(moving)} of {len(prepared)} training trajectories do not start at rest, which can "
                         f"bias θ: {moving[0]}; cut each where the axis is still (recordings are cut so)")
-    reference = np.concatenate([tr.r for tr in prepared.trajectories])  # stacked as data is
-    load = constant_load(data, options.basis_spec, theta_ls=theta_ls,
-                         reference=reference if reference.size == data.n_samples else None)
+    load = constant_load(data, options.basis_spec, theta_ls=theta_ls)
     # A model-only residual at round-off (a linear plant) is no load, whatever share a constant takes of it.
     if (load is not None and load["loss_with_constant"] < CONSTANT_LOAD_WARNING * load["loss"]
             and math.sqrt(load["loss"]) > roundoff_rms(data.target.numpy())):
@@ -753,8 +753,11 @@ def _training_warnings(prepared: Dataset, data: StackedData, options: TrainingOp
                    f"take it up; add '1' to the basis (basis 1,{names})")
         # Only where a constant is missing, and much worse than the angle's gravity: on a linear axis sin(r)
         # and cos(r) of a position in metres would just be two more smooth functions to fit with.
-        gravity = load.get("loss_with_gravity")
-        if gravity is not None and gravity < CONSTANT_LOAD_WARNING * load["loss_with_constant"]:
+        reference = np.concatenate([tr.r for tr in prepared.trajectories])  # stacked as data is
+        gravity = (rotary_gravity_loss(data, reference)
+                   if reference.size == data.n_samples and not {"sin(r)", "cos(r)"} & set(options.basis_spec.names)
+                   else math.inf)
+        if gravity < CONSTANT_LOAD_WARNING * load["loss_with_constant"]:
             warning += (f". If r is the angle of a rotary joint, its gravity explains more: with sin(r) and cos(r) "
                         f"the loss falls to {gravity:.3g} (basis {names},sin(r),cos(r))")
         warnings.append(warning)
