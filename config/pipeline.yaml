@@ -63,6 +63,7 @@ recorder_node:
     duration: 0.0
     stop_after_idle_sec: 5.0        # the excitation is over: close the bag and announce it (longer than a
                                     # keep-all stream's pause for acknowledgements, up to 3 s: nodes/qos.py)
+    flush_period_sec: 1.0           # on disk this often: a killed recorder loses at most this (pgnn-ffw recover)
 
 trainer_node:
   ros__parameters:

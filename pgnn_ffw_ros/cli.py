@@ -23,8 +23,8 @@ import numpy as np
 
 from ._version import __version__
 from .allocator import reuse_freed_memory
-from .core.data import DATASET_FORMATS, DatasetOptions, read_dataset, read_reference_csv, write_dataset, \
-    write_reference_csv
+from .core.data import DATASET_FORMATS, STORAGES, DatasetOptions, read_dataset, read_reference_csv, recover_bag, \
+    recovered_path, write_dataset, write_reference_csv
 from .core.errors import INTERNAL_ERROR_STATUS, INTERRUPTED_STATUS, USAGE_ERROR_STATUS, OptionError, PGNNError
 from .core.evaluation import evaluate_model, predict_dataset, training_conditioning
 from .core.data.csv_format import csv_writer
@@ -163,7 +163,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, type=Path, help="the bag to create")
     p.add_argument("--topics", default="joint_states", help="comma-separated topics (default joint_states)")
     p.add_argument("--duration", type=float, default=0.0, help="seconds; 0 (default): until Ctrl-C or SIGTERM")
-    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    p.add_argument("--storage", choices=STORAGES, default="mcap")
+
+    p = sub.add_parser("recover", help="write what a bag that was never closed (a killed recorder's) holds into a "
+                                       "new bag, as `ros2 bag reindex` would recover it")
+    p.add_argument("bag", type=Path, help="the bag directory without metadata.yaml; it is only read")
+    p.add_argument("--out", type=Path, default=None, help="the new bag (default: BAG_recovered beside BAG)")
+    p.add_argument("--storage", choices=STORAGES, default=None, help="the new bag's storage (default: BAG's)")
 
     p = sub.add_parser("reproduce", help="the paper's simulation study (Section V)")
     p.add_argument("--out", required=True, type=Path)
@@ -315,6 +321,12 @@ def _cmd_record(args) -> int:
     return 0
 
 
+def _cmd_recover(args) -> int:
+    recovery = recover_bag(args.bag, args.out or recovered_path(args.bag), storage=args.storage)
+    print(recovery.summary())
+    return 0
+
+
 def _cmd_reproduce(args) -> int:
     from .study import run_study
 
@@ -339,9 +351,10 @@ def _cmd_demo(args) -> int:
 
 #: The commands that never compute with torch: they do not import it (``pgnn-ffw --version`` took 0.8 s and
 #: 79 MB, against 2.4 s and 268 MB with torch).
-TORCH_FREE_COMMANDS = frozenset({"dataset", "record"})
+TORCH_FREE_COMMANDS = frozenset({"dataset", "record", "recover"})
 _COMMANDS = {"dataset": _cmd_dataset, "train": _cmd_train, "predict": _cmd_predict, "evaluate": _cmd_evaluate,
-             "record": _cmd_record, "reproduce": _cmd_reproduce, "emps": _cmd_emps, "demo": _cmd_demo}
+             "record": _cmd_record, "recover": _cmd_recover, "reproduce": _cmd_reproduce, "emps": _cmd_emps,
+             "demo": _cmd_demo}
 
 
 def _one_line(exc: BaseException) -> str:

@@ -255,6 +255,12 @@ from pgnn_ffw_ros import cli
 out = sys.argv[1]
 statuses = [cli.main(["dataset", "--out", out + "/paper.csv"]),
             cli.main(["record", "--out", out + "/bag", "--topics", "joint_states", "--duration", "0.2"])]
+from pgnn_ffw_ros.core.data import BagWriter
+left_open = BagWriter(out + "/open")  # never closed, as a killed recorder's
+left_open.add_topic("joint_states", "sensor_msgs/msg/JointState")
+left_open.write("joint_states", 1, bytes(4))
+left_open.sync()
+statuses.append(cli.main(["recover", out + "/open"]))
 try:
     cli.main(["--version"])
 except SystemExit as exc:
@@ -264,11 +270,12 @@ print(*statuses, "torch" in sys.modules)
 
 
 def test_the_commands_that_do_not_compute_with_torch_never_import_it(tmp_path):
-    assert cli.TORCH_FREE_COMMANDS == {"dataset", "record"}
+    assert cli.TORCH_FREE_COMMANDS == {"dataset", "record", "recover"}
     proc = subprocess.run([sys.executable, "-c", TORCH_FREE_PROBE, str(tmp_path)], capture_output=True, text=True,
                           timeout=60)
-    assert proc.stdout.splitlines()[-1].split() == ["0", "0", "0", "False"], proc.stdout + proc.stderr
+    assert proc.stdout.splitlines()[-1].split() == ["0", "0", "0", "0", "False"], proc.stdout + proc.stderr
     assert (tmp_path / "paper.csv").is_file() and (tmp_path / "bag").is_dir()
+    assert (tmp_path / "open_recovered" / "metadata.yaml").is_file()
 
 
 def test_module_entry_point_runs(tmp_path):

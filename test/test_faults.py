@@ -1,7 +1,7 @@
 # Copyright 2026 pgnn_ffw_ros maintainers
 # SPDX-License-Identifier: Apache-2.0
-"""Faults, with real processes: a writer killed mid-write, a feedforward node restarted under traffic,
-a plant driven to diverge."""
+"""Faults, with real processes: a writer killed mid-write, a feedforward node restarted under traffic, a
+recorder killed mid-recording, a plant driven to diverge."""
 
 import os
 import signal
@@ -118,6 +118,48 @@ def test_the_plant_recovers_when_the_feedforward_node_restarts_under_traffic(tmp
         ff.stop()
         plant.stop()
         ros.close()
+
+
+def test_a_recorder_killed_mid_recording_loses_only_its_last_flush_period(tmp_path):
+    """SIGKILL while joint states stream in: ``pgnn-ffw recover``'s function gets every message up to about
+    ``flush_period_sec`` before the kill, in order and none missing.  Without the syncs nothing was on disk:
+    rosbags gathers a chunk of 1 MB in memory, about ten seconds of a 1 kHz stream."""
+    from rosbags.rosbag2 import Reader
+    from sensor_msgs.msg import JointState
+
+    from pgnn_ffw_ros.core.data import recover_bag
+    from pgnn_ffw_ros.core.data.bag_format import JOINT_STATE, _typestore
+
+    bag, env = tmp_path / "bag", dict(os.environ, PYTHONUNBUFFERED="1")
+    recorder = NodeProcess("recorder_node", "-p", f"out:={bag}", "-p", "flush_period_sec:=0.2", env=env,
+                           log_path=tmp_path / "recorder.log")
+    ros = RosHarness(namespace="/")
+    try:
+        pub = ros.node("machine").create_publisher(JointState, "joint_states", STREAM_QOS)
+        ros.wait_for_subscribers(pub, 1, timeout=60.0)
+        sent_at, end = [], time.monotonic() + 2.0
+        while time.monotonic() < end:  # about 500 joint states a second, ten at a time
+            for _ in range(10):
+                pub.publish(JointState(name=["joint"], position=[float(len(sent_at))], velocity=[0.0],
+                                       effort=[1.0]))
+                sent_at.append(time.monotonic())
+            ros.executor.spin_once(timeout_sec=0.02)
+        killed_at = time.monotonic()
+        recorder.proc.send_signal(signal.SIGKILL)
+        recorder.proc.wait(10)
+    finally:
+        recorder.stop()
+        ros.close()
+    recovery = recover_bag(bag, tmp_path / "recovered")
+    ts = _typestore()
+    with Reader(tmp_path / "recovered") as reader:
+        positions = [ts.deserialize_cdr(raw, JOINT_STATE).position[0] for _, _, raw in reader.messages()]
+    assert positions == [float(k) for k in range(len(positions))]  # a prefix of what was sent: in order, whole
+    # What was sent a second before the kill (five flush periods, for delivery on a loaded machine) is on disk.
+    assert recovery.counts == {"/joint_states": len(positions)}
+    assert len(positions) >= int(np.searchsorted(sent_at, killed_at - 1.0)) > 0
+    print(f"\n{len(positions)} of {len(sent_at)} joint states recovered; "
+          f"{int(np.searchsorted(sent_at, killed_at - 0.2))} were sent before the last flush period")
 
 
 def test_forces_that_diverge_the_plant_give_an_error_and_no_response(tmp_path):

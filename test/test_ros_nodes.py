@@ -823,6 +823,60 @@ def test_a_recording_whose_writes_fail_says_so_and_is_not_announced(ros, tmp_pat
     assert level == DiagnosticStatus.ERROR and "7 message(s) lost" in message
 
 
+def test_a_recording_that_cannot_be_put_on_disk_says_so_and_is_not_announced(ros, tmp_path):
+    """The periodic sync failing (a full disk at fsync): an ERROR, what follows counted lost, no announcement."""
+    from pgnn_ffw_ros.nodes.recorder_node import RecorderNode
+
+    recorder = ros.add(RecorderNode, parameters={"out": str(tmp_path / "bag"), "flush_period_sec": 0.05})
+    syncs = []
+
+    def sync():
+        syncs.append(1)
+        raise OSError(28, "No space left on device")
+
+    recorder.bag.sync = sync
+    announced = Collector(ros, String, "recording_done", ANNOUNCE_QOS)
+    pub = ros.node("machine").create_publisher(JointState, "joint_states", STREAM_QOS)
+    ros.spin_until(lambda: recorder._subscribed, 10, "the recorder's subscription")
+    ros.spin_until(lambda: pub.get_subscription_count() >= 1, 10, "the recorder matched")
+    pub.publish(JointState(name=["joint"], position=[0.0], velocity=[0.0], effort=[0.0]))
+    ros.spin_until(lambda: recorder.write_error is not None, 10, "the failed sync")
+    pub.publish(JointState(name=["joint"], position=[1.0], velocity=[0.0], effort=[0.0]))
+    ros.spin_until(lambda: recorder.lost >= 1, 10, "a message counted as lost")
+    recorder.finish()
+    ros.spin_for(0.3)
+    assert len(syncs) == 1 and "No space left on device" in recorder.write_error
+    assert recorder.finished.is_set() and not announced.msgs
+    assert recorder._summary()[0] == DiagnosticStatus.ERROR
+
+
+def test_a_topic_of_a_type_the_bag_cannot_describe_is_refused_and_the_others_are_recorded(ros, tmp_path):
+    """nav_msgs/Goals is installed but not in rosbags' Jazzy type store (as a machine's own message types are)."""
+    from nav_msgs.msg import Goals
+
+    from pgnn_ffw_ros.nodes.recorder_node import RecorderNode
+
+    recorder = ros.add(RecorderNode, parameters={"out": str(tmp_path / "bag"), "topics": ["goals", "joint_states"]})
+    goals = ros.node("machine").create_publisher(Goals, "goals", STREAM_QOS)
+    states = ros.node("machine").create_publisher(JointState, "joint_states", STREAM_QOS)
+    ros.spin_until(lambda: len(recorder._subscribed) == 2, 10, "both topics seen")
+    ros.spin_until(lambda: states.get_subscription_count() >= 1, 10, "the recorder matched")
+    goals.publish(Goals())
+    states.publish(JointState(name=["joint"], position=[0.0], velocity=[0.0], effort=[0.0]))
+    ros.spin_until(lambda: sum(recorder.bag.counts.values()) == 1, 10, "the joint state written")
+    assert "nav_msgs/msg/Goals is not in the type store" in recorder.status.last_error
+    assert goals.get_subscription_count() == 0
+    recorder.finish()
+    assert _bag_topics(tmp_path / "bag") == {f"{ros.namespace}/joint_states": 1}
+
+
+def _bag_topics(bag) -> dict[str, int]:
+    from rosbags.rosbag2 import Reader
+
+    with Reader(bag) as reader:
+        return {c.topic: c.msgcount for c in reader.connections}
+
+
 def test_the_recorder_takes_a_backlog_in_few_wakeups_and_logs_each_message_at_its_reception(ros, tmp_path):
     """500 joint states sent while the recorder's executor does not spin: all in the bag, in order.
 

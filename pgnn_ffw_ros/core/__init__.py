@@ -40,7 +40,7 @@ _EXPORTS = {
     "regressor": "signals",
     "COSTS": "costs", "CostSpec": "costs",
     "Dataset": "data", "DatasetOptions": "data", "Trajectory": "data", "preprocess": "data", "read_dataset": "data",
-    "read_reference_csv": "data", "write_dataset": "data",
+    "read_reference_csv": "data", "recover_bag": "data", "write_dataset": "data",
     "BasisError": "errors", "DatasetError": "errors", "ModelFileError": "errors", "OptionError": "errors",
     "PGNNError": "errors", "PlantError": "errors", "ReferenceProfileError": "errors", "SignalError": "errors",
     "TrainingConfigError": "errors", "TrainingError": "errors",

@@ -11,8 +11,11 @@ serialized messages and writes them unchanged with ``rosbags``
 It stops at ``duration`` seconds, on SIGINT/SIGTERM, or (``stop_after_idle_sec``)
 once messages stopped coming for that long, and closes the bag in every case.
 On closing it announces the bag's path on ``recording_done`` (for the trainer's
-``train_on_recording``).  A recorder killed with SIGKILL leaves a bag without
-``metadata.yaml``, which the dataset reader refuses with that reason.
+``train_on_recording``).  Every ``flush_period_sec`` it puts what it wrote on
+disk (:meth:`BagWriter.sync <pgnn_ffw_ros.core.data.BagWriter.sync>`): a
+recorder killed with SIGKILL, or a machine that loses power, leaves a bag
+without ``metadata.yaml`` that the dataset reader refuses with that reason, and
+``pgnn-ffw recover`` writes all but its last ``flush_period_sec`` into a new bag.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ from rclpy.qos import HistoryPolicy
 from std_msgs.msg import String
 
 from ..core.data import BagWriter
-from ..core.errors import OptionError
+from ..core.errors import DatasetError, OptionError
 from ..core.options import option, validate_fields
 from .common import advertise, listen, run_node
 from .parameters import declare_options, read_options
@@ -65,6 +68,9 @@ class RecorderParameters:
     duration: float = option(0.0, "stop after this many seconds (0: until stopped)", "float", low=0.0)
     stop_after_idle_sec: float = option(0.0, "stop once no message came for this long after the first one (0: off)",
                                         "float", low=0.0)
+    flush_period_sec: float = option(1.0, "put what was recorded on disk this often, so that a killed recorder "
+                                          "loses at most this much (0: only when the bag is closed)", "float",
+                                     low=0.0)
 
     def __post_init__(self) -> None:
         validate_fields(self, OptionError)
@@ -98,6 +104,7 @@ class RecorderNode(Node):
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self.write_error: str | None = None  # the first failed write; the bag is then incomplete
         self.lost = 0
+        self._sync_warned = False
         self._writer = threading.Thread(target=self._drain, name="bag writer", daemon=True)
         self._writer.start()
         self.status = StatusReporter(self, self._summary)
@@ -128,8 +135,13 @@ class RecorderNode(Node):
                 self.status.event(ERROR, f"cannot record {name}: message type {type_name} is not installed")
                 self._subscribed[name] = type_name
                 continue
-            with self._lock:
-                self.bag.add_topic(name, type_name)
+            try:
+                with self._lock:
+                    self.bag.add_topic(name, type_name)
+            except DatasetError as exc:  # a type the bag's type store lacks: the other topics are recorded
+                self.status.event(ERROR, f"cannot record {name}: {exc}")
+                self._subscribed[name] = type_name
+                continue
             reader = listen(self, cls, name, functools.partial(self._write, name), STREAM_QOS, raw=True)
             keeps_all = reader.qos_profile.history == HistoryPolicy.KEEP_ALL
             self._readers[name], self._gather_sec[name] = reader, WAKE_PERIOD_SEC if keeps_all else 0.0
@@ -162,11 +174,39 @@ class RecorderNode(Node):
         if self._gather_sec[topic]:
             time.sleep(self._gather_sec[topic])
 
+    def _sync_if_due(self, due: float) -> float:
+        """Sync the bag if ``due`` (monotonic) has come; the next time due."""
+        period = self.params.flush_period_sec
+        if not period or time.monotonic() < due:
+            return due
+        failed = None
+        with self._lock:
+            try:
+                synced = self.bag.closed or self.write_error is not None or self.bag.sync()
+            except Exception as exc:  # a full disk: what follows would be lost as a failed write is
+                synced, failed = True, f"{type(exc).__name__}: {exc}"
+                self.write_error = failed
+        if failed is not None:
+            self.status.event(ERROR, f"cannot put {self.bag.path} on disk ({failed}); the recording is incomplete "
+                                     "and will not be announced")
+        if not synced and not self._sync_warned:
+            self._sync_warned = True
+            self.status.event(WARN, f"cannot put {self.bag.path} on disk before it is closed with this version of "
+                                    "rosbags: a recorder killed before closing it loses the recording")
+        return time.monotonic() + period
+
     def _drain(self) -> None:
+        period = self.params.flush_period_sec
+        due = time.monotonic() + period
         while True:
-            item = self._queue.get()
+            try:
+                item = self._queue.get(timeout=max(0.0, due - time.monotonic()) if period else None)
+            except queue.Empty:
+                due = self._sync_if_due(due)
+                continue
             if item is None:
                 return
+            due = self._sync_if_due(due)
             with self._lock:
                 if self.bag.closed:
                     continue

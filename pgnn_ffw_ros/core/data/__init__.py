@@ -9,6 +9,7 @@ module              what
 ``validation``      the checks every dataset passes (uniform time, one rate, Assumption 3)
 ``csv_format``      CSV files, read column-wise
 ``bag_format``      rosbag2: JointState recordings and JointTrajectory pairs
+``bag_recovery``    the messages of a bag that was never closed, into a new bag
 ``recording``       cutting a machine's recording into trajectories
 ``preprocessing``   zero-phase low-pass and decimation
 ==================  ==========================================================
@@ -21,6 +22,7 @@ from pathlib import Path
 
 from ..errors import DatasetError
 from .bag_format import STORAGES, BagWriter, read_bag_dataset, write_pairs_bag, write_recording_bag
+from .bag_recovery import Recovery, recover_bag, recovered_path
 from .csv_format import read_csv_dataset, read_reference_csv, write_csv_dataset, write_reference_csv
 from .dataset import Dataset, Trajectory
 from .preprocessing import preprocess
@@ -28,9 +30,9 @@ from .recording import DatasetOptions, segment_recording
 from .validation import assemble, validate_for_basis
 
 __all__ = [
-    "DATASET_FORMATS", "BagWriter", "Dataset", "DatasetOptions", "Trajectory", "assemble", "preprocess",
-    "read_dataset", "read_reference_csv", "segment_recording", "validate_for_basis", "write_dataset",
-    "write_recording_bag", "write_reference_csv",
+    "DATASET_FORMATS", "BagWriter", "Dataset", "DatasetOptions", "Recovery", "Trajectory", "assemble", "preprocess",
+    "read_dataset", "read_reference_csv", "recover_bag", "recovered_path", "segment_recording",
+    "validate_for_basis", "write_dataset", "write_recording_bag", "write_reference_csv",
 ]
 
 DATASET_FORMATS = ("csv", *STORAGES)

@@ -22,18 +22,21 @@ from array import array
 
 import functools
 import itertools
+import os
+import shutil
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import DatasetError
 from ..files import missing_directory
+from .bag_recovery import recovered_path
 from .dataset import Dataset, Trajectory
 from .recording import DatasetOptions, segment_recording
 from .validation import assemble
 
 __all__ = ["read_bag_dataset", "write_pairs_bag", "write_recording_bag", "BagWriter", "JOINT_STATE", "TRAJECTORY",
-           "STORAGES"]
+           "STORAGES", "known_type"]
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
@@ -48,12 +51,19 @@ def _typestore():
     return get_typestore(Stores.ROS2_JAZZY)
 
 
+def known_type(msgtype: str) -> bool:
+    """Whether the type store of ROS 2 Jazzy's standard messages holds ``msgtype`` (``pkg/msg/Type``)."""
+    return msgtype in _typestore().types
+
+
 def _open_reader(path: Path):
     from rosbags.rosbag2 import Reader
 
     if path.is_dir() and not (path / "metadata.yaml").exists():
-        raise DatasetError(f"{path}: no metadata.yaml, so not a complete rosbag2 bag (a recorder that was killed "
-                           "before closing the bag leaves this; `ros2 bag reindex` may recover it)")
+        has_storage = any(path.glob("*.mcap")) or any(path.glob("*.db3"))
+        raise DatasetError(f"{path}: no metadata.yaml, so not a complete rosbag2 bag" + (
+            f" (a recorder that was killed before closing the bag leaves this: `pgnn-ffw recover {path}` writes "
+            f"what it holds into a new bag, {recovered_path(path)})" if has_storage else ""))
     # The reader opens its files blocking: a FIFO among them would wait for a writer for ever.
     odd = sorted(p.name for p in path.iterdir() if not p.is_dir() and not p.is_file()) if path.is_dir() else []
     if odd:
@@ -298,7 +308,9 @@ class BagWriter:
     """A new rosbag2 bag that takes serialized (CDR) messages as they come; :meth:`close` finishes it.
 
     Until :meth:`close` has run, the bag has no ``metadata.yaml`` and this
-    package's reader refuses it with that reason.
+    package's reader refuses it with that reason.  :meth:`sync` makes what was
+    written so far durable, so that a writer killed before :meth:`close` leaves
+    it for :func:`~pgnn_ffw_ros.core.data.recover_bag`.
     """
 
     def __init__(self, path: "str | Path", *, storage: str = "mcap"):
@@ -322,6 +334,9 @@ class BagWriter:
         self.closed = False
 
     def add_topic(self, topic: str, msgtype: str) -> None:
+        if not known_type(msgtype):
+            raise DatasetError(f"{topic}: type {msgtype} is not in the type store of ROS 2 Jazzy's standard "
+                               "messages, so its definition cannot go into the bag; record it with `ros2 bag record`")
         self._connections[topic] = self._writer.add_connection(topic, msgtype, typestore=_typestore())
         self.counts[topic] = 0
 
@@ -329,10 +344,43 @@ class BagWriter:
         self._writer.write(self._connections[topic], int(stamp_ns), data)
         self.counts[topic] += 1
 
+    def sync(self) -> bool:
+        """Put every message written so far on disk; ``False`` if this version of rosbags gives no way to.
+
+        MCAP: the pending chunk (rosbags gathers up to 1 MB in memory) is
+        closed and the file flushed and fsynced.  sqlite3: the transaction
+        (rosbags keeps one open until :meth:`close`) is committed.  A sync
+        costs a chunk's index or a commit, so a recorder calls it about once a second.
+        """
+        storage = getattr(self._writer, "storage", None)
+        if self.closed or storage is None:
+            return False
+        conn = getattr(storage, "conn", None)
+        if conn is not None and hasattr(conn, "commit"):
+            conn.commit()
+            return True
+        chunk, bio = getattr(storage, "chunk", None), getattr(storage, "bio", None)
+        if not (hasattr(storage, "close_chunk") and hasattr(chunk, "msgs") and hasattr(bio, "flush")):
+            return False
+        if chunk.msgs:  # a chunk of schemas and channels alone stays pending: its messages will follow it
+            storage.close_chunk()
+        bio.flush()
+        os.fsync(bio.fileno())
+        return True
+
     def close(self) -> None:
         if not self.closed:
             self.closed = True
             self._writer.close()
+
+    def abort(self) -> None:
+        """Give the bag up: close it unfinished and remove its directory."""
+        if not self.closed:
+            self.closed = True
+            try:
+                self._writer.abort()
+            finally:
+                shutil.rmtree(self.path, ignore_errors=True)
 
     def __enter__(self):
         return self

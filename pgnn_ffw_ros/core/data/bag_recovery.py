@@ -1,0 +1,321 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
+"""Recovering a rosbag2 bag that was never closed: what it holds, written into a new, complete bag.
+
+A recorder killed with SIGKILL (or by a power cut) leaves a bag directory
+without ``metadata.yaml``, and an MCAP file without its summary and footer,
+often cut inside a record.  No rosbag2 reader opens it, and PyPI has no
+``ros2 bag reindex``.  :func:`recover_bag` reads every whole record of the
+storage file, in the order written, and writes the messages into a new bag
+through :class:`~pgnn_ffw_ros.core.data.BagWriter`, so that ``ros2 bag info``
+and this package read it.  The bag it reads is left as it was.
+
+* **MCAP**: the records are walked from the file's start.  The walk ends at the
+  data section's end, at a record cut short or at bytes that are not a record;
+  what comes after is the part that was lost.  Chunks are decompressed
+  (none, ``zstd`` or ``lz4``) and checked against their CRC where they have one.
+* **sqlite3**: the database is copied with its journal and opened, so that
+  SQLite rolls back the transaction that was open; what was committed stays.
+
+What a killed recorder loses is what it had not yet made durable:
+:meth:`BagWriter.sync <pgnn_ffw_ros.core.data.BagWriter.sync>`, which
+recorder_node calls every ``flush_period_sec``, bounds it.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import sqlite3
+import struct
+import tempfile
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import BinaryIO, Iterator
+
+from ..errors import DatasetError
+from ..files import missing_directory
+
+__all__ = ["recover_bag", "recovered_path", "Recovery"]
+
+_MAGIC = b"\x89MCAP0\r\n"
+_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_DATA_END = 0x03, 0x04, 0x05, 0x06, 0x0F
+_LAST_OPCODE = 0x10  # MCAP's opcodes run from 0x01 to 0x0F; any other byte is not a record
+# A record longer than this in a file that a recorder wrote is not one: its length field is torn.
+_MAX_RECORD = 1 << 34
+
+
+@dataclass
+class Recovery:
+    """What :func:`recover_bag` wrote and what it could not.
+
+    Attributes
+    ----------
+    out : Path
+        The new bag.
+    counts : dict
+        Messages written, per topic.
+    skipped : dict
+        Messages not written, per topic, with why (a type this package's type store does not know).
+    lost_bytes : int
+        Bytes past the last whole record of an MCAP file: the part of a record a killed writer had
+        begun (0 for sqlite3, whose open transaction SQLite discards).
+    """
+
+    out: Path
+    counts: dict[str, int] = field(default_factory=dict)
+    skipped: dict[str, str] = field(default_factory=dict)
+    lost_bytes: int = 0
+
+    def summary(self) -> str:
+        """One line: how many messages went where, and what was left behind."""
+        total = sum(self.counts.values())
+        text = f"recovered {total} message(s) into {self.out}: {self.counts}"
+        if self.lost_bytes:
+            text += f"; {self.lost_bytes} byte(s) at the end were a record cut short, and are lost"
+        for topic, why in self.skipped.items():
+            text += f"; not recovered: {topic} ({why})"
+        return text
+
+
+def recovered_path(path: "str | Path") -> Path:
+    """Where ``pgnn-ffw recover BAG`` writes by default: ``BAG_recovered`` beside it."""
+    path = Path(path)
+    return path.with_name(path.name + "_recovered")
+
+
+def _split_index(path: Path) -> tuple[int, str]:
+    """Sort key of a bag's storage files: rosbag2 names its splits ``<bag>_0``, ``<bag>_1`` and so on."""
+    m = re.search(r"_(\d+)$", path.stem)
+    return (int(m.group(1)) if m else -1, path.name)
+
+
+def _storage_files(path: Path) -> tuple[str, list[Path]]:
+    if not path.is_dir():
+        raise DatasetError(f"{path}: not a directory; a rosbag2 bag is a directory")
+    if (path / "metadata.yaml").exists():
+        raise DatasetError(f"{path}: has its metadata.yaml, so it was closed and is read as it is; there is "
+                           "nothing to recover")
+    mcap = sorted((p for p in path.glob("*.mcap") if p.is_file()), key=_split_index)
+    db3 = sorted((p for p in path.glob("*.db3") if p.is_file()), key=_split_index)
+    if mcap and db3:
+        raise DatasetError(f"{path}: holds both MCAP ({mcap[0].name}) and sqlite3 ({db3[0].name}) files; a bag "
+                           "has one storage")
+    if not mcap and not db3:
+        raise DatasetError(f"{path}: holds no .mcap or .db3 file, so there is no bag to recover")
+    return ("mcap", mcap) if mcap else ("sqlite3", db3)
+
+
+# ------------------------------------------------------------------------------------------------- MCAP
+
+def _string(body: memoryview, at: int) -> tuple[str, int]:
+    (n,) = struct.unpack_from("<I", body, at)
+    return bytes(body[at + 4:at + 4 + n]).decode("utf-8"), at + 4 + n
+
+
+def _decompress(data: bytes, compression: str, size: int) -> bytes:
+    if compression == "":
+        return data
+    if compression == "zstd":
+        try:
+            from compression import zstd  # Python 3.14
+        except ImportError:
+            from backports import zstd  # rosbags' own dependency before 3.14
+        return zstd.decompress(data)
+    if compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.decompress(data)
+    raise ValueError(f"chunk compression {compression!r} is not known")
+
+
+class _McapWalk:
+    """The whole records of one MCAP file, in the order written; schemas and channels as they come."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.schemas: dict[int, tuple[str, str, str]] = {}  # id: (name, encoding, definition)
+        self.channels: dict[int, tuple[str, int]] = {}  # id: (topic, schema id)
+        self.end = 0  # one past the last whole record
+        self.size = path.stat().st_size
+
+    def _records(self, fh: BinaryIO) -> Iterator[tuple[int, bytes]]:
+        magic = fh.read(8)
+        if magic != _MAGIC:
+            if _MAGIC.startswith(magic):  # its writer stopped before the header was on disk
+                return
+            raise DatasetError(f"{self.path}: does not start as an MCAP file")
+        self.end = 8
+        while True:
+            head = fh.read(9)
+            if len(head) < 9:
+                return
+            op, length = head[0], struct.unpack_from("<Q", head, 1)[0]
+            if not 0 < op < _LAST_OPCODE or length > _MAX_RECORD or self.end + 9 + length > self.size:
+                return  # a record cut short, or what a torn write left: the data ends before it
+            if op == _OP_DATA_END:
+                self.end += 9 + length
+                return
+            body = fh.read(length)
+            if len(body) < length:
+                return
+            yield op, body
+            self.end += 9 + length
+
+    def _messages_in(self, op: int, body: bytes, where: str, *,
+                     in_chunk: bool = False) -> Iterator[tuple[int, int, bytes]]:
+        view = memoryview(body)
+        if op == _OP_SCHEMA:
+            (sid,) = struct.unpack_from("<H", view, 0)
+            name, at = _string(view, 2)
+            encoding, at = _string(view, at)
+            (n,) = struct.unpack_from("<I", view, at)
+            self.schemas[sid] = (name, encoding, bytes(view[at + 4:at + 4 + n]).decode("utf-8"))
+        elif op == _OP_CHANNEL:
+            cid, sid = struct.unpack_from("<HH", view, 0)
+            topic, _ = _string(view, 4)
+            self.channels[cid] = (topic, sid)
+        elif op == _OP_MESSAGE:
+            cid, _, log_time = struct.unpack_from("<HIQ", view, 0)
+            yield cid, log_time, bytes(view[22:])
+        elif op == _OP_CHUNK and not in_chunk:
+            _, _, size, crc = struct.unpack_from("<QQQI", view, 0)
+            compression, at = _string(view, 28)
+            (n,) = struct.unpack_from("<Q", view, at)
+            records = _decompress(bytes(view[at + 8:at + 8 + n]), compression, size)
+            if len(records) != size or (crc and zlib.crc32(records) != crc):
+                raise ValueError(f"{where}: a chunk's records do not match its size or CRC")
+            inner = memoryview(records)
+            k = 0
+            while k < len(inner):
+                inner_op, length = inner[k], struct.unpack_from("<Q", inner, k + 1)[0]
+                if k + 9 + length > len(inner):
+                    raise ValueError("a record runs past its chunk's end")
+                yield from self._messages_in(inner_op, bytes(inner[k + 9:k + 9 + length]), where, in_chunk=True)
+                k += 9 + length
+
+    def messages(self) -> Iterator[tuple[int, int, bytes]]:
+        """``(channel id, log time [ns], serialized message)`` of every whole record, in file order."""
+        with open(self.path, "rb") as fh:
+            for op, body in self._records(fh):
+                where = f"{self.path}: byte {self.end}"
+                try:
+                    yield from self._messages_in(op, body, where)
+                except Exception as exc:  # struct.error, UnicodeDecodeError, a decompressor's own errors
+                    # Past the length checks, a record that does not parse is damage, not a torn end.
+                    raise DatasetError(f"{where}: a damaged record ({exc}); the records before it are "
+                                       "whole") from None
+
+
+def _recover_mcap(files: list[Path], writer, recovery: Recovery) -> None:
+    from .bag_format import known_type
+
+    for path in files:
+        walk = _McapWalk(path)
+        topics: dict[int, str | None] = {}
+        for cid, log_time, data in walk.messages():
+            topic = topics.get(cid, "")
+            if topic == "":
+                if cid not in walk.channels:
+                    raise DatasetError(f"{path}: a message on channel {cid}, which no record before it defines")
+                name, sid = walk.channels[cid]
+                msgtype = walk.schemas.get(sid, ("",))[0]
+                topic = _add_topic(writer, name, msgtype, recovery, known_type)
+                topics[cid] = topic
+            if topic is None:
+                continue
+            writer.write(topic, log_time, data)
+            recovery.counts[topic] += 1
+        recovery.lost_bytes += walk.size - walk.end
+
+
+# ---------------------------------------------------------------------------------------------- sqlite3
+
+def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Path) -> None:
+    from .bag_format import known_type
+
+    for path in files:
+        copy = scratch / path.name
+        shutil.copyfile(path, copy)
+        for suffix in ("-journal", "-wal"):  # what SQLite needs to roll back, or to replay, the last writes
+            side = path.with_name(path.name + suffix)
+            if side.is_file():
+                shutil.copyfile(side, copy.with_name(copy.name + suffix))
+        try:
+            con = sqlite3.connect(copy)
+            try:
+                rows = con.execute("SELECT id, name, type FROM topics ORDER BY id").fetchall()
+                topics = {tid: _add_topic(writer, name, msgtype, recovery, known_type) for tid, name, msgtype in rows}
+                for tid, stamp, data in con.execute("SELECT topic_id, timestamp, data FROM messages ORDER BY id"):
+                    topic = topics.get(tid)
+                    if topic is None:
+                        continue
+                    writer.write(topic, stamp, bytes(data))
+                    recovery.counts[topic] += 1
+            finally:
+                con.close()
+        except sqlite3.DatabaseError as exc:
+            raise DatasetError(f"{path}: cannot be read as a rosbag2 sqlite3 database ({exc})") from None
+
+
+def _add_topic(writer, topic: str, msgtype: str, recovery: Recovery, known_type) -> str | None:
+    if topic in recovery.counts:
+        return topic
+    if not known_type(msgtype):
+        recovery.skipped[topic] = f"type {msgtype or 'not given'} is not in the type store of ROS 2 Jazzy's " \
+                                  "standard messages; the original bag still holds it"
+        return None
+    writer.add_topic(topic, msgtype)
+    recovery.counts[topic] = 0
+    return topic
+
+
+def recover_bag(path: "str | Path", out: "str | Path", *, storage: str | None = None) -> Recovery:
+    """Write what a bag that was never closed holds into the new bag ``out``.
+
+    Parameters
+    ----------
+    path : path-like
+        The bag directory without ``metadata.yaml``; it is only read.
+    out : path-like
+        The bag to create; it must not exist.
+    storage : {"mcap", "sqlite3"}, optional
+        The new bag's storage (default: the old bag's).
+
+    Returns
+    -------
+    Recovery
+        The messages written per topic, the topics left out and why, and the bytes lost.
+
+    Raises
+    ------
+    DatasetError
+        ``path`` is not a bag that was left open, holds no whole message, or
+        its records are damaged (not only cut short); ``out`` exists.  Nothing
+        is left at ``out`` then.
+    """
+    from .bag_format import BagWriter
+
+    path, out = Path(path), Path(out)
+    kind, files = _storage_files(path)
+    if out.exists() or out.is_symlink():
+        raise DatasetError(f"{out}: exists already; the recovered bag is always written new")
+    if not out.parent.is_dir():
+        raise DatasetError(missing_directory(out))
+    recovery = Recovery(out)
+    writer = BagWriter(out, storage=storage or kind)
+    try:
+        if kind == "mcap":
+            _recover_mcap(files, writer, recovery)
+        else:
+            with tempfile.TemporaryDirectory(dir=out.parent, prefix=f".{out.name}.") as scratch:
+                _recover_sqlite3(files, writer, recovery, Path(scratch))
+        if not any(recovery.counts.values()) and not recovery.skipped:
+            raise DatasetError(f"{path}: holds no whole message to recover: its writer stopped before it put any "
+                               "on disk")
+        writer.close()
+    except BaseException:
+        writer.abort()
+        raise
+    return recovery

@@ -1,0 +1,223 @@
+# Copyright 2026 pgnn_ffw_ros maintainers
+# SPDX-License-Identifier: Apache-2.0
+"""A bag that was never closed: what a killed writer made durable is recovered, exactly, into a new bag."""
+
+import hashlib
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, StoragePlugin, Writer
+
+from pgnn_ffw_ros.cli import main as cli_main
+from pgnn_ffw_ros.core.data import BagWriter, read_dataset, recover_bag, recovered_path
+from pgnn_ffw_ros.core.data.bag_format import JOINT_STATE, _typestore
+from pgnn_ffw_ros.core.errors import DatasetError
+
+#: A writer killed without closing its bag (os._exit: no close, no flush of Python's buffers), after a sync
+#: at message SYNCED of TOTAL: what SIGKILL leaves.
+KILLED_WRITER = """
+import os, sys
+from pgnn_ffw_ros.core.data import BagWriter
+path, storage, synced, total = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+sys.path.insert(0, sys.argv[5])
+from test_bag_recovery import joint_state
+bag = BagWriter(path, storage=storage)
+bag.add_topic("joint_states", "sensor_msgs/msg/JointState")
+for k in range(total):
+    bag.write("joint_states", 1_000_000_000 + k * 1_000_000, joint_state(k))
+    if k + 1 == synced:
+        assert bag.sync()
+os._exit(0)
+"""
+
+
+def joint_state(k: int) -> bytes:
+    """The ``k``-th message of a 1 kHz JointState recording, serialized."""
+    ts = _typestore()
+    T = ts.types
+    stamp = T["builtin_interfaces/msg/Time"](sec=1 + k // 1000, nanosec=(k % 1000) * 1_000_000)
+    msg = T[JOINT_STATE](header=T["std_msgs/msg/Header"](stamp=stamp, frame_id=""), name=["joint"],
+                         position=np.array([np.sin(k / 100)]), velocity=np.array([0.0]),
+                         effort=np.array([np.cos(k / 50)]))
+    return bytes(ts.serialize_cdr(msg, JOINT_STATE))
+
+
+def _killed_bag(tmp_path: Path, storage: str, synced: int, total: int) -> Path:
+    path = tmp_path / "bag"
+    subprocess.run([sys.executable, "-c", KILLED_WRITER, str(path), storage, str(synced), str(total),
+                    str(Path(__file__).parent)], check=True, timeout=60)
+    assert not (path / "metadata.yaml").exists()
+    return path
+
+
+def _messages(bag: Path) -> list[tuple[str, int, bytes]]:
+    with Reader(bag) as reader:
+        return [(c.topic, t, bytes(raw)) for c, t, raw in reader.messages()]
+
+
+def _digest(directory: Path) -> dict[str, str]:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(directory.iterdir())}
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_a_killed_writer_leaves_exactly_what_it_synced_and_the_old_bag_is_untouched(tmp_path, storage):
+    bag = _killed_bag(tmp_path, storage, synced=2000, total=2600)
+    with pytest.raises(DatasetError, match=rf"killed before closing the bag.*pgnn-ffw recover {bag}.*"
+                                           rf"{recovered_path(bag)}"):
+        read_dataset(bag)
+    before = _digest(bag)
+    recovery = recover_bag(bag, tmp_path / "new")
+    assert recovery.counts == {"joint_states": 2000} and not recovery.skipped
+    expected = [("joint_states", 1_000_000_000 + k * 1_000_000, joint_state(k)) for k in range(2000)]
+    assert _messages(tmp_path / "new") == expected  # every synced message, its bag time, byte for byte
+    assert _digest(bag) == before
+    assert read_dataset(tmp_path / "new").preprocessing["layout"] == "recording"
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_a_writer_killed_before_its_first_sync_leaves_nothing_to_recover_and_says_so(tmp_path, storage):
+    # MCAP: not even the header left Python's buffer; sqlite3: SQLite discards the open transaction.
+    bag = _killed_bag(tmp_path, storage, synced=0, total=300)
+    with pytest.raises(DatasetError, match="holds no whole message to recover: its writer stopped before"):
+        recover_bag(bag, tmp_path / "new")
+    assert not (tmp_path / "new").exists()
+
+
+def _closed_mcap(tmp_path: Path, n: int) -> Path:
+    """A closed MCAP bag of ``n`` messages in chunks of 100 (a sync after each 100)."""
+    path = tmp_path / "closed"
+    with BagWriter(path) as bag:
+        bag.add_topic("joint_states", JOINT_STATE)
+        for k in range(n):
+            bag.write("joint_states", 1_000_000_000 + k * 1_000_000, joint_state(k))
+            if (k + 1) % 100 == 0:
+                bag.sync()
+    return path
+
+
+def test_an_mcap_file_cut_anywhere_gives_the_whole_chunks_before_the_cut(tmp_path):
+    """A torn write: each cut recovers a prefix of the messages, which grows with the cut, and names the bytes lost."""
+    closed = _closed_mcap(tmp_path, 1000)
+    data = (closed / "closed.mcap").read_bytes()
+    expected = [joint_state(k) for k in range(1000)]
+    rng = np.random.default_rng(0)
+    cuts = sorted({9, 20, len(data) - 1, len(data) // 2, *rng.integers(9, len(data), 40).tolist()})
+    counts = []
+    for j, cut in enumerate(cuts):
+        torn = tmp_path / f"torn{j}"
+        torn.mkdir()
+        (torn / "torn.mcap").write_bytes(data[:cut])
+        try:
+            recovery = recover_bag(torn, tmp_path / f"new{j}")
+        except DatasetError as exc:  # cut inside the first chunk
+            assert "holds no whole message" in str(exc) and not (tmp_path / f"new{j}").exists(), cut
+            counts.append(0)
+            continue
+        got = [raw for _, _, raw in _messages(tmp_path / f"new{j}")]
+        assert got and got == expected[:len(got)], cut
+        assert 0 < recovery.lost_bytes <= cut, cut
+        counts.append(len(got))
+    assert counts == sorted(counts) and counts[0] == 0 and counts[-1] >= 900 and counts[len(counts) // 2] > 0
+
+
+def test_zstd_chunks_are_recovered(tmp_path):
+    closed = tmp_path / "closed"
+    writer = Writer(closed, version=9, storage_plugin=StoragePlugin.MCAP)
+    writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    writer.open()
+    conn = writer.add_connection("joint_states", JOINT_STATE, typestore=_typestore())
+    for k in range(500):
+        writer.write(conn, 1_000_000_000 + k * 1_000_000, joint_state(k))
+    writer.close()
+    torn = tmp_path / "torn"
+    torn.mkdir()
+    data = (closed / "closed.mcap").read_bytes()
+    assert b"zstd" in data[:400]
+    (torn / "torn.mcap").write_bytes(data[:len(data) - 50])  # the summary and footer cut off
+    recovery = recover_bag(torn, tmp_path / "new")
+    assert recovery.counts == {"joint_states": 500}
+    assert [raw for _, _, raw in _messages(tmp_path / "new")] == [joint_state(k) for k in range(500)]
+
+
+def test_a_damaged_record_is_refused_and_leaves_no_new_bag(tmp_path):
+    closed = _closed_mcap(tmp_path, 300)
+    data = bytearray((closed / "closed.mcap").read_bytes())
+    # The first message record inside the first chunk: its length field made too long for the chunk.
+    first_message = data.index(b"\x05", data.index(b"\x06") + 60)
+    data[first_message + 1:first_message + 9] = (10 ** 6).to_bytes(8, "little")
+    torn = tmp_path / "torn"
+    torn.mkdir()
+    (torn / "torn.mcap").write_bytes(bytes(data))
+    with pytest.raises(DatasetError, match="damaged record .*runs past its chunk's end"):
+        recover_bag(torn, tmp_path / "new")
+    assert not (tmp_path / "new").exists()
+
+
+def test_a_topic_of_a_type_the_type_store_lacks_is_left_out_and_named(tmp_path):
+    path = tmp_path / "bag"
+    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    known = writer.add_connection("joint_states", JOINT_STATE, typestore=_typestore())
+    custom = writer.add_connection("gripper", "acme_msgs/msg/Grip", msgdef="float64 width",
+                                   rihs01="RIHS01_" + "0" * 64)
+    for k in range(5):
+        writer.write(known, k + 1, joint_state(k))
+        writer.write(custom, k + 1, b"\x00\x01\x00\x00" + bytes(8))
+    writer.close()
+    (path / "metadata.yaml").unlink()
+    recovery = recover_bag(path, tmp_path / "new")
+    assert recovery.counts == {"joint_states": 5}
+    assert "acme_msgs/msg/Grip" in recovery.skipped["gripper"] and "not recovered: gripper" in recovery.summary()
+
+
+@pytest.mark.parametrize("case, match", [
+    ("closed", "has its metadata.yaml, so it was closed"),
+    ("empty", "holds no .mcap or .db3 file"),
+    ("file", "not a directory"),
+    ("not mcap", "does not start as an MCAP file"),
+    ("out exists", "exists already"),
+])
+def test_what_is_not_a_bag_left_open_is_refused(tmp_path, case, match):
+    bag, out = tmp_path / "bag", tmp_path / "new"
+    if case == "closed":
+        with BagWriter(bag) as writer:
+            writer.add_topic("joint_states", JOINT_STATE)
+    elif case == "file":
+        bag.write_text("x")
+    else:
+        bag.mkdir()
+        if case == "not mcap":
+            (bag / "bag.mcap").write_bytes(b"not an mcap file")
+        if case == "out exists":
+            (bag / "bag.mcap").write_bytes(b"\x89MCAP0\r\n")
+            out.mkdir()
+    with pytest.raises(DatasetError, match=match):
+        recover_bag(bag, out)
+    assert case == "out exists" or not out.exists()
+
+
+def test_the_command_writes_beside_the_bag_by_default(tmp_path, capsys):
+    bag = _killed_bag(tmp_path, "mcap", synced=100, total=150)
+    assert cli_main(["recover", str(bag)]) == 0
+    assert f"recovered 100 message(s) into {tmp_path / 'bag_recovered'}" in capsys.readouterr().out
+    assert len(_messages(tmp_path / "bag_recovered")) == 100
+    assert cli_main(["recover", str(bag)]) != 0  # never over an earlier recovery
+    assert "exists already" in capsys.readouterr().err
+    assert cli_main(["recover", str(bag), "--out", str(tmp_path / "as_db3"), "--storage", "sqlite3"]) == 0
+    assert list((tmp_path / "as_db3").glob("*.db3")) and len(_messages(tmp_path / "as_db3")) == 100
+
+
+def test_sync_is_idempotent_and_a_closed_bag_reads_as_before(tmp_path):
+    with BagWriter(tmp_path / "bag") as bag:
+        bag.add_topic("joint_states", JOINT_STATE)
+        assert bag.sync()  # nothing written yet: only flushed
+        for k in range(10):
+            bag.write("joint_states", k + 1, joint_state(k))
+            assert bag.sync() and bag.sync()
+    assert not bag.sync()  # closed
+    assert [raw for _, _, raw in _messages(tmp_path / "bag")] == [joint_state(k) for k in range(10)]
+    assert os.path.exists(tmp_path / "bag" / "metadata.yaml")
