@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -25,7 +26,8 @@ from ._version import __version__
 from .allocator import reuse_freed_memory
 from .core.data import DATASET_FORMATS, STORAGES, DatasetOptions, read_dataset, read_reference_csv, recover_bag, \
     recovered_path, write_dataset, write_reference_csv
-from .core.errors import INTERNAL_ERROR_STATUS, INTERRUPTED_STATUS, USAGE_ERROR_STATUS, OptionError, PGNNError
+from .core.errors import BROKEN_PIPE_STATUS, INTERNAL_ERROR_STATUS, INTERRUPTED_STATUS, USAGE_ERROR_STATUS, \
+    OptionError, PGNNError
 from .core.evaluation import evaluate_model, predict_dataset, training_conditioning
 from .core.data.csv_format import csv_writer
 from .core.files import atomic_write, check_output
@@ -375,13 +377,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command not in TORCH_FREE_COMMANDS:
         one_torch_thread()  # as in a node: the same model as trainer_node's, whatever the core count
     try:
-        return _COMMANDS[args.command](args)
+        status = _COMMANDS[args.command](args)
+        sys.stdout.flush()  # here, where a reader that went away is caught, not at the interpreter's exit
+        return status
     except PGNNError as exc:
         print(f"pgnn-ffw: error: {_one_line(exc)}", file=sys.stderr)
         return exc.exit_status
     except KeyboardInterrupt:
         print("pgnn-ffw: interrupted", file=sys.stderr)
         return INTERRUPTED_STATUS
+    except BrokenPipeError:
+        # The output's reader went away (`| head`): stop quietly, as a tool that SIGPIPE ends does, and send
+        # what is still buffered for stdout nowhere, so that the interpreter's exit does not fail on it.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return BROKEN_PIPE_STATUS
     except Exception as exc:  # a bug; one line, and the status that says so
         print(f"pgnn-ffw: internal error: {type(exc).__name__}: {_one_line(exc)}", file=sys.stderr)
         return INTERNAL_ERROR_STATUS

@@ -4,6 +4,7 @@
 
 import csv
 import json
+import os
 import subprocess
 import sys
 
@@ -14,6 +15,7 @@ from pgnn_ffw_ros import cli
 from pgnn_ffw_ros.cli import build_parser, main
 from pgnn_ffw_ros.core.data import (Dataset, DatasetOptions, Trajectory, read_dataset, read_reference_csv,
                                     write_dataset, write_reference_csv)
+from pgnn_ffw_ros.core.errors import BROKEN_PIPE_STATUS
 from pgnn_ffw_ros.core.model_file import load_model
 from pgnn_ffw_ros.core.options import specs_of
 from pgnn_ffw_ros.core.signals import discrete_derivatives
@@ -284,6 +286,22 @@ def test_module_entry_point_runs(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "pgnn_ffw_ros", "evaluate", "--model", "x", "--dataset", "y"],
                           capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode == 1 and proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+
+
+def test_an_output_whose_reader_went_away_ends_quietly_as_sigpipe_ends_a_tool(workdir, tmp_path, capsys):
+    """``pgnn-ffw … | head``: no error line and no traceback, and the status the shell gives a tool SIGPIPE ended."""
+    _train(workdir, capsys, "--cost", "model", out="pipe.safetensors")
+    model, data = str(workdir / "pipe.safetensors"), str(workdir / "data.csv")
+    for argv in (["predict", "--model", model, "--reference", data, "--out", "/dev/stdout"],
+                 ["evaluate", "--model", model, "--dataset", data]):
+        read_end, write_end = os.pipe()
+        os.close(read_end)  # the reader is gone before the first write: every write fails with EPIPE
+        try:
+            proc = subprocess.run([sys.executable, "-m", "pgnn_ffw_ros", *argv], stdout=write_end,
+                                  stderr=subprocess.PIPE, text=True, timeout=120)
+        finally:
+            os.close(write_end)
+        assert proc.returncode == BROKEN_PIPE_STATUS and proc.stderr == "", (argv[0], proc.stderr)
 
 
 def _contents(*paths):

@@ -36,6 +36,7 @@ __all__ = [
     "DATA_ERROR_STATUS",
     "INTERNAL_ERROR_STATUS",
     "INTERRUPTED_STATUS",
+    "BROKEN_PIPE_STATUS",
 ]
 
 #: Exit status of a usage error (as argparse uses it).
@@ -46,6 +47,9 @@ DATA_ERROR_STATUS = 1
 INTERNAL_ERROR_STATUS = 70
 #: Exit status after Ctrl-C on the command line (128 + SIGINT).
 INTERRUPTED_STATUS = 130
+#: Exit status when the reader of the output went away (``| head``): 128 + SIGPIPE, as the shell reports a
+#: tool that SIGPIPE ended.
+BROKEN_PIPE_STATUS = 141
 
 
 class PGNNError(ValueError):

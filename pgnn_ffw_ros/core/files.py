@@ -208,6 +208,8 @@ def atomic_write(path: "str | os.PathLike", write: Callable, *, binary: bool = F
         try:
             with open(path, "wb" if binary else "w", **options) as fh:
                 write(fh)
+        except BrokenPipeError:
+            raise  # a pipe's reader that stopped reading (``| head``) is not a failed write
         except OSError as exc:
             raise error(f"{path}: cannot write ({exc.strerror or exc})") from None
         return path
