@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, StoragePlugin, Writer
 
 from pgnn_ffw_ros.cli import main as cli_main
@@ -155,6 +157,61 @@ def test_a_damaged_record_is_refused_and_leaves_no_new_bag(tmp_path):
     with pytest.raises(DatasetError, match="damaged record .*runs past its chunk's end"):
         recover_bag(torn, tmp_path / "new")
     assert not (tmp_path / "new").exists()
+
+
+@pytest.fixture(scope="module")
+def small_mcap(tmp_path_factory) -> bytes:
+    return (_closed_mcap(tmp_path_factory.mktemp("small"), 300) / "closed.mcap").read_bytes()
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(flips=st.lists(st.tuples(st.floats(0, 1, exclude_max=True), st.integers(0, 255)), min_size=1, max_size=4),
+       cut=st.floats(0.05, 1.0))
+def test_a_mangled_mcap_file_is_recovered_or_refused_never_a_crash(tmp_path_factory, small_mcap, flips, cut):
+    """Bytes overwritten anywhere and the file cut: a DatasetError or a new bag, nothing else, and never a
+    message that was not written (no CRC here: a payload byte changed is a payload that changed)."""
+    data = bytearray(small_mcap[:max(1, int(len(small_mcap) * cut))])
+    for where, value in flips:
+        data[int(where * len(data))] = value
+    root = tmp_path_factory.mktemp("mangled")
+    (root / "bag").mkdir()
+    (root / "bag" / "bag.mcap").write_bytes(bytes(data))
+    try:
+        recovery = recover_bag(root / "bag", root / "new")
+    except DatasetError:
+        assert not (root / "new").exists()
+        return
+    assert sum(recovery.counts.values()) == len(_messages(root / "new")) <= 300
+
+
+@pytest.fixture(scope="module")
+def small_db3(tmp_path_factory) -> bytes:
+    path = tmp_path_factory.mktemp("small_db3") / "bag"
+    with BagWriter(path, storage="sqlite3") as bag:
+        bag.add_topic("joint_states", JOINT_STATE)
+        for k in range(300):
+            bag.write("joint_states", k + 1, joint_state(k))
+    return (path / "bag.db3").read_bytes()
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(flips=st.lists(st.tuples(st.floats(0, 1, exclude_max=True), st.integers(0, 255)), min_size=1, max_size=5),
+       cut=st.floats(0.05, 1.0))
+def test_a_mangled_sqlite3_database_is_recovered_or_refused_never_a_crash(tmp_path_factory, small_db3, flips, cut):
+    """As for MCAP; damage inside a page gave text that is not UTF-8 and a blob read as text, each once an
+    exception of its own."""
+    data = bytearray(small_db3[:max(1, int(len(small_db3) * cut))])
+    for where, value in flips:
+        data[int(where * len(data))] = value
+    root = tmp_path_factory.mktemp("mangled_db3")
+    (root / "bag").mkdir()
+    (root / "bag" / "bag.db3").write_bytes(bytes(data))
+    try:
+        recovery = recover_bag(root / "bag", root / "new")
+    except DatasetError:
+        assert not (root / "new").exists()
+        return
+    assert sum(recovery.counts.values()) == len(_messages(root / "new")) <= 300
 
 
 def test_a_topic_of_a_type_the_type_store_lacks_is_left_out_and_named(tmp_path):

@@ -177,6 +177,8 @@ class _McapWalk:
             topic, _ = _string(view, 4)
             self.channels[cid] = (topic, sid)
         elif op == _OP_MESSAGE:
+            if len(view) < 22:  # channel, sequence, log time and publish time come before the data
+                raise ValueError("a message record shorter than its header")
             cid, _, log_time = struct.unpack_from("<HIQ", view, 0)
             yield cid, log_time, bytes(view[22:])
         elif op == _OP_CHUNK and not in_chunk:
@@ -246,17 +248,25 @@ def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Pat
             con = sqlite3.connect(copy)
             try:
                 rows = con.execute("SELECT id, name, type FROM topics ORDER BY id").fetchall()
+                if not all(isinstance(name, str) and isinstance(msgtype, str) for _, name, msgtype in rows):
+                    raise ValueError("a topic's name or type is not text")
                 topics = {tid: _add_topic(writer, name, msgtype, recovery, known_type) for tid, name, msgtype in rows}
-                for tid, stamp, data in con.execute("SELECT topic_id, timestamp, data FROM messages ORDER BY id"):
+                for row, (tid, stamp, data) in enumerate(con.execute("SELECT topic_id, timestamp, data FROM "
+                                                                     "messages ORDER BY id")):
                     topic = topics.get(tid)
                     if topic is None:
                         continue
-                    writer.write(topic, stamp, bytes(data))
+                    if not (isinstance(stamp, int) and 0 <= stamp < 1 << 64 and isinstance(data, bytes)):
+                        raise ValueError(f"message row {row} has a timestamp {stamp!r} and data of type "
+                                         f"{type(data).__name__}")
+                    writer.write(topic, stamp, data)
                     recovery.counts[topic] += 1
             finally:
                 con.close()
-        except sqlite3.DatabaseError as exc:
-            raise DatasetError(f"{path}: cannot be read as a rosbag2 sqlite3 database ({exc})") from None
+        except (sqlite3.Error, UnicodeDecodeError, ValueError, TypeError) as exc:
+            # SQLite's own errors, and what damage inside a page gives: text that is not UTF-8, a wrong type
+            raise DatasetError(f"{path}: cannot be read as a rosbag2 sqlite3 database, or it is damaged "
+                               f"({type(exc).__name__}: {exc})") from None
 
 
 def _add_topic(writer, topic: str, msgtype: str, recovery: Recovery, known_type) -> str | None:
