@@ -6,6 +6,8 @@ import shutil
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from pgnn_ffw_ros.core.control import MeasurementModel, pd_gains, simulate_loop
 from pgnn_ffw_ros.core.data import BagWriter, DatasetOptions, read_dataset, write_dataset, write_recording_bag
@@ -666,3 +668,56 @@ def test_a_sensors_nan_is_a_missing_sample_filled_not_a_refused_recording(tmp_pa
                         np.full((x.size, 1), np.nan))
     with pytest.raises(DatasetError, match=rf"the effort is NaN or inf in every one of its {x.size} messages"):
         read_dataset(tmp_path / "all")
+
+
+@pytest.mark.parametrize("velocity", [np.full(1000, 5e-324), np.r_[np.zeros(500), np.full(500, 1.7e308)],
+                                      np.r_[np.zeros(500), np.full(500, -1.7e308), np.full(500, 1.7e308)]])
+def test_still_samples_of_velocities_at_the_ends_of_the_float_range_give_no_arithmetic_error(velocity):
+    """Found by mangling a bag's bytes: a denormal peak made the still threshold 0 (ZeroDivisionError), and
+    velocities near the largest float made the noise infinite (OverflowError in the window's length)."""
+    from pgnn_ffw_ros.core.data.recording import still_samples
+
+    still = still_samples(velocity, 1000.0)
+    assert still.dtype == bool and still.shape == velocity.shape
+
+
+@pytest.fixture(scope="module")
+def recording_files(tmp_path_factory):
+    """A small JointState recording in each storage, as bytes per file: two moves between rests."""
+    files = {}
+    n = 3000
+    pos = np.concatenate([np.zeros(500), 0.5 * (1 - np.cos(np.linspace(0, np.pi, 2000))), np.ones(500)])
+    eff = np.gradient(np.gradient(pos)) * 1e6 + 0.1 * np.sign(np.gradient(pos))
+    for storage in ("mcap", "sqlite3"):
+        bag = tmp_path_factory.mktemp(storage) / "bag"
+        write_recording_bag(bag, np.arange(n) * 1_000_000 + 1_000_000_000, ["joint"], pos[:, None],
+                            np.zeros((n, 1)), eff[:, None], storage=storage)
+        read_dataset(bag)
+        files[storage] = {p.name: p.read_bytes() for p in bag.iterdir()}
+    return files
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(storage=st.sampled_from(["mcap", "sqlite3"]),
+       flips=st.lists(st.tuples(st.floats(0, 1, exclude_max=True), st.integers(0, 255)), min_size=1, max_size=5),
+       metadata_too=st.booleans())
+def test_a_recording_with_bytes_overwritten_reads_or_gives_a_dataset_error(tmp_path_factory, recording_files, storage,
+                                                                           flips, metadata_too):
+    """Any byte of the storage file (and of metadata.yaml) overwritten: a dataset or a PGNNError, nothing else.
+
+    600 such bags per storage once here: one velocity made the still threshold 0 (see the test above).
+    """
+    from pgnn_ffw_ros.core.errors import PGNNError
+
+    bag = tmp_path_factory.mktemp("mangled") / "bag"
+    bag.mkdir()
+    for name, data in recording_files[storage].items():
+        data = bytearray(data)
+        if name != "metadata.yaml" or metadata_too:
+            for where, value in flips:
+                data[int(where * len(data))] = value
+        (bag / name).write_bytes(bytes(data))
+    try:
+        read_dataset(bag)
+    except PGNNError:
+        pass

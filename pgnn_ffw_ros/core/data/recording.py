@@ -145,9 +145,10 @@ def noise_level(x: np.ndarray, *, lag: int = 1) -> float:
     """
     if x.size <= lag:
         return 0.0
-    sigma = 1.4826 * float(np.median(np.abs(x[lag:] - x[:-lag]))) / math.sqrt(2.0)
+    with np.errstate(over="ignore"):  # differences of values near the largest float: inf, as large as they are
+        sigma = 1.4826 * float(np.median(np.abs(x[lag:] - x[:-lag]))) / math.sqrt(2.0)
+        d = np.abs(np.diff(x))
     tiny = ROUNDOFF * max(float(np.max(np.abs(x))), 1e-300)
-    d = np.abs(np.diff(x))
     steps = d[d > tiny]
     quantum = float(steps.min()) if steps.size else 0.0
     return max(4.0 * sigma, 2.0 * quantum, tiny)
@@ -171,7 +172,10 @@ def still_samples(velocity: np.ndarray, fs: float) -> np.ndarray:
     if peak == 0.0:
         return np.abs(v) == 0.0
     floor = STILL_FRACTION * peak
-    w = min(math.ceil(2.0 * noise_level(v) / floor), max(1, int(MAX_VELOCITY_WINDOW * fs)), v.size)
+    if not 0.0 < floor < math.inf:  # a peak so small that its fraction underflows (a damaged file's), or infinite
+        return np.abs(v) <= peak
+    ratio = 2.0 * noise_level(v) / floor
+    w = min(math.ceil(ratio) if math.isfinite(ratio) else v.size, max(1, int(MAX_VELOCITY_WINDOW * fs)), v.size)
     if w > 1:
         # A direct sum over full windows (not a running sum: its round-off would grow with the recording),
         # the edges held at the nearest full window's mean so that every value steps in q · f_s / w.
