@@ -214,21 +214,31 @@ def test_a_mangled_sqlite3_database_is_recovered_or_refused_never_a_crash(tmp_pa
     assert sum(recovery.counts.values()) == len(_messages(root / "new")) <= 300
 
 
-def test_a_topic_of_a_type_the_type_store_lacks_is_left_out_and_named(tmp_path):
+@pytest.mark.parametrize("plugin", [StoragePlugin.MCAP, StoragePlugin.SQLITE3])
+def test_a_machines_own_types_are_recovered_with_the_bags_definitions_and_broken_ones_named(tmp_path, plugin):
     path = tmp_path / "bag"
-    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    writer = Writer(path, version=9, storage_plugin=plugin)
     writer.open()
     known = writer.add_connection("joint_states", JOINT_STATE, typestore=_typestore())
-    custom = writer.add_connection("gripper", "acme_msgs/msg/Grip", msgdef="float64 width",
+    custom = writer.add_connection("gripper", "acme_msgs/msg/Grip", msgdef="float64 width\nstd_msgs/Header header",
                                    rihs01="RIHS01_" + "0" * 64)
+    broken = writer.add_connection("vision", "acme_msgs/msg/Blob", msgdef="float64 width\nno_such_pkg/Type x",
+                                   rihs01="RIHS01_" + "1" * 64)
     for k in range(5):
         writer.write(known, k + 1, joint_state(k))
-        writer.write(custom, k + 1, b"\x00\x01\x00\x00" + bytes(8))
+        writer.write(custom, k + 1, bytes([0, 1, 0, 0]) + bytes(8) + bytes([k]) * 8)
+        writer.write(broken, k + 1, bytes(12))
     writer.close()
     (path / "metadata.yaml").unlink()
     recovery = recover_bag(path, tmp_path / "new")
-    assert recovery.counts == {"joint_states": 5}
-    assert "acme_msgs/msg/Grip" in recovery.skipped["gripper"] and "not recovered: gripper" in recovery.summary()
+    assert recovery.counts == {"joint_states": 5, "gripper": 5}
+    assert "acme_msgs/msg/Blob is not complete" in recovery.skipped["vision"]
+    assert "not recovered: vision" in recovery.summary()
+    with Reader(tmp_path / "new") as reader:
+        grip = next(c for c in reader.connections if c.topic == "gripper")
+        assert grip.msgtype == "acme_msgs/msg/Grip" and grip.msgdef.data.startswith("float64 width")
+        payloads = [bytes(raw) for c, _, raw in reader.messages() if c.topic == "gripper"]
+    assert payloads == [bytes([0, 1, 0, 0]) + bytes(8) + bytes([k]) * 8 for k in range(5)]
 
 
 @pytest.mark.parametrize("case, match", [

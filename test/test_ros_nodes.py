@@ -850,21 +850,54 @@ def test_a_recording_that_cannot_be_put_on_disk_says_so_and_is_not_announced(ros
     assert recorder._summary()[0] == DiagnosticStatus.ERROR
 
 
-def test_a_topic_of_a_type_the_bag_cannot_describe_is_refused_and_the_others_are_recorded(ros, tmp_path):
-    """nav_msgs/Goals is installed but not in rosbags' Jazzy type store (as a machine's own message types are)."""
+def test_a_type_outside_the_standard_messages_is_recorded_with_its_installed_definition(ros, tmp_path):
+    """nav_msgs/Goals is installed but not in rosbags' Jazzy type store, as a machine's own message types are:
+    it goes into the bag with its definition from share/nav_msgs/msg, whose hash is the one ROS computed."""
     from nav_msgs.msg import Goals
+    from rclpy.serialization import serialize_message
+    from rosbags.rosbag2 import Reader
 
     from pgnn_ffw_ros.nodes.recorder_node import RecorderNode
 
     recorder = ros.add(RecorderNode, parameters={"out": str(tmp_path / "bag"), "topics": ["goals", "joint_states"]})
-    goals = ros.node("machine").create_publisher(Goals, "goals", STREAM_QOS)
-    states = ros.node("machine").create_publisher(JointState, "joint_states", STREAM_QOS)
+    machine = ros.node("machine")
+    goals = machine.create_publisher(Goals, "goals", STREAM_QOS)
+    states = machine.create_publisher(JointState, "joint_states", STREAM_QOS)
+    ros.spin_until(lambda: len(recorder._readers) == 2, 10, "both topics subscribed")
+    ros.spin_until(lambda: goals.get_subscription_count() >= 1 and states.get_subscription_count() >= 1, 10,
+                   "the recorder matched")
+    sent = Goals()
+    sent.header.frame_id = "map"
+    goals.publish(sent)
+    states.publish(JointState(name=["joint"], position=[0.0], velocity=[0.0], effort=[0.0]))
+    ros.spin_until(lambda: sum(recorder.bag.counts.values()) == 2, 10, "both messages written")
+    recorder.finish()
+    with Reader(tmp_path / "bag") as reader:
+        goal = next(c for c in reader.connections if c.topic.endswith("/goals"))
+        raw = [bytes(r) for c, _, r in reader.messages() if c is goal or c.id == goal.id]
+    assert raw == [bytes(serialize_message(sent))]
+    # the hash ROS 2 itself computed for the type (its type description, share/nav_msgs/msg/Goals.json)
+    assert goal.digest == "RIHS01_02305a51633b5c04d8979b878a7577cafd422f8a07465c878b17a920af3759e9"
+
+
+def test_a_type_without_an_installed_definition_is_refused_and_the_others_are_recorded(ros, tmp_path, monkeypatch):
+    from nav_msgs.msg import Goals
+
+    from pgnn_ffw_ros.nodes import recorder_node
+
+    monkeypatch.setattr(recorder_node, "installed_definitions", lambda msgtype: None)
+    recorder = ros.add(recorder_node.RecorderNode, parameters={"out": str(tmp_path / "bag"),
+                                                               "topics": ["goals", "joint_states"]})
+    machine = ros.node("machine")
+    goals = machine.create_publisher(Goals, "goals", STREAM_QOS)
+    states = machine.create_publisher(JointState, "joint_states", STREAM_QOS)
     ros.spin_until(lambda: len(recorder._subscribed) == 2, 10, "both topics seen")
     ros.spin_until(lambda: states.get_subscription_count() >= 1, 10, "the recorder matched")
     goals.publish(Goals())
     states.publish(JointState(name=["joint"], position=[0.0], velocity=[0.0], effort=[0.0]))
     ros.spin_until(lambda: sum(recorder.bag.counts.values()) == 1, 10, "the joint state written")
-    assert "nav_msgs/msg/Goals is not in the type store" in recorder.status.last_error
+    assert "nav_msgs/msg/Goals is not one of ROS 2 Jazzy's standard messages and no definition of it is " \
+           "installed (share/<package>/msg/<Type>.msg" in recorder.status.last_error
     assert goals.get_subscription_count() == 0
     recorder.finish()
     assert _bag_topics(tmp_path / "bag") == {f"{ros.namespace}/joint_states": 1}

@@ -24,6 +24,7 @@ import functools
 import itertools
 import os
 import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +37,7 @@ from .recording import DatasetOptions, segment_recording
 from .validation import assemble
 
 __all__ = ["read_bag_dataset", "write_pairs_bag", "write_recording_bag", "BagWriter", "JOINT_STATE", "TRAJECTORY",
-           "STORAGES", "known_type"]
+           "STORAGES", "known_type", "installed_definitions", "parse_definition"]
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
@@ -54,6 +55,65 @@ def _typestore():
 def known_type(msgtype: str) -> bool:
     """Whether the type store of ROS 2 Jazzy's standard messages holds ``msgtype`` (``pkg/msg/Type``)."""
     return msgtype in _typestore().types
+
+
+def parse_definition(msgtype: str, text: str, encoding: str = "ros2msg") -> dict:
+    """The types that a message definition declares, as parse trees for a type store.
+
+    ``text`` is ``ros2msg`` (with its dependencies after ``MSG:`` lines, as
+    bags store it) or ``ros2idl``.  A :class:`DatasetError` if it does not parse.
+    """
+    from rosbags.typesys import get_types_from_idl, get_types_from_msg
+
+    try:
+        return get_types_from_idl(text) if encoding == "ros2idl" else get_types_from_msg(text, msgtype)
+    except Exception as exc:  # the parsers raise their own grammar errors
+        raise DatasetError(f"the definition of {msgtype} does not parse ({type(exc).__name__}: {exc})") from None
+
+
+def _used_types(field_type) -> list[str]:
+    """The message types a parse tree's field uses (``(Nodetype, payload)``; arrays and sequences nest)."""
+    from rosbags.interfaces import Nodetype
+
+    kind, payload = field_type
+    if kind == Nodetype.NAME:
+        return [payload]
+    if kind in (Nodetype.ARRAY, Nodetype.SEQUENCE):
+        return _used_types(payload[0])
+    return []
+
+
+def installed_definitions(msgtype: str) -> dict | None:
+    """``msgtype`` and the types it uses, parsed from their installed definitions; ``None`` if one is not found.
+
+    A ROS 2 install keeps each package's definitions in ``share/<pkg>/msg/<Type>.msg`` (or ``.idl``) under
+    the prefixes of ``AMENT_PREFIX_PATH``; a PyPI install, under the interpreter's prefix.  Types the standard
+    type store holds are not read again.
+    """
+    prefixes = [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    prefixes.append(Path(sys.prefix))
+    found, pending = {}, [msgtype]
+    while pending:
+        name = pending.pop()
+        if name in found or known_type(name):
+            continue
+        pkg, sep, type_name = name.partition("/msg/")
+        files = [prefix / "share" / pkg / "msg" / f"{type_name}{ext}" for prefix in prefixes if sep
+                 for ext in (".msg", ".idl")]
+        path = next((f for f in files if f.is_file()), None)
+        if path is None:
+            return None
+        try:
+            types = parse_definition(name, path.read_text(encoding="utf-8"), "ros2idl" if path.suffix == ".idl"
+                                     else "ros2msg")
+        except (DatasetError, OSError, UnicodeDecodeError):
+            return None
+        if name not in types:
+            return None
+        found.update(types)
+        pending += [used for _, fields in types.values() for _, field_type in fields
+                    for used in _used_types(field_type)]
+    return found
 
 
 def _open_reader(path: Path):
@@ -333,12 +393,32 @@ class BagWriter:
         self.counts: dict[str, int] = {}
         self.closed = False
 
-    def add_topic(self, topic: str, msgtype: str) -> None:
+    def add_topic(self, topic: str, msgtype: str, *, definitions: dict | None = None) -> None:
+        """Register ``topic`` of ``msgtype``.
+
+        ``definitions`` (:func:`parse_definition`) declare a type that is not
+        one of ROS 2 Jazzy's standard messages, and the types it uses.
+        """
+        store = _typestore()
         if not known_type(msgtype):
-            raise DatasetError(f"{topic}: type {msgtype} is not in the type store of ROS 2 Jazzy's standard "
-                               "messages, so its definition cannot go into the bag; record it with `ros2 bag record`")
-        self._connections[topic] = self._writer.add_connection(topic, msgtype, typestore=_typestore())
+            if not definitions or msgtype not in definitions:
+                raise DatasetError(f"{topic}: type {msgtype} is not one of ROS 2 Jazzy's standard messages and "
+                                   "no definition of it is given, so it cannot go into the bag")
+            store = self._own_store
+            try:
+                store.register({k: v for k, v in definitions.items() if k not in store.types})
+                store.generate_msgdef(msgtype, ros_version=2)
+            except Exception as exc:  # a definition that uses a type it does not declare, or declares one twice
+                raise DatasetError(f"{topic}: the definition of {msgtype} is not complete ({exc})") from None
+        self._connections[topic] = self._writer.add_connection(topic, msgtype, typestore=store)
         self.counts[topic] = 0
+
+    @functools.cached_property
+    def _own_store(self):
+        """A type store of this bag's own: the standard messages and the definitions given to :meth:`add_topic`."""
+        from rosbags.typesys import Stores, get_typestore
+
+        return get_typestore(Stores.ROS2_JAZZY)
 
     def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
         self._writer.write(self._connections[topic], int(stamp_ns), data)

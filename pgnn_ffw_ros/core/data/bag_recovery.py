@@ -211,8 +211,6 @@ class _McapWalk:
 
 
 def _recover_mcap(files: list[Path], writer, recovery: Recovery) -> None:
-    from .bag_format import known_type
-
     for path in files:
         walk = _McapWalk(path)
         topics: dict[int, str | None] = {}
@@ -222,8 +220,8 @@ def _recover_mcap(files: list[Path], writer, recovery: Recovery) -> None:
                 if cid not in walk.channels:
                     raise DatasetError(f"{path}: a message on channel {cid}, which no record before it defines")
                 name, sid = walk.channels[cid]
-                msgtype = walk.schemas.get(sid, ("",))[0]
-                topic = _add_topic(writer, name, msgtype, recovery, known_type)
+                msgtype, encoding, text = walk.schemas.get(sid, ("", "", ""))
+                topic = _add_topic(writer, name, msgtype, recovery, (text, encoding))
                 topics[cid] = topic
             if topic is None:
                 continue
@@ -234,9 +232,15 @@ def _recover_mcap(files: list[Path], writer, recovery: Recovery) -> None:
 
 # ---------------------------------------------------------------------------------------------- sqlite3
 
-def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Path) -> None:
-    from .bag_format import known_type
+def _sqlite3_definitions(con) -> dict[str, tuple[str, str]]:
+    """The message definitions a rosbag2 database holds (schema 4 on: Iron, Jazzy), by type."""
+    if not con.execute("SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = 'message_definitions'").fetchone():
+        return {}
+    rows = con.execute("SELECT topic_type, encoded_message_definition, encoding FROM message_definitions").fetchall()
+    return {t: (text, encoding) for t, text, encoding in rows if all(isinstance(x, str) for x in (t, text, encoding))}
 
+
+def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Path) -> None:
     for path in files:
         copy = scratch / path.name
         shutil.copyfile(path, copy)
@@ -250,7 +254,9 @@ def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Pat
                 rows = con.execute("SELECT id, name, type FROM topics ORDER BY id").fetchall()
                 if not all(isinstance(name, str) and isinstance(msgtype, str) for _, name, msgtype in rows):
                     raise ValueError("a topic's name or type is not text")
-                topics = {tid: _add_topic(writer, name, msgtype, recovery, known_type) for tid, name, msgtype in rows}
+                definitions = _sqlite3_definitions(con)
+                topics = {tid: _add_topic(writer, name, msgtype, recovery, definitions.get(msgtype))
+                          for tid, name, msgtype in rows}
                 for row, (tid, stamp, data) in enumerate(con.execute("SELECT topic_id, timestamp, data FROM "
                                                                      "messages ORDER BY id")):
                     topic = topics.get(tid)
@@ -269,14 +275,26 @@ def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Pat
                                f"({type(exc).__name__}: {exc})") from None
 
 
-def _add_topic(writer, topic: str, msgtype: str, recovery: Recovery, known_type) -> str | None:
+def _add_topic(writer, topic: str, msgtype: str, recovery: Recovery, definition: tuple[str, str] | None) -> str | None:
+    """Register ``topic`` in the new bag; its name, or ``None`` if it is left out.
+
+    ``definition`` is the old bag's ``(text, encoding)`` of the topic's type.
+    """
+    from .bag_format import known_type, parse_definition
+
     if topic in recovery.counts:
         return topic
-    if not known_type(msgtype):
-        recovery.skipped[topic] = f"type {msgtype or 'not given'} is not in the type store of ROS 2 Jazzy's " \
-                                  "standard messages; the original bag still holds it"
+    try:
+        definitions = None
+        if not known_type(msgtype):
+            if not definition or not definition[0]:
+                raise DatasetError(f"type {msgtype or 'not given'} is not one of ROS 2 Jazzy's standard messages, "
+                                   "and the bag holds no definition of it")
+            definitions = parse_definition(msgtype, *definition)
+        writer.add_topic(topic, msgtype, definitions=definitions)
+    except DatasetError as exc:
+        recovery.skipped[topic] = f"{exc}; the original bag still holds it"
         return None
-    writer.add_topic(topic, msgtype)
     recovery.counts[topic] = 0
     return topic
 
