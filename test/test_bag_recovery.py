@@ -106,8 +106,10 @@ def test_an_mcap_file_cut_anywhere_gives_the_whole_chunks_before_the_cut(tmp_pat
     closed = _closed_mcap(tmp_path, 1000)
     data = (closed / "closed.mcap").read_bytes()
     expected = [joint_state(k) for k in range(1000)]
+    data_end = data.rindex(b"\x0f" + (4).to_bytes(8, "little")) + 13  # the DataEnd record: opcode, length, CRC
     rng = np.random.default_rng(0)
-    cuts = sorted({9, 20, len(data) - 1, len(data) // 2, *rng.integers(9, len(data), 40).tolist()})
+    cuts = sorted({9, 20, data_end - 1, data_end, len(data) - 1, len(data) // 2,
+                   *rng.integers(9, len(data), 40).tolist()})
     counts = []
     for j, cut in enumerate(cuts):
         torn = tmp_path / f"torn{j}"
@@ -121,9 +123,18 @@ def test_an_mcap_file_cut_anywhere_gives_the_whole_chunks_before_the_cut(tmp_pat
             continue
         got = [raw for _, _, raw in _messages(tmp_path / f"new{j}")]
         assert got and got == expected[:len(got)], cut
-        assert 0 < recovery.lost_bytes <= cut, cut
+        # bytes lost: those after the last whole record, unless the cut fell in the summary after the data
+        assert (0 < recovery.lost_bytes <= cut) if cut < data_end else recovery.lost_bytes == 0, cut
         counts.append(len(got))
     assert counts == sorted(counts) and counts[0] == 0 and counts[-1] >= 900 and counts[len(counts) // 2] > 0
+
+
+def test_a_whole_mcap_file_without_its_metadata_loses_nothing(tmp_path):
+    closed = _closed_mcap(tmp_path, 250)
+    (closed / "metadata.yaml").unlink()
+    recovery = recover_bag(closed, tmp_path / "new")
+    assert recovery.counts == {"joint_states": 250} and recovery.lost_bytes == 0
+    assert "lost" not in recovery.summary()
 
 
 def test_zstd_chunks_are_recovered(tmp_path):

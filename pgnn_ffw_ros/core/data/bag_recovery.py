@@ -138,6 +138,7 @@ class _McapWalk:
         self.schemas: dict[int, tuple[str, str, str]] = {}  # id: (name, encoding, definition)
         self.channels: dict[int, tuple[str, int]] = {}  # id: (topic, schema id)
         self.end = 0  # one past the last whole record
+        self.complete = False  # the data section ends as it should: what follows is the summary, not data
         self.size = path.stat().st_size
 
     def _records(self, fh: BinaryIO) -> Iterator[tuple[int, bytes]]:
@@ -156,6 +157,7 @@ class _McapWalk:
                 return  # a record cut short, or what a torn write left: the data ends before it
             if op == _OP_DATA_END:
                 self.end += 9 + length
+                self.complete = True
                 return
             body = fh.read(length)
             if len(body) < length:
@@ -227,7 +229,7 @@ def _recover_mcap(files: list[Path], writer, recovery: Recovery) -> None:
                 continue
             writer.write(topic, log_time, data)
             recovery.counts[topic] += 1
-        recovery.lost_bytes += walk.size - walk.end
+        recovery.lost_bytes += 0 if walk.complete else walk.size - walk.end
 
 
 # ---------------------------------------------------------------------------------------------- sqlite3
