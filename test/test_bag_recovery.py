@@ -6,6 +6,7 @@ import hashlib
 import os
 import subprocess
 import sys
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -154,6 +155,43 @@ def test_zstd_chunks_are_recovered(tmp_path):
     recovery = recover_bag(torn, tmp_path / "new")
     assert recovery.counts == {"joint_states": 500}
     assert [raw for _, _, raw in _messages(tmp_path / "new")] == [joint_state(k) for k in range(500)]
+
+
+def _record(op: int, body: bytes) -> bytes:
+    return bytes([op]) + len(body).to_bytes(8, "little") + body
+
+
+def _text(s: str) -> bytes:
+    return len(s.encode()).to_bytes(4, "little") + s.encode()
+
+
+def _lz4_mcap(n: int, *, crc_of=lambda records: zlib.crc32(records)) -> bytes:
+    """An MCAP file as another writer makes it: one lz4 chunk with a CRC, then the data's end, no footer."""
+    import lz4.frame
+
+    msgdef, _ = _typestore().generate_msgdef(JOINT_STATE, ros_version=2)
+    records = _record(0x03, (1).to_bytes(2, "little") + _text(JOINT_STATE) + _text("ros2msg") + _text(msgdef))
+    records += _record(0x04, (1).to_bytes(2, "little") + (1).to_bytes(2, "little") + _text("/joint_states")
+                       + _text("cdr") + (0).to_bytes(4, "little"))
+    for k in range(n):
+        t = (1_000_000_000 + k * 1_000_000).to_bytes(8, "little")
+        records += _record(0x05, (1).to_bytes(2, "little") + k.to_bytes(4, "little") + t + t + joint_state(k))
+    packed = lz4.frame.compress(records)
+    chunk = (1).to_bytes(8, "little") + (2).to_bytes(8, "little") + len(records).to_bytes(8, "little")
+    chunk += crc_of(records).to_bytes(4, "little") + _text("lz4") + len(packed).to_bytes(8, "little") + packed
+    header = _record(0x01, _text("ros2") + _text("another writer"))
+    return b"\x89MCAP0\r\n" + header + _record(0x06, chunk) + _record(0x0F, bytes(4))
+
+
+def test_lz4_chunks_with_a_crc_are_recovered_and_a_wrong_crc_is_refused(tmp_path):
+    for name, data in (("good", _lz4_mcap(50)), ("bad", _lz4_mcap(50, crc_of=lambda r: zlib.crc32(r) ^ 1))):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / f"{name}.mcap").write_bytes(data)
+    recovery = recover_bag(tmp_path / "good", tmp_path / "new")
+    assert recovery.counts == {"/joint_states": 50} and recovery.lost_bytes == 0
+    assert [raw for _, _, raw in _messages(tmp_path / "new")] == [joint_state(k) for k in range(50)]
+    with pytest.raises(DatasetError, match="do not match its size or CRC"):
+        recover_bag(tmp_path / "bad", tmp_path / "new_bad")
 
 
 def test_a_damaged_record_is_refused_and_leaves_no_new_bag(tmp_path):

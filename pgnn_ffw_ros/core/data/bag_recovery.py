@@ -57,7 +57,7 @@ class Recovery:
     counts : dict
         Messages written, per topic.
     skipped : dict
-        Messages not written, per topic, with why (a type this package's type store does not know).
+        Topics not written, with why (a type neither standard nor defined in the bag, or defined incompletely).
     lost_bytes : int
         Bytes past the last whole record of an MCAP file: the part of a record a killed writer had
         begun (0 for sqlite3, whose open transaction SQLite discards).
@@ -114,14 +114,14 @@ def _string(body: memoryview, at: int) -> tuple[str, int]:
     return bytes(body[at + 4:at + 4 + n]).decode("utf-8"), at + 4 + n
 
 
-def _decompress(data: bytes, compression: str, size: int) -> bytes:
+def _decompress(data: bytes, compression: str) -> bytes:
     if compression == "":
         return data
     if compression == "zstd":
         try:
             from compression import zstd  # Python 3.14
         except ImportError:
-            from backports import zstd  # rosbags' own dependency before 3.14
+            from backports import zstd  # rosbags' own dependency before 3.14, as lz4 is
         return zstd.decompress(data)
     if compression == "lz4":
         import lz4.frame
@@ -187,7 +187,7 @@ class _McapWalk:
             _, _, size, crc = struct.unpack_from("<QQQI", view, 0)
             compression, at = _string(view, 28)
             (n,) = struct.unpack_from("<Q", view, at)
-            records = _decompress(bytes(view[at + 8:at + 8 + n]), compression, size)
+            records = _decompress(bytes(view[at + 8:at + 8 + n]), compression)
             if len(records) != size or (crc and zlib.crc32(records) != crc):
                 raise ValueError(f"{where}: a chunk's records do not match its size or CRC")
             inner = memoryview(records)
