@@ -398,3 +398,30 @@ sys.exit(common.run_node(Interrupted))
 def test_a_second_sigint_before_the_cleanup_ignores_signals_is_ignored_too():
     proc = subprocess.run([sys.executable, "-c", SECOND_SIGINT], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and "Traceback" not in proc.stderr, (proc.returncode, proc.stderr)
+
+
+# A node whose teardown hangs holding the GIL, as Fast DDS's participant deletion once did (a regular
+# expression's catastrophic backtracking: C code that never releases the GIL nor returns to Python).
+HUNG_TEARDOWN = """
+import os, re, signal, sys
+from rclpy.node import Node
+from pgnn_ffw_ros.nodes import common
+
+class HangsOnDestroy(Node):
+    def __init__(self):
+        super().__init__("hangs_on_destroy")
+        self.create_timer(0.05, lambda: os.kill(os.getpid(), signal.SIGINT))
+
+    def destroy_node(self):
+        re.match(r"(a+)+$", "a" * 64 + "b")  # about 2**64 steps, all in C with the GIL held
+        return super().destroy_node()
+
+common.TEARDOWN_LIMIT_SEC = 1.0
+sys.exit(common.run_node(HangsOnDestroy))
+"""
+
+
+def test_a_teardown_that_hangs_holding_the_gil_still_ends_the_process_and_names_where():
+    proc = subprocess.run([sys.executable, "-c", HUNG_TEARDOWN], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1 and "Timeout (0:00:01)" in proc.stderr, (proc.returncode, proc.stderr)
+    assert "in destroy_node" in proc.stderr  # faulthandler's stack of the main thread

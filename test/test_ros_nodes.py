@@ -783,6 +783,24 @@ def test_a_failing_training_is_reported_and_the_node_lives_on(ros, tmp_path):
     assert not (tmp_path / "m.safetensors").exists()
 
 
+def test_a_failure_while_the_node_shuts_down_is_not_reported_as_a_rejection(ros, trained_models, monkeypatch):
+    """Ctrl-C while the plant runs a trajectory: its publish fails with "publisher's context is invalid",
+    which is the shutdown's failure, not the trajectory's, and gets no ERROR."""
+    from pgnn_ffw_ros.nodes.common import RCLError
+
+    nodes = [ros.add(PlantNode), ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"])})]
+    failure = RCLError("Failed to publish: publisher's context is invalid, at rcl/publisher.c:423")
+    errors = []
+    for node in nodes:
+        monkeypatch.setattr(node.status, "event", lambda level, message, values=None: errors.append(message))
+        node._reject("a trajectory", failure)  # the context is up: a rejection, reported
+    assert len(errors) == 2 and all(node.counts["rejected"] == 1 for node in nodes)
+    monkeypatch.setattr(type(ros.context), "ok", lambda self: False)
+    for node in nodes:
+        node._reject("a trajectory", failure)
+    assert len(errors) == 2 and all(node.counts["rejected"] == 1 for node in nodes)
+
+
 def test_reference_node_publishes_make4_reference(ros):
     # The reader first, and the node's default delay before its one volatile send: in a slow phase of the VM
     # a reader took more than 0.1 s to be matched (test_the_plant_records_one_joint_state_per_control_sample).

@@ -26,6 +26,7 @@ anything else is reported as an internal error, in one line.
 
 from __future__ import annotations
 
+import faulthandler
 import functools
 import gc
 import os
@@ -217,6 +218,11 @@ def is_qos_override_error(exc: BaseException) -> bool:
         isinstance(exc, RuntimeError) and str(exc).startswith("Unexpected QoS override"))
 
 
+#: How long a node's teardown (destroy_node, then rclpy's shutdown) may take [s] before the process ends anyway.
+#: It takes well under a second; ``ros2 launch`` sends SIGKILL 10 s after its SIGINT.
+TEARDOWN_LIMIT_SEC = 8.0
+
+
 def run_node(node_class, args=None) -> int:
     """Init, spin until Ctrl-C or shutdown, and clean up; returns the exit status.
 
@@ -272,10 +278,15 @@ def run_node(node_class, args=None) -> int:
             status = INTERNAL_ERROR_STATUS
     finally:
         ignore_signals()
+        # The middleware's teardown once hung for good (Fast DDS deleting a participant, holding the GIL, after
+        # two SIGINTs to five nodes at once). faulthandler's watchdog is a thread of its own that needs no GIL:
+        # past the limit it writes every thread's stack to stderr and ends the process with status 1.
+        faulthandler.dump_traceback_later(TEARDOWN_LIMIT_SEC, exit=True)
         try:
             _destroy(node, built)
         finally:
             rclpy.try_shutdown()
+            faulthandler.cancel_dump_traceback_later()
     return status
 
 
@@ -288,6 +299,18 @@ def _destroy(node: Node, built: bool) -> None:
         Node.destroy_node(node)  # the subclass's own clean-up would meet attributes its constructor never set
     except Exception:  # Node.__init__ itself failed, or the context is gone: the exit is the one clean-up left
         pass
+
+
+def shutting_down(node) -> bool:
+    """Whether ``node``'s context is shut down.
+
+    A failure then is the shutdown's (a publisher whose context is gone), not
+    the message's, and is not reported as a rejection.
+    """
+    try:
+        return not node.context.ok()
+    except Exception:  # the context itself is gone
+        return True
 
 
 def guarded(report):

@@ -55,7 +55,7 @@ from ..core.filter_options import DEFAULT_PROJECTION, MAX_THREADS, MIN_SAMPLES_P
 from ..core.options import option, validate_fields
 from ..core.signals import discrete_derivatives
 from ..core.timebase import rates_match
-from .common import DeliveryError, advertise, guarded, listen, publish_blocking, run_node
+from .common import DeliveryError, advertise, guarded, listen, publish_blocking, run_node, shutting_down
 from .conversions import (MessageError, array_to_samples, components_message, decoded_from_message,
                           grid_time_from_start, message_from_decoded, reference_values, samples_to_array,
                           waypoint_values)
@@ -319,6 +319,8 @@ class FeedforwardNode(Node):
         return f, f_m, f_c
 
     def _reject(self, source: str, exc: Exception) -> None:
+        if shutting_down(self):  # e.g. "publisher's context is invalid" while Ctrl-C stops the node
+            return
         self.counts.add("rejected")
         kind = "" if isinstance(exc, PGNNError) else f"internal error: {type(exc).__name__}: "
         self.status.event(ERROR, f"rejected {source}: {kind}{exc}", {"source": source})

@@ -54,7 +54,7 @@ from ..core.options import option, validate_fields
 from ..core.plant import StribeckPlant
 from ..core.signals import discrete_derivatives
 from ..core.timebase import nanoseconds_to_sec_nanosec
-from .common import advertise, guarded, listen, publish_blocking, run_node
+from .common import advertise, guarded, listen, publish_blocking, run_node, shutting_down
 from .conversions import (MessageError, array_to_samples, decoded_from_message, grid_time_from_start, is_waypoints,
                           optional_values, reference_values, samples_to_array, waypoint_values)
 from .pacing import paced
@@ -157,6 +157,8 @@ class PlantNode(Node):
 
     # ------------------------------------------------------------- executing
     def _reject(self, source: str, exc: Exception) -> None:
+        if shutting_down(self):  # e.g. "publisher's context is invalid" while Ctrl-C stops the node
+            return
         self.counts.add("rejected")
         kind = "" if isinstance(exc, PGNNError) else f"internal error: {type(exc).__name__}: "
         self.status.event(ERROR, f"cannot run {source}: {kind}{exc}", {"source": source})
