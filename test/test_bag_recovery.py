@@ -337,3 +337,26 @@ def test_sync_is_idempotent_and_a_closed_bag_reads_as_before(tmp_path):
     assert not bag.sync()  # closed
     assert [raw for _, _, raw in _messages(tmp_path / "bag")] == [joint_state(k) for k in range(10)]
     assert os.path.exists(tmp_path / "bag" / "metadata.yaml")
+
+
+def test_installed_definitions_follow_the_types_a_type_uses_and_name_the_one_missing(tmp_path, monkeypatch):
+    from pgnn_ffw_ros.core.data.bag_format import installed_definitions
+
+    share = tmp_path / "share" / "acme_msgs" / "msg"
+    share.mkdir(parents=True)
+    (share / "Grip.msg").write_text("float64 width\nacme_msgs/Finger[2] fingers\nstd_msgs/Header header\n")
+    monkeypatch.setenv("AMENT_PREFIX_PATH", str(tmp_path))
+    with pytest.raises(DatasetError, match="acme_msgs/msg/Finger, which acme_msgs/msg/Grip uses, is not one of .* "
+                                           "no definition of it is installed"):
+        installed_definitions("acme_msgs/msg/Grip")
+    (share / "Finger.msg").write_text("float64 force\n")
+    definitions = installed_definitions("acme_msgs/msg/Grip")
+    assert set(definitions) == {"acme_msgs/msg/Grip", "acme_msgs/msg/Finger"}  # std_msgs/Header is standard
+    with BagWriter(tmp_path / "bag") as bag:
+        bag.add_topic("grip", "acme_msgs/msg/Grip", definitions=definitions)
+        bag.write("grip", 1, bytes([0, 1, 0, 0]) + bytes(8 + 16 + 8 + 4 + 4))
+    with Reader(tmp_path / "bag") as reader:
+        assert "MSG: acme_msgs/Finger" in reader.connections[0].msgdef.data
+    (share / "Finger.msg").write_text("float64[ force\n")
+    with pytest.raises(DatasetError, match="definition of acme_msgs/msg/Finger does not parse"):
+        installed_definitions("acme_msgs/msg/Grip")

@@ -4,6 +4,7 @@
 
 import copy
 import json
+import sys
 
 import numpy as np
 import pytest
@@ -903,7 +904,9 @@ def test_a_type_without_an_installed_definition_is_refused_and_the_others_are_re
 
     from pgnn_ffw_ros.nodes import recorder_node
 
-    monkeypatch.setattr(recorder_node, "installed_definitions", lambda msgtype: None)
+    # Where definitions are looked for holds none (the Python class stays importable).
+    monkeypatch.setenv("AMENT_PREFIX_PATH", str(tmp_path))
+    monkeypatch.setattr(sys, "prefix", str(tmp_path))
     recorder = ros.add(recorder_node.RecorderNode, parameters={"out": str(tmp_path / "bag"),
                                                                "topics": ["goals", "joint_states"]})
     machine = ros.node("machine")

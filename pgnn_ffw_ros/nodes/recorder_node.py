@@ -136,21 +136,14 @@ class RecorderNode(Node):
                 self.status.event(ERROR, f"cannot record {name}: message type {type_name} is not installed")
                 self._subscribed[name] = type_name
                 continue
-            # A type outside the standard messages (a machine's own) goes into the bag with its installed
-            # definition, as `ros2 bag record` puts it there.
-            definitions = None if known_type(type_name) else installed_definitions(type_name)
-            why = None
-            if definitions is None and not known_type(type_name):
-                why = f"{type_name} is not one of ROS 2 Jazzy's standard messages and no definition of it is " \
-                      "installed (share/<package>/msg/<Type>.msg under AMENT_PREFIX_PATH or this Python's prefix)"
-            else:
-                try:
-                    with self._lock:
-                        self.bag.add_topic(name, type_name, definitions=definitions)
-                except DatasetError as exc:
-                    why = str(exc)
-            if why is not None:  # the other topics are recorded
-                self.status.event(ERROR, f"cannot record {name}: {why}")
+            try:
+                # A type outside the standard messages (a machine's own) goes into the bag with its installed
+                # definition, as `ros2 bag record` puts it there.
+                definitions = None if known_type(type_name) else installed_definitions(type_name)
+                with self._lock:
+                    self.bag.add_topic(name, type_name, definitions=definitions)
+            except DatasetError as exc:  # no usable definition: the other topics are recorded
+                self.status.event(ERROR, f"cannot record {name}: {exc}")
                 self._subscribed[name] = type_name
                 continue
             reader = listen(self, cls, name, functools.partial(self._write, name), STREAM_QOS, raw=True)

@@ -83,18 +83,19 @@ def _used_types(field_type) -> list[str]:
     return []
 
 
-def installed_definitions(msgtype: str) -> dict | None:
-    """``msgtype`` and the types it uses, parsed from their installed definitions; ``None`` if one is not found.
+def installed_definitions(msgtype: str) -> dict:
+    """``msgtype`` and the types it uses, parsed from their installed definitions.
 
     A ROS 2 install keeps each package's definitions in ``share/<pkg>/msg/<Type>.msg`` (or ``.idl``) under
     the prefixes of ``AMENT_PREFIX_PATH``; a PyPI install, under the interpreter's prefix.  Types the standard
-    type store holds are not read again.
+    type store holds are not read again.  A :class:`DatasetError` names a type whose definition is missing
+    or does not parse.
     """
     prefixes = [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     prefixes.append(Path(sys.prefix))
-    found, pending = {}, [msgtype]
+    found, pending = {}, [(msgtype, None)]  # (type, the type that uses it)
     while pending:
-        name = pending.pop()
+        name, user = pending.pop()
         if name in found or known_type(name):
             continue
         pkg, sep, type_name = name.partition("/msg/")
@@ -102,16 +103,19 @@ def installed_definitions(msgtype: str) -> dict | None:
                  for ext in (".msg", ".idl")]
         path = next((f for f in files if f.is_file()), None)
         if path is None:
-            return None
+            used_by = "" if user is None else f", which {user} uses,"
+            raise DatasetError(f"{name}{used_by} is not one of ROS 2 Jazzy's standard messages and no definition "
+                               "of it is installed (share/<package>/msg/<Type>.msg under AMENT_PREFIX_PATH or "
+                               "this Python's prefix)")
         try:
-            types = parse_definition(name, path.read_text(encoding="utf-8"), "ros2idl" if path.suffix == ".idl"
-                                     else "ros2msg")
-        except (DatasetError, OSError, UnicodeDecodeError):
-            return None
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise DatasetError(f"{path}: cannot read the definition of {name} ({exc})") from None
+        types = parse_definition(name, text, "ros2idl" if path.suffix == ".idl" else "ros2msg")
         if name not in types:
-            return None
+            raise DatasetError(f"{path}: does not define {name}")
         found.update(types)
-        pending += [used for _, fields in types.values() for _, field_type in fields
+        pending += [(used, owner) for owner, (_, fields) in types.items() for _, field_type in fields
                     for used in _used_types(field_type)]
     return found
 
