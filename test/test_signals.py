@@ -2,6 +2,8 @@
 # SPDX-License-Identifier: Apache-2.0
 """Discrete derivatives (eq. 3) and the regressor (eq. 13) against closed forms."""
 
+import warnings
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -203,3 +205,19 @@ def test_moving_start_finds_a_reference_that_starts_moving_and_passes_profiles_t
     # training data: a large share of the energy is needed as well; one outlier sample among 3000 is not
     assert moving_start(ramp, min_share=0.05) is not None
     assert moving_start(discrete_derivatives(shifted, fs, 2), min_share=0.05) is None
+
+
+@pytest.mark.parametrize("t, needle", [
+    ([np.inf, 0.001, 0.002], "the time at sample 0 is inf"),
+    ([0.0, np.nan, 0.002], "the time at sample 1 is nan"),
+    ([-1.7e308, 0.0, 1.7e308], "the step to sample 2 overflows"),
+])
+def test_uniform_sample_rate_refuses_times_that_are_not_finite_or_whose_steps_overflow(t, needle):
+    """With a waypoint file's t = inf first, NaN steps used to pass to the rules with numpy's RuntimeWarnings on
+    stderr before the error; and steps that overflow gave a sample rate of 0."""
+    from pgnn_ffw_ros.core.timebase import uniform_sample_rate
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(SignalError, match=needle):
+            uniform_sample_rate(np.array(t), name="t", error=SignalError)

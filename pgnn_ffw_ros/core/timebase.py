@@ -54,8 +54,17 @@ def uniform_sample_rate(t, *, name: str, where=lambda i: f"sample {i}", resoluti
     t = np.asarray(t, dtype=np.float64)
     if t.size < 2:
         raise error(f"{name}: needs at least 2 samples to know its sample rate, got {t.size}")
-    rel = t - t[0]
-    dt = np.diff(rel)
+    finite = np.isfinite(t)
+    if not finite.all():
+        i = int(np.argmin(finite))
+        raise error(f"{name}: the time at {where(i)} is {float(t[i])!r} (NaN and inf are not allowed){then}")
+    with np.errstate(over="ignore"):  # times near the largest float: their steps overflow, refused below
+        rel = t - t[0]
+        dt = np.diff(rel)
+    if not np.isfinite(dt).all():
+        i = int(np.argmin(np.isfinite(dt))) + 1
+        raise error(f"{name}: the step to {where(i)} overflows (t = {float(t[i])!r} after {float(t[i - 1])!r})"
+                    + then)
     if resolution is None:
         resolution = 8.0 * float(np.spacing(max(abs(float(t[0])), abs(float(t[-1])))))
     # Every step within [lo, hi] holds the median too, so hi − lo within the tolerance at lo passes each step

@@ -411,7 +411,8 @@ def read_reference_csv(path: "str | os.PathLike", *, columns: str | None = None,
                 w = resample_unless_sampled(tr.t, tr.r, sample_rate=sample_rate, velocities=given.get("dr"),
                                             accelerations=given.get("d2r"))
             except SignalError as exc:
-                backwards = bool(np.any(np.diff(tr.t) < 0))  # a second trajectory without its own id, maybe
+                # A second trajectory without its own id, maybe (not where t itself is not finite).
+                backwards = bool(np.all(np.isfinite(tr.t)) and np.any(tr.t[1:] < tr.t[:-1]))
                 no_id = _grid_hint("", index, roles) if backwards else ""
                 raise DatasetError(f"{path}: trajectory {tr.trajectory_id!r}: {exc}"
                                    + (f"; {no_id}" if no_id else "")) from None
