@@ -213,24 +213,32 @@ def small_mcap(tmp_path_factory) -> bytes:
     return (_closed_mcap(tmp_path_factory.mktemp("small"), 300) / "closed.mcap").read_bytes()
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(flips=st.lists(st.tuples(st.floats(0, 1, exclude_max=True), st.integers(0, 255)), min_size=1, max_size=4),
-       cut=st.floats(0.05, 1.0))
-def test_a_mangled_mcap_file_is_recovered_or_refused_never_a_crash(tmp_path_factory, small_mcap, flips, cut):
-    """Bytes overwritten anywhere and the file cut: a DatasetError or a new bag, nothing else, and never a
-    message that was not written (no CRC here: a payload byte changed is a payload that changed)."""
-    data = bytearray(small_mcap[:max(1, int(len(small_mcap) * cut))])
+#: Bytes overwritten: where (a fraction of the file) and with what.
+FLIPS = st.lists(st.tuples(st.floats(0, 1, exclude_max=True), st.integers(0, 255)), min_size=1, max_size=5)
+
+
+def _recover_mangled(root: Path, file_name: str, original: bytes, flips, cut: float) -> None:
+    """``original`` cut to ``cut`` of its length with ``flips`` overwritten, recovered: a new bag of at most the
+    300 messages written, or a DatasetError that leaves nothing behind."""
+    data = bytearray(original[:max(1, int(len(original) * cut))])
     for where, value in flips:
         data[int(where * len(data))] = value
-    root = tmp_path_factory.mktemp("mangled")
     (root / "bag").mkdir()
-    (root / "bag" / "bag.mcap").write_bytes(bytes(data))
+    (root / "bag" / file_name).write_bytes(bytes(data))
     try:
         recovery = recover_bag(root / "bag", root / "new")
     except DatasetError:
         assert not (root / "new").exists()
         return
     assert sum(recovery.counts.values()) == len(_messages(root / "new")) <= 300
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(flips=FLIPS, cut=st.floats(0.05, 1.0))
+def test_a_mangled_mcap_file_is_recovered_or_refused_never_a_crash(tmp_path_factory, small_mcap, flips, cut):
+    """Bytes overwritten anywhere and the file cut: a DatasetError or a new bag, nothing else, and never a
+    message that was not written (no CRC here: a payload byte changed is a payload that changed)."""
+    _recover_mangled(tmp_path_factory.mktemp("mangled"), "bag.mcap", small_mcap, flips, cut)
 
 
 @pytest.fixture(scope="module")
@@ -244,23 +252,11 @@ def small_db3(tmp_path_factory) -> bytes:
 
 
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(flips=st.lists(st.tuples(st.floats(0, 1, exclude_max=True), st.integers(0, 255)), min_size=1, max_size=5),
-       cut=st.floats(0.05, 1.0))
+@given(flips=FLIPS, cut=st.floats(0.05, 1.0))
 def test_a_mangled_sqlite3_database_is_recovered_or_refused_never_a_crash(tmp_path_factory, small_db3, flips, cut):
     """As for MCAP; damage inside a page gave text that is not UTF-8 and a blob read as text, each once an
     exception of its own."""
-    data = bytearray(small_db3[:max(1, int(len(small_db3) * cut))])
-    for where, value in flips:
-        data[int(where * len(data))] = value
-    root = tmp_path_factory.mktemp("mangled_db3")
-    (root / "bag").mkdir()
-    (root / "bag" / "bag.db3").write_bytes(bytes(data))
-    try:
-        recovery = recover_bag(root / "bag", root / "new")
-    except DatasetError:
-        assert not (root / "new").exists()
-        return
-    assert sum(recovery.counts.values()) == len(_messages(root / "new")) <= 300
+    _recover_mangled(tmp_path_factory.mktemp("mangled_db3"), "bag.db3", small_db3, flips, cut)
 
 
 @pytest.mark.parametrize("plugin", [StoragePlugin.MCAP, StoragePlugin.SQLITE3])
