@@ -221,3 +221,12 @@ def test_uniform_sample_rate_refuses_times_that_are_not_finite_or_whose_steps_ov
         warnings.simplefilter("error")
         with pytest.raises(SignalError, match=needle):
             uniform_sample_rate(np.array(t), name="t", error=SignalError)
+
+
+def test_derivatives_that_overflow_are_inf_without_a_warning_and_the_filter_refuses_them():
+    """A model file's sample rate of 1e200 (a random header in test_reliability once met it): numpy's overflow
+    warning reached the suite's output before the filter's refusal."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        d = discrete_derivatives(np.sin(np.linspace(0.0, 3.0, 100)), 1e200, 2)
+    assert np.isinf(d[2]).any() and np.all(np.isfinite(d[0]))

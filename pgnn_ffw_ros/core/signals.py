@@ -116,13 +116,16 @@ def discrete_derivatives(signal, sample_rate: float, order: int) -> np.ndarray:
         raise SignalError(f"derivative order must be a non-negative integer, got {order!r}")
     out = np.empty((int(order) + 1, y.size))
     out[0] = y
-    for n in range(1, int(order) + 1):
-        # Written into its row, with no temporaries (the filter's hot path);
-        # "at rest before the first sample": the first difference is zero for every order.
-        row = out[n]
-        np.subtract(out[n - 1, 1:], out[n - 1, :-1], out=row[1:])
-        row[:1] = 0.0
-        row *= fs
+    # A sample rate so high that a derivative overflows gives inf, which the filter and training refuse as
+    # not finite, naming the signal: numpy's warning would only repeat it on stderr first.
+    with np.errstate(over="ignore", invalid="ignore"):
+        for n in range(1, int(order) + 1):
+            # Written into its row, with no temporaries (the filter's hot path);
+            # "at rest before the first sample": the first difference is zero for every order.
+            row = out[n]
+            np.subtract(out[n - 1, 1:], out[n - 1, :-1], out=row[1:])
+            row[:1] = 0.0
+            row *= fs
     return out
 
 
