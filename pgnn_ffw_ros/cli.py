@@ -166,6 +166,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--topics", default="joint_states", help="comma-separated topics (default joint_states)")
     p.add_argument("--duration", type=float, default=0.0, help="seconds; 0 (default): until Ctrl-C or SIGTERM")
     p.add_argument("--storage", choices=STORAGES, default="mcap")
+    p.add_argument("--flush-period", type=float, default=None, metavar="S",
+                   help="put the bag on disk every S seconds, so that a killed recorder loses at most that much "
+                        "(pgnn-ffw recover); default: recorder_node's flush_period_sec, 1 s")
 
     p = sub.add_parser("recover", help="write what a bag that was never closed (a killed recorder's) holds into a "
                                        "new bag, as `ros2 bag reindex` would recover it")
@@ -318,7 +321,8 @@ def _cmd_record(args) -> int:
     from .nodes.recorder_node import record
 
     topics = [t.strip() for t in args.topics.split(",") if t.strip()]
-    counts = record(str(args.out), topics, duration=args.duration, storage=args.storage, args=[])
+    counts = record(str(args.out), topics, duration=args.duration, storage=args.storage,
+                    flush_period_sec=args.flush_period, args=[])
     print(f"wrote {args.out}: " + ", ".join(f"{t}: {n}" for t, n in counts.items()))
     return 0
 

@@ -256,7 +256,9 @@ import sys
 from pgnn_ffw_ros import cli
 out = sys.argv[1]
 statuses = [cli.main(["dataset", "--out", out + "/paper.csv"]),
-            cli.main(["record", "--out", out + "/bag", "--topics", "joint_states", "--duration", "0.2"])]
+            cli.main(["record", "--out", out + "/bag", "--topics", "joint_states", "--duration", "0.2",
+                      "--flush-period", "0.05"]),
+            cli.main(["record", "--out", out + "/bad", "--duration", "0.2", "--flush-period", "-1"])]
 from pgnn_ffw_ros.core.data import BagWriter
 left_open = BagWriter(out + "/open")  # never closed, as a killed recorder's
 left_open.add_topic("joint_states", "sensor_msgs/msg/JointState")
@@ -275,7 +277,9 @@ def test_the_commands_that_do_not_compute_with_torch_never_import_it(tmp_path):
     assert cli.TORCH_FREE_COMMANDS == {"dataset", "record", "recover"}
     proc = subprocess.run([sys.executable, "-c", TORCH_FREE_PROBE, str(tmp_path)], capture_output=True, text=True,
                           timeout=60)
-    assert proc.stdout.splitlines()[-1].split() == ["0", "0", "0", "0", "False"], proc.stdout + proc.stderr
+    # dataset, record, a refused --flush-period (a usage error), recover, --version; and torch never imported
+    assert proc.stdout.splitlines()[-1].split() == ["0", "0", "2", "0", "0", "False"], proc.stdout + proc.stderr
+    assert "flush_period_sec" in proc.stderr and not (tmp_path / "bad").exists()
     assert (tmp_path / "paper.csv").is_file() and (tmp_path / "bag").is_dir()
     assert (tmp_path / "open_recovered" / "metadata.yaml").is_file()
 

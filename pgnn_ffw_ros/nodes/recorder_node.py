@@ -253,10 +253,12 @@ class RecorderNode(Node):
         return super().destroy_node()
 
 
-def record(out: str, topics, *, duration: float = 0.0, storage: str = "mcap", args=None) -> dict[str, int]:
+def record(out: str, topics, *, duration: float = 0.0, storage: str = "mcap", flush_period_sec: float | None = None,
+           args=None) -> dict[str, int]:
     """Record ``topics`` into the bag ``out`` until ``duration`` or a signal; returns the message counts.
 
     The command line's ``pgnn-ffw record``: the bag is closed whatever ends the recording.
+    ``flush_period_sec`` (default: the node's) is how often it is put on disk.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -267,10 +269,11 @@ def record(out: str, topics, *, duration: float = 0.0, storage: str = "mcap", ar
     rclpy.init(args=args)
     node = None
     try:
-        node = RecorderNode(parameter_overrides=[Parameter("out", value=str(out)),
-                                                 Parameter("topics", value=list(topics)),
-                                                 Parameter("duration", value=float(duration)),
-                                                 Parameter("storage", value=storage)])
+        overrides = [Parameter("out", value=str(out)), Parameter("topics", value=list(topics)),
+                     Parameter("duration", value=float(duration)), Parameter("storage", value=storage)]
+        if flush_period_sec is not None:
+            overrides.append(Parameter("flush_period_sec", value=float(flush_period_sec)))
+        node = RecorderNode(parameter_overrides=overrides)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while rclpy.ok() and not node.finished.is_set():
