@@ -54,14 +54,15 @@ def uniform_sample_rate(t, *, name: str, where=lambda i: f"sample {i}", resoluti
     t = np.asarray(t, dtype=np.float64)
     if t.size < 2:
         raise error(f"{name}: needs at least 2 samples to know its sample rate, got {t.size}")
-    finite = np.isfinite(t)
-    if not finite.all():
-        i = int(np.argmin(finite))
-        raise error(f"{name}: the time at {where(i)} is {float(t[i])!r} (NaN and inf are not allowed){then}")
-    with np.errstate(over="ignore"):  # times near the largest float: their steps overflow, refused below
+    with np.errstate(over="ignore", invalid="ignore"):  # refused below, naming the sample
         rel = t - t[0]
         dt = np.diff(rel)
+    # One pass on the message path: a step is finite unless a time is NaN or inf, or the step overflows.
     if not np.isfinite(dt).all():
+        finite = np.isfinite(t)
+        if not finite.all():
+            i = int(np.argmin(finite))
+            raise error(f"{name}: the time at {where(i)} is {float(t[i])!r} (NaN and inf are not allowed){then}")
         i = int(np.argmin(np.isfinite(dt))) + 1
         raise error(f"{name}: the step to {where(i)} overflows (t = {float(t[i])!r} after {float(t[i - 1])!r})"
                     + then)
