@@ -209,11 +209,9 @@ def test_random_json_headers_are_accepted_whole_or_refused(good_model, tmp_path_
         model = load_model(p)
     except ModelFileError:
         return
-    try:
-        out = model(np.sin(np.linspace(0, 3, 100)), project_network_output=False)
-    except SignalError as exc:  # a huge sample rate: d2r overflows, and the reference is refused, as for θ = 1e308
-        assert "not finite" in str(exc) and model.sample_rate > 1e100  # the tensors, θ included, are the good model's
-        return
+    # A sample rate above 1e9 Hz is refused with the header (its derivatives would overflow), so every model
+    # that loads answers with finite setpoints: the tensors, θ included, are the good model's.
+    out = model(np.sin(np.linspace(0, 3, 100)), project_network_output=False)
     assert np.all(np.isfinite(out.f))
 
 

@@ -223,10 +223,17 @@ def test_uniform_sample_rate_refuses_times_that_are_not_finite_or_whose_steps_ov
             uniform_sample_rate(np.array(t), name="t", error=SignalError)
 
 
-def test_derivatives_that_overflow_are_inf_without_a_warning_and_the_filter_refuses_them():
-    """A model file's sample rate of 1e200 (a random header in test_reliability once met it): numpy's overflow
-    warning reached the suite's output before the filter's refusal."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        d = discrete_derivatives(np.sin(np.linspace(0.0, 3.0, 100)), 1e200, 2)
-    assert np.isinf(d[2]).any() and np.all(np.isfinite(d[0]))
+def test_a_sample_rate_above_one_per_nanosecond_is_refused_where_every_signal_is_checked():
+    """A model file's 1e200 Hz (a random header in test_reliability once met it) overflowed the derivatives
+    with numpy's warning on stderr, and a dataset with steps of 1e-200 s stopped training with an
+    OverflowError in the noise estimate: the shared checks now refuse both, naming the bound."""
+    from pgnn_ffw_ros.core.data import Trajectory, assemble
+    from pgnn_ffw_ros.core.errors import DatasetError
+    from pgnn_ffw_ros.core.timebase import MAX_SAMPLE_RATE
+
+    r = np.sin(np.linspace(0.0, 3.0, 100))
+    assert np.all(np.isfinite(discrete_derivatives(1e100 * r, MAX_SAMPLE_RATE, 4)))  # the bound itself is fine
+    with pytest.raises(SignalError, match="sample rate must be <= 1e\\+09, got 1e\\+200"):
+        discrete_derivatives(r, 1e200, 2)
+    with pytest.raises(DatasetError, match="a sample rate of 1e\\+200 Hz, above 1e\\+09 Hz"):
+        assemble([Trajectory("a", np.arange(100) * 1e-200, r, r)], source="x", row_of=None, need_input=True)

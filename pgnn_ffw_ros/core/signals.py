@@ -23,6 +23,7 @@ import numpy as np
 
 from .checks import as_float, finite_array
 from .errors import BasisError, SignalError
+from .timebase import MAX_SAMPLE_RATE
 
 __all__ = [
     "BASIS_NAMES",
@@ -72,8 +73,8 @@ def derivative_order(name: str) -> int:
 
 
 def check_sample_rate(sample_rate: float) -> float:
-    """Return ``sample_rate`` as a float, or raise if it is not finite and positive."""
-    return as_float(sample_rate, "sample rate", low=0.0, low_open=True, error=SignalError)
+    """Return ``sample_rate`` as a float, or raise unless it is positive and at most ``MAX_SAMPLE_RATE``."""
+    return as_float(sample_rate, "sample rate", low=0.0, low_open=True, high=MAX_SAMPLE_RATE, error=SignalError)
 
 
 def check_signal(values, *, name: str = "reference", min_length: int = 1) -> np.ndarray:
@@ -116,16 +117,13 @@ def discrete_derivatives(signal, sample_rate: float, order: int) -> np.ndarray:
         raise SignalError(f"derivative order must be a non-negative integer, got {order!r}")
     out = np.empty((int(order) + 1, y.size))
     out[0] = y
-    # A sample rate so high that a derivative overflows gives inf, which the filter and training refuse as
-    # not finite, naming the signal: numpy's warning would only repeat it on stderr first.
-    with np.errstate(over="ignore", invalid="ignore"):
-        for n in range(1, int(order) + 1):
-            # Written into its row, with no temporaries (the filter's hot path);
-            # "at rest before the first sample": the first difference is zero for every order.
-            row = out[n]
-            np.subtract(out[n - 1, 1:], out[n - 1, :-1], out=row[1:])
-            row[:1] = 0.0
-            row *= fs
+    for n in range(1, int(order) + 1):
+        # Written into its row, with no temporaries (the filter's hot path);
+        # "at rest before the first sample": the first difference is zero for every order.
+        row = out[n]
+        np.subtract(out[n - 1, 1:], out[n - 1, :-1], out=row[1:])
+        row[:1] = 0.0
+        row *= fs
     return out
 
 

@@ -22,6 +22,7 @@ __all__ = [
     "UNIFORM_RTOL",
     "RATE_RTOL",
     "NANOSECOND",
+    "MAX_SAMPLE_RATE",
     "uniform_sample_rate",
     "rates_match",
     "check_rate",
@@ -38,6 +39,10 @@ UNIFORM_RTOL = 1e-6
 RATE_RTOL = 1e-6
 #: The resolution of ROS times (``builtin_interfaces`` Time and Duration).
 NANOSECOND = 1e-9
+#: The highest sample rate [Hz]: one sample per nanosecond, the resolution of ROS times.  Below it, the fourth
+#: derivative of a signal within ``checks.MAX_MAGNITUDE`` stays finite; far above it (a file's steps of
+#: 1e-200 s) the derivatives and the noise estimate overflow.
+MAX_SAMPLE_RATE = 1.0 / NANOSECOND
 
 
 def uniform_sample_rate(t, *, name: str, where=lambda i: f"sample {i}", resolution: float | None = None,
@@ -72,7 +77,7 @@ def uniform_sample_rate(t, *, name: str, where=lambda i: f"sample {i}", resoluti
     # by the rule below, with two reductions instead of a median (NaN fails the test and takes the long way).
     lo, hi = float(dt.min()), float(dt.max())
     if lo > 0 and hi - lo <= UNIFORM_RTOL * lo + resolution:
-        return (t.size - 1) / float(rel[-1])
+        return _within_max_rate((t.size - 1) / float(rel[-1]), name, error)
     bad = np.flatnonzero(~(dt > 0))
     if bad.size:
         i = int(bad[0]) + 1
@@ -86,7 +91,15 @@ def uniform_sample_rate(t, *, name: str, where=lambda i: f"sample {i}", resoluti
         raise error(f"{name}: sampling is not uniform at {where(i)} "
                     f"(step {float(dt[i - 1]):.9g} s, expected {step:.9g} s){then}")
     # f_s from the whole span: more accurate than one rounded step.
-    return (t.size - 1) / float(rel[-1])
+    return _within_max_rate((t.size - 1) / float(rel[-1]), name, error)
+
+
+def _within_max_rate(fs: float, name: str, error: type[PGNNError]) -> float:
+    # Without the caller's hint: the times are uniform, what they offer instead does not apply.
+    if fs > MAX_SAMPLE_RATE:
+        raise error(f"{name}: a sample rate of {fs:.6g} Hz, above {MAX_SAMPLE_RATE:g} Hz (one sample per "
+                    "nanosecond, the resolution of ROS times)")
+    return fs
 
 
 def rates_match(a: float, b: float) -> bool:
