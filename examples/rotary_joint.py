@@ -7,8 +7,9 @@
 A robot joint (inertia 0.05 kg·m², viscous and Stribeck friction) carries a
 load whose gravity is ``G sin(q + φ)`` with ``G = 2 N·m`` and ``φ = 0.3 rad``
 (``StribeckPlant.gravity``, ``gravity_angle``).  A 10 Hz PD loop at 1 kHz
-runs it through eight swings between rests, with a 16-bit encoder and 5 mN·m
-of effort noise, and the loop's measured position and effort are written as a
+runs it through eight back-and-forth swings of 0.5–2.5 rad between rests (the
+package's excitation, as reference_node plays it), with a 16-bit encoder and
+5 mN·m of effort noise, and the loop's measured position and effort are written as a
 ``sensor_msgs/JointState`` bag, as joint_state_broadcaster would publish them.
 J_P trains on that bag (the package's defaults) twice: with the default basis
 ``r, dr, d2r``, which cannot express gravity, and with
@@ -29,8 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pgnn_ffw_ros import FeedbackGains, MeasurementModel, StribeckPlant, TrainingOptions, point_to_point, \
-    read_dataset, simulate_loop, train
+from pgnn_ffw_ros import ExcitationOptions, FeedbackGains, MeasurementModel, StribeckPlant, TrainingOptions, \
+    discrete_derivatives, excitation, read_dataset, simulate_loop, train
 from pgnn_ffw_ros.core.control import pd_gains
 from pgnn_ffw_ros.core.data import write_recording_bag
 
@@ -44,24 +45,24 @@ FILTERS = [("J_P, default basis", "p", ("r", "dr", "d2r")), ("J_P, gravity basis
            ("model alone, gravity basis", "model", GRAVITY_BASIS)]
 
 
-def swings(seed: int, n: int, *, start: float, distance: tuple[float, float], velocity: tuple[float, float],
-           acceleration: float) -> np.ndarray:
-    """``n`` moves of alternating direction from ``start`` [rad], each between rests, drawn from ``seed``."""
-    rng = np.random.default_rng(seed)
-    pieces, position = [], start
-    for k in range(n):
-        step = rng.uniform(*distance) * (-1) ** k
-        move = point_to_point(step, rng.uniform(*velocity), acceleration, 50 * acceleration, 1000 * acceleration,
-                              FS, start_position=position, rest_before=0.3, rest_after=0.3)
-        pieces.append(move)
-        position = float(move[-1])
-    return np.concatenate(pieces)
+def swings(seed: int, moves: int, *, distance: tuple[float, float], velocity: tuple[float, float],
+           acceleration: tuple[float, float]) -> np.ndarray:
+    """``moves`` back-and-forth swings from 0 rad with rests, as reference_node's excitation draws them."""
+    jerk, snap = tuple(50 * a for a in acceleration), tuple(1000 * a for a in acceleration)
+    options = ExcitationOptions(moves=moves, distance=distance, velocity=velocity, acceleration=acceleration,
+                                jerk=jerk, snap=snap, dwell=0.3, rest=0.5, seed=seed)
+    return excitation(options, FS)
+
+
+def velocity_of(r: np.ndarray) -> np.ndarray:
+    """The reference's velocity as the package takes it (eq. 3), for the loop's feedback."""
+    return discrete_derivatives(r, FS, 1)[1]
 
 
 def track(gains: FeedbackGains, r: np.ndarray, feedforward: np.ndarray | None = None) -> float:
     """The loop's RMS tracking error [rad] on ``r`` with ``feedforward`` (none: feedback alone)."""
     f = np.zeros_like(r) if feedforward is None else feedforward
-    return simulate_loop(JOINT, r, np.gradient(r) * FS, f, FS, gains=gains, measurement=MEASUREMENT).report()["rms"]
+    return simulate_loop(JOINT, r, velocity_of(r), f, FS, gains=gains, measurement=MEASUREMENT).report()["rms"]
 
 
 def main(argv=None) -> int:
@@ -72,21 +73,21 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     gains = pd_gains(JOINT.mass, 10.0)
 
-    excitation = swings(1, 8, start=0.0, distance=(0.5, 2.5), velocity=(0.5, 3.0), acceleration=20.0)
-    loop = simulate_loop(JOINT, excitation, np.gradient(excitation) * FS, np.zeros_like(excitation), FS, gains=gains,
+    training = swings(1, 8, distance=(0.5, 2.5), velocity=(0.5, 3.0), acceleration=(10.0, 20.0))
+    loop = simulate_loop(JOINT, training, velocity_of(training), np.zeros_like(training), FS, gains=gains,
                          measurement=MEASUREMENT)
     bag = args.out / "recording"
     if bag.exists():
         sys.exit(f"{bag} exists; give another --out")
-    stamps = 1_700_000_000_000_000_000 + np.arange(excitation.size) * int(1e9 / FS)
+    stamps = 1_700_000_000_000_000_000 + np.arange(training.size) * int(1e9 / FS)
     write_recording_bag(bag, stamps, ["joint"], loop.y_measured[:, None], loop.v_measured[:, None],
                         loop.effort_measured[:, None])
     data = read_dataset(bag)
     print(f"recorded {data.n_samples} samples in {len(data)} trajectories into {bag}")
 
-    references = {"similar": swings(2, 4, start=0.0, distance=(0.5, 2.0), velocity=(0.5, 2.0), acceleration=15.0),
-                  "dissimilar": swings(3, 4, start=-1.0, distance=(2.5, 3.5), velocity=(3.0, 4.0),
-                                       acceleration=30.0)}
+    references = {"similar": swings(2, 4, distance=(0.5, 2.0), velocity=(0.5, 2.0), acceleration=(10.0, 15.0)),
+                  "dissimilar": swings(3, 4, distance=(2.5, 3.5), velocity=(3.0, 4.0), acceleration=(25.0, 30.0))
+                  - 1.0}
     rows = [("feedback alone", "", {name: track(gains, r) for name, r in references.items()})]
     extra = {"lbfgs_iterations": 60, "max_iterations": 300} if args.quick else {}
     for label, cost, basis in FILTERS:
