@@ -278,9 +278,11 @@ def main(argv=None) -> list[Target]:
     # One after another on this core while the scale run finishes on the other: each reports its own
     # process's peak RSS, which does not depend on what runs beside it.
     memory = [_result(_scale(n_traj, length, False)) for n_traj, length in
-              (((2, 1000), (4, 1000)) if smoke else ((10, 10_000), (100, 10_000), (200, 10_000)))]
+              (((2, 1000),) if smoke else ((10, 10_000), (100, 10_000), (200, 10_000)))]
     phases["peak RSS runs"], t = time.perf_counter() - t, time.perf_counter()
     run = _result(scale)
+    if smoke:  # the smoke's scale run is a peak-RSS run itself (4 × 1,000 samples): one process fewer
+        memory.append(run)
     phases["the rest of the scale run"], t = time.perf_counter() - t, time.perf_counter()
     targets.append(_lam_auto(dataset, smoke))  # both cores: after the scale run
     phases["lam auto"] = time.perf_counter() - t

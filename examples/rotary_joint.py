@@ -34,6 +34,7 @@ from pgnn_ffw_ros import ExcitationOptions, FeedbackGains, MeasurementModel, Str
     discrete_derivatives, excitation, read_dataset, simulate_loop, train
 from pgnn_ffw_ros.core.control import pd_gains
 from pgnn_ffw_ros.core.data import write_recording_bag
+from pgnn_ffw_ros.threads import one_torch_thread
 
 FS = 1000.0
 JOINT = StribeckPlant(mass=0.05, viscous_damping=0.1, stribeck_damping=2.0, stribeck_alpha=20.0, gravity=2.0,
@@ -70,6 +71,9 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=Path("rotary_joint"), help="where the recording goes")
     parser.add_argument("--quick", action="store_true", help="train less (a smoke run)")
     args = parser.parse_args(argv)
+    # As pgnn-ffw and the nodes do: torch's pool would take every core for these small networks, and on a
+    # loaded machine its threads spin for one another (in the test suite, 259 s of CPU in place of 36 s).
+    one_torch_thread()
     args.out.mkdir(parents=True, exist_ok=True)
     gains = pd_gains(JOINT.mass, 10.0)
 

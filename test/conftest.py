@@ -9,6 +9,7 @@ import threading
 
 import numpy as np
 import pytest
+from background import BackgroundCommands
 
 # A private domain for this session (ROS allows 0-101 for the default port range);
 # set before any rclpy import so every context and subprocess inherits it.
@@ -145,18 +146,44 @@ class _Background(threading.Thread):
 
 
 _CLAIMS: dict = {}
+_COMMANDS = BackgroundCommands()
+
+
+def _background_names(item) -> list[str]:
+    """The background commands (test/background.py) that a test waits for."""
+    commands = getattr(getattr(item, "module", None), "BACKGROUND_COMMANDS", {})
+    return [name for name in getattr(item, "fixturenames", ()) if name in commands]
 
 
 def pytest_collection_modifyitems(session, config, items):
-    """The tests of the claims last (in their order): every other test overlaps the trainings they wait for."""
-    items.sort(key=lambda item: "claims" in getattr(item, "fixturenames", ()))
+    """Last, in their order: the tests of background commands, then of the claims.
+
+    Every other test overlaps the commands and the trainings that these tests wait for.
+    """
+    items.sort(key=lambda item: (2 if "claims" in getattr(item, "fixturenames", ()) else
+                                 1 if _background_names(item) else 0))
 
 
 def pytest_collection_finish(session):
-    """Start the claims trainings as soon as a selected test needs them, so that they overlap the others."""
+    """Start the claims' trainings and the background commands that the selected tests need."""
     if any("claims" in getattr(item, "fixturenames", ()) for item in session.items):
         _CLAIMS["trainings"] = _Background(_train_claims)
         _CLAIMS["trainings"].start()
+    for item in session.items:
+        for name in _background_names(item):
+            _COMMANDS.add(name, item.module.BACKGROUND_COMMANDS[name])
+    _COMMANDS.start()
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """End a command still running (a session interrupted, or a test that failed before waiting for it)."""
+    _COMMANDS.stop()
+
+
+@pytest.fixture(scope="session")
+def background_commands():
+    """The session's background commands: ``background_commands.result(name)`` waits for one."""
+    return _COMMANDS
 
 
 @pytest.fixture(scope="session")

@@ -19,15 +19,29 @@ BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 SMOKED = ("core", "plant", "csv", "training", "soak", "transport", "stream")
 
 
+BACKGROUND_COMMANDS = {
+    "benchmark_smoke": lambda out: [sys.executable, BENCHMARKS / "run_all", "--smoke", "--parallel", "--only",
+                                    *SMOKED, "--out", out / "report.md"],
+    "training_profile_smoke": lambda out: [sys.executable, BENCHMARKS / "profile_training.py", "--smoke"],
+}
+
+
+@pytest.fixture(scope="module")
+def benchmark_smoke(background_commands):
+    return background_commands.result("benchmark_smoke")
+
+
+@pytest.fixture(scope="module")
+def training_profile_smoke(background_commands):
+    return background_commands.result("training_profile_smoke")
+
+
 @pytest.mark.ros
 @pytest.mark.slow
-def test_every_benchmark_runs_at_its_smallest_size(tmp_path):
+def test_every_benchmark_runs_at_its_smallest_size(benchmark_smoke):
     pytest.importorskip("rclpy")
-    report = tmp_path / "report.md"
-    proc = subprocess.run([sys.executable, str(BENCHMARKS / "run_all"), "--smoke", "--parallel", "--only", *SMOKED,
-                           "--out", str(report)], capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stdout[-5000:] + proc.stderr[-3000:]
-    text = report.read_text()
+    assert benchmark_smoke.returncode == 0, benchmark_smoke.output()
+    text = (benchmark_smoke.out / "report.md").read_text()
     summary = text[text.index("## Summary"):]
     for name in SMOKED:
         assert f"## bench_{name}" in text and f"| bench_{name} " in summary, name
@@ -45,11 +59,10 @@ def test_run_all_lists_every_benchmark():
 
 
 @pytest.mark.slow
-def test_the_training_profile_runs_at_its_smallest_size():
-    proc = subprocess.run([sys.executable, str(BENCHMARKS / "profile_training.py"), "--smoke"],
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    assert "--- replaced ---" in proc.stdout and "--- default ---" in proc.stdout and "_lbfgs" in proc.stdout
+def test_the_training_profile_runs_at_its_smallest_size(training_profile_smoke):
+    run = training_profile_smoke
+    assert run.returncode == 0, run.output()
+    assert "--- replaced ---" in run.stdout and "--- default ---" in run.stdout and "_lbfgs" in run.stdout
 
 
 # A node in the domain given, then a benchmark's check of that domain (in a process of its own, as in

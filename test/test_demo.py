@@ -3,26 +3,35 @@
 """The main job, `pgnn-ffw demo`: record → train → deploy in closed loop, each node its own process."""
 
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
 pytest.importorskip("rclpy")
 
-from pgnn_ffw_ros.cli import main  # noqa: E402
-
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
+BACKGROUND_COMMANDS = {
+    "demo": lambda out: [sys.executable, "-m", "pgnn_ffw_ros", "demo", "--out", out, "--quick"],
+    "open_loop_demo": lambda out: [sys.executable, "-m", "pgnn_ffw_ros", "demo", "--out", out, "--open-loop",
+                                   "--quick"],
+}
+
+
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory):
+def demo(background_commands):
     """The quick demo: the same processes, messages and steps as the main job, with 4 excitation moves of 9.
 
     The full run is bench_demo's (its three minutes and its phases): in this suite on a slow 2-core machine
-    it took 226 s, the quick one 55-63 s, and the tracking assertions below hold on both.
+    it took 226 s, the quick one 55-63 s, and the tracking assertions below hold on both.  It runs as the
+    user runs it, ``python -m pgnn_ffw_ros demo``, in the session's background.
     """
-    out = tmp_path_factory.mktemp("demo")
-    assert main(["demo", "--out", str(out), "--quick"]) == 0
-    return out, json.loads((out / "tracking.json").read_text())
+    run = background_commands.result("demo")
+    assert run.returncode == 0, run.output()
+    return run.out, json.loads((run.out / "tracking.json").read_text())
 
 
 def test_jp_feedforward_tracks_far_better_than_the_model_and_than_feedback_alone(demo):
@@ -46,19 +55,21 @@ def test_the_workflow_records_its_phases_and_logs_no_error(demo):
         assert "Traceback" not in text and "[ERROR]" not in text, (log.name, text[-2000:])
 
 
-def test_the_open_loop_comparison_stays_available(tmp_path):
-    assert main(["demo", "--out", str(tmp_path), "--open-loop", "--quick"]) == 0
-    res = json.loads((tmp_path / "tracking.json").read_text())
+@pytest.fixture(scope="module")
+def open_loop_demo(background_commands):
+    return background_commands.result("open_loop_demo")
+
+
+def test_the_open_loop_comparison_stays_available(open_loop_demo):
+    run = open_loop_demo
+    assert run.returncode == 0, run.output()
+    res = json.loads((run.out / "tracking.json").read_text())
     assert not res["closed_loop"] and set(res["results"]) == {"model", "ls", "p"}
     assert res["results"]["p"]["similar"]["rms"] <= 0.1 * res["results"]["model"]["similar"]["rms"]
 
 
 def test_the_demo_benchmark_reports_this_run(demo, tmp_path):
     """bench_demo's smoke: its report of the run above (running the demo again would double the suite's cost)."""
-    import subprocess
-    import sys
-    from pathlib import Path
-
     out, _ = demo
     bench = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_demo.py"
     targets = tmp_path / "targets.json"

@@ -3,18 +3,26 @@
 """The examples run, and show what they say they show."""
 
 import re
-import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
+BACKGROUND_COMMANDS = {
+    "rotary_joint_run": lambda out: [sys.executable, EXAMPLES / "rotary_joint.py", "--out", out, "--quick"],
+}
 
-def test_the_rotary_joint_example_finds_gravity_and_tracks_better_with_its_basis(tmp_path):
-    proc = subprocess.run([sys.executable, str(EXAMPLES / "rotary_joint.py"), "--out", str(tmp_path), "--quick"],
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
-    out = proc.stdout
+
+@pytest.fixture(scope="module")
+def rotary_joint_run(background_commands):
+    return background_commands.result("rotary_joint_run")
+
+
+def test_the_rotary_joint_example_finds_gravity_and_tracks_better_with_its_basis(rotary_joint_run):
+    assert rotary_joint_run.returncode == 0, rotary_joint_run.output()
+    out = rotary_joint_run.stdout
     assert "If r is the angle of a rotary joint" in out and "sin(r) and cos(r)" in out  # the hint, on the default
     rows = {m.group(1): (m.group(2), float(m.group(3)), float(m.group(4)))
             for m in re.finditer(r"^\| ([^|]+) \| ([^|]*) \| ([0-9.e+-]+) \| ([0-9.e+-]+) \|$", out, re.M)}
@@ -28,4 +36,4 @@ def test_the_rotary_joint_example_finds_gravity_and_tracks_better_with_its_basis
     theta = dict(re.findall(r"(\S+) ([0-9.e+-]+)(?:,|$)", rows["model alone, gravity basis"][0]))
     for name, truth in (("d2r", 0.05), ("sin(r)", 2.0 * 0.955336), ("cos(r)", 2.0 * 0.295520)):
         assert abs(float(theta[name]) - truth) < 0.01 * truth, (name, theta)
-    assert (tmp_path / "recording" / "metadata.yaml").is_file()
+    assert (rotary_joint_run.out / "recording" / "metadata.yaml").is_file()
