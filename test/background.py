@@ -81,8 +81,12 @@ class BackgroundCommands:
             raise run.error
         return run
 
-    def stop(self) -> None:
-        """Interrupt the running command, cancel the others, wait for the thread, remove the outputs."""
+    def stop(self, *, keep_outputs: bool = False) -> Path | None:
+        """Interrupt the running command, cancel the others and wait for the thread.
+
+        The outputs are removed, or with ``keep_outputs`` (a session that failed) kept, and their directory
+        returned, so that a failed command's logs can be read.
+        """
         with self._lock:
             self._stopping = True
             proc = self._proc
@@ -90,7 +94,10 @@ class BackgroundCommands:
             _interrupt(proc)
         if self._thread.is_alive():
             self._thread.join(STOP_GRACE_SEC + 10.0)
+        if keep_outputs and self._runs:
+            return self._root
         shutil.rmtree(self._root, ignore_errors=True)
+        return None
 
     def _run_all(self) -> None:
         nice = [shutil.which("nice"), "-n", str(NICENESS)] if shutil.which("nice") else []

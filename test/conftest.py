@@ -5,6 +5,7 @@
 import multiprocessing
 import os
 import random
+import sys
 import threading
 
 import numpy as np
@@ -177,7 +178,9 @@ def pytest_collection_finish(session):
 
 def pytest_sessionfinish(session, exitstatus):
     """End a command still running (a session interrupted, or a test that failed before waiting for it)."""
-    _COMMANDS.stop()
+    kept = _COMMANDS.stop(keep_outputs=exitstatus != 0)
+    if kept is not None:
+        print(f"\nthe background commands' outputs (logs, recordings) are kept in {kept}", file=sys.stderr)
 
 
 @pytest.fixture(scope="session")
