@@ -60,11 +60,13 @@ class BackgroundCommands:
         self._proc: subprocess.Popen | None = None
         self._lock = threading.Lock()
         self._stopping = False
-        self._root = Path(tempfile.mkdtemp(prefix="pgnn-background-"))
+        self._root: Path | None = None  # made by the first add (the claims' workers import conftest, and add none)
 
     def add(self, name: str, argv_of: Callable[[Path], list]) -> None:
         """Queue a command (once; the first module to name it gives its argv)."""
         if name not in self._runs:
+            if self._root is None:
+                self._root = Path(tempfile.mkdtemp(prefix="pgnn-background-"))
             out = self._root / name
             out.mkdir()
             self._runs[name] = CommandRun(name, [str(a) for a in argv_of(out)], out)
@@ -94,7 +96,7 @@ class BackgroundCommands:
             _interrupt(proc)
         if self._thread.is_alive():
             self._thread.join(STOP_GRACE_SEC + 10.0)
-        if keep_outputs and self._runs:
+        if self._root is None or keep_outputs:
             return self._root
         shutil.rmtree(self._root, ignore_errors=True)
         return None
