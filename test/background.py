@@ -76,8 +76,11 @@ class BackgroundCommands:
             self._thread.start()
 
     def result(self, name: str) -> CommandRun:
-        """Wait for a command to end, and give its run (a command that did not start raises)."""
-        run = self._runs[name]
+        """Wait for a command to end, and give its run (a command that no selected test's fixture names raises)."""
+        run = self._runs.get(name)
+        if run is None:
+            raise LookupError(f"no background command {name!r} was started: the fixture that waits for it must "
+                              "have its name, and its module must list it in BACKGROUND_COMMANDS")
         run.ended.wait()
         if run.error is not None:
             raise run.error
@@ -102,7 +105,8 @@ class BackgroundCommands:
         return None
 
     def _run_all(self) -> None:
-        nice = [shutil.which("nice"), "-n", str(NICENESS)] if shutil.which("nice") else []
+        nice_program = shutil.which("nice")
+        nice = [nice_program, "-n", str(NICENESS)] if nice_program else []
         for run in self._runs.values():
             try:
                 with self._lock:
