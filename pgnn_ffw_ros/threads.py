@@ -10,6 +10,7 @@ the process entry points do (:func:`~pgnn_ffw_ros.nodes.common.run_node`,
 from __future__ import annotations
 
 import os
+import sys
 
 __all__ = ["one_torch_thread", "THREAD_VARIABLES"]
 
@@ -17,7 +18,7 @@ __all__ = ["one_torch_thread", "THREAD_VARIABLES"]
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-def one_torch_thread(environ: "dict | None" = None) -> bool:
+def one_torch_thread(environ: "dict | None" = None, *, before_import: bool = False) -> bool:
     """Have torch compute in one thread in this process, unless a variable of :data:`THREAD_VARIABLES` is set.
 
     By default torch's own pool takes every core for each operation on more
@@ -32,11 +33,22 @@ def one_torch_thread(environ: "dict | None" = None) -> bool:
     either, and ``pgnn-ffw train`` gives trainer_node's model: J_P on the
     paper's dataset (100 L-BFGS iterations) ended 6e-4 apart in θ with one
     thread and with two.
+
+    With ``before_import`` and torch not imported yet, torch is not imported
+    here: ``OMP_NUM_THREADS=1`` goes into ``environ``, which torch reads at its
+    import, whenever the process first needs it.  A node refusing its
+    parameters then never pays torch's import (2 s and 185 MB of
+    feedforward_node's start on the 2-core machine).  The variable is only for a process whose numpy
+    is already loaded (OpenBLAS reads it too, at its load) and that starts no
+    other process of the package.
     Returns whether it applied.
     """
     environ = os.environ if environ is None else environ
     if any(name in environ for name in THREAD_VARIABLES):
         return False
+    if before_import and "torch" not in sys.modules:
+        environ["OMP_NUM_THREADS"] = "1"
+        return True
     import torch  # the callers are processes that compute with it (see run_node)
 
     torch.set_num_threads(1)

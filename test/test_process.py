@@ -85,6 +85,29 @@ def test_the_torch_nodes_and_pgnn_ffw_compute_in_one_torch_thread():
     assert out == ["1", "1", "1"]  # run_node's for both nodes, then pgnn-ffw's
 
 
+# A node that computes with torch, refusing a parameter in a fresh process: run_node leaves torch's import to the
+# node's first model, with one thread set for it.  Prints the status, whether torch was imported, the variable, then
+# torch's thread count once imported.
+DEFERRED_THREAD_PROBE = """
+import os, sys
+from pgnn_ffw_ros.nodes.common import run_node
+from pgnn_ffw_ros.nodes.feedforward_node import FeedforwardNode
+print(run_node(FeedforwardNode, ["--ros-args", "-p", "stream_rate_hz:=-1.0"]), "torch" in sys.modules,
+      os.environ.get("OMP_NUM_THREADS"))
+import torch
+print(torch.get_num_threads())
+"""
+
+
+def test_a_node_refusing_its_parameters_never_imports_torch_and_torch_then_loads_in_one_thread():
+    from pgnn_ffw_ros.threads import THREAD_VARIABLES
+
+    env = {k: v for k, v in os.environ.items() if k not in THREAD_VARIABLES}
+    out = subprocess.run([sys.executable, "-c", DEFERRED_THREAD_PROBE], env=env, capture_output=True, text=True,
+                         timeout=60)
+    assert out.stdout.split() == ["2", "False", "1", "1"], out.stdout + out.stderr
+
+
 # The nodes that do not compute with torch, each started by run_node on a parameter it refuses (status 2):
 # prints the statuses, then whether torch was imported.
 NO_TORCH_PROBE = """
@@ -114,6 +137,13 @@ def test_a_thread_count_the_user_set_is_left_alone():
         assert not one_torch_thread({"OMP_NUM_THREADS": "2"}) and torch.get_num_threads() == 2
         assert not one_torch_thread({"MKL_NUM_THREADS": "2"}) and torch.get_num_threads() == 2
         assert one_torch_thread({"PATH": "/usr/bin"}) and torch.get_num_threads() == 1
+        torch.set_num_threads(2)
+        user_set = {"OMP_NUM_THREADS": "2"}
+        assert not one_torch_thread(user_set, before_import=True) and user_set == {"OMP_NUM_THREADS": "2"}
+        # torch is imported here already: the variable would come too late, so the count is set directly
+        unset = {"PATH": "/usr/bin"}
+        assert one_torch_thread(unset, before_import=True) and torch.get_num_threads() == 1 and "OMP_NUM_THREADS" \
+            not in unset
     finally:
         torch.set_num_threads(before)
 

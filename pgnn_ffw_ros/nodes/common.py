@@ -231,8 +231,8 @@ def run_node(node_class, args=None) -> int:
     """
     name = getattr(node_class, "default_name", node_class.__name__)
     reuse_freed_memory()
-    if getattr(node_class, "uses_torch", False):  # torch's import: 2 s and 190 MB of a plant_node's start
-        one_torch_thread()
+    if getattr(node_class, "uses_torch", False):  # torch itself loads with the node's first model or training
+        one_torch_thread(before_import=True)
     profile = use_large_message_profile()
     interrupt_once()
     try:
