@@ -330,6 +330,8 @@ def _cmd_record(args) -> int:
 def _cmd_recover(args) -> int:
     recovery = recover_bag(args.bag, args.out or recovered_path(args.bag), storage=args.storage)
     print(recovery.summary())
+    for what in recovery.damaged:
+        print(f"pgnn-ffw: warning: left out, damaged: {what}", file=sys.stderr)
     return 0
 
 

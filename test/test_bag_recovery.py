@@ -4,6 +4,7 @@
 
 import hashlib
 import os
+import re
 import subprocess
 import sys
 import zlib
@@ -165,36 +166,69 @@ def _text(s: str) -> bytes:
     return len(s.encode()).to_bytes(4, "little") + s.encode()
 
 
-def _lz4_mcap(n: int, *, crc_of=lambda records: zlib.crc32(records)) -> bytes:
-    """An MCAP file as another writer makes it: one lz4 chunk with a CRC, then the data's end, no footer."""
+def _definitions() -> bytes:
+    """The schema and channel records of ``/joint_states`` (ids 1)."""
+    msgdef, _ = _typestore().generate_msgdef(JOINT_STATE, ros_version=2)
+    return (_record(0x03, (1).to_bytes(2, "little") + _text(JOINT_STATE) + _text("ros2msg") + _text(msgdef))
+            + _record(0x04, (1).to_bytes(2, "little") + (1).to_bytes(2, "little") + _text("/joint_states")
+                      + _text("cdr") + (0).to_bytes(4, "little")))
+
+
+def _lz4_chunk(ks, *, definitions: bool = False, bad_crc: bool = False) -> bytes:
+    """A chunk record of the messages ``ks`` (log time 1 s + k ms), lz4 and with its CRC (made wrong if asked)."""
     import lz4.frame
 
-    msgdef, _ = _typestore().generate_msgdef(JOINT_STATE, ros_version=2)
-    records = _record(0x03, (1).to_bytes(2, "little") + _text(JOINT_STATE) + _text("ros2msg") + _text(msgdef))
-    records += _record(0x04, (1).to_bytes(2, "little") + (1).to_bytes(2, "little") + _text("/joint_states")
-                       + _text("cdr") + (0).to_bytes(4, "little"))
-    for k in range(n):
+    records = _definitions() if definitions else b""
+    for k in ks:
         t = (1_000_000_000 + k * 1_000_000).to_bytes(8, "little")
         records += _record(0x05, (1).to_bytes(2, "little") + k.to_bytes(4, "little") + t + t + joint_state(k))
     packed = lz4.frame.compress(records)
-    chunk = (1).to_bytes(8, "little") + (2).to_bytes(8, "little") + len(records).to_bytes(8, "little")
-    chunk += crc_of(records).to_bytes(4, "little") + _text("lz4") + len(packed).to_bytes(8, "little") + packed
+    start, end = (1_000_000_000 + k * 1_000_000 for k in (ks[0], ks[-1]))
+    chunk = start.to_bytes(8, "little") + end.to_bytes(8, "little") + len(records).to_bytes(8, "little")
+    chunk += (zlib.crc32(records) ^ bad_crc).to_bytes(4, "little") + _text("lz4")
+    return _record(0x06, chunk + len(packed).to_bytes(8, "little") + packed)
+
+
+def _lz4_mcap(*chunks: bytes) -> bytes:
+    """An MCAP file as another writer makes it: the given chunks, then the data's end, no footer."""
     header = _record(0x01, _text("ros2") + _text("another writer"))
-    return b"\x89MCAP0\r\n" + header + _record(0x06, chunk) + _record(0x0F, bytes(4))
+    return b"\x89MCAP0\r\n" + header + b"".join(chunks) + _record(0x0F, bytes(4))
 
 
-def test_lz4_chunks_with_a_crc_are_recovered_and_a_wrong_crc_is_refused(tmp_path):
-    for name, data in (("good", _lz4_mcap(50)), ("bad", _lz4_mcap(50, crc_of=lambda r: zlib.crc32(r) ^ 1))):
-        (tmp_path / name).mkdir()
-        (tmp_path / name / f"{name}.mcap").write_bytes(data)
-    recovery = recover_bag(tmp_path / "good", tmp_path / "new")
-    assert recovery.counts == {"/joint_states": 50} and recovery.lost_bytes == 0
+def _bag_of(tmp_path: Path, name: str, data: bytes) -> Path:
+    (tmp_path / name).mkdir()
+    (tmp_path / name / f"{name}.mcap").write_bytes(data)
+    return tmp_path / name
+
+
+def test_lz4_chunks_with_a_crc_are_recovered(tmp_path):
+    recovery = recover_bag(_bag_of(tmp_path, "good", _lz4_mcap(_lz4_chunk(range(50), definitions=True))),
+                           tmp_path / "new")
+    assert recovery.counts == {"/joint_states": 50} and recovery.lost_bytes == 0 and recovery.damaged == []
     assert [raw for _, _, raw in _messages(tmp_path / "new")] == [joint_state(k) for k in range(50)]
-    with pytest.raises(DatasetError, match="do not match its size or CRC"):
-        recover_bag(tmp_path / "bad", tmp_path / "new_bad")
 
 
-def test_a_damaged_record_is_refused_and_leaves_no_new_bag(tmp_path):
+def test_a_chunk_that_fails_its_crc_is_left_out_named_and_the_chunks_around_it_recovered(tmp_path, capsys):
+    chunks = [_lz4_chunk(range(0, 40), definitions=True), _lz4_chunk(range(40, 80), bad_crc=True),
+              _lz4_chunk(range(80, 120))]
+    data = _lz4_mcap(*chunks)
+    bag = _bag_of(tmp_path, "bad", data)
+    recovery = recover_bag(bag, tmp_path / "new")
+    assert recovery.counts == {"/joint_states": 80} and recovery.lost_bytes == 0
+    assert [raw for _, _, raw in _messages(tmp_path / "new")] == [joint_state(k) for k in [*range(40), *range(80, 120)]]
+    at = data.index(chunks[1])
+    assert len(recovery.damaged) == 1
+    assert recovery.damaged[0].startswith(f"{bag / 'bad.mcap'}: byte {at}: a chunk of {len(chunks[1])} bytes holding "
+                                          "the messages logged 1.040–1.079 s (")
+    assert "do not match its size or CRC" in recovery.damaged[0]
+    assert "left out, damaged: " + recovery.damaged[0] in recovery.summary()
+    # the command: the new bag written (status 0), the damage on stderr as a warning
+    assert cli_main(["recover", str(bag), "--out", str(tmp_path / "by_command")]) == 0
+    out, err = capsys.readouterr()
+    assert "recovered 80 message(s)" in out and f"warning: left out, damaged: {recovery.damaged[0]}" in err
+
+
+def test_a_record_that_runs_past_its_chunk_leaves_that_chunk_out_and_the_rest_is_recovered(tmp_path):
     closed = _closed_mcap(tmp_path, 300)
     data = bytearray((closed / "closed.mcap").read_bytes())
     # The first message record inside the first chunk: its length field made too long for the chunk.
@@ -203,9 +237,25 @@ def test_a_damaged_record_is_refused_and_leaves_no_new_bag(tmp_path):
     torn = tmp_path / "torn"
     torn.mkdir()
     (torn / "torn.mcap").write_bytes(bytes(data))
-    with pytest.raises(DatasetError, match="damaged record .*runs past its chunk's end"):
-        recover_bag(torn, tmp_path / "new")
+    recovery = recover_bag(torn, tmp_path / "new")
+    assert [raw for _, _, raw in _messages(tmp_path / "new")] == [joint_state(k) for k in range(100, 300)]
+    assert len(recovery.damaged) == 1
+    assert re.fullmatch(r".*torn\.mcap: byte \d+: a chunk of \d+ bytes holding the messages logged 1\.000–1\.099 s "
+                        r"\(a record runs past its chunk's end\)", recovery.damaged[0])
+
+
+def test_messages_whose_channel_record_was_damaged_are_counted_and_a_bag_of_nothing_else_is_refused(tmp_path):
+    chunks = [_lz4_chunk(range(0, 40), definitions=True, bad_crc=True), _lz4_chunk(range(40, 80))]
+    with pytest.raises(DatasetError, match=r"holds no whole message to recover: every record that held one is "
+                                           r"damaged \(.*byte \d+: a chunk .*; .*40 message\(s\) on channel 1, "
+                                           "which no whole record before them defines"):
+        recover_bag(_bag_of(tmp_path, "bad", _lz4_mcap(*chunks)), tmp_path / "new")
     assert not (tmp_path / "new").exists()
+    # the definitions outside the damaged chunk: everything else is recovered
+    data = _lz4_mcap(_record(0x06, b"\x00" * 10), _definitions(), *chunks[1:])
+    recovery = recover_bag(_bag_of(tmp_path, "defined", data), tmp_path / "new2")
+    assert recovery.counts == {"/joint_states": 40}
+    assert re.fullmatch(r".*defined\.mcap: byte 43: a chunk of 19 bytes \(.+\)", recovery.damaged[0])
 
 
 @pytest.fixture(scope="module")

@@ -14,6 +14,10 @@ and this package read it.  The bag it reads is left as it was.
   data section's end, at a record cut short or at bytes that are not a record;
   what comes after is the part that was lost.  Chunks are decompressed
   (none, ``zstd`` or ``lz4``) and checked against their CRC where they have one.
+  A record whose framing is whole but whose content is damaged (a chunk that
+  fails its CRC, a record that does not parse) is left out, named with its
+  byte offset and the log times it held, and the walk goes on past it: the
+  messages before and after it are recovered.
 * **sqlite3**: the database is copied with its journal and opened, so that
   SQLite rolls back the transaction that was open; what was committed stays.
 
@@ -41,6 +45,7 @@ __all__ = ["recover_bag", "recovered_path", "Recovery"]
 
 _MAGIC = b"\x89MCAP0\r\n"
 _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_DATA_END = 0x03, 0x04, 0x05, 0x06, 0x0F
+_RECORD_NAMES = {_OP_SCHEMA: "schema", _OP_CHANNEL: "channel", _OP_MESSAGE: "message", _OP_CHUNK: "chunk"}
 _LAST_OPCODE = 0x10  # MCAP's opcodes run from 0x01 to 0x0F; any other byte is not a record
 # A record longer than this in a file that a recorder wrote is not one: its length field is torn.
 _MAX_RECORD = 1 << 34
@@ -61,12 +66,16 @@ class Recovery:
     lost_bytes : int
         Bytes past the last whole record of an MCAP file: the part of a record a killed writer had
         begun (0 for sqlite3, whose open transaction SQLite discards).
+    damaged : list of str
+        The damaged records of an MCAP file that were left out, each with its file, byte offset and
+        what it held; messages on a channel whose definition was among them are counted there.
     """
 
     out: Path
     counts: dict[str, int] = field(default_factory=dict)
     skipped: dict[str, str] = field(default_factory=dict)
     lost_bytes: int = 0
+    damaged: list[str] = field(default_factory=list)
 
     def summary(self) -> str:
         """One line: how many messages went where, and what was left behind."""
@@ -76,6 +85,8 @@ class Recovery:
             text += f"; {self.lost_bytes} byte(s) at the end were a record cut short, and are lost"
         for topic, why in self.skipped.items():
             text += f"; not recovered: {topic} ({why})"
+        for what in self.damaged:
+            text += f"; left out, damaged: {what}"
         return text
 
 
@@ -138,6 +149,7 @@ class _McapWalk:
         self.schemas: dict[int, tuple[str, str, str]] = {}  # id: (name, encoding, definition)
         self.channels: dict[int, tuple[str, int]] = {}  # id: (topic, schema id)
         self.end = 0  # one past the last whole record
+        self.damaged: list[str] = []  # the records left out, described
         self.complete = False  # the data section ends as it should: what follows is the summary, not data
         self.size = path.stat().st_size
 
@@ -200,27 +212,45 @@ class _McapWalk:
                 k += 9 + length
 
     def messages(self) -> Iterator[tuple[int, int, bytes]]:
-        """``(channel id, log time [ns], serialized message)`` of every whole record, in file order."""
+        """``(channel id, log time [ns], serialized message)`` of every whole record, in file order.
+
+        A record that does not parse is described in :attr:`damaged` and left
+        out; its length, read and checked before, says where the next begins.
+        """
         with open(self.path, "rb") as fh:
             for op, body in self._records(fh):
-                where = f"{self.path}: byte {self.end}"
+                at, given = self.end, 0
                 try:
-                    yield from self._messages_in(op, body, where)
+                    for message in self._messages_in(op, body, f"{self.path}: byte {at}"):
+                        yield message
+                        given += 1
                 except Exception as exc:  # struct.error, UnicodeDecodeError, a decompressor's own errors
-                    # Past the length checks, a record that does not parse is damage, not a torn end.
-                    raise DatasetError(f"{where}: a damaged record ({exc}); the records before it are "
-                                       "whole") from None
+                    kept = f", after its first {given} message(s), which were recovered" if given else ""
+                    self.damaged.append(f"{self.path}: byte {at}: {_described(op, body)}{kept} ({exc})")
+
+
+def _described(op: int, body: bytes) -> str:
+    """A damaged record as a user can place it: its kind, size, and for a chunk the log times it held."""
+    text = f"a {_RECORD_NAMES.get(op, f'record of opcode {op:#04x}')} of {len(body) + 9} bytes"
+    if op == _OP_CHUNK and len(body) >= 16:
+        start, end = struct.unpack_from("<QQ", body, 0)
+        text += f" holding the messages logged {start / 1e9:.3f}–{end / 1e9:.3f} s"
+    elif op == _OP_MESSAGE and len(body) >= 14:
+        text += f" logged at {struct.unpack_from('<Q', body, 6)[0] / 1e9:.3f} s"
+    return text
 
 
 def _recover_mcap(files: list[Path], writer, recovery: Recovery) -> None:
     for path in files:
         walk = _McapWalk(path)
         topics: dict[int, str | None] = {}
+        undefined: dict[int, int] = {}  # channel id: messages on it that no whole record before them defines
         for cid, log_time, data in walk.messages():
             topic = topics.get(cid, "")
             if topic == "":
                 if cid not in walk.channels:
-                    raise DatasetError(f"{path}: a message on channel {cid}, which no record before it defines")
+                    undefined[cid] = undefined.get(cid, 0) + 1
+                    continue
                 name, sid = walk.channels[cid]
                 msgtype, encoding, text = walk.schemas.get(sid, ("", "", ""))
                 topic = _add_topic(writer, name, msgtype, recovery, (text, encoding))
@@ -229,6 +259,9 @@ def _recover_mcap(files: list[Path], writer, recovery: Recovery) -> None:
                 continue
             writer.write(topic, log_time, data)
             recovery.counts[topic] += 1
+        recovery.damaged += walk.damaged
+        recovery.damaged += [f"{path}: {n} message(s) on channel {cid}, which no whole record before them defines"
+                             for cid, n in undefined.items()]
         recovery.lost_bytes += 0 if walk.complete else walk.size - walk.end
 
 
@@ -321,9 +354,10 @@ def recover_bag(path: "str | Path", out: "str | Path", *, storage: str | None = 
     Raises
     ------
     DatasetError
-        ``path`` is not a bag that was left open, holds no whole message, or
-        its records are damaged (not only cut short); ``out`` exists.  Nothing
-        is left at ``out`` then.
+        ``path`` is not a bag that was left open or holds no whole message,
+        or ``out`` exists.  Nothing is left at ``out`` then.  Damaged MCAP
+        records are not refused: they are left out and listed in
+        :attr:`Recovery.damaged`.
     """
     from .bag_format import BagWriter
 
@@ -342,6 +376,9 @@ def recover_bag(path: "str | Path", out: "str | Path", *, storage: str | None = 
             with tempfile.TemporaryDirectory(dir=out.parent, prefix=f".{out.name}.") as scratch:
                 _recover_sqlite3(files, writer, recovery, Path(scratch))
         if not any(recovery.counts.values()) and not recovery.skipped:
+            if recovery.damaged:
+                raise DatasetError(f"{path}: holds no whole message to recover: every record that held one is "
+                                   f"damaged ({'; '.join(recovery.damaged[:3])})")
             raise DatasetError(f"{path}: holds no whole message to recover: its writer stopped before it put any "
                                "on disk")
         writer.close()
