@@ -18,14 +18,15 @@ if [ "$(cat "$stamp" 2>/dev/null || true)" != "$want" ]; then
   echo "installing into $VENV (log: $VENV/pip-install.log) ..." >&2
   # pip compiles each installed module to bytecode in one process (torch's alone: about a minute on 2
   # cores); compileall does the same on every core, afterwards. Files that do not compile (none needed
-  # here) are skipped by both alike.
+  # here) are skipped by both alike. The packages' own test suites (2,004 files, 35 of 160 MB of source,
+  # none imported by any process of this package's suite) are left out: 26 s instead of 31 s.
   if ! "$VENV/bin/pip" install --disable-pip-version-check --no-compile \
       -c requirements/constraints.txt \
       -r requirements/ros-pypi.txt -r requirements/test.txt -e . > "$VENV/pip-install.log" 2>&1; then
     grep -v "^WARNING: Location" "$VENV/pip-install.log" | tail -40 >&2
     exit 1
   fi
-  "$VENV/bin/python" -m compileall -q -j 0 "$VENV/lib" >> "$VENV/pip-install.log" 2>&1 || true
+  "$VENV/bin/python" -m compileall -q -j 0 -x 'site-packages/(.+/)?tests?/' "$VENV/lib" >> "$VENV/pip-install.log" 2>&1 || true
   echo "$want" > "$stamp"
 fi
 export PATH="$PWD/$VENV/bin:$PATH"
