@@ -2,7 +2,6 @@
 # SPDX-License-Identifier: Apache-2.0
 """The ament linters as tests: flake8 (120 columns, setup.cfg), pep257 docstrings, copyright, package.xml."""
 
-import subprocess
 import sys
 from pathlib import Path
 
@@ -14,18 +13,31 @@ EXTRA_SOURCES = [ROOT / "setup.py", ROOT / "benchmarks" / "run_all"]
 PYTHON_SOURCES = sorted(p for d in SOURCE_DIRS for p in (ROOT / d).rglob("*.py")) + EXTRA_SOURCES
 
 
-def test_flake8():
+# Run in the session's background (test/background.py), from their own directory: the configuration is given.
+BACKGROUND_COMMANDS = {
+    "flake8_run": lambda out: [sys.executable, "-m", "flake8", "--config", ROOT / "setup.cfg", *PYTHON_SOURCES],
+    "pydocstyle_run": lambda out: [sys.executable, "-m", "pydocstyle", ROOT / "pgnn_ffw_ros"],
+}
+
+
+@pytest.fixture(scope="module")
+def flake8_run(background_commands):
+    return background_commands.result("flake8_run")
+
+
+@pytest.fixture(scope="module")
+def pydocstyle_run(background_commands):
+    return background_commands.result("pydocstyle_run")
+
+
+def test_flake8(flake8_run):
     pytest.importorskip("flake8")
-    proc = subprocess.run([sys.executable, "-m", "flake8", *map(str, PYTHON_SOURCES)], cwd=ROOT,
-                          capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert flake8_run.returncode == 0, flake8_run.output()
 
 
-def test_pep257():
+def test_pep257(pydocstyle_run):
     pytest.importorskip("pydocstyle")
-    proc = subprocess.run([sys.executable, "-m", "pydocstyle", "pgnn_ffw_ros"], cwd=ROOT, capture_output=True,
-                          text=True)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert pydocstyle_run.returncode == 0, pydocstyle_run.output()
 
 
 def test_every_source_file_carries_the_copyright_and_license():
