@@ -57,6 +57,12 @@ def reference_cdr(stamp, frame_id, names, points):
     return bytes(out), np.array(mask)
 
 
+#: Floats placed among the random bits: zeros of both signs, infinities, NaNs (negative, with a payload),
+#: the smallest subnormal and normal, the largest finite.
+SPECIAL_FLOATS = [0.0, -0.0, float("inf"), float("-inf"), float("nan"), *struct.unpack("<2d", bytes.fromhex(
+    "000000000000f8ff" "0100000000bef87f")), 5e-324, -5e-324, 2.2250738585072014e-308, 1.7976931348623157e308]
+
+
 @st.composite
 def trajectories(draw):
     n_joints = draw(st.integers(0, 3))
@@ -64,8 +70,14 @@ def trajectories(draw):
              for _ in range(n_joints)]
     n = draw(st.integers(0, 40))
     counts = [draw(st.sampled_from([0, n_joints, draw(st.integers(0, 4))])) for _ in FIELDS]
-    values = draw(st.lists(st.floats(allow_nan=True, allow_infinity=True, width=64),
-                           min_size=n * sum(counts), max_size=n * sum(counts)))
+    size = n * sum(counts)
+    # Any 64 bits are a float64 (NaNs with payloads, subnormals): drawn as bytes, one choice, not one a value;
+    # the values a codec gets wrong most often are then put at places of their own.
+    values = np.frombuffer(draw(st.binary(min_size=8 * size, max_size=8 * size)), "<f8").tolist()
+    if size:
+        for at, value in draw(st.lists(st.tuples(st.integers(0, size - 1), st.sampled_from(SPECIAL_FLOATS)),
+                                       max_size=6)):
+            values[at] = value
     times = [(draw(st.integers(-2**31, 2**31 - 1)), draw(st.integers(0, 999_999_999))) for _ in range(n)]
     stamp = (draw(st.integers(-2**31, 2**31 - 1)), draw(st.integers(0, 2**32 - 1)))
     frame = draw(st.text(max_size=40,
