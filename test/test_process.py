@@ -117,13 +117,16 @@ from pgnn_ffw_ros.nodes.plant_node import PlantNode
 from pgnn_ffw_ros.nodes.recorder_node import RecorderNode
 from pgnn_ffw_ros.nodes.reference_node import ReferenceNode
 bad = {PlantNode: "mass:=0.0", RecorderNode: "duration:=-1.0", ReferenceNode: "max_velocity:=-1.0"}
-print(*(run_node(cls, ["--ros-args", "-p", param]) for cls, param in bad.items()), "torch" in sys.modules)
+print(*(run_node(cls, ["--ros-args", "-p", param]) for cls, param in bad.items()),
+      *(name in sys.modules for name in ("torch", "scipy.interpolate", "scipy.optimize")))
 """
 
 
 def test_the_nodes_that_do_not_compute_with_torch_never_import_it():
+    """Nor scipy's interpolation and optimisation, which only resampling waypoints and making references need:
+    with them, each of these nodes took 0.5–0.8 s longer to start (and refuse)."""
     out = subprocess.run([sys.executable, "-c", NO_TORCH_PROBE], capture_output=True, text=True, timeout=60)
-    assert out.stdout.split() == ["2", "2", "2", "False"], out.stdout + out.stderr
+    assert out.stdout.split() == ["2", "2", "2", "False", "False", "False"], out.stdout + out.stderr
 
 
 def test_a_thread_count_the_user_set_is_left_alone():

@@ -29,7 +29,6 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.optimize import brentq
 
 from .checks import DEFAULT_MAX_SAMPLES, as_float
 from .errors import ReferenceProfileError
@@ -129,6 +128,8 @@ def make4(distance: float, max_velocity: float, max_acceleration: float, max_jer
     # t2: constant jerk jp = d t1; with x = t1 + t2, acc = jp x, vel = jp x (x + t1),
     # distance = 2 jp x (x + t1)^2.
     jp = d * t1
+    from scipy.optimize import brentq  # here: scipy.optimize is 0.7 s of the start of a node that imports this module
+
     x_acc = a / jp
     x_vel = (-t1 + math.sqrt(t1 * t1 + 4 * v / jp)) / 2
     x_pos = brentq(lambda x: 2 * jp * x * (x + t1) ** 2 - p, 0.0,

@@ -24,7 +24,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import BPoly, PPoly
 
 from .checks import DEFAULT_MAX_SAMPLES, finite_array
 from .errors import SignalError
@@ -164,6 +163,10 @@ def resample_waypoints(time, positions, *, sample_rate: float, velocities=None, 
     grid = float(t[0]) + np.arange(last + 1) / fs
     at = np.minimum(grid, t[-1])
     method = INTERPOLATION_METHODS[sum(x is not None for x in (v, a))]
+    # Imported here: scipy.interpolate is half a second of the start of every node that imports this module,
+    # and most never resample (feedforward_node imports it with its model, before any planner's message).
+    from scipy.interpolate import BPoly, PPoly
+
     # scipy's power-basis evaluation (Horner) is 10 times faster than its Bernstein one.
     out = PPoly.from_bernstein_basis(BPoly(bernstein_coefficients(np.diff(t)[:, None], p, v, a), t))(at)
     warnings = ()

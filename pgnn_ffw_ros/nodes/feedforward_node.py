@@ -213,6 +213,7 @@ class FeedforwardNode(Node):
         # Here, not at the top: torch loads with the first model, so that a bad parameter is refused in
         # the second a node takes to start, not after the three that importing torch takes.
         from ..core.model_file import load_model
+        import scipy.interpolate  # noqa: F401 (resampling a planner's waypoints needs it: loaded now, not then)
 
         loaded = {}
         for joint, path in wanted.items():
