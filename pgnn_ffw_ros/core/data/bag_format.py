@@ -18,8 +18,6 @@ recorder), and closes the bag so that ``ros2 bag info`` and this reader read it.
 
 from __future__ import annotations
 
-from array import array
-
 import functools
 import itertools
 import os
@@ -33,6 +31,7 @@ from ..errors import DatasetError
 from ..files import missing_directory
 from .bag_recovery import recovered_path
 from .dataset import Dataset, Trajectory
+from .joint_state_layout import FIELDS, JointStateLayout, learn_layout, match_layout
 from .recording import DatasetOptions, segment_recording
 from .validation import assemble
 
@@ -184,9 +183,9 @@ def read_bag_dataset(path: Path, options: DatasetOptions | None = None) -> Datas
 
 # --------------------------------------------------------------- recording
 
-def _joint_index(msg, joint: str | None, where: str) -> int:
-    """The index of ``joint`` in a message that names it, or of the one joint a message names."""
-    names = list(msg.name)
+def _joint_index(names, joint: str | None, where: str) -> int:
+    """The index of ``joint`` in a message's names that hold it, or of the one joint a message names."""
+    names = list(names)
     if joint is not None:
         return names.index(joint)
     if len(names) != 1:
@@ -195,68 +194,137 @@ def _joint_index(msg, joint: str | None, where: str) -> int:
     return 0
 
 
+#: Messages read and matched against the learnt layouts at a time: a block of a 1 kHz recording's messages
+#: stays in a few MB.
+_BLOCK_MESSAGES = 1 << 16
+#: Layouts learnt per recording, at most (each a size of message; a topic of many publishers has a few).
+_MAX_LAYOUTS = 8
+
+
+class _Columns:
+    """Named columns appended a message or a run of messages at a time, in order; numpy arrays at the end."""
+
+    def __init__(self, **dtypes):
+        self._dtypes = dtypes
+        self._chunks: dict[str, list[np.ndarray]] = {name: [] for name in dtypes}
+        self._size = 0
+
+    def __len__(self) -> int:
+        return self._size
+
+    def extend(self, **arrays) -> None:
+        for name, dtype in self._dtypes.items():
+            self._chunks[name].append(np.asarray(arrays[name], dtype=dtype))
+        self._size += len(arrays["k"])
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {name: np.concatenate(chunks) for name, chunks in self._chunks.items()}
+
+
+def _learn(raw, layouts: dict, msg=None) -> None:
+    """Learn the layout of ``raw`` (decoded first, unless ``msg`` is), if its size has none yet."""
+    if len(raw) in layouts or len(layouts) >= _MAX_LAYOUTS:
+        return
+    if msg is None:
+        try:
+            msg = _typestore().deserialize_cdr(raw, JOINT_STATE)
+        except Exception:  # a bad message: its own decoding, in message order, says so
+            return
+    layout = learn_layout(raw, msg)
+    if layout is not None:
+        layouts[len(raw)] = layout
+
+
 def _read_recording(reader, path: Path, connections, options: DatasetOptions) -> Dataset:
     for c in connections:
         if c.msgtype != JOINT_STATE:
             raise DatasetError(f"{path}: topic {c.topic!r} has type {c.msgtype}, expected {JOINT_STATE}")
     topic = connections[0].topic
-    stamps, pos, vel, eff = [], [], [], []
     joint_name, first_where = options.joint, None
     # Several publishers may share the topic (an arm's broadcaster and a gripper's driver on joint_states):
     # with --joint, the messages that do not name it belong to another publisher and are left out, counted.
     skipped, skipped_names = 0, []
-    lacks: dict[str, list[bool]] = {"position": [], "effort": []}
     misshapen: dict[str, tuple[int, int]] = {}  # per field, the first (values, names) of an array of another length
-    # Each sample's message index and bag time, 16 bytes a message, to name a message without keeping its text.
-    kept_k, kept_t, stamped = array("q"), array("q"), []
+    # Per kept sample: its message index and bag time (to name a message without keeping its text), its stamp,
+    # whether it was stamped, the joint's values, and whether the message lacked a position or an effort.
+    columns = _Columns(k=np.int64, t_log=np.int64, stamp=np.int64, stamped=np.bool_, pos=np.float64,
+                       vel=np.float64, eff=np.float64, lacks_position=np.bool_, lacks_effort=np.bool_)
+    layouts: dict[int, JointStateLayout] = {}  # the messages' layouts learnt so far, by size
 
     def where_of(k: int, t_log: int) -> str:
         return f"{path}: topic {topic!r}, message {k} (bag time {t_log * 1e-9:.6f} s)"
 
-    for k, (conn, t_log, raw) in enumerate(_messages(reader, connections, path)):
-        where = where_of(k, t_log)
-        msg = _decode(raw, JOINT_STATE, where)
-        if options.joint is not None and options.joint not in msg.name:
-            skipped += 1
-            if len(skipped_names) < 3 and list(msg.name) not in skipped_names:
-                skipped_names.append(list(msg.name)[:8])
-            continue
-        j = _joint_index(msg, options.joint, where)
-        if joint_name is not None and msg.name[j] != joint_name:  # one name each, but not the same one
-            raise DatasetError(f"{where}: names joint {msg.name[j]!r}, but {first_where} names {joint_name!r}; "
+    def add(k0: int, names, counts: dict, stamps: np.ndarray, t_logs: np.ndarray, values: dict) -> None:
+        """Messages k0, k0 + 1, … that share their names and counts: what each of them adds, at once."""
+        nonlocal skipped, joint_name, first_where
+        if options.joint is not None and options.joint not in names:
+            skipped += stamps.size
+            if len(skipped_names) < 3 and list(names) not in skipped_names:
+                skipped_names.append(list(names)[:8])
+            return
+        where = where_of(k0, int(t_logs[0]))
+        j = _joint_index(names, options.joint, where)
+        if joint_name is not None and names[j] != joint_name:  # one name each, but not the same one
+            raise DatasetError(f"{where}: names joint {names[j]!r}, but {first_where} names {joint_name!r}; "
                                "choose one with --joint (parameter dataset_joint)")
-        joint_name, first_where = msg.name[j], first_where or f"message {k}"
-        stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-        stamps.append(stamp if stamp > 0 else int(t_log))  # an unstamped message: its bag time, unless others are
-        stamped.append(stamp > 0)
-        kept_k.append(k)
-        kept_t.append(int(t_log))
+        joint_name, first_where = names[j], first_where or f"message {k0}"
         # A message without the joint's position or effort is a missing sample, as a sensor's NaN is:
         # filled or split where the recording is cut (segment_recording), and counted.  So is an array
         # without one value per name, which JointState does not allow: whose value is whose is not known.
-        n_names = len(msg.name)
-        for values, out, field_name in ((msg.position, pos, "position"), (msg.effort, eff, "effort")):
-            out.append(values[j] if len(values) == n_names else np.nan)
-            lacks[field_name].append(len(values) != n_names)
-            if len(values) and len(values) != n_names:
-                misshapen.setdefault(field_name, (len(values), n_names))
-        vel.append(msg.velocity[j] if len(msg.velocity) == n_names else np.nan)
-    if not stamps and skipped:
+        n, out = len(names), {}
+        for field_name, key in (("position", "pos"), ("velocity", "vel"), ("effort", "eff")):
+            usable = counts[field_name] == n
+            out[key] = values[field_name][:, j] if usable else np.full(stamps.size, np.nan)
+            if field_name != "velocity":
+                out[f"lacks_{field_name}"] = np.full(stamps.size, not usable)
+                if counts[field_name] and not usable:
+                    misshapen.setdefault(field_name, (counts[field_name], n))
+        columns.extend(k=np.arange(k0, k0 + stamps.size), t_log=t_logs, stamped=stamps > 0,
+                       stamp=np.where(stamps > 0, stamps, t_logs),  # an unstamped message: its bag time
+                       **out)
+
+    messages = enumerate(_messages(reader, connections, path))
+    while block := list(itertools.islice(messages, _BLOCK_MESSAGES)):
+        raws = [raw for _, (_, _, raw) in block]
+        t_logs = np.fromiter((t for _, (_, t, _) in block), dtype=np.int64, count=len(block))
+        if not layouts or len(raws[0]) not in layouts:
+            _learn(raws[0], layouts)
+        which, rows = match_layout(raws, layouts)
+        at_row = {size: np.searchsorted(idx, np.arange(len(raws))) for size, (idx, _) in rows.items()}
+        # Runs of messages of one layout (or of none) keep the order in which the first of anything is named.
+        cuts = np.flatnonzero(np.diff(which)) + 1
+        for lo, hi in zip([0, *cuts.tolist()], [*cuts.tolist(), len(raws)]):
+            k0, size = block[lo][0], int(which[lo])
+            if size < 0:
+                for i in range(lo, hi):
+                    k, t_log = block[i][0], int(t_logs[i])
+                    msg = _decode(raws[i], JOINT_STATE, where_of(k, t_log))
+                    _learn(raws[i], layouts, msg)
+                    fields = {f: np.asarray(getattr(msg, f), dtype=np.float64)[None, :] for f in FIELDS}
+                    stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+                    add(k, list(msg.name), {f: v.shape[1] for f, v in fields.items()}, np.array([stamp]),
+                        t_logs[i:i + 1], fields)
+                continue
+            layout, (_, block_rows) = layouts[size], rows[size]
+            stamps, values = layout.columns(block_rows[at_row[size][lo]:at_row[size][hi - 1] + 1])
+            add(k0, layout.name, layout.counts, stamps, t_logs[lo:hi], values)
+    if not len(columns) and skipped:
         raise DatasetError(f"{path}: no message on {topic!r} names joint {options.joint!r}; its {skipped} messages "
                            f"name {skipped_names}")
-    if not stamps:
+    if not len(columns):
         raise DatasetError(f"{path}: topic {topic!r} holds no messages")
+    c = columns.arrays()
     # Among stamped messages, one stamped 0 (a simulation's before its clock ran) has no time on their clock:
     # its bag time is another clock's, and would put it decades away.
-    keep = np.array(stamped)
+    keep = c["stamped"].copy()
     unstamped = int(np.count_nonzero(~keep))
     if not unstamped or not keep.any():
         keep[:] = True
-    ks, ts = np.frombuffer(kept_k, dtype=np.int64)[keep], np.frombuffer(kept_t, dtype=np.int64)[keep]
-    i = int(np.argmin(stamped))  # the first message stamped 0
-    first_unstamped = where_of(kept_k[i], kept_t[i]) if unstamped else ""
-    stamps, pos, vel, eff = ([x for x, keep_it in zip(c, keep) if keep_it] for c in (stamps, pos, vel, eff))
-    lacking = {f: np.array(v)[keep] for f, v in lacks.items()}
+    ks, ts = c["k"][keep], c["t_log"][keep]
+    i = int(np.argmin(c["stamped"]))  # the first message stamped 0
+    first_unstamped = where_of(int(c["k"][i]), int(c["t_log"][i])) if unstamped else ""
+    stamps_a, pos_a, vel_a, eff_a = (c[key][keep] for key in ("stamp", "pos", "vel", "eff"))
+    lacking = {f: c[f"lacks_{f}"][keep] for f in ("position", "effort")}
     first_lacking = {f: where_of(int(ks[i]), int(ts[i])) for f, lack in lacking.items() if lack.any()
                      for i in [int(np.argmax(lack))]}
     lacking = {f: int(np.count_nonzero(lack)) for f, lack in lacking.items() if lack.any()}
@@ -266,17 +334,15 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
                 "interface)" if field_name == "effort" else "")
 
     for field_name, n in lacking.items():
-        if n == len(stamps) and field_name in misshapen:
+        if n == stamps_a.size and field_name in misshapen:
             values, names = misshapen[field_name]
             raise DatasetError(f"{first_lacking[field_name]}: no message gives joint {joint_name!r} a usable "
                                f"{field_name}: the first holds {values} value(s) for {names} names, and JointState "
                                "needs one per name (or none)")
-        if n == len(stamps):
+        if n == stamps_a.size:
             raise DatasetError(f"{first_lacking[field_name]}: joint {joint_name!r} has no {field_name}, nor in any "
                                f"message after it; a recording for training needs position and "
                                f"effort{why(field_name)}")
-    stamps_a = np.array(stamps, dtype=np.int64)
-    pos_a, vel_a, eff_a = (np.array(x, dtype=np.float64) for x in (pos, vel, eff))
     for field_name, values in (("position", pos_a), ("effort", eff_a)):
         if not np.isfinite(values).any():  # a driver that fills the field with NaN: as good as none
             raise DatasetError(f"{path}: joint {joint_name!r} on {topic!r}: the {field_name} is NaN or inf in every "
@@ -298,7 +364,7 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
               f"publisher's: they name {skipped_names})"] if skipped else [])
     notes += [f"{n} message(s) carry no {field_name} for joint {joint_name!r} (the first: "
               f"{first_lacking[field_name]}): missing samples" for field_name, n in lacking.items()]
-    if unstamped and unstamped < len(stamped):
+    if unstamped and unstamped < c["stamped"].size:
         notes.append(f"left out {unstamped} message(s) stamped 0 among stamped ones (the first: {first_unstamped}): "
                      "a simulation's before its clock ran, with no time on the others' clock")
     elif unstamped:
