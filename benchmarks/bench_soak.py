@@ -36,7 +36,7 @@ def _soak(path: str, checkpoints: list[int], env: dict, model: Path, log: Path) 
     from pgnn_ffw_ros.launcher import NodeProcess
     from pgnn_ffw_ros.nodes.conversions import array_to_samples
     from pgnn_ffw_ros.nodes.qos import OUTPUT_QOS, REFERENCE_QOS
-    from pgnn_ffw_ros.nodes.trajectory_codec import encode_joint_trajectory
+    from pgnn_ffw_ros.core.trajectory_codec import encode_joint_trajectory
 
     started = time.perf_counter()
     namespace = f"/soak_{path}"  # the other path's node, beside this one, must not answer these references

@@ -133,7 +133,7 @@ def _send_reference(n: int):
         from trajectory_msgs.msg import JointTrajectory
 
         from pgnn_ffw_ros.nodes.qos import REFERENCE_QOS
-        from pgnn_ffw_ros.nodes.trajectory_codec import encode_joint_trajectory
+        from pgnn_ffw_ros.core.trajectory_codec import encode_joint_trajectory
 
         pub = node.create_publisher(JointTrajectory, "reference", REFERENCE_QOS)
         while pub.get_subscription_count() < 1:

@@ -126,7 +126,7 @@ def _measure(paths: list[str], sizes: list[tuple[int, int]], env: dict, model: P
     from pgnn_ffw_ros.launcher import NodeProcess
     from pgnn_ffw_ros.nodes.conversions import array_to_samples
     from pgnn_ffw_ros.nodes.qos import OUTPUT_QOS, REFERENCE_QOS
-    from pgnn_ffw_ros.nodes.trajectory_codec import encode_joint_trajectory
+    from pgnn_ffw_ros.core.trajectory_codec import encode_joint_trajectory
 
     if len(paths) > 1 and not set(paths) <= {"samples", "trajectory"}:
         raise ValueError(f"only the samples and trajectory paths share a node: {paths}")

@@ -147,7 +147,7 @@ class _Client:
         return other_nodes(self.node, self.executor, wait)
 
     def _on_response(self, data: bytes) -> None:
-        from .nodes.trajectory_codec import decode_joint_trajectory
+        from .core.trajectory_codec import decode_joint_trajectory
 
         d = decode_joint_trajectory(data)
         self.responses[d.stamp_sec] = d.positions[:, 0]
@@ -188,7 +188,7 @@ class _Client:
 
 def _trajectory(r: np.ndarray, stamp: int, *, effort: bool) -> bytes:
     """A reference message: positions only (for feedforward_node), or with velocities and no effort (feedback only)."""
-    from .nodes.trajectory_codec import encode_joint_trajectory
+    from .core.trajectory_codec import encode_joint_trajectory
 
     n = r.size
     ns = np.arange(n, dtype=np.int64) * 1_000_000

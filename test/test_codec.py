@@ -16,9 +16,9 @@ from builtin_interfaces.msg import Duration  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
+from pgnn_ffw_ros.core.trajectory_codec import (FIELDS, CodecError, UnsupportedEncoding,  # noqa: E402
+                                                decode_joint_trajectory, encode_joint_trajectory)
 from pgnn_ffw_ros.nodes.conversions import decoded_from_message  # noqa: E402
-from pgnn_ffw_ros.nodes.trajectory_codec import (FIELDS, CodecError, UnsupportedEncoding,  # noqa: E402
-                                                 decode_joint_trajectory, encode_joint_trajectory)
 
 EXAMPLES = int(os.environ.get("PGNN_HYPOTHESIS_EXAMPLES", "1000"))
 
@@ -177,7 +177,7 @@ def test_a_long_trajectory_is_decoded_without_per_point_work():
 
 def test_trajectories_longer_than_a_copy_block_round_trip_byte_for_byte():
     """Copies in blocks of points: every field of every block, for both layouts (steady, first point apart)."""
-    from pgnn_ffw_ros.nodes import trajectory_codec
+    from pgnn_ffw_ros.core import trajectory_codec
 
     n, names, counts = 2 * trajectory_codec._BLOCK_POINTS + 3, ["j0", "j1"], (2, 0, 2, 1)
     rng = np.random.default_rng(0)

@@ -35,6 +35,75 @@ def test_bag_round_trip(tmp_path, small_dataset, fmt):
     _same(small_dataset, back)
 
 
+def _object_pair_message(stamp_ns, frame_id, t, values, field_name, *, little_endian=True):
+    """The pairs layout's message as rosbags serializes it from objects, one point object per sample."""
+    from pgnn_ffw_ros.core.data.bag_format import TRAJECTORY, _typestore
+
+    ts = _typestore()
+    T = ts.types
+    empty = np.empty(0)
+    points = []
+    for ti, vi in zip(t - t[0], values):
+        total = int(round(float(ti) * 1e9))
+        kw = {"positions": empty, "velocities": empty, "accelerations": empty, "effort": empty,
+              field_name: np.array([vi])}
+        points.append(T["trajectory_msgs/msg/JointTrajectoryPoint"](
+            **kw, time_from_start=T["builtin_interfaces/msg/Duration"](sec=total // 10**9, nanosec=total % 10**9)))
+    stamp = T["builtin_interfaces/msg/Time"](sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9)
+    header = T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
+    msg = T[TRAJECTORY](header=header, joint_names=["joint"], points=points)
+    return bytes(ts.serialize_cdr(msg, TRAJECTORY, little_endian=little_endian))
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(1, 40), fs=st.sampled_from([1.0, 1000.0, 4096.0, 1e6]), t0=st.floats(-5, 5),
+       field_name=st.sampled_from(["positions", "effort"]), seed=st.integers(0, 2**32 - 1),
+       frame_id=st.text(st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"), max_size=12))
+def test_a_pairs_message_is_the_bytes_rosbags_serializes_from_point_objects(n, fs, t0, field_name, seed, frame_id):
+    from pgnn_ffw_ros.core.data.bag_format import _pair_message
+
+    rng = np.random.default_rng(seed)
+    t, values = t0 + np.arange(n) / fs, rng.standard_normal(n) * 10.0 ** rng.integers(-9, 9)
+    stamp = int(rng.integers(1, 2**31)) * 1_000_000_000
+    ours = _pair_message(stamp, frame_id, t, values, field_name)
+    assert ours == _object_pair_message(stamp, frame_id, t, values, field_name)
+
+
+def test_a_pairs_bag_in_big_endian_cdr_reads_through_rosbags_the_same(tmp_path, small_dataset):
+    """Another writer's encoding, which the numpy codec leaves to rosbags: the same dataset."""
+    from pgnn_ffw_ros.core.data.bag_format import TRAJECTORY, BagWriter
+
+    with BagWriter(tmp_path / "bag") as bag:
+        for topic in ("reference", "input"):
+            bag.add_topic(topic, TRAJECTORY)
+        for j, tr in enumerate(small_dataset.trajectories):
+            stamp = (j + 1) * 1_000_000_000
+            for topic, values, field_name in (("reference", tr.r, "positions"), ("input", tr.f, "effort")):
+                bag.write(topic, stamp, _object_pair_message(stamp, tr.trajectory_id, tr.t, values, field_name,
+                                                             little_endian=False))
+    _same(small_dataset, read_dataset(tmp_path / "bag"))
+
+
+def test_a_pairs_message_of_two_joints_or_ragged_points_is_refused_naming_it(tmp_path):
+    from pgnn_ffw_ros.core.data.bag_format import TRAJECTORY, BagWriter
+    from pgnn_ffw_ros.core.trajectory_codec import encode_joint_trajectory
+
+    def message(positions):
+        n = len(positions)
+        empty = np.empty((n, 0))
+        return encode_joint_trajectory(stamp_sec=1, stamp_nanosec=0, frame_id="a", joint_names=["j", "k"],
+                                       sec=np.zeros(n, dtype=np.int64), nanosec=np.arange(n) * 1_000_000,
+                                       positions=positions, velocities=empty, accelerations=empty, effort=empty)
+
+    with BagWriter(tmp_path / "bag") as bag:
+        for topic in ("reference", "input"):
+            bag.add_topic(topic, TRAJECTORY)
+        bag.write("reference", 1, message(np.zeros((5, 2))))
+        bag.write("input", 1, message(np.zeros((5, 2))))
+    with pytest.raises(DatasetError, match=r"trajectory 'a' .*: point 0 has 2 positions, expected 1 \(one joint\)"):
+        read_dataset(tmp_path / "bag")
+
+
 def test_bag_refuses_to_overwrite(tmp_path, small_dataset):
     write_dataset(small_dataset, tmp_path / "bag", format="mcap")
     with pytest.raises(DatasetError, match="exists"):

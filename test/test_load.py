@@ -21,7 +21,7 @@ from pgnn_ffw_ros.core.model_file import load_model  # noqa: E402
 from pgnn_ffw_ros.launcher import NodeProcess  # noqa: E402
 from pgnn_ffw_ros.nodes.conversions import array_to_samples, samples_to_array  # noqa: E402
 from pgnn_ffw_ros.nodes.qos import OUTPUT_QOS, REFERENCE_QOS  # noqa: E402
-from pgnn_ffw_ros.nodes.trajectory_codec import decode_joint_trajectory, encode_joint_trajectory  # noqa: E402
+from pgnn_ffw_ros.core.trajectory_codec import decode_joint_trajectory, encode_joint_trajectory  # noqa: E402
 from pgnn_ffw_ros.scenario import SIMILAR, reference  # noqa: E402
 
 from ros_helpers import RosHarness  # noqa: E402

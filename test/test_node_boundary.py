@@ -21,7 +21,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E
 
 from pgnn_ffw_ros.nodes.feedforward_node import FeedforwardNode  # noqa: E402
 from pgnn_ffw_ros.nodes.status import ERROR  # noqa: E402
-from pgnn_ffw_ros.nodes.trajectory_codec import decode_joint_trajectory  # noqa: E402
+from pgnn_ffw_ros.core.trajectory_codec import decode_joint_trajectory  # noqa: E402
 from ros_helpers import RosHarness  # noqa: E402
 
 pytestmark = pytest.mark.ros

@@ -20,6 +20,7 @@ module                what
 ``control``           the plant in closed loop, as ros2_control runs an axis
 ``references``        fourth-order references (make4) and excitations
 ``waypoints``         a planner's waypoints sampled at ``f_s`` on JointTrajectoryController's spline
+``trajectory_codec``  JointTrajectory to and from its CDR bytes with numpy (the nodes, the pairs bags)
 ``data``              datasets: CSV, rosbag2 (recordings and pairs), checks, filtering
 ``evaluation``        running a filter on references; error figures
 ``model_file``        safetensors model files

@@ -7,7 +7,7 @@ Two message shapes carry whole references and setpoint sequences:
 * ``trajectory_msgs/JointTrajectory`` with uniform ``time_from_start`` (the
   convention of ros2_control and MoveIt): one point per sample, positions,
   velocities, accelerations or effort per joint.  Its array form is
-  :class:`~pgnn_ffw_ros.nodes.trajectory_codec.DecodedTrajectory`, whether it
+  :class:`~pgnn_ffw_ros.core.trajectory_codec.DecodedTrajectory`, whether it
   came from the numpy codec or, here, from rclpy's objects; both go through
   :func:`reference_values`.  A planner's waypoints (non-uniform times) become
   a reference through :func:`waypoint_values`, where a node allows it.
@@ -29,7 +29,7 @@ from ..core.checks import DEFAULT_MAX_SAMPLES, finite_array
 from ..core.errors import SignalError
 from ..core.timebase import NANOSECOND, nanoseconds, nanoseconds_to_sec_nanosec, uniform_sample_rate
 from ..core.waypoints import ResampledWaypoints, resample_unless_sampled
-from .trajectory_codec import FIELDS, CodecError, DecodedTrajectory
+from ..core.trajectory_codec import FIELDS, CodecError, DecodedTrajectory
 
 __all__ = [
     "MessageError",

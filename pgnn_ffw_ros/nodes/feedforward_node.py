@@ -27,7 +27,7 @@ JointTrajectoryController runs (:mod:`~pgnn_ffw_ros.core.waypoints`), and
 ``feedforward`` answers on that grid.
 
 JointTrajectory messages are decoded and encoded with numpy
-(:mod:`~pgnn_ffw_ros.nodes.trajectory_codec`); a message the codec cannot read
+(:mod:`~pgnn_ffw_ros.core.trajectory_codec`); a message the codec cannot read
 falls back to rclpy's objects.  A rejected ``reference_samples`` message is
 answered with an *empty* ``feedforward_samples`` (0 samples), so that a consumer
 pairing the two streams in order never shifts.
@@ -63,7 +63,8 @@ from .pacing import DEFAULT_PRIORITY, MAX_PRIORITY, Pacer
 from .parameters import check_update, declare_options, read_options
 from .qos import ANNOUNCE_QOS, ANNOUNCE_READER_QOS, OUTPUT_QOS, REFERENCE_QOS, STREAM_QOS
 from .status import ERROR, OK, WARN, Counters, Durations, StatusReporter
-from .trajectory_codec import DecodedTrajectory, UnsupportedEncoding, decode_joint_trajectory, encode_joint_trajectory
+from ..core.trajectory_codec import (DecodedTrajectory, UnsupportedEncoding, decode_joint_trajectory,
+                                     encode_joint_trajectory)
 
 __all__ = ["FeedforwardNode", "FeedforwardParameters", "main"]
 

@@ -61,7 +61,8 @@ from .pacing import paced
 from .parameters import check_update, declare_options, read_options
 from .qos import OUTPUT_QOS, REFERENCE_QOS, STREAM_QOS
 from .status import ERROR, OK, WARN, Counters, StatusReporter
-from .trajectory_codec import DecodedTrajectory, UnsupportedEncoding, decode_joint_trajectory, encode_joint_trajectory
+from ..core.trajectory_codec import (DecodedTrajectory, UnsupportedEncoding, decode_joint_trajectory,
+                                     encode_joint_trajectory)
 
 __all__ = ["PlantNode", "PlantParameters", "main"]
 

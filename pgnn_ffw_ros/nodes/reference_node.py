@@ -43,7 +43,7 @@ from .conversions import array_to_samples, decoded_from_arrays
 from .parameters import check_update, declare_options, read_options
 from .qos import ANNOUNCE_READER_QOS, OUTPUT_QOS
 from .status import OK, StatusReporter
-from .trajectory_codec import encode_joint_trajectory
+from ..core.trajectory_codec import encode_joint_trajectory
 
 __all__ = ["ReferenceNode", "ReferenceParameters", "MODES", "main"]
 

@@ -30,6 +30,9 @@ import numpy as np
 from ..errors import DatasetError
 from ..files import missing_directory
 from .bag_recovery import recovered_path
+from ..trajectory_codec import FIELDS as TRAJECTORY_FIELDS
+from ..trajectory_codec import CodecError, DecodedTrajectory, UnsupportedEncoding, decode_joint_trajectory, \
+    encode_joint_trajectory
 from .dataset import Dataset, Trajectory
 from .joint_state_layout import FIELDS, JointStateLayout, learn_layout, match_layout
 from .recording import DatasetOptions, segment_recording
@@ -378,18 +381,35 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
 
 # ------------------------------------------------------------------- pairs
 
-def _times(points) -> np.ndarray:
-    return np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in points])
+def _decoded_pair_message(raw, where: str) -> DecodedTrajectory:
+    """A pairs-layout JointTrajectory as arrays: numpy's codec, or rosbags' objects in another encoding."""
+    try:
+        return decode_joint_trajectory(raw)
+    except CodecError as exc:
+        raise DatasetError(f"{where}: {exc}") from None
+    except UnsupportedEncoding:
+        pass
+    msg = _decode(raw, TRAJECTORY, where)
+    points = msg.points
+
+    def field(name: str) -> np.ndarray:
+        counts = {len(getattr(p, name)) for p in points}
+        if len(counts) > 1:
+            raise DatasetError(f"{where}: ragged trajectory: its points have {sorted(counts)} {name}")
+        return np.array([getattr(p, name) for p in points], dtype=np.float64).reshape(len(points), -1)
+
+    return DecodedTrajectory(
+        int(msg.header.stamp.sec), int(msg.header.stamp.nanosec), msg.header.frame_id, list(msg.joint_names),
+        np.array([p.time_from_start.sec for p in points], dtype=np.int64),
+        np.array([p.time_from_start.nanosec for p in points], dtype=np.int64),
+        **{name: field(name) for name in TRAJECTORY_FIELDS})
 
 
-def _single_values(points, field_name: str, name: str) -> np.ndarray:
-    out = np.empty(len(points))
-    for i, p in enumerate(points):
-        vals = getattr(p, field_name)
-        if len(vals) != 1:
-            raise DatasetError(f"{name}: point {i} has {len(vals)} {field_name}, expected 1 (one joint)")
-        out[i] = vals[0]
-    return out
+def _single_values(d: DecodedTrajectory, field_name: str, name: str) -> np.ndarray:
+    values = getattr(d, field_name)
+    if d.sec.size and values.shape[1] != 1:
+        raise DatasetError(f"{name}: point 0 has {values.shape[1]} {field_name}, expected 1 (one joint)")
+    return values.reshape(d.sec.size)
 
 
 def _read_pairs(reader, path: Path, connections) -> Dataset:
@@ -397,11 +417,11 @@ def _read_pairs(reader, path: Path, connections) -> Dataset:
         if c.msgtype != TRAJECTORY:
             raise DatasetError(f"{path}: topic {c.topic!r} has type {c.msgtype}, expected {TRAJECTORY} "
                                "(the reference/input layout)")
-    found: dict[str, dict[int, object]] = {_REFERENCE: {}, _INPUT: {}}
+    found: dict[str, dict[int, DecodedTrajectory]] = {_REFERENCE: {}, _INPUT: {}}
     for k, (conn, t_log, raw) in enumerate(_messages(reader, connections, path)):
         topic = conn.topic.lstrip("/")
-        msg = _decode(raw, TRAJECTORY, f"{path}: topic {conn.topic!r}, message {k}")
-        key = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        msg = _decoded_pair_message(raw, f"{path}: topic {conn.topic!r}, message {k}")
+        key = msg.stamp_sec * 1_000_000_000 + msg.stamp_nanosec
         if key in found[topic]:
             raise DatasetError(f"{path}: two messages on {conn.topic!r} share header.stamp {key} ns")
         found[topic][key] = msg
@@ -411,19 +431,18 @@ def _read_pairs(reader, path: Path, connections) -> Dataset:
     trajs = []
     for j, key in enumerate(sorted(refs)):
         ref = refs[key]
-        tid = ref.header.frame_id or str(j)
+        tid = ref.frame_id or str(j)
         name = f"{path}: trajectory {tid!r} (stamp {key} ns)"
         if key not in inputs:
             raise DatasetError(f"{name}: no message on {_INPUT!r} with the same header.stamp")
         inp = inputs[key]
-        if len(inp.points) != len(ref.points):
-            raise DatasetError(f"{name}: {len(ref.points)} reference points but {len(inp.points)} input points")
-        t = _times(ref.points)
-        off = np.flatnonzero(np.abs(_times(inp.points) - t) > 1e-9)
+        if inp.sec.size != ref.sec.size:
+            raise DatasetError(f"{name}: {ref.sec.size} reference points but {inp.sec.size} input points")
+        t = ref.time_from_start
+        off = np.flatnonzero(np.abs(inp.time_from_start - t) > 1e-9)
         if off.size:
             raise DatasetError(f"{name}: point {int(off[0])} has a different time_from_start in 'input'")
-        trajs.append(Trajectory(tid, t, _single_values(ref.points, "positions", name),
-                                _single_values(inp.points, "effort", name)))
+        trajs.append(Trajectory(tid, t, _single_values(ref, "positions", name), _single_values(inp, "effort", name)))
     extra = sorted(set(inputs) - set(refs))
     if extra:
         raise DatasetError(f"{path}: input message with header.stamp {extra[0]} ns has no reference")
@@ -539,32 +558,26 @@ class BagWriter:
         self.close()
 
 
-def _trajectory_msg(stamp_ns: int, frame_id: str, t: np.ndarray, values: np.ndarray, field_name: str):
-    T = _typestore().types
-    Time, Duration = T["builtin_interfaces/msg/Time"], T["builtin_interfaces/msg/Duration"]
-    Header, Point, Msg = T["std_msgs/msg/Header"], T["trajectory_msgs/msg/JointTrajectoryPoint"], T[TRAJECTORY]
-    empty = np.empty(0, dtype=np.float64)
-    points = []
-    for ti, vi in zip(t - t[0], values):
-        total = int(round(float(ti) * 1e9))
-        kw = {"positions": empty, "velocities": empty, "accelerations": empty, "effort": empty,
-              field_name: np.array([vi], dtype=np.float64)}
-        points.append(Point(**kw, time_from_start=Duration(sec=total // 1_000_000_000, nanosec=total % 1_000_000_000)))
-    header = Header(stamp=Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000), frame_id=frame_id)
-    return Msg(header=header, joint_names=["joint"], points=points)
+def _pair_message(stamp_ns: int, frame_id: str, t: np.ndarray, values: np.ndarray, field_name: str) -> bytes:
+    """One trajectory's JointTrajectory of the pairs layout, serialized: one point per sample, one joint."""
+    n = t.size
+    total = np.rint((t - t[0]) * 1e9).astype(np.int64) if n else np.empty(0, dtype=np.int64)
+    arrays = {name: np.empty((n, 0)) for name in TRAJECTORY_FIELDS}
+    arrays[field_name] = np.asarray(values, dtype=np.float64).reshape(n, 1)
+    return encode_joint_trajectory(stamp_sec=stamp_ns // 1_000_000_000, stamp_nanosec=stamp_ns % 1_000_000_000,
+                                   frame_id=frame_id, joint_names=["joint"], sec=total // 1_000_000_000,
+                                   nanosec=total % 1_000_000_000, **arrays)
 
 
 def write_pairs_bag(dataset: Dataset, path: Path, storage: str) -> None:
     """Write ``dataset`` in the pairs layout as a new bag."""
-    ts = _typestore()
     with BagWriter(path, storage=storage) as bag:
         bag.add_topic(_REFERENCE, TRAJECTORY)
         bag.add_topic(_INPUT, TRAJECTORY)
         for j, tr in enumerate(dataset.trajectories):
             stamp = (j + 1) * 1_000_000_000  # one second apart, so stamps are unique and ordered
             for topic, values, field_name in ((_REFERENCE, tr.r, "positions"), (_INPUT, tr.f, "effort")):
-                msg = _trajectory_msg(stamp, tr.trajectory_id, tr.t, values, field_name)
-                bag.write(topic, stamp, ts.serialize_cdr(msg, TRAJECTORY))
+                bag.write(topic, stamp, _pair_message(stamp, tr.trajectory_id, tr.t, values, field_name))
 
 
 def write_recording_bag(path: Path, stamps_ns, names, position, velocity, effort, *, topic: str = "joint_states",

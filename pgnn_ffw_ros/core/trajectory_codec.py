@@ -31,7 +31,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..core.errors import SignalError
+from .errors import SignalError
 
 __all__ = ["CodecError", "UnsupportedEncoding", "DecodedTrajectory", "decode_joint_trajectory",
            "encode_joint_trajectory", "FIELDS"]
