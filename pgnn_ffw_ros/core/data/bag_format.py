@@ -205,22 +205,40 @@ _MAX_LAYOUTS = 8
 
 
 class _Columns:
-    """Named columns appended a message or a run of messages at a time, in order; numpy arrays at the end."""
+    """Named columns appended a message or a run of messages at a time, in order; numpy arrays at the end.
+
+    Single messages (those decoded one by one) gather in lists until a run or the end comes, so that a
+    recording of no learnt layout keeps a few Python numbers a message, not an array per column.
+    """
 
     def __init__(self, **dtypes):
         self._dtypes = dtypes
         self._chunks: dict[str, list[np.ndarray]] = {name: [] for name in dtypes}
+        self._single: dict[str, list] = {name: [] for name in dtypes}
         self._size = 0
 
     def __len__(self) -> int:
         return self._size
 
     def extend(self, **arrays) -> None:
-        for name, dtype in self._dtypes.items():
-            self._chunks[name].append(np.asarray(arrays[name], dtype=dtype))
-        self._size += len(arrays["k"])
+        n = len(arrays["k"])
+        if n == 1:
+            for name in self._dtypes:
+                self._single[name].append(arrays[name][0])
+        else:
+            self._flush()
+            for name, dtype in self._dtypes.items():
+                self._chunks[name].append(np.asarray(arrays[name], dtype=dtype))
+        self._size += n
+
+    def _flush(self) -> None:
+        if self._single["k"]:
+            for name, dtype in self._dtypes.items():
+                self._chunks[name].append(np.array(self._single[name], dtype=dtype))
+                self._single[name] = []
 
     def arrays(self) -> dict[str, np.ndarray]:
+        self._flush()
         return {name: np.concatenate(chunks) for name, chunks in self._chunks.items()}
 
 
