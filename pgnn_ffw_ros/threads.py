@@ -38,9 +38,12 @@ def one_torch_thread(environ: "dict | None" = None, *, before_import: bool = Fal
     here: ``OMP_NUM_THREADS=1`` goes into ``environ``, which torch reads at its
     import, whenever the process first needs it.  A node refusing its
     parameters then never pays torch's import (2 s and 185 MB of
-    feedforward_node's start on the 2-core machine).  The variable is only for a process whose numpy
-    is already loaded (OpenBLAS reads it too, at its load) and that starts no
-    other process of the package.
+    feedforward_node's start on the 2-core machine).  The variable is only
+    for a process that starts no other process of the package.  OpenBLAS
+    reads it too, at its load: numpy's, loaded by then, keeps its threads,
+    and scipy's own, which feedforward_node loads with its model, takes one
+    (no difference in the filter's time at 1e5 samples showed through the
+    noise of three runs each).
     Returns whether it applied.
     """
     environ = os.environ if environ is None else environ
