@@ -5,7 +5,7 @@
 A test module lists its commands in ``BACKGROUND_COMMANDS`` (the name of the module's fixture that waits for
 the command → a function of the output directory that gives the argv).  conftest starts every command that
 a selected test needs as soon as the session has collected, one at a time, and the fixture of that name
-waits for its result (``background_commands.result(name)``).  These
+waits for its result (:func:`command_result` makes it; ``background_commands.result(name)`` is the wait).  These
 commands (the demo, an example, the benchmarks' smoke run) spend most of their time in imports and in
 waiting on nodes, and their tests only read what they printed and wrote.
 """
@@ -22,6 +22,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
+
+import pytest
 
 #: Below the tests beside them (0), above the claims' trainings (10): the tests keep their timing, and
 #: the commands take the second core before the trainings do.
@@ -129,6 +131,19 @@ class BackgroundCommands:
                 with self._lock:
                     self._proc = None
                 run.ended.set()
+
+
+def command_result(name: str):
+    """A module fixture named ``name`` that waits for the background command of that name and gives its run.
+
+    A module lists the command in ``BACKGROUND_COMMANDS`` and binds this to the same name, e.g.
+    ``demo_run = command_result("demo_run")``.
+    """
+    @pytest.fixture(scope="module", name=name)
+    def wait(background_commands) -> CommandRun:
+        return background_commands.result(name)
+
+    return wait
 
 
 def _interrupt(proc: subprocess.Popen) -> None:

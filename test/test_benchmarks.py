@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from background import command_result
 
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 SMOKED = ("core", "plant", "csv", "training", "soak", "transport", "stream")
@@ -26,14 +27,10 @@ BACKGROUND_COMMANDS = {
 }
 
 
-@pytest.fixture(scope="module")
-def benchmark_smoke(background_commands):
-    return background_commands.result("benchmark_smoke")
+benchmark_smoke = command_result("benchmark_smoke")
 
 
-@pytest.fixture(scope="module")
-def training_profile_smoke(background_commands):
-    return background_commands.result("training_profile_smoke")
+training_profile_smoke = command_result("training_profile_smoke")
 
 
 @pytest.mark.ros

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from background import command_result
 
 pytest.importorskip("rclpy")
 
@@ -55,9 +56,7 @@ def test_the_workflow_records_its_phases_and_logs_no_error(demo):
         assert "Traceback" not in text and "[ERROR]" not in text, (log.name, text[-2000:])
 
 
-@pytest.fixture(scope="module")
-def open_loop_demo(background_commands):
-    return background_commands.result("open_loop_demo")
+open_loop_demo = command_result("open_loop_demo")
 
 
 def test_the_open_loop_comparison_stays_available(open_loop_demo):

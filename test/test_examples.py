@@ -6,7 +6,7 @@ import re
 import sys
 from pathlib import Path
 
-import pytest
+from background import command_result
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -15,9 +15,7 @@ BACKGROUND_COMMANDS = {
 }
 
 
-@pytest.fixture(scope="module")
-def rotary_joint_run(background_commands):
-    return background_commands.result("rotary_joint_run")
+rotary_joint_run = command_result("rotary_joint_run")
 
 
 def test_the_rotary_joint_example_finds_gravity_and_tracks_better_with_its_basis(rotary_joint_run):

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from background import command_result
 
 ROOT = Path(__file__).resolve().parents[1]
 SOURCE_DIRS = ("pgnn_ffw_ros", "launch", "benchmarks", "test")
@@ -20,14 +21,10 @@ BACKGROUND_COMMANDS = {
 }
 
 
-@pytest.fixture(scope="module")
-def flake8_run(background_commands):
-    return background_commands.result("flake8_run")
+flake8_run = command_result("flake8_run")
 
 
-@pytest.fixture(scope="module")
-def pydocstyle_run(background_commands):
-    return background_commands.result("pydocstyle_run")
+pydocstyle_run = command_result("pydocstyle_run")
 
 
 def test_flake8(flake8_run):
