@@ -166,3 +166,25 @@ def test_a_recording_reads_the_same_by_its_layouts_as_message_by_message(
 def monkeypatch_module():
     with pytest.MonkeyPatch.context() as m:
         yield m
+
+
+def test_a_big_endian_recording_has_no_layout_and_reads_as_decoded_message_by_message(
+        tmp_path, moves, monkeypatch_module):
+    x, f = moves
+    ts = _typestore()
+    with BagWriter(tmp_path / "bag") as bag:
+        bag.add_topic("joint_states", JOINT_STATE)
+        for k in range(x.size):
+            stamp = T0 + k * 1_000_000
+            msg = ts.deserialize_cdr(_serialized(stamp // 10**9, stamp % 10**9, "", ["joint"],
+                                                 {"position": [x[k]], "velocity": [0.0], "effort": [f[k]]}),
+                                     JOINT_STATE)
+            bag.write("joint_states", stamp, bytes(ts.serialize_cdr(msg, JOINT_STATE, little_endian=False)))
+            if k == 0:
+                first = bytes(ts.serialize_cdr(msg, JOINT_STATE, little_endian=False))
+    assert learn_layout(first, ts.deserialize_cdr(first, JOINT_STATE)) is None
+    by_layout = _outcome(tmp_path / "bag", None)
+    with monkeypatch_module.context() as m:
+        m.setattr(bag_format, "_MAX_LAYOUTS", 0)
+        assert _outcome(tmp_path / "bag", None) == by_layout
+    assert not isinstance(by_layout, str) and by_layout[0]  # a dataset, with its trajectories

@@ -34,7 +34,7 @@ import numpy as np
 from .errors import SignalError
 
 __all__ = ["CodecError", "UnsupportedEncoding", "DecodedTrajectory", "decode_joint_trajectory",
-           "encode_joint_trajectory", "FIELDS"]
+           "decoded_from_message", "encode_joint_trajectory", "FIELDS"]
 
 FIELDS = ("positions", "velocities", "accelerations", "effort")
 _ENCAPSULATION = b"\x00\x01\x00\x00"
@@ -222,6 +222,28 @@ def decode_joint_trajectory(data: bytes, *, max_points: int | None = None) -> De
     runs, end = _runs(first, n, counts)
     out = _gather(data, n, runs, end, counts)
     return DecodedTrajectory(stamp_sec, stamp_nsec, frame_id, names, *out)
+
+
+def decoded_from_message(msg) -> DecodedTrajectory:
+    """A JointTrajectory object (rclpy's or rosbags', read by its attributes) in array form.
+
+    One Python step per point: the fallback path, for a message this codec does not read.  Points whose
+    counts differ are refused as :func:`decode_joint_trajectory` refuses them.
+    """
+    n = len(msg.points)
+    counts = [len(getattr(msg.points[0], f)) if n else 0 for f in FIELDS]
+    values = [np.empty((n, c)) for c in counts]
+    sec, nsec = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+    for k, p in enumerate(msg.points):
+        for i, f in enumerate(FIELDS):
+            v = getattr(p, f)
+            if len(v) != counts[i]:
+                raise CodecError(f"ragged trajectory: point {k} has {len(v)} {f}, point 0 has {counts[i]}")
+            if counts[i]:
+                values[i][k] = v
+        sec[k], nsec[k] = p.time_from_start.sec, p.time_from_start.nanosec
+    return DecodedTrajectory(msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id,
+                             list(msg.joint_names), sec, nsec, *values)
 
 
 def _first_counts(data: bytes, first: int, n: int) -> tuple[int, ...]:

@@ -29,7 +29,7 @@ from ..core.checks import DEFAULT_MAX_SAMPLES, finite_array
 from ..core.errors import SignalError
 from ..core.timebase import NANOSECOND, nanoseconds, nanoseconds_to_sec_nanosec, uniform_sample_rate
 from ..core.waypoints import ResampledWaypoints, resample_unless_sampled
-from ..core.trajectory_codec import FIELDS, CodecError, DecodedTrajectory
+from ..core.trajectory_codec import FIELDS, DecodedTrajectory, decoded_from_message
 
 __all__ = [
     "MessageError",
@@ -51,24 +51,6 @@ __all__ = [
 
 class MessageError(SignalError):
     """A message that cannot be turned into a reference."""
-
-
-def decoded_from_message(msg: JointTrajectory) -> DecodedTrajectory:
-    """A JointTrajectory object in array form (one Python step per point: the fallback path)."""
-    n = len(msg.points)
-    counts = [len(getattr(msg.points[0], f)) if n else 0 for f in FIELDS]
-    values = [np.empty((n, c)) for c in counts]
-    sec, nsec = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
-    for k, p in enumerate(msg.points):
-        for i, f in enumerate(FIELDS):
-            v = getattr(p, f)
-            if len(v) != counts[i]:
-                raise CodecError(f"ragged trajectory: point {k} has {len(v)} {f}, point 0 has {counts[i]}")
-            if counts[i]:
-                values[i][k] = v
-        sec[k], nsec[k] = p.time_from_start.sec, p.time_from_start.nanosec
-    return DecodedTrajectory(msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id,
-                             list(msg.joint_names), sec, nsec, *values)
 
 
 def message_from_decoded(d: DecodedTrajectory) -> JointTrajectory:

@@ -31,8 +31,8 @@ from ..errors import DatasetError
 from ..files import missing_directory
 from .bag_recovery import recovered_path
 from ..trajectory_codec import FIELDS as TRAJECTORY_FIELDS
-from ..trajectory_codec import CodecError, DecodedTrajectory, UnsupportedEncoding, decode_joint_trajectory, \
-    encode_joint_trajectory
+from ..trajectory_codec import (CodecError, DecodedTrajectory, UnsupportedEncoding, decode_joint_trajectory,
+                                decoded_from_message, encode_joint_trajectory)
 from .dataset import Dataset, Trajectory
 from .joint_state_layout import FIELDS, JointStateLayout, learn_layout, match_layout
 from .recording import DatasetOptions, segment_recording
@@ -243,7 +243,10 @@ class _Columns:
 
 
 def _learn(raw, layouts: dict, msg=None) -> None:
-    """Learn the layout of ``raw`` (decoded first, unless ``msg`` is), if its size has none yet."""
+    """Learn the layout of ``raw`` (decoded first, unless ``msg`` is), if its size has none yet.
+
+    A size whose message has no layout (another byte order) is kept as ``None``, so that it is tried once.
+    """
     if len(raw) in layouts or len(layouts) >= _MAX_LAYOUTS:
         return
     if msg is None:
@@ -251,9 +254,7 @@ def _learn(raw, layouts: dict, msg=None) -> None:
             msg = _typestore().deserialize_cdr(raw, JOINT_STATE)
         except Exception:  # a bad message: its own decoding, in message order, says so
             return
-    layout = learn_layout(raw, msg)
-    if layout is not None:
-        layouts[len(raw)] = layout
+    layouts[len(raw)] = learn_layout(raw, msg)
 
 
 def _read_recording(reader, path: Path, connections, options: DatasetOptions) -> Dataset:
@@ -270,7 +271,7 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
     # whether it was stamped, the joint's values, and whether the message lacked a position or an effort.
     columns = _Columns(k=np.int64, t_log=np.int64, stamp=np.int64, stamped=np.bool_, pos=np.float64,
                        vel=np.float64, eff=np.float64, lacks_position=np.bool_, lacks_effort=np.bool_)
-    layouts: dict[int, JointStateLayout] = {}  # the messages' layouts learnt so far, by size
+    layouts: dict[int, JointStateLayout | None] = {}  # the messages' layouts learnt so far, by size
 
     def where_of(k: int, t_log: int) -> str:
         return f"{path}: topic {topic!r}, message {k} (bag time {t_log * 1e-9:.6f} s)"
@@ -402,25 +403,12 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
 def _decoded_pair_message(raw, where: str) -> DecodedTrajectory:
     """A pairs-layout JointTrajectory as arrays: numpy's codec, or rosbags' objects in another encoding."""
     try:
-        return decode_joint_trajectory(raw)
+        try:
+            return decode_joint_trajectory(raw)
+        except UnsupportedEncoding:
+            return decoded_from_message(_decode(raw, TRAJECTORY, where))
     except CodecError as exc:
         raise DatasetError(f"{where}: {exc}") from None
-    except UnsupportedEncoding:
-        pass
-    msg = _decode(raw, TRAJECTORY, where)
-    points = msg.points
-
-    def field(name: str) -> np.ndarray:
-        counts = {len(getattr(p, name)) for p in points}
-        if len(counts) > 1:
-            raise DatasetError(f"{where}: ragged trajectory: its points have {sorted(counts)} {name}")
-        return np.array([getattr(p, name) for p in points], dtype=np.float64).reshape(len(points), -1)
-
-    return DecodedTrajectory(
-        int(msg.header.stamp.sec), int(msg.header.stamp.nanosec), msg.header.frame_id, list(msg.joint_names),
-        np.array([p.time_from_start.sec for p in points], dtype=np.int64),
-        np.array([p.time_from_start.nanosec for p in points], dtype=np.int64),
-        **{name: field(name) for name in TRAJECTORY_FIELDS})
 
 
 def _single_values(d: DecodedTrajectory, field_name: str, name: str) -> np.ndarray:

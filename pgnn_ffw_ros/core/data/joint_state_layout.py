@@ -155,8 +155,8 @@ def learn_layout(raw: bytes, msg) -> JointStateLayout | None:
     return layout
 
 
-def match_layout(raws: Sequence[bytes], layouts: dict[int, JointStateLayout]) -> tuple[np.ndarray, dict]:
-    """Which of ``raws`` are of a known layout (keyed by size), and their bytes.
+def match_layout(raws: Sequence[bytes], layouts: dict[int, "JointStateLayout | None"]) -> tuple[np.ndarray, dict]:
+    """Which of ``raws`` are of a known layout (keyed by size; ``None``: a size with none), and their bytes.
 
     Returns the layout's size for each message (-1 where none matches) and,
     per size, the indices of its messages and their bytes, one row each.
@@ -166,7 +166,7 @@ def match_layout(raws: Sequence[bytes], layouts: dict[int, JointStateLayout]) ->
     rows = {}
     for size, layout in layouts.items():
         idx = np.flatnonzero(sizes == size)
-        if not idx.size:
+        if layout is None or not idx.size:  # a size known to have no layout
             continue
         block = np.frombuffer(b"".join([raws[i] for i in idx.tolist()]), dtype=np.uint8).reshape(idx.size, size)
         same = (block[:, layout.fixed_at] == layout.fixed).all(axis=1)
