@@ -129,6 +129,25 @@ def test_the_nodes_that_do_not_compute_with_torch_never_import_it():
     assert out.stdout.split() == ["2", "2", "2", "False", "False", "False"], out.stdout + out.stderr
 
 
+# plant_node started on good parameters: whether scipy's interpolation was loaded before and after its start.
+PLANT_START_PROBE = """
+import sys
+import rclpy
+from pgnn_ffw_ros.nodes.plant_node import PlantNode
+before = "scipy.interpolate" in sys.modules
+rclpy.init()
+node = PlantNode()
+print(before, "scipy.interpolate" in sys.modules)
+node.destroy_node()
+rclpy.try_shutdown()
+"""
+
+
+def test_plant_node_loads_the_waypoints_interpolation_when_it_starts_not_at_a_planners_first_message():
+    out = subprocess.run([sys.executable, "-c", PLANT_START_PROBE], capture_output=True, text=True, timeout=60)
+    assert out.stdout.split() == ["False", "True"], out.stdout + out.stderr
+
+
 def test_a_thread_count_the_user_set_is_left_alone():
     import torch
 

@@ -31,7 +31,7 @@ from .signals import check_sample_rate
 from .timebase import NANOSECOND, UNIFORM_RTOL, rates_match, uniform_sample_rate
 
 __all__ = ["INTERPOLATION_METHODS", "ResampledWaypoints", "bernstein_coefficients", "resample_waypoints",
-           "resample_unless_sampled"]
+           "resample_unless_sampled", "load_interpolation"]
 
 #: The interpolation used, by how many of positions, velocities and accelerations are given.
 INTERPOLATION_METHODS = ("linear", "cubic", "quintic")
@@ -91,6 +91,16 @@ def bernstein_coefficients(h: np.ndarray, p: np.ndarray, v: np.ndarray | None = 
         return np.stack([p0, p0 + v0 / 3, p1 - v1 / 3, p1])
     a0, a1 = a[:-1] * h * h, a[1:] * h * h
     return np.stack([p0, p0 + v0 / 5, p0 + 2 * v0 / 5 + a0 / 20, p1 - 2 * v1 / 5 + a1 / 20, p1 - v1 / 5, p1])
+
+
+def load_interpolation() -> None:
+    """Import scipy's interpolation, which resampling waypoints uses, now.
+
+    It is imported at the first resampling, not with this module: it is half a second and 40 MB of the
+    start of every node that imports this module, and most of them never resample.  A node that resamples
+    a planner's messages calls this once it has checked its parameters, so that no message waits for it.
+    """
+    import scipy.interpolate  # noqa: F401
 
 
 def resample_waypoints(time, positions, *, sample_rate: float, velocities=None, accelerations=None,
@@ -163,9 +173,7 @@ def resample_waypoints(time, positions, *, sample_rate: float, velocities=None, 
     grid = float(t[0]) + np.arange(last + 1) / fs
     at = np.minimum(grid, t[-1])
     method = INTERPOLATION_METHODS[sum(x is not None for x in (v, a))]
-    # Imported here: scipy.interpolate is half a second of the start of every node that imports this module,
-    # and most never resample (feedforward_node imports it with its model, before any planner's message).
-    from scipy.interpolate import BPoly, PPoly
+    from scipy.interpolate import BPoly, PPoly  # see load_interpolation
 
     # scipy's power-basis evaluation (Horner) is 10 times faster than its Bernstein one.
     out = PPoly.from_bernstein_basis(BPoly(bernstein_coefficients(np.diff(t)[:, None], p, v, a), t))(at)

@@ -55,6 +55,7 @@ from ..core.filter_options import DEFAULT_PROJECTION, MAX_THREADS, MIN_SAMPLES_P
 from ..core.options import option, validate_fields
 from ..core.signals import discrete_derivatives
 from ..core.timebase import rates_match
+from ..core.waypoints import load_interpolation
 from .common import DeliveryError, advertise, guarded, listen, publish_blocking, run_node, shutting_down
 from .conversions import (MessageError, array_to_samples, components_message, decoded_from_message,
                           grid_time_from_start, message_from_decoded, reference_values, samples_to_array,
@@ -214,7 +215,8 @@ class FeedforwardNode(Node):
         # Here, not at the top: torch loads with the first model, so that a bad parameter is refused in
         # the second a node takes to start, not after the three that importing torch takes.
         from ..core.model_file import load_model
-        import scipy.interpolate  # noqa: F401 (resampling a planner's waypoints needs it: loaded now, not then)
+
+        load_interpolation()  # for a planner's waypoints: with the model, not at the first message
 
         loaded = {}
         for joint, path in wanted.items():

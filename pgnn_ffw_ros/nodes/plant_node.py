@@ -54,6 +54,7 @@ from ..core.options import option, validate_fields
 from ..core.plant import StribeckPlant
 from ..core.signals import discrete_derivatives
 from ..core.timebase import nanoseconds_to_sec_nanosec
+from ..core.waypoints import load_interpolation
 from .common import advertise, guarded, listen, publish_blocking, run_node, shutting_down
 from .conversions import (MessageError, array_to_samples, decoded_from_message, grid_time_from_start, is_waypoints,
                           optional_values, reference_values, samples_to_array, waypoint_values)
@@ -134,6 +135,7 @@ class PlantNode(Node):
         listen(self, Float64MultiArray, "reference_samples", self._on_reference_samples, REFERENCE_QOS)
         listen(self, Float64MultiArray, "feedforward_samples", self._on_feedforward_samples, REFERENCE_QOS)
         listen(self, Float64MultiArray, "commands", self._on_command, STREAM_QOS)
+        load_interpolation()  # for a planner's waypoints: now, not in the first message's job
         self._worker = threading.Thread(target=self._run_jobs, name="plant", daemon=True)
         self._worker.start()
 
