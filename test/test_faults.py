@@ -211,6 +211,16 @@ def test_a_paused_reader_holds_the_plant_back_and_no_joint_state_is_lost():
     reader = None
     try:
         plant = ros.add(PlantNode, parameters={"realtime_factor": 0.0, "kp": 4934.8, "kd": 219.9})
+        refused, write = [], plant._pub_states.publish
+
+        def counted_write(msg):
+            try:
+                return write(msg)
+            except Exception:
+                refused.append(1)
+                raise
+
+        plant._pub_states.publish = counted_write
         _, r = reference(SIMILAR)
         r = np.concatenate([r, r[-1] + r])  # more samples than the writer's history holds
         reader = subprocess.Popen([sys.executable, "-c", PAUSED_READER, f"{ros.namespace}/joint_states",
@@ -225,7 +235,10 @@ def test_a_paused_reader_holds_the_plant_back_and_no_joint_state_is_lost():
         header = Header()
         header.stamp.sec = 1
         pub.publish(array_to_trajectory(header, ["joint"], np.arange(r.size) / 1000.0, positions=r[:, None]))
-        ros.spin_for(1.5)  # the reader stays paused this long: the plant must wait, not drop
+        # Held back while the reader is paused: waited for until a write is refused for a full history (on a
+        # loaded machine the plant can take longer than a fixed pause to get there); it must wait, not drop.
+        ros.spin_until(lambda: refused, 60, "a write refused while the reader is paused")
+        ros.spin_for(0.5)
         assert plant.counts["joint_states"] == 0 and not plant.results
         reader.send_signal(signal.SIGCONT)
         ros.spin_until(lambda: len(plant.results) == 1, 60, "the trajectory to finish")
