@@ -363,6 +363,86 @@ def test_the_byte_scan_of_ids_agrees_with_the_line_scan(tmp_path_factory, monkey
         assert not handed_over  # the byte scan settled it alone
 
 
+_PLAIN_FIELD = st.one_of(st.floats(allow_nan=False, width=64).map(repr), st.integers(-10**20, 10**20).map(str))
+#: Numbers that Python's float and numpy's parser may read apart, or that no parser reads.
+_ODD_IDS = ["", '"a"', '"a', 'a"b', " a", "a b", "a\t", "é", "ä1", "日本", "x" * 17, "y" * 70]
+_ODD_FIELDS = ["nan", "-inf", " 2 ", "+3", "1.", ".5", "1e5", "1_0", "0x10", "", "x", "١", "1e400", "-0.0", '"1"']
+
+
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(rows=st.lists(st.tuples(st.text(alphabet="ab1_-.", min_size=1, max_size=40), st.integers(1, 3),
+                               st.lists(_PLAIN_FIELD, min_size=3, max_size=3)), min_size=1, max_size=10),
+       end=st.sampled_from(["\n", "\r\n"]), id_col=st.sampled_from([0, 2, None]), unused=st.booleans(),
+       blanks=st.sampled_from(["", "\n", "\n\n"]),
+       fault=st.sampled_from([None, "id", "id", "number", "number", "blank line", "lone CR", "ragged",
+                              "spaces at the end"]),
+       at=st.integers(0, 40), odd_id=st.sampled_from(_ODD_IDS), odd_number=st.sampled_from(_ODD_FIELDS),
+       sample=st.sampled_from([64, 1 << 16]))
+def test_the_one_pass_read_gives_the_csv_modules_table_or_hands_the_file_on(
+        tmp_path_factory, monkeypatch, rows, end, id_col, unused, blanks, fault, at, odd_id, odd_number, sample):
+    """Where the one-pass ``loadtxt`` read settles a file, its table is the csv module's, bit for bit.
+
+    Files of plain numbers and ids of up to 40 bytes, with one fault or none: an empty, quoted or non-ASCII
+    id, one with spaces, or one longer than the ids of the file's first line (``sample``: the bytes whose
+    ids set the id field's width) or than any the byte scan takes; a number that Python and numpy may
+    parse apart (``1_0``, Arabic digits, ``1e400``) or that neither reads; a blank line inside; a lone CR;
+    a line with a field too many or too few; a line of spaces at the end.  Files without a fault are
+    settled by it (so that it is not silently never taken).
+    """
+    from pgnn_ffw_ros.core.data import csv_format
+
+    monkeypatch.setattr(csv_format, "_ID_SAMPLE", sample)  # set again for every example
+    rows = [[tid, repeat, list(values)] for tid, repeat, values in rows]
+    if fault == "id":
+        rows[at % len(rows)][0] = odd_id
+    elif fault == "number":
+        rows[at % len(rows)][2][at % 3] = odd_number
+    numbers = ["t", "r", "f"]
+    header = numbers[:]
+    if id_col is not None:
+        header.insert(id_col, "trajectory_id")
+    if unused:
+        header.append("note")
+    lines = []
+    for tid, repeat, values in rows:
+        fields = values + (["memo"] if unused else [])
+        if id_col is not None:
+            fields = fields[:id_col] + [tid] + fields[id_col:]
+        lines += [",".join(fields)] * repeat
+    k = at % len(lines)
+    if fault == "ragged":
+        lines[k] = lines[k] + ",3" if at % 2 else lines[k].rsplit(",", 1)[0]
+    elif fault == "blank line":
+        lines.insert(at % (len(lines) + 1), "")
+    first = ",".join(header) + end
+    text = first + end.join(lines) + end + blanks
+    if fault == "lone CR":  # after the header, whose reading is not under test
+        k = len(first) + at % (len(text) - len(first))
+        text = text[:k] + "\r" + text[k:]
+    elif fault == "spaces at the end":
+        text += "  \n"
+    path = tmp_path_factory.mktemp("one_pass") / "d.csv"
+    path.write_bytes(text.encode("utf-8"))
+    roles = {r: r for r in ("trajectory_id", "t", "r", "f")}
+    header_read, index = csv_format._header(path, roles, ("t", "r", "f"))
+    fast = csv_format._one_pass_table(path, header_read, index, roles)
+    try:
+        slow = csv_format._slow_table(path, header_read, index, roles)
+    except DatasetError:
+        slow = None
+    if fault is None and (sample > len(text) or id_col is None or max(len(tid) for tid, _, _ in rows) <= 16):
+        assert fast is not None
+    if fast is None:
+        return
+    assert slow is not None, "the one-pass read took a file that the csv module refuses"
+    assert fast.runs == slow.runs
+    rows_read = len(slow.lines)
+    np.testing.assert_array_equal(slow.lines, np.arange(rows_read) + 2)  # fast.lines None: row i on line i + 2
+    for r in numbers:
+        assert fast.numbers[r].shape == (rows_read,)
+        np.testing.assert_array_equal(fast.numbers[r].view(np.int64), slow.numbers[r].view(np.int64))
+
+
 def test_column_mix_ups_are_refused_with_their_cause(tmp_path):
     from pgnn_ffw_ros.core.data import DatasetOptions
     from pgnn_ffw_ros.core.data.csv_format import parse_columns

@@ -6,11 +6,13 @@ The default columns are ``trajectory_id,t,r,f``; ``columns`` maps these roles
 to other names (``r=measured_position,f=force`` for a machine's log).  Without
 a ``trajectory_id`` column the file is one trajectory, ``"0"``.
 
-Reading keeps about 40 bytes per row: the numbers go straight into arrays
-(``numpy.loadtxt``), and the ids are kept as runs of equal ids, found by a
-numpy scan of the raw bytes.  Files the fast
-path cannot take (quoted ids, blank lines, a bad field) are read again by the
-``csv`` module, row by row, which names the row and column of the first problem.
+Reading keeps about 40 bytes per row: ``numpy.loadtxt`` parses every row,
+its ids as short byte strings beside its numbers, in one pass, and the ids are
+kept as runs of equal ids.  Ids that pass does not settle (long, non-ASCII,
+with spaces or quotes) are found by a numpy scan of the raw bytes instead.
+Files neither fast path can take (quoted ids, blank lines, a bad field) are
+read again by the ``csv`` module, row by row, which names the row and column of
+the first problem.
 """
 
 from __future__ import annotations
@@ -56,6 +58,11 @@ _CHUNK = 100_000
 # 177 MB file took 0.34-0.36 s in blocks of 256 kB, against 0.56-0.58 s in 4 MB (three each, one process).
 _BLOCK = 1 << 18
 _ID_WIDTH = 64
+# The id field's bytes in the one-pass read: twice the widest id of the file's first lines, at least this, at
+# most _ID_WIDTH, plus one byte that only a longer (cut) id reaches.  Ids of 16 bytes cost 17 per row.
+_PARSED_ID_BYTES = 16
+# The file's first bytes whose ids set that width.
+_ID_SAMPLE = 1 << 16
 _NEWLINE, _CR, _COMMA, _QUOTE, _SPACE, _TAB = (ord(c) for c in "\n\r,\" \t")
 # A field as long as a whole file is not a number; the csv module's own limit, stated here.
 _FIELD_LIMIT = 1 << 17
@@ -255,6 +262,89 @@ def _id_runs_by_line(path: Path, id_col: int | None, n_columns: int) -> list[tup
     return runs
 
 
+def _data_lines(path: Path) -> int | None:
+    """Lines after the header, less the blank lines that close the file; ``None`` for a NUL byte or a lone CR.
+
+    ``loadtxt`` skips blank lines, so its rows are the file's lines after the header
+    only if this count equals them.  A NUL byte would vanish from a ``bytes`` id
+    (numpy pads with NULs), and a lone CR ends a line for ``loadtxt`` but not here.
+    """
+    newlines, size, last, cr_before = 0, 0, b"", False
+    with open(path, "rb") as fh:
+        while block := fh.read(1 << 20):
+            if b"\0" in block:
+                return None
+            a = np.frombuffer(block, dtype=np.uint8)
+            newline = a == _NEWLINE
+            newlines += int(np.count_nonzero(newline))  # 4x faster than bytes.count
+            cr = a == _CR
+            if cr_before and not newline[0] or cr[:-1].any() and (cr[:-1] & ~newline[1:]).any():
+                return None
+            cr_before, size, last = bool(cr[-1]), size + len(block), block
+        if not size or cr_before:
+            return None
+        fh.seek(max(0, size - _ID_SAMPLE))
+        lines = fh.read().split(b"\n")
+    n_lines = newlines + (0 if last.endswith(b"\n") else 1)
+    if last.endswith(b"\n"):
+        lines.pop()  # what follows the last newline is no line
+    blank_tail = 0
+    while len(lines) > 1 and lines[-1] in (b"", b"\r"):
+        lines.pop()
+        blank_tail += 1
+    return n_lines - 1 - blank_tail
+
+
+def _parsed_id_bytes(path: Path, id_col: int) -> int:
+    """The id field's width for :func:`_one_pass_table` (without its one byte that marks a cut id)."""
+    with open(path, "rb") as fh:
+        fh.readline()
+        sample = fh.read(_ID_SAMPLE).split(b"\n")[:-1]
+    widest = max((len(line.split(b",", id_col + 1)[id_col]) for line in sample if line.count(b",") > id_col),
+                 default=0)
+    return min(_ID_WIDTH, max(_PARSED_ID_BYTES, 2 * widest))
+
+
+def _one_pass_table(path: Path, header, index, roles) -> _Table | None:
+    """The table from one ``loadtxt`` pass, the ids parsed as bytes; ``None`` if it does not settle the file.
+
+    Every column of the header is a field, so a row with more or fewer fields than
+    the header is refused by ``loadtxt`` itself.  Each run of equal ids is checked by
+    its first id (the others equal it): not empty, not cut at the field's width, and
+    printable ASCII without spaces or quotes.  Anything else is left to
+    :func:`_fast_table`'s byte scan, which reads those ids too.
+    """
+    numeric = [r for r in _NUMERIC if r in index]
+    id_col = index.get("trajectory_id")
+    n_rows = _data_lines(path)
+    if n_rows is None:
+        return None
+    if n_rows == 0:
+        return _Table({r: np.empty(0) for r in numeric}, [], None)
+    width = _parsed_id_bytes(path, id_col) + 1 if id_col is not None else 0
+    role_of = {index[r]: r for r in numeric}
+    fields = [(role_of[k], np.float64) if k in role_of else
+              ("trajectory_id", f"S{width}") if k == id_col else (f"unused {k}", "S1") for k in range(len(header))]
+    try:
+        data = np.loadtxt(path, delimiter=",", skiprows=1, comments=None, dtype=np.dtype(fields), ndmin=1,
+                          encoding="utf-8-sig")
+    except (ValueError, UnicodeError, OSError):
+        return None
+    if data.shape[0] != n_rows:
+        return None
+    numbers = {r: data[r] for r in numeric}
+    if id_col is None:
+        return _Table(numbers, [("0", 0, n_rows)], None)
+    ids = data["trajectory_id"]
+    firsts = [0, *(np.flatnonzero(ids[1:] != ids[:-1]) + 1).tolist()]
+    names = [bytes(ids[k]) for k in firsts]
+    if any(not name or len(name) == width or not all(0x21 <= b < 0x7f and b != _QUOTE for b in name)
+           for name in names):
+        return None
+    ends = [*firsts[1:], n_rows]
+    return _Table(numbers, [(name.decode("ascii"), a, b) for name, a, b in zip(names, firsts, ends)], None)
+
+
 def _fast_table(path: Path, header, index, roles) -> _Table | None:
     numeric = [r for r in _NUMERIC if r in index]
     try:
@@ -341,7 +431,8 @@ def _read_table(path: Path, roles: dict[str, str], required: Sequence[str],
     old_limit = csv.field_size_limit()
     csv.field_size_limit(_FIELD_LIMIT)
     try:
-        table = _fast_table(path, header, index, roles) or _slow_table(path, header, index, roles)
+        table = (_one_pass_table(path, header, index, roles) or _fast_table(path, header, index, roles)
+                 or _slow_table(path, header, index, roles))
     finally:
         csv.field_size_limit(old_limit)
     return table, index
@@ -359,9 +450,9 @@ def _trajectories(path: Path, table: _Table, need_f: bool) -> tuple[list[Traject
         f = pick(table.numbers["f"]) if need_f else None
         trajs.append(Trajectory(tid, pick(table.numbers["t"]), pick(table.numbers["r"]), f))
         derivatives[tid] = {role: pick(table.numbers[role]) for role in ("dr", "d2r") if role in table.numbers}
-        rows = idx if idx is not None else np.arange(spans[0][0], spans[0][1])
-        line_of = (lambda i, rows=rows: f"row {int(rows[i]) + 2}") if table.lines is None else \
-            (lambda i, rows=rows, lines=table.lines: f"row {int(lines[rows[i]])}")
+        row = (lambda i, a=spans[0][0]: a + i) if idx is None else (lambda i, idx=idx: int(idx[i]))
+        line_of = (lambda i, row=row: f"row {row(i) + 2}") if table.lines is None else \
+            (lambda i, row=row, lines=table.lines: f"row {int(lines[row(i)])}")
         row_of[tid] = line_of
     return trajs, row_of, derivatives
 
