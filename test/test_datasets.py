@@ -439,8 +439,9 @@ def test_the_one_pass_read_gives_the_csv_modules_table_or_hands_the_file_on(
     rows_read = len(slow.lines)
     np.testing.assert_array_equal(slow.lines, np.arange(rows_read) + 2)  # fast.lines None: row i on line i + 2
     for r in numbers:
-        assert fast.numbers[r].shape == (rows_read,)
-        np.testing.assert_array_equal(fast.numbers[r].view(np.int64), slow.numbers[r].view(np.int64))
+        column = fast.numbers[r]
+        assert column.shape == (rows_read,) and column.flags.aligned and column.strides[0] % 8 == 0  # from_numpy
+        np.testing.assert_array_equal(column.view(np.int64), slow.numbers[r].view(np.int64))
 
 
 def test_column_mix_ups_are_refused_with_their_cause(tmp_path):

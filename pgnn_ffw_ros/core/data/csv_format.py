@@ -58,9 +58,10 @@ _CHUNK = 100_000
 # 177 MB file took 0.34-0.36 s in blocks of 256 kB, against 0.56-0.58 s in 4 MB (three each, one process).
 _BLOCK = 1 << 18
 _ID_WIDTH = 64
-# The id field's bytes in the one-pass read: twice the widest id of the file's first lines, at least this, at
-# most _ID_WIDTH, plus one byte that only a longer (cut) id reaches.  Ids of 16 bytes cost 17 per row.
-_PARSED_ID_BYTES = 16
+# The id field's bytes in the one-pass read: twice the widest id of the file's first lines (ids that grow
+# from "run_9" to "run_10" still fit), at least this, at most _ID_WIDTH, plus one byte that only a longer
+# (cut) id reaches, rounded up to whole 8-byte words.  Ids of up to 7 bytes at first cost 16 per row.
+_PARSED_ID_BYTES = 8
 # The file's first bytes whose ids set that width.
 _ID_SAMPLE = 1 << 16
 _NEWLINE, _CR, _COMMA, _QUOTE, _SPACE, _TAB = (ord(c) for c in "\n\r,\" \t")
@@ -321,13 +322,15 @@ def _one_pass_table(path: Path, header, index, roles) -> _Table | None:
         return None
     if n_rows == 0:
         return _Table({r: np.empty(0) for r in numeric}, [], None)
-    width = _parsed_id_bytes(path, id_col) + 1 if id_col is not None else 0
+    # Whole 8-byte words for the id (its field is padded to them anyway) and aligned numbers: each column is
+    # then a view with a stride of whole float64s, as torch.from_numpy and numpy's fast loops want.
+    width = -(-(_parsed_id_bytes(path, id_col) + 1) // 8) * 8 if id_col is not None else 0
     role_of = {index[r]: r for r in numeric}
     fields = [(role_of[k], np.float64) if k in role_of else
               ("trajectory_id", f"S{width}") if k == id_col else (f"unused {k}", "S1") for k in range(len(header))]
     try:
-        data = np.loadtxt(path, delimiter=",", skiprows=1, comments=None, dtype=np.dtype(fields), ndmin=1,
-                          encoding="utf-8-sig")
+        data = np.loadtxt(path, delimiter=",", skiprows=1, comments=None, dtype=np.dtype(fields, align=True),
+                          ndmin=1, encoding="utf-8-sig")
     except (ValueError, UnicodeError, OSError):
         return None
     if data.shape[0] != n_rows:
