@@ -3,7 +3,6 @@
 """The costs of eqs. (7), (16)–(17) and (21): closed forms, Theorem 2's split and gradcheck."""
 
 import numpy as np
-import pytest
 import torch
 
 from pgnn_ffw_ros.core.costs import StackedData, cost_ls, cost_model, cost_p, cost_pinf
@@ -103,33 +102,26 @@ def test_gradcheck_through_the_network():
     assert torch.autograd.gradcheck(g, ps)
 
 
-@pytest.mark.parametrize("numpy_kernel", [True, False])
-def test_the_networks_tanh_is_torchs_to_round_off_with_its_gradients(monkeypatch, numpy_kernel):
-    """``σ = tanh`` by either kernel: torch's values to 2 ulps (numpy's) or 2 ε (the logistic form),
-    ``σ' = 1 − σ²`` (first and second order), and the in-place form of inference the same values to the
-    bit."""
+def test_the_networks_tanh_is_torchs_to_round_off_with_its_gradients():
+    """``σ = tanh`` by its logistic form: torch's values to 2 ε, ``σ' = 1 − σ²`` (first and second order), and
+    the in-place form of inference the same values to the bit."""
     from pgnn_ffw_ros.core import model
     from pgnn_ffw_ros.core.model import Tanh
 
-    monkeypatch.setattr(model, "NUMPY_TANH", numpy_kernel)
     x = torch.from_numpy(np.random.default_rng(8).standard_normal((6, 40_000)) * 3.0)
     y = Tanh()(x)
-    eps = np.finfo(float).eps
-    np.testing.assert_allclose(y.numpy(), torch.tanh(x).numpy(), rtol=2 * eps if numpy_kernel else 0,
-                               atol=0 if numpy_kernel else 2 * eps)
+    np.testing.assert_allclose(y.numpy(), torch.tanh(x).numpy(), rtol=0, atol=2 * np.finfo(float).eps)
     assert torch.equal(model._tanh_(x.clone()), y)
     small = torch.linspace(-4.0, 4.0, 33, dtype=torch.float64, requires_grad=True)
     assert torch.autograd.gradcheck(Tanh(), (small,))
     assert torch.autograd.gradgradcheck(Tanh(), (small,))
 
 
-@pytest.mark.parametrize("numpy_kernel", [True, False])
-def test_the_networks_tanh_is_within_two_epsilon_in_place(monkeypatch, numpy_kernel):
-    """numpy's kernel or the logistic form ``2 sigmoid(2x) − 1``: absolute error ≤ 2 ε (torch's own: 0.5 ε),
-    exact at 0, ``±∞ ↦ ±1``, NaN stays NaN, and the tensor is overwritten in place."""
+def test_the_networks_tanh_is_within_two_epsilon_in_place():
+    """The logistic form ``2 sigmoid(2x) − 1``: absolute error ≤ 2 ε (torch's own: 0.5 ε), exact at 0,
+    ``±∞ ↦ ±1``, NaN stays NaN, and the tensor is overwritten in place."""
     from pgnn_ffw_ros.core import model
 
-    monkeypatch.setattr(model, "NUMPY_TANH", numpy_kernel)
     tanh_ = model._tanh_
     rng = np.random.default_rng(3)
     x = torch.from_numpy(np.concatenate([rng.uniform(-25.0, 25.0, 200_000), rng.normal(0.0, 1e-3, 100_000),
@@ -142,21 +134,6 @@ def test_the_networks_tanh_is_within_two_epsilon_in_place(monkeypatch, numpy_ker
     assert error <= 2 * np.finfo(float).eps
     special = tanh_(torch.tensor([0.0, -0.0, np.inf, -np.inf, np.nan], dtype=torch.float64))
     assert special[:4].tolist() == [0.0, 0.0, 1.0, -1.0] and torch.isnan(special[4])
-
-
-@pytest.mark.parametrize("current, numpy_kernel", [("X86_V4", True), ("AVX512_SKX", True), ("X86_V3", False),
-                                                   ("baseline(X86_V2)", False), (None, False)])
-def test_numpys_tanh_is_taken_only_where_numpy_runs_its_avx512_kernel(monkeypatch, current, numpy_kernel):
-    import numpy.lib.introspect
-
-    from pgnn_ffw_ros.core import model
-
-    def dispatch(func_name=None, signature=None):
-        if current is None:
-            raise KeyError("tanh")
-        return {"tanh": {"dd": {"current": current, "available": current}}}
-    monkeypatch.setattr(numpy.lib.introspect, "opt_func_info", dispatch)
-    assert model._numpy_tanh_is_faster() is numpy_kernel
 
 
 def test_network_is_definition_2_with_its_normalisation_inside():

@@ -457,9 +457,7 @@ def test_the_stop_reason_of_an_lbfgs_only_training_is_lbfgs_s(small_dataset):
         assert st["stop_reason"] == ("lbfgs_iterations" if done[iterations] == iterations else "lbfgs_ended_early")
     # Two iterations have a budget of 2 evaluations: the start's and the first line search's.
     assert done[1] == 1 and done[2] == 1
-    from pgnn_ffw_ros.core import model
-
-    assert st["tanh_kernel"] == ("numpy" if model.NUMPY_TANH else "logistic")  # recorded: their last bits differ
+    assert st["tanh_kernel"] == "logistic"  # recorded: its last bits differ from torch's and numpy's tanh
     st = train(small_dataset, options=TrainingOptions(lbfgs_iterations=5, max_iterations=3, validation_folds=0)
                ).metadata["training"]
     assert st["stop_reason"] == "max_iterations" and st["adam_iterations"] == 3

@@ -47,35 +47,13 @@ __all__ = [
     "inputs_of_derivatives",
     "evaluate_network",
     "MAX_THREADS",
-    "NUMPY_TANH",
     "TANH_KERNEL",
 ]
 
 
-def _numpy_tanh_is_faster() -> bool:
-    """Whether numpy runs float64 tanh with its AVX-512 kernel (``X86_V4``) on this CPU.
-
-    The tanh of the network is most of the filter's time and a third of a
-    training's, and which kernel is faster depends on the CPU: numpy's
-    AVX-512 kernel took a third of torch's time on an AVX-512 EPYC (0.95 ms
-    against 2.9 ms for 5 × 1e5 values, one thread).  Elsewhere the network
-    takes the logistic form (:func:`_tanh_`).  The choice is read from
-    numpy's own dispatch, not timed, so that it is the same in every process
-    on one machine.
-    """
-    try:
-        from numpy.lib.introspect import opt_func_info
-
-        current = opt_func_info(func_name="^tanh$", signature="^dd$")["tanh"]["dd"]["current"]
-    except (ImportError, KeyError, TypeError, ValueError):
-        return False
-    return "X86_V4" in current or "AVX512" in current
-
-
-#: The network's ``tanh`` by numpy's kernel, where that is the faster one; the logistic form elsewhere.
-NUMPY_TANH = _numpy_tanh_is_faster()
-#: What the model records of its kernel (``metadata["training"]["tanh_kernel"]``): their last bits differ.
-TANH_KERNEL = "numpy" if NUMPY_TANH else "logistic"
+#: What the model records of its ``tanh`` kernel (``metadata["training"]["tanh_kernel"]``): the logistic
+#: form of :func:`_tanh_`, whose last bits differ from torch's and numpy's ``tanh``.
+TANH_KERNEL = "logistic"
 
 _MINUS_ONE = torch.tensor(-1.0, dtype=torch.float64)
 
@@ -87,9 +65,7 @@ def _logistic_from_doubled_(y: torch.Tensor) -> torch.Tensor:
 
 
 def _tanh_(h: torch.Tensor) -> torch.Tensor:
-    r"""The network's ``tanh`` in place, by numpy's kernel or by its logistic form.
-
-    numpy's kernel where :data:`NUMPY_TANH`, else
+    r"""The network's ``tanh`` in place, by its logistic form.
 
     .. math:: \tanh x = 2\,\mathrm{sigmoid}(2x) - 1,\qquad \mathrm{sigmoid}(v) = \frac{1}{1 + e^{-v}},
 
@@ -109,11 +85,12 @@ def _tanh_(h: torch.Tensor) -> torch.Tensor:
     J_P on the paper's dataset took 4.53 s in this form against 5.01 s with
     torch's tanh there (means of 10 trainings each, seeds 0–4 twice,
     interleaved in one process, one thread; 12.1 against 12.75 ms per
-    iteration).
+    iteration).  On a Zen 5 EPYC with AVX-512 numpy's float64 ``tanh``
+    (its ``X86_V4`` kernel) was no faster than this form: the network at
+    1e5 samples 2.47 ms against 2.29 ms, its forward and backward on 51,287
+    samples 2.76 against 2.71 ms (10th percentiles of 400 calls each,
+    interleaved, one thread).
     """
-    if NUMPY_TANH:
-        np.tanh(h.numpy(), out=h.numpy())  # the tensor's own memory: in place
-        return h
     return _logistic_from_doubled_(h.mul_(2))
 
 
@@ -124,7 +101,7 @@ class _Tanh(torch.autograd.Function):
     def forward(ctx, x: torch.Tensor) -> torch.Tensor:
         x = x.detach()
         # A new tensor in one pass, then in place: the values of _tanh_, to the bit.
-        y = torch.from_numpy(np.tanh(x.numpy())) if NUMPY_TANH else _logistic_from_doubled_(x.mul(2))
+        y = _logistic_from_doubled_(x.mul(2))
         ctx.save_for_backward(y)
         return y
 
@@ -135,7 +112,7 @@ class _Tanh(torch.autograd.Function):
 
 
 class Tanh(nn.Module):
-    """``nn.Tanh``'s function by the faster kernel of this CPU (:func:`_tanh_`)."""
+    """``nn.Tanh``'s function by its logistic form (:func:`_tanh_`), faster than torch's on these CPUs."""
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return _Tanh.apply(x)
@@ -311,7 +288,7 @@ class Approximator(nn.Module):
         # on long inputs the logistic tanh's doubling, tanh x = 2σ(2x) − 1, is folded into its layer: (2W) h + 2b
         # is 2(W h + b) exactly, so a pass over the width × N product is saved per layer, with the same values.
         in_place = not torch.is_grad_enabled()
-        doubled = in_place and self.activation == "tanh" and not NUMPY_TANH and h.shape[1] >= _FOLD_MIN_SAMPLES
+        doubled = in_place and self.activation == "tanh" and h.shape[1] >= _FOLD_MIN_SAMPLES
         for k in range(0, len(self.layers) - 1, 2):  # (linear, activation) pairs; the output layer is the last
             if k:
                 weight, bias = self.layers[k].weight, self.layers[k].bias
