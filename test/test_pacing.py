@@ -3,6 +3,7 @@
 """The pacing of streamed samples on an absolute grid (``nodes/pacing.py``), without ROS."""
 
 import os
+import sys
 import threading
 import time
 
@@ -126,3 +127,17 @@ def test_the_spin_before_a_deadline_is_at_most_a_share_of_the_period(rate, spin,
     finally:
         p.stop()
     assert len(spins) == 6 and spins == pytest.approx([spin] * 6, rel=1e-12)  # both wait so, paced and the Pacer
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"priority": pacing.DEFAULT_PRIORITY}, {"busy_wait": True}])
+def test_a_paced_stream_shortens_the_gil_switch_interval_in_every_mode(kwargs):
+    """A waking stream thread would otherwise wait up to 5 ms for the GIL behind another thread in Python."""
+    before = sys.getswitchinterval()
+    sys.setswitchinterval(5e-3)
+    try:
+        pacing.Pacer(lambda item: None, 0.0, max_queued=10, **kwargs).stop()
+        assert sys.getswitchinterval() == 5e-3  # as fast as possible: nothing to wake for
+        pacing.Pacer(lambda item: None, 1000.0, max_queued=10, **kwargs).stop()
+        assert sys.getswitchinterval() == pytest.approx(pacing._BUSY_SWITCH_INTERVAL)
+    finally:
+        sys.setswitchinterval(before)

@@ -14,10 +14,14 @@ Sleeping gives the CPU away, and on a virtual machine a sleeping thread can
 wake several milliseconds late (benchmarks/bench_stream.py measured 0.2–0.4%
 of 1 kHz intervals longer than 1.5 ms on the 2-core CI machine).  With
 ``busy_wait`` the thread spins the whole period instead: no wake-up latency,
-at the price of one core while samples are queued.  It also shortens the
-interpreter's GIL switch interval (process-wide) to 0.1 ms, so that another
-thread busy in Python gives the GIL back to the spinning one within that time
-rather than the default 5 ms.
+at the price of one core while samples are queued.
+
+Every paced stream shortens the interpreter's GIL switch interval
+(process-wide) to 0.1 ms, so that another thread busy in Python gives the GIL
+back to the waking or spinning one within that time rather than the default
+5 ms.  At normal priority, sleeping, 1 kHz streams out of feedforward_node had
+16, 16, 13 and 19 intervals over 1.5 ms in 10,000 with the default interval,
+and 5, 11, 3 and 4 with the short one (alternating, on the 2-core machine).
 
 With ``priority`` (1–99) the sleeping thread runs under Linux's ``SCHED_FIFO``
 at that priority, as ros2_control's controller_manager runs its loop: a waking
@@ -27,8 +31,7 @@ to a half as many late 1 kHz intervals, and none in its latest runs
 (benchmarks/README.md), so it is the node's default (:data:`DEFAULT_PRIORITY`),
 tried as controller_manager tries its own: refused, the thread runs at normal
 priority and :attr:`Pacer.priority_error` says why.  It needs permission (root,
-CAP_SYS_NICE or an ``rtprio`` limit).  It shortens the GIL switch interval too,
-or the punctual thread would wait for the GIL instead.  The spin before each
+CAP_SYS_NICE or an ``rtprio`` limit).  The spin before each
 deadline takes at most :data:`_SPIN_SHARE` of a period, so that a real-time
 thread leaves its core to the others most of the time at any rate.  A
 busy-waiting thread stays at normal priority whatever ``priority`` says: a
@@ -54,7 +57,7 @@ __all__ = ["Pacer", "sleep_until", "spin_time", "paced", "check_pacing", "set_re
 _SPIN = 3e-4
 # ...but spin for at most this share of a period.
 _SPIN_SHARE = 0.3
-# The GIL switch interval while busy-waiting or at real-time priority [s].
+# The GIL switch interval while a stream is paced [s].
 _BUSY_SWITCH_INTERVAL = 1e-4
 # SCHED_FIFO's highest priority on Linux.
 MAX_PRIORITY = 99
@@ -155,7 +158,7 @@ class Pacer:
         self.busy_wait = bool(busy_wait)
         self.priority = 0 if self.busy_wait or self.rate <= 0 else int(priority)  # these never sleep
         self.priority_error: str | None = None
-        if (self.busy_wait or self.priority) and sys.getswitchinterval() > _BUSY_SWITCH_INTERVAL:
+        if self.rate > 0 and sys.getswitchinterval() > _BUSY_SWITCH_INTERVAL:
             sys.setswitchinterval(_BUSY_SWITCH_INTERVAL)
         self.max_queued = int(max_queued)
         self._queue: deque = deque()
