@@ -372,7 +372,7 @@ _ODD_FIELDS = ["nan", "-inf", " 2 ", "+3", "1.", ".5", "1e5", "1_0", "0x10", "",
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(rows=st.lists(st.tuples(st.text(alphabet="ab1_-.", min_size=1, max_size=40), st.integers(1, 3),
                                st.lists(_PLAIN_FIELD, min_size=3, max_size=3)), min_size=1, max_size=10),
-       end=st.sampled_from(["\n", "\r\n"]), id_col=st.sampled_from([0, 2, None]), unused=st.booleans(),
+       end=st.sampled_from(["\n", "\r\n"]), id_col=st.sampled_from([0, 2, 3, None]), unused=st.booleans(),
        blanks=st.sampled_from(["", "\n", "\n\n"]),
        fault=st.sampled_from([None, "id", "id", "number", "number", "blank line", "lone CR", "ragged",
                               "spaces at the end"]),
