@@ -138,6 +138,6 @@ def test_a_paced_stream_shortens_the_gil_switch_interval_in_every_mode(kwargs):
         pacing.Pacer(lambda item: None, 0.0, max_queued=10, **kwargs).stop()
         assert sys.getswitchinterval() == 5e-3  # as fast as possible: nothing to wake for
         pacing.Pacer(lambda item: None, 1000.0, max_queued=10, **kwargs).stop()
-        assert sys.getswitchinterval() == pytest.approx(pacing._BUSY_SWITCH_INTERVAL)
+        assert sys.getswitchinterval() == pytest.approx(pacing._STREAM_SWITCH_INTERVAL)
     finally:
         sys.setswitchinterval(before)

@@ -58,7 +58,7 @@ _SPIN = 3e-4
 # ...but spin for at most this share of a period.
 _SPIN_SHARE = 0.3
 # The GIL switch interval while a stream is paced [s].
-_BUSY_SWITCH_INTERVAL = 1e-4
+_STREAM_SWITCH_INTERVAL = 1e-4
 # SCHED_FIFO's highest priority on Linux.
 MAX_PRIORITY = 99
 # The stream thread's priority unless told otherwise: below controller_manager's 50, so that the
@@ -158,8 +158,8 @@ class Pacer:
         self.busy_wait = bool(busy_wait)
         self.priority = 0 if self.busy_wait or self.rate <= 0 else int(priority)  # these never sleep
         self.priority_error: str | None = None
-        if self.rate > 0 and sys.getswitchinterval() > _BUSY_SWITCH_INTERVAL:
-            sys.setswitchinterval(_BUSY_SWITCH_INTERVAL)
+        if self.rate > 0 and sys.getswitchinterval() > _STREAM_SWITCH_INTERVAL:
+            sys.setswitchinterval(_STREAM_SWITCH_INTERVAL)
         self.max_queued = int(max_queued)
         self._queue: deque = deque()
         self._cond = threading.Condition()
