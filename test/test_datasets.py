@@ -430,7 +430,8 @@ def test_the_one_pass_read_gives_the_csv_modules_table_or_hands_the_file_on(
         slow = csv_format._slow_table(path, header_read, index, roles)
     except DatasetError:
         slow = None
-    if fault is None and (sample > len(text) or id_col is None or max(len(tid) for tid, _, _ in rows) <= 16):
+    always_fits = csv_format._id_field_width(0) - 1  # ids this long fit whatever the file's first ones
+    if fault is None and (sample > len(text) or id_col is None or max(len(tid) for tid, _, _ in rows) <= always_fits):
         assert fast is not None
     if fast is None:
         return

@@ -296,14 +296,22 @@ def _data_lines(path: Path) -> int | None:
     return n_lines - 1 - blank_tail
 
 
-def _parsed_id_bytes(path: Path, id_col: int) -> int:
-    """The id field's width for :func:`_one_pass_table` (without its one byte that marks a cut id)."""
+def _id_field_width(widest: int) -> int:
+    """The id field's bytes when the file's first ids are ``widest`` bytes long (see :data:`_PARSED_ID_BYTES`).
+
+    An id that fills the field may have been cut, so ids up to one byte less are read.
+    """
+    return -(-(min(_ID_WIDTH, max(_PARSED_ID_BYTES, 2 * widest)) + 1) // 8) * 8
+
+
+def _parsed_id_width(path: Path, id_col: int) -> int:
+    """The id field's width for :func:`_one_pass_table`, from the ids of the file's first :data:`_ID_SAMPLE` bytes."""
     with open(path, "rb") as fh:
         fh.readline()
         sample = fh.read(_ID_SAMPLE).split(b"\n")[:-1]
-    widest = max((len(line.split(b",", id_col + 1)[id_col]) for line in sample if line.count(b",") > id_col),
+    widest = max((len(line.split(b",", id_col + 1)[id_col]) for line in sample if line.count(b",") >= id_col),
                  default=0)
-    return min(_ID_WIDTH, max(_PARSED_ID_BYTES, 2 * widest))
+    return _id_field_width(widest)
 
 
 def _one_pass_table(path: Path, header, index, roles) -> _Table | None:
@@ -324,7 +332,7 @@ def _one_pass_table(path: Path, header, index, roles) -> _Table | None:
         return _Table({r: np.empty(0) for r in numeric}, [], None)
     # Whole 8-byte words for the id (its field is padded to them anyway) and aligned numbers: each column is
     # then a view with a stride of whole float64s, as torch.from_numpy and numpy's fast loops want.
-    width = -(-(_parsed_id_bytes(path, id_col) + 1) // 8) * 8 if id_col is not None else 0
+    width = _parsed_id_width(path, id_col) if id_col is not None else 0
     role_of = {index[r]: r for r in numeric}
     fields = [(role_of[k], np.float64) if k in role_of else
               ("trajectory_id", f"S{width}") if k == id_col else (f"unused {k}", "S1") for k in range(len(header))]
