@@ -445,6 +445,22 @@ def test_the_one_pass_read_gives_the_csv_modules_table_or_hands_the_file_on(
         np.testing.assert_array_equal(column.view(np.int64), slow.numbers[r].view(np.int64))
 
 
+def test_a_csv_file_gone_after_its_header_is_a_dataset_error(tmp_path, monkeypatch):
+    """Removed (or made unreadable) between the header's read and the rows': the file's own refusal."""
+    from pgnn_ffw_ros.core.data import csv_format
+
+    header = csv_format._header
+
+    def header_then_gone(path, *args, **kwargs):
+        out = header(path, *args, **kwargs)
+        path.unlink()
+        return out
+
+    monkeypatch.setattr(csv_format, "_header", header_then_gone)
+    with pytest.raises(DatasetError, match=r"x\.csv: cannot open \(No such file or directory\)"):
+        read_dataset(_write(tmp_path, HEADER + "a,0,0,0\na,0.1,1,1\n"))
+
+
 def test_column_mix_ups_are_refused_with_their_cause(tmp_path):
     from pgnn_ffw_ros.core.data import DatasetOptions
     from pgnn_ffw_ros.core.data.csv_format import parse_columns

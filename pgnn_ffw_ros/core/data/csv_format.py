@@ -325,14 +325,17 @@ def _one_pass_table(path: Path, header, index, roles) -> _Table | None:
     """
     numeric = [r for r in _NUMERIC if r in index]
     id_col = index.get("trajectory_id")
-    n_rows = _data_lines(path)
-    if n_rows is None:
+    try:  # a file gone or unreadable since its header was read: the csv module's path names it
+        n_rows = _data_lines(path)
+        if n_rows is None:
+            return None
+        if n_rows == 0:
+            return _Table({r: np.empty(0) for r in numeric}, [], None)
+        # Whole 8-byte words for the id (its field is padded to them anyway) and aligned numbers: each column
+        # is then a view with a stride of whole float64s, as torch.from_numpy and numpy's fast loops want.
+        width = _parsed_id_width(path, id_col) if id_col is not None else 0
+    except OSError:
         return None
-    if n_rows == 0:
-        return _Table({r: np.empty(0) for r in numeric}, [], None)
-    # Whole 8-byte words for the id (its field is padded to them anyway) and aligned numbers: each column is
-    # then a view with a stride of whole float64s, as torch.from_numpy and numpy's fast loops want.
-    width = _parsed_id_width(path, id_col) if id_col is not None else 0
     role_of = {index[r]: r for r in numeric}
     fields = [(role_of[k], np.float64) if k in role_of else
               ("trajectory_id", f"S{width}") if k == id_col else (f"unused {k}", "S1") for k in range(len(header))]
