@@ -153,9 +153,14 @@ def test_a_recording_reads_the_same_by_its_layouts_as_message_by_message(
     path = tmp_path_factory.mktemp("layouts") / "bag"
     _recording(path, moves, oddities, names)
     joint = "joint" if len(names) > 1 or any(kind == "other" for _, kind in oddities) else None
+    decoded, decode = [], bag_format._decode
     with monkeypatch_module.context() as m:
         m.setattr(bag_format, "_BLOCK_MESSAGES", block)  # runs of one layout cut by blocks, too
+        m.setattr(bag_format, "_decode", lambda *a: decoded.append(1) or decode(*a))
         by_layout = _outcome(path, joint)
+    # The driver's messages took their layout: only an oddity is decoded one by one (the first of a size, or
+    # one that differs from its size's layout; a twice-logged copy or a NaN position matches it).
+    assert len(decoded) <= len(oddities)
     with monkeypatch_module.context() as m:
         m.setattr(bag_format, "_MAX_LAYOUTS", 0)  # every message decoded by rosbags
         by_message = _outcome(path, joint)

@@ -242,19 +242,23 @@ class _Columns:
         return {name: np.concatenate(chunks) for name, chunks in self._chunks.items()}
 
 
-def _learn(raw, layouts: dict, msg=None) -> None:
-    """Learn the layout of ``raw`` (decoded first, unless ``msg`` is), if its size has none yet.
+def _learn_sizes(raws, layouts: dict) -> None:
+    """Learn a layout for each size of message in ``raws`` that has none yet, from its first message.
 
-    A size whose message has no layout (another byte order) is kept as ``None``, so that it is tried once.
+    Every size is tried before the block is matched, so that a first message of another publisher's does
+    not leave the driver's messages after it to be decoded one by one.  A size whose message has no layout
+    (another byte order) is kept as ``None``, so that it is tried once.
     """
-    if len(raw) in layouts or len(layouts) >= _MAX_LAYOUTS:
-        return
-    if msg is None:
+    sizes = np.fromiter(map(len, raws), dtype=np.int64, count=len(raws))
+    unique, first = np.unique(sizes, return_index=True)
+    for size, i in zip(unique.tolist(), first.tolist()):
+        if size in layouts or len(layouts) >= _MAX_LAYOUTS:
+            continue
         try:
-            msg = _typestore().deserialize_cdr(raw, JOINT_STATE)
+            msg = _typestore().deserialize_cdr(raws[i], JOINT_STATE)
         except Exception:  # a bad message: its own decoding, in message order, says so
-            return
-    layouts[len(raw)] = learn_layout(raw, msg)
+            continue
+        layouts[size] = learn_layout(raws[i], msg)
 
 
 def _read_recording(reader, path: Path, connections, options: DatasetOptions) -> Dataset:
@@ -309,8 +313,7 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
     while block := list(itertools.islice(messages, _BLOCK_MESSAGES)):
         raws = [raw for _, (_, _, raw) in block]
         t_logs = np.fromiter((t for _, (_, t, _) in block), dtype=np.int64, count=len(block))
-        if not layouts or len(raws[0]) not in layouts:
-            _learn(raws[0], layouts)
+        _learn_sizes(raws, layouts)
         which, rows = match_layout(raws, layouts)
         at_row = {size: np.searchsorted(idx, np.arange(len(raws))) for size, (idx, _) in rows.items()}
         # Runs of messages of one layout (or of none) keep the order in which the first of anything is named.
@@ -321,7 +324,6 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
                 for i in range(lo, hi):
                     k, t_log = block[i][0], int(t_logs[i])
                     msg = _decode(raws[i], JOINT_STATE, where_of(k, t_log))
-                    _learn(raws[i], layouts, msg)
                     fields = {f: np.asarray(getattr(msg, f), dtype=np.float64)[None, :] for f in FIELDS}
                     stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
                     add(k, list(msg.name), {f: v.shape[1] for f, v in fields.items()}, np.array([stamp]),
