@@ -125,6 +125,13 @@ def test_a_reversal_on_one_directional_data_and_a_faster_move_are_warned_of_and_
         assert plain.warnings == ()
 
 
+def test_the_output_carries_the_derivatives_the_filter_computed():
+    """Rows 0 … 2 of eq. (3) at the model's rate: the basis and the network go to d2r."""
+    r = reference(SIMILAR)[1]
+    out = _filter(None)(r)
+    np.testing.assert_array_equal(out.derivatives, discrete_derivatives(r, 1000.0, 2))
+
+
 def test_training_records_the_box_of_its_network_inputs_and_the_paper_s_references_fall_either_side(paper_data):
     """The similar reference lies in the paper dataset's box; the dissimilar one (5 m/s, 100 m/s²) leaves it."""
     options = TrainingOptions(cost="p", validation_folds=0, lbfgs_iterations=5)

@@ -465,13 +465,33 @@ def test_unmodelled_joints_are_answered_with_zero_effort_and_unknown_ones_refuse
     _, effort, _ = trajectory_to_array(out.msgs[0], field="effort")
     assert np.all(effort[:, [0, 2]] == 0.0)
     np.testing.assert_allclose(effort[:, 1], load_model(trained_models["model"])(r).f, rtol=0, atol=1e-12)
-    _, velocity, _ = trajectory_to_array(out.msgs[0], field="velocities")
-    np.testing.assert_array_equal(velocity[:, 0], discrete_derivatives(0.3 * r, 1000.0, 1)[1])
+    for k, field in ((1, "velocities"), (2, "accelerations")):  # eq. (3) for every joint, modelled or not
+        _, motion, _ = trajectory_to_array(out.msgs[0], field=field)
+        for j in range(3):
+            np.testing.assert_array_equal(motion[:, j], discrete_derivatives(three[:, j], 1000.0, 2)[k])
     (refusal,) = [s.message for s in diags.statuses("ff_strict", DiagnosticStatus.ERROR)]
     assert "serves one joint, the reference has 3" in refusal
     assert ff.counts["answered"] == 1 and strict.counts["rejected"] == 1
     with pytest.raises(MessageError, match="every joint of the reference is in unmodelled_joints"):
         ff.compute(["wrist"], r[:, None], 1000.0)
+
+
+def test_the_answers_motion_is_the_filters_own_pass_where_it_went_to_the_second_order():
+    """Where a filter computed r⁽¹⁾ and r⁽²⁾ they are not computed again; else (order 1, unmodelled) they are."""
+    from types import SimpleNamespace
+
+    from pgnn_ffw_ros.nodes.feedforward_node import velocities_and_accelerations
+
+    r = np.stack([np.sin(0.01 * np.arange(50.0)) * s for s in (1.0, 2.0, 3.0)], axis=1)
+    own = np.arange(150.0).reshape(3, 50)  # not eq. (3) of r: so taking it shows
+    outputs = [SimpleNamespace(derivatives=own), SimpleNamespace(derivatives=np.ones((2, 50))), None]
+    velocities, accelerations = velocities_and_accelerations(r, 500.0, outputs)
+    np.testing.assert_array_equal(velocities[:, 0], own[1])
+    np.testing.assert_array_equal(accelerations[:, 0], own[2])
+    for j in (1, 2):
+        d = discrete_derivatives(r[:, j], 500.0, 2)
+        np.testing.assert_array_equal(velocities[:, j], d[1])
+        np.testing.assert_array_equal(accelerations[:, j], d[2])
 
 
 def test_a_joint_both_modelled_and_unmodelled_is_refused():

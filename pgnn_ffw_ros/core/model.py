@@ -341,12 +341,16 @@ class FeedforwardOutput:
     reference that does not start at rest, and
     :func:`~pgnn_ffw_ros.core.region.beyond_data_range`'s, for one whose network
     inputs leave the training data's range (the output is still eq. (11)'s).
+    ``derivatives``: the reference's ``r, r⁽¹⁾, …`` by eq. (3) at the model's
+    ``f_s``, rows ``0 … K``, to the highest order the basis or the network
+    uses: the pass the filter computed, for a caller that also needs them.
     """
 
     f: np.ndarray
     f_M: np.ndarray
     f_C: np.ndarray
     warnings: tuple[str, ...] = ()
+    derivatives: np.ndarray | None = None
 
 
 @dataclass
@@ -494,4 +498,4 @@ class FeedforwardFilter:
             k = int(bad[0])
             raise SignalError(f"the filter's output is not finite at sample {k} (f_M = {float(f_M[k])!r}, "
                               f"f_C = {float(f_C[k])!r}): the model or the reference overflows")
-        return FeedforwardOutput(f=f, f_M=f_M, f_C=f_C, warnings=warnings)
+        return FeedforwardOutput(f=f, f_M=f_M, f_C=f_C, warnings=warnings, derivatives=d)

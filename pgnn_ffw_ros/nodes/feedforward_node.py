@@ -72,6 +72,21 @@ __all__ = ["FeedforwardNode", "FeedforwardParameters", "main"]
 RESAMPLE_HINT = "a planner's waypoints are taken with resample_waypoints: true"
 
 
+def velocities_and_accelerations(r: np.ndarray, sample_rate: float, outputs) -> tuple[np.ndarray, np.ndarray]:
+    """The answer's ``r⁽¹⁾`` and ``r⁽²⁾`` (samples × joints) by eq. (3).
+
+    Taken from the pass each joint's filter made (``outputs[j].derivatives``) where it went to the second
+    order, else computed at ``sample_rate``: an unmodelled joint (None), a basis and network of first order.
+    """
+    velocities, accelerations = np.empty_like(r), np.empty_like(r)
+    for j, out in enumerate(outputs):
+        d = None if out is None else out.derivatives
+        if d is None or d.shape[0] < 3:
+            d = discrete_derivatives(r[:, j], sample_rate, 2)
+        velocities[:, j], accelerations[:, j] = d[1], d[2]
+    return velocities, accelerations
+
+
 @dataclass(frozen=True)
 class FeedforwardParameters:
     """The parameters of feedforward_node."""
@@ -294,9 +309,11 @@ class FeedforwardNode(Node):
         return pairs[0][1]
 
     def compute(self, joint_names, r: np.ndarray, sample_rate: float | None, source: str = "reference"):
-        """``(f, f_M, f_C)`` (samples × joints) for references ``r`` (samples × joints).
+        """``(f, f_M, f_C)`` (samples × joints) for references ``r`` (samples × joints), and the filters' outputs.
 
-        A joint's reference that does not start at rest is answered, and reported as a WARN event.
+        The last item holds each joint's :class:`~pgnn_ffw_ros.core.model.FeedforwardOutput`, None for an
+        unmodelled joint.  A joint's reference that does not start at rest is answered, and reported as a WARN
+        event.
         """
         models = self._models_for(joint_names)
         project = self.params.project_network_output
@@ -315,12 +332,12 @@ class FeedforwardNode(Node):
                 self.counts.add("warned")
                 self.status.event(WARN, f"{source}, joint {joint!r}: {warning}", {"source": source})
         if len(outputs) == 1 and outputs[0] is not None:  # one joint: its own arrays as columns, no copies
-            return tuple(a[:, None] for a in (outputs[0].f, outputs[0].f_M, outputs[0].f_C))
+            return (*(a[:, None] for a in (outputs[0].f, outputs[0].f_M, outputs[0].f_C)), outputs)
         f, f_m, f_c = (np.zeros_like(r) for _ in range(3))
         for j, out in enumerate(outputs):
             if out is not None:
                 f[:, j], f_m[:, j], f_c[:, j] = out.f, out.f_M, out.f_C
-        return f, f_m, f_c
+        return f, f_m, f_c, outputs
 
     def _reject(self, source: str, exc: Exception) -> None:
         if shutting_down(self):  # e.g. "publisher's context is invalid" while Ctrl-C stops the node
@@ -367,10 +384,8 @@ class FeedforwardNode(Node):
             else:
                 t, r, fs = reference_values(d, field="positions", max_samples=self.params.max_samples,
                                             hint=RESAMPLE_HINT)
-            f, f_m, f_c = self.compute(d.joint_names, r, fs, source)
-            deriv = [discrete_derivatives(r[:, j], fs, 2) for j in range(r.shape[1])]
-            vel = np.stack([x[1] for x in deriv], axis=1)
-            acc = np.stack([x[2] for x in deriv], axis=1)
+            f, f_m, f_c, outputs = self.compute(d.joint_names, r, fs, source)
+            vel, acc = velocities_and_accelerations(r, fs, outputs)
             out = DecodedTrajectory(d.stamp_sec, d.stamp_nanosec, d.frame_id, d.joint_names, sec, nsec,
                                     positions=r, velocities=vel, accelerations=acc, effort=f)
             self._pub_traj.publish(self._encode(out))
@@ -400,7 +415,7 @@ class FeedforwardNode(Node):
             joints = ["joint"] if "*" in self._models or not self._paths else list(self._paths)
         try:
             r = samples_to_array(msg, n_joints=len(joints), max_samples=self.params.max_samples)
-            f, f_m, f_c = self.compute(joints, r, None, "reference_samples")
+            f, f_m, f_c, _ = self.compute(joints, r, None, "reference_samples")
             self._pub_samples.publish(array_to_samples(f))
         except Exception as exc:
             self._reject("reference_samples", exc)
