@@ -6,7 +6,7 @@ import shutil
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from pgnn_ffw_ros.core.control import MeasurementModel, pd_gains, simulate_loop
@@ -196,15 +196,105 @@ def test_a_message_logged_twice_is_left_out_counted_and_a_conflicting_one_refuse
         read_dataset(tmp_path / "conflict")
 
 
-def test_stamps_that_go_backwards_and_columns_of_another_length_are_refused(machine):
+def _delivered_late(n: int) -> np.ndarray:
+    """A log order of ``n`` samples in which some were delivered after later ones: by 1, 2 and 4 periods."""
+    order = np.arange(n)
+    for k, late in ((500, 1), (1500, 2), (2600, 4), (2610, 1), (n - 3, 2)):
+        order[k:k + late + 1] = np.roll(order[k:k + late + 1], -1)  # sample k logged after k+1 … k+late
+    return order
+
+
+def test_messages_delivered_late_are_put_in_stamp_order(tmp_path, machine):
+    """A recorder logs in arrival order; the stamps say when each sample was taken."""
+    x, loop = machine
+    stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000
+    order = _delivered_late(x.size)
+    columns = [c[order, None] for c in (loop.y_measured, loop.v_measured, loop.effort_measured)]
+    # logged in arrival order, a bag time apart each: the reader sees the header stamps step back
+    write_recording_bag(tmp_path / "late", stamps[order], ["joint"], *columns, bag_times_ns=stamps)
+    ds, in_order = read_dataset(tmp_path / "late"), read_dataset(_bag(tmp_path, machine))
+    assert ds.sample_rate == in_order.sample_rate == 1000.0 and len(ds) == len(in_order)
+    for a, b in zip(ds.trajectories, in_order.trajectories):
+        assert a.trajectory_id == b.trajectory_id
+        np.testing.assert_array_equal(a.t, b.t)
+        np.testing.assert_array_equal(a.r, b.r)
+        np.testing.assert_array_equal(a.f, b.f)
+    assert "put 5 sample(s) logged after later-stamped ones (a message delivered late) in stamp order" in \
+        ds.preprocessing["notes"]
+    assert not any("order" in note for note in in_order.preprocessing["notes"])
+
+
+def test_a_message_delivered_late_and_logged_twice_is_left_out_once(machine):
+    from pgnn_ffw_ros.core.data import segment_recording
+
+    x, loop = machine
+    stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000
+    logged = np.concatenate([np.arange(1003), [1000], np.arange(1003, x.size)])  # sample 1000 again, 3 late
+    columns = (loop.y_measured, loop.effort_measured, loop.v_measured)
+    out = segment_recording(stamps[logged], *(c[logged] for c in columns))
+    whole = segment_recording(stamps, loop.y_measured, loop.effort_measured, loop.v_measured)
+    assert [s.start_ns for s in out.segments] == [s.start_ns for s in whole.segments]
+    for a, b in zip(out.segments, whole.segments):
+        np.testing.assert_array_equal(a.position, b.position)
+    assert any(note.startswith("put 1 sample(s) logged after later-stamped ones") for note in out.notes)
+    assert any(note.startswith("left out 1 sample(s) that repeat the one before") for note in out.notes)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), jitter=st.sampled_from([0.0, 0.05, 0.1]),
+       late=st.lists(st.tuples(st.integers(1, 5998), st.integers(1, 4)), min_size=1, max_size=30))
+def test_any_late_deliveries_read_as_the_recording_in_order(machine, seed, jitter, late):
+    """Messages delivered up to 4 periods late, anywhere (overlapping too), on stamps that jitter."""
+    from pgnn_ffw_ros.core.data import segment_recording
+
+    x, loop = machine
+    n = min(x.size, 6000)
+    rng = np.random.default_rng(seed)
+    stamps = T0 + np.arange(n, dtype=np.int64) * 1_000_000 + np.rint(
+        rng.uniform(-jitter, jitter, n) * 1e6).astype(np.int64)
+    order = np.arange(n)
+    for k, by in late:
+        order[k:k + by + 1] = np.roll(order[k:k + by + 1], -1)
+    # overlapping ones can delay a message by more: past max_gap (5) periods a step back is a clock's, a break
+    assume(np.diff(stamps[order]).min() > -4.5e6)
+    columns = [c[:n] for c in (loop.y_measured, loop.effort_measured, loop.v_measured)]
+    whole = segment_recording(stamps, *columns)
+    out = segment_recording(stamps[order], *(c[order] for c in columns))
+    assert out.sample_rate == whole.sample_rate
+    assert [s.start_ns for s in out.segments] == [s.start_ns for s in whole.segments]
+    for a, b in zip(out.segments, whole.segments):
+        np.testing.assert_array_equal(a.position, b.position)
+        np.testing.assert_array_equal(a.effort, b.effort)
+    steps_back = int(np.count_nonzero(np.diff(stamps[order]) < 0))
+    assert any(note.startswith(f"put {steps_back} sample(s) logged after later-stamped ones") for note in out.notes) \
+        == bool(steps_back)
+    assert out.notes[1 if steps_back else 0:] == whole.notes
+
+
+@pytest.mark.parametrize("back", [2.5, 0.6, 4.9])
+def test_a_clock_set_back_by_a_few_periods_is_refused(machine, back):
+    """In stamp order its two sides interleave, a fraction of a period apart: which sample came when is unknown."""
+    from pgnn_ffw_ros.core.data import segment_recording
+
+    x, loop = machine
+    stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000
+    stamps[2000:] -= int(back * 1_000_000) + 1_000_000  # sample 2000 is stamped `back` periods before 1999
+    with pytest.raises(DatasetError, match=r"the stamps go backwards at t = .* \(sample 2000, after .*\), and in "
+                                           r"stamp order two samples lie 0\.\d\d periods apart .*a clock set "
+                                           r"back by less than max_gap periods"):
+        segment_recording(stamps, loop.y_measured, loop.effort_measured, loop.v_measured)
+
+
+def test_a_stamp_repeated_out_of_order_and_columns_of_another_length_are_refused(machine):
     from pgnn_ffw_ros.core.data import segment_recording
 
     x, loop = machine
     stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000
     stamps[500] = stamps[498]
-    with pytest.raises(DatasetError, match=r"the stamps go backwards at t = .* \(sample 500, after .*\): messages "
-                                           r"out of order$"):
+    with pytest.raises(DatasetError, match=r"samples 498 and 500 share the stamp .* but not their values"):
         segment_recording(stamps, loop.y_measured, loop.effort_measured, loop.v_measured)
+    with pytest.raises(DatasetError, match=r"the stamps go backwards at t = .* \(sample 1\b.*and never forward"):
+        segment_recording(stamps[::-1000].copy(), loop.y_measured[::-1000], loop.effort_measured[::-1000])
     with pytest.raises(DatasetError, match=f"{x.size - 1} effort sample\\(s\\) for {x.size} stamps"):
         segment_recording(stamps, loop.y_measured, loop.effort_measured[1:])
 
@@ -679,6 +769,23 @@ def test_still_samples_of_velocities_at_the_ends_of_the_float_range_give_no_arit
 
     still = still_samples(velocity, 1000.0)
     assert still.dtype == bool and still.shape == velocity.shape
+
+
+def test_a_sample_cut_off_by_a_gap_is_dropped_without_a_warning(machine):
+    """A stretch of one sample has no noise level: its velocity window was 0, and numpy warned of an empty mean."""
+    import warnings
+
+    from pgnn_ffw_ros.core.data import segment_recording
+    from pgnn_ffw_ros.core.data.recording import still_samples
+
+    x, loop = machine
+    stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000
+    stamps[1:] += 1_000_000_000  # the recorder paused for a second after its first message
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert still_samples(np.array([0.3]), 1000.0).tolist() == [False]  # moving: its peak, nothing to compare
+        whole = segment_recording(stamps, loop.y_measured, loop.effort_measured, loop.v_measured)
+    assert any(note.startswith("dropped 0.001 s at t = 0.000 s: the axis never rests") for note in whole.notes)
 
 
 @pytest.fixture(scope="module")

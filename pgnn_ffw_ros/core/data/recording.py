@@ -10,10 +10,14 @@ controller produced it, so ``r := y`` (measured position) and ``f := u``
 
 :func:`segment_recording` turns the stamps into uniform trajectories:
 
+* samples logged after later-stamped ones (messages delivered late: the
+  stamps step back by up to ``max_gap`` periods) are put in stamp order, with
+  a note, where so ordered they lie on their grid; a step back that leaves two
+  samples less than a period apart (a clock set back by a few periods) is
+  refused;
 * a sample that repeats the one before it, stamp and values, is a message
   logged twice and is left out (counted in a note); one stamp with two sets of
-  values is refused, and so are stamps that go back by up to ``max_gap``
-  periods (messages out of order);
+  values is refused;
 * stamps that go back by more (a clock set back, a simulation restarted)
   separate two stretches, as a gap does, with a note: no sample is lost;
 * a continuous joint's angle that its driver wraps to one turn is unwrapped
@@ -175,7 +179,9 @@ def still_samples(velocity: np.ndarray, fs: float) -> np.ndarray:
     if not 0.0 < floor < math.inf:  # a peak so small that its fraction underflows (a damaged file's), or infinite
         return np.abs(v) <= peak
     ratio = 2.0 * noise_level(v) / floor
-    w = min(math.ceil(ratio) if math.isfinite(ratio) else v.size, max(1, int(MAX_VELOCITY_WINDOW * fs)), v.size)
+    # At least 1: a stretch of one sample has no noise level (0), and a window of 0 would compare nothing.
+    w = max(1, min(math.ceil(ratio) if math.isfinite(ratio) else v.size, max(1, int(MAX_VELOCITY_WINDOW * fs)),
+                   v.size))
     if w > 1:
         # A direct sum over full windows (not a running sum: its round-off would grow with the recording),
         # the edges held at the nearest full window's mean so that every value steps in q · f_s / w.
@@ -264,14 +270,13 @@ def _grid_steps(stamps_ns: np.ndarray, options: DatasetOptions,
     d = np.diff(stamps_ns).astype(np.float64)
     forward = d > 0
     period = float(np.median(d[forward])) if forward.any() else 1.0
+    # A clock set back by more than max_gap periods starts a stretch of its own, as a gap does (steps back by
+    # fewer periods are put in order before, by _in_stamp_order).
     back = np.flatnonzero(~forward)
-    # Out of order by a few periods is refused (which sample came when is not known); a clock set back by more
-    # than max_gap periods starts a stretch of its own, as a gap does.
-    reordered = back[-d[back] <= options.max_gap * period]
-    if reordered.size or back.size == d.size:
-        i = int((reordered if reordered.size else back)[0]) + 1
+    if back.size == d.size:
+        i = int(back[0]) + 1
         raise DatasetError(f"{name}: the stamps go backwards at t = {stamps_ns[i] * 1e-9:.9f} s "
-                           f"(sample {i}, after {stamps_ns[i - 1] * 1e-9:.9f} s): messages out of order")
+                           f"(sample {i}, after {stamps_ns[i - 1] * 1e-9:.9f} s), and never forward")
     q = np.where(forward, d, 0.0) / period
     k = np.rint(q).astype(np.int64)
     k[back] = int(math.floor(options.max_gap)) + 1
@@ -330,12 +335,60 @@ def recorded_rate(stamps_ns: np.ndarray, steps: np.ndarray, *, max_gap: float, o
     return nearest if nearest > 0 and abs(fs - nearest) <= tolerance else fs
 
 
-def _without_repeats(stamps: np.ndarray, columns: list, name: str) -> tuple[np.ndarray, list, int]:
+def _in_stamp_order(stamps: np.ndarray, columns: list, options: DatasetOptions,
+                    name: str) -> tuple[np.ndarray, list, np.ndarray | None, int]:
+    """Put samples that were logged after later-stamped ones back in their stamps' order.
+
+    Returns the stamps and columns, the order taken (each sample's index in
+    the recording; None where none moved) and the number of steps back put
+    right (one per message delivered late).
+
+    A recorder logs messages as they arrive, and the stamps say when each
+    sample was taken: a message delivered late (another publisher thread, a
+    relay) steps the stamps back by a few periods.  Each stretch between steps
+    back of more than ``max_gap`` periods (a clock set back: breaks, for
+    :func:`_grid_steps`) is sorted by stamp.  So ordered, a delivery's
+    reordering leaves the samples on their grid.  A clock set back by less
+    than ``max_gap`` periods instead leaves a sample of one side less than
+    ``1 − grid_tolerance`` periods from one of the other, and is refused:
+    which sample came when is not known there.  Two samples with one stamp are
+    :func:`_without_repeats`'.
+    """
+    d = np.diff(stamps)
+    back = d < 0
+    if not back.any():
+        return stamps, columns, None, 0
+    forward = d > 0
+    period = float(np.median(d[forward])) if forward.any() else 1.0
+    small = back & (-d <= options.max_gap * period)
+    if not small.any():
+        return stamps, columns, None, 0  # only breaks
+    edges = np.concatenate([[0], np.flatnonzero(back & ~small) + 1, [stamps.size]])
+    order = np.concatenate([a + np.argsort(stamps[a:b], kind="stable") for a, b in zip(edges[:-1], edges[1:])])
+    moved = order != np.arange(stamps.size)
+    ordered = stamps[order]
+    gaps = np.diff(ordered).astype(np.float64)
+    near = np.flatnonzero((gaps > 0) & (gaps < (1.0 - options.grid_tolerance) * period)
+                          & (moved[:-1] | moved[1:]))
+    near = near[~np.isin(near + 1, edges)]  # across a break, stamps of the two sides need not be a period apart
+    if near.size:
+        i = int(np.flatnonzero(small)[0]) + 1
+        raise DatasetError(f"{name}: the stamps go backwards at t = {stamps[i] * 1e-9:.9f} s (sample {i}, after "
+                           f"{stamps[i - 1] * 1e-9:.9f} s), and in stamp order two samples lie "
+                           f"{gaps[near[0]] / period:.2f} periods apart (at t = {ordered[near[0]] * 1e-9:.9f} s): "
+                           "not messages logged out of order, but a clock set back by less than max_gap periods "
+                           "while recording?")
+    return ordered, [None if c is None else c[order] for c in columns], order, int(np.count_nonzero(small))
+
+
+def _without_repeats(stamps: np.ndarray, columns: list, name: str,
+                     index: np.ndarray | None = None) -> tuple[np.ndarray, list, int]:
     """Drop a sample that repeats the one before it, stamp and values (a message logged twice), counted.
 
     Two samples with one stamp and different values are refused: which one the
     axis did is unknown (two publishers of the joint, or a clock that stood
-    still).
+    still).  ``index``: each sample's number in the recording, to name it by
+    (:func:`_in_stamp_order`'s order; default its place here).
     """
     repeat = np.flatnonzero(np.diff(stamps) == 0) + 1
     if not repeat.size:
@@ -347,7 +400,8 @@ def _without_repeats(stamps: np.ndarray, columns: list, name: str) -> tuple[np.n
             same &= (a == b) | (np.isnan(a) & np.isnan(b))
     if not same.all():
         i = int(repeat[~same][0])
-        raise DatasetError(f"{name}: samples {i - 1} and {i} share the stamp t = {stamps[i] * 1e-9:.9f} s but not "
+        first, second = sorted((i - 1, i) if index is None else (int(index[i - 1]), int(index[i])))
+        raise DatasetError(f"{name}: samples {first} and {second} share the stamp t = {stamps[i] * 1e-9:.9f} s but not "
                            "their values (two publishers of the joint, or a clock that stood still or was set back "
                            "while recording?)")
     keep = np.ones(stamps.size, dtype=bool)
@@ -426,7 +480,13 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
         if c is not None and c.shape != stamps.shape:
             raise DatasetError(f"{name}: {c.size} {what} sample(s) for {stamps.size} stamps")
     notes: list[str] = []
-    stamps, (position, effort, velocity), repeats = _without_repeats(stamps, [position, effort, velocity], name)
+    stamps, (position, effort, velocity), order, late = _in_stamp_order(stamps, [position, effort, velocity],
+                                                                        options, name)
+    if late:
+        notes.append(f"put {late} sample(s) logged after later-stamped ones (a message delivered late) in stamp "
+                     "order")
+    stamps, (position, effort, velocity), repeats = _without_repeats(stamps, [position, effort, velocity], name,
+                                                                     order)
     if repeats:
         notes.append(f"left out {repeats} sample(s) that repeat the one before, stamp and values (a message "
                      "logged twice)")
