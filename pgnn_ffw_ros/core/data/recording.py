@@ -97,7 +97,9 @@ class DatasetOptions:
     joint: str | None = option(None, "bag: the joint whose measured position is r and effort is f; needed when the "
                                      "messages name more than one", "text", off="", ros_name="dataset_joint")
     max_gap: float = option(5.0, "recording: a jump in the stamps longer than this many sample periods separates "
-                                 "two moves; shorter ones, and runs of up to max_gap - 1 NaN samples, are filled",
+                                 "two moves; shorter ones, and runs of up to max_gap - 1 NaN samples, are filled, "
+                                 "and samples stamped up to this many periods before the one logged before them are "
+                                 "put in stamp order",
                             "float", low=1.0, low_open=True, ros_name="dataset_max_gap")
     split_at_rest: float | None = option(0.5, "recording: split at rests longer than this [s], where the axis is "
                                               "still and the effort constant", "float", low=0.0, low_open=True, off=0.0,
