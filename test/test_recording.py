@@ -804,6 +804,33 @@ def recording_files(tmp_path_factory):
     return files
 
 
+@pytest.mark.parametrize("layout", ["recording", "pairs"])
+@pytest.mark.parametrize("column, value, held", [("data", None, "NoneType for its data"),
+                                                 ("data", "text", "str for its data"),
+                                                 ("data", 1.5, "float for its data"),
+                                                 ("timestamp", None, "bytes for its data and None for its bag time"),
+                                                 ("timestamp", "x", "bytes for its data and 'x' for its bag time")])
+def test_a_sqlite3_row_without_bytes_or_time_is_a_damaged_bag(tmp_path, recording_files, small_dataset, layout,
+                                                              column, value, held):
+    """Found by overwriting a byte of the database: a message's data read as NULL escaped as a TypeError."""
+    import sqlite3
+
+    bag = tmp_path / "bag"
+    if layout == "recording":
+        bag.mkdir()
+        for name, data in recording_files["sqlite3"].items():
+            (bag / name).write_bytes(data)
+    else:
+        write_dataset(small_dataset, bag, format="sqlite3")
+    (db,) = bag.glob("*.db3")
+    with sqlite3.connect(db) as con:  # the table without its NOT NULL constraints, as a damaged page reads
+        con.executescript("CREATE TABLE loose AS SELECT * FROM messages; DROP TABLE messages; "
+                          "ALTER TABLE loose RENAME TO messages;")
+        con.execute(f"UPDATE messages SET {column} = ? WHERE id = 5", (value,))
+    with pytest.raises(DatasetError, match=rf"the bag is damaged: message \d+ on '\w+' has {held}"):
+        read_dataset(bag)
+
+
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(storage=st.sampled_from(["mcap", "sqlite3"]),
        flips=st.lists(st.tuples(st.floats(0, 1, exclude_max=True), st.integers(0, 255)), min_size=1, max_size=5),

@@ -148,13 +148,26 @@ def test_rank_checks():
 
 def _median_rule(t, resolution):
     """The uniform-sampling rule written out: every step within UNIFORM_RTOL of the median step + resolution."""
-    from pgnn_ffw_ros.core.timebase import UNIFORM_RTOL
+    from pgnn_ffw_ros.core.timebase import RATE_DIGITS, UNIFORM_RTOL
 
     dt = np.diff(t - t[0])
     if not np.all(dt > 0):
         return None
     step = np.median(dt)
-    return None if np.any(np.abs(dt - step) > UNIFORM_RTOL * step + resolution) else (t.size - 1) / (t[-1] - t[0])
+    if np.any(np.abs(dt - step) > UNIFORM_RTOL * step + resolution):
+        return None
+    return float(f"{(t.size - 1) / (t[-1] - t[0]):.{RATE_DIGITS}g}")
+
+
+@pytest.mark.parametrize("fs, n, t0", [(1000.0, 10_000, 0.0), (4000.0, 5413, 0.0), (250.0, 1234, 3.25),
+                                       (2000.0, 70_000, 12.5), (500.0, 101, 0.0), (999.909, 5000, 0.0),
+                                       (1234.56789012, 3000, 0.0)])
+def test_a_rate_from_the_span_of_its_times_is_the_rate_they_were_sampled_at(fs, n, t0):
+    """(N − 1)/span is off by ulps (1000.0000000000001 Hz): models trained on such data recorded it so."""
+    from pgnn_ffw_ros.core.timebase import uniform_sample_rate
+
+    t = t0 + np.arange(n) / fs
+    assert uniform_sample_rate(t, name="t") == fs
 
 
 @settings(max_examples=1000, deadline=None)

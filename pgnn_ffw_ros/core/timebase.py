@@ -23,6 +23,7 @@ __all__ = [
     "RATE_RTOL",
     "NANOSECOND",
     "MAX_SAMPLE_RATE",
+    "RATE_DIGITS",
     "uniform_sample_rate",
     "rates_match",
     "check_rate",
@@ -39,6 +40,10 @@ UNIFORM_RTOL = 1e-6
 RATE_RTOL = 1e-6
 #: The resolution of ROS times (``builtin_interfaces`` Time and Duration).
 NANOSECOND = 1e-9
+#: Significant digits of a sample rate computed from the span of float times: the division's round-off (a few
+#: ulps: 1000.0000000000001 Hz for 10,000 samples 1 ms apart, 4000.0000000000005 Hz for a recording's moves at
+#: 4 kHz) goes, so that a model records the rate its data were sampled at; stamps resolve fewer digits.
+RATE_DIGITS = 12
 #: The highest sample rate [Hz]: one sample per nanosecond, the resolution of ROS times.  Below it, the fourth
 #: derivative of a signal within ``checks.MAX_MAGNITUDE`` stays finite; far above it (a file's steps of
 #: 1e-200 s) the derivatives and the noise estimate overflow.
@@ -77,7 +82,7 @@ def uniform_sample_rate(t, *, name: str, where=lambda i: f"sample {i}", resoluti
     # by the rule below, with two reductions instead of a median (NaN fails the test and takes the long way).
     lo, hi = float(dt.min()), float(dt.max())
     if lo > 0 and hi - lo <= UNIFORM_RTOL * lo + resolution:
-        return _within_max_rate((t.size - 1) / float(rel[-1]), name, error)
+        return _within_max_rate(_rate_of_span(t.size - 1, float(rel[-1])), name, error)
     bad = np.flatnonzero(~(dt > 0))
     if bad.size:
         i = int(bad[0]) + 1
@@ -91,7 +96,13 @@ def uniform_sample_rate(t, *, name: str, where=lambda i: f"sample {i}", resoluti
         raise error(f"{name}: sampling is not uniform at {where(i)} "
                     f"(step {float(dt[i - 1]):.9g} s, expected {step:.9g} s){then}")
     # f_s from the whole span: more accurate than one rounded step.
-    return _within_max_rate((t.size - 1) / float(rel[-1]), name, error)
+    return _within_max_rate(_rate_of_span(t.size - 1, float(rel[-1])), name, error)
+
+
+def _rate_of_span(steps: int, span: float) -> float:
+    """``steps / span`` to :data:`RATE_DIGITS` significant digits."""
+    fs = steps / span
+    return float(f"{fs:.{RATE_DIGITS}g}") if math.isfinite(fs) else fs
 
 
 def _within_max_rate(fs: float, name: str, error: type[PGNNError]) -> float:
