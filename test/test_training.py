@@ -131,13 +131,16 @@ def test_corollary_1_exactly_on_a_linear_plant(small_dataset):
     assert np.linalg.norm(out.f_C) / np.linalg.norm(out.f) < 1e-9
 
 
-def _swinging_joint(inertia=0.05, damping=0.2, mgl=3.0, phi=0.3, friction=None, fs=500.0):
-    """Three back-and-forth swings of a rotary joint under gravity: f = J r̈ + b ṙ + m g l sin(r + φ) (+ friction)."""
+def _swinging_joint(inertia=0.05, damping=0.2, mgl=3.0, phi=0.3, friction=None, fs=500.0, centred=False):
+    """Three back-and-forth swings of a rotary joint under gravity: f = J r̈ + b ṙ + m g l sin(r + φ) (+ friction).
+
+    From r = 0, or ``centred`` about it (from −distance/2).
+    """
     from pgnn_ffw_ros.core.signals import discrete_derivatives
 
     trajectories = []
     for j, distance in enumerate((1.0, 2.0, 3.0)):  # radians: sin and cos apart over the swings
-        r = back_and_forth(distance, 2.0, 10.0, 200.0, 1e4, fs)
+        r = back_and_forth(distance, 2.0, 10.0, 200.0, 1e4, fs) - (distance / 2 if centred else 0.0)
         d = discrete_derivatives(r, fs, 2)
         f = inertia * d[2] + damping * d[1] + mgl * np.sin(d[0] + phi)
         if friction is not None:
@@ -178,6 +181,22 @@ def test_a_rotary_joints_gravity_the_basis_lacks_is_warned_of_with_sin_and_cos()
     assert "If r is the angle of a rotary joint" in warning and "(basis r,dr,d2r,sin(r),cos(r))" in warning
     fixed = train(joint, options=TrainingOptions(cost="model", basis="r,dr,d2r,sin(r),cos(r)"))
     assert "warnings" not in fixed.metadata
+
+
+@pytest.mark.parametrize("basis", ["r,dr,d2r", "1,r,dr,d2r"])
+def test_gravity_without_a_constant_part_is_warned_of_with_sin_and_cos(basis):
+    """A joint swinging about the angle it hangs at (φ = 0): its gravity has no constant part, and r takes up
+    most of it; the hint does not wait for the constant-load warning, nor need the basis to lack '1'."""
+    friction = StribeckPlant(mass=0.05, viscous_damping=0.2, stribeck_damping=2.0)
+    joint = _swinging_joint(phi=0.0, friction=friction, centred=True)
+    model = train(joint, options=TrainingOptions(cost="model", basis=basis))
+    (warning,) = model.metadata["warnings"]
+    assert warning.startswith(f"f has a part that varies with r which the basis {basis} cannot express")
+    assert f"(basis {basis},sin(r),cos(r))" in warning and "constant part" not in warning
+    fixed = train(joint, options=TrainingOptions(cost="model", basis=f"{basis},sin(r),cos(r)"))
+    assert "warnings" not in fixed.metadata
+    assert fixed.theta_by_name["d2r"] == pytest.approx(0.05, rel=0.02)  # J
+    assert abs(model.theta_by_name["d2r"] / 0.05 - 1) > 0.1  # without them J takes a share of the gravity
 
 
 def test_the_rotary_gravity_loss_is_zero_where_f_is_in_the_basis_with_sin_and_cos():

@@ -743,24 +743,34 @@ def _training_warnings(prepared: Dataset, data: StackedData, options: TrainingOp
         warnings.append(f"{len(moving)} of {len(prepared)} training trajectories do not start at rest, which can "
                         f"bias θ: {moving[0]}; cut each where the axis is still (recordings are cut so)")
     load = constant_load(data, options.basis_spec, theta_ls=theta_ls)
+    names = ",".join(options.basis_spec.names)
+    M, f = data.M.numpy(), data.target.numpy()
+    loss = load["loss"] if load is not None else float(np.mean((f - M @ theta_ls) ** 2))
     # A model-only residual at round-off (a linear plant) is no load, whatever share a constant takes of it.
-    if (load is not None and load["loss_with_constant"] < CONSTANT_LOAD_WARNING * load["loss"]
-            and math.sqrt(load["loss"]) > roundoff_rms(data.target.numpy())):
-        names = ",".join(options.basis_spec.names)
+    loaded = math.sqrt(loss) > roundoff_rms(f)
+    reference = np.concatenate([tr.r for tr in prepared.trajectories])  # stacked as data is
+    gravity = (rotary_gravity_loss(data, reference)
+               if loaded and reference.size == data.n_samples
+               and not {"sin(r)", "cos(r)"} & set(options.basis_spec.names) else math.inf)
+    gravity_basis = f"basis {names},sin(r),cos(r)"
+    if load is not None and loaded and load["loss_with_constant"] < CONSTANT_LOAD_WARNING * loss:
         warning = (f"f has a constant part that the basis {names} cannot express, about {load['constant']:.3g} (a "
                    f"load such as gravity, or an offset of the effort): the model-only loss falls from "
-                   f"{load['loss']:.3g} to {load['loss_with_constant']:.3g} with it, and without it θ and the network "
+                   f"{loss:.3g} to {load['loss_with_constant']:.3g} with it, and without it θ and the network "
                    f"take it up; add '1' to the basis (basis 1,{names})")
-        # Only where a constant is missing, and much worse than the angle's gravity: on a linear axis sin(r)
-        # and cos(r) of a position in metres would just be two more smooth functions to fit with.
-        reference = np.concatenate([tr.r for tr in prepared.trajectories])  # stacked as data is
-        gravity = (rotary_gravity_loss(data, reference)
-                   if reference.size == data.n_samples and not {"sin(r)", "cos(r)"} & set(options.basis_spec.names)
-                   else math.inf)
+        # Only where it explains much more than the constant: on a linear axis sin(r) and cos(r) of a position
+        # in metres would just be two more smooth functions to fit with.
         if gravity < CONSTANT_LOAD_WARNING * load["loss_with_constant"]:
             warning += (f". If r is the angle of a rotary joint, its gravity explains more: with sin(r) and cos(r) "
-                        f"the loss falls to {gravity:.3g} (basis {names},sin(r),cos(r))")
+                        f"the loss falls to {gravity:.3g} ({gravity_basis})")
         warnings.append(warning)
+    elif gravity < CONSTANT_LOAD_WARNING * loss:
+        # A joint that swings about the angle it hangs at has no constant part of its gravity: r takes up most
+        # of m g l sin(r + φ), biasing θ (the mass by 12-23% on simulated joints), and the rest is left.
+        warnings.append(f"f has a part that varies with r which the basis {names} cannot express: with sin(r) and "
+                        f"cos(r), a rotary joint's gravity m g l sin(r + φ) if r is its angle, the model-only loss "
+                        f"falls from {loss:.3g} to {gravity:.3g}, and without them θ and the network take it up; "
+                        f"for a rotary joint, add them ({gravity_basis})")
     return warnings
 
 
