@@ -150,8 +150,9 @@ def _decode(raw, msgtype: str, where: str):
         raise DatasetError(f"{where}: cannot decode the {msgtype} message ({type(exc).__name__})") from None
 
 
-#: What a bag's reader may give as a message's serialized bytes.
+#: What a bag's reader may give as a message's serialized bytes, and as its bag time [ns].
 _SERIALIZED = (bytes, bytearray, memoryview)
+_BAG_TIME = (int, np.integer)
 
 
 def _messages(reader, connections, path: Path):
@@ -159,7 +160,7 @@ def _messages(reader, connections, path: Path):
     try:
         for k, message in enumerate(reader.messages(connections=connections)):
             # A damaged sqlite3 row can hold NULL, text or a number where the bytes and the bag time belong.
-            if not isinstance(message[2], _SERIALIZED) or type(message[1]) is not int:
+            if not isinstance(message[2], _SERIALIZED) or not isinstance(message[1], _BAG_TIME):
                 raise DatasetError(f"{path}: the bag is damaged: message {k} on {message[0].topic!r} has "
                                    f"{type(message[2]).__name__} for its data and {message[1]!r} for its bag time "
                                    "(a message is serialized bytes at an integer time)")
