@@ -176,6 +176,22 @@ def _dropped(tmp_path, machine, drop, name):
     return tmp_path / name
 
 
+def test_a_recorder_that_lost_a_fifth_of_the_messages_still_gives_a_dataset_that_trains(tmp_path, machine):
+    """Holes of 5 or more split rests too, and a piece of rest without a move refused the whole dataset
+    (Assumption 3: its r was 0 throughout); such pieces are left out, counted."""
+    from pgnn_ffw_ros.core.training import TrainingOptions, train
+
+    x, _ = machine
+    kept = np.random.default_rng(1).random(x.size) >= 0.2
+    kept[0] = True
+    ds = read_dataset(_dropped(tmp_path, machine, np.flatnonzero(~kept), "lossy"))
+    (note,) = [n for n in ds.preprocessing["notes"] if "never moves" in n]
+    assert note.startswith("left out 2 piece(s) in which the axis never moves") and "Assumption 3" in note
+    assert all(np.ptp(tr.r) > 0 for tr in ds.trajectories)
+    model = train(ds, options=TrainingOptions(cost="model"))
+    assert model.theta_by_name["d2r"] == pytest.approx(5.0, rel=0.02)  # StribeckPlant's mass
+
+
 def test_a_message_logged_twice_is_left_out_counted_and_a_conflicting_one_refused(tmp_path, machine):
     x, loop = machine
     stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000

@@ -52,6 +52,8 @@ controller produced it, so ``r := y`` (measured position) and ``f := u``
 * a rest longer than ``split_at_rest`` seconds, where the axis is still and
   the effort constant, splits a stretch, keeping half of that rest on either
   side (so each trajectory starts and ends at rest);
+* a piece in which the axis never moves (a rest cut off by holes) is left
+  out, counted in a note: it does not excite the basis (Assumption 3);
 * segments with fewer than ``min_samples`` samples are dropped, each named by
   its start time.
 """
@@ -529,6 +531,7 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
         c[0], c[1], c[2] = c[0] + 1, c[1] + n, c[2] if c[2] is not None else (t_ns - stamps[0]) * 1e-9
 
     segments: list[Segment] = []
+    at_rest: list[tuple[float, float]] = []  # pieces without a move: start and length [s]
     gaps = np.flatnonzero(steps > options.max_gap)  # between moves, or the recorder paused: not filled
     for a, b in zip(np.concatenate([[0], gaps + 1]), np.concatenate([gaps + 1, [stamps.size]])):
         # The piece on its grid: a missing stamp, or a sensor's NaN or inf, is a hole in it.
@@ -553,7 +556,11 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
                 count("split" if 0 < h0 and h1 < pos.size else "edge", t0 + int(h0 * period), h1 - h0)
         for s0, s1 in _runs(usable):
             segments += _moves(t0 + int(round(s0 * period)), pos[s0:s1], eff[s0:s1], vel[s0:s1], fs, options,
-                               notes, stamps[0])
+                               notes, stamps[0], at_rest)
+    if at_rest:
+        seconds = sum(d for _, d in at_rest)
+        notes.append(f"left out {len(at_rest)} piece(s) in which the axis never moves ({seconds:.3f} s in all, the "
+                     f"first at t = {at_rest[0][0]:.3f} s): a rest alone does not excite the basis (Assumption 3)")
     n, k, first = holes["filled"]
     if n:
         notes.insert(0, f"filled {k} missing or non-finite sample(s) in {n} hole(s) of up to {max_fill} samples "
@@ -581,12 +588,16 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
 
 
 def _moves(start_ns: int, pos: np.ndarray, eff: np.ndarray, vel: np.ndarray, fs: float, options: DatasetOptions,
-           notes: list[str], t_zero: int) -> list[Segment]:
+           notes: list[str], t_zero: int, at_rest: list[tuple[float, float]]) -> list[Segment]:
     """A stretch of contiguous samples cut into moves: it starts at rest, and splits at long rests.
 
     A stretch that never rests (a continuous excitation, such as the EMPS record's) starts at its first
     reversal instead, where the velocity passes through zero: eq. (3)'s rest then holds for the velocity,
     and the first acceleration sample is about half the true one rather than a velocity times ``f_s``.
+    A piece in which the axis is still at every sample, or whose position never changes (a recorded velocity
+    can carry noise at rest), is left out, its start and length [s] added to ``at_rest``: a rest alone
+    excites no derivative of the basis (Assumption 3), and a rest cut off by holes, where the effort is not
+    constant enough to split at, would refuse the whole dataset.
     """
     v = vel if np.all(np.isfinite(vel)) else fs * np.diff(pos, prepend=pos[0])
     still = still_samples(v, fs)
@@ -620,4 +631,10 @@ def _moves(start_ns: int, pos: np.ndarray, eff: np.ndarray, vel: np.ndarray, fs:
             pieces.append((start, pos.size))
         if rests:
             notes.append(f"split at {len(rests)} rest(s) longer than {options.split_at_rest:g} s")
-    return [Segment(start_ns + int(round(a * period_ns)), pos[a:b].copy(), eff[a:b].copy()) for a, b in pieces]
+    moving = []
+    for a, b in pieces:
+        if still[a:b].all() or np.ptp(pos[a:b]) == 0.0:  # still by its velocity, or by its position alone
+            at_rest.append((t + a / fs, (b - a) / fs))
+        else:
+            moving.append(Segment(start_ns + int(round(a * period_ns)), pos[a:b].copy(), eff[a:b].copy()))
+    return moving
