@@ -34,7 +34,7 @@ from ..trajectory_codec import FIELDS as TRAJECTORY_FIELDS
 from ..trajectory_codec import (CodecError, DecodedTrajectory, UnsupportedEncoding, decode_joint_trajectory,
                                 decoded_from_message, encode_joint_trajectory)
 from .dataset import Dataset, Trajectory
-from .joint_state_layout import FIELDS, JointStateLayout, learn_layout, match_layout
+from .joint_state_layout import FIELDS, JointStateLayout, learn_layout, match_layout, message_sizes
 from .recording import DatasetOptions, segment_recording
 from .validation import assemble
 
@@ -254,14 +254,13 @@ class _Columns:
         return {name: np.concatenate(chunks) for name, chunks in self._chunks.items()}
 
 
-def _learn_sizes(raws, layouts: dict) -> None:
-    """Learn a layout for each size of message in ``raws`` that has none yet, from its first message.
+def _learn_sizes(raws, sizes: np.ndarray, layouts: dict) -> None:
+    """Learn a layout for each size of message in ``raws`` (``sizes``) that has none yet, from its first message.
 
     Every size is tried before the block is matched, so that a first message of another publisher's does
     not leave the driver's messages after it to be decoded one by one.  A size whose message has no layout
     (another byte order) is kept as ``None``, so that it is tried once.
     """
-    sizes = np.fromiter(map(len, raws), dtype=np.int64, count=len(raws))
     unique, first = np.unique(sizes, return_index=True)
     for size, i in zip(unique.tolist(), first.tolist()):
         if size in layouts or len(layouts) >= _MAX_LAYOUTS:
@@ -325,8 +324,9 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
     while block := list(itertools.islice(messages, _BLOCK_MESSAGES)):
         raws = [raw for _, (_, _, raw) in block]
         t_logs = np.fromiter((t for _, (_, t, _) in block), dtype=np.int64, count=len(block))
-        _learn_sizes(raws, layouts)
-        which, rows = match_layout(raws, layouts)
+        sizes = message_sizes(raws)
+        _learn_sizes(raws, sizes, layouts)
+        which, rows = match_layout(raws, layouts, sizes=sizes)
         at_row = {size: np.searchsorted(idx, np.arange(len(raws))) for size, (idx, _) in rows.items()}
         # Runs of messages of one layout (or of none) keep the order in which the first of anything is named.
         cuts = np.flatnonzero(np.diff(which)) + 1

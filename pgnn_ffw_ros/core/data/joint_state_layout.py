@@ -31,7 +31,7 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["JointStateLayout", "learn_layout", "match_layout", "FIELDS"]
+__all__ = ["JointStateLayout", "learn_layout", "match_layout", "message_sizes", "FIELDS"]
 
 FIELDS = ("position", "velocity", "effort")
 _CDR_LE = b"\x00\x01"  # representation identifier of little-endian CDR (the options bytes follow)
@@ -155,13 +155,20 @@ def learn_layout(raw: bytes, msg) -> JointStateLayout | None:
     return layout
 
 
-def match_layout(raws: Sequence[bytes], layouts: dict[int, "JointStateLayout | None"]) -> tuple[np.ndarray, dict]:
+def message_sizes(raws: Sequence[bytes]) -> np.ndarray:
+    """The byte length of each of ``raws``."""
+    return np.fromiter(map(len, raws), dtype=np.int64, count=len(raws))
+
+
+def match_layout(raws: Sequence[bytes], layouts: dict[int, "JointStateLayout | None"], *,
+                 sizes: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
     """Which of ``raws`` are of a known layout (keyed by size; ``None``: a size with none), and their bytes.
 
     Returns the layout's size for each message (-1 where none matches) and,
     per size, the indices of its messages and their bytes, one row each.
+    ``sizes``: :func:`message_sizes` of ``raws``, where the caller has them.
     """
-    sizes = np.fromiter(map(len, raws), dtype=np.int64, count=len(raws))
+    sizes = message_sizes(raws) if sizes is None else sizes
     which = np.full(len(raws), -1, dtype=np.int64)
     rows = {}
     for size, layout in layouts.items():
