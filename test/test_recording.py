@@ -2,6 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 """Datasets from JointState recordings: cutting a machine's log into moves, and every bad bag refused in one line."""
 
+import re
 import shutil
 
 import numpy as np
@@ -190,6 +191,53 @@ def test_a_recorder_that_lost_a_fifth_of_the_messages_still_gives_a_dataset_that
     assert all(np.ptp(tr.r) > 0 for tr in ds.trajectories)
     model = train(ds, options=TrainingOptions(cost="model"))
     assert model.theta_by_name["d2r"] == pytest.approx(5.0, rel=0.02)  # StribeckPlant's mass
+    # a fifth lost is more than MISSING_WARNING: the reader's warning is the model's, and the CLI prints it
+    (warning,) = ds.preprocessing["warnings"]
+    assert warning.startswith("20% of the samples on the grid are missing or not finite") and "θ" in warning
+    assert model.metadata["warnings"][0] == warning and "warnings" not in model.metadata["dataset"]["preprocessing"]
+
+
+def _lossy(tmp_path, machine, share, seed=0):
+    x, _ = machine
+    kept = np.random.default_rng(seed).random(x.size) >= share
+    kept[0] = True
+    return _dropped(tmp_path, machine, np.flatnonzero(~kept), f"lossy{share}")
+
+
+def test_a_few_lost_messages_are_noted_and_a_third_lost_is_warned_of_in_one_line_per_kind(tmp_path, machine,
+                                                                                          capsys):
+    """Under MISSING_WARNING the filled holes are a note; a third lost cuts the recording into hundreds of
+    stretches, and what each leaves out is summed, not one line each."""
+    from pgnn_ffw_ros.cli import main
+
+    few = read_dataset(_lossy(tmp_path, machine, 0.05))
+    assert "warnings" not in few.preprocessing and any(n.startswith("filled ") for n in few.preprocessing["notes"])
+    ds = read_dataset(_lossy(tmp_path, machine, 0.3))
+    notes = ds.preprocessing["notes"]
+    assert len(notes) <= 8, notes
+    (dropped,) = [n for n in notes if "never rests or reverses" in n]
+    assert re.match(r"dropped \d+ pieces \([\d.]+ s in all, the first at t = [\d.]+ s\)", dropped), dropped
+    (moving,) = [n for n in notes if "where the axis was moving" in n]
+    assert re.match(r"left out \d+ pieces, [\d.]+ s in all", moving), moving
+    (warning,) = ds.preprocessing["warnings"]
+    left = float(re.search(r"\(([\d.]+) s of motion left out\)", warning).group(1))
+    summed = sum(float(re.search(r"([\d.]+) s in all", n).group(1)) for n in (dropped, moving))
+    assert left == pytest.approx(summed, abs=2e-3)
+    assert main(["train", "--dataset", str(tmp_path / "lossy0.3"), "--out", str(tmp_path / "m"), "--cost",
+                 "model"]) == 0
+    assert f"pgnn-ffw: warning: {warning}" in capsys.readouterr().err
+
+
+def test_half_of_the_messages_lost_is_named_in_the_refusal(tmp_path, machine):
+    """The median interval is then two periods, and the intervals of one lie half a period off its grid."""
+    with pytest.raises(DatasetError, match="not a sampled signal.*they lie on the grid of 1000 Hz: a recorder "
+                                           "that lost half of the messages or more"):
+        read_dataset(_lossy(tmp_path, machine, 0.5))
+    jittered = T0 + np.rint(np.arange(machine[0].size) * 1e6
+                            + np.random.default_rng(2).normal(0, 2e5, machine[0].size)).astype(np.int64)
+    with pytest.raises(DatasetError, match="not a sampled signal") as refused:  # jitter, not loss: no such hint
+        read_dataset(_bag(tmp_path, machine, stamps=jittered, name="jitter"))
+    assert "lost half" not in str(refused.value)
 
 
 def test_a_message_logged_twice_is_left_out_counted_and_a_conflicting_one_refused(tmp_path, machine):

@@ -654,7 +654,9 @@ def _metadata(dataset: Dataset, prepared: Dataset, options: TrainingOptions, sta
         "options": options.as_dict(),
         "dataset": {"fingerprint": dataset.fingerprint(), "source": dataset.source, "n_trajectories": len(dataset),
                     "sample_rate": dataset.sample_rate,
-                    "preprocessing": {k: v for k, v in prepared.preprocessing.items() if k != "notes"}},
+                    # the reader's warnings are the model's own (train_once)
+                    "preprocessing": {k: v for k, v in prepared.preprocessing.items()
+                                      if k not in ("notes", "warnings")}},
     }
 
 
@@ -842,7 +844,9 @@ def train_once(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" 
              # the process's CPU time (all its threads): the cost of the training whatever else runs beside it
              "cpu_seconds": time.process_time() - cpu_started, "derivative_noise": noise}
     metadata = _metadata(dataset, prepared, options, stats)
-    warnings = _training_warnings(prepared, data, options, noise, theta_ls)
+    # What the reader saw in the data (a recording's lost messages), then what the fit shows.
+    warnings = list(prepared.preprocessing.get("warnings", []))
+    warnings += _training_warnings(prepared, data, options, noise, theta_ls)
     if warnings:
         metadata["warnings"] = warnings
     return FeedforwardFilter(basis=options.basis_spec, sample_rate=prepared.sample_rate, theta=theta, network=network,

@@ -408,6 +408,7 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
                      "recorder's delivery jitter")
     notes += list(seg.notes)
     ds.preprocessing.update(layout="recording", topic=topic, joint=joint_name, notes=notes,
+                            **({"warnings": list(seg.warnings)} if seg.warnings else {}),
                             sample_rate_from_stamps=seg.sample_rate, messages_left_out=skipped)
     return ds
 

@@ -84,6 +84,11 @@ ROUNDOFF = 1e-9
 STILL_FRACTION = 1e-3
 #: The peak velocity is this percentile of |v|: one glitch (an encoder's wrap, a bad sample) must not set it.
 PEAK_PERCENTILE = 99.9
+#: A warning when more than this share of the grid's samples within the stretches is missing or not finite: a
+#: recorder that loses messages.  Filled holes are interpolated, and a move cut by a longer hole is left out after
+#: it: on the test machine's recording, 10% lost moved the model-only mass by 0.4%, 20% by up to 2.3%, 30% by up to
+#: 22% (README, *Dataset formats*).
+MISSING_WARNING = 0.1
 #: The longest average [s] that resolves the velocity: short against a rest (``split_at_rest``, 0.5 s by default).
 MAX_VELOCITY_WINDOW = 0.02
 
@@ -140,6 +145,8 @@ class Segmentation:
     sample_rate: float
     segments: list[Segment]
     notes: list[str] = field(default_factory=list)  # what was filled, split or dropped, one line each
+    #: What can make θ wrong, one line each (:data:`MISSING_WARNING`).
+    warnings: list[str] = field(default_factory=list)
 
 
 def noise_level(x: np.ndarray, *, lag: int = 1) -> float:
@@ -287,12 +294,17 @@ def _grid_steps(stamps_ns: np.ndarray, options: DatasetOptions,
     off = np.flatnonzero(_off_grid(d, period, options) & forward)
     if off.size > MAX_OFF_GRID_SHARE * d.size:
         i = int(off[0]) + 1
+        # Half the messages lost or more makes the median interval two periods or more, and the intervals of one
+        # lie half a period off its grid; on the grid of half the median, they would not.
+        halved = np.count_nonzero(_off_grid(d, period / 2, options) & forward) <= MAX_OFF_GRID_SHARE * d.size
+        lossy = (f"; they lie on the grid of {2e9 / period:.6g} Hz: a recorder that lost half of the messages or "
+                 "more, whose median interval is then two periods or more" if halved else "")
         raise DatasetError(f"{name}: {off.size} of {d.size} intervals lie more than {options.grid_tolerance:.0%} of a "
                            f"period off the uniform grid of {1e9 / period:.6g} Hz, the first at t = "
                            f"{stamps_ns[i] * 1e-9:.9f} s ({abs(q[i - 1] - k[i - 1]):.0%}); the stamps are not a "
                            f"sampled signal (more than {MAX_OFF_GRID_SHARE:.0%} of them; a loop that jitters more "
                            "needs a larger --grid-tolerance, parameter dataset_grid_tolerance, below 0.5; a clock set "
-                           "back while recording interleaves two stretches in the bag's order)")
+                           f"back while recording interleaves two stretches in the bag's order{lossy})")
     return period, np.maximum(k, 1), off, back
 
 
@@ -531,12 +543,14 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
         c[0], c[1], c[2] = c[0] + 1, c[1] + n, c[2] if c[2] is not None else (t_ns - stamps[0]) * 1e-9
 
     segments: list[Segment] = []
-    at_rest: list[tuple[float, float]] = []  # pieces without a move: start and length [s]
+    left_out = _LeftOut()
+    slots = 0  # the grid's samples within the stretches
     gaps = np.flatnonzero(steps > options.max_gap)  # between moves, or the recorder paused: not filled
     for a, b in zip(np.concatenate([[0], gaps + 1]), np.concatenate([gaps + 1, [stamps.size]])):
         # The piece on its grid: a missing stamp, or a sensor's NaN or inf, is a hole in it.
         at = np.concatenate([[0], np.cumsum(steps[a:b - 1])])
         pos, eff, vel = (np.full(int(at[-1]) + 1, np.nan) for _ in range(3))
+        slots += pos.size
         pos[at], eff[at] = position[a:b], effort[a:b]
         if velocity is not None:
             vel[at] = velocity[a:b]
@@ -556,11 +570,8 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
                 count("split" if 0 < h0 and h1 < pos.size else "edge", t0 + int(h0 * period), h1 - h0)
         for s0, s1 in _runs(usable):
             segments += _moves(t0 + int(round(s0 * period)), pos[s0:s1], eff[s0:s1], vel[s0:s1], fs, options,
-                               notes, stamps[0], at_rest)
-    if at_rest:
-        seconds = sum(d for _, d in at_rest)
-        notes.append(f"left out {len(at_rest)} piece(s) in which the axis never moves ({seconds:.3f} s in all, the "
-                     f"first at t = {at_rest[0][0]:.3f} s): a rest alone does not excite the basis (Assumption 3)")
+                               stamps[0], left_out)
+    notes += left_out.notes(options)
     n, k, first = holes["filled"]
     if n:
         notes.insert(0, f"filled {k} missing or non-finite sample(s) in {n} hole(s) of up to {max_fill} samples "
@@ -573,22 +584,91 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
     if n:
         notes.insert(0, f"left out {k} non-finite sample(s) at the start or end of a stretch (the first at "
                         f"t = {first:.3f} s)")
-    kept = []
-    for seg in segments:
-        if seg.position.size < options.min_samples:
-            notes.append(f"dropped the segment at t = {(seg.start_ns - stamps[0]) * 1e-9:.3f} s: "
-                         f"{seg.position.size} samples, fewer than min_samples = {options.min_samples}")
-        else:
-            kept.append(seg)
+    kept = [seg for seg in segments if seg.position.size >= options.min_samples]
+    short = [seg for seg in segments if seg.position.size < options.min_samples]
+    if len(short) == 1:
+        notes.append(f"dropped the segment at t = {(short[0].start_ns - stamps[0]) * 1e-9:.3f} s: "
+                     f"{short[0].position.size} samples, fewer than min_samples = {options.min_samples}")
+    elif short:
+        notes.append(f"dropped {len(short)} segments of fewer than min_samples = {options.min_samples} samples "
+                     f"({sum(seg.position.size for seg in short)} in all, the first at "
+                     f"t = {(short[0].start_ns - stamps[0]) * 1e-9:.3f} s)")
+    missing = sum(k for _, k, _ in holes.values())
+    warnings = []
+    if missing > MISSING_WARNING * slots:
+        moving = left_out.moving_seconds()
+        warnings.append(
+            f"{missing / slots:.0%} of the samples on the grid are missing or not finite ({missing} of {slots} "
+            f"within the stretches; {holes['filled'][1]} filled): a recorder that loses messages (a best-effort "
+            "subscription, a queue too short) or a sensor's dropouts. Filled samples are interpolated, and a move "
+            "cut by a longer hole is left out after it"
+            + (f" ({moving:.3f} s of motion left out)" if moving else "")
+            + ", which can bias θ; record with a reliable subscription and a deeper queue")
     if not kept:
         longest = max((seg.position.size for seg in segments), default=0)
         raise DatasetError(f"{name}: no segment long enough: {len(segments)} segment(s), the longest has {longest} "
                            f"samples, min_samples is {options.min_samples}" + "".join(f"; {n}" for n in notes[:3]))
-    return Segmentation(fs, kept, notes)
+    return Segmentation(fs, kept, notes, warnings)
+
+
+@dataclass
+class _LeftOut:
+    """What :func:`_moves` leaves out of the stretches, each piece a ``(t, seconds)``.
+
+    Each kind is summed in one note: a lossy recording has hundreds of stretches.
+    """
+
+    no_start: list = field(default_factory=list)  # neither rests nor reverses: no trajectory can start
+    moving_start: list = field(default_factory=list)  # moving before its first rest
+    at_reversal: list = field(default_factory=list)  # never rests: starts at its first reversal, ``(t, s, t_rev)``
+    at_rest: list = field(default_factory=list)  # never moves
+    rests_split: int = 0
+
+    def moving_seconds(self) -> float:
+        return _seconds(self.no_start) + _seconds(self.moving_start)
+
+    def notes(self, options: DatasetOptions) -> list[str]:
+        out = []
+        if len(self.no_start) == 1:
+            (t, d), = self.no_start
+            out.append(f"dropped {d:.3f} s at t = {t:.3f} s: the axis never rests or reverses there, and a "
+                       "trajectory must start at rest (eq. 3)")
+        elif self.no_start:
+            out.append(f"dropped {len(self.no_start)} pieces ({_seconds(self.no_start):.3f} s in all, "
+                       f"the first at t = {self.no_start[0][0]:.3f} s) in which the axis never rests or reverses: a "
+                       "trajectory must start at rest (eq. 3)")
+        if len(self.at_reversal) == 1:
+            (t, d, t_rev), = self.at_reversal
+            out.append(f"the axis never rests in the {d:.3f} s at t = {t:.3f} s: its trajectory starts at the first "
+                       f"reversal, t = {t_rev:.3f} s, where the velocity passes through zero")
+        elif self.at_reversal:
+            out.append(f"the axis never rests in {len(self.at_reversal)} stretches (the first at "
+                       f"t = {self.at_reversal[0][0]:.3f} s): each trajectory starts at its first reversal, where the "
+                       "velocity passes through zero")
+        if len(self.moving_start) == 1:
+            (t, d), = self.moving_start
+            out.append(f"left out {d:.3f} s at t = {t:.3f} s, where the axis was moving: a trajectory starts at rest "
+                       "(eq. 3)")
+        elif self.moving_start:
+            out.append(f"left out {len(self.moving_start)} pieces, "
+                       f"{_seconds(self.moving_start):.3f} s in all (the first at "
+                       f"t = {self.moving_start[0][0]:.3f} s), where the axis was moving: a trajectory starts at rest "
+                       "(eq. 3)")
+        if self.rests_split:
+            out.append(f"split at {self.rests_split} rest(s) longer than {options.split_at_rest:g} s")
+        if self.at_rest:
+            out.append(f"left out {len(self.at_rest)} piece(s) in which the axis never moves "
+                       f"({_seconds(self.at_rest):.3f} s in all, the first at "
+                       f"t = {self.at_rest[0][0]:.3f} s): a rest alone does not excite the basis (Assumption 3)")
+        return out
+
+
+def _seconds(pieces: list) -> float:
+    return sum(piece[1] for piece in pieces)
 
 
 def _moves(start_ns: int, pos: np.ndarray, eff: np.ndarray, vel: np.ndarray, fs: float, options: DatasetOptions,
-           notes: list[str], t_zero: int, at_rest: list[tuple[float, float]]) -> list[Segment]:
+           t_zero: int, left_out: _LeftOut) -> list[Segment]:
     """A stretch of contiguous samples cut into moves: it starts at rest, and splits at long rests.
 
     A stretch that never rests (a continuous excitation, such as the EMPS record's) starts at its first
@@ -597,7 +677,7 @@ def _moves(start_ns: int, pos: np.ndarray, eff: np.ndarray, vel: np.ndarray, fs:
     A piece in which the axis is still at every sample, or whose position never changes (a recorded velocity
     can carry noise at rest), is left out, its start and length [s] added to ``at_rest``: a rest alone
     excites no derivative of the basis (Assumption 3), and a rest cut off by holes, where the effort is not
-    constant enough to split at, would refuse the whole dataset.
+    constant enough to split at, would refuse the whole dataset.  What is left out goes to ``left_out``.
     """
     v = vel if np.all(np.isfinite(vel)) else fs * np.diff(pos, prepend=pos[0])
     still = still_samples(v, fs)
@@ -607,16 +687,13 @@ def _moves(start_ns: int, pos: np.ndarray, eff: np.ndarray, vel: np.ndarray, fs:
     if begin is None:
         flips = np.flatnonzero(np.signbit(v[1:]) != np.signbit(v[:-1]))
         if not flips.size:
-            notes.append(f"dropped {pos.size / fs:.3f} s at t = {t:.3f} s: the axis never rests or reverses there, "
-                         "and a trajectory must start at rest (eq. 3)")
+            left_out.no_start.append((t, pos.size / fs))
             return []
         k = int(flips[0])
         begin = k if abs(v[k]) <= abs(v[k + 1]) else k + 1
-        notes.append(f"the axis never rests in the {pos.size / fs:.3f} s at t = {t:.3f} s: its trajectory starts "
-                     f"at the first reversal, t = {t + begin / fs:.3f} s, where the velocity passes through zero")
+        left_out.at_reversal.append((t, pos.size / fs, t + begin / fs))
     elif begin:
-        notes.append(f"left out {begin / fs:.3f} s at t = {t:.3f} s, where the axis was moving: a trajectory "
-                     "starts at rest (eq. 3)")
+        left_out.moving_start.append((t, begin / fs))
     pieces = [(begin, pos.size)]
     if options.split_at_rest is not None:
         min_len = max(2, int(round(options.split_at_rest * fs)))
@@ -629,12 +706,11 @@ def _moves(start_ns: int, pos: np.ndarray, eff: np.ndarray, vel: np.ndarray, fs:
             start = begin + rb - keep
         if not rests or rests[-1][1] < pos.size - begin:  # a move after the last rest
             pieces.append((start, pos.size))
-        if rests:
-            notes.append(f"split at {len(rests)} rest(s) longer than {options.split_at_rest:g} s")
+        left_out.rests_split += len(rests)
     moving = []
     for a, b in pieces:
         if still[a:b].all() or np.ptp(pos[a:b]) == 0.0:  # still by its velocity, or by its position alone
-            at_rest.append((t + a / fs, (b - a) / fs))
+            left_out.at_rest.append((t + a / fs, (b - a) / fs))
         else:
             moving.append(Segment(start_ns + int(round(a * period_ns)), pos[a:b].copy(), eff[a:b].copy()))
     return moving
