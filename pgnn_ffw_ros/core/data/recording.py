@@ -628,39 +628,34 @@ class _LeftOut:
         return _seconds(self.no_start) + _seconds(self.moving_start)
 
     def notes(self, options: DatasetOptions) -> list[str]:
-        out = []
-        if len(self.no_start) == 1:
-            (t, d), = self.no_start
-            out.append(f"dropped {d:.3f} s at t = {t:.3f} s: the axis never rests or reverses there, and a "
-                       "trajectory must start at rest (eq. 3)")
-        elif self.no_start:
-            out.append(f"dropped {len(self.no_start)} pieces ({_seconds(self.no_start):.3f} s in all, "
-                       f"the first at t = {self.no_start[0][0]:.3f} s) in which the axis never rests or reverses: a "
-                       "trajectory must start at rest (eq. 3)")
-        if len(self.at_reversal) == 1:
-            (t, d, t_rev), = self.at_reversal
-            out.append(f"the axis never rests in the {d:.3f} s at t = {t:.3f} s: its trajectory starts at the first "
-                       f"reversal, t = {t_rev:.3f} s, where the velocity passes through zero")
-        elif self.at_reversal:
-            out.append(f"the axis never rests in {len(self.at_reversal)} stretches (the first at "
-                       f"t = {self.at_reversal[0][0]:.3f} s): each trajectory starts at its first reversal, where the "
-                       "velocity passes through zero")
-        if len(self.moving_start) == 1:
-            (t, d), = self.moving_start
-            out.append(f"left out {d:.3f} s at t = {t:.3f} s, where the axis was moving: a trajectory starts at rest "
-                       "(eq. 3)")
-        elif self.moving_start:
-            out.append(f"left out {len(self.moving_start)} pieces, "
-                       f"{_seconds(self.moving_start):.3f} s in all (the first at "
-                       f"t = {self.moving_start[0][0]:.3f} s), where the axis was moving: a trajectory starts at rest "
-                       "(eq. 3)")
+        out = _summed(self.no_start, lambda t, d: f"dropped {d:.3f} s at t = {t:.3f} s: the axis never rests or "
+                      "reverses there, and a trajectory must start at rest (eq. 3)",
+                      lambda n, d, t: f"dropped {n} pieces ({d:.3f} s in all, the first at t = {t:.3f} s) in which "
+                      "the axis never rests or reverses: a trajectory must start at rest (eq. 3)")
+        out += _summed(self.at_reversal, lambda t, d, t_rev: f"the axis never rests in the {d:.3f} s at t = {t:.3f} "
+                       f"s: its trajectory starts at the first reversal, t = {t_rev:.3f} s, where the velocity passes "
+                       "through zero",
+                       lambda n, d, t: f"the axis never rests in {n} stretches ({d:.3f} s in all, the first at "
+                       f"t = {t:.3f} s): each trajectory starts at its first reversal, where the velocity passes "
+                       "through zero")
+        out += _summed(self.moving_start, lambda t, d: f"left out {d:.3f} s at t = {t:.3f} s, where the axis was "
+                       "moving: a trajectory starts at rest (eq. 3)",
+                       lambda n, d, t: f"left out {n} pieces, {d:.3f} s in all (the first at t = {t:.3f} s), where "
+                       "the axis was moving: a trajectory starts at rest (eq. 3)")
         if self.rests_split:
             out.append(f"split at {self.rests_split} rest(s) longer than {options.split_at_rest:g} s")
         if self.at_rest:
             out.append(f"left out {len(self.at_rest)} piece(s) in which the axis never moves "
-                       f"({_seconds(self.at_rest):.3f} s in all, the first at "
-                       f"t = {self.at_rest[0][0]:.3f} s): a rest alone does not excite the basis (Assumption 3)")
+                       f"({_seconds(self.at_rest):.3f} s in all, the first at t = {self.at_rest[0][0]:.3f} s): a "
+                       "rest alone does not excite the basis (Assumption 3)")
         return out
+
+
+def _summed(pieces: list, one, many) -> list[str]:
+    """The note on one piece left out, ``one(*piece)``, or on many, ``many(count, seconds, first t)``."""
+    if len(pieces) == 1:
+        return [one(*pieces[0])]
+    return [many(len(pieces), _seconds(pieces), pieces[0][0])] if pieces else []
 
 
 def _seconds(pieces: list) -> float:
