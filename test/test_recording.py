@@ -233,6 +233,9 @@ def test_half_of_the_messages_lost_is_named_in_the_refusal(tmp_path, machine):
     with pytest.raises(DatasetError, match="not a sampled signal.*they lie on the grid of 1000 Hz: a recorder "
                                            "that lost half of the messages or more"):
         read_dataset(_lossy(tmp_path, machine, 0.5))
+    n = machine[0].size
+    with pytest.raises(DatasetError, match="on the grid of 1000 Hz.*most of the recording at half the rate"):
+        read_dataset(_dropped(tmp_path, machine, np.arange(int(0.3 * n) + 1, n, 2), "restarted at 500 Hz"))
     jittered = T0 + np.rint(np.arange(machine[0].size) * 1e6
                             + np.random.default_rng(2).normal(0, 2e5, machine[0].size)).astype(np.int64)
     with pytest.raises(DatasetError, match="not a sampled signal") as refused:  # jitter, not loss: no such hint

@@ -298,7 +298,8 @@ def _grid_steps(stamps_ns: np.ndarray, options: DatasetOptions,
         # lie half a period off its grid; on the grid of half the median, they would not.
         halved = np.count_nonzero(_off_grid(d, period / 2, options) & forward) <= MAX_OFF_GRID_SHARE * d.size
         lossy = (f"; they lie on the grid of {2e9 / period:.6g} Hz: a recorder that lost half of the messages or "
-                 "more, whose median interval is then two periods or more" if halved else "")
+                 "more, or most of the recording at half the rate of the rest (a controller restarted at another "
+                 "update_rate), so that the median interval is two periods" if halved else "")
         raise DatasetError(f"{name}: {off.size} of {d.size} intervals lie more than {options.grid_tolerance:.0%} of a "
                            f"period off the uniform grid of {1e9 / period:.6g} Hz, the first at t = "
                            f"{stamps_ns[i] * 1e-9:.9f} s ({abs(q[i - 1] - k[i - 1]):.0%}); the stamps are not a "
@@ -600,8 +601,8 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
         warnings.append(
             f"{missing / slots:.0%} of the samples on the grid are missing or not finite ({missing} of {slots} "
             f"within the stretches; {holes['filled'][1]} filled): a recorder that loses messages (a best-effort "
-            "subscription, a queue too short) or a sensor's dropouts. Filled samples are interpolated, and a move "
-            "cut by a longer hole is left out after it"
+            "subscription, a queue too short), a sensor's dropouts, or a part recorded at a lower rate. Filled "
+            "samples are interpolated, and a move cut by a longer hole is left out after it"
             + (f" ({moving:.3f} s of motion left out)" if moving else "")
             + ", which can bias θ; record with a reliable subscription and a deeper queue")
     if not kept:
