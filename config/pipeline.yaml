@@ -102,7 +102,7 @@ trainer_node:
     dataset_columns: ""
     dataset_topic: "joint_states"
     dataset_joint: ""
-    dataset_max_gap: 5.0
+    dataset_max_gap: 10.0
     dataset_split_at_rest: 0.5
     dataset_grid_tolerance: 0.25
     dataset_min_samples: 200

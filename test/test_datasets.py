@@ -204,8 +204,15 @@ def test_preprocess_lowpass_removes_noise_and_decimate_changes_rate(small_datase
     noisy = Dataset([Trajectory(t.trajectory_id, t.t, t.r + 1e-4 * rng.standard_normal(t.r.size), t.f)
                      for t in small_dataset.trajectories], small_dataset.sample_rate)
     filt = preprocess(noisy, lowpass_hz=20.0)
-    err_noisy = np.std(noisy.trajectories[0].r - small_dataset.trajectories[0].r)
-    err_filt = np.std(filt.trajectories[0].r - small_dataset.trajectories[0].r)
+    # a dwell of 10 samples at the end is shorter than the filter's edge, 2 periods of 20 Hz: the end moves
+    # the dwell of 10 samples at the end is shorter than the filter's edge, 2 periods of 20 Hz
+    trimmed = filt.preprocessing["edge_trimmed"]
+    assert trimmed["samples"] == 20 and trimmed["trajectories"] >= 1 and trimmed["left_out"] == []
+    lengths = [(len(a), len(b)) for a, b in zip(filt.trajectories, noisy.trajectories)]
+    assert sum(n == m - 20 for n, m in lengths) == trimmed["trajectories"] and all(n in (m, m - 20) for n, m in lengths)
+    kept = len(filt.trajectories[0])
+    err_noisy = np.std(noisy.trajectories[0].r[:kept] - small_dataset.trajectories[0].r[:kept])
+    err_filt = np.std(filt.trajectories[0].r - small_dataset.trajectories[0].r[:kept])
     assert err_filt < 0.5 * err_noisy
     dec = preprocess(small_dataset, decimate=2)
     assert dec.sample_rate == pytest.approx(small_dataset.sample_rate / 2)
@@ -222,6 +229,69 @@ def test_a_cut_off_too_low_for_the_filter_is_refused(small_dataset, share):
     fs = small_dataset.sample_rate
     with pytest.raises(DatasetError, match=r"lowpass cut-off must be in \[5e-05 f_s, f_s/2\).*unit gain at DC"):
         preprocess(small_dataset, lowpass_hz=share * fs)
+
+
+def _linear_axis_cut_mid_move(fs=1000.0, mass=2.0, damping=0.5):
+    """A move of a linear axis, ``f = m r⁽²⁾ + c r⁽¹⁾`` exactly (eq. 3), cut off while it still moves."""
+    from pgnn_ffw_ros.core.references import point_to_point
+    from pgnn_ffw_ros.core.signals import discrete_derivatives
+
+    r = point_to_point(0.5, 0.5, 2.0, 20.0, 300.0, fs, rest_before=0.3)
+    r = r[: int(0.6 * r.size)]  # mid-move
+    d = discrete_derivatives(r, fs, 2)
+    return Dataset([Trajectory("cut", np.arange(r.size) / fs, r, mass * d[2] + damping * d[1])], fs)
+
+
+def _least_squares_theta(ds):
+    from pgnn_ffw_ros.core.signals import discrete_derivatives
+
+    M = np.vstack([np.column_stack(discrete_derivatives(tr.r, ds.sample_rate, 2)[1:]) for tr in ds.trajectories])
+    return np.linalg.lstsq(M, np.concatenate([tr.f for tr in ds.trajectories]), rcond=None)[0]
+
+
+def test_a_trajectory_that_ends_moving_loses_the_filters_edge_and_the_linear_dynamics_still_hold():
+    """sosfiltfilt reflects r and f past a moving end, which no motion matches: the last EDGE_PERIODS of the
+    cut-off are off: least squares on them took the mass of a linear axis to 0.16 for 2, without them 1.999."""
+    from scipy import signal
+
+    from pgnn_ffw_ros.core.data.preprocessing import EDGE_PERIODS, FILTER_ORDER, edge_samples
+
+    ds = _linear_axis_cut_mid_move()
+    filtered = preprocess(ds, lowpass_hz=20.0)
+    edge = edge_samples(20.0, 1000.0)
+    assert edge == int(EDGE_PERIODS * 1000.0 / 20.0) == 100
+    assert len(filtered.trajectories[0]) == len(ds.trajectories[0]) - edge
+    assert filtered.preprocessing["edge_trimmed"] == {"samples": edge, "trajectories": 1, "left_out": []}
+    damping, mass = _least_squares_theta(filtered)
+    assert mass == pytest.approx(2.0, rel=1e-3) and damping == pytest.approx(0.5, rel=1e-2)
+    # the same filter with its edge kept: the mass is far off
+    sos = signal.butter(FILTER_ORDER, 20.0, fs=1000.0, output="sos")
+    tr = ds.trajectories[0]
+    kept = Dataset([Trajectory("cut", tr.t, signal.sosfiltfilt(sos, tr.r), signal.sosfiltfilt(sos, tr.f))], 1000.0)
+    assert abs(_least_squares_theta(kept)[1] / 2.0 - 1.0) > 0.05, _least_squares_theta(kept)
+    np.testing.assert_array_equal(filtered.trajectories[0].r, kept.trajectories[0].r[:-edge])
+    # a move that ends at rest keeps every sample
+    at_rest = _linear_axis_at_rest()
+    out = preprocess(at_rest, lowpass_hz=20.0)
+    assert "edge_trimmed" not in out.preprocessing and len(out.trajectories[0]) == len(at_rest.trajectories[0])
+
+
+def _linear_axis_at_rest(fs=1000.0):
+    from pgnn_ffw_ros.core.references import point_to_point
+
+    r = point_to_point(0.5, 0.5, 2.0, 20.0, 300.0, fs, rest_before=0.3, rest_after=0.3)
+    return Dataset([Trajectory("rest", np.arange(r.size) / fs, r, np.zeros(r.size))], fs)
+
+
+def test_a_trajectory_no_longer_than_twice_the_edge_that_ends_moving_is_left_out_and_all_of_them_refused():
+    tr = _linear_axis_cut_mid_move().trajectories[0]
+    short = Dataset([Trajectory("short", tr.t[:200], tr.r[200:400], tr.f[200:400])], 1000.0)  # starts moving at 100
+    out = preprocess(Dataset([short.trajectories[0], tr], 1000.0), lowpass_hz=20.0)
+    assert [t.trajectory_id for t in out.trajectories] == ["cut"]
+    assert out.preprocessing["edge_trimmed"] == {"samples": 100, "trajectories": 1, "left_out": ["short"]}
+    with pytest.raises(DatasetError, match=r"every trajectory ends moving.*\(100 samples, 2 periods of its 20 Hz "
+                                           r"cut-off\).*\['short'\]"):
+        preprocess(short, lowpass_hz=20.0)
 
 
 def test_the_lowest_cut_off_keeps_the_unit_gain_at_dc(small_dataset):

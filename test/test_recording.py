@@ -185,9 +185,10 @@ def test_a_recorder_that_lost_a_fifth_of_the_messages_still_gives_a_dataset_that
     x, _ = machine
     kept = np.random.default_rng(1).random(x.size) >= 0.2
     kept[0] = True
-    ds = read_dataset(_dropped(tmp_path, machine, np.flatnonzero(~kept), "lossy"))
+    # with holes of up to 4 filled (max_gap 5), many of them split the recording, and its rests too
+    ds = read_dataset(_dropped(tmp_path, machine, np.flatnonzero(~kept), "lossy"), options=DatasetOptions(max_gap=5.0))
     (note,) = [n for n in ds.preprocessing["notes"] if "never moves" in n]
-    assert note.startswith("left out 2 piece(s) in which the axis never moves") and "Assumption 3" in note
+    assert re.match(r"left out \d+ piece\(s\) in which the axis never moves", note) and "Assumption 3" in note
     assert all(np.ptp(tr.r) > 0 for tr in ds.trajectories)
     model = train(ds, options=TrainingOptions(cost="model"))
     assert model.theta_by_name["d2r"] == pytest.approx(5.0, rel=0.02)  # StribeckPlant's mass
@@ -195,6 +196,31 @@ def test_a_recorder_that_lost_a_fifth_of_the_messages_still_gives_a_dataset_that
     (warning,) = ds.preprocessing["warnings"]
     assert warning.startswith("20% of the samples on the grid are missing or not finite") and "θ" in warning
     assert model.metadata["warnings"][0] == warning and "warnings" not in model.metadata["dataset"]["preprocessing"]
+
+
+def test_bursts_of_lost_messages_inside_moves_leave_the_mass_of_the_low_passed_recording_whole(tmp_path, machine):
+    """Each burst of 12 (more than max_gap − 1) splits a move.  The trajectory before it ends moving, where the
+    auto low-pass's zero-phase filter is off over its last periods (preprocessing.EDGE_PERIODS); the one after
+    it starts at the next rest, which the first differences of a stretch that is mostly motion passed at
+    0.04 m/s (recording.still_samples).  Either took the mass to 4.0 or less for 5."""
+    from pgnn_ffw_ros.core.training import TrainingOptions, train
+
+    x, loop = machine
+    moving = np.flatnonzero(np.abs(loop.v) > 0.2)
+    starts = moving[np.linspace(0, moving.size - 1, 8)[1:-1].astype(int)]
+    ds = read_dataset(_dropped(tmp_path, machine, np.concatenate([np.arange(s, s + 12) for s in starts]), "bursts"))
+    for tr in ds.trajectories:  # each starts still: under 1% of the peak velocity
+        k = int(round(tr.t[0] * FS))
+        assert abs(loop.v[k]) < 0.01 * np.abs(loop.v).max(), tr.trajectory_id
+    assert len(ds) > 3  # the intact recording's three moves, split
+    model = train(ds, options=TrainingOptions(cost="model"))
+    trimmed = model.metadata["dataset"]["preprocessing"]["edge_trimmed"]
+    assert trimmed["trajectories"] >= 3 and trimmed["samples"] > 0 and not trimmed["left_out"]
+    assert model.theta_by_name["d2r"] == pytest.approx(5.0, rel=0.02)
+    from pgnn_ffw_ros.core.selection import choices_made
+
+    assert (f"low-pass edge: {trimmed['trajectories']} trajectory(ies) end moving and lost their last "
+            f"{trimmed['samples']} samples, where the zero-phase filter is off") in choices_made(model)
 
 
 def _lossy(tmp_path, machine, share, seed=0):
@@ -212,7 +238,8 @@ def test_a_few_lost_messages_are_noted_and_a_third_lost_is_warned_of_in_one_line
 
     few = read_dataset(_lossy(tmp_path, machine, 0.05))
     assert "warnings" not in few.preprocessing and any(n.startswith("filled ") for n in few.preprocessing["notes"])
-    ds = read_dataset(_lossy(tmp_path, machine, 0.3))
+    five = DatasetOptions(max_gap=5.0)  # holes of 5 or more split: a third lost cuts hundreds of stretches
+    ds = read_dataset(_lossy(tmp_path, machine, 0.3), options=five)
     notes = ds.preprocessing["notes"]
     assert len(notes) <= 8, notes
     (dropped,) = [n for n in notes if "never rests or reverses" in n]
@@ -224,7 +251,7 @@ def test_a_few_lost_messages_are_noted_and_a_third_lost_is_warned_of_in_one_line
     summed = sum(float(re.search(r"([\d.]+) s in all", n).group(1)) for n in (dropped, moving))
     assert left == pytest.approx(summed, abs=2e-3)
     assert main(["train", "--dataset", str(tmp_path / "lossy0.3"), "--out", str(tmp_path / "m"), "--cost",
-                 "model"]) == 0
+                 "model", "--max-gap", "5"]) == 0
     assert f"pgnn-ffw: warning: {warning}" in capsys.readouterr().err
 
 
@@ -382,7 +409,7 @@ def test_a_clock_set_back_while_recording_splits_the_recording_and_loses_no_move
     # Half-way through the rest after the second move's start: the rest is cut, not a move.
     rests = [s.start_ns for s in whole.segments]
     k = int((rests[2] - T0) // 1_000_000) - 200
-    for back_s in (30.0, 6.0e-3):  # back by far more than max_gap (5) periods, and by 6 periods
+    for back_s in (30.0, 11.0e-3):  # back by far more than max_gap (10) periods, and by 11 periods
         stepped = stamps.copy()
         stepped[k:] -= int(back_s * 1e9) + 1_000_000  # sample k is stamped back_s before sample k - 1
         seg = segment_recording(stepped, loop.y_measured, loop.effort_measured, loop.v_measured)
@@ -819,7 +846,7 @@ def test_a_sensors_nan_is_a_missing_sample_filled_not_a_refused_recording(tmp_pa
     # Only the effort was not measured: the sample's position is kept as it was.
     np.testing.assert_array_equal(np.concatenate([tr.r for tr in ds.trajectories]),
                                   np.concatenate([tr.r for tr in alone.trajectories]))
-    assert any("filled 1 missing or non-finite sample(s) in 1 hole(s) of up to 4 samples (the first at t = 3.000 s)"
+    assert any("filled 1 missing or non-finite sample(s) in 1 hole(s) of up to 9 samples (the first at t = 3.000 s)"
                in note for note in ds.preprocessing["notes"])
     write_recording_bag(tmp_path / "all", stamps, ["joint"], loop.y_measured[:, None], loop.v_measured[:, None],
                         np.full((x.size, 1), np.nan))

@@ -347,6 +347,11 @@ def choices_made(model) -> list[str]:
     if auto and auto["suggested_lowpass_hz"]:
         lines.append(f"lowpass auto: {DERIVATIVE_NAMES[auto['order']]} of r was about {auto['share']:.0%} noise, so "
                      f"r and f were low-passed at {auto['suggested_lowpass_hz']:g} Hz")
+    edge = model.metadata.get("dataset", {}).get("preprocessing", {}).get("edge_trimmed")
+    if edge:
+        short = f"; {len(edge['left_out'])} no longer than twice that were left out" if edge["left_out"] else ""
+        lines.append(f"low-pass edge: {edge['trajectories']} trajectory(ies) end moving and lost their last "
+                     f"{edge['samples']} samples, where the zero-phase filter is off{short}")
     if "region" in chosen:
         r = chosen["region"]
         lines.append(r.get("note") or f"region auto bounded {r['chosen']}: {r['region']} (scores {r['scores']})")

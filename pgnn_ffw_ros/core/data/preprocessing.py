@@ -18,7 +18,7 @@ from ..signals import DERIVATIVE_NAMES
 from .dataset import Dataset, Trajectory
 
 __all__ = ["preprocess", "FILTER_ORDER", "MIN_LOWPASS_SHARE", "derivative_noise", "kept_noise", "share_after_lowpass",
-           "NOISE_SHARE_WARNING"]
+           "NOISE_SHARE_WARNING", "EDGE_PERIODS", "edge_samples"]
 
 #: Order of the Butterworth low-pass (applied forward and backward: twice the attenuation, no phase).
 FILTER_ORDER = 4
@@ -27,6 +27,16 @@ FILTER_ORDER = 4
 #: 4.9e-5 off at 5e-7 ``f_s``, and scipy failed at 5e-11 ``f_s`` and below (a singular matrix), or refused a
 #: cut-off so small that its share of the Nyquist rate underflowed to 0.
 MIN_LOWPASS_SHARE = 5e-5
+#: How far from a trajectory's end, in periods of the cut-off, a zero-phase filter's output is off where the
+#: trajectory ends moving: ``sosfiltfilt`` continues r and f past the end by their odd reflections, which no
+#: motion of the axis matches (at a rest, the one end where they do, nothing is off).  Those samples are left
+#: out (:func:`preprocess`).  Recordings split inside moves by bursts of lost messages (1–4 kHz, auto lowpass
+#: at 38–200 Hz; a script outside the repository) gave a model-only mass of 0.01–0.61 of the plant's with them,
+#: 0.94–1.00 without the last 2 periods, 0.75–0.98 without the last 1.
+EDGE_PERIODS = 2.0
+#: A trajectory ends moving where its filtered position spans more than this share of its range over its last
+#: :func:`edge_samples`.
+END_MOTION_SHARE = 1e-3
 #: Share of the highest derivative's energy that is noise above which ``auto`` filters and training warns:
 #: least squares then shrinks that derivative's coefficient (errors in variables).  The estimate overstates
 #: the shrinkage: 79% for a 1 µm encoder at 1 kHz, whose model-only mass came out 47% low.
@@ -41,6 +51,19 @@ _SPECTRUM_POINTS = 4096
 _MIN_SAMPLES = 8
 
 
+def edge_samples(cutoff_hz: float, fs: float) -> int:
+    """Samples at ``fs`` within :data:`EDGE_PERIODS` periods of ``cutoff_hz``: a zero-phase filter's edge."""
+    return int(math.ceil(EDGE_PERIODS * fs / cutoff_hz))
+
+
+def _ends_moving(r: np.ndarray, edge: int) -> bool:
+    """Whether measured ``r`` moves over its last ``edge`` samples, by more than :data:`END_MOTION_SHARE` of its range.
+
+    A rest's encoder flicker or noise is far less; a filter's output would move in its last bits.
+    """
+    return r.size > 0 and float(np.ptp(r[-edge:])) > END_MOTION_SHARE * float(np.ptp(r))
+
+
 def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, decimate: int = 1,
                filter_order: int = FILTER_ORDER, derivative_order: int = 2) -> Dataset:
     """Optional conditioning of measured data before differentiation.
@@ -52,6 +75,17 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
     derivative of ``r`` is more than :data:`NOISE_SHARE_WARNING` noise, at the
     cut-off :func:`derivative_noise` suggests; ``preprocessing["lowpass_auto"]``
     records why.  Without a filter or decimation, the dataset is returned as it is.
+
+    A filtered trajectory that ends moving loses its last :func:`edge_samples` (of the lower of the
+    low-pass's cut-off and the anti-aliasing filter's, ``0.4 f_s / K``), where the filter's output is off
+    (:data:`EDGE_PERIODS`); one no longer than that is left out.  A trajectory starts at rest (eq. 3), where
+    the filter is exact.  ``preprocessing["edge_trimmed"]`` counts both.
+
+    Raises
+    ------
+    DatasetError
+        For a bad cut-off or ``decimate``, a trajectory too short to filter, or when every trajectory is
+        left out.
     """
     from ..options import AUTO
 
@@ -78,7 +112,10 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
     from scipy import signal  # 0.7 s to import: only when there is something to filter
 
     sos = signal.butter(filter_order, lowpass_hz, fs=fs, output="sos") if lowpass_hz is not None else None
-    out = []
+    # scipy.signal.decimate's Chebyshev filter cuts off at 0.8 of the new Nyquist rate.
+    cutoff = min(lowpass_hz if lowpass_hz is not None else math.inf, 0.4 * fs / decimate if decimate > 1 else math.inf)
+    edge = edge_samples(cutoff, fs / decimate)
+    out, trimmed, left_out = [], 0, []
     for tr in dataset.trajectories:
         r, f, t = tr.r, tr.f, tr.t
         try:
@@ -93,8 +130,19 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
             why = (f"; lowpass_hz auto chose {lowpass_hz:g} Hz, as {DERIVATIVE_NAMES[derivative_order]} of r is "
                    f"{auto['share']:.0%} noise: set lowpass_hz 0 to train unfiltered" if auto else "")
             raise DatasetError(f"trajectory {tr.trajectory_id!r}: too short to filter ({exc}){why}") from None
-        out.append(Trajectory(tr.trajectory_id, t, r, f))
+        kept = r.size - edge if _ends_moving(tr.r, edge * decimate) else r.size
+        if kept < r.size and kept <= edge:
+            left_out.append(tr.trajectory_id)
+            continue
+        trimmed += kept < r.size
+        out.append(Trajectory(tr.trajectory_id, t[:kept], r[:kept], f[:kept] if f is not None else None))
+    if not out:
+        raise DatasetError(f"every trajectory ends moving and is no longer than twice the zero-phase filter's edge "
+                           f"({edge} samples, {EDGE_PERIODS:g} periods of its {cutoff:g} Hz cut-off), where its "
+                           f"output is off: {left_out[:3]}; record longer moves, or set a higher lowpass_hz")
     record = {"lowpass_hz": lowpass_hz, "decimate": decimate, "filter_order": filter_order}
+    if trimmed or left_out:
+        record["edge_trimmed"] = {"samples": edge, "trajectories": int(trimmed), "left_out": left_out}
     if auto is not None:
         record["lowpass_auto"] = auto
     return Dataset(out, fs / decimate, source=dataset.source, preprocessing={**dataset.preprocessing, **record})
@@ -170,6 +218,11 @@ def _derivative_mean_square(dataset: Dataset, order: int, lowpass_hz: float | No
                 r = signal.sosfiltfilt(sos, r)
             except ValueError:  # too short for the filter: preprocess says so, naming it
                 continue
+            edge = edge_samples(lowpass_hz, dataset.sample_rate)
+            if _ends_moving(tr.r, edge):  # as preprocess keeps it: the filter's edge is not the data's power
+                if r.size <= 2 * edge:
+                    continue
+                r = r[:-edge]
         d = discrete_derivatives(r, dataset.sample_rate, order)[order]
         energy += float(np.sum(d * d))
         count += d.size

@@ -86,9 +86,15 @@ STILL_FRACTION = 1e-3
 PEAK_PERCENTILE = 99.9
 #: A warning when more than this share of the grid's samples within the stretches is missing or not finite: a
 #: recorder that loses messages.  Filled holes are interpolated, and a move cut by a longer hole is left out after
-#: it: on the test machine's recording, 10% lost moved the model-only mass by 0.4%, 20% by up to 2.3%, 30% by up to
-#: 22% (README, *Dataset formats*).
+#: it: on the test machine's recording, 10% lost moved the model-only mass by 0.2%, 20% by 0.4%, 30% by up to 1.4%,
+#: 40% by up to 7% (README, *Dataset formats*).
 MISSING_WARNING = 0.1
+#: ``max_gap``'s default [sample periods].  A hole of up to ``MAX_GAP − 1`` samples is filled; a longer one splits
+#: a move, and what moves after it before the next rest is left out (a trajectory starts at rest).  On 60
+#: simulated closed-loop recordings (100 Hz–4 kHz, 10–40% of the messages lost at random, or bursts of 5–9
+#: lost; a script outside the repository) the model-only mass came out within 2% of the plant's in 47 with 10,
+#: in 31 with 5 (within 10%: 56 and 38), and the data reaching training was 1.1–7× more where they differed.
+MAX_GAP = 10.0
 #: The longest average [s] that resolves the velocity: short against a rest (``split_at_rest``, 0.5 s by default).
 MAX_VELOCITY_WINDOW = 0.02
 
@@ -103,10 +109,10 @@ class DatasetOptions:
                         "text", ros_name="dataset_topic")
     joint: str | None = option(None, "bag: the joint whose measured position is r and effort is f; needed when the "
                                      "messages name more than one", "text", off="", ros_name="dataset_joint")
-    max_gap: float = option(5.0, "recording: a jump in the stamps longer than this many sample periods separates "
-                                 "two moves; shorter ones, and runs of up to max_gap - 1 NaN samples, are filled, "
-                                 "and samples stamped up to this many periods before the one logged before them are "
-                                 "put in stamp order",
+    max_gap: float = option(MAX_GAP, "recording: a jump in the stamps longer than this many sample periods "
+                                     "separates two moves; shorter ones, and runs of up to max_gap - 1 NaN samples, "
+                                     "are filled, and samples stamped up to this many periods before the one logged "
+                                     "before them are put in stamp order",
                             "float", low=1.0, low_open=True, ros_name="dataset_max_gap")
     split_at_rest: float | None = option(0.5, "recording: split at rests longer than this [s], where the axis is "
                                               "still and the effort constant", "float", low=0.0, low_open=True, off=0.0,
@@ -149,19 +155,25 @@ class Segmentation:
     warnings: list[str] = field(default_factory=list)
 
 
-def noise_level(x: np.ndarray, *, lag: int = 1) -> float:
+def noise_level(x: np.ndarray, *, lag: int = 1, order: int = 1) -> float:
     """A robust noise level of ``x``: ``max(4σ, 2q)``.
 
-    ``σ = 1.4826 · median|x_{k+lag} − x_k| / √2`` is the standard deviation of
-    white noise on ``x`` (differences cancel the slow signal; a ``lag`` as long
+    ``σ = 1.4826 · median|Δⁿ x| / √C(2n, n)`` is the standard deviation of
+    white noise on ``x``, from its ``n``-th differences at ``lag`` (``order``
+    ``n``: differences cancel the slow signal, a second one also a steady
+    slope, such as a velocity's while the axis accelerates; a ``lag`` as long
     as a moving average's window compares independent values), and ``q`` the
     smallest step between neighbours above round-off (:data:`ROUNDOFF` of
     ``max|x|``), the quantum of quantised data.
     """
-    if x.size <= lag:
+    if x.size <= order * lag:
         return 0.0
-    with np.errstate(over="ignore"):  # differences of values near the largest float: inf, as large as they are
-        sigma = 1.4826 * float(np.median(np.abs(x[lag:] - x[:-lag]))) / math.sqrt(2.0)
+    with np.errstate(over="ignore", invalid="ignore"):  # values near the largest float: inf, as large as they are
+        diff = x
+        for _ in range(order):
+            diff = diff[lag:] - diff[:-lag]
+        diff = np.where(np.isnan(diff), np.inf, np.abs(diff))  # inf − inf: as large as they are
+        sigma = 1.4826 * float(np.median(diff)) / math.sqrt(math.comb(2 * order, order))
         d = np.abs(np.diff(x))
     tiny = ROUNDOFF * max(float(np.max(np.abs(x))), 1e-300)
     steps = d[d > tiny]
@@ -181,6 +193,10 @@ def still_samples(velocity: np.ndarray, fs: float) -> np.ndarray:
     brings the noise to half the threshold.  The floor ``STILL_FRACTION ·
     peak`` is what "still" means where there is no noise at all (a simulation),
     so that a velocity decaying towards zero is still before it underflows.
+    The noise levels come from second differences (:func:`noise_level`):
+    first differences of a stretch that is mostly motion (one cut off by holes)
+    measure its acceleration, which passed 0.04 m/s for still, and a trajectory
+    started moving.
     """
     v = np.asarray(velocity, dtype=np.float64)
     peak = float(np.percentile(np.abs(v), PEAK_PERCENTILE)) if v.size else 0.0
@@ -189,7 +205,7 @@ def still_samples(velocity: np.ndarray, fs: float) -> np.ndarray:
     floor = STILL_FRACTION * peak
     if not 0.0 < floor < math.inf:  # a peak so small that its fraction underflows (a damaged file's), or infinite
         return np.abs(v) <= peak
-    ratio = 2.0 * noise_level(v) / floor
+    ratio = 2.0 * noise_level(v, order=2) / floor
     # At least 1: a stretch of one sample has no noise level (0), and a window of 0 would compare nothing.
     w = max(1, min(math.ceil(ratio) if math.isfinite(ratio) else v.size, max(1, int(MAX_VELOCITY_WINDOW * fs)),
                    v.size))
@@ -198,7 +214,7 @@ def still_samples(velocity: np.ndarray, fs: float) -> np.ndarray:
         # the edges held at the nearest full window's mean so that every value steps in q · f_s / w.
         mean = np.convolve(v, np.full(w, 1.0 / w), mode="valid")
         v = np.concatenate([np.full((w - 1) // 2, mean[0]), mean, np.full(w // 2, mean[-1])])
-    return np.abs(v) <= max(noise_level(v, lag=w), floor)
+    return np.abs(v) <= max(noise_level(v, lag=w, order=2), floor)
 
 
 #: A recording with more intervals off the grid than this share is refused: its stamps are not a sampled signal.
