@@ -93,7 +93,7 @@ MISSING_WARNING = 0.1
 #: a move, and what moves after it before the next rest is left out (a trajectory starts at rest).  On 60
 #: simulated closed-loop recordings (100 Hz–4 kHz, 10–40% of the messages lost at random, or bursts of 5–9
 #: lost; a script outside the repository) the model-only mass came out within 2% of the plant's in 47 with 10,
-#: in 31 with 5 (within 10%: 56 and 38), and the data reaching training was 1.1–7× more where they differed.
+#: in 38 with 5 (within 10%: 56 and 50), and 1.0–20× more samples reached training in the 46 where they differed.
 MAX_GAP = 10.0
 #: The longest average [s] that resolves the velocity: short against a rest (``split_at_rest``, 0.5 s by default).
 MAX_VELOCITY_WINDOW = 0.02
