@@ -34,7 +34,7 @@ MIN_LOWPASS_SHARE = 5e-5
 #: at 38–200 Hz; a script outside the repository) gave a model-only mass of 0.01–0.61 of the plant's with them,
 #: 0.94–1.00 without the last 2 periods, 0.75–0.98 without the last 1.
 EDGE_PERIODS = 2.0
-#: A trajectory ends moving where its filtered position spans more than this share of its range over its last
+#: A trajectory ends moving where its measured position spans more than this share of its range over its last
 #: :func:`edge_samples`.
 END_MOTION_SHARE = 1e-3
 #: Share of the highest derivative's energy that is noise above which ``auto`` filters and training warns:
@@ -78,7 +78,7 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
 
     A filtered trajectory that ends moving loses its last :func:`edge_samples` (of the lower of the
     low-pass's cut-off and the anti-aliasing filter's, ``0.4 f_s / K``), where the filter's output is off
-    (:data:`EDGE_PERIODS`); one no longer than that is left out.  A trajectory starts at rest (eq. 3), where
+    (:data:`EDGE_PERIODS`); one no longer than twice that is left out.  A trajectory starts at rest (eq. 3), where
     the filter is exact.  ``preprocessing["edge_trimmed"]`` counts both.
 
     Raises
