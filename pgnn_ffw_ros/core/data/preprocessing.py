@@ -32,7 +32,7 @@ MIN_LOWPASS_SHARE = 5e-5
 #: motion of the axis matches (at a rest, the one end where they do, nothing is off).  Those samples are left
 #: out (:func:`preprocess`).  Recordings split inside moves by bursts of lost messages (1–4 kHz, auto lowpass
 #: at 38–200 Hz; a script outside the repository) gave a model-only mass of 0.01–0.61 of the plant's with them,
-#: 0.94–1.00 without the last 2 periods, 0.75–0.98 without the last 1.
+#: 0.94–1.00 without the last 2 periods, 0.75–1.00 without the last 1.
 EDGE_PERIODS = 2.0
 #: A trajectory ends moving where its measured position spans more than this share of its range over its last
 #: :func:`edge_samples`.
