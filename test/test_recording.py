@@ -194,7 +194,9 @@ def test_a_recorder_that_lost_a_fifth_of_the_messages_still_gives_a_dataset_that
     assert model.theta_by_name["d2r"] == pytest.approx(5.0, rel=0.02)  # StribeckPlant's mass
     # a fifth lost is more than MISSING_WARNING: the reader's warning is the model's, and the CLI prints it
     (warning,) = ds.preprocessing["warnings"]
-    assert warning.startswith("20% of the samples on the grid are missing or not finite") and "θ" in warning
+    assert warning.startswith("20% of the samples on the grid are missing (") and "θ" in warning
+    assert "never logged or not finite: a recorder that loses messages" in warning and "ran late" not in warning
+    assert warning.endswith("record with a reliable subscription and a deeper queue")
     assert model.metadata["warnings"][0] == warning and "warnings" not in model.metadata["dataset"]["preprocessing"]
 
 
@@ -221,6 +223,20 @@ def test_bursts_of_lost_messages_inside_moves_leave_the_mass_of_the_low_passed_r
 
     assert (f"low-pass edge: {trimmed['trajectories']} trajectory(ies) end moving and lost their last "
             f"{trimmed['samples']} samples, where the zero-phase filter is off") in choices_made(model)
+
+
+def test_samples_of_a_loop_that_ran_late_are_named_as_such_in_the_warning(tmp_path, machine):
+    """Every 7th sample stamped 0.4 periods late is taken as missing (14% of the grid): a loop's timing, which
+    no subscription's QoS mends."""
+    x, _ = machine
+    stamps = T0 + np.arange(x.size, dtype=np.int64) * 1_000_000
+    stamps[1:-1:7] += 400_000
+    ds = read_dataset(_bag(tmp_path, machine, stamps=stamps, name="late"))
+    (warning,) = ds.preprocessing["warnings"]
+    late = (x.size - 2 + 6) // 7
+    assert warning.startswith(f"14% of the samples on the grid are missing ({late} of {x.size} within the stretches")
+    assert f"{late} logged off the grid: a control loop that ran late" in warning
+    assert "never logged" not in warning and "subscription" not in warning
 
 
 def _lossy(tmp_path, machine, share, seed=0):

@@ -530,6 +530,7 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
         notes.append(f"unwrapped {wraps} jump(s) of a whole turn: the position is a continuous joint's angle, "
                      "wrapped to one turn by its driver")
     stamps, (position, effort, velocity), late = _late_samples(stamps, [position, effort, velocity], options)
+    ran_late = late  # of the missing samples below, these were logged, but off the grid
     if late:
         notes.append(f"took {late} sample(s) stamped more than {options.grid_tolerance:.0%} of a period off the grid, "
                      "between neighbours on it (a control loop that ran late), as missing")
@@ -614,13 +615,17 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
     warnings = []
     if missing > MISSING_WARNING * slots:
         moving = left_out.moving_seconds()
+        lost = missing - ran_late
+        causes = ([f"{lost} never logged or not finite: a recorder that loses messages (a best-effort "
+                   "subscription, a queue too short), a sensor's dropouts, or a part recorded at a lower rate"]
+                  if lost else [])
+        causes += [f"{ran_late} logged off the grid: a control loop that ran late"] if ran_late else []
         warnings.append(
-            f"{missing / slots:.0%} of the samples on the grid are missing or not finite ({missing} of {slots} "
-            f"within the stretches; {holes['filled'][1]} filled): a recorder that loses messages (a best-effort "
-            "subscription, a queue too short), a sensor's dropouts, or a part recorded at a lower rate. Filled "
-            "samples are interpolated, and a move cut by a longer hole is left out after it"
-            + (f" ({moving:.3f} s of motion left out)" if moving else "")
-            + ", which can bias θ; record with a reliable subscription and a deeper queue")
+            f"{missing / slots:.0%} of the samples on the grid are missing ({missing} of {slots} within the "
+            f"stretches; {holes['filled'][1]} filled): " + "; ".join(causes) + ". Filled samples are "
+            "interpolated, and a move cut by a longer hole is left out after it"
+            + (f" ({moving:.3f} s of motion left out)" if moving else "") + ", which can bias θ"
+            + ("; record with a reliable subscription and a deeper queue" if lost else ""))
     if not kept:
         longest = max((seg.position.size for seg in segments), default=0)
         raise DatasetError(f"{name}: no segment long enough: {len(segments)} segment(s), the longest has {longest} "
