@@ -56,12 +56,18 @@ def edge_samples(cutoff_hz: float, fs: float) -> int:
     return int(math.ceil(EDGE_PERIODS * fs / cutoff_hz))
 
 
-def _ends_moving(r: np.ndarray, edge: int) -> bool:
-    """Whether measured ``r`` moves over its last ``edge`` samples, by more than :data:`END_MOTION_SHARE` of its range.
+def _kept_samples(measured: np.ndarray, filtered_size: int, edge: int, step: int = 1) -> int:
+    """How many filtered samples of a trajectory to keep: all, or all but the last ``edge`` where it ends moving.
 
-    A rest's encoder flicker or noise is far less; a filter's output would move in its last bits.
+    0 where no more than ``edge`` would be left: the trajectory is left out.
+    ``measured`` is the trajectory's ``r`` before filtering (``step``: the decimation).  It ends moving where it
+    spans more than :data:`END_MOTION_SHARE` of its range over its last ``edge · step`` samples: a rest's
+    encoder flicker or noise is far less, where the filter's output would move in its last bits.
     """
-    return r.size > 0 and float(np.ptp(r[-edge:])) > END_MOTION_SHARE * float(np.ptp(r))
+    tail = measured[-edge * step:]
+    if measured.size == 0 or float(np.ptp(tail)) <= END_MOTION_SHARE * float(np.ptp(measured)):
+        return filtered_size
+    return filtered_size - edge if filtered_size > 2 * edge else 0
 
 
 def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, decimate: int = 1,
@@ -130,9 +136,9 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
             why = (f"; lowpass_hz auto chose {lowpass_hz:g} Hz, as {DERIVATIVE_NAMES[derivative_order]} of r is "
                    f"{auto['share']:.0%} noise: set lowpass_hz 0 to train unfiltered" if auto else "")
             raise DatasetError(f"trajectory {tr.trajectory_id!r}: too short to filter ({exc}){why}") from None
-        kept = r.size - edge if _ends_moving(tr.r, edge * decimate) else r.size
-        if kept < r.size and kept <= edge:
-            left_out.append(tr.trajectory_id)
+        kept = _kept_samples(tr.r, r.size, edge, decimate)
+        if kept == 0:
+            left_out.append(str(tr.trajectory_id))  # into the model file's JSON, whatever the id's type
             continue
         trimmed += kept < r.size
         out.append(Trajectory(tr.trajectory_id, t[:kept], r[:kept], f[:kept] if f is not None else None))
@@ -219,10 +225,9 @@ def _derivative_mean_square(dataset: Dataset, order: int, lowpass_hz: float | No
             except ValueError:  # too short for the filter: preprocess says so, naming it
                 continue
             edge = edge_samples(lowpass_hz, dataset.sample_rate)
-            if _ends_moving(tr.r, edge):  # as preprocess keeps it: the filter's edge is not the data's power
-                if r.size <= 2 * edge:
-                    continue
-                r = r[:-edge]
+            r = r[:_kept_samples(tr.r, r.size, edge)]  # as preprocess keeps it: the edge is not the data's power
+            if r.size == 0:
+                continue
         d = discrete_derivatives(r, dataset.sample_rate, order)[order]
         energy += float(np.sum(d * d))
         count += d.size

@@ -692,9 +692,9 @@ def _moves(start_ns: int, pos: np.ndarray, eff: np.ndarray, vel: np.ndarray, fs:
     reversal instead, where the velocity passes through zero: eq. (3)'s rest then holds for the velocity,
     and the first acceleration sample is about half the true one rather than a velocity times ``f_s``.
     A piece in which the axis is still at every sample, or whose position never changes (a recorded velocity
-    can carry noise at rest), is left out, its start and length [s] added to ``at_rest``: a rest alone
+    can carry noise at rest), is left out, its start and length [s] added to ``left_out``: a rest alone
     excites no derivative of the basis (Assumption 3), and a rest cut off by holes, where the effort is not
-    constant enough to split at, would refuse the whole dataset.  What is left out goes to ``left_out``.
+    constant enough to split at, would refuse the whole dataset.  So is what else is left out.
     """
     v = vel if np.all(np.isfinite(vel)) else fs * np.diff(pos, prepend=pos[0])
     still = still_samples(v, fs)
