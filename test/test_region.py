@@ -83,6 +83,18 @@ def test_beyond_data_range_against_its_closed_form():
     only_d2r = beyond_data_range(np.array([[0.5, 2.5], [0.5, 0.0]]), ("dr", "d2r"), box)
     assert "d2r spans" in only_d2r and "dr spans" not in only_d2r.replace("d2r spans", "") and "1 of 2" in only_d2r
     assert beyond_data_range(np.array([[0.5, 2.5]]), ("dr", "d2r"), box, margin=0.2) is None  # 2.5 < 2 + 0.8
+    assert "the other way" not in only_d2r and "the other way" not in beyond_data_range(past, ("d2r", "dr"), box)
+
+
+def test_a_reference_that_moves_the_other_way_than_the_data_is_named_so():
+    """The data's velocity stays within m w of zero on one side (lo ≥ −m w, or hi ≤ m w): past it is the other way."""
+    forward, backward, both = np.array([[-0.1, 1.0]]), np.array([[-1.0, 0.1]]), np.array([[-0.2, 1.0]])
+    back, ahead = np.array([[-0.5], [0.0]]), np.array([[0.5], [0.0]])
+    assert "the other way" in beyond_data_range(back, ("dr",), forward)  # noise of −0.1 at rest: −0.1 ≥ −0.11
+    assert "the other way" in beyond_data_range(ahead, ("dr",), backward)
+    assert "the other way" not in beyond_data_range(back, ("dr",), both)  # −0.2 < −0.12: it moved back a little
+    assert "the other way" not in beyond_data_range(np.array([[1.5]]), ("dr",), forward)  # faster, the same way
+    assert "the other way" not in beyond_data_range(back, ("r",), forward)  # a position, not a velocity
     # A signal the data never moved (w = 0) is outside at any other value.
     assert beyond_data_range(np.array([[0.0], [1e-9]]), ("r",), np.array([[0.0, 0.0]])) is not None
     # A box near the float limits (a model file's) widens to ±inf: everything inside, and no overflow warning.
@@ -121,6 +133,7 @@ def test_a_reversal_on_one_directional_data_and_a_faster_move_are_warned_of_and_
         (warning,) = out.warnings
         assert signal in warning and "d2r" not in warning and "extrapolated" in warning, warning
         assert "never visited" not in warning  # the hint is for positions only
+        assert ("the other way" in warning) == (r is there_and_back), warning  # faster, but the same way
         np.testing.assert_array_equal(out.f, plain.f)  # a warning, not another answer
         assert plain.warnings == ()
 

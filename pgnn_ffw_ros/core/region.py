@@ -186,7 +186,10 @@ def beyond_data_range(inputs: np.ndarray, names: Sequence[str], box: np.ndarray,
     r"""Where a reference's network inputs leave the training data's box, in one sentence, else ``None``.
 
     Input ``i`` is outside when it passes ``[lo_i − m w_i, hi_i + m w_i]``, with
-    ``w_i = hi_i − lo_i`` and ``m`` = ``margin``.
+    ``w_i = hi_i − lo_i`` and ``m`` = ``margin``.  The sentence says so where the
+    velocity ``dr`` passes a bound on the side of zero that the data did not
+    pass by more than ``m w`` (``lo ≥ −m w`` or ``hi ≤ m w``): the reference
+    moves the other way than the data ever did.
 
     Parameters
     ----------
@@ -215,4 +218,12 @@ def beyond_data_range(inputs: np.ndarray, names: Sequence[str], box: np.ndarray,
     if any(name == "r" and out for name, out in zip(names, outside)):
         message += (" (positions the training data never visited: record over the whole stroke, or train with "
                     "network_inputs dr,d2r where no force depends on position)")
+    # Velocities of a sign the data never had beyond its noise: the friction the network learned changes sign
+    # there, and no rule at inference can tell it from a force that does not (README, the output hold).
+    other_way = [i for i, name in enumerate(names) if name == "dr" and (
+        (x_min[i] < low[i] and lo[i] >= -slack[i]) or (x_max[i] > high[i] and hi[i] <= slack[i]))]
+    if other_way:
+        message += (" (the reference moves the other way than the training data ever did: the network's friction "
+                    "there is a guess, on such data often many times the model alone's error; record moves in both "
+                    "directions, or train with cost model for such references)")
     return message
