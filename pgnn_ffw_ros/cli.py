@@ -222,7 +222,7 @@ def _cmd_dataset(args) -> int:
 
 def _cmd_train(args) -> int:
     from .core.model_file import is_model_file, save_model
-    from .core.selection import choices_made
+    from .core.selection import choices_made, what_was_trained
     from .core.training import train
 
     options = options_from_args(args, TrainingOptions)
@@ -244,7 +244,7 @@ def _cmd_train(args) -> int:
                "network_inputs": list(model.network_input_names), "n_trajectories": st["n_trajectories"]}
     if "region" in st:
         summary["region"] = st["region"]
-    for key in ("selection", "projection"):
+    for key in ("selection", "projection", "network_dropped"):
         if key in model.metadata:
             summary[key] = model.metadata[key]
     if options.fixed_theta is not None:
@@ -253,7 +253,8 @@ def _cmd_train(args) -> int:
         print(json.dumps(summary, allow_nan=False))
     else:
         theta = ", ".join(f"{k}={v:.6g}" for k, v in summary["theta"].items())
-        print(f"trained {model.cost} in {st['seconds']:.1f} s ({st['iterations']} iterations, {st['stop_reason']}): "
+        print(f"trained {what_was_trained(model)} in {st['seconds']:.1f} s ({st['iterations']} iterations, "
+              f"{st['stop_reason']}): "
               f"final loss {st['final_loss']:.6g}; theta: {theta}; wrote {args.out}")
     return 0
 

@@ -14,8 +14,8 @@ from pgnn_ffw_ros.core.errors import TrainingConfigError
 from pgnn_ffw_ros.core.model_file import load_model, save_model
 from pgnn_ffw_ros.core.plant import StribeckPlant
 from pgnn_ffw_ros.core.references import back_and_forth
-from pgnn_ffw_ros.core.selection import (LAMBDA_GRID, PROJECTION_GAIN, TIME_SPLIT, direction_groups,
-                                         network_gain_warning, trajectory_folds)
+from pgnn_ffw_ros.core.selection import (LAMBDA_GRID, NETWORK_DROP_RATIO, PROJECTION_GAIN, TIME_SPLIT,
+                                         direction_groups, network_drop_due, network_gain_warning, trajectory_folds)
 from pgnn_ffw_ros.core.training import TrainingOptions, train
 
 QUICK = dict(lbfgs_iterations=40)
@@ -150,6 +150,74 @@ def test_the_network_is_warned_of_where_it_does_not_beat_the_model_alone_held_ou
     if warns:
         which = record["error_projected" if projected else "error_unprojected"]
         assert f"{which:.3g} with it" in warning and f"against {record['error_model_only']:.3g}" in warning
+
+
+@pytest.mark.parametrize("with_network, model_only, due", [
+    (0.2, 0.1, True), (0.3, 0.1, True), (0.199, 0.1, False),  # at least 2×, exactly as the rule says
+    (0.15, 0.1, False), (0.1, 0.1, False),  # warned of only
+    (2e-15, 1e-15, False),  # round-off either way: no warning, so nothing to drop
+])
+def test_the_network_is_dropped_only_where_it_at_least_doubles_the_model_alone_s_held_out_error(
+        with_network, model_only, due):
+    record = {"error_unprojected": with_network, "error_projected": 9.0, "error_model_only": model_only, "folds": 2}
+    assert NETWORK_DROP_RATIO == 2.0 and network_drop_due(record, projected=False) is due
+    assert network_drop_due({k: v for k, v in record.items() if k != "error_model_only"}, projected=False) is False
+    if due:
+        assert "it was dropped" in network_gain_warning(record, projected=False, dropped=True)
+
+
+def _stiff_axis_recording(tmp_path):
+    """Three moves with rests of a stiff, lightly rubbing axis at 250 Hz, recorded in closed loop with a 1 µm encoder.
+
+    The physics model (r, dr, d2r) is nearly the whole plant: what is left is mostly the encoder's noise through
+    the derivatives, which is all a network can learn here.
+    """
+    from pgnn_ffw_ros.core.control import MeasurementModel, pd_gains, simulate_loop
+    from pgnn_ffw_ros.core.data import read_dataset, write_recording_bag
+    from pgnn_ffw_ros.core.references import point_to_point
+    from pgnn_ffw_ros.core.signals import discrete_derivatives
+
+    fs = 250.0
+    plant = StribeckPlant(mass=3.6, viscous_damping=9.0, stribeck_damping=1.5, stribeck_alpha=280.0, stiffness=84.0)
+    x, parts = 0.0, [np.zeros(125)]
+    for d in (0.06, -0.09, 0.05):
+        seg = point_to_point(d, 0.05, 0.2, 2.0, 30.0, fs, start_position=x, rest_before=0.0, rest_after=1.2)
+        parts.append(seg[1:])
+        x = seg[-1]
+    x = np.concatenate(parts)
+    loop = simulate_loop(plant, x, discrete_derivatives(x, fs, 1)[1], np.zeros_like(x), fs, gains=pd_gains(3.6, 9.7),
+                         measurement=MeasurementModel(encoder_resolution=1e-6))
+    bag = tmp_path / "stiff_axis"
+    write_recording_bag(bag, 1_797_000_000 * 10**9 + np.arange(x.size, dtype=np.int64) * 4_000_000, ["j"],
+                        loop.y_measured[:, None], loop.v_measured[:, None], loop.effort_measured[:, None])
+    return bag, read_dataset(bag), plant
+
+
+def test_a_network_that_at_least_doubles_the_held_out_error_is_dropped_for_the_model_alone(tmp_path, capsys):
+    bag, data, _ = _stiff_axis_recording(tmp_path)
+    dropped = train(data, options=TrainingOptions(seed=0))
+    kept = train(data, options=TrainingOptions(seed=0, drop_unhelpful_network=False))
+    alone = train(data, options=TrainingOptions(cost="model"))
+    rec = kept.metadata["projection"]
+    assert network_drop_due(rec, projected=kept.projects())  # about 4.7× (measured)
+    assert dropped.cost == "model" and dropped.network is None and kept.cost == "p"
+    np.testing.assert_array_equal(dropped.theta, alone.theta)  # the closed-form fit on the same data
+    info = dropped.metadata["network_dropped"]
+    assert info["cost"] == "p" and info["ratio_rule"] == NETWORK_DROP_RATIO
+    assert info["evidence"]["error_model_only"] == pytest.approx(rec["error_model_only"], rel=1e-12)
+    (warning,) = [w for w in dropped.metadata["warnings"] if w.startswith("the network does not lower")]
+    assert "it was dropped and this filter is the physics model alone" in warning
+    assert "drop_unhelpful_network false keeps it" in warning
+    (kept_warning,) = [w for w in kept.metadata["warnings"] if w.startswith("the network does not lower")]
+    assert "dropped" not in kept_warning and "can do worse than its model alone" in kept_warning
+    r = data.trajectories[0].r
+    np.testing.assert_array_equal(dropped(r).f, alone(r).f)
+    save_model(dropped, tmp_path / "m.safetensors")
+    assert load_model(tmp_path / "m.safetensors").metadata["network_dropped"]["cost"] == "p"
+    capsys.readouterr()
+    assert main(["train", "--dataset", str(bag), "--out", str(tmp_path / "cli.safetensors"), "--seed", "0"]) == 0
+    out, err = capsys.readouterr()
+    assert "trained model (the network of cost p was dropped)" in out and "it was dropped" in err
 
 
 def test_a_network_that_cannot_learn_the_nonlinearity_is_warned_of_and_one_that_can_is_not():

@@ -36,7 +36,10 @@ trajectory (Π₂(r) depends on all of it), or the end of the only one:
   model alone (closed form; ``fixed_theta`` if given) and score it on the same held-out trajectories.
   Where the network's held-out error, as inference will run it, is not below
   that (:func:`network_gain_warning`), the training warns: on new references
-  the filter would do worse than its model alone.
+  the filter would do worse than its model alone.  Where it is at least
+  :data:`NETWORK_DROP_RATIO` times that (:func:`network_drop_due`), the network
+  fits the data's noise, not the machine, and training drops it
+  (``drop_unhelpful_network``): the filter is the model alone.
 
 What was chosen, and why, goes into ``metadata["selection"]`` and
 ``metadata["projection"]``.
@@ -60,7 +63,8 @@ from .training_options import TrainingOptions
 __all__ = ["LAMBDA_GRID", "REGION_SCORE_THRESHOLD", "REGION_NOISE_FLOOR", "trajectory_folds", "direction_groups",
            "validation_splits", "validation_error", "choose_lambda", "choose_region", "recommend_projection",
            "projection_from_fold_errors", "region_scores", "PROJECTION_GAIN", "choices_made", "model_only_error",
-           "network_gain_warning"]
+           "network_gain_warning", "network_drop_due", "NETWORK_DROP_RATIO", "model_alone_options",
+           "what_was_trained"]
 
 #: λ swept by ``lam auto``: one per decade, 1e-4 … 1e2.
 LAMBDA_GRID = (1e2, 1e1, 1.0, 1e-1, 1e-2, 1e-3, 1e-4)
@@ -68,6 +72,14 @@ LAMBDA_GRID = (1e2, 1e1, 1.0, 1e-1, 1e-2, 1e-3, 1e-4)
 REGION_SCORE_THRESHOLD = 0.05
 #: Below this fraction of std(f̂), the network's largest score is round-off: nothing to bound.
 REGION_NOISE_FLOOR = ROUNDOFF_SHARE
+#: Where the network's held-out error, as inference runs it, is at least this many times the physics model
+#: alone's, training drops the network (``drop_unhelpful_network``).  On 100 simulated closed-loop JointState
+#: recordings (back-and-forth, one-directional, with rests, sine sweeps; plain, gravity, cogging and spring
+#: plants; 1 or 10 µm encoders, effort noise up to 3% of the mass; README), 24 reached 2×, and dropping
+#: their networks made 43 of their 45 test moves better (by up to 107×) and 2 worse (1.7× and 2.1×).  Below 2× lie
+#: the cogging plants on which the network is worse held out but better on a larger move (the study's:
+#: 1.13–1.52× held out, 2× better on its dissimilar reference), so those only warn.
+NETWORK_DROP_RATIO = 2.0
 #: Iterations of each warm-started λ after the first, as a fraction of ``lbfgs_iterations``.
 _WARM_FRACTION = 1 / 3
 
@@ -143,8 +155,13 @@ def model_only_error(train_part: Dataset, held_out: Dataset, options: TrainingOp
     if options.fixed_theta is not None:
         model = FeedforwardFilter(options.basis, train_part.sample_rate, np.asarray(options.fixed_theta))
     else:
-        model = train_once(train_part, options=options.replace(cost="model", region=None, validation_folds=0))
+        model = train_once(train_part, options=model_alone_options(options))
     return validation_error(model, held_out, project=False, since=since)
+
+
+def model_alone_options(options: TrainingOptions) -> TrainingOptions:
+    """``options`` for the physics model alone: cost ``model`` (closed form), without what only a network uses."""
+    return options.replace(cost="model", region=None, validation_folds=0)
 
 
 def _lambda_path(args) -> tuple[float, list[tuple[float, float, float]]]:
@@ -314,13 +331,15 @@ def projection_from_fold_errors(unprojected, projected, *, source: str, model_on
     return out
 
 
-def network_gain_warning(projection: dict, *, projected: bool) -> str | None:
+def network_gain_warning(projection: dict, *, projected: bool, dropped: bool = False) -> str | None:
     """A warning when the network, run as inference will run it, does not beat the model alone on held-out data.
 
     ``projection`` is the record of :func:`projection_from_fold_errors`; the
     comparison is of the mean held-out errors over the same folds.  Relative
     errors at round-off (:data:`~pgnn_ffw_ros.core.signals.ROUNDOFF_SHARE`: a
     linear plant, fitted exactly either way) say nothing, whichever is larger.
+    ``dropped``: the sentence for a filter whose network training dropped
+    (:func:`network_drop_due`).
     """
     baseline = projection.get("error_model_only")
     if baseline is None:
@@ -331,10 +350,33 @@ def network_gain_warning(projection: dict, *, projected: bool) -> str | None:
     how = "projected" if projected else "not projected"
     held_out, where = (("held-out trajectories", f"{projection['folds']} folds") if projection["folds"] > 1 else
                        ("held-out data", f"trained on the first {TIME_SPLIT:.0%} of one trajectory, the rest held out"))
-    return (f"the network does not lower the error on {held_out}: {with_network:.3g} with it ({how}) "
-            f"against {baseline:.3g} for the physics model alone ({where}), so on new references "
-            "this filter can do worse than its model alone; more varied training moves, other network_inputs or "
-            "a larger network may help, or train cost model")
+    evidence = (f"the network does not lower the error on {held_out}: {with_network:.3g} with it ({how}) "
+                f"against {baseline:.3g} for the physics model alone ({where})")
+    if dropped:
+        return (evidence + f", at least {NETWORK_DROP_RATIO:g}× that: the network fits the data's noise, not the "
+                "machine, so it was dropped and this filter is the physics model alone (cost model); more varied "
+                "or less noisy training moves, or a low-pass, may let a network help, and "
+                "drop_unhelpful_network false keeps it")
+    return (evidence + ", so on new references this filter can do worse than its model alone; more varied "
+            "training moves, other network_inputs or a larger network may help, or train cost model")
+
+
+def network_drop_due(projection: dict, *, projected: bool) -> bool:
+    """Whether the network's held-out error is at least :data:`NETWORK_DROP_RATIO` times the model alone's.
+
+    The same comparison as :func:`network_gain_warning` (which warns from
+    1×), and never where that one is silent (round-off).
+    """
+    if network_gain_warning(projection, projected=projected) is None:
+        return False
+    with_network = projection["error_projected" if projected else "error_unprojected"]
+    return with_network >= NETWORK_DROP_RATIO * projection["error_model_only"]
+
+
+def what_was_trained(model) -> str:
+    """The filter's cost, and the cost whose network training dropped (:func:`network_drop_due`)."""
+    dropped = model.metadata.get("network_dropped")
+    return model.cost if dropped is None else f"{model.cost} (the network of cost {dropped['cost']} was dropped)"
 
 
 def choices_made(model) -> list[str]:

@@ -703,9 +703,33 @@ def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" = Non
                 model_only=sweep["fold_errors_model_only"])
         else:
             model.metadata["projection"] = selection.recommend_projection(prepared, plain)
-        if warning := selection.network_gain_warning(model.metadata["projection"], projected=model.projects()):
+        projection, projected = model.metadata["projection"], model.projects()
+        if warning := selection.network_gain_warning(projection, projected=projected):
+            if (options.drop_unhelpful_network and options.fixed_theta is None
+                    and selection.network_drop_due(projection, projected=projected)):
+                return _model_alone_instead(dataset, model, options, selection.network_gain_warning(
+                    projection, projected=projected, dropped=True))
             model.metadata.setdefault("warnings", []).append(warning)
     return model
+
+
+def _model_alone_instead(dataset: Dataset, model: FeedforwardFilter, options: TrainingOptions,
+                         warning: str) -> FeedforwardFilter:
+    """The physics model alone, fitted on ``dataset``, in place of ``model`` whose network does not help.
+
+    The model file keeps what was dropped and why (``metadata["network_dropped"]``).
+    """
+    from . import selection
+
+    alone = train_once(dataset, options=selection.model_alone_options(options))
+    alone.metadata["network_dropped"] = {"cost": options.cost, "lam": model.lam,
+                                         "ratio_rule": selection.NETWORK_DROP_RATIO,
+                                         "evidence": model.metadata["projection"],
+                                         "training": model.metadata["training"]}
+    if "selection" in model.metadata:
+        alone.metadata["selection"] = model.metadata["selection"]
+    alone.metadata.setdefault("warnings", []).append(warning)
+    return alone
 
 
 def _noise_fitted_on(dataset: Dataset, prepared: Dataset, order: int) -> dict:

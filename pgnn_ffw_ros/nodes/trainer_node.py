@@ -173,14 +173,14 @@ class TrainerNode(Node):
             return
         finally:  # the dataset and the training's temporaries are freed: the idle node gives their memory back
             release_freed_memory()
-        from ..core.selection import choices_made
+        from ..core.selection import choices_made, what_was_trained
 
         for line in choices_made(model):
             log.info(line)
         for warning in model.metadata.get("warnings", []):
             self.status.event(WARN, f"{dataset_path}: {warning}")
         st = model.metadata["training"]
-        msg = (f"trained {opts.cost} in {st['seconds']:.1f} s, final loss {st['final_loss']:.6g}, "
+        msg = (f"trained {what_was_trained(model)} in {st['seconds']:.1f} s, final loss {st['final_loss']:.6g}, "
                f"θ = {model.theta_by_name}; wrote {model_path}")
         # Under the lock: no next training starts before this one's result and announcement are out.
         with self._lock:
