@@ -19,7 +19,9 @@ from pgnn_ffw_ros.core.training import (RESIDUAL_RMS, TrainingOptions, _NormalEq
 INPUTS = ("r", "dr", "d2r")
 
 # No iteration at all: θ comes back where it started.
-NO_STEPS = dict(lbfgs_iterations=0, polish_iterations=0, max_iterations=0, output_layer_solve=False)
+# An untrained network: the held-out check would drop it (drop_unhelpful_network), and these tests are of the start.
+NO_STEPS = dict(lbfgs_iterations=0, polish_iterations=0, max_iterations=0, output_layer_solve=False,
+                drop_unhelpful_network=False)
 # Every cost with a network, with each option it allows.
 NETWORK_CASES = [(name, extra) for name, spec in COSTS.items() if spec.uses_network
                  for extra in ([{}] + ([{"region": "dr=-0.6:0.6"}] if "region" in spec.allows else [])
@@ -214,7 +216,8 @@ def test_the_rotary_gravity_loss_is_zero_where_f_is_in_the_basis_with_sin_and_co
 
 def test_the_papers_procedure_is_still_available(small_dataset):
     """L-BFGS 50, Adam to the tolerance rule, no variable projection: the options of Section V."""
-    opts = TrainingOptions(lbfgs_iterations=50, variable_projection=False, max_iterations=120, polish_iterations=10)
+    opts = TrainingOptions(lbfgs_iterations=50, variable_projection=False, max_iterations=120, polish_iterations=10,
+                           validation_folds=0)  # the paper validates nothing (the study's methods neither)
     st = train(small_dataset, options=opts).metadata["training"]
     assert st["lbfgs_iterations"] == 50 and st["adam_iterations"] == 120 and st["polish_iterations"] == 10
 
