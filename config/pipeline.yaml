@@ -98,7 +98,7 @@ trainer_node:
     output_layer_solve: true
     fixed_theta: ""                 # "" trains θ; e.g. "0,1,5" holds it
     validation_folds: 2             # held-out folds that recommend projecting or not
-    drop_unhelpful_network: true    # the model alone where the network doubles the held-out error
+    drop_unhelpful_network: true    # the model alone where the network is far worse held out
     log_every: 1000
     dataset_columns: ""
     dataset_topic: "joint_states"

@@ -114,10 +114,10 @@ class TrainingOptions:
                                       "network output (project_network_output auto) and check that the network "
                                       "helps; one trajectory is split in time instead; 0: neither", "int",
                                    low=0, high=100)
-    drop_unhelpful_network: bool = option(True, "where the validation folds show the network at least "
-                                                "NETWORK_DROP_RATIO (2) times the held-out error of the physics "
-                                                "model alone, the filter is the model alone, with a warning; false: "
-                                                "keep the network and only warn", "bool")
+    drop_unhelpful_network: bool = option(True, "where the validation folds show the network at "
+                                                "selection.NETWORK_DROP_RATIO times the held-out error of the "
+                                                "physics model alone or more, the filter is the model alone, with "
+                                                "a warning; false: keep the network and only warn", "bool")
     log_every: int = option(1000, "log progress every this many iterations", "int", low=1, high=10**9)
 
     def __post_init__(self) -> None:
