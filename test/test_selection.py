@@ -199,7 +199,7 @@ def test_a_network_that_at_least_doubles_the_held_out_error_is_dropped_for_the_m
     kept = train(data, options=TrainingOptions(seed=0, drop_unhelpful_network=False))
     alone = train(data, options=TrainingOptions(cost="model"))
     rec = kept.metadata["projection"]
-    assert network_drop_due(rec, projected=kept.projects())  # about 4.7× (measured)
+    assert network_drop_due(rec, projected=kept.projects())  # about 3.2× (measured)
     assert dropped.cost == "model" and dropped.network is None and kept.cost == "p"
     np.testing.assert_array_equal(dropped.theta, alone.theta)  # the closed-form fit on the same data
     info = dropped.metadata["network_dropped"]
@@ -250,6 +250,10 @@ def test_folds_deal_each_direction_round_the_folds():
         assert {groups[j] for j in tr} == {groups[j] for j in va} == {"+", "-"}
         assert not set(tr) & set(va) and sorted(tr + va) == list(range(8))
     assert trajectory_folds(7, 3, groups=["+-"] * 7) == trajectory_folds(7, 3)  # one group: j mod k
+    # A direction of fewer trajectories than folds is trained on in every fold, and held out in none.
+    assert trajectory_folds(3, 2, groups=["+", "-", "+"]) == [([1, 2], [0]), ([0, 1], [2])]
+    assert trajectory_folds(5, 2, groups=["+", "-", "+", "", "+"]) == [([1, 2, 3], [0, 4]), ([0, 1, 3, 4], [2])]
+    assert trajectory_folds(2, 2, groups=["+", "-"]) == [([1], [0]), ([0], [1])]  # every group that small
     with pytest.raises(ValueError, match="groups names 3 trajectories, not 4"):
         trajectory_folds(4, 2, groups=["+"] * 3)
 

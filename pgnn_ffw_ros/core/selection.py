@@ -118,17 +118,20 @@ def trajectory_folds(n_trajectories: int, k: int, *, groups: Sequence[str] | Non
     back cut at their rests alternate, and ``j mod 2`` would train each fold
     on one direction and score it on the other, whose friction its network
     never saw (held-out errors 10× the model alone's, for a filter 10× better
-    than it on new moves).
+    than it on new moves).  A group of fewer than ``k`` trajectories cannot be
+    held out in every fold and trained on in every fold, so it is only trained
+    on (unless every group is that small): two moves forward and one back, held
+    out as {forward, back} and {forward}, trained one fold on the forward move
+    alone and scored it on the move back.
     """
     groups = list(groups) if groups is not None else [""] * n_trajectories
     if len(groups) != n_trajectories:
         raise ValueError(f"groups names {len(groups)} trajectories, not {n_trajectories}")
     order = sorted(range(n_trajectories), key=lambda j: (groups.index(groups[j]), j))
-    fold_of = [0] * n_trajectories
-    for p, j in enumerate(order):
-        fold_of[j] = p % k
-    return [([j for j, f in enumerate(fold_of) if f != fold], [j for j, f in enumerate(fold_of) if f == fold])
-            for fold in range(k)]
+    dealt = [j for j in order if groups.count(groups[j]) >= k] or order
+    fold_of = {j: p % k for p, j in enumerate(dealt)}
+    return [([j for j in range(n_trajectories) if fold_of.get(j) != fold],
+             sorted(j for j in dealt if fold_of[j] == fold)) for fold in range(k)]
 
 
 def validation_error(model, held_out: Dataset, *, project: bool, since: float = 0.0) -> float:
