@@ -73,6 +73,36 @@ def trained_models(tmp_path_factory, paper_data):
 
 
 @pytest.fixture(scope="session")
+def stiff_axis_recording(tmp_path_factory):
+    """A JointState bag: three moves with rests of a stiff, lightly rubbing axis at 250 Hz, closed loop, 1 µm encoder.
+
+    The physics model (r, dr, d2r) is nearly the whole plant: what is left is mostly the encoder's noise through
+    the derivatives, and J_P's network does 3.2 times the model alone's held-out error (seed 0), so training
+    drops it.
+    """
+    from pgnn_ffw_ros.core.control import MeasurementModel, pd_gains, simulate_loop
+    from pgnn_ffw_ros.core.data import write_recording_bag
+    from pgnn_ffw_ros.core.plant import StribeckPlant
+    from pgnn_ffw_ros.core.references import point_to_point
+    from pgnn_ffw_ros.core.signals import discrete_derivatives
+
+    fs = 250.0
+    plant = StribeckPlant(mass=3.6, viscous_damping=9.0, stribeck_damping=1.5, stribeck_alpha=280.0, stiffness=84.0)
+    x, parts = 0.0, [np.zeros(125)]
+    for d in (0.06, -0.09, 0.05):
+        seg = point_to_point(d, 0.05, 0.2, 2.0, 30.0, fs, start_position=x, rest_before=0.0, rest_after=1.2)
+        parts.append(seg[1:])
+        x = seg[-1]
+    x = np.concatenate(parts)
+    loop = simulate_loop(plant, x, discrete_derivatives(x, fs, 1)[1], np.zeros_like(x), fs, gains=pd_gains(3.6, 9.7),
+                         measurement=MeasurementModel(encoder_resolution=1e-6))
+    bag = tmp_path_factory.mktemp("stiff_axis") / "recording"
+    write_recording_bag(bag, 1_797_000_000 * 10**9 + np.arange(x.size, dtype=np.int64) * 4_000_000, ["j"],
+                        loop.y_measured[:, None], loop.v_measured[:, None], loop.effort_measured[:, None])
+    return bag
+
+
+@pytest.fixture(scope="session")
 def small_csv(tmp_path_factory, small_dataset):
     from pgnn_ffw_ros.core.data import write_dataset
 

@@ -767,6 +767,23 @@ def test_a_training_on_noisy_data_warns_on_diagnostics(ros, tmp_path, small_data
     assert load_model(tmp_path / "m.safetensors").metadata["options"]["lowpass_hz"] is None
 
 
+def test_a_training_whose_network_does_not_help_writes_the_model_alone_and_warns(ros, tmp_path,
+                                                                                 stiff_axis_recording):
+    """J_P on a recording where its network does 3.2× the model alone's held-out error: the drop, as a WARN."""
+    trainer = ros.add(TrainerNode, parameters={"dataset_path": str(stiff_axis_recording), "cost": "p",
+                                               "model_path": str(tmp_path / "m.safetensors"), "seed": 0,
+                                               "train_on_start": True})
+    diags = Collector(ros, DiagnosticArray, "/diagnostics")
+    dropped = lambda: [s.message for s in diags.statuses("trainer_node", DiagnosticStatus.WARN)  # noqa: E731
+                       if "it was dropped" in s.message]
+    ros.spin_until(dropped, 60, "the drop's warning")
+    trainer._worker.join(60)
+    assert not trainer._worker.is_alive() and trainer.last_result["state"] == "succeeded"
+    assert trainer.last_result["message"].startswith("trained model (the network of cost p was dropped)")
+    model = load_model(tmp_path / "m.safetensors")
+    assert model.cost == "model" and model.network is None and model.metadata["network_dropped"]["cost"] == "p"
+
+
 def test_a_training_that_ends_after_its_node_is_destroyed_raises_nothing(ros, tmp_path, small_csv, monkeypatch):
     """A shut-down node whose training thread finishes later: its announcement must not die in the thread."""
     import threading

@@ -166,35 +166,12 @@ def test_the_network_is_dropped_only_where_it_at_least_doubles_the_model_alone_s
         assert "it was dropped" in network_gain_warning(record, projected=False, dropped=True)
 
 
-def _stiff_axis_recording(tmp_path):
-    """Three moves with rests of a stiff, lightly rubbing axis at 250 Hz, recorded in closed loop with a 1 µm encoder.
+def test_a_network_that_at_least_doubles_the_held_out_error_is_dropped_for_the_model_alone(
+        tmp_path, capsys, stiff_axis_recording):
+    from pgnn_ffw_ros.core.data import read_dataset
 
-    The physics model (r, dr, d2r) is nearly the whole plant: what is left is mostly the encoder's noise through
-    the derivatives, which is all a network can learn here.
-    """
-    from pgnn_ffw_ros.core.control import MeasurementModel, pd_gains, simulate_loop
-    from pgnn_ffw_ros.core.data import read_dataset, write_recording_bag
-    from pgnn_ffw_ros.core.references import point_to_point
-    from pgnn_ffw_ros.core.signals import discrete_derivatives
-
-    fs = 250.0
-    plant = StribeckPlant(mass=3.6, viscous_damping=9.0, stribeck_damping=1.5, stribeck_alpha=280.0, stiffness=84.0)
-    x, parts = 0.0, [np.zeros(125)]
-    for d in (0.06, -0.09, 0.05):
-        seg = point_to_point(d, 0.05, 0.2, 2.0, 30.0, fs, start_position=x, rest_before=0.0, rest_after=1.2)
-        parts.append(seg[1:])
-        x = seg[-1]
-    x = np.concatenate(parts)
-    loop = simulate_loop(plant, x, discrete_derivatives(x, fs, 1)[1], np.zeros_like(x), fs, gains=pd_gains(3.6, 9.7),
-                         measurement=MeasurementModel(encoder_resolution=1e-6))
-    bag = tmp_path / "stiff_axis"
-    write_recording_bag(bag, 1_797_000_000 * 10**9 + np.arange(x.size, dtype=np.int64) * 4_000_000, ["j"],
-                        loop.y_measured[:, None], loop.v_measured[:, None], loop.effort_measured[:, None])
-    return bag, read_dataset(bag), plant
-
-
-def test_a_network_that_at_least_doubles_the_held_out_error_is_dropped_for_the_model_alone(tmp_path, capsys):
-    bag, data, _ = _stiff_axis_recording(tmp_path)
+    bag = stiff_axis_recording
+    data = read_dataset(bag)
     dropped = train(data, options=TrainingOptions(seed=0))
     kept = train(data, options=TrainingOptions(seed=0, drop_unhelpful_network=False))
     alone = train(data, options=TrainingOptions(cost="model"))
