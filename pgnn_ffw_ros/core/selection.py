@@ -75,10 +75,10 @@ REGION_NOISE_FLOOR = ROUNDOFF_SHARE
 #: Where the network's held-out error, as inference runs it, is at least this many times the physics model
 #: alone's, training drops the network (``drop_unhelpful_network``).  On 100 simulated closed-loop JointState
 #: recordings (back-and-forth, one-directional, with rests, sine sweeps; plain, gravity, cogging and spring
-#: plants; 1 or 10 µm encoders, effort noise up to 3% of the mass; README), 24 reached 2×, and dropping
-#: their networks made 43 of their 45 test moves better (by up to 107×) and 2 worse (1.7× and 2.1×).  Below 2× lie
-#: the cogging plants on which the network is worse held out but better on a larger move (the study's:
-#: 1.13–1.52× held out, 2× better on its dissimilar reference), so those only warn.
+#: plants; encoder steps of 1e-6 or 1e-5 of the moves' scale, effort noise up to 0.03 N per kg; README), 24
+#: reached 2×, and dropping their networks made 43 of their 45 test moves better (by up to 107×) and 2 worse
+#: (1.7× and 2.1×).  Below 2× lie the cogging plants on which the network is worse held out but better on a
+#: larger move (the study's: 1.13–1.52× held out, 2× better on its dissimilar reference), so those only warn.
 NETWORK_DROP_RATIO = 2.0
 #: Iterations of each warm-started λ after the first, as a fraction of ``lbfgs_iterations``.
 _WARM_FRACTION = 1 / 3
