@@ -97,7 +97,7 @@ trainer_node:
     theta_init: "least_squares"
     output_layer_solve: true
     fixed_theta: ""                 # "" trains θ; e.g. "0,1,5" holds it
-    validation_folds: 2             # held-out folds that recommend projecting or not
+    validation_folds: 2             # held-out folds: project or not, and does the network help
     drop_unhelpful_network: true    # the model alone where the network is far worse held out
     log_every: 1000
     dataset_columns: ""

@@ -15,7 +15,8 @@ from pgnn_ffw_ros.core.model_file import load_model, save_model
 from pgnn_ffw_ros.core.plant import StribeckPlant
 from pgnn_ffw_ros.core.references import back_and_forth
 from pgnn_ffw_ros.core.selection import (LAMBDA_GRID, NETWORK_DROP_RATIO, PROJECTION_GAIN, TIME_SPLIT,
-                                         direction_groups, network_drop_due, network_gain_warning, trajectory_folds)
+                                         direction_groups, network_drop_due, network_gain_warning, trajectory_folds,
+                                         what_was_trained)
 from pgnn_ffw_ros.core.training import TrainingOptions, train
 
 QUICK = dict(lbfgs_iterations=40)
@@ -96,7 +97,12 @@ def test_projection_auto_follows_the_recommendation_recorded_at_training(tmp_pat
     auto = back(r, project_network_output="auto").f
     np.testing.assert_array_equal(auto, back(r, project_network_output=rec["project"]).f)
     pinf = train(_dataset(StribeckPlant()), options=TrainingOptions(cost="pinf", **QUICK))
-    assert pinf.projects("auto") and pinf.projects(False) and "projection" not in pinf.metadata
+    assert pinf.projects("auto") and pinf.projects(False)
+    rec = pinf.metadata["projection"]  # projected by construction: only that error, beside the model alone's
+    assert rec["project"] is True and rec["folds"] == 2 and "error_unprojected" not in rec
+    assert rec["error_projected"] == pytest.approx(np.mean(rec["fold_errors"]), rel=1e-12)
+    assert rec["error_projected"] < rec["error_model_only"]  # 0.026 against 0.036 (measured)
+    assert load_model(save_model(pinf, tmp_path / "pinf.safetensors")).metadata["projection"] == rec
 
 
 @pytest.mark.parametrize("fold_errors, project", [
@@ -195,6 +201,23 @@ def test_a_network_that_at_least_doubles_the_held_out_error_is_dropped_for_the_m
     assert main(["train", "--dataset", str(bag), "--out", str(tmp_path / "cli.safetensors"), "--seed", "0"]) == 0
     out, err = capsys.readouterr()
     assert "trained model (the network of cost p was dropped)" in out and "it was dropped" in err
+
+
+def test_a_j_p_inf_network_is_checked_held_out_and_dropped_like_the_others(stiff_axis_recording):
+    from pgnn_ffw_ros.core.data import read_dataset
+
+    data = read_dataset(stiff_axis_recording)
+    kept = train(data, options=TrainingOptions(cost="pinf", seed=0, drop_unhelpful_network=False))
+    rec = kept.metadata["projection"]
+    assert network_drop_due(rec, projected=True)  # 0.022 against 0.0035 (measured)
+    (warning,) = [w for w in kept.metadata["warnings"] if w.startswith("the network does not lower")]
+    assert f"{rec['error_projected']:.3g} with it (projected)" in warning and "dropped" not in warning
+    dropped = train(data, options=TrainingOptions(cost="pinf", seed=0))
+    assert dropped.cost == "model" and dropped.network is None and kept.cost == "pinf"
+    np.testing.assert_array_equal(dropped.theta, train(data, options=TrainingOptions(cost="model")).theta)
+    assert dropped.metadata["network_dropped"]["cost"] == "pinf"
+    assert dropped.metadata["network_dropped"]["evidence"] == rec
+    assert what_was_trained(dropped) == "model (the network of cost pinf was dropped)"
 
 
 def test_a_network_that_cannot_learn_the_nonlinearity_is_warned_of_and_one_that_can_is_not():

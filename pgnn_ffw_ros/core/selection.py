@@ -32,7 +32,8 @@ trajectory (Π₂(r) depends on all of it), or the end of the only one:
   rests) is split in time instead, for λ, projection and the check below:
   the filter is trained on its first :data:`TIME_SPLIT` and scored on the rest, run over the whole trajectory so
   that the scored part starts without a derivative's warm-up.
-* **whether the network helps at all**: the same folds also fit the physics
+* **whether the network helps at all**, for every cost with a network (J_P,∞ too, which projects by
+  construction): the same folds also fit the physics
   model alone (closed form; ``fixed_theta`` if given) and score it on the same held-out trajectories.
   Where the network's held-out error, as inference will run it, is not below
   that (:func:`network_gain_warning`), the training warns: on new references
@@ -291,10 +292,14 @@ def recommend_projection(dataset: Dataset, options: TrainingOptions) -> dict:
 
     The folds are :func:`validation_splits`' (one trajectory: one split in time).  Projects
     when, in every fold, the held-out error projected is at most :data:`PROJECTION_GAIN` times
-    the error not projected.
+    the error not projected.  A J_P,∞ filter projects by construction (eq. (21)), so
+    only its error as inference runs it is measured, beside the model alone's
+    (:func:`network_gain_warning`).
     """
+    from .costs import cost_spec
     from .training import train_once
 
+    always = cost_spec(options.cost).projects_network
     one = len(dataset) == 1
     k = min(options.validation_folds, len(dataset))
     if k < 1 or (k < 2 and not one):
@@ -304,7 +309,7 @@ def recommend_projection(dataset: Dataset, options: TrainingOptions) -> dict:
     try:
         for train_part, held_out, since in validation_splits(dataset, k):
             model = train_once(train_part, options=options.replace(validation_folds=0))
-            for project in (False, True):
+            for project in (True,) if always else (False, True):
                 errs[project].append(validation_error(model, held_out, project=project, since=since))
             errs["model"].append(model_only_error(train_part, held_out, options, since=since))
     except PGNNError as exc:  # one trajectory's first part: too short, or it does not excite the basis (Assumption 3)
@@ -314,7 +319,8 @@ def recommend_projection(dataset: Dataset, options: TrainingOptions) -> dict:
                                           f"alone ({exc}); no recommendation, auto does not project"}
     source = (f"one trajectory split in time: trained on its first {TIME_SPLIT:.0%}, the rest held out" if one
               else "held-out trajectories")
-    return projection_from_fold_errors(errs[False], errs[True], source=source, model_only=errs["model"])
+    return projection_from_fold_errors(None if always else errs[False], errs[True], source=source,
+                                       model_only=errs["model"])
 
 
 def projection_from_fold_errors(unprojected, projected, *, source: str, model_only=None) -> dict:
@@ -322,8 +328,17 @@ def projection_from_fold_errors(unprojected, projected, *, source: str, model_on
 
     The rule of :func:`recommend_projection`; ``source`` says which folds measured the errors, and
     ``model_only`` (optional) are the same folds' errors of the physics model alone.
+    ``unprojected`` ``None``: the filter projects by construction (J_P,∞), and the record says so.
     """
-    unprojected, projected = [float(e) for e in unprojected], [float(e) for e in projected]
+    projected = [float(e) for e in projected]
+    if unprojected is None:
+        out = {"project": True, "error_projected": float(np.mean(projected)), "fold_errors": projected,
+               "folds": len(projected), "method": f"{source}, relative error ‖f − f̂‖/‖f̂‖; J_P,∞ projects by "
+                                                  "construction, so only its projected error is measured"}
+        if model_only is not None:
+            out["error_model_only"] = float(np.mean([float(e) for e in model_only]))
+        return out
+    unprojected = [float(e) for e in unprojected]
     ratios = [p / u if u > 0 else math.inf for p, u in zip(projected, unprojected)]
     out = {"project": all(q <= PROJECTION_GAIN for q in ratios), "error_projected": float(np.mean(projected)),
            "error_unprojected": float(np.mean(unprojected)), "fold_ratios": ratios, "folds": len(ratios),

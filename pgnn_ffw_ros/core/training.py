@@ -666,7 +666,8 @@ def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" = Non
     """Train a feedforward filter on ``dataset``, making the choices the options leave to the data.
 
     ``region auto`` and ``lam auto`` are resolved first, and a filter with a
-    network gets a recommendation on projection (``validation_folds``), all by
+    network gets a recommendation on projection and a check that its network
+    helps (``validation_folds``; J_P,∞ always projects, so only the check), all by
     holding out whole trajectories (:mod:`~pgnn_ffw_ros.core.selection`); then
     :func:`train_once` trains on all the data.  ``map`` runs the K-fold
     trainings of ``lam auto`` (a process pool's ``map`` uses every core).  The
@@ -692,7 +693,7 @@ def train(dataset: Dataset, *, basis: "Basis | str | Sequence[str] | None" = Non
     model = train_once(dataset, options=options, progress=progress)
     if chosen:
         model.metadata["selection"] = chosen
-    if spec.uses_network and not spec.projects_network and options.validation_folds > 0:
+    if spec.uses_network and options.validation_folds > 0:
         sweep = chosen.get("lam")
         if sweep is not None:  # the K-fold models of the sweep already hold the answer
             i = sweep["grid"].index(sweep["chosen"])
