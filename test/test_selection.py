@@ -315,6 +315,19 @@ def test_one_trajectory_is_validated_by_a_split_in_time_scored_with_the_filter_r
     assert not any("network does not lower" in w for w in model.metadata.get("warnings", []))
 
 
+def test_one_j_p_inf_trajectory_is_checked_by_the_same_split_in_time():
+    data = _one_trajectory(StribeckPlant())
+    rec = train(data, options=TrainingOptions(cost="pinf", **QUICK)).metadata["projection"]
+    assert rec["folds"] == 1 and rec["project"] is True and rec["method"].startswith("one trajectory split in time")
+    part = train(data.first_part(TIME_SPLIT), options=TrainingOptions(cost="pinf", validation_folds=0, **QUICK))
+    tr = data.trajectories[0]
+    k = int(round(TIME_SPLIT * len(tr)))
+    f = part(tr.r).f
+    assert rec["error_projected"] == pytest.approx(np.linalg.norm(f[k:] - tr.f[k:]) / np.linalg.norm(tr.f[k:]),
+                                                   rel=1e-12)
+    assert rec["error_projected"] < 0.8 * rec["error_model_only"]  # 0.035 against 0.054 (measured)
+
+
 def test_one_trajectory_whose_network_does_not_help_later_on_is_warned_of():
     cogging = train(_one_trajectory(StribeckPlant(cogging_amplitude=3.0, cogging_period=0.02)),
                     options=TrainingOptions(**QUICK))
@@ -333,6 +346,12 @@ def test_one_trajectory_whose_first_part_cannot_be_trained_on_gets_no_recommenda
     data = Dataset([Trajectory("0", np.arange(r.size) / fs, r, plant.inverse(r, fs))], fs, source="late")
     rec = train(data, options=TrainingOptions(**QUICK)).metadata["projection"]
     assert rec["project"] is False and "cannot be trained on alone" in rec["note"]
+    assert rec["note"].endswith("no recommendation, auto does not project")
+    pinf = train(data, options=TrainingOptions(cost="pinf", **QUICK))  # the record does not contradict the filter
+    rec = pinf.metadata["projection"]
+    assert rec["project"] is True and pinf.projects() and "cannot be trained on alone" in rec["note"]
+    assert rec["note"].endswith("no check of the network; J_P,∞ projects by construction")
+    assert not any("network does not lower" in w for w in pinf.metadata.get("warnings", []))
 
 
 def test_lam_auto_on_one_trajectory_takes_the_lowest_error_of_a_split_in_time(tmp_path, capsys):

@@ -300,11 +300,12 @@ def recommend_projection(dataset: Dataset, options: TrainingOptions) -> dict:
     from .training import train_once
 
     always = cost_spec(options.cost).projects_network
+    outcome = ("no check of the network; J_P,∞ projects by construction" if always else
+               "no recommendation, auto does not project")
     one = len(dataset) == 1
     k = min(options.validation_folds, len(dataset))
     if k < 1 or (k < 2 and not one):
-        return {"project": False, "note": f"{len(dataset)} trajectory(ies): nothing to hold out, so no "
-                                          "recommendation; auto does not project"}
+        return {"project": always, "note": f"{len(dataset)} trajectory(ies): nothing to hold out, so {outcome}"}
     errs = {False: [], True: [], "model": []}
     try:
         for train_part, held_out, since in validation_splits(dataset, k):
@@ -315,8 +316,8 @@ def recommend_projection(dataset: Dataset, options: TrainingOptions) -> dict:
     except PGNNError as exc:  # one trajectory's first part: too short, or it does not excite the basis (Assumption 3)
         if not one:
             raise
-        return {"project": False, "note": f"one trajectory, and its first {TIME_SPLIT:.0%} cannot be trained on "
-                                          f"alone ({exc}); no recommendation, auto does not project"}
+        return {"project": always, "note": f"one trajectory, and its first {TIME_SPLIT:.0%} cannot be trained on "
+                                           f"alone ({exc}); {outcome}"}
     source = (f"one trajectory split in time: trained on its first {TIME_SPLIT:.0%}, the rest held out" if one
               else "held-out trajectories")
     return projection_from_fold_errors(None if always else errs[False], errs[True], source=source,
