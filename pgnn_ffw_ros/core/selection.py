@@ -336,15 +336,13 @@ def projection_from_fold_errors(unprojected, projected, *, source: str, model_on
         out = {"project": True, "error_projected": float(np.mean(projected)), "fold_errors": projected,
                "folds": len(projected), "method": f"{source}, relative error ‖f − f̂‖/‖f̂‖; J_P,∞ projects by "
                                                   "construction, so only its projected error is measured"}
-        if model_only is not None:
-            out["error_model_only"] = float(np.mean([float(e) for e in model_only]))
-        return out
-    unprojected = [float(e) for e in unprojected]
-    ratios = [p / u if u > 0 else math.inf for p, u in zip(projected, unprojected)]
-    out = {"project": all(q <= PROJECTION_GAIN for q in ratios), "error_projected": float(np.mean(projected)),
-           "error_unprojected": float(np.mean(unprojected)), "fold_ratios": ratios, "folds": len(ratios),
-           "method": f"{source}, relative error ‖f − f̂‖/‖f̂‖; projects only if every fold's error "
-                     f"projected is at most {PROJECTION_GAIN:g}× its error not projected"}
+    else:
+        unprojected = [float(e) for e in unprojected]
+        ratios = [p / u if u > 0 else math.inf for p, u in zip(projected, unprojected)]
+        out = {"project": all(q <= PROJECTION_GAIN for q in ratios), "error_projected": float(np.mean(projected)),
+               "error_unprojected": float(np.mean(unprojected)), "fold_ratios": ratios, "folds": len(ratios),
+               "method": f"{source}, relative error ‖f − f̂‖/‖f̂‖; projects only if every fold's error "
+                         f"projected is at most {PROJECTION_GAIN:g}× its error not projected"}
     if model_only is not None:
         out["error_model_only"] = float(np.mean([float(e) for e in model_only]))
     return out
