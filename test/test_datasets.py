@@ -250,11 +250,10 @@ def _least_squares_theta(ds):
 
 
 def test_a_trajectory_that_ends_moving_loses_the_filters_edge_and_the_linear_dynamics_still_hold():
-    """sosfiltfilt reflects r and f past a moving end, which no motion matches: the last EDGE_PERIODS of the
-    cut-off are off: least squares on them took the mass of a linear axis to 0.16 for 2, without them 1.999."""
-    from scipy import signal
-
-    from pgnn_ffw_ros.core.data.preprocessing import EDGE_PERIODS, FILTER_ORDER, edge_samples
+    """A zero-phase filter's output is off at a moving end, which no initial condition matches: the last
+    EDGE_PERIODS of the cut-off: least squares on them took the mass of a linear axis to 0.14 for 2, without
+    them 2.00001."""
+    from pgnn_ffw_ros.core.data.preprocessing import EDGE_PERIODS, edge_samples, zero_phase_lowpass
 
     ds = _linear_axis_cut_mid_move()
     filtered = preprocess(ds, lowpass_hz=20.0)
@@ -263,17 +262,48 @@ def test_a_trajectory_that_ends_moving_loses_the_filters_edge_and_the_linear_dyn
     assert len(filtered.trajectories[0]) == len(ds.trajectories[0]) - edge
     assert filtered.preprocessing["edge_trimmed"] == {"samples": edge, "trajectories": 1, "left_out": []}
     damping, mass = _least_squares_theta(filtered)
-    assert mass == pytest.approx(2.0, rel=1e-3) and damping == pytest.approx(0.5, rel=1e-2)
+    # the small damping is the edge's first casualty: 0.4934 (measured; 0.5028 with scipy's odd reflection)
+    assert mass == pytest.approx(2.0, rel=1e-3) and damping == pytest.approx(0.5, rel=2e-2)
     # the same filter with its edge kept: the mass is far off
-    sos = signal.butter(FILTER_ORDER, 20.0, fs=1000.0, output="sos")
     tr = ds.trajectories[0]
-    kept = Dataset([Trajectory("cut", tr.t, signal.sosfiltfilt(sos, tr.r), signal.sosfiltfilt(sos, tr.f))], 1000.0)
+    kept = Dataset([Trajectory("cut", tr.t, zero_phase_lowpass(tr.r, 20.0, 1000.0),
+                               zero_phase_lowpass(tr.f, 20.0, 1000.0))], 1000.0)
     assert abs(_least_squares_theta(kept)[1] / 2.0 - 1.0) > 0.05, _least_squares_theta(kept)
     np.testing.assert_array_equal(filtered.trajectories[0].r, kept.trajectories[0].r[:-edge])
     # a move that ends at rest keeps every sample
     at_rest = _linear_axis_at_rest()
     out = preprocess(at_rest, lowpass_hz=20.0)
     assert "edge_trimmed" not in out.preprocessing and len(out.trajectories[0]) == len(at_rest.trajectories[0])
+
+
+def test_an_effort_that_chatters_at_its_rests_is_low_passed_without_a_force_at_the_ends():
+    """A PD loop on a quantised encoder chatters at rest (±12 N, sample to sample, on an 8 kHz axis). Reflected
+    about its end sample, as scipy's sosfiltfilt continues a signal, the chatter became −15 N in the first
+    filtered period, a force that was never applied; Gustafsson's initial conditions leave its mean."""
+    from scipy import signal
+
+    from pgnn_ffw_ros.core.data.preprocessing import FILTER_ORDER, GUST_MIN_SHARE, zero_phase_lowpass
+
+    fs, cutoff, n = 8000.0, 51.0, 16_000
+    chatter = 11.8 * np.tile([-1.0, 1.0, 0.0], n // 3 + 1)[:n]
+    t = np.arange(n) / fs
+    force = 3.0 * np.exp(-((t - 1.0) / 0.2) ** 2)  # a move's force between two rests
+    out = zero_phase_lowpass(force + chatter, cutoff, fs)
+    period = int(fs / cutoff)
+    mean_chatter = float(np.mean(chatter))  # what a low-pass keeps of it
+    for ends in (slice(0, period), slice(n - period, n)):
+        np.testing.assert_allclose(out[ends], force[ends] + mean_chatter, rtol=0, atol=0.2)  # 0.06 and 0.11
+    old = signal.sosfiltfilt(signal.butter(FILTER_ORDER, cutoff, fs=fs, output="sos"), force + chatter)
+    assert np.max(np.abs(old[:period] - force[:period])) > 5.0  # the force that was never applied
+    # away from the ends (where the old transient has died out), the two forms agree; a constant stays exact
+    np.testing.assert_allclose(out[16 * period:-16 * period], old[16 * period:-16 * period], rtol=0, atol=1e-8)
+    np.testing.assert_allclose(zero_phase_lowpass(np.full(n, 2.5), cutoff, fs), 2.5, rtol=1e-9, atol=0)
+    # below GUST_MIN_SHARE f_s the sections run as before, to the bit
+    low = 0.5 * GUST_MIN_SHARE * fs
+    np.testing.assert_array_equal(zero_phase_lowpass(force + chatter, low, fs), signal.sosfiltfilt(
+        signal.butter(FILTER_ORDER, low, fs=fs, output="sos"), force + chatter))
+    with pytest.raises(ValueError, match="needs more than 15 samples, got 15"):
+        zero_phase_lowpass(np.zeros(15), cutoff, fs)
 
 
 def _linear_axis_at_rest(fs=1000.0):

@@ -17,8 +17,9 @@ from ..errors import DatasetError
 from ..signals import DERIVATIVE_NAMES
 from .dataset import Dataset, Trajectory
 
-__all__ = ["preprocess", "FILTER_ORDER", "MIN_LOWPASS_SHARE", "derivative_noise", "kept_noise", "share_after_lowpass",
-           "NOISE_SHARE_WARNING", "EDGE_PERIODS", "edge_samples"]
+__all__ = ["preprocess", "zero_phase_lowpass", "GUST_MIN_SHARE", "FILTER_ORDER", "MIN_LOWPASS_SHARE",
+           "derivative_noise", "kept_noise", "share_after_lowpass", "NOISE_SHARE_WARNING", "EDGE_PERIODS",
+           "edge_samples"]
 
 #: Order of the Butterworth low-pass (applied forward and backward: twice the attenuation, no phase).
 FILTER_ORDER = 4
@@ -28,11 +29,13 @@ FILTER_ORDER = 4
 #: cut-off so small that its share of the Nyquist rate underflowed to 0.
 MIN_LOWPASS_SHARE = 5e-5
 #: How far from a trajectory's end, in periods of the cut-off, a zero-phase filter's output is off where the
-#: trajectory ends moving: ``sosfiltfilt`` continues r and f past the end by their odd reflections, which no
-#: motion of the axis matches (at a rest, the one end where they do, nothing is off).  Those samples are left
-#: out (:func:`preprocess`).  Recordings split inside moves by bursts of lost messages (1–4 kHz, auto lowpass
-#: at 38–200 Hz; a script outside the repository) gave a model-only mass of 0.01–0.61 of the plant's with them,
-#: 0.94–1.00 without the last 2 periods, 0.75–1.00 without the last 1.
+#: trajectory ends moving: no continuation past the end (scipy's odd reflection) and no initial condition
+#: (Gustafsson's, :func:`zero_phase_lowpass`) matches a motion cut off there; at a rest nothing is off.
+#: Those samples are left out (:func:`preprocess`).  Recordings split inside moves by bursts of lost messages
+#: (1–4 kHz, auto lowpass at 38–200 Hz; a script outside the repository; scipy's odd reflection) gave a
+#: model-only mass of 0.01–0.61 of the plant's with them, 0.94–1.00 without the last 2 periods, 0.75–1.00
+#: without the last 1.  A linear axis cut mid-move: 0.16 for 2 with them (0.14 with Gustafsson's), 1.999 and
+#: 2.00001 without.
 EDGE_PERIODS = 2.0
 #: A trajectory ends moving where its measured position spans more than this share of its range over its last
 #: :func:`edge_samples`.
@@ -49,6 +52,42 @@ _CUTOFF_ROUNDS = 6
 _SPECTRUM_POINTS = 4096
 #: Trajectories shorter than this are left out of the noise estimate (the fourth difference needs 5 samples).
 _MIN_SAMPLES = 8
+
+
+#: The lowest cut-off, as a share of ``f_s``, at which the low-pass runs in transfer-function form with
+#: Gustafsson's initial conditions (:func:`zero_phase_lowpass`); below it, as second-order sections with
+#: scipy's odd reflection at the ends.  The transfer function of order 4 matched the sections to 2e-9 of the
+#: signal at 3e-3 ``f_s``, to 4e-7 at 1e-3 and to 9e-5 at 3e-4 (a scratch measurement, 2026-12-25).
+GUST_MIN_SHARE = 3e-3
+
+
+def zero_phase_lowpass(x: np.ndarray, cutoff_hz: float, fs: float, *, order: int = FILTER_ORDER) -> np.ndarray:
+    """The Butterworth low-pass of ``order`` at ``cutoff_hz``, forward and backward (no phase).
+
+    scipy's ``sosfiltfilt`` continues ``x`` past each end by its odd reflection
+    about the end sample.  Where that sample is noise (an effort chattering at a
+    rest) the whole continuation is shifted by it, and the output's first and
+    last periods hold a force that was never applied: an 8 kHz axis whose effort
+    chattered by ±12 N at its rests got −15 N there, and its training fitted
+    it.  Gustafsson's initial conditions (``filtfilt(method="gust")``) match the
+    forward-backward and backward-forward passes instead, with no continuation:
+    the same chatter came out within 0.06 N.  They need the transfer-function
+    form, which is exact enough from :data:`GUST_MIN_SHARE` ``f_s`` up.
+
+    Raises
+    ------
+    ValueError
+        For ``3 (order + 1)`` samples or fewer, as few as scipy's own padding refuses.
+    """
+    from scipy import signal
+
+    if x.size <= 3 * (order + 1):
+        raise ValueError(f"the filter of order {order} needs more than {3 * (order + 1)} samples, got {x.size}")
+    if cutoff_hz >= GUST_MIN_SHARE * fs:
+        b, a = signal.butter(order, cutoff_hz, fs=fs)
+        level = float(np.mean(x))  # passed exactly: the transfer function's gain at DC is off in its last digits
+        return signal.filtfilt(b, a, x - level, method="gust") + level
+    return signal.sosfiltfilt(signal.butter(order, cutoff_hz, fs=fs, output="sos"), x)
 
 
 def edge_samples(cutoff_hz: float, fs: float) -> int:
@@ -74,7 +113,7 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
                filter_order: int = FILTER_ORDER, derivative_order: int = 2) -> Dataset:
     """Optional conditioning of measured data before differentiation.
 
-    ``lowpass_hz`` applies a zero-phase Butterworth low-pass (``sosfiltfilt``)
+    ``lowpass_hz`` applies a zero-phase Butterworth low-pass (:func:`zero_phase_lowpass`)
     of ``filter_order`` to ``r`` and ``f``; ``decimate`` keeps every K-th sample
     after a zero-phase anti-aliasing filter (``scipy.signal.decimate``).
     ``lowpass_hz="auto"`` low-passes only when the ``derivative_order``-th
@@ -84,8 +123,9 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
 
     A filtered trajectory that ends moving loses its last :func:`edge_samples` (of the lower of the
     low-pass's cut-off and the anti-aliasing filter's, ``0.4 f_s / K``), where the filter's output is off
-    (:data:`EDGE_PERIODS`); one no longer than twice that is left out.  A trajectory starts at rest (eq. 3), where
-    the filter is exact.  ``preprocessing["edge_trimmed"]`` counts both.
+    (:data:`EDGE_PERIODS`); one no longer than twice that is left out.  A trajectory starts at rest (eq. 3),
+    where the filter is exact and a rest's noise does not shift it (:func:`zero_phase_lowpass`).
+    ``preprocessing["edge_trimmed"]`` counts both.
 
     Raises
     ------
@@ -117,7 +157,6 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
                        preprocessing={**dataset.preprocessing, "lowpass_hz": None, "lowpass_auto": auto})
     from scipy import signal  # 0.7 s to import: only when there is something to filter
 
-    sos = signal.butter(filter_order, lowpass_hz, fs=fs, output="sos") if lowpass_hz is not None else None
     # scipy.signal.decimate's Chebyshev filter cuts off at 0.8 of the new Nyquist rate.
     cutoff = min(lowpass_hz if lowpass_hz is not None else math.inf, 0.4 * fs / decimate if decimate > 1 else math.inf)
     edge = edge_samples(cutoff, fs / decimate)
@@ -125,9 +164,9 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
     for tr in dataset.trajectories:
         r, f, t = tr.r, tr.f, tr.t
         try:
-            if sos is not None:
-                r = signal.sosfiltfilt(sos, r)
-                f = signal.sosfiltfilt(sos, f) if f is not None else None
+            if lowpass_hz is not None:
+                r = zero_phase_lowpass(r, lowpass_hz, fs, order=filter_order)
+                f = zero_phase_lowpass(f, lowpass_hz, fs, order=filter_order) if f is not None else None
             if decimate > 1:
                 r = signal.decimate(r, decimate, ftype="iir", zero_phase=True)
                 f = signal.decimate(f, decimate, ftype="iir", zero_phase=True) if f is not None else None
@@ -209,19 +248,14 @@ def _derivative_mean_square(dataset: Dataset, order: int, lowpass_hz: float | No
     """Mean square of the ``order``-th discrete derivative of ``r`` over the dataset, after the low-pass if any."""
     from ..signals import discrete_derivatives
 
-    sos = None
-    if lowpass_hz is not None:
-        from scipy import signal
-
-        sos = signal.butter(FILTER_ORDER, lowpass_hz, fs=dataset.sample_rate, output="sos")
     energy, count = 0.0, 0
     for tr in dataset.trajectories:
         if tr.r.size < _MIN_SAMPLES:
             continue
         r = tr.r
-        if sos is not None:
+        if lowpass_hz is not None:
             try:
-                r = signal.sosfiltfilt(sos, r)
+                r = zero_phase_lowpass(r, lowpass_hz, dataset.sample_rate)
             except ValueError:  # too short for the filter: preprocess says so, naming it
                 continue
             edge = edge_samples(lowpass_hz, dataset.sample_rate)
