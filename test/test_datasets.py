@@ -302,6 +302,10 @@ def test_an_effort_that_chatters_at_its_rests_is_low_passed_without_a_force_at_t
     low = 0.5 * GUST_MIN_SHARE * fs
     np.testing.assert_array_equal(zero_phase_lowpass(force + chatter, low, fs), signal.sosfiltfilt(
         signal.butter(FILTER_ORDER, low, fs=fs, output="sos"), force + chatter))
+    # and so do orders above FILTER_ORDER, whose transfer functions lose more digits
+    np.testing.assert_array_equal(zero_phase_lowpass(force + chatter, cutoff, fs, order=FILTER_ORDER + 2),
+                                  signal.sosfiltfilt(signal.butter(FILTER_ORDER + 2, cutoff, fs=fs, output="sos"),
+                                                     force + chatter))
     with pytest.raises(ValueError, match="needs more than 15 samples, got 15"):
         zero_phase_lowpass(np.zeros(15), cutoff, fs)
 

@@ -72,7 +72,8 @@ def zero_phase_lowpass(x: np.ndarray, cutoff_hz: float, fs: float, *, order: int
     it.  Gustafsson's initial conditions (``filtfilt(method="gust")``) match the
     forward-backward and backward-forward passes instead, with no continuation:
     the same chatter came out within 0.06 N.  They need the transfer-function
-    form, which is exact enough from :data:`GUST_MIN_SHARE` ``f_s`` up.
+    form, which is exact enough from :data:`GUST_MIN_SHARE` ``f_s`` up, to order
+    :data:`FILTER_ORDER`; otherwise the filter runs as ``sosfiltfilt``.
 
     Raises
     ------
@@ -83,7 +84,7 @@ def zero_phase_lowpass(x: np.ndarray, cutoff_hz: float, fs: float, *, order: int
 
     if x.size <= 3 * (order + 1):
         raise ValueError(f"the filter of order {order} needs more than {3 * (order + 1)} samples, got {x.size}")
-    if cutoff_hz >= GUST_MIN_SHARE * fs:
+    if order <= FILTER_ORDER and cutoff_hz >= GUST_MIN_SHARE * fs:  # measured for order 4; higher lose more
         b, a = signal.butter(order, cutoff_hz, fs=fs)
         level = float(np.mean(x))  # passed exactly: the transfer function's gain at DC is off in its last digits
         return signal.filtfilt(b, a, x - level, method="gust") + level
