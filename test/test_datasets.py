@@ -310,6 +310,16 @@ def test_an_effort_that_chatters_at_its_rests_is_low_passed_without_a_force_at_t
         zero_phase_lowpass(np.zeros(15), cutoff, fs)
 
 
+def test_a_non_finite_sample_is_named_before_anything_is_filtered():
+    r = np.sin(np.arange(400) / 50.0)
+    f = r.copy()
+    f[100] = np.nan  # a Dataset built in code is not validated as a file is
+    ds = Dataset([Trajectory("a", np.arange(400) / 1000.0, r, f)], 1000.0, source="mem")
+    for how in (dict(lowpass_hz=50.0), dict(lowpass_hz="auto"), dict(decimate=2)):
+        with pytest.raises(DatasetError, match=r"mem: trajectory 'a': f: sample 100 is nan"):
+            preprocess(ds, **how)
+
+
 def _linear_axis_at_rest(fs=1000.0):
     from pgnn_ffw_ros.core.references import point_to_point
 

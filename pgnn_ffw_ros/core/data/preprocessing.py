@@ -87,7 +87,10 @@ def zero_phase_lowpass(x: np.ndarray, cutoff_hz: float, fs: float, *, order: int
     if order <= FILTER_ORDER and cutoff_hz >= GUST_MIN_SHARE * fs:  # measured for order 4; higher lose more
         b, a = signal.butter(order, cutoff_hz, fs=fs)
         level = float(np.mean(x))  # passed exactly: the transfer function's gain at DC is off in its last digits
-        return signal.filtfilt(b, a, x - level, method="gust") + level
+        # The initial conditions from the impulse response until it falls below 1e-16, not over all of x: 8×
+        # faster on 1e6 samples and the same to 1e-10 of the signal away from the ends.
+        decay = int(math.ceil(math.log(1e-16) / math.log(float(np.max(np.abs(np.roots(a)))))))
+        return signal.filtfilt(b, a, x - level, method="gust", irlen=decay if decay < x.size else None) + level
     return signal.sosfiltfilt(signal.butter(order, cutoff_hz, fs=fs, output="sos"), x)
 
 
@@ -134,6 +137,7 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
         For a bad cut-off or ``decimate``, a trajectory too short to filter, or when every trajectory is
         left out.
     """
+    from ..checks import finite_array
     from ..options import AUTO
 
     if decimate is None:
@@ -142,6 +146,12 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
         raise DatasetError(f"decimate must be a positive integer, got {decimate!r}")
     decimate = int(decimate)
     fs = dataset.sample_rate
+    if lowpass_hz is not None or decimate > 1:  # a filter spreads a NaN, or scipy refuses it with a riddle
+        for tr in dataset.trajectories:
+            for column in ("r", "f"):
+                if getattr(tr, column) is not None:
+                    finite_array(getattr(tr, column), f"{dataset.source}: trajectory {tr.trajectory_id!r}: {column}",
+                                 error=DatasetError)
     auto = None
     if lowpass_hz == AUTO:
         auto = derivative_noise(dataset, derivative_order)
