@@ -58,18 +58,33 @@ def small_dataset():
     return Dataset(trajs, fs, source="small")
 
 
-@pytest.fixture(scope="session")
-def trained_models(tmp_path_factory, paper_data):
-    """A model-only and a J_P filter on the paper's dataset (seed 0), as model files."""
-    from pgnn_ffw_ros.core.model_file import save_model
-    from pgnn_ffw_ros.core.training import TrainingOptions, train
+#: The costs of the session's trained models (``trained_models``).
+MODEL_COSTS = ("model", "p")
+#: Trains them, in a process of its own that the session starts as it starts (``_MODELS``): the first test to
+#: need them comes a minute or two later, and nothing waits for the 10 s of the J_P training.
+TRAIN_MODELS = f"""
+import sys
+from pathlib import Path
 
-    d = tmp_path_factory.mktemp("models")
-    out = {}
-    for cost in ("model", "p"):
-        opts = TrainingOptions(cost=cost, seed=0)
-        out[cost] = save_model(train(paper_data, options=opts), d / f"{cost}.safetensors")
-    return out
+from pgnn_ffw_ros.threads import one_torch_thread
+
+one_torch_thread()  # as the suite and the package's processes compute
+from pgnn_ffw_ros.core.model_file import save_model
+from pgnn_ffw_ros.core.training import TrainingOptions, train
+from pgnn_ffw_ros.scenario import paper_dataset
+
+data = paper_dataset()
+for cost in {MODEL_COSTS!r}:
+    save_model(train(data, options=TrainingOptions(cost=cost, seed=0)), Path(sys.argv[1]) / f"{{cost}}.safetensors")
+"""
+
+
+@pytest.fixture(scope="session")
+def trained_models():
+    """A model-only and a J_P filter on the paper's dataset (seed 0), as model files."""
+    run = _MODELS.result("trained_models")
+    assert run.returncode == 0, run.output()
+    return {cost: run.out / f"{cost}.safetensors" for cost in MODEL_COSTS}
 
 
 @pytest.fixture(scope="session")
@@ -178,6 +193,7 @@ class _Background(threading.Thread):
 
 _CLAIMS: dict = {}
 _COMMANDS = BackgroundCommands()
+_MODELS = BackgroundCommands()  # a queue of its own: the commands before it take minutes
 
 
 def _background_names(item) -> list[str]:
@@ -203,14 +219,19 @@ def pytest_collection_finish(session):
     for item in session.items:
         for name in _background_names(item):
             _COMMANDS.add(name, item.module.BACKGROUND_COMMANDS[name])
+    if any("trained_models" in getattr(item, "fixturenames", ()) for item in session.items):
+        _MODELS.add("trained_models", lambda out: [sys.executable, "-c", TRAIN_MODELS, out])
     _COMMANDS.start()
+    _MODELS.start()
 
 
 def pytest_sessionfinish(session, exitstatus):
     """End a command still running (a session interrupted, or a test that failed before waiting for it)."""
-    kept = _COMMANDS.stop(keep_outputs=exitstatus != 0)
-    if kept is not None:
-        print(f"\nthe background commands' outputs (logs, recordings) are kept in {kept}", file=sys.stderr)
+    for commands in (_COMMANDS, _MODELS):
+        kept = commands.stop(keep_outputs=exitstatus != 0)
+        if kept is not None:
+            print(f"\nthe background commands' outputs (logs, recordings, models) are kept in {kept}",
+                  file=sys.stderr)
 
 
 @pytest.fixture(scope="session")

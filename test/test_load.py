@@ -1,6 +1,6 @@
 # Copyright 2026 pgnn_ffw_ros maintainers
 # SPDX-License-Identifier: Apache-2.0
-"""Load: 1000 references of 1000 points at 100 Hz on each path, into a feedforward_node process.
+"""Load: 1000 references of 1000 points at 200 Hz on each path, into a feedforward_node process.
 
 Every reference must be answered, in order, with nothing lost (the QoS of nodes/qos.py: references
 reliable and keep-all, setpoints reliable with a depth of 100).
@@ -27,7 +27,7 @@ from pgnn_ffw_ros.scenario import SIMILAR, reference  # noqa: E402
 from ros_helpers import RosHarness  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-N_REFERENCES, N_POINTS, RATE = 1000, 1000, 100.0
+N_REFERENCES, N_POINTS, RATE = 1000, 1000, 200.0
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +47,7 @@ def _references():
 
 
 def _drive(ros, publish, answers, n):
-    """Publish n messages on a 100 Hz grid of absolute deadlines, then wait for the answers."""
+    """Publish n messages on a RATE grid of absolute deadlines, then wait for the answers."""
     start = time.monotonic()
     for k in range(n):
         deadline = start + k / RATE

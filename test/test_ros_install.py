@@ -255,9 +255,9 @@ def test_the_live_loop_of_the_launch_file_as_processes(ros_env, tmp_path):
     Where launch_ros is importable, test_launch_file_runs_the_live_loop runs the launch file itself; here
     the same nodes start as processes with the same parameters file.  Overrides make it quicker: a shorter
     excitation, played at four times real time (the recorder takes 4,000 joint states a second, in batches),
-    and a quarter of the training's iterations.
+    a recorder that closes the bag after 2 s without one, and a quarter of the training's iterations.
     """
-    fast = ["-p", "realtime_factor:=4.0", "-p", "excitation_moves:=3", "-p", "stop_after_idle_sec:=5.0",
+    fast = ["-p", "realtime_factor:=4.0", "-p", "excitation_moves:=3", "-p", "stop_after_idle_sec:=2.0",
             "-p", "lbfgs_iterations:=100"]
     procs = [NodeProcess(exe, "--params-file", PARAMS, *fast, env=ros_env, log_path=tmp_path / f"{exe}.log",
                          cwd=tmp_path) for exe in NODES]

@@ -3,21 +3,34 @@
 """`pgnn-ffw reproduce --quick`: every table, figure and JSON section is written and consistent."""
 
 import json
+import sys
 
 import numpy as np
 import pytest
+from background import command_result
 
-from pgnn_ffw_ros.study import (FAMILIES, HARD_METHODS, INSIDE_METHODS, METHODS, PROFILE_COSTS, SPRINGS, StudyScenario,
-                                run_study)
+from pgnn_ffw_ros.study import FAMILIES, HARD_METHODS, INSIDE_METHODS, METHODS, PROFILE_COSTS, SPRINGS
 
 pytestmark = pytest.mark.slow
 
 
+# The quick study on a smaller scenario, in the session's background (test/background.py).
+STUDY = """
+import sys
+from pgnn_ffw_ros.study import StudyScenario, run_study
+run_study(sys.argv[1], seeds=1, quick=True, scenario=StudyScenario(n_references=3, sample_rate=500.0))
+"""
+BACKGROUND_COMMANDS = {"study_run": lambda out: [sys.executable, "-c", STUDY, out]}
+
+
+study_run = command_result("study_run")
+
+
 @pytest.fixture(scope="module")
-def study(tmp_path_factory):
-    out = tmp_path_factory.mktemp("reproduce")
-    report = run_study(out, seeds=1, quick=True, scenario=StudyScenario(n_references=3, sample_rate=500.0))
-    return out, report, json.loads((out / "results.json").read_text())
+def study(study_run):
+    assert study_run.returncode == 0, study_run.output()
+    out = study_run.out
+    return out, (out / "report.md").read_text(), json.loads((out / "results.json").read_text())
 
 
 def test_every_figure_is_written(study):
