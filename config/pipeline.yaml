@@ -106,7 +106,7 @@ trainer_node:
     dataset_max_gap: 10.0
     dataset_split_at_rest: 0.5
     dataset_grid_tolerance: 0.25
-    dataset_min_samples: 200
+    dataset_min_samples: 28          # the fewest samples the zero-phase filters take
 
 reference_node:
   ros__parameters:

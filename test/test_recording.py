@@ -522,6 +522,52 @@ def test_rests_are_found_at_any_rate_and_resolution_and_every_trajectory_starts_
     assert not wrong, wrong
 
 
+def test_the_short_moves_of_a_slow_loop_are_kept_and_train_low_passed_and_decimated(tmp_path):
+    """A 100 Hz loop's moves of 0.4 s between rests of 0.6 s: four trajectories of about 100 samples each.
+
+    The default keeps every segment that the zero-phase filters take; a count of 200 (the old default) refused
+    this recording whole.
+    """
+    from pgnn_ffw_ros.core.data.preprocessing import SHORTEST_FILTERABLE
+    from pgnn_ffw_ros.core.references import point_to_point
+    from pgnn_ffw_ros.core.training import TrainingOptions, train
+
+    fs, position, parts = 100.0, 0.0, [np.zeros(60)]
+    for d in (0.1, -0.15, 0.08, -0.03):
+        move = point_to_point(d, 0.5, 3.0, 60.0, 2000.0, fs, start_position=position, rest_after=0.6)
+        parts.append(move[1:])
+        position = move[-1]
+    x = np.concatenate(parts)
+    loop = simulate_loop(StribeckPlant(), x, discrete_derivatives(x, fs, 1)[1], np.zeros_like(x), fs,
+                         gains=pd_gains(5.0, 5.0), measurement=MeasurementModel(encoder_resolution=1e-6))
+    bag = tmp_path / "slow"
+    write_recording_bag(bag, T0 + np.arange(x.size, dtype=np.int64) * 10_000_000, ["joint"],
+                        loop.y_measured[:, None], loop.v_measured[:, None], loop.effort_measured[:, None])
+    assert DatasetOptions().min_samples == SHORTEST_FILTERABLE
+    ds = read_dataset(bag)
+    assert len(ds) == 4 and all(60 <= len(tr) < 200 for tr in ds.trajectories), [len(tr) for tr in ds.trajectories]
+    with pytest.raises(DatasetError, match="no segment long enough: 4 segment"):
+        read_dataset(bag, options=DatasetOptions(min_samples=200))
+    for options in (TrainingOptions(cost="model", lowpass_hz=10.0), TrainingOptions(cost="model", decimate=2)):
+        theta = train(ds, options=options).theta_by_name
+        assert theta["d2r"] == pytest.approx(5.0, rel=0.02), (options, theta)  # the paper plant's mass
+
+
+def test_the_shortest_filterable_trajectory_is_filtered_and_one_sample_fewer_is_refused_when_decimated():
+    from pgnn_ffw_ros.core.data import Dataset, Trajectory, preprocess
+    from pgnn_ffw_ros.core.data.preprocessing import SHORTEST_FILTERABLE
+
+    for n, ok in ((SHORTEST_FILTERABLE, True), (SHORTEST_FILTERABLE - 1, False)):
+        r = np.zeros(n)  # at rest: nothing is trimmed at the end
+        ds = Dataset([Trajectory("a", np.arange(n) / 100.0, r, r)], 100.0)
+        for kwargs in ({"lowpass_hz": 10.0}, {"decimate": 2}, {"lowpass_hz": 10.0, "decimate": 2}):
+            if ok:
+                assert len(preprocess(ds, **kwargs).trajectories[0]) in (n, (n + 1) // 2), kwargs
+            elif "decimate" in kwargs:
+                with pytest.raises(DatasetError, match="'a': too short to filter"):
+                    preprocess(ds, **kwargs)
+
+
 def test_a_constant_load_at_rest_splits_and_a_push_against_a_stop_does_not():
     """Still for 1 s twice: once holding 3 N (gravity, say), once pushing 0 → 50 N against a stop."""
     from pgnn_ffw_ros.core.data.recording import segment_recording

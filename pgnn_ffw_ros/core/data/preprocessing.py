@@ -19,10 +19,15 @@ from .dataset import Dataset, Trajectory
 
 __all__ = ["preprocess", "zero_phase_lowpass", "GUST_MIN_SHARE", "FILTER_ORDER", "MIN_LOWPASS_SHARE",
            "derivative_noise", "kept_noise", "share_after_lowpass", "NOISE_SHARE_WARNING", "EDGE_PERIODS",
-           "edge_samples"]
+           "edge_samples", "DECIMATE_ORDER", "SHORTEST_FILTERABLE"]
 
 #: Order of the Butterworth low-pass (applied forward and backward: twice the attenuation, no phase).
 FILTER_ORDER = 4
+#: Order of ``scipy.signal.decimate``'s anti-aliasing filter, a Chebyshev type I (run forward and backward).
+DECIMATE_ORDER = 8
+#: The fewest samples both zero-phase filters take: each refuses ``3 (order + 1)`` samples or fewer (15 for
+#: the low-pass, 27 for the anti-aliasing filter), as scipy's padding does.
+SHORTEST_FILTERABLE = 3 * (max(FILTER_ORDER, DECIMATE_ORDER) + 1) + 1
 #: The lowest cut-off of the low-pass, as a share of ``f_s``.  Below it the filter's second-order sections
 #: lose their unit gain at DC: ``sosfiltfilt`` of a constant (order 4) came out 1.3e-9 off at this cut-off,
 #: 4.9e-5 off at 5e-7 ``f_s``, and scipy failed at 5e-11 ``f_s`` and below (a singular matrix), or refused a
@@ -179,8 +184,9 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
                 r = zero_phase_lowpass(r, lowpass_hz, fs, order=filter_order)
                 f = zero_phase_lowpass(f, lowpass_hz, fs, order=filter_order) if f is not None else None
             if decimate > 1:
-                r = signal.decimate(r, decimate, ftype="iir", zero_phase=True)
-                f = signal.decimate(f, decimate, ftype="iir", zero_phase=True) if f is not None else None
+                r = signal.decimate(r, decimate, n=DECIMATE_ORDER, ftype="iir", zero_phase=True)
+                f = signal.decimate(f, decimate, n=DECIMATE_ORDER, ftype="iir", zero_phase=True) \
+                    if f is not None else None
                 t = t[::decimate]
         except ValueError as exc:
             why = (f"; lowpass_hz auto chose {lowpass_hz:g} Hz, as {DERIVATIVE_NAMES[derivative_order]} of r is "

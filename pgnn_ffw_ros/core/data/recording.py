@@ -67,6 +67,7 @@ import numpy as np
 
 from ..errors import DatasetError
 from ..options import option, validate_fields
+from .preprocessing import SHORTEST_FILTERABLE
 
 __all__ = ["DatasetOptions", "Segment", "Segmentation", "segment_recording", "noise_level", "recorded_rate",
            "unwrap_turns"]
@@ -121,8 +122,14 @@ class DatasetOptions:
                                          "periods, as a fraction of a period (a late sample beyond it is taken as "
                                          "missing)", "float", low=0.0, high=0.5, high_open=True,
                                    ros_name="dataset_grid_tolerance")
-    min_samples: int = option(200, "recording: drop segments with fewer samples", "int", low=2, high=10**9,
-                              ros_name="dataset_min_samples")
+    # What the filters take is data.  A count of 200 dropped every move under 2 s at 100 Hz: on the 18 of 45
+    # simulated closed-loop recordings at 100 Hz where keeping them (from 28 or 32 samples) changed the data, J_P's
+    # error on the test moves went from 0.046 to 0.026 (geometric mean of 30; 18 better, 9 worse, one 8.1×), the
+    # model alone's from 0.049 to 0.048; at 200 Hz–8 kHz (114 recordings) nothing changed.  A script outside
+    # the repository, 2026-12-25.
+    min_samples: int = option(SHORTEST_FILTERABLE, "recording: drop segments with fewer samples (by default, "
+                                                   "fewer than the zero-phase filters take)", "int", low=2,
+                              high=10**9, ros_name="dataset_min_samples")
 
     def __post_init__(self) -> None:
         validate_fields(self)
