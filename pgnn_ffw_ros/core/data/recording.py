@@ -125,8 +125,8 @@ class DatasetOptions:
     # What the filters take is data.  A count of 200 dropped every move under 2 s at 100 Hz: on the 18 of 45
     # simulated closed-loop recordings at 100 Hz where keeping them (from 28 or 32 samples) changed the data, J_P's
     # error on the test moves went from 0.046 to 0.026 (geometric mean of 30; 18 better, 9 worse, one 8.1×), the
-    # model alone's from 0.049 to 0.048; at 200 Hz–8 kHz (114 recordings) nothing changed.  A script outside
-    # the repository, 2026-12-25.
+    # model alone's from 0.049 to 0.048; at 200 Hz–8 kHz (114 recordings) nothing changed, and of 60 lossy
+    # ones (100 Hz–4 kHz) one changed (CHANGELOG).  A script outside the repository, 2026-12-25.
     min_samples: int = option(SHORTEST_FILTERABLE, "recording: drop segments with fewer samples (by default, "
                                                    "fewer than the zero-phase filters take)", "int", low=2,
                               high=10**9, ros_name="dataset_min_samples")
