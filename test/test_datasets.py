@@ -222,6 +222,32 @@ def test_preprocess_lowpass_removes_noise_and_decimate_changes_rate(small_datase
     assert "gain at DC" not in str(refused.value)  # the reason given is the lower bound's alone
 
 
+@pytest.mark.parametrize("factor", [2, 4, 10, 100])
+def test_decimation_passes_a_constant_exactly_and_the_passband_within_the_ripple(factor):
+    """An even-order Chebyshev type I has the bottom of its ripple at DC: scipy's decimate reads 1.5 as 1.483."""
+    from scipy import signal
+
+    from pgnn_ffw_ros.core.data.preprocessing import DECIMATE_RIPPLE_DB, decimation_filter
+
+    fs, n = 1000.0, 20_000
+    t = np.arange(n) / fs
+    held = np.full(n, 1.5)  # a joint held at 1.5 rad, a static force of 1.5 N
+    slow = 1.5 + 0.2 * np.sin(2 * np.pi * 0.5 * t)  # far inside the passband at every factor
+    out = preprocess(Dataset([Trajectory("held", t, held, held), Trajectory("slow", t, slow, slow)], fs),
+                     decimate=factor)
+    np.testing.assert_allclose(out.trajectories[0].r, 1.5, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(out.trajectories[0].f, 1.5, rtol=0, atol=1e-10)
+    gain = 10 ** (2 * DECIMATE_RIPPLE_DB / 20)  # forward and backward: twice the ripple at most
+    kept = len(out.trajectories[1])  # less the filter's edge where it ends moving
+    middle = slice(n // (4 * factor), -n // (4 * factor))
+    error = np.abs(out.trajectories[1].r - slow[::factor][:kept])[middle]
+    assert np.max(error) <= (gain - 1) * np.max(np.abs(slow)) + 1e-9
+    assert signal.decimate(held, factor, ftype="iir", zero_phase=True)[n // (2 * factor)] == pytest.approx(
+        1.5 / gain, rel=1e-6)  # scipy's own, as it is: why the numerator is scaled
+    sos = decimation_filter(factor)
+    assert np.prod(np.sum(sos[:, :3], axis=1) / np.sum(sos[:, 3:], axis=1)) == pytest.approx(1.0, abs=1e-12)
+
+
 @pytest.mark.parametrize("share", [5e-324, 1e-300, 1e-12, 4.9e-5])
 def test_a_cut_off_too_low_for_the_filter_is_refused(small_dataset, share):
     """Below ``MIN_LOWPASS_SHARE`` f_s the Butterworth loses its unit gain at DC or scipy fails (a model file

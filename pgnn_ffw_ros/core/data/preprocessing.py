@@ -19,12 +19,14 @@ from .dataset import Dataset, Trajectory
 
 __all__ = ["preprocess", "zero_phase_lowpass", "GUST_MIN_SHARE", "FILTER_ORDER", "MIN_LOWPASS_SHARE",
            "derivative_noise", "kept_noise", "share_after_lowpass", "NOISE_SHARE_WARNING", "EDGE_PERIODS",
-           "edge_samples", "DECIMATE_ORDER", "SHORTEST_FILTERABLE"]
+           "edge_samples", "DECIMATE_ORDER", "SHORTEST_FILTERABLE", "decimation_filter"]
 
 #: Order of the Butterworth low-pass (applied forward and backward: twice the attenuation, no phase).
 FILTER_ORDER = 4
-#: Order of ``scipy.signal.decimate``'s anti-aliasing filter, a Chebyshev type I (run forward and backward).
+#: Order of the anti-aliasing filter before decimation, a Chebyshev type I as ``scipy.signal.decimate``'s.
 DECIMATE_ORDER = 8
+#: Its passband ripple [dB] and cut-off (a share of the decimated Nyquist rate), as ``scipy.signal.decimate``'s.
+DECIMATE_RIPPLE_DB, DECIMATE_CUTOFF_SHARE = 0.05, 0.8
 #: The fewest samples both zero-phase filters take: each refuses ``3 (order + 1)`` samples or fewer (15 for
 #: the low-pass, 27 for the anti-aliasing filter), as scipy's padding does.
 SHORTEST_FILTERABLE = 3 * (max(FILTER_ORDER, DECIMATE_ORDER) + 1) + 1
@@ -124,7 +126,7 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
 
     ``lowpass_hz`` applies a zero-phase Butterworth low-pass (:func:`zero_phase_lowpass`)
     of ``filter_order`` to ``r`` and ``f``; ``decimate`` keeps every K-th sample
-    after a zero-phase anti-aliasing filter (``scipy.signal.decimate``).
+    after a zero-phase anti-aliasing filter (:func:`decimation_filter`).
     ``lowpass_hz="auto"`` low-passes only when the ``derivative_order``-th
     derivative of ``r`` is more than :data:`NOISE_SHARE_WARNING` noise, at the
     cut-off :func:`derivative_noise` suggests; ``preprocessing["lowpass_auto"]``
@@ -173,8 +175,10 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
                        preprocessing={**dataset.preprocessing, "lowpass_hz": None, "lowpass_auto": auto})
     from scipy import signal  # 0.7 s to import: only when there is something to filter
 
-    # scipy.signal.decimate's Chebyshev filter cuts off at 0.8 of the new Nyquist rate.
-    cutoff = min(lowpass_hz if lowpass_hz is not None else math.inf, 0.4 * fs / decimate if decimate > 1 else math.inf)
+    anti_aliasing = decimation_filter(decimate) if decimate > 1 else None
+
+    aliasing_cutoff = DECIMATE_CUTOFF_SHARE * fs / (2 * decimate) if decimate > 1 else math.inf
+    cutoff = min(lowpass_hz if lowpass_hz is not None else math.inf, aliasing_cutoff)
     edge = edge_samples(cutoff, fs / decimate)
     out, trimmed, left_out = [], 0, []
     for tr in dataset.trajectories:
@@ -184,9 +188,8 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
                 r = zero_phase_lowpass(r, lowpass_hz, fs, order=filter_order)
                 f = zero_phase_lowpass(f, lowpass_hz, fs, order=filter_order) if f is not None else None
             if decimate > 1:
-                r = signal.decimate(r, decimate, n=DECIMATE_ORDER, ftype="iir", zero_phase=True)
-                f = signal.decimate(f, decimate, n=DECIMATE_ORDER, ftype="iir", zero_phase=True) \
-                    if f is not None else None
+                r = signal.sosfiltfilt(anti_aliasing, r)[::decimate]
+                f = signal.sosfiltfilt(anti_aliasing, f)[::decimate] if f is not None else None
                 t = t[::decimate]
         except ValueError as exc:
             why = (f"; lowpass_hz auto chose {lowpass_hz:g} Hz, as {DERIVATIVE_NAMES[derivative_order]} of r is "
@@ -208,6 +211,26 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
     if auto is not None:
         record["lowpass_auto"] = auto
     return Dataset(out, fs / decimate, source=dataset.source, preprocessing={**dataset.preprocessing, **record})
+
+
+def decimation_filter(factor: int) -> np.ndarray:
+    """The anti-aliasing low-pass before keeping every ``factor``-th sample: second-order sections, unit gain at DC.
+
+    ``scipy.signal.decimate``'s Chebyshev type I (order :data:`DECIMATE_ORDER`,
+    :data:`DECIMATE_RIPPLE_DB` of ripple, cut-off at :data:`DECIMATE_CUTOFF_SHARE`
+    of the new Nyquist rate), with its gain set so that ``H(1) = 1``.  An
+    even-order Chebyshev type I has the bottom of its ripple at DC: forward and
+    backward, scipy's scales a constant by 0.9886, so that a joint held at
+    1.5 rad read 1.483 rad and a static force 1.1% less.  As sections it keeps
+    its precision at any factor; in scipy's transfer-function form, a constant
+    scaled to unit gain came out 1.7e-8 off at 10, 0.3% at 50, and overflowed at 100.
+    """
+    from scipy import signal
+
+    z, p, k = signal.cheby1(DECIMATE_ORDER, DECIMATE_RIPPLE_DB, DECIMATE_CUTOFF_SHARE / factor, output="zpk")
+    sos = signal.zpk2sos(z, p, k)
+    sos[0, :3] /= np.prod(np.sum(sos[:, :3], axis=1) / np.sum(sos[:, 3:], axis=1))
+    return sos
 
 
 def _noise_std(r: np.ndarray) -> tuple[float, float]:
