@@ -176,7 +176,6 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
     from scipy import signal  # 0.7 s to import: only when there is something to filter
 
     anti_aliasing = decimation_filter(decimate) if decimate > 1 else None
-
     aliasing_cutoff = DECIMATE_CUTOFF_SHARE * fs / (2 * decimate) if decimate > 1 else math.inf
     cutoff = min(lowpass_hz if lowpass_hz is not None else math.inf, aliasing_cutoff)
     edge = edge_samples(cutoff, fs / decimate)
@@ -222,8 +221,9 @@ def decimation_filter(factor: int) -> np.ndarray:
     even-order Chebyshev type I has the bottom of its ripple at DC: forward and
     backward, scipy's scales a constant by 0.9886, so that a joint held at
     1.5 rad read 1.483 rad and a static force 1.1% less.  As sections it keeps
-    its precision at any factor; in scipy's transfer-function form, a constant
-    scaled to unit gain came out 1.7e-8 off at 10, 0.3% at 50, and overflowed at 100.
+    its precision at any factor (a constant within 4e-12 at 100); in scipy's
+    transfer-function form, scaled to unit gain, it was 1.1e-8 off at 10, 0.3% at
+    50, and overflowed at 100.
     """
     from scipy import signal
 
