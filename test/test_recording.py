@@ -271,6 +271,26 @@ def test_a_few_lost_messages_are_noted_and_a_third_lost_is_warned_of_in_one_line
     assert f"pgnn-ffw: warning: {warning}" in capsys.readouterr().err
 
 
+def test_a_recorder_that_stalls_inside_each_move_is_warned_of_though_few_samples_are_lost(tmp_path, machine):
+    """15 samples lost 40 into each move: under 1% of the samples, but most of the motion is left out."""
+    from pgnn_ffw_ros.core.data.recording import MOTION_LEFT_OUT_WARNING
+
+    x, _ = machine
+    speed = np.abs(np.diff(x, prepend=x[0]))
+    starts = np.flatnonzero((speed[1:] > 0) & (speed[:-1] == 0)) + 1  # where each move leaves its rest
+    lost = np.concatenate([np.arange(s + 40, s + 55) for s in starts])
+    assert lost.size < 0.01 * x.size
+    ds = read_dataset(_dropped(tmp_path, machine, lost, "stalls"))
+    (warning,) = ds.preprocessing["warnings"]
+    left, kept = map(float, re.match(r"([\d.]+) s in which the axis was moving were left out, against ([\d.]+) s "
+                                     r"kept: a trajectory starts at rest", warning).groups())
+    assert left > MOTION_LEFT_OUT_WARNING * (left + kept) and "max_gap = 10 periods" in warning
+    assert kept == pytest.approx(sum(len(tr) for tr in ds.trajectories) / ds.sample_rate, abs=1e-3)
+    assert "warnings" not in read_dataset(_bag(tmp_path, machine)).preprocessing  # nothing lost: no warning
+    assert "warnings" not in read_dataset(_dropped(tmp_path, machine, lost, "filled"),
+                                          options=DatasetOptions(max_gap=20.0)).preprocessing  # filled: none
+
+
 def test_half_of_the_messages_lost_is_named_in_the_refusal(tmp_path, machine):
     """The median interval is then two periods, and the intervals of one lie half a period off its grid."""
     with pytest.raises(DatasetError, match="not a sampled signal.*they lie on the grid of 1000 Hz: a recorder "

@@ -90,6 +90,10 @@ PEAK_PERCENTILE = 99.9
 #: it: on the test machine's recording, 10% lost moved the model-only mass by 0.2%, 20% by 0.4%, 30% by up to 1.4%,
 #: 40% by up to 7% (README, *Dataset formats*).
 MISSING_WARNING = 0.1
+#: A warning when the motion left out (after a hole that splits a move, or before the first rest) is more than
+#: this share of it and of what is kept: few samples lost, a recorder that stalls now and then for ``max_gap``
+#: periods or more, can leave most of the moves out without the warning of :data:`MISSING_WARNING`.
+MOTION_LEFT_OUT_WARNING = 0.25
 #: ``max_gap``'s default [sample periods].  A hole of up to ``MAX_GAP − 1`` samples is filled; a longer one splits
 #: a move, and what moves after it before the next rest is left out (a trajectory starts at rest).  On 60
 #: simulated closed-loop recordings (100 Hz–4 kHz, 10–40% of the messages lost at random, or bursts of 5–9
@@ -620,8 +624,8 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
                      f"t = {(short[0].start_ns - stamps[0]) * 1e-9:.3f} s)")
     missing = sum(k for _, k, _ in holes.values())
     warnings = []
+    moving = left_out.moving_seconds()
     if missing > MISSING_WARNING * slots:
-        moving = left_out.moving_seconds()
         lost = missing - ran_late
         causes = ([f"{lost} never logged or not finite: a recorder that loses messages (a best-effort "
                    "subscription, a queue too short), a sensor's dropouts, or a part recorded at a lower rate"]
@@ -633,6 +637,13 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
             "interpolated, and a move cut by a longer hole is left out after it"
             + (f" ({moving:.3f} s of motion left out)" if moving else "") + ", which can bias θ"
             + ("; record with a reliable subscription and a deeper queue" if lost else ""))
+    elif kept and moving > MOTION_LEFT_OUT_WARNING * (moving + sum(seg.position.size for seg in kept) / fs):
+        warnings.append(
+            f"{moving:.3f} s in which the axis was moving were left out, against "
+            f"{sum(seg.position.size for seg in kept) / fs:.3f} s kept: a trajectory starts at rest (eq. 3), so "
+            f"what moves after a hole of max_gap = {options.max_gap:g} periods or more, or before the first rest, "
+            "is left out, which can bias θ; record without such holes (a recorder that stalls), or raise max_gap "
+            "to fill them")
     if not kept:
         longest = max((seg.position.size for seg in segments), default=0)
         raise DatasetError(f"{name}: no segment long enough: {len(segments)} segment(s), the longest has {longest} "
