@@ -449,6 +449,21 @@ def test_lowpass_auto_on_a_trajectory_too_short_to_filter_says_how_to_train_unfi
     assert preprocess(ds, lowpass_hz=None) is ds
 
 
+def test_lowpass_auto_on_trajectories_shorter_than_its_filters_edge_says_what_it_chose():
+    """100 samples of a 10 µm encoder, ending moving: auto's cut-off falls to the lowest, and the refusal says so."""
+    fs = 1000.0
+    t = np.arange(100) / fs
+    r = np.round(0.5 * t ** 2 / 1e-5) * 1e-5
+    ds = Dataset([Trajectory("a", t, r, r.copy())], fs)
+    with pytest.raises(DatasetError, match=r"every trajectory ends moving .*set a higher lowpass_hz; lowpass_hz auto "
+                                           r"chose [\d.]+ Hz, as d2r of r is \d+% noise: set lowpass_hz 0 to train "
+                                           r"unfiltered"):
+        preprocess(ds, lowpass_hz="auto")
+    with pytest.raises(DatasetError, match=r"set a higher lowpass_hz$"):  # a cut-off given: nothing to explain
+        preprocess(ds, lowpass_hz=0.05)
+    assert len(preprocess(ds, lowpass_hz=None).trajectories) == 1
+
+
 def test_lowpass_auto_leaves_clean_data_as_they_are(small_dataset):
     out = preprocess(small_dataset, lowpass_hz="auto")
     assert out.preprocessing["lowpass_hz"] is None and out.preprocessing["lowpass_auto"]["share"] < 1e-3

@@ -179,6 +179,9 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
     aliasing_cutoff = DECIMATE_CUTOFF_SHARE * fs / (2 * decimate) if decimate > 1 else math.inf
     cutoff = min(lowpass_hz if lowpass_hz is not None else math.inf, aliasing_cutoff)
     edge = edge_samples(cutoff, fs / decimate)
+    # A refusal names auto's choice: on a few short noisy trajectories it can go as low as MIN_LOWPASS_SHARE.
+    why_auto = (f"; lowpass_hz auto chose {lowpass_hz:g} Hz, as {DERIVATIVE_NAMES[derivative_order]} of r is "
+                f"{auto['share']:.0%} noise: set lowpass_hz 0 to train unfiltered" if auto and lowpass_hz else "")
     out, trimmed, left_out = [], 0, []
     for tr in dataset.trajectories:
         r, f, t = tr.r, tr.f, tr.t
@@ -191,9 +194,7 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
                 f = signal.sosfiltfilt(anti_aliasing, f)[::decimate] if f is not None else None
                 t = t[::decimate]
         except ValueError as exc:
-            why = (f"; lowpass_hz auto chose {lowpass_hz:g} Hz, as {DERIVATIVE_NAMES[derivative_order]} of r is "
-                   f"{auto['share']:.0%} noise: set lowpass_hz 0 to train unfiltered" if auto else "")
-            raise DatasetError(f"trajectory {tr.trajectory_id!r}: too short to filter ({exc}){why}") from None
+            raise DatasetError(f"trajectory {tr.trajectory_id!r}: too short to filter ({exc}){why_auto}") from None
         kept = _kept_samples(tr.r, r.size, edge, decimate)
         if kept == 0:
             left_out.append(str(tr.trajectory_id))  # into the model file's JSON, whatever the id's type
@@ -203,7 +204,7 @@ def preprocess(dataset: Dataset, *, lowpass_hz: "float | str | None" = None, dec
     if not out:
         raise DatasetError(f"every trajectory ends moving and is no longer than twice the zero-phase filter's edge "
                            f"({edge} samples, {EDGE_PERIODS:g} periods of its {cutoff:g} Hz cut-off), where its "
-                           f"output is off: {left_out[:3]}; record longer moves, or set a higher lowpass_hz")
+                           f"output is off: {left_out[:3]}; record longer moves, or set a higher lowpass_hz{why_auto}")
     record = {"lowpass_hz": lowpass_hz, "decimate": decimate, "filter_order": filter_order}
     if trimmed or left_out:
         record["edge_trimmed"] = {"samples": edge, "trajectories": int(trimmed), "left_out": left_out}
