@@ -462,6 +462,13 @@ def test_lowpass_auto_on_trajectories_shorter_than_its_filters_edge_says_what_it
     with pytest.raises(DatasetError, match=r"set a higher lowpass_hz$"):  # a cut-off given: nothing to explain
         preprocess(ds, lowpass_hz=0.05)
     assert len(preprocess(ds, lowpass_hz=None).trajectories) == 1
+    # auto finds nothing to filter, and the anti-aliasing filter refuses a short one: a DatasetError, not a
+    # TypeError of formatting a cut-off that auto did not choose
+    t, short = np.arange(3000) / fs, np.arange(20) / fs
+    clean = Dataset([Trajectory("a", t, np.sin(t), np.sin(t)), Trajectory("b", short, np.zeros(20), np.zeros(20))],
+                    fs)
+    with pytest.raises(DatasetError, match=r"^trajectory 'b': too short to filter \(.*\)$"):
+        preprocess(clean, lowpass_hz="auto", decimate=2)
 
 
 def test_lowpass_auto_leaves_clean_data_as_they_are(small_dataset):
