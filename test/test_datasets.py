@@ -332,7 +332,7 @@ def test_an_effort_that_chatters_at_its_rests_is_low_passed_without_a_force_at_t
     np.testing.assert_array_equal(zero_phase_lowpass(force + chatter, cutoff, fs, order=FILTER_ORDER + 2),
                                   signal.sosfiltfilt(signal.butter(FILTER_ORDER + 2, cutoff, fs=fs, output="sos"),
                                                      force + chatter))
-    with pytest.raises(ValueError, match="needs more than 15 samples, got 15"):
+    with pytest.raises(ValueError, match="needs at least 16 samples, got 15"):
         zero_phase_lowpass(np.zeros(15), cutoff, fs)
 
 

@@ -586,6 +586,11 @@ def test_the_shortest_filterable_trajectory_is_filtered_and_one_sample_fewer_is_
             elif "decimate" in kwargs:
                 with pytest.raises(DatasetError, match="'a': too short to filter"):
                     preprocess(ds, **kwargs)
+            else:  # the low-pass alone takes fewer
+                assert len(preprocess(ds, **kwargs).trajectories[0]) == n
+    with pytest.raises(DatasetError, match="needs at least 16 samples, got 15"):
+        preprocess(Dataset([Trajectory("a", np.arange(15) / 100.0, np.zeros(15), np.zeros(15))], 100.0),
+                   lowpass_hz=10.0)
 
 
 def test_a_constant_load_at_rest_splits_and_a_push_against_a_stop_does_not():

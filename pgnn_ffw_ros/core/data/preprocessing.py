@@ -27,9 +27,15 @@ FILTER_ORDER = 4
 DECIMATE_ORDER = 8
 #: Its passband ripple [dB] and cut-off (a share of the decimated Nyquist rate), as ``scipy.signal.decimate``'s.
 DECIMATE_RIPPLE_DB, DECIMATE_CUTOFF_SHARE = 0.05, 0.8
-#: The fewest samples both zero-phase filters take: each refuses ``3 (order + 1)`` samples or fewer (15 for
-#: the low-pass, 27 for the anti-aliasing filter), as scipy's padding does.
-SHORTEST_FILTERABLE = 3 * (max(FILTER_ORDER, DECIMATE_ORDER) + 1) + 1
+
+
+def fewest_samples(order: int) -> int:
+    """The fewest samples a zero-phase filter of ``order`` takes: scipy pads ``3 (order + 1)`` at each end."""
+    return 3 * (order + 1) + 1
+
+
+#: The fewest samples both zero-phase filters take (16 for the low-pass, 28 for the anti-aliasing filter).
+SHORTEST_FILTERABLE = fewest_samples(max(FILTER_ORDER, DECIMATE_ORDER))
 #: The lowest cut-off of the low-pass, as a share of ``f_s``.  Below it the filter's second-order sections
 #: lose their unit gain at DC: ``sosfiltfilt`` of a constant (order 4) came out 1.3e-9 off at this cut-off,
 #: 4.9e-5 off at 5e-7 ``f_s``, and scipy failed at 5e-11 ``f_s`` and below (a singular matrix), or refused a
@@ -85,12 +91,12 @@ def zero_phase_lowpass(x: np.ndarray, cutoff_hz: float, fs: float, *, order: int
     Raises
     ------
     ValueError
-        For ``3 (order + 1)`` samples or fewer, as few as scipy's own padding refuses.
+        For fewer than :func:`fewest_samples`, as few as scipy's own padding refuses.
     """
     from scipy import signal
 
-    if x.size <= 3 * (order + 1):
-        raise ValueError(f"the filter of order {order} needs more than {3 * (order + 1)} samples, got {x.size}")
+    if x.size < fewest_samples(order):
+        raise ValueError(f"the filter of order {order} needs at least {fewest_samples(order)} samples, got {x.size}")
     if order <= FILTER_ORDER and cutoff_hz >= GUST_MIN_SHARE * fs:  # measured for order 4; higher lose more
         b, a = signal.butter(order, cutoff_hz, fs=fs)
         level = float(np.mean(x))  # passed exactly: the transfer function's gain at DC is off in its last digits

@@ -624,7 +624,7 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
                      f"t = {(short[0].start_ns - stamps[0]) * 1e-9:.3f} s)")
     missing = sum(k for _, k, _ in holes.values())
     warnings = []
-    moving = left_out.moving_seconds()
+    moving, kept_seconds = left_out.moving_seconds(), sum(seg.position.size for seg in kept) / fs
     if missing > MISSING_WARNING * slots:
         lost = missing - ran_late
         causes = ([f"{lost} never logged or not finite: a recorder that loses messages (a best-effort "
@@ -637,10 +637,10 @@ def segment_recording(stamps_ns, position, effort, velocity=None, *, options: Da
             "interpolated, and a move cut by a longer hole is left out after it"
             + (f" ({moving:.3f} s of motion left out)" if moving else "") + ", which can bias θ"
             + ("; record with a reliable subscription and a deeper queue" if lost else ""))
-    elif kept and moving > MOTION_LEFT_OUT_WARNING * (moving + sum(seg.position.size for seg in kept) / fs):
+    elif kept and moving > MOTION_LEFT_OUT_WARNING * (moving + kept_seconds):
         warnings.append(
-            f"{moving:.3f} s in which the axis was moving were left out, against "
-            f"{sum(seg.position.size for seg in kept) / fs:.3f} s kept: a trajectory starts at rest (eq. 3), so "
+            f"{moving:.3f} s in which the axis was moving were left out, against {kept_seconds:.3f} s kept: a "
+            "trajectory starts at rest (eq. 3), so "
             f"what moves after a hole of max_gap = {options.max_gap:g} periods or more, or before the first rest, "
             "is left out, which can bias θ; record without such holes (a recorder that stalls), or raise max_gap "
             "to fill them")
