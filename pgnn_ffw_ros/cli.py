@@ -27,7 +27,7 @@ from .allocator import reuse_freed_memory
 from .core.data import DATASET_FORMATS, STORAGES, DatasetOptions, read_dataset, read_reference_csv, recover_bag, \
     recovered_path, write_dataset, write_reference_csv
 from .core.errors import BROKEN_PIPE_STATUS, INTERNAL_ERROR_STATUS, INTERRUPTED_STATUS, USAGE_ERROR_STATUS, \
-    OptionError, PGNNError
+    OptionError, PGNNError, as_package_error, failure_text
 from .core.evaluation import evaluate_model, predict_dataset, training_conditioning
 from .core.data.csv_format import csv_writer
 from .core.files import atomic_write, check_output
@@ -398,9 +398,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         # what is still buffered for stdout nowhere, so that the interpreter's exit does not fail on it.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return BROKEN_PIPE_STATUS
-    except Exception as exc:  # a bug; one line, and the status that says so
-        print(f"pgnn-ffw: internal error: {type(exc).__name__}: {_one_line(exc)}", file=sys.stderr)
-        return INTERNAL_ERROR_STATUS
+    except Exception as exc:  # a dependency this install lacks, or a bug: one line, and the status that says which
+        known = as_package_error(exc)
+        print(f"pgnn-ffw: {'error: ' if known is not None else ''}{_one_line(failure_text(exc))}", file=sys.stderr)
+        return known.exit_status if known is not None else INTERNAL_ERROR_STATUS
 
 
 if __name__ == "__main__":  # pragma: no cover

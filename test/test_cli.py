@@ -236,6 +236,31 @@ def test_bad_arguments_give_one_line_errors(tmp_path, monkeypatch, capsys, argv,
     assert needle in err and len(err.splitlines()) == 1 and "Traceback" not in err
 
 
+@pytest.mark.parametrize("hidden,argv", [
+    (("safetensors", "safetensors.numpy"), ["predict", "--model", "{model}", "--reference", "{ref}", "--out", "{out}"]),
+    (("rosbags", "rosbags.rosbag2", "rosbags.typesys"), ["train", "--dataset", "{bag}", "--out", "{out}"]),
+])
+def test_a_dependency_this_install_lacks_is_one_line_that_says_what_to_install(workdir, tmp_path, monkeypatch,
+                                                                               capsys, stiff_axis_recording, hidden,
+                                                                               argv):
+    """safetensors and rosbags have no rosdep keys: a ROS install without them gets the remedy, not a bug's 70."""
+    from pgnn_ffw_ros.core.errors import MISSING_DEPENDENCY_STATUS
+
+    _train(workdir, capsys, "--cost", "model", out="model.safetensors")
+    tr = read_dataset(workdir / "data.csv").trajectories[0]
+    write_reference_csv(tmp_path / "ref.csv", tr.t, tr.r)
+    for name in hidden:  # as if not installed: importing it raises ModuleNotFoundError
+        monkeypatch.setitem(sys.modules, name, None)
+    paths = {"model": workdir / "model.safetensors", "ref": tmp_path / "ref.csv", "bag": stiff_axis_recording,
+             "out": tmp_path / "out"}
+    assert main([a.format(**paths) for a in argv]) == MISSING_DEPENDENCY_STATUS
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "internal error" not in err, err
+    assert err.startswith(f"pgnn-ffw: error: {hidden[0]}, which pgnn_ffw_ros needs, is not installed") and \
+        "README" in err, err
+    assert not (tmp_path / "out").exists()
+
+
 def test_rate_mismatch_and_unwritable_output(workdir, tmp_path, capsys):
     _train(workdir, capsys, "--cost", "model", out="model.safetensors")
     ref = tmp_path / "slow.csv"

@@ -50,11 +50,72 @@ def test_package_xml_is_valid_and_declares_every_direct_dependency():
     etree.parse(str(ROOT / "package.xml"))  # well-formed XML
     pkg = parse_package(str(ROOT / "package.xml"))
     pkg.validate()
+    from pgnn_ffw_ros.core.errors import ROS_DEPENDENCIES
+
     deps = {d.name for d in pkg.exec_depends}
-    for name in ("rclpy", "std_msgs", "trajectory_msgs", "sensor_msgs", "std_srvs", "diagnostic_msgs", "rcl_interfaces",
-                 "builtin_interfaces", "ament_index_python", "launch", "launch_ros", "python3-numpy",
-                 "python3-scipy", "python3-torch", "python3-matplotlib", "python3-yaml"):
+    for name in sorted(ROS_DEPENDENCIES) + ["python3-numpy", "python3-scipy", "python3-matplotlib", "python3-yaml"]:
         assert name in deps, name
+    # No rosdep key exists for these: declared, each would stop `rosdep install --from-paths src` with "Cannot
+    # locate rosdep definition" before it installed anything. pip installs them (README).
+    assert not deps & {"python3-torch", "python3-safetensors", "python3-rosbags"}, deps
     from pgnn_ffw_ros import __version__
 
     assert pkg.version == __version__  # one version: package.xml's
+
+
+def _imports_from_outside(path: Path) -> set[str]:
+    """The top-level modules that ``path`` imports from outside the package and the standard library.
+
+    An import inside a ``try`` whose handler catches ImportError has a fallback there, and is left out.
+    """
+    import ast
+
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    optional = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Try) and any(
+                isinstance(h.type, ast.Name) and h.type.id in ("ImportError", "ModuleNotFoundError")
+                for h in node.handlers):
+            optional.update(id(n) for stmt in node.body for n in ast.walk(stmt))
+    names = set()
+    for node in ast.walk(tree):
+        if id(node) in optional:
+            continue
+        if isinstance(node, ast.Import):
+            names.update(a.name.partition(".")[0] for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module.partition(".")[0])
+    return {n for n in names if n not in sys.stdlib_module_names and n != "pgnn_ffw_ros"}
+
+
+def test_every_module_the_package_imports_from_outside_is_a_dependency_it_can_name_when_missing():
+    """So that a missing one is a MissingDependencyError that says what to install, not an internal error."""
+    from pgnn_ffw_ros.core.errors import PYTHON_DEPENDENCIES, ROS_DEPENDENCIES
+
+    sources = sorted((ROOT / "pgnn_ffw_ros").rglob("*.py")) + sorted((ROOT / "launch").glob("*.py"))
+    imported = {name: str(p.relative_to(ROOT)) for p in sources for name in _imports_from_outside(p)}
+    assert {"torch", "safetensors", "rosbags", "rclpy", "numpy"} <= set(imported), imported  # the scan works
+    unknown = {n: p for n, p in imported.items() if n not in PYTHON_DEPENDENCIES | ROS_DEPENDENCIES}
+    assert not unknown, unknown
+
+
+def test_a_missing_dependency_is_told_apart_from_a_bug():
+    from pgnn_ffw_ros.core.errors import (INTERNAL_ERROR_STATUS, MISSING_DEPENDENCY_STATUS, DatasetError,
+                                          MissingDependencyError, as_package_error, failure_text)
+
+    for name, remedy, kind in (("torch", "README", ModuleNotFoundError),
+                               ("rosbags.rosbag2", "README", ModuleNotFoundError),
+                               ("rclpy", "source /opt/ros/jazzy", ModuleNotFoundError),
+                               ("sensor_msgs.msg", "source /opt/ros/jazzy", ModuleNotFoundError),
+                               ("torch", "README", ImportError)):  # a version without a name the package imports
+        error = as_package_error(kind(f"No module named {name!r}", name=name))
+        assert isinstance(error, MissingDependencyError) and error.exit_status == MISSING_DEPENDENCY_STATUS
+        assert str(error).startswith(f"{name.partition('.')[0]}, which pgnn_ffw_ros needs, is not installed")
+        assert remedy in str(error) and failure_text(error) == str(error)
+    assert MISSING_DEPENDENCY_STATUS != INTERNAL_ERROR_STATUS
+    data = DatasetError("row 3: t is not increasing")
+    assert as_package_error(data) is data and failure_text(data) == "row 3: t is not increasing"
+    for bug in (ModuleNotFoundError("No module named 'pgnn_ffw_ros.nope'", name="pgnn_ffw_ros.nope"),
+                ModuleNotFoundError("no name"), KeyError("x"), ImportError("cannot import name 'f'", name="sympy")):
+        assert as_package_error(bug) is None
+        assert failure_text(bug).startswith(f"internal error: {type(bug).__name__}: ")

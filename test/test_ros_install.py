@@ -178,6 +178,28 @@ def test_bad_parameters_stop_the_process_with_one_line(ros_env, tmp_path):
         assert len(lines) == 1 and lines[0].startswith(f"{exe}: "), log
 
 
+# feedforward_node as installed, but started where safetensors (no rosdep key: the README has pip install it)
+# is not installed: importing it raises ModuleNotFoundError.
+WITHOUT_SAFETENSORS = """
+import sys
+sys.modules["safetensors"] = sys.modules["safetensors.numpy"] = None
+from pgnn_ffw_ros.nodes.feedforward_node import main
+sys.exit(main())
+"""
+
+
+def test_a_node_without_a_dependency_exits_with_one_line_that_says_what_to_install(ros_env, trained_models):
+    from pgnn_ffw_ros.core.errors import MISSING_DEPENDENCY_STATUS
+
+    run = subprocess.run([sys.executable, "-c", WITHOUT_SAFETENSORS, "--ros-args", "-p",
+                          f"model_path:={trained_models['model']}"], env=ros_env, capture_output=True, text=True,
+                         timeout=60)
+    lines = [line for line in (run.stdout + run.stderr).splitlines() if line.strip()]
+    assert run.returncode == MISSING_DEPENDENCY_STATUS, (run.returncode, lines)
+    assert len(lines) == 1 and lines[0].startswith("feedforward_node: safetensors, which pgnn_ffw_ros needs, is not "
+                                                   "installed") and "README" in lines[0], lines
+
+
 TORCH_FREE_CHECK = """
 import importlib, json, sys
 import rclpy

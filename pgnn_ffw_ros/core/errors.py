@@ -14,9 +14,15 @@ The contract
 * The command line exits with that status and one line on stderr.  The ROS
   nodes report it on ``/diagnostics`` and in the log, one line, and keep
   serving; at start-up a node exits with it.
+* A module that the package needs and this install lacks (torch, safetensors,
+  rosbags, rclpy, ...) is neither: :func:`as_package_error` turns its
+  ``ImportError`` into a :class:`MissingDependencyError`
+  (:data:`MISSING_DEPENDENCY_STATUS`), which says what to install, wherever it
+  happens (a node loading its first model, a command reading its first bag).
 * Anything else that escapes the core is a bug.  The adapters still catch it at
   their boundary (:data:`INTERNAL_ERROR_STATUS`), so that no process dies from
-  a message or a file, but the tests treat it as a failure.
+  a message or a file, but the tests treat it as a failure.  :func:`failure_text`
+  is the one line every adapter reports for any of them.
 """
 
 from __future__ import annotations
@@ -32,9 +38,13 @@ __all__ = [
     "ModelFileError",
     "PlantError",
     "TrainingError",
+    "MissingDependencyError",
+    "as_package_error",
+    "failure_text",
     "USAGE_ERROR_STATUS",
     "DATA_ERROR_STATUS",
     "INTERNAL_ERROR_STATUS",
+    "MISSING_DEPENDENCY_STATUS",
     "INTERRUPTED_STATUS",
     "BROKEN_PIPE_STATUS",
 ]
@@ -45,6 +55,8 @@ USAGE_ERROR_STATUS = 2
 DATA_ERROR_STATUS = 1
 #: Exit status when something other than a :class:`PGNNError` escaped (a bug; EX_SOFTWARE).
 INTERNAL_ERROR_STATUS = 70
+#: Exit status when a module the package needs is not installed (EX_UNAVAILABLE).
+MISSING_DEPENDENCY_STATUS = 69
 #: Exit status after Ctrl-C on the command line (128 + SIGINT).
 INTERRUPTED_STATUS = 130
 #: Exit status when the reader of the output went away (``| head``): 128 + SIGPIPE, as the shell reports a
@@ -107,3 +119,49 @@ class PlantError(PGNNError):
 
 class TrainingError(PGNNError):
     """A training that did not produce a usable filter (a non-finite loss or parameters)."""
+
+
+class MissingDependencyError(PGNNError):
+    """A module that the package imports is not installed here, or not whole (an install error)."""
+
+    exit_status = MISSING_DEPENDENCY_STATUS
+
+
+#: The modules from outside the package that it imports, by where an install gets them: the Python
+#: packages from PyPI or rosdep (README, *On a ROS 2 Jazzy install*), the ROS ones from a sourced ROS 2.
+PYTHON_DEPENDENCIES = frozenset({"numpy", "scipy", "torch", "safetensors", "rosbags", "matplotlib", "yaml",
+                                 "lz4", "backports"})  # the last two: rosbags' own, for compressed bags
+ROS_DEPENDENCIES = frozenset({"rclpy", "rcl_interfaces", "builtin_interfaces", "std_msgs", "std_srvs",
+                              "trajectory_msgs", "sensor_msgs", "diagnostic_msgs",
+                              "ament_index_python", "launch", "launch_ros"})
+
+
+def as_package_error(exc: BaseException) -> PGNNError | None:
+    """``exc`` as the package's error, or None if it is a bug.
+
+    A :class:`PGNNError` is itself; the ``ImportError`` (``ModuleNotFoundError``)
+    of a module in :data:`PYTHON_DEPENDENCIES` or :data:`ROS_DEPENDENCIES` is a
+    :class:`MissingDependencyError` that says what to install or source.
+    """
+    if isinstance(exc, PGNNError):
+        return exc
+    if not isinstance(exc, ImportError) or not exc.name:  # ImportError too: a version without a name we import
+        return None
+    top = exc.name.partition(".")[0]
+    if top in PYTHON_DEPENDENCIES:
+        remedy = ("install the package's Python dependencies as its README shows (*Two commands*, or *On a ROS 2 "
+                  "Jazzy install*)")
+    elif top in ROS_DEPENDENCIES:
+        remedy = "source a ROS 2 Jazzy install first (source /opt/ros/jazzy/setup.bash)"
+    else:
+        return None
+    error = MissingDependencyError(f"{top}, which pgnn_ffw_ros needs, is not installed here or not whole "
+                                   f"({exc}): {remedy}")
+    error.__cause__ = exc
+    return error
+
+
+def failure_text(exc: BaseException) -> str:
+    """The one line an adapter reports for ``exc``: the package's error, or ``internal error: …`` (a bug)."""
+    known = as_package_error(exc)
+    return str(known) if known is not None else f"internal error: {type(exc).__name__}: {exc}"

@@ -21,7 +21,9 @@
 
 :func:`guarded` wraps a callback so that nothing it raises kills the node: a
 :class:`~pgnn_ffw_ros.core.errors.PGNNError` is the caller's to report, and
-anything else is reported as an internal error, in one line.
+anything else is reported in one line by
+:func:`~pgnn_ffw_ros.core.errors.failure_text`: a dependency this install
+lacks, or an internal error.
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ from rclpy.qos_overriding_options import InvalidQosOverridesError
 
 from ..allocator import reuse_freed_memory
 from ..threads import THREAD_VARIABLES, one_torch_thread
-from ..core.errors import INTERNAL_ERROR_STATUS, USAGE_ERROR_STATUS, PGNNError
+from ..core.errors import INTERNAL_ERROR_STATUS, USAGE_ERROR_STATUS, PGNNError, as_package_error, failure_text
 from .qos import overridable
 
 RCLError = _rclpy.RCLError
@@ -273,9 +275,10 @@ def run_node(node_class, args=None) -> int:
         elif is_qos_override_error(exc):
             print(f"{name}: bad parameter: {exc}", file=sys.stderr)
             status = USAGE_ERROR_STATUS
-        else:  # a bug: still one line, and a status that says so
-            print(f"{name}: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
-            status = INTERNAL_ERROR_STATUS
+        else:  # a dependency this install lacks, or a bug: still one line, and a status that says which
+            print(f"{name}: {failure_text(exc)}", file=sys.stderr)
+            known = as_package_error(exc)
+            status = known.exit_status if known is not None else INTERNAL_ERROR_STATUS
     finally:
         ignore_signals()
         # The middleware's teardown once hung for good (Fast DDS deleting a participant, holding the GIL, after

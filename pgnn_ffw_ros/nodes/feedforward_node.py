@@ -50,7 +50,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from ..core.checks import DEFAULT_MAX_SAMPLES
-from ..core.errors import OptionError, PGNNError
+from ..core.errors import OptionError, PGNNError, failure_text
 from ..core.filter_options import DEFAULT_PROJECTION, MAX_THREADS, MIN_SAMPLES_PER_THREAD, PROJECTION_CHOICES
 from ..core.options import option, validate_fields
 from ..core.signals import discrete_derivatives
@@ -251,14 +251,12 @@ class FeedforwardNode(Node):
     def _on_reload(self, request, response):
         try:
             response.success, response.message = True, self.load(self.params)
-        except PGNNError as exc:
-            response.success, response.message = False, str(exc)
         except Exception as exc:  # never leave a service call unanswered
-            response.success, response.message = False, f"internal error: {type(exc).__name__}: {exc}"
+            response.success, response.message = False, failure_text(exc)
         return response
 
     def _report_update(self, exc: Exception) -> None:
-        self.status.event(ERROR, f"model_updated refused: {exc}")
+        self.status.event(ERROR, f"model_updated refused: {failure_text(exc)}")
 
     @guarded(_report_update)
     def _on_model_updated(self, msg: String):
@@ -343,8 +341,7 @@ class FeedforwardNode(Node):
         if shutting_down(self):  # e.g. "publisher's context is invalid" while Ctrl-C stops the node
             return
         self.counts.add("rejected")
-        kind = "" if isinstance(exc, PGNNError) else f"internal error: {type(exc).__name__}: "
-        self.status.event(ERROR, f"rejected {source}: {kind}{exc}", {"source": source})
+        self.status.event(ERROR, f"rejected {source}: {failure_text(exc)}", {"source": source})
 
     def _check_latency(self, source: str, info) -> None:
         sent = (info or {}).get("source_timestamp") if isinstance(info, dict) else None

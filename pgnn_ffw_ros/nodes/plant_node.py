@@ -49,7 +49,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..core.checks import DEFAULT_MAX_SAMPLES
 from ..core.control import FeedbackGains, LoopState, MeasurementModel, simulate_loop
-from ..core.errors import OptionError, PGNNError, SignalError
+from ..core.errors import OptionError, PGNNError, SignalError, failure_text
 from ..core.options import option, validate_fields
 from ..core.plant import StribeckPlant
 from ..core.signals import discrete_derivatives
@@ -163,8 +163,7 @@ class PlantNode(Node):
         if shutting_down(self):  # e.g. "publisher's context is invalid" while Ctrl-C stops the node
             return
         self.counts.add("rejected")
-        kind = "" if isinstance(exc, PGNNError) else f"internal error: {type(exc).__name__}: "
-        self.status.event(ERROR, f"cannot run {source}: {kind}{exc}", {"source": source})
+        self.status.event(ERROR, f"cannot run {source}: {failure_text(exc)}", {"source": source})
 
     def _submit(self, job: _Job) -> None:
         try:

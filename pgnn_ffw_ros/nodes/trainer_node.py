@@ -38,7 +38,7 @@ from std_srvs.srv import Trigger
 
 from ..allocator import release_freed_memory
 from ..core.data import DatasetOptions, read_dataset
-from ..core.errors import ModelFileError, OptionError, PGNNError
+from ..core.errors import ModelFileError, OptionError, PGNNError, failure_text
 from ..core.files import check_output
 from ..core.options import option, validate_fields
 from ..core.training_options import TrainingOptions
@@ -166,10 +166,10 @@ class TrainerNode(Node):
         try:
             model = self._train_and_save(dataset_path, model_path, opts, data_opts, progress)
         except Exception as exc:  # every failure is reported, whatever its type
-            kind = "" if isinstance(exc, PGNNError) else f"internal error: {type(exc).__name__}: "
+            message = failure_text(exc)
             with self._lock:
-                self.last_result = {"state": "failed", "message": f"{kind}{exc}", "dataset": dataset_path}
-                self.status.event(ERROR, f"training failed: {kind}{exc}")
+                self.last_result = {"state": "failed", "message": message, "dataset": dataset_path}
+                self.status.event(ERROR, f"training failed: {message}")
             return
         finally:  # the dataset and the training's temporaries are freed: the idle node gives their memory back
             release_freed_memory()
