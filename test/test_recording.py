@@ -54,6 +54,35 @@ def test_a_recording_is_cut_into_its_moves_at_the_rests(tmp_path, machine):
     assert len(whole) == 1 and len(whole.trajectories[0]) == x.size
 
 
+@pytest.mark.parametrize("storage,mode", [("sqlite3", "MESSAGE"), ("sqlite3", "FILE"), ("mcap", "MESSAGE"),
+                                          ("mcap", "STORAGE")])
+def test_a_compressed_recording_reads_as_the_same_recording_uncompressed(tmp_path, machine, storage, mode):
+    """As ``ros2 bag record --compression-mode message|file --compression-format zstd`` or MCAP's chunk
+    compression writes it: the same trajectories, sample for sample."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+
+    x, loop = machine
+    ts = _typestore()
+    T = ts.types
+    writer = Writer(tmp_path / "compressed", version=9, storage_plugin=getattr(StoragePlugin, storage.upper()))
+    writer.set_compression(getattr(CompressionMode, mode), CompressionFormat.ZSTD)
+    with writer:
+        connection = writer.add_connection("/joint_states", JOINT_STATE, typestore=ts)
+        for k in range(x.size):
+            stamp = T0 + k * 1_000_000
+            header = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=stamp // 10**9,
+                                                                                     nanosec=stamp % 10**9),
+                                              frame_id="")
+            msg = T[JOINT_STATE](header=header, name=["joint"], position=loop.y_measured[k:k + 1],
+                                 velocity=loop.v_measured[k:k + 1], effort=loop.effort_measured[k:k + 1])
+            writer.write(connection, stamp, ts.serialize_cdr(msg, JOINT_STATE))
+    compressed, plain = read_dataset(tmp_path / "compressed"), read_dataset(_bag(tmp_path, machine))
+    assert len(compressed) == len(plain) == 3
+    for a, b in zip(compressed.trajectories, plain.trajectories):
+        assert np.array_equal(a.r, b.r) and np.array_equal(a.f, b.f) and np.array_equal(a.t, b.t)
+
+
 def test_the_topic_matches_with_or_without_its_slash(tmp_path, machine):
     assert len(read_dataset(_bag(tmp_path, machine, topic="/joint_states"))) == 3
 
