@@ -27,7 +27,7 @@ from .allocator import reuse_freed_memory
 from .core.data import DATASET_FORMATS, STORAGES, DatasetOptions, read_dataset, read_reference_csv, recover_bag, \
     recovered_path, write_dataset, write_reference_csv
 from .core.errors import BROKEN_PIPE_STATUS, INTERNAL_ERROR_STATUS, INTERRUPTED_STATUS, USAGE_ERROR_STATUS, \
-    OptionError, PGNNError, as_package_error, failure_text
+    OptionError, PGNNError, failure_status, failure_text
 from .core.evaluation import evaluate_model, predict_dataset, training_conditioning
 from .core.data.csv_format import csv_writer
 from .core.files import atomic_write, check_output
@@ -399,9 +399,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return BROKEN_PIPE_STATUS
     except Exception as exc:  # a dependency this install lacks, or a bug: one line, and the status that says which
-        known = as_package_error(exc)
-        print(f"pgnn-ffw: {'error: ' if known is not None else ''}{_one_line(failure_text(exc))}", file=sys.stderr)
-        return known.exit_status if known is not None else INTERNAL_ERROR_STATUS
+        status = failure_status(exc)
+        kind = "" if status == INTERNAL_ERROR_STATUS else "error: "
+        print(f"pgnn-ffw: {kind}{_one_line(failure_text(exc))}", file=sys.stderr)
+        return status
 
 
 if __name__ == "__main__":  # pragma: no cover

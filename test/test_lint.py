@@ -101,7 +101,8 @@ def test_every_module_the_package_imports_from_outside_is_a_dependency_it_can_na
 
 def test_a_missing_dependency_is_told_apart_from_a_bug():
     from pgnn_ffw_ros.core.errors import (INTERNAL_ERROR_STATUS, MISSING_DEPENDENCY_STATUS, DatasetError,
-                                          MissingDependencyError, as_package_error, failure_text)
+                                          MissingDependencyError, as_package_error, failure_status,
+                                          failure_text)
 
     for name, remedy, kind in (("torch", "README", ModuleNotFoundError),
                                ("rosbags.rosbag2", "README", ModuleNotFoundError),
@@ -112,10 +113,12 @@ def test_a_missing_dependency_is_told_apart_from_a_bug():
         assert isinstance(error, MissingDependencyError) and error.exit_status == MISSING_DEPENDENCY_STATUS
         assert str(error).startswith(f"{name.partition('.')[0]}, which pgnn_ffw_ros needs, is not installed")
         assert remedy in str(error) and failure_text(error) == str(error)
+        assert failure_status(kind("", name=name)) == MISSING_DEPENDENCY_STATUS
     assert MISSING_DEPENDENCY_STATUS != INTERNAL_ERROR_STATUS
     data = DatasetError("row 3: t is not increasing")
     assert as_package_error(data) is data and failure_text(data) == "row 3: t is not increasing"
+    assert failure_status(data) == data.exit_status == 1
     for bug in (ModuleNotFoundError("No module named 'pgnn_ffw_ros.nope'", name="pgnn_ffw_ros.nope"),
                 ModuleNotFoundError("no name"), KeyError("x"), ImportError("cannot import name 'f'", name="sympy")):
-        assert as_package_error(bug) is None
+        assert as_package_error(bug) is None and failure_status(bug) == INTERNAL_ERROR_STATUS
         assert failure_text(bug).startswith(f"internal error: {type(bug).__name__}: ")

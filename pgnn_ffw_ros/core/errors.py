@@ -40,6 +40,7 @@ __all__ = [
     "TrainingError",
     "MissingDependencyError",
     "as_package_error",
+    "failure_status",
     "failure_text",
     "USAGE_ERROR_STATUS",
     "DATA_ERROR_STATUS",
@@ -159,6 +160,12 @@ def as_package_error(exc: BaseException) -> PGNNError | None:
                                    f"({exc}): {remedy}")
     error.__cause__ = exc
     return error
+
+
+def failure_status(exc: BaseException) -> int:
+    """The exit status for ``exc``: the package error's own, else :data:`INTERNAL_ERROR_STATUS` (a bug)."""
+    known = as_package_error(exc)
+    return known.exit_status if known is not None else INTERNAL_ERROR_STATUS
 
 
 def failure_text(exc: BaseException) -> str:

@@ -46,7 +46,7 @@ from rclpy.qos_overriding_options import InvalidQosOverridesError
 
 from ..allocator import reuse_freed_memory
 from ..threads import THREAD_VARIABLES, one_torch_thread
-from ..core.errors import INTERNAL_ERROR_STATUS, USAGE_ERROR_STATUS, PGNNError, as_package_error, failure_text
+from ..core.errors import USAGE_ERROR_STATUS, PGNNError, failure_status, failure_text
 from .qos import overridable
 
 RCLError = _rclpy.RCLError
@@ -277,8 +277,7 @@ def run_node(node_class, args=None) -> int:
             status = USAGE_ERROR_STATUS
         else:  # a dependency this install lacks, or a bug: still one line, and a status that says which
             print(f"{name}: {failure_text(exc)}", file=sys.stderr)
-            known = as_package_error(exc)
-            status = known.exit_status if known is not None else INTERNAL_ERROR_STATUS
+            status = failure_status(exc)
     finally:
         ignore_signals()
         # The middleware's teardown once hung for good (Fast DDS deleting a participant, holding the GIL, after
