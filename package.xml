@@ -24,11 +24,13 @@
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <!-- rosdistro defines no python3-torch key yet: `rosdep install` takes skip-keys python3-torch, and pip
+       installs torch (README, "On a ROS 2 Jazzy install"). -->
+  <exec_depend>python3-torch</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- torch, safetensors and rosbags have no rosdep keys (rosdistro's rosdep/python.yaml), and a key
-       rosdep cannot resolve stops `rosdep install` for every other one: pip installs these three (README,
-       "On a ROS 2 Jazzy install"; colcon does not install setup.py's install_requires). -->
+  <!-- safetensors and rosbags have no rosdep keys: pip installs them too (colcon does not install
+       setup.py's install_requires). -->
 
   <test_depend>ament_copyright</test_depend>
   <test_depend>ament_flake8</test_depend>

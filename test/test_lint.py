@@ -53,11 +53,12 @@ def test_package_xml_is_valid_and_declares_every_direct_dependency():
     from pgnn_ffw_ros.core.errors import ROS_DEPENDENCIES
 
     deps = {d.name for d in pkg.exec_depends}
-    for name in sorted(ROS_DEPENDENCIES) + ["python3-numpy", "python3-scipy", "python3-matplotlib", "python3-yaml"]:
+    for name in sorted(ROS_DEPENDENCIES) + ["python3-numpy", "python3-scipy", "python3-torch", "python3-matplotlib",
+                                            "python3-yaml"]:
         assert name in deps, name
-    # No rosdep key exists for these: declared, each would stop `rosdep install --from-paths src` with "Cannot
-    # locate rosdep definition" before it installed anything. pip installs them (README).
-    assert not deps & {"python3-torch", "python3-safetensors", "python3-rosbags"}, deps
+    # python3-torch has no rosdep definition either: the README's rosdep command skips it, by name.
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert "rosdep install --from-paths src --ignore-src -y --skip-keys python3-torch" in readme
     from pgnn_ffw_ros import __version__
 
     assert pkg.version == __version__  # one version: package.xml's
