@@ -44,7 +44,7 @@ _EXPORTS = {
     "read_reference_csv": "data", "recover_bag": "data", "write_dataset": "data",
     "BasisError": "errors", "DatasetError": "errors", "ModelFileError": "errors", "OptionError": "errors",
     "PGNNError": "errors", "PlantError": "errors", "ReferenceProfileError": "errors", "SignalError": "errors",
-    "TrainingConfigError": "errors", "TrainingError": "errors",
+    "TrainingConfigError": "errors", "TrainingError": "errors", "MissingDependencyError": "errors",
     "error_metrics": "evaluation", "evaluate_model": "evaluation", "predict_dataset": "evaluation",
     "ThetaProfile": "identifiability", "jp_cost_floor": "identifiability", "theta_profile": "identifiability",
     "load_model": "model_file", "save_model": "model_file",
