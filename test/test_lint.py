@@ -98,6 +98,12 @@ def test_every_module_the_package_imports_from_outside_is_a_dependency_it_can_na
     assert {"torch", "safetensors", "rosbags", "rclpy", "numpy"} <= set(imported), imported  # the scan works
     unknown = {n: p for n, p in imported.items() if n not in PYTHON_DEPENDENCIES | ROS_DEPENDENCIES}
     assert not unknown, unknown
+    # and what setup.py asks pip for is among them (an import name, not a distribution's, but these agree)
+    import re
+
+    required = re.search(r"install_requires=\[([^\]]*)\]", (ROOT / "setup.py").read_text(encoding="utf-8")).group(1)
+    names = {re.split(r"[<>=!\s]", n.strip().strip("\"'"))[0] for n in required.split(",") if n.strip()}
+    assert {"torch", "safetensors", "rosbags"} <= names and names - {"setuptools"} <= PYTHON_DEPENDENCIES, names
 
 
 def test_a_missing_dependency_is_told_apart_from_a_bug():
