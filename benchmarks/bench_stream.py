@@ -30,7 +30,13 @@ The platform's own floor, also in the same run: a bare Python loop in a
 process of its own, no ROS, on the same 1 ms grid through the package's
 :func:`~pgnn_ffw_ros.nodes.pacing.paced` (the pacer's ``sleep_until``),
 sleeping, sleeping at the same real-time priority, and busy-waiting.  Its
-late intervals are the operating system's wake-ups alone.
+late intervals are the operating system's wake-ups alone.  For each of them
+the loop also tells whether its thread spent it waiting for a CPU (Linux's
+schedstat run-queue time): one that did not was woken late (the timer's
+interrupt, or a virtual CPU the host was not running), which no scheduling
+policy in the guest removes; one that did queued behind the machine's other
+threads.  The platform line gives the kernel, its preemption model and whether
+it runs under a hypervisor.
 """
 
 from __future__ import annotations
@@ -77,31 +83,68 @@ except Exception:
         raise
 """
 
+# Beside each tick's time, the thread's total time runnable but not running (schedstat's second field, ns;
+# a pread costs about 2 us): a late interval with no such wait was not queued behind the guest's other
+# threads, so its wake-up itself came late (the timer's interrupt, or the virtual CPU not running).
 BARE_LOOP = """
-import json, sys, time
+import json, os, sys, time
 from pgnn_ffw_ros.nodes.pacing import paced, set_realtime_priority
 n, busy, priority = int(sys.argv[1]), sys.argv[2] == "busy", int(sys.argv[3])
 refused = set_realtime_priority(priority) if priority else None
-stamps = []
-paced(n, 1000.0, lambda k: stamps.append(time.perf_counter_ns()), busy_wait=busy)
-print(json.dumps({"stamps": stamps, "refused": refused}))
+try:
+    fd = os.open("/proc/thread-self/schedstat", os.O_RDONLY)
+    waited = lambda: int(os.pread(fd, 128, 0).split()[1])
+    waited()
+except (OSError, ValueError, IndexError):  # no CONFIG_SCHED_INFO, or not Linux
+    waited = lambda: -1
+stamps, waits = [], []
+paced(n, 1000.0, lambda k: (stamps.append(time.perf_counter_ns()), waits.append(waited())), busy_wait=busy)
+print(json.dumps({"stamps": stamps, "waits": waits, "refused": refused}))
 """
 
 
 # The stream thread's real-time priority: the node's default, below ros2_control's controller_manager (50).
 PRIORITY = DEFAULT_PRIORITY
+# An interval longer than this is a late (missed) sample [ns]: 0.5 ms after its slot.
+LATE_NS = 1_500_000
+# A late interval with more run-queue wait than this [ns] was delayed by the guest's scheduler.
+QUEUED_NS = 100_000
 
 
-def _bare_loop(n: int, env: dict, refused: list, *, busy: bool, priority: int = 0) -> np.ndarray:
+def _bare_loop(n: int, skip: int, env: dict, refused: list, *, busy: bool, priority: int = 0) -> dict:
     out = subprocess.run([sys.executable, "-c", BARE_LOOP, str(n), "busy" if busy else "sleep", str(priority)],
                          env=env, capture_output=True, text=True, check=True, timeout=n / 1000.0 + 60)
     res = json.loads(out.stdout)
     if res["refused"]:
         refused.append(priority)
-    return np.array(res["stamps"], dtype=np.int64)
+    summary = _summary(np.array(res["stamps"], dtype=np.int64), n, skip)
+    waits = np.array(res["waits"][skip:], dtype=np.int64)
+    late = np.diff(np.array(res["stamps"][skip:], dtype=np.int64)) > LATE_NS
+    # How many late intervals held more than QUEUED_NS of waiting for a CPU (None: the kernel keeps no schedstat).
+    summary["queued"] = None if waits.size and waits[0] < 0 else int(np.sum(np.diff(waits)[late] > QUEUED_NS))
+    return summary
 
 
-def _collect(n: int, env: dict, start_node, reference, *, best_effort: bool = False) -> np.ndarray:
+def _fifo_wait_ns(pid: int) -> int | None:
+    """The run-queue wait so far [ns] of a process's SCHED_FIFO threads (the pacing thread).
+
+    None where it has none, or the kernel keeps no schedstat.
+    """
+    total, found = 0, False
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+            if int(fields[41 - 3]) != os.SCHED_FIFO:  # stat's field 41 is the policy; the split starts at field 3
+                continue
+            total += int((task / "schedstat").read_text().split()[1])
+            found = True
+        except (OSError, ValueError, IndexError):  # a thread that ended meanwhile, or no schedstat
+            continue
+    return total if found else None
+
+
+def _collect(n: int, env: dict, start_node, reference, *, best_effort: bool = False, probe=None) -> np.ndarray:
+    """The source timestamps of ``n`` samples on ``commands``; ``probe(dict)``, if given, before and after them."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray
 
@@ -118,11 +161,15 @@ def _collect(n: int, env: dict, start_node, reference, *, best_effort: bool = Fa
             deadline = time.monotonic() + 60
             while sub.get_publisher_count() < 1 and time.monotonic() < deadline:  # matched, not just in the graph
                 ex.spin_once(timeout_sec=0.05)
+            if probe is not None:
+                probe("before")
             if reference is not None:
                 reference(node, ex)
             end = time.monotonic() + n / 1000.0 + 10
             while len(stamps) < n and time.monotonic() < end:
                 ex.spin_once(timeout_sec=0.01)
+            if probe is not None:
+                probe("after")
         finally:
             stop()
     return np.array(stamps, dtype=np.int64)
@@ -148,8 +195,42 @@ def _send_reference(n: int):
 def _summary(stamps: np.ndarray, n: int, skip: int) -> dict:
     dt = np.diff(stamps[skip:]) * 1e-6  # ms
     out = percentiles(dt)
-    out.update(received=int(stamps.size), expected=n, missed=int(np.sum(dt > 1.5)))
+    out.update(received=int(stamps.size), expected=n, missed=int(np.sum(dt > LATE_NS * 1e-6)))
     return out
+
+
+def _queued(s: dict) -> str:
+    """How many of a bare loop's late intervals were spent waiting for a CPU ("" for the others)."""
+    if "queued" not in s:
+        return ""
+    return "n/a (no schedstat)" if s["queued"] is None else str(s["queued"])
+
+
+def _waited(s: dict) -> str:
+    """The pacing thread's whole wait for a CPU over the stream, where it was measured."""
+    if "waited_ms" not in s:
+        return ""
+    return f"; the pacing thread waited for a CPU {s['waited_ms']:.2f} ms in all, over {s['received']} wake-ups"
+
+
+def _platform() -> str:
+    """The kernel, its preemption model and whether it runs under a hypervisor: what the floor depends on."""
+    import platform
+
+    release, version = platform.release(), platform.version()
+    try:
+        cmdline = Path("/proc/cmdline").read_text().split()
+    except OSError:
+        cmdline = []
+    preempt = next((a.split("=", 1)[1] for a in cmdline if a.startswith("preempt=")), None)
+    model = "PREEMPT_RT" if "PREEMPT_RT" in version else "PREEMPT_DYNAMIC" if "PREEMPT_DYNAMIC" in version else \
+        "PREEMPT" if "PREEMPT" in version else "no forced preemption"
+    try:
+        guest = " hypervisor " in f" {Path('/proc/cpuinfo').read_text()} ".replace("\n", " ")
+    except OSError:
+        guest = False
+    return (f"Linux {release}, {model}{f' (preempt={preempt})' if preempt else ''}, "
+            f"{'a virtual machine' if guest else 'no hypervisor flag'}, {os.cpu_count()} CPUs")
 
 
 def main(argv=None) -> list[Target]:
@@ -175,9 +256,10 @@ def main(argv=None) -> list[Target]:
             log = Path(d) / f"ff_{busy_wait}_{best_effort}_{priority}.log"
 
             def start():
-                p = NodeProcess("feedforward_node", "-p", f"model_path:={model}", "-p", "stream_rate_hz:=1000.0",
-                                "-p", f"stream_busy_wait:={str(busy_wait).lower()}", *qos,
-                                "-p", "project_network_output:=false", env=env, log_path=log)
+                p = node[0] = NodeProcess(
+                    "feedforward_node", "-p", f"model_path:={model}", "-p", "stream_rate_hz:=1000.0",
+                    "-p", f"stream_busy_wait:={str(busy_wait).lower()}", *qos,
+                    "-p", "project_network_output:=false", env=env, log_path=log)
 
                 def stop():
                     p.stop()
@@ -186,21 +268,29 @@ def main(argv=None) -> list[Target]:
                 return stop
             return start
 
+        node: list = [None]  # the node process last started
+        waited: dict = {}
+
+        def pacing_thread_wait(when: str):
+            waited[when] = _fifo_wait_ns(node[0].proc.pid)
+
         def start_timer():
             p = subprocess.Popen([sys.executable, "-c", TIMER_STREAM, str(n)],
                                  env=dict(env, FASTRTPS_DEFAULT_PROFILES_FILE=str(PROFILE)))
             return lambda: (p.send_signal(2), p.wait(10))
 
-        bare_sleep = _summary(_bare_loop(n, env, refused, busy=False), n, skip)
-        bare_fifo = _summary(_bare_loop(n, env, refused, busy=False, priority=PRIORITY), n, skip)
-        bare_busy = _summary(_bare_loop(n, env, refused, busy=True), n, skip)
+        bare_sleep = _bare_loop(n, skip, env, refused, busy=False)
+        bare_fifo = _bare_loop(n, skip, env, refused, busy=False, priority=PRIORITY)
+        bare_busy = _bare_loop(n, skip, env, refused, busy=True)
         timer = _summary(_collect(n, env, start_timer, None), n, skip)
-        fifo = _summary(_collect(n, env, start_node(False), _send_reference(n)), n, skip)
+        fifo = _summary(_collect(n, env, start_node(False), _send_reference(n), probe=pacing_thread_wait), n, skip)
+        if waited.get("before") is not None and waited.get("after") is not None:
+            fifo["waited_ms"] = (waited["after"] - waited["before"]) * 1e-6
         sleeping = _summary(_collect(n, env, start_node(False, priority=0), _send_reference(n)), n, skip)
         busy = _summary(_collect(n, env, start_node(True), _send_reference(n)), n, skip)
         busy_be = _summary(_collect(n, env, start_node(True, True), _send_reference(n), best_effort=True), n, skip)
     refusal = " (REFUSED here: normal priority)" if refused else ""
-    rows = [[name, *(f"{s[q]:.3f}" for q in ("p1", "p50", "p99", "max")), s["missed"],
+    rows = [[name, *(f"{s[q]:.3f}" for q in ("p1", "p50", "p99", "max")), s["missed"], _queued(s),
              f"{s['received']}/{s['expected']}"]
             for name, s in (("bare Python loop, no ROS, sleeping (the platform)", bare_sleep),
                             (f"bare Python loop, no ROS, sleeping at SCHED_FIFO {PRIORITY} (the platform){refusal}",
@@ -211,8 +301,9 @@ def main(argv=None) -> list[Target]:
                             ("pacing thread, sleeping at normal priority (stream_thread_priority 0)", sleeping),
                             ("pacing thread, stream_busy_wait", busy),
                             ("pacing thread, stream_busy_wait, best-effort commands", busy_be))]
-    print(table(["mechanism", "p1 [ms]", "p50 [ms]", "p99 [ms]", "max [ms]", "intervals > 1.5 ms", "received"],
-                rows))
+    print(f"platform: {_platform()}")
+    print(table(["mechanism", "p1 [ms]", "p50 [ms]", "p99 [ms]", "max [ms]", "intervals > 1.5 ms",
+                 "of them waiting for a CPU", "received"], rows))
     targets = []
     for label, s, bare in (("default: real-time priority", fifo, bare_fifo), ("normal priority", sleeping, bare_sleep),
                            ("busy wait", busy, bare_busy),
@@ -221,7 +312,9 @@ def main(argv=None) -> list[Target]:
                            f"{s['p1']:.3f}–{s['p99']:.3f} ms (timer: {timer['p1']:.3f}–{timer['p99']:.3f} ms)",
                            abs(s["p99"] - 1.0) <= 0.5 and abs(s["p1"] - 1.0) <= 0.5),
                     Target(f"1 kHz stream ({label}): no missed sample",
-                           f"{s['missed']} late (timer: {timer['missed']}; the bare loop: {bare['missed']}), "
+                           f"{s['missed']} late (timer: {timer['missed']}; the bare loop: {bare['missed']}"
+                           f"{f', {_queued(bare)} of them waiting for a CPU' if bare['missed'] else ''}"
+                           f"{_waited(s)}), "
                            f"{s['received']}/{n} received",
                            s["missed"] == 0 and s["received"] == n)]
         if s is fifo and refused:

@@ -45,6 +45,13 @@ def test_every_benchmark_runs_at_its_smallest_size(benchmark_smoke):
     assert "did not finish" not in summary and "0 benchmark(s) failed" in summary
     speed = re.search(r"additions in a Python loop took (\d+) ms at the start and (\d+) ms at the end", summary)
     assert speed and all(int(ms) > 0 for ms in speed.groups()), summary[-500:]
+    # The stream's attribution of late intervals: the platform, and each bare loop's run-queue count.
+    stream = text[text.index("## bench_stream"):]
+    assert re.search(r"^platform: \S+ \S+, .+, \d+ CPUs$", stream, re.M), stream[:500]
+    bare = re.findall(r"^\| bare Python loop.*\| (\d+) \| (\S+) \| \d+/\d+ \|$", stream, re.M)
+    assert len(bare) == 3 and all(q.isdigit() and int(q) <= int(late) for late, q in bare), bare
+    if "REFUSED" not in stream:  # the default's pacing thread found by its SCHED_FIFO policy
+        assert "the pacing thread waited for a CPU" in stream
 
 
 def test_run_all_lists_every_benchmark():

@@ -12,9 +12,13 @@ order, none skipped.
 
 Sleeping gives the CPU away, and on a virtual machine a sleeping thread can
 wake several milliseconds late (benchmarks/bench_stream.py measured 0.2–0.4%
-of 1 kHz intervals longer than 1.5 ms on the 2-core CI machine).  With
-``busy_wait`` the thread spins the whole period instead: no wake-up latency,
-at the price of one core while samples are queued.
+of 1 kHz intervals longer than 1.5 ms on the 2-core CI machine).  There,
+almost none of a sleeping loop's late intervals had waited for a CPU (Linux's
+schedstat): the wake-up itself came late, which no scheduling policy in the
+guest removes.  With ``busy_wait`` the thread spins the whole period instead:
+no wake-up latency, at the price of one core while samples are queued; what a
+spinning thread's late intervals had waited for was a CPU, held by the
+machine's other threads.
 
 Every paced stream shortens the interpreter's GIL switch interval
 (process-wide) to 0.1 ms, so that another thread busy in Python gives the GIL
