@@ -144,7 +144,7 @@ def _fifo_wait_ns(pid: int) -> int | None:
 
 
 def _collect(n: int, env: dict, start_node, reference, *, best_effort: bool = False, probe=None) -> np.ndarray:
-    """The source timestamps of ``n`` samples on ``commands``; ``probe(dict)``, if given, before and after them."""
+    """The source timestamps of ``n`` samples on ``commands``; ``probe("before")`` and ``probe("after")`` round them."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray
 

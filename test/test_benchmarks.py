@@ -48,8 +48,10 @@ def test_every_benchmark_runs_at_its_smallest_size(benchmark_smoke):
     # The stream's attribution of late intervals: the platform, and each bare loop's run-queue count.
     stream = text[text.index("## bench_stream"):]
     assert re.search(r"^platform: \S+ \S+, .+, \d+ CPUs$", stream, re.M), stream[:500]
-    bare = re.findall(r"^\| bare Python loop.*\| (\d+) \| (\S+) \| \d+/\d+ \|$", stream, re.M)
-    assert len(bare) == 3 and all(q.isdigit() and int(q) <= int(late) for late, q in bare), bare
+    bare = re.findall(r"^\| bare Python loop.*\| (\d+) \| (\d+|n/a \(no schedstat\)) \| \d+/\d+ \|$", stream, re.M)
+    assert len(bare) == 3, stream[:1500]
+    if Path("/proc/self/schedstat").exists():
+        assert all(q.isdigit() and int(q) <= int(late) for late, q in bare), bare
     if "REFUSED" not in stream:  # the default's pacing thread found by its SCHED_FIFO policy
         assert "the pacing thread waited for a CPU" in stream
 
