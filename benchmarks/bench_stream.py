@@ -284,8 +284,8 @@ def main(argv=None) -> list[Target]:
         bare_busy = _bare_loop(n, skip, env, refused, busy=True)
         timer = _summary(_collect(n, env, start_timer, None), n, skip)
         fifo = _summary(_collect(n, env, start_node(False), _send_reference(n), probe=pacing_thread_wait), n, skip)
-        if waited.get("before") is not None and waited.get("after") is not None:
-            fifo["waited_ms"] = (waited["after"] - waited["before"]) * 1e-6
+        if waited.get("after") is not None:  # none before: the thread came after the match, having waited 0
+            fifo["waited_ms"] = (waited["after"] - (waited.get("before") or 0)) * 1e-6
         sleeping = _summary(_collect(n, env, start_node(False, priority=0), _send_reference(n)), n, skip)
         busy = _summary(_collect(n, env, start_node(True), _send_reference(n)), n, skip)
         busy_be = _summary(_collect(n, env, start_node(True, True), _send_reference(n), best_effort=True), n, skip)
