@@ -127,24 +127,26 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("dataset", help="write the paper's dataset and two test references")
-    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--out", required=True, type=Path,
+                   help="the dataset (a CSV file, or a bag directory); the test references go beside it")
     p.add_argument("--format", choices=DATASET_FORMATS, default=None, help="default: from --out's suffix, else csv")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seeds the references' bounds (default 0, the paper's)")
     _add_overwrite(p, "existing files at the paths of the CSV files it writes that hold other data (a copy of "
                       "what it writes is replaced anyway)")
 
     p = sub.add_parser("train", help="train a feedforward filter")
     p.add_argument("--dataset", required=True, type=Path, help="CSV file or rosbag2 directory")
-    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--out", required=True, type=Path, help="the model file to write (safetensors)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     _add_overwrite(p, "a file at --out that is not a model file (a model file is replaced anyway)")
     add_options(p, TrainingOptions, title="training options")
     add_options(p, DatasetOptions, title="dataset options")
 
     p = sub.add_parser("predict", help="feedforward for references in a t,r CSV")
-    p.add_argument("--model", required=True, type=Path)
-    p.add_argument("--reference", required=True, type=Path)
-    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--model", required=True, type=Path, help="a model file of pgnn-ffw train or trainer_node")
+    p.add_argument("--reference", required=True, type=Path,
+                   help="a CSV of t,r (with trajectory_id: several references)")
+    p.add_argument("--out", required=True, type=Path, help="the CSV to write: t,f,f_M,f_C")
     p.add_argument("--resample-waypoints", action="store_true",
                    help="a reference not uniform at the model's rate is taken as waypoints (optional columns dr, "
                         "d2r: their velocities and accelerations) and sampled at it on JointTrajectoryController's "
@@ -155,10 +157,11 @@ def build_parser() -> argparse.ArgumentParser:
     _add_overwrite(p, "a file at --out that is not a prediction CSV (a prediction CSV is replaced anyway)")
 
     p = sub.add_parser("evaluate", help="errors of a model on a dataset")
-    p.add_argument("--model", required=True, type=Path)
-    p.add_argument("--dataset", required=True, type=Path)
-    p.add_argument("--project-network-output", choices=PROJECTION_CHOICES, default=DEFAULT_PROJECTION)
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--model", required=True, type=Path, help="a model file of pgnn-ffw train or trainer_node")
+    p.add_argument("--dataset", required=True, type=Path, help="CSV file or rosbag2 directory, read as train reads it")
+    p.add_argument("--project-network-output", choices=PROJECTION_CHOICES, default=DEFAULT_PROJECTION,
+                   help=f"as predict's (default {DEFAULT_PROJECTION})")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
     add_options(p, DatasetOptions, title="dataset options")
 
     p = sub.add_parser("record", help="record topics into a rosbag2 (MCAP) bag, as `ros2 bag record` does")
@@ -177,15 +180,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--storage", choices=STORAGES, default=None, help="the new bag's storage (default: BAG's)")
 
     p = sub.add_parser("reproduce", help="the paper's simulation study (Section V)")
-    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--out", required=True, type=Path, help="the directory for report.md, results.json and the figures")
     p.add_argument("--seeds", type=int, default=5, help="seeds for the spread (default 5)")
     p.add_argument("--quick", action="store_true", help="fewer Adam iterations and λ values (a smoke run)")
 
     p = sub.add_parser("emps", help="model-only and J_P on the EMPS record of a real axis: table and figure")
-    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--out", required=True, type=Path, help="the directory for emps.md, emps.json and the figure")
 
     p = sub.add_parser("demo", help="record → train → deploy on ROS 2, in closed loop (the main job)")
-    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--out", required=True, type=Path,
+                   help="the directory for the recording, the filters, tracking.md, tracking.json and the figure")
     p.add_argument("--quick", action="store_true", help="a shorter excitation and fewer iterations (a smoke run)")
     p.add_argument("--open-loop", action="store_true", help="the open-loop comparison on the paper's dataset")
     return parser
