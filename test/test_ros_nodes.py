@@ -396,6 +396,26 @@ def test_a_node_without_a_model_says_so_every_second(ros, tmp_path):
     assert values["received"] == "0" and values["rejected"] == "0"
 
 
+def test_a_node_started_without_a_model_says_once_what_it_waits_for(ros):
+    diags = Collector(ros, DiagnosticArray, "/diagnostics")
+    ros.add(FeedforwardNode)
+    ros.spin_until(lambda: diags.statuses("feedforward_node", DiagnosticStatus.WARN), 5, "a periodic status")
+    said = [s.message for s in diags.statuses("feedforward_node", DiagnosticStatus.OK)]
+    assert [m for m in said if m.startswith("no model configured yet")] == said[:1] and len(said) == 1, said
+
+
+@pytest.mark.parametrize("on_recording, said", [
+    (False, "idle until ~/train is called (no dataset_path set yet)"),
+    (True, "idle until a bag is announced on recording_done")])
+def test_a_trainer_says_once_what_starts_a_training(ros, on_recording, said):
+    diags = Collector(ros, DiagnosticArray, "/diagnostics")
+    ros.add(TrainerNode, parameters={"train_on_recording": on_recording})
+    ros.spin_until(lambda: len(diags.statuses("trainer_node", DiagnosticStatus.WARN)) + len(
+        diags.statuses("trainer_node", DiagnosticStatus.OK)) >= 2, 5, "the event and a periodic status")
+    events = [s.message for s in diags.statuses("trainer_node", DiagnosticStatus.OK) if s.message.startswith("idle")]
+    assert len(events) == 1 and events[0].startswith(said), events
+
+
 def test_parameters_are_validated_by_the_core(ros, trained_models):
     ff = ros.add(FeedforwardNode, parameters={"model_path": str(trained_models["model"])})
     res = ff.set_parameters([Parameter("joint_names", value=["a"]), Parameter("model_paths", value=["x"])])

@@ -190,6 +190,9 @@ class FeedforwardNode(Node):
                 self.load(self.params)
             except PGNNError:
                 pass  # reported; the node serves once a model loads (model_updated, ~/reload_model)
+        else:  # the pipeline's start (the trainer announces one); said once in the log, not only on /diagnostics
+            self.status.event(OK, "no model configured yet (model_path, or joint_names with model_paths): "
+                                  "references are rejected until model_updated or ~/reload_model loads one")
 
     # ---------------------------------------------------------------- state
     def _summary(self):
