@@ -91,8 +91,11 @@ class TrainerNode(Node):
             self.start_training()
         else:  # said once in the log: what starts a training here
             data = f"dataset_path {params.dataset_path}" if params.dataset_path else "no dataset_path set yet"
-            self.status.event(OK, "idle until a bag is announced on recording_done (or ~/train is called, for "
-                                  f"{data})" if params.train_on_recording else f"idle until ~/train is called ({data})")
+            if params.train_on_recording:
+                waiting = f"idle until a bag is announced on recording_done (or ~/train is called, for {data})"
+            else:
+                waiting = f"idle until ~/train is called ({data})"
+            self.status.event(OK, waiting)
 
     def configuration(self, overrides: dict | None = None
                       ) -> "tuple[TrainingOptions, DatasetOptions, TrainerParameters]":
