@@ -158,6 +158,13 @@ def test_zstd_chunks_are_recovered(tmp_path):
     assert [raw for _, _, raw in _messages(tmp_path / "new")] == [joint_state(k) for k in range(500)]
 
 
+def _chunk_records(data: bytes, at: int) -> bytes:
+    """The records of the uncompressed chunk whose record starts at byte ``at`` of an MCAP file."""
+    n = int.from_bytes(data[at + 37:at + 41], "little")  # the compression's name, '' here
+    size = int.from_bytes(data[at + 41 + n:at + 49 + n], "little")
+    return data[at + 49 + n:at + 49 + n + size]
+
+
 def _record(op: int, body: bytes) -> bytes:
     return bytes([op]) + len(body).to_bytes(8, "little") + body
 
@@ -231,8 +238,12 @@ def test_a_chunk_that_fails_its_crc_is_left_out_named_and_the_chunks_around_it_r
 def test_a_record_that_runs_past_its_chunk_leaves_that_chunk_out_and_the_rest_is_recovered(tmp_path):
     closed = _closed_mcap(tmp_path, 300)
     data = bytearray((closed / "closed.mcap").read_bytes())
-    # The first message record inside the first chunk: its length field made too long for the chunk.
-    first_message = data.index(b"\x05", data.index(b"\x06") + 60)
+    # The first message record inside the first chunk: its length field made too long for the chunk, and the
+    # chunk's CRC set to 0, as a writer that computes none leaves it (else the CRC would catch the change first).
+    chunk = data.index(b"\x06")
+    assert zlib.crc32(_chunk_records(bytes(data), chunk)) == int.from_bytes(data[chunk + 33:chunk + 37], "little")
+    data[chunk + 33:chunk + 37] = bytes(4)
+    first_message = data.index(b"\x05", chunk + 60)
     data[first_message + 1:first_message + 9] = (10 ** 6).to_bytes(8, "little")
     torn = tmp_path / "torn"
     torn.mkdir()
@@ -248,7 +259,7 @@ def test_messages_whose_channel_record_was_damaged_are_counted_and_a_bag_of_noth
     chunks = [_lz4_chunk(range(0, 40), definitions=True, bad_crc=True), _lz4_chunk(range(40, 80))]
     with pytest.raises(DatasetError, match=r"holds no whole message to recover: every record that held one is "
                                            r"damaged \(.*byte \d+: a chunk .*; .*40 message\(s\) on channel 1, "
-                                           "which no whole record before them defines"):
+                                           "which no whole record before them, nor the file's summary, defines"):
         recover_bag(_bag_of(tmp_path, "bad", _lz4_mcap(*chunks)), tmp_path / "new")
     assert not (tmp_path / "new").exists()
     # the definitions outside the damaged chunk: everything else is recovered
@@ -256,6 +267,101 @@ def test_messages_whose_channel_record_was_damaged_are_counted_and_a_bag_of_noth
     recovery = recover_bag(_bag_of(tmp_path, "defined", data), tmp_path / "new2")
     assert recovery.counts == {"/joint_states": 40}
     assert re.fullmatch(r".*defined\.mcap: byte 43: a chunk of 19 bytes \(.+\)", recovery.damaged[0])
+
+
+def _chunks(data: bytes) -> list[int]:
+    """Where the chunk records of an MCAP file start, walking its records from the header on."""
+    at, found = 8, []
+    while at + 9 <= len(data) and data[at] != 0x0F:  # up to the data's end
+        if data[at] == 0x06:
+            found.append(at)
+        at += 9 + int.from_bytes(data[at + 1:at + 9], "little")
+    return found
+
+
+@pytest.mark.parametrize("damaged_chunk", [0, 1])
+def test_each_chunk_carries_its_crc_so_a_changed_byte_is_caught_and_only_its_chunk_left_out(tmp_path, damaged_chunk):
+    """The writer puts each chunk's CRC-32 in its header (rosbags leaves it 0); a byte changed on disk is then a
+    checksum the reader refuses, naming `pgnn-ffw recover`, and the recovery of the closed bag leaves out that
+    chunk alone. The first chunk holds the schema and channel records: the file's summary defines them then."""
+    bag = _closed_mcap(tmp_path, 300)
+    data = bytearray((bag / "closed.mcap").read_bytes())
+    starts = _chunks(bytes(data))
+    assert len(starts) == 3
+    for at in starts:
+        crc = int.from_bytes(data[at + 33:at + 37], "little")
+        assert crc != 0 and crc == zlib.crc32(_chunk_records(bytes(data), at))
+    assert read_dataset(bag).preprocessing["layout"] == "recording"
+    at = starts[damaged_chunk]
+    data[at + 49 + len(_chunk_records(bytes(data), at)) // 2] ^= 0x01  # one bit of a sample, halfway in
+    (bag / "closed.mcap").write_bytes(bytes(data))
+    with pytest.raises(DatasetError, match=rf"the bag is damaged \(ReaderError: Chunk checksum mismatch.*\).*"
+                                           rf"`pgnn-ffw recover {bag}` writes its whole messages into a new bag"):
+        read_dataset(bag)
+    recovery = recover_bag(bag, tmp_path / "new")
+    kept = [k for k in range(300) if k // 100 != damaged_chunk]
+    assert [(t, raw) for _, t, raw in _messages(tmp_path / "new")] == [
+        (1_000_000_000 + k * 1_000_000, joint_state(k)) for k in kept]
+    assert recovery.counts == {"joint_states": 200} and recovery.lost_bytes == 0
+    assert len(recovery.damaged) == 1 and f"byte {at}: a chunk" in recovery.damaged[0]
+    assert f"logged 1.{damaged_chunk}00–1.{damaged_chunk}99 s" in recovery.damaged[0]
+    assert "Chunk checksum mismatch" in recovery.unreadable
+    assert "the bag was closed but does not read" in recovery.summary()
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_a_closed_bag_cut_short_after_it_was_written_is_recovered_up_to_the_cut(tmp_path, storage):
+    """A copy that stopped, a disk that filled: the bag has its metadata.yaml, but its file ends early. The
+    reader names the command; the recovery gives the messages before the cut, in order and byte for byte.
+    sqlite3: the file is cut to whole pages and its header's page count set to match, or SQLite refuses
+    every query of it."""
+    bag = tmp_path / "bag"
+    with BagWriter(bag, storage=storage) as writer:
+        writer.add_topic("joint_states", JOINT_STATE)
+        for k in range(3000):
+            writer.write("joint_states", 1_000_000_000 + k * 1_000_000, joint_state(k))
+            if (k + 1) % 100 == 0:
+                writer.sync()
+    (file,) = [p for p in bag.iterdir() if p.suffix in (".mcap", ".db3")]
+    data = file.read_bytes()
+    file.write_bytes(data[:len(data) * 6 // 10 + 7])
+    with pytest.raises(DatasetError, match=rf"{bag}: .*\(if its files were cut short or damaged after it was "
+                                           rf"written: `pgnn-ffw recover {bag}` writes its whole messages"):
+        read_dataset(bag)
+    recovery = recover_bag(bag, tmp_path / "new")
+    got = [(t, raw) for _, t, raw in _messages(tmp_path / "new")]
+    assert 1000 <= len(got) <= 2000  # the rows or chunks before the cut, give or take the layout of the file
+    assert got == [(1_000_000_000 + k * 1_000_000, joint_state(k)) for k in range(len(got))]
+    assert recovery.unreadable and "closed but does not read" in recovery.summary()
+    if storage == "sqlite3":
+        assert any("it was cut short, and the rows on the missing pages are lost" in d for d in recovery.damaged)
+    else:
+        assert recovery.lost_bytes > 0
+
+
+def test_a_damaged_page_of_a_sqlite3_bag_loses_only_the_rows_on_it(tmp_path):
+    """A page overwritten with zeros stops SQLite's scan of the table there; each later row is then looked up
+    by its id, so the rows after the damaged page are recovered too, and the lost ones are named."""
+    bag = tmp_path / "bag"
+    with BagWriter(bag, storage="sqlite3") as writer:
+        writer.add_topic("joint_states", JOINT_STATE)
+        for k in range(3000):
+            writer.write("joint_states", 1_000_000_000 + k * 1_000_000, joint_state(k))
+    data = bytearray((bag / "bag.db3").read_bytes())
+    page = int.from_bytes(data[16:18], "big")
+    at = len(data) // 2 // page * page
+    data[at:at + page] = bytes(page)
+    (bag / "bag.db3").write_bytes(bytes(data))
+    with pytest.raises(DatasetError, match="pgnn-ffw recover"):
+        read_dataset(bag)
+    recovery = recover_bag(bag, tmp_path / "new")
+    got = [(t, raw) for _, t, raw in _messages(tmp_path / "new")]
+    expected = [(1_000_000_000 + k * 1_000_000, joint_state(k)) for k in range(3000)]
+    assert got == [m for m in expected if m in set(got)]  # in order, each as written
+    lost = 3000 - len(got)
+    assert 0 < lost <= page // 40 and got[-1] == expected[-1]  # a page holds fewer rows than a 40th of its bytes
+    (line,) = [d for d in recovery.damaged if "message row(s)" in d]
+    assert re.search(r"message row\(s\) \d+–\d+, on damaged pages", line)
 
 
 @pytest.fixture(scope="module")
@@ -267,9 +373,10 @@ def small_mcap(tmp_path_factory) -> bytes:
 FLIPS = st.lists(st.tuples(st.floats(0, 1, exclude_max=True), st.integers(0, 255)), min_size=1, max_size=5)
 
 
-def _recover_mangled(root: Path, file_name: str, original: bytes, flips, cut: float) -> None:
+def _recover_mangled(root: Path, file_name: str, original: bytes, flips, cut: float, *, exact: bool) -> None:
     """``original`` cut to ``cut`` of its length with ``flips`` overwritten, recovered: a new bag of at most the
-    300 messages written, or a DatasetError that leaves nothing behind."""
+    300 messages written (``exact``: each of them one that was written, byte for byte, at its time), or a
+    DatasetError that leaves nothing behind."""
     data = bytearray(original[:max(1, int(len(original) * cut))])
     for where, value in flips:
         data[int(where * len(data))] = value
@@ -280,15 +387,19 @@ def _recover_mangled(root: Path, file_name: str, original: bytes, flips, cut: fl
     except DatasetError:
         assert not (root / "new").exists()
         return
-    assert sum(recovery.counts.values()) == len(_messages(root / "new")) <= 300
+    got = _messages(root / "new")
+    assert sum(recovery.counts.values()) == len(got) <= 300
+    if exact:
+        written = {(1_000_000_000 + k * 1_000_000, joint_state(k)) for k in range(300)}
+        assert {(t, raw) for _, t, raw in got} <= written
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(flips=FLIPS, cut=st.floats(0.05, 1.0))
 def test_a_mangled_mcap_file_is_recovered_or_refused_never_a_crash(tmp_path_factory, small_mcap, flips, cut):
     """Bytes overwritten anywhere and the file cut: a DatasetError or a new bag, nothing else, and never a
-    message that was not written (no CRC here: a payload byte changed is a payload that changed)."""
-    _recover_mangled(tmp_path_factory.mktemp("mangled"), "bag.mcap", small_mcap, flips, cut)
+    message that was not written: each chunk carries the CRC of its records."""
+    _recover_mangled(tmp_path_factory.mktemp("mangled"), "bag.mcap", small_mcap, flips, cut, exact=True)
 
 
 @pytest.fixture(scope="module")
@@ -306,7 +417,7 @@ def small_db3(tmp_path_factory) -> bytes:
 def test_a_mangled_sqlite3_database_is_recovered_or_refused_never_a_crash(tmp_path_factory, small_db3, flips, cut):
     """As for MCAP; damage inside a page gave text that is not UTF-8 and a blob read as text, each once an
     exception of its own."""
-    _recover_mangled(tmp_path_factory.mktemp("mangled_db3"), "bag.db3", small_db3, flips, cut)
+    _recover_mangled(tmp_path_factory.mktemp("mangled_db3"), "bag.db3", small_db3, flips, cut, exact=False)
 
 
 @pytest.mark.parametrize("plugin", [StoragePlugin.MCAP, StoragePlugin.SQLITE3])
@@ -337,7 +448,7 @@ def test_a_machines_own_types_are_recovered_with_the_bags_definitions_and_broken
 
 
 @pytest.mark.parametrize("case, match", [
-    ("closed", "has its metadata.yaml, so it was closed"),
+    ("closed", "has its metadata.yaml and every message of it reads, so there is nothing to recover"),
     ("empty", "holds no .mcap or .db3 file"),
     ("file", "not a directory"),
     ("not mcap", "does not start as an MCAP file"),

@@ -22,7 +22,9 @@ import functools
 import itertools
 import os
 import shutil
+import struct
 import sys
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +46,9 @@ __all__ = ["read_bag_dataset", "write_pairs_bag", "write_recording_bag", "BagWri
 JOINT_STATE = "sensor_msgs/msg/JointState"
 TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
 STORAGES = ("mcap", "sqlite3")
+#: An MCAP chunk record's head: opcode, record length, first and last log time, records' size, records' CRC-32.
+_CHUNK_HEAD = struct.Struct("<BQQQQI")
+_OP_CHUNK = 0x06
 _REFERENCE, _INPUT = "reference", "input"
 
 
@@ -122,14 +127,29 @@ def installed_definitions(msgtype: str) -> dict:
     return found
 
 
-def _open_reader(path: Path):
+def _has_storage(path: Path) -> bool:
+    return path.is_dir() and (any(path.glob("*.mcap")) or any(path.glob("*.db3")))
+
+
+def _recover_hint(path: Path, cause: str) -> str:
+    """`` (CAUSE: `pgnn-ffw recover PATH` writes …)``: the command that gets a bag's whole messages back."""
+    return (f" ({cause}: `pgnn-ffw recover {path}` writes its whole messages into a new bag, "
+            f"{recovered_path(path)})" if _has_storage(path) else "")
+
+
+def _failure(exc: BaseException) -> str:
+    if isinstance(exc, MemoryError):  # what a length field that damage made huge gives
+        return "MemoryError: a length in the file is beyond this machine's memory, so the file is damaged"
+    return f"{type(exc).__name__}: {exc}"
+
+
+def _open_reader(path: Path, *, hint: bool = True):
+    """A rosbags reader of the bag ``path``, opened; ``hint``: a refusal names ``pgnn-ffw recover`` where it helps."""
     from rosbags.rosbag2 import Reader
 
     if path.is_dir() and not (path / "metadata.yaml").exists():
-        has_storage = any(path.glob("*.mcap")) or any(path.glob("*.db3"))
-        raise DatasetError(f"{path}: no metadata.yaml, so not a complete rosbag2 bag" + (
-            f" (a recorder that was killed before closing the bag leaves this: `pgnn-ffw recover {path}` writes "
-            f"what it holds into a new bag, {recovered_path(path)})" if has_storage else ""))
+        raise DatasetError(f"{path}: no metadata.yaml, so not a complete rosbag2 bag" + _recover_hint(
+            path, "a recorder that was killed before closing the bag leaves this"))
     # The reader opens its files blocking: a FIFO among them would wait for a writer for ever.
     odd = sorted(p.name for p in path.iterdir() if not p.is_dir() and not p.is_file()) if path.is_dir() else []
     if odd:
@@ -139,8 +159,13 @@ def _open_reader(path: Path):
         reader = Reader(path)
         reader.open()
     except Exception as exc:  # rosbags raises several unrelated types for unreadable bags
-        raise DatasetError(f"{path}: cannot read as rosbag2 ({type(exc).__name__}: {exc})") from None
+        raise DatasetError(f"{path}: cannot read as rosbag2 ({_failure(exc)})"
+                           + (_recover_hint(path, _DAMAGED_AFTER) if hint else "")) from None
     return reader
+
+
+#: When a closed bag does not read: what may have happened to it, before the command that helps.
+_DAMAGED_AFTER = "if its files were cut short or damaged after it was written"
 
 
 def _decode(raw, msgtype: str, where: str):
@@ -155,20 +180,44 @@ _SERIALIZED = (bytes, bytearray, memoryview)
 _BAG_TIME = (int, np.integer)
 
 
-def _messages(reader, connections, path: Path):
-    """The reader's ``(connection, bag time, bytes)``; a damaged bag is a DatasetError."""
+def _messages(reader, connections, path: Path, *, hint: bool = True):
+    """The reader's ``(connection, bag time, bytes)``; a damaged bag is a DatasetError.
+
+    ``hint``: as for :func:`_open_reader`.
+    """
     try:
         for k, message in enumerate(reader.messages(connections=connections)):
             # A damaged sqlite3 row can hold NULL, text or a number where the bytes and the bag time belong.
             if not isinstance(message[2], _SERIALIZED) or not isinstance(message[1], _BAG_TIME):
                 raise DatasetError(f"{path}: the bag is damaged: message {k} on {message[0].topic!r} has "
                                    f"{type(message[2]).__name__} for its data and {message[1]!r} for its bag time "
-                                   "(a message is serialized bytes at an integer time)")
+                                   "(a message is serialized bytes at an integer time)"
+                                   + (_recover_hint(path, "to read the messages that are whole") if hint else ""))
             yield message
     except DatasetError:
         raise
     except Exception as exc:
-        raise DatasetError(f"{path}: the bag is damaged ({type(exc).__name__}: {exc})") from None
+        raise DatasetError(f"{path}: the bag is damaged ({_failure(exc)})"
+                           + (_recover_hint(path, "to read the messages that are whole") if hint else "")) from None
+
+
+def read_failure(path: "str | Path") -> str | None:
+    """Why the closed bag ``path`` does not read whole, or ``None`` if every message of it reads.
+
+    What :func:`~pgnn_ffw_ros.core.data.recover_bag` asks before it walks the
+    storage files of a bag that has its ``metadata.yaml``.
+    """
+    path = Path(path)
+    try:
+        reader = _open_reader(path, hint=False)
+        try:
+            for _ in _messages(reader, reader.connections, path, hint=False):
+                pass
+        finally:
+            reader.close()
+    except DatasetError as exc:
+        return str(exc)
+    return None
 
 
 def _topics(reader) -> dict[str, list]:
@@ -502,6 +551,8 @@ class BagWriter:
         self._connections: dict[str, object] = {}
         self.counts: dict[str, int] = {}
         self.closed = False
+        self._reread: int | None = None  # a read-only descriptor of the MCAP file, to check a chunk's header
+        self._checksum_chunks()
 
     def add_topic(self, topic: str, msgtype: str, *, definitions: dict | None = None) -> None:
         """Register ``topic`` of ``msgtype``.
@@ -558,10 +609,55 @@ class BagWriter:
         os.fsync(bio.fileno())
         return True
 
+    def _checksum_chunks(self) -> None:
+        """Give each MCAP chunk the CRC-32 of its records, which rosbags leaves at 0 ("not computed").
+
+        With it a reader, and :func:`~pgnn_ffw_ros.core.data.recover_bag`, tell a
+        chunk whose bytes changed after it was written (a bad disk, a copy cut
+        or mangled) from a whole one; without it a changed payload byte is a
+        changed sample, read as if it were measured.  The field is written in place after rosbags has
+        written the chunk, and only where the header read back is the one
+        expected, so another layout of rosbags' writer leaves the field at 0.
+        """
+        storage = getattr(self._writer, "storage", None)
+        close_chunk = getattr(storage, "close_chunk", None)
+        bio, chunk = getattr(storage, "bio", None), getattr(storage, "chunk", None)
+        if close_chunk is None or not all(hasattr(bio, a) for a in ("seek", "tell", "flush", "name")) \
+                or not hasattr(getattr(chunk, "bio", None), "getbuffer"):
+            return
+
+        def close_chunk_with_crc() -> None:
+            with storage.chunk.bio.getbuffer() as records:
+                size, crc = len(records), zlib.crc32(records)
+            start = bio.tell()
+            close_chunk()
+            end = bio.tell()
+            bio.flush()
+            if self._reread is None:
+                self._reread = os.open(bio.name, os.O_RDONLY)
+            head = os.pread(self._reread, _CHUNK_HEAD.size, start)
+            if len(head) < _CHUNK_HEAD.size:
+                return
+            op, _, _, _, records_size, written_crc = _CHUNK_HEAD.unpack(head)
+            if op == _OP_CHUNK and records_size == size and written_crc == 0:
+                bio.seek(start + _CHUNK_HEAD.size - 4)
+                bio.write(crc.to_bytes(4, "little"))
+                bio.seek(end)
+
+        storage.close_chunk = close_chunk_with_crc
+
+    def _forget_reread(self) -> None:
+        if self._reread is not None:
+            os.close(self._reread)
+            self._reread = None
+
     def close(self) -> None:
         if not self.closed:
             self.closed = True
-            self._writer.close()
+            try:
+                self._writer.close()
+            finally:
+                self._forget_reread()
 
     def abort(self) -> None:
         """Give the bag up: close it unfinished and remove its directory."""
@@ -570,6 +666,7 @@ class BagWriter:
             try:
                 self._writer.abort()
             finally:
+                self._forget_reread()
                 shutil.rmtree(self.path, ignore_errors=True)
 
     def __enter__(self):

@@ -1,25 +1,34 @@
 # Copyright 2026 pgnn_ffw_ros maintainers
 # SPDX-License-Identifier: Apache-2.0
-"""Recovering a rosbag2 bag that was never closed: what it holds, written into a new, complete bag.
+"""Recovering a rosbag2 bag that does not read: what it holds, written into a new, complete bag.
 
 A recorder killed with SIGKILL (or by a power cut) leaves a bag directory
 without ``metadata.yaml``, and an MCAP file without its summary and footer,
 often cut inside a record.  No rosbag2 reader opens it, and PyPI has no
-``ros2 bag reindex``.  :func:`recover_bag` reads every whole record of the
-storage file, in the order written, and writes the messages into a new bag
-through :class:`~pgnn_ffw_ros.core.data.BagWriter`, so that ``ros2 bag info``
-and this package read it.  The bag it reads is left as it was.
+``ros2 bag reindex``.  A bag that was closed can stop reading later: a copy
+that stopped, a disk that filled, a bad sector.  :func:`recover_bag` reads
+every whole record of the storage files, in the order written, and writes the
+messages into a new bag through :class:`~pgnn_ffw_ros.core.data.BagWriter`,
+so that ``ros2 bag info`` and this package read it.  The bag it reads is left
+as it was; one that has its ``metadata.yaml`` and reads whole is refused, as
+there is nothing to recover.
 
 * **MCAP**: the records are walked from the file's start.  The walk ends at the
   data section's end, at a record cut short or at bytes that are not a record;
   what comes after is the part that was lost.  Chunks are decompressed
-  (none, ``zstd`` or ``lz4``) and checked against their CRC where they have one.
-  A record whose framing is whole but whose content is damaged (a chunk that
-  fails its CRC, a record that does not parse) is left out, named with its
-  byte offset and the log times it held, and the walk goes on past it: the
-  messages before and after it are recovered.
+  (none, ``zstd`` or ``lz4``) and checked against their CRC where they have one
+  (:class:`BagWriter` writes it).  A record whose framing is whole but whose
+  content is damaged (a chunk that fails its CRC, a record that does not
+  parse) is left out, named with its byte offset and the log times it held,
+  and the walk goes on past it: the messages before and after it are
+  recovered.  A closed file's summary section defines the channels again, for
+  the messages after a damaged first chunk, which held their definitions.
 * **sqlite3**: the database is copied with its journal and opened, so that
   SQLite rolls back the transaction that was open; what was committed stays.
+  A copy cut short is cut to whole pages and its header's page count set to
+  match (SQLite refuses every query of it otherwise).  Where damage stops the
+  scan of the messages, each later row is looked up by its id, so that only
+  the rows on damaged pages are lost; they are named.
 
 What a killed recorder loses is what it had not yet made durable:
 :meth:`BagWriter.sync <pgnn_ffw_ros.core.data.BagWriter.sync>`, which
@@ -44,7 +53,7 @@ from ..files import missing_directory
 __all__ = ["recover_bag", "recovered_path", "Recovery"]
 
 _MAGIC = b"\x89MCAP0\r\n"
-_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_DATA_END = 0x03, 0x04, 0x05, 0x06, 0x0F
+_OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_DATA_END = 0x02, 0x03, 0x04, 0x05, 0x06, 0x0F
 _RECORD_NAMES = {_OP_SCHEMA: "schema", _OP_CHANNEL: "channel", _OP_MESSAGE: "message", _OP_CHUNK: "chunk"}
 _LAST_OPCODE = 0x10  # MCAP's opcodes run from 0x01 to 0x0F; any other byte is not a record
 # A record longer than this in a file that a recorder wrote is not one: its length field is torn.
@@ -67,8 +76,12 @@ class Recovery:
         Bytes past the last whole record of an MCAP file: the part of a record a killed writer had
         begun (0 for sqlite3, whose open transaction SQLite discards).
     damaged : list of str
-        The damaged records of an MCAP file that were left out, each with its file, byte offset and
-        what it held; messages on a channel whose definition was among them are counted there.
+        The damaged records of an MCAP file, or rows of a sqlite3 database, that were left out, each
+        with its file and where it was; messages on a channel whose definition was among them are
+        counted there.
+    unreadable : str
+        For a bag that was closed (it has its ``metadata.yaml``) but does not read: why.  Its
+        storage files were walked as those of a bag left open; ``""`` for a bag left open.
     """
 
     out: Path
@@ -76,11 +89,14 @@ class Recovery:
     skipped: dict[str, str] = field(default_factory=dict)
     lost_bytes: int = 0
     damaged: list[str] = field(default_factory=list)
+    unreadable: str = ""
 
     def summary(self) -> str:
         """One line: how many messages went where, and what was left behind."""
         total = sum(self.counts.values())
         text = f"recovered {total} message(s) into {self.out}: {self.counts}"
+        if self.unreadable:
+            text += f"; the bag was closed but does not read ({self.unreadable}), so its storage was walked"
         if self.lost_bytes:
             text += f"; {self.lost_bytes} byte(s) at the end were a record cut short, and are lost"
         for topic, why in self.skipped.items():
@@ -105,9 +121,6 @@ def _split_index(path: Path) -> tuple[int, str]:
 def _storage_files(path: Path) -> tuple[str, list[Path]]:
     if not path.is_dir():
         raise DatasetError(f"{path}: not a directory; a rosbag2 bag is a directory")
-    if (path / "metadata.yaml").exists():
-        raise DatasetError(f"{path}: has its metadata.yaml, so it was closed and is read as it is; there is "
-                           "nothing to recover")
     mcap = sorted((p for p in path.glob("*.mcap") if p.is_file()), key=_split_index)
     db3 = sorted((p for p in path.glob("*.db3") if p.is_file()), key=_split_index)
     if mcap and db3:
@@ -211,6 +224,50 @@ class _McapWalk:
                 yield from self._messages_in(inner_op, bytes(inner[k + 9:k + 9 + length]), where, in_chunk=True)
                 k += 9 + length
 
+    def summary_definitions(self) -> tuple[dict[int, tuple[str, str, str]], dict[int, tuple[str, int]]]:
+        """The schemas and channels of the summary section that a closed MCAP file ends with.
+
+        They define the channels of a file whose first chunk, which holds
+        their records in the data, fails its CRC.  None for a file left open,
+        or where its footer or summary is damaged.
+        """
+        schemas: dict[int, tuple[str, str, str]] = {}
+        channels: dict[int, tuple[str, int]] = {}
+        footer = 9 + 20 + len(_MAGIC)  # opcode and length, summary start and its offsets' start, CRC; magic
+        if self.size < 8 + footer:
+            return schemas, channels
+        with open(self.path, "rb") as fh:
+            fh.seek(self.size - footer)
+            tail = fh.read(footer)
+            if tail[0] != _OP_FOOTER or not tail.endswith(_MAGIC):
+                return schemas, channels
+            start, offsets = struct.unpack_from("<QQ", tail, 9)
+            end = offsets or self.size - footer
+            if not 8 <= start <= end <= self.size - footer:
+                return schemas, channels
+            fh.seek(start)
+            summary = memoryview(fh.read(end - start))
+        at = 0
+        while at + 9 <= len(summary):
+            op, length = summary[at], struct.unpack_from("<Q", summary, at + 1)[0]
+            body = summary[at + 9:at + 9 + length]
+            if len(body) < length:
+                break
+            try:
+                if op == _OP_SCHEMA:
+                    (sid,) = struct.unpack_from("<H", body, 0)
+                    name, k = _string(body, 2)
+                    encoding, k = _string(body, k)
+                    (n,) = struct.unpack_from("<I", body, k)
+                    schemas[sid] = (name, encoding, bytes(body[k + 4:k + 4 + n]).decode("utf-8"))
+                elif op == _OP_CHANNEL:
+                    cid, sid = struct.unpack_from("<HH", body, 0)
+                    channels[cid] = (_string(body, 4)[0], sid)
+            except (struct.error, UnicodeDecodeError):
+                pass  # a damaged record of the summary defines nothing
+            at += 9 + length
+        return schemas, channels
+
     def messages(self) -> Iterator[tuple[int, int, bytes]]:
         """``(channel id, log time [ns], serialized message)`` of every whole record, in file order.
 
@@ -243,16 +300,21 @@ def _described(op: int, body: bytes) -> str:
 def _recover_mcap(files: list[Path], writer, recovery: Recovery) -> None:
     for path in files:
         walk = _McapWalk(path)
+        summary_schemas, summary_channels = walk.summary_definitions()
         topics: dict[int, str | None] = {}
         undefined: dict[int, int] = {}  # channel id: messages on it that no whole record before them defines
         for cid, log_time, data in walk.messages():
             topic = topics.get(cid, "")
             if topic == "":
-                if cid not in walk.channels:
+                # the data's own records first: the summary is what a closed file's writer wrote last
+                if cid in walk.channels:
+                    (name, sid), schemas = walk.channels[cid], walk.schemas
+                elif cid in summary_channels:
+                    (name, sid), schemas = summary_channels[cid], summary_schemas
+                else:
                     undefined[cid] = undefined.get(cid, 0) + 1
                     continue
-                name, sid = walk.channels[cid]
-                msgtype, encoding, text = walk.schemas.get(sid, ("", "", ""))
+                msgtype, encoding, text = schemas.get(sid, ("", "", ""))
                 topic = _add_topic(writer, name, msgtype, recovery, (text, encoding))
                 topics[cid] = topic
             if topic is None:
@@ -260,7 +322,8 @@ def _recover_mcap(files: list[Path], writer, recovery: Recovery) -> None:
             writer.write(topic, log_time, data)
             recovery.counts[topic] += 1
         recovery.damaged += walk.damaged
-        recovery.damaged += [f"{path}: {n} message(s) on channel {cid}, which no whole record before them defines"
+        recovery.damaged += [f"{path}: {n} message(s) on channel {cid}, which no whole record before them, nor the "
+                             "file's summary, defines"
                              for cid, n in undefined.items()]
         recovery.lost_bytes += 0 if walk.complete else walk.size - walk.end
 
@@ -275,6 +338,92 @@ def _sqlite3_definitions(con) -> dict[str, tuple[str, str]]:
     return {t: (text, encoding) for t, text, encoding in rows if all(isinstance(x, str) for x in (t, text, encoding))}
 
 
+_ROW = "SELECT id, topic_id, timestamp, data FROM messages"
+#: What reading a damaged row gives: SQLite's own error, or a value stored as text that is not UTF-8.
+_ROW_DAMAGE = (sqlite3.DatabaseError, UnicodeDecodeError)
+#: Ids in a row that do not read, after which a damaged table is taken to hold no more rows.
+_UNREADABLE_RUN = 100_000
+
+
+def _id_ranges(ids: list[int]) -> str:
+    """``[3, 4, 5, 9]`` as ``3–5, 9``."""
+    runs: list[list[int]] = []
+    for i in ids:
+        if runs and i == runs[-1][1] + 1:
+            runs[-1][1] = i
+        else:
+            runs.append([i, i])
+    return ", ".join(f"{a}" if a == b else f"{a}–{b}" for a, b in runs)
+
+
+def _sqlite3_rows(con, path: Path, damaged: list[str]) -> Iterator[tuple]:
+    """``(id, topic id, timestamp, data)`` of every message row that reads, in id order.
+
+    The rows are read in one query; where damage stops it, each later id is
+    looked up alone, through the table's b-tree, so that only the rows on
+    damaged pages are lost.  Those are named in ``damaged``.  rosbag2 numbers
+    its rows from 1 without gaps, so the look-ups stop at the largest id, or,
+    where damage hides it, after ``_UNREADABLE_RUN`` ids in a row that do not
+    read: more than the pages of a damaged region hold.
+    """
+    last = 0
+    try:
+        for row in con.execute(f"{_ROW} ORDER BY id"):
+            yield row
+            last = row[0]
+        return
+    except _ROW_DAMAGE as exc:
+        cause = exc
+    try:
+        (top,) = con.execute("SELECT max(id) FROM messages").fetchone()
+    except _ROW_DAMAGE:
+        top = None
+    bad: list[int] = []
+    i, run = last, 0
+    while (i < top) if isinstance(top, int) else (run < _UNREADABLE_RUN):
+        i += 1
+        try:
+            row = con.execute(f"{_ROW} WHERE id = ?", (i,)).fetchone()
+        except _ROW_DAMAGE:
+            row = None
+            bad.append(i)
+        if row is None:
+            run += 1
+            continue
+        run = 0
+        yield row
+    if not isinstance(top, int) and run:  # the ids after the last row that read: how many rows had them is lost
+        bad = [b for b in bad if b <= i - run]
+        damaged.append(f"{path}: the message rows after id {i - run}, on damaged or missing pages ({cause})")
+    if bad:
+        damaged.append(f"{path}: message row(s) {_id_ranges(bad)}, on damaged pages ({cause})")
+
+
+def _mend_short_database(copy: Path, path: Path, damaged: list[str]) -> None:
+    """Let SQLite read the copy of a database file that was cut short (a copy that stopped).
+
+    Its header then counts more pages than the file holds, and SQLite refuses
+    every query.  The copy is cut to whole pages and its header told so; the
+    rows on the pages that are gone are then what is lost.
+    """
+    with open(copy, "r+b") as fh:
+        head = fh.read(100)
+        if len(head) < 100 or not head.startswith(b"SQLite format 3\x00"):
+            return
+        (page,) = struct.unpack_from(">H", head, 16)
+        page = 65536 if page == 1 else page
+        changes, pages, valid_for = (struct.unpack_from(">I", head, at)[0] for at in (24, 28, 92))
+        size = copy.stat().st_size
+        if valid_for != changes or pages * page <= size or page < 512:
+            return  # SQLite does not trust the count, or the file holds every page it counts
+        whole = size // page
+        fh.truncate(whole * page)
+        fh.seek(28)
+        fh.write(struct.pack(">I", whole))
+    damaged.append(f"{path}: the file ends {pages * page - size} byte(s) before the {pages} pages its header "
+                   "counts: it was cut short, and the rows on the missing pages are lost")
+
+
 def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Path) -> None:
     for path in files:
         copy = scratch / path.name
@@ -283,6 +432,7 @@ def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Pat
             side = path.with_name(path.name + suffix)
             if side.is_file():
                 shutil.copyfile(side, copy.with_name(copy.name + suffix))
+        _mend_short_database(copy, path, recovery.damaged)
         try:
             con = sqlite3.connect(copy)
             try:
@@ -292,16 +442,19 @@ def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Pat
                 definitions = _sqlite3_definitions(con)
                 topics = {tid: _add_topic(writer, name, msgtype, recovery, definitions.get(msgtype))
                           for tid, name, msgtype in rows}
-                for row, (tid, stamp, data) in enumerate(con.execute("SELECT topic_id, timestamp, data FROM "
-                                                                     "messages ORDER BY id")):
+                malformed: list[int] = []
+                for row_id, tid, stamp, data in _sqlite3_rows(con, path, recovery.damaged):
                     topic = topics.get(tid)
                     if topic is None:
                         continue
                     if not (isinstance(stamp, int) and 0 <= stamp < 1 << 64 and isinstance(data, bytes)):
-                        raise ValueError(f"message row {row} has a timestamp {stamp!r} and data of type "
-                                         f"{type(data).__name__}")
+                        malformed.append(row_id)  # damage inside a page: NULL, text or a number in its place
+                        continue
                     writer.write(topic, stamp, data)
                     recovery.counts[topic] += 1
+                if malformed:
+                    recovery.damaged.append(f"{path}: message row(s) {_id_ranges(malformed)}, whose timestamp or "
+                                            "data is not what a message has (an integer, bytes)")
             finally:
                 con.close()
         except (sqlite3.Error, UnicodeDecodeError, ValueError, TypeError) as exc:
@@ -335,12 +488,13 @@ def _add_topic(writer, topic: str, msgtype: str, recovery: Recovery, definition:
 
 
 def recover_bag(path: "str | Path", out: "str | Path", *, storage: str | None = None) -> Recovery:
-    """Write what a bag that was never closed holds into the new bag ``out``.
+    """Write the whole messages of a bag that was never closed, or does not read, into the new bag ``out``.
 
     Parameters
     ----------
     path : path-like
-        The bag directory without ``metadata.yaml``; it is only read.
+        The bag directory: one without ``metadata.yaml``, or one with it that
+        does not read (:attr:`Recovery.unreadable` says why).  It is only read.
     out : path-like
         The bag to create; it must not exist.
     storage : {"mcap", "sqlite3"}, optional
@@ -354,20 +508,28 @@ def recover_bag(path: "str | Path", out: "str | Path", *, storage: str | None = 
     Raises
     ------
     DatasetError
-        ``path`` is not a bag that was left open or holds no whole message,
-        or ``out`` exists.  Nothing is left at ``out`` then.  Damaged MCAP
-        records are not refused: they are left out and listed in
-        :attr:`Recovery.damaged`.
+        ``path`` is not a bag, reads whole (nothing to recover) or holds no
+        whole message, or ``out`` exists.  Nothing is left at ``out`` then.
+        Damaged MCAP records and sqlite3 rows are not refused: they are left
+        out and listed in :attr:`Recovery.damaged`.
     """
     from .bag_format import BagWriter
 
+    from .bag_format import read_failure
+
     path, out = Path(path), Path(out)
     kind, files = _storage_files(path)
+    unreadable = ""
+    if (path / "metadata.yaml").exists():
+        unreadable = read_failure(path) or ""
+        if not unreadable:
+            raise DatasetError(f"{path}: has its metadata.yaml and every message of it reads, so there is "
+                               "nothing to recover: it is read as it is")
     if out.exists() or out.is_symlink():
         raise DatasetError(f"{out}: exists already; the recovered bag is always written new")
     if not out.parent.is_dir():
         raise DatasetError(missing_directory(out))
-    recovery = Recovery(out)
+    recovery = Recovery(out, unreadable=unreadable)
     writer = BagWriter(out, storage=storage or kind)
     try:
         if kind == "mcap":
