@@ -309,6 +309,44 @@ def test_each_chunk_carries_its_crc_so_a_changed_byte_is_caught_and_only_its_chu
     assert "the bag was closed but does not read" in recovery.summary()
 
 
+@pytest.mark.parametrize("damage, kept_chunks, skipped", [
+    ("a chunk's record length torn", [0, 1, 2, 3, 4], None),  # a chunk's own fields give its length
+    ("an opcode between chunks", [0, 1, 2, 3, 4], "not records"),  # a message index: not needed
+    ("a chunk's records' length", [0, 2, 3, 4], "do not match its size or CRC"),
+    ("zeros across two chunks", [0, 3, 4], "do not match its size or CRC"),
+])
+def test_damage_in_the_middle_of_an_mcap_file_loses_the_chunks_it_touches_and_the_walk_goes_on(
+        tmp_path, damage, kept_chunks, skipped):
+    """The walk goes on at the next whole chunk (its records decompress to their size and CRC) past bytes
+    that are not records, or past a chunk that does not parse, whatever its length field says."""
+    data = bytearray((_closed_mcap(tmp_path, 500) / "closed.mcap").read_bytes())
+    starts = _chunks(bytes(data))
+    assert len(starts) == 5
+    if damage == "a chunk's record length torn":
+        data[starts[1] + 1:starts[1] + 9] = (1 << 40).to_bytes(8, "little")
+    elif damage == "an opcode between chunks":
+        after = starts[0] + 49 + len(_chunk_records(bytes(data), starts[0]))
+        assert data[after] == 0x07  # the first chunk's message index
+        data[after] = 0xFF
+    elif damage == "a chunk's records' length":
+        data[starts[1] + 41] ^= 0x01
+    else:  # the end of the second chunk's records, its message index and the third chunk's head
+        end = starts[1] + 49 + len(_chunk_records(bytes(data), starts[1]))
+        data[end - 100:starts[2] + 100] = bytes(starts[2] + 200 - end)
+    bag = tmp_path / "torn"
+    bag.mkdir()
+    (bag / "torn.mcap").write_bytes(bytes(data))
+    recovery = recover_bag(bag, tmp_path / "new")
+    kept = [k for k in range(500) if k // 100 in kept_chunks]
+    assert [(t, raw) for _, t, raw in _messages(tmp_path / "new")] == [
+        (1_000_000_000 + k * 1_000_000, joint_state(k)) for k in kept]
+    assert recovery.lost_bytes == 0
+    if skipped is None:
+        assert recovery.damaged == []
+    else:  # and, where the damaged length put the walk off its records, the bytes up to the next chunk
+        assert skipped in recovery.damaged[0] and len(recovery.damaged) <= 2
+
+
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
 def test_a_closed_bag_cut_short_after_it_was_written_is_recovered_up_to_the_cut(tmp_path, storage):
     """A copy that stopped, a disk that filled: the bag has its metadata.yaml, but its file ends early. The

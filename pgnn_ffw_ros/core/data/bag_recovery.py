@@ -14,14 +14,16 @@ as it was; one that has its ``metadata.yaml`` and reads whole is refused, as
 there is nothing to recover.
 
 * **MCAP**: the records are walked from the file's start.  The walk ends at the
-  data section's end, at a record cut short or at bytes that are not a record;
+  data section's end, or at a record cut short with no whole chunk after it:
   what comes after is the part that was lost.  Chunks are decompressed
   (none, ``zstd`` or ``lz4``) and checked against their CRC where they have one
-  (:class:`BagWriter` writes it).  A record whose framing is whole but whose
-  content is damaged (a chunk that fails its CRC, a record that does not
-  parse) is left out, named with its byte offset and the log times it held,
-  and the walk goes on past it: the messages before and after it are
-  recovered.  A closed file's summary section defines the channels again, for
+  (:class:`BagWriter` writes it).  A record that is damaged (a chunk that
+  fails its CRC, a record that does not parse) is left out, named with its
+  byte offset and the log times it held; so are bytes that are not records (a
+  damaged opcode or length).  The walk goes on at the next whole chunk, so the
+  messages before and after the damage are recovered.  A chunk's extent is
+  the one its own fields give, so a damaged record length field loses
+  nothing.  A closed file's summary section defines the channels again, for
   the messages after a damaged first chunk, which held their definitions.
 * **sqlite3**: the database is copied with its journal and opened, so that
   SQLite rolls back the transaction that was open; what was committed stays.
@@ -37,6 +39,7 @@ recorder_node calls every ``flush_period_sec``, bounds it.
 
 from __future__ import annotations
 
+import mmap
 import re
 import shutil
 import sqlite3
@@ -45,7 +48,7 @@ import tempfile
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import BinaryIO, Iterator
+from typing import Iterator
 
 from ..errors import DatasetError
 from ..files import missing_directory
@@ -161,34 +164,62 @@ class _McapWalk:
         self.path = path
         self.schemas: dict[int, tuple[str, str, str]] = {}  # id: (name, encoding, definition)
         self.channels: dict[int, tuple[str, int]] = {}  # id: (topic, schema id)
-        self.end = 0  # one past the last whole record
+        self.end = 0  # one past the last whole record, or where bytes that are not records begin
         self.damaged: list[str] = []  # the records left out, described
         self.complete = False  # the data section ends as it should: what follows is the summary, not data
         self.size = path.stat().st_size
 
-    def _records(self, fh: BinaryIO) -> Iterator[tuple[int, bytes]]:
-        magic = fh.read(8)
-        if magic != _MAGIC:
-            if _MAGIC.startswith(magic):  # its writer stopped before the header was on disk
-                return
-            raise DatasetError(f"{self.path}: does not start as an MCAP file")
-        self.end = 8
-        while True:
-            head = fh.read(9)
-            if len(head) < 9:
-                return
-            op, length = head[0], struct.unpack_from("<Q", head, 1)[0]
-            if not 0 < op < _LAST_OPCODE or length > _MAX_RECORD or self.end + 9 + length > self.size:
-                return  # a record cut short, or what a torn write left: the data ends before it
-            if op == _OP_DATA_END:
-                self.end += 9 + length
-                self.complete = True
-                return
-            body = fh.read(length)
-            if len(body) < length:
-                return
-            yield op, body
-            self.end += 9 + length
+    @staticmethod
+    def _frame(data, at: int) -> tuple[int, int] | None:
+        """The opcode and length of the record at byte ``at``, or ``None`` where no whole record starts.
+
+        A chunk's length is the one its own fields give (its records' length
+        and its compression's name, after the fixed ones), not its record
+        length field, so that damage to that field loses nothing.
+        """
+        if at + 9 > len(data):
+            return None
+        op, length = data[at], struct.unpack_from("<Q", data, at + 1)[0]
+        if op == _OP_CHUNK and at + 9 + 40 <= len(data):
+            (n_name,) = struct.unpack_from("<I", data, at + 37)
+            if n_name <= 16 and at + 49 + n_name <= len(data):
+                length = 28 + 4 + n_name + 8 + struct.unpack_from("<Q", data, at + 41 + n_name)[0]
+        if not 0 < op < _LAST_OPCODE or length > _MAX_RECORD or at + 9 + length > len(data):
+            return None  # a record cut short, or what a torn write or damage left
+        return op, length
+
+    @classmethod
+    def _whole_chunk(cls, data, at: int) -> bool:
+        """Whether a whole chunk record starts at byte ``at``.
+
+        Whole: its compression is known, and its records decompress to their
+        size and, where it has one, their CRC.
+        """
+        frame = cls._frame(data, at)
+        if frame is None or frame[0] != _OP_CHUNK or at + 49 > len(data):
+            return False
+        start, end, size, crc, n_name = struct.unpack_from("<QQQII", data, at + 9)
+        name = bytes(data[at + 41:at + 41 + n_name])
+        if start > end or name not in (b"", b"zstd", b"lz4"):
+            return False
+        try:
+            records = _decompress(bytes(data[at + 49 + n_name:at + 9 + frame[1]]), name.decode())
+        except Exception:  # a decompressor's own errors: not a chunk
+            return False
+        return len(records) == size and (not crc or zlib.crc32(records) == crc)
+
+    def _next_chunk(self, data, start: int) -> int | None:
+        """Where the first whole chunk at or after byte ``start`` begins, or ``None``.
+
+        The walk goes on there past bytes that are not records (a damaged
+        length or opcode), so that one damaged place loses one chunk.
+        """
+        at = start
+        while (at := data.find(bytes([_OP_CHUNK]), at)) >= 0:
+            if self._whole_chunk(data, at):
+                return at
+            at += 1
+        return None
 
     def _messages_in(self, op: int, body: bytes, where: str, *,
                      in_chunk: bool = False) -> Iterator[tuple[int, int, bytes]]:
@@ -272,18 +303,49 @@ class _McapWalk:
         """``(channel id, log time [ns], serialized message)`` of every whole record, in file order.
 
         A record that does not parse is described in :attr:`damaged` and left
-        out; its length, read and checked before, says where the next begins.
+        out, and so are bytes that are not records; the walk goes on at the next
+        whole chunk, or past the record by its length.  What follows the last
+        whole record, where no whole chunk follows, is the part a killed writer
+        had begun: :attr:`end` says where it starts.
         """
         with open(self.path, "rb") as fh:
-            for op, body in self._records(fh):
-                at, given = self.end, 0
-                try:
-                    for message in self._messages_in(op, body, f"{self.path}: byte {at}"):
-                        yield message
-                        given += 1
-                except Exception as exc:  # struct.error, UnicodeDecodeError, a decompressor's own errors
-                    kept = f", after its first {given} message(s), which were recovered" if given else ""
-                    self.damaged.append(f"{self.path}: byte {at}: {_described(op, body)}{kept} ({exc})")
+            magic = fh.read(8)
+            if magic != _MAGIC:
+                if _MAGIC.startswith(magic):  # its writer stopped before the header was on disk
+                    return
+                raise DatasetError(f"{self.path}: does not start as an MCAP file")
+            self.end = 8
+            if self.size < 8 + 9:
+                return
+            with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as data:
+                at = 8
+                while at < len(data):
+                    frame = self._frame(data, at)
+                    if frame is None:
+                        resumed = self._next_chunk(data, at + 1)
+                        if resumed is None:
+                            return
+                        self.damaged.append(f"{self.path}: bytes {at}–{resumed - 1}: not records (a damaged "
+                                            f"length or opcode); the walk went on at the chunk at byte {resumed}")
+                        at = resumed
+                        continue
+                    op, length = frame
+                    if op == _OP_DATA_END:
+                        self.end, self.complete = at + 9 + length, True
+                        return
+                    body, given = bytes(data[at + 9:at + 9 + length]), 0
+                    following = at + 9 + length
+                    try:
+                        for message in self._messages_in(op, body, f"{self.path}: byte {at}"):
+                            yield message
+                            given += 1
+                    except Exception as exc:  # struct.error, UnicodeDecodeError, a decompressor's own errors
+                        kept = f", after its first {given} message(s), which were recovered" if given else ""
+                        self.damaged.append(f"{self.path}: byte {at}: {_described(op, body)}{kept} ({exc})")
+                        # its length may be what was damaged: a whole chunk before the end it gives goes on
+                        resumed = self._next_chunk(data, at + 1)
+                        following = following if resumed is None else min(following, resumed)
+                    at = self.end = following
 
 
 def _described(op: int, body: bytes) -> str:
