@@ -851,6 +851,39 @@ def test_a_corrupt_payload_is_a_dataset_error(tmp_path):
         read_dataset(tmp_path / "bag")
 
 
+def test_messages_that_do_not_decode_among_good_ones_are_missing_samples_warned_of(tmp_path, machine):
+    """A bag without checksums (sqlite3, or an MCAP file written without them) can hold a message damaged on
+    disk. It is left out and warned of, naming the first, and its sample is missing, as a lost message's
+    is; the recording is not refused for it. When no message decodes, the first one's error is the refusal."""
+    from rosbags.rosbag2 import Reader
+
+    clean = _bag(tmp_path, machine)
+    with Reader(clean) as reader:
+        raws = [(t, bytes(raw)) for _, t, raw in reader.messages()]
+    damaged = {500: raws[500][1][:37], 501: b"", 1500: raws[1500][1][:-9]}
+    with BagWriter(tmp_path / "damaged") as bag:
+        bag.add_topic("joint_states", JOINT_STATE)
+        for k, (t, raw) in enumerate(raws):
+            bag.write("joint_states", t, damaged.get(k, raw))
+    ds, reference = read_dataset(tmp_path / "damaged"), read_dataset(clean)
+    warning = ds.preprocessing["warnings"][0]
+    assert re.fullmatch(r"left out 3 message\(s\) on 'joint_states' that do not decode \(the first: .*damaged: "
+                        r"topic 'joint_states', message 500 \(bag time .*\): cannot decode the sensor_msgs/msg/"
+                        r"JointState message \(\w+\)\): the bag is damaged, and the samples they held are missing",
+                        warning)
+    assert "warnings" not in reference.preprocessing
+    # the holes of one and two samples are filled, and the moves are those of the undamaged recording
+    assert [tr.r.size for tr in ds.trajectories] == [tr.r.size for tr in reference.trajectories]
+    for tr, ref in zip(ds.trajectories, reference.trajectories):
+        np.testing.assert_allclose(tr.r, ref.r, rtol=0, atol=1e-5)
+    with BagWriter(tmp_path / "none") as bag:
+        bag.add_topic("joint_states", JOINT_STATE)
+        for k in range(3):
+            bag.write("joint_states", k + 1, raws[k][1][:20])
+    with pytest.raises(DatasetError, match="message 0 .* cannot decode the sensor_msgs/msg/JointState message"):
+        read_dataset(tmp_path / "none")
+
+
 def test_a_bag_its_recorder_never_closed_is_refused_with_that_reason(tmp_path, machine):
     bag = _bag(tmp_path, machine)
     (bag / "metadata.yaml").unlink()  # what SIGKILL leaves: the data, not the metadata

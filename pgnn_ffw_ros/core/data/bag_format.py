@@ -336,6 +336,8 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
     columns = _Columns(k=np.int64, t_log=np.int64, stamp=np.int64, stamped=np.bool_, pos=np.float64,
                        vel=np.float64, eff=np.float64, lacks_position=np.bool_, lacks_effort=np.bool_)
     layouts: dict[int, JointStateLayout | None] = {}  # the messages' layouts learnt so far, by size
+    # Messages that do not decode (damaged on disk: a bag without checksums): left out, their samples missing.
+    undecodable: list = []  # [count, the first's error]
 
     def where_of(k: int, t_log: int) -> str:
         return f"{path}: topic {topic!r}, message {k} (bag time {t_log * 1e-9:.6f} s)"
@@ -384,7 +386,12 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
             if size < 0:
                 for i in range(lo, hi):
                     k, t_log = block[i][0], int(t_logs[i])
-                    msg = _decode(raws[i], JOINT_STATE, where_of(k, t_log))
+                    try:
+                        msg = _decode(raws[i], JOINT_STATE, where_of(k, t_log))
+                    except DatasetError as exc:
+                        undecodable = [undecodable[0] + 1 if undecodable else 1, undecodable[1] if undecodable
+                                       else exc]
+                        continue
                     fields = {f: np.asarray(getattr(msg, f), dtype=np.float64)[None, :] for f in FIELDS}
                     stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
                     add(k, list(msg.name), {f: v.shape[1] for f, v in fields.items()}, np.array([stamp]),
@@ -393,6 +400,8 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
             layout, (_, block_rows) = layouts[size], rows[size]
             stamps, values = layout.columns(block_rows[at_row[size][lo]:at_row[size][hi - 1] + 1])
             add(k0, layout.name, layout.counts, stamps, t_logs[lo:hi], values)
+    if not len(columns) and undecodable:
+        raise undecodable[1]  # no message decodes: the type is not what the bag says, not a damaged message
     if not len(columns) and skipped:
         raise DatasetError(f"{path}: no message on {topic!r} names joint {options.joint!r}; its {skipped} messages "
                            f"name {skipped_names}")
@@ -456,8 +465,12 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
         notes.append("no message is stamped (header.stamp 0): their bag times are taken, which carry the "
                      "recorder's delivery jitter")
     notes += list(seg.notes)
+    warnings = list(seg.warnings)
+    if undecodable:
+        warnings.insert(0, f"left out {undecodable[0]} message(s) on {topic!r} that do not decode (the first: "
+                           f"{undecodable[1]}): the bag is damaged, and the samples they held are missing")
     ds.preprocessing.update(layout="recording", topic=topic, joint=joint_name, notes=notes,
-                            **({"warnings": list(seg.warnings)} if seg.warnings else {}),
+                            **({"warnings": warnings} if warnings else {}),
                             sample_rate_from_stamps=seg.sample_rate, messages_left_out=skipped)
     return ds
 
