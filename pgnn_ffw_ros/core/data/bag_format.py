@@ -31,7 +31,7 @@ import numpy as np
 
 from ..errors import DatasetError
 from ..files import missing_directory
-from .bag_recovery import recovered_path
+from .bag_recovery import _OP_CHUNK, recovered_path
 from ..trajectory_codec import FIELDS as TRAJECTORY_FIELDS
 from ..trajectory_codec import (CodecError, DecodedTrajectory, UnsupportedEncoding, decode_joint_trajectory,
                                 decoded_from_message, encode_joint_trajectory)
@@ -48,7 +48,6 @@ TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
 STORAGES = ("mcap", "sqlite3")
 #: An MCAP chunk record's head: opcode, record length, first and last log time, records' size, records' CRC-32.
 _CHUNK_HEAD = struct.Struct("<BQQQQI")
-_OP_CHUNK = 0x06
 _REFERENCE, _INPUT = "reference", "input"
 
 
@@ -337,7 +336,7 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
                        vel=np.float64, eff=np.float64, lacks_position=np.bool_, lacks_effort=np.bool_)
     layouts: dict[int, JointStateLayout | None] = {}  # the messages' layouts learnt so far, by size
     # Messages that do not decode (damaged on disk: a bag without checksums): left out, their samples missing.
-    undecodable: list = []  # [count, the first's error]
+    undecodable, first_undecodable = 0, None
 
     def where_of(k: int, t_log: int) -> str:
         return f"{path}: topic {topic!r}, message {k} (bag time {t_log * 1e-9:.6f} s)"
@@ -389,8 +388,7 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
                     try:
                         msg = _decode(raws[i], JOINT_STATE, where_of(k, t_log))
                     except DatasetError as exc:
-                        undecodable = [undecodable[0] + 1 if undecodable else 1, undecodable[1] if undecodable
-                                       else exc]
+                        undecodable, first_undecodable = undecodable + 1, first_undecodable or exc
                         continue
                     fields = {f: np.asarray(getattr(msg, f), dtype=np.float64)[None, :] for f in FIELDS}
                     stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
@@ -400,8 +398,8 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
             layout, (_, block_rows) = layouts[size], rows[size]
             stamps, values = layout.columns(block_rows[at_row[size][lo]:at_row[size][hi - 1] + 1])
             add(k0, layout.name, layout.counts, stamps, t_logs[lo:hi], values)
-    if not len(columns) and undecodable:
-        raise undecodable[1]  # no message decodes: the type is not what the bag says, not a damaged message
+    if not len(columns) and first_undecodable:
+        raise first_undecodable  # no message decodes: the type is not what the bag says, not a damaged message
     if not len(columns) and skipped:
         raise DatasetError(f"{path}: no message on {topic!r} names joint {options.joint!r}; its {skipped} messages "
                            f"name {skipped_names}")
@@ -467,8 +465,8 @@ def _read_recording(reader, path: Path, connections, options: DatasetOptions) ->
     notes += list(seg.notes)
     warnings = list(seg.warnings)
     if undecodable:
-        warnings.insert(0, f"left out {undecodable[0]} message(s) on {topic!r} that do not decode (the first: "
-                           f"{undecodable[1]}): the bag is damaged, and the samples they held are missing")
+        warnings.insert(0, f"left out {undecodable} message(s) on {topic!r} that do not decode (the first: "
+                           f"{first_undecodable}): the bag is damaged, and the samples they held are missing")
     ds.preprocessing.update(layout="recording", topic=topic, joint=joint_name, notes=notes,
                             **({"warnings": warnings} if warnings else {}),
                             sample_rate_from_stamps=seg.sample_rate, messages_left_out=skipped)
@@ -628,9 +626,10 @@ class BagWriter:
         With it a reader, and :func:`~pgnn_ffw_ros.core.data.recover_bag`, tell a
         chunk whose bytes changed after it was written (a bad disk, a copy cut
         or mangled) from a whole one; without it a changed payload byte is a
-        changed sample, read as if it were measured.  The field is written in place after rosbags has
-        written the chunk, and only where the header read back is the one
-        expected, so another layout of rosbags' writer leaves the field at 0.
+        changed sample, read as if it were measured.  The field is written in
+        place after rosbags has written the chunk, and only where the header
+        read back is the one expected, so that another layout of rosbags'
+        writer leaves the field at 0.
         """
         storage = getattr(self._writer, "storage", None)
         close_chunk = getattr(storage, "close_chunk", None)
