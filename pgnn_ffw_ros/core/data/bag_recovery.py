@@ -29,8 +29,9 @@ there is nothing to recover.
   SQLite rolls back the transaction that was open; what was committed stays.
   A copy cut short is cut to whole pages and its header's page count set to
   match (SQLite refuses every query of it otherwise).  Where damage stops the
-  scan of the messages, each later row is looked up by its id, so that only
-  the rows on damaged pages are lost; they are named.
+  scan of the messages, the ids after it are looked up one by one until one
+  reads, and the scan goes on from there, so that only the rows on damaged
+  pages are lost; they are named.
 
 What a killed recorder loses is what it had not yet made durable:
 :meth:`BagWriter.sync <pgnn_ffw_ros.core.data.BagWriter.sync>`, which
@@ -403,8 +404,10 @@ def _sqlite3_definitions(con) -> dict[str, tuple[str, str]]:
 _ROW = "SELECT id, topic_id, timestamp, data FROM messages"
 #: What reading a damaged row gives: SQLite's own error, or a value stored as text that is not UTF-8.
 _ROW_DAMAGE = (sqlite3.DatabaseError, UnicodeDecodeError)
-#: Ids in a row that do not read, after which a damaged table is taken to hold no more rows.
-_UNREADABLE_RUN = 100_000
+#: Ids in a row that do not read, after which a damaged table is taken to hold no more rows: more than the
+#: rows under an interior page of the table's b-tree.  In a file cut short, the pages of the last ids went
+#: with its end (rosbag2 only appends), so a shorter run tells.
+_UNREADABLE_RUN, _UNREADABLE_RUN_CUT_SHORT = 100_000, 2_000
 
 
 def _id_ranges(ids: list[int]) -> str:
@@ -418,72 +421,77 @@ def _id_ranges(ids: list[int]) -> str:
     return ", ".join(f"{a}" if a == b else f"{a}–{b}" for a, b in runs)
 
 
-def _sqlite3_rows(con, path: Path, damaged: list[str]) -> Iterator[tuple]:
+def _sqlite3_rows(con, path: Path, damaged: list[str], *, cut_short: bool) -> Iterator[tuple]:
     """``(id, topic id, timestamp, data)`` of every message row that reads, in id order.
 
-    The rows are read in one query; where damage stops it, each later id is
-    looked up alone, through the table's b-tree, so that only the rows on
-    damaged pages are lost.  Those are named in ``damaged``.  rosbag2 numbers
-    its rows from 1 without gaps, so the look-ups stop at the largest id, or,
-    where damage hides it, after ``_UNREADABLE_RUN`` ids in a row that do not
-    read: more than the pages of a damaged region hold.
+    The rows are read in one scan; where damage stops it, the ids after the
+    last row read are looked up one by one, through the table's b-tree, until
+    one reads, and the scan goes on from there.  So only the rows on damaged
+    pages are lost, and the time taken grows with the damage, not with the
+    table.  The lost rows are named in ``damaged``.  rosbag2 numbers its rows
+    from 1 without gaps, so the look-ups end at the largest id, or, where
+    damage hides it, after ``_UNREADABLE_RUN`` ids in a row that do not read
+    (``_UNREADABLE_RUN_CUT_SHORT`` in a file ``cut_short``).
     """
-    last = 0
-    try:
-        for row in con.execute(f"{_ROW} ORDER BY id"):
-            yield row
-            last = row[0]
-        return
-    except _ROW_DAMAGE as exc:
-        cause = exc
-    try:
-        (top,) = con.execute("SELECT max(id) FROM messages").fetchone()
-    except _ROW_DAMAGE:
-        top = None
-    bad: list[int] = []
-    i, run = last, 0
-    while (i < top) if isinstance(top, int) else (run < _UNREADABLE_RUN):
-        i += 1
+    longest_run = _UNREADABLE_RUN_CUT_SHORT if cut_short else _UNREADABLE_RUN
+    last, bad, cause, top = 0, [], None, None
+    while True:
         try:
-            row = con.execute(f"{_ROW} WHERE id = ?", (i,)).fetchone()
-        except _ROW_DAMAGE:
-            row = None
-            bad.append(i)
-        if row is None:
+            for row in con.execute(f"{_ROW} WHERE id > ? ORDER BY id", (last,)):
+                yield row
+                last = row[0]
+            break  # the scan reached the table's end
+        except _ROW_DAMAGE as exc:
+            if cause is None:
+                cause = exc
+                try:
+                    (top,) = con.execute("SELECT max(id) FROM messages").fetchone()
+                except _ROW_DAMAGE:
+                    pass
+        found, probe, run = None, last, 0
+        while found is None and run < longest_run and not (isinstance(top, int) and probe >= top):
+            probe += 1
+            try:
+                found = con.execute(f"{_ROW} WHERE id = ?", (probe,)).fetchone()
+            except _ROW_DAMAGE:
+                bad.append(probe)
             run += 1
-            continue
-        run = 0
-        yield row
-    if not isinstance(top, int) and run:  # the ids after the last row that read: how many rows had them is lost
-        bad = [b for b in bad if b <= i - run]
-        damaged.append(f"{path}: the message rows after id {i - run}, on damaged or missing pages ({cause})")
+        if found is None:  # no row after `last` reads: the rest of the table is lost, or there is none
+            if not isinstance(top, int) or probe < top:
+                damaged.append(f"{path}: the message rows after id {last}, if any, on damaged or missing pages "
+                               f"({cause})")
+                bad = [i for i in bad if i <= last]
+            break
+        yield found
+        last = found[0]
     if bad:
         damaged.append(f"{path}: message row(s) {_id_ranges(bad)}, on damaged pages ({cause})")
 
 
-def _mend_short_database(copy: Path, path: Path, damaged: list[str]) -> None:
+def _mend_short_database(copy: Path, path: Path, damaged: list[str]) -> bool:
     """Let SQLite read the copy of a database file that was cut short (a copy that stopped).
 
     Its header then counts more pages than the file holds, and SQLite refuses
     every query.  The copy is cut to whole pages and its header told so; the
-    rows on the pages that are gone are then what is lost.
+    rows on the pages that are gone are then what is lost.  Whether it was.
     """
     with open(copy, "r+b") as fh:
         head = fh.read(100)
         if len(head) < 100 or not head.startswith(b"SQLite format 3\x00"):
-            return
+            return False
         (page,) = struct.unpack_from(">H", head, 16)
         page = 65536 if page == 1 else page
         changes, pages, valid_for = (struct.unpack_from(">I", head, at)[0] for at in (24, 28, 92))
         size = copy.stat().st_size
         if valid_for != changes or pages * page <= size or page < 512:
-            return  # SQLite does not trust the count, or the file holds every page it counts
+            return False  # SQLite does not trust the count, or the file holds every page it counts
         whole = size // page
         fh.truncate(whole * page)
         fh.seek(28)
         fh.write(struct.pack(">I", whole))
     damaged.append(f"{path}: the file ends {pages * page - size} byte(s) before the {pages} pages its header "
                    "counts: it was cut short, and the rows on the missing pages are lost")
+    return True
 
 
 def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Path) -> None:
@@ -494,7 +502,7 @@ def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Pat
             side = path.with_name(path.name + suffix)
             if side.is_file():
                 shutil.copyfile(side, copy.with_name(copy.name + suffix))
-        _mend_short_database(copy, path, recovery.damaged)
+        cut_short = _mend_short_database(copy, path, recovery.damaged)
         try:
             con = sqlite3.connect(copy)
             try:
@@ -505,7 +513,7 @@ def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Pat
                 topics = {tid: _add_topic(writer, name, msgtype, recovery, definitions.get(msgtype))
                           for tid, name, msgtype in rows}
                 malformed: list[int] = []
-                for row_id, tid, stamp, data in _sqlite3_rows(con, path, recovery.damaged):
+                for row_id, tid, stamp, data in _sqlite3_rows(con, path, recovery.damaged, cut_short=cut_short):
                     topic = topics.get(tid)
                     if topic is None:
                         continue
