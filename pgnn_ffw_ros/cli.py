@@ -233,8 +233,7 @@ def _cmd_train(args) -> int:
     data_options = options_from_args(args, DatasetOptions)
     _output(args, what="model file", replaceable=is_model_file, inputs=[args.dataset])
     ds = read_dataset(args.dataset, options=data_options)
-    for note in ds.preprocessing.get("notes", []):
-        print(f"pgnn-ffw: {args.dataset}: {note}", file=sys.stderr)
+    _report_reading(args.dataset, ds, warnings=False)  # the reader's warnings are the model's, printed below
     model = train(ds, options=options)
     save_model(model, args.out)
     for line in choices_made(model):
@@ -261,6 +260,14 @@ def _cmd_train(args) -> int:
               f"{st['stop_reason']}): "
               f"final loss {st['final_loss']:.6g}; theta: {theta}; wrote {args.out}")
     return 0
+
+
+def _report_reading(path, ds, *, warnings: bool) -> None:
+    """What the reader noted of the data at ``path`` on stderr, and, if asked, what it warned of."""
+    for note in ds.preprocessing.get("notes", []):
+        print(f"pgnn-ffw: {path}: {note}", file=sys.stderr)
+    for warning in ds.preprocessing.get("warnings", []) if warnings else []:
+        print(f"pgnn-ffw: warning: {path}: {warning}", file=sys.stderr)
 
 
 def _warn(path, trajectory_id: str, warning: str) -> None:
@@ -303,6 +310,7 @@ def _cmd_evaluate(args) -> int:
 
     model = load_model(args.model)
     ds = read_dataset(args.dataset, options=options_from_args(args, DatasetOptions))
+    _report_reading(args.dataset, ds, warnings=True)
     conditioning = training_conditioning(model)
     if conditioning["lowpass_hz"] or conditioning["decimate"] > 1:
         how = ([f"low-passed at {conditioning['lowpass_hz']:g} Hz"] if conditioning["lowpass_hz"] else []) + \

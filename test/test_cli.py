@@ -188,6 +188,38 @@ def test_evaluate_warns_of_trajectories_beyond_the_training_data(workdir, tmp_pa
     assert line.startswith(f"pgnn-ffw: warning: {tmp_path / 'farther.csv'}: trajectory 'far': the reference leaves")
 
 
+def test_evaluate_prints_what_the_reader_warned_of_in_the_data(workdir, tmp_path, capsys):
+    """As `train` does (there the reader's warnings are the model's): a pairs bag cut after a reference."""
+    from rosbags.rosbag2 import Reader
+
+    from pgnn_ffw_ros.core.data import BagWriter
+    from pgnn_ffw_ros.core.data.bag_format import TRAJECTORY
+
+    _train(workdir, capsys, "--cost", "model", out="model.safetensors")
+    write_dataset(read_dataset(workdir / "data.csv"), tmp_path / "whole", format="mcap")
+    with Reader(tmp_path / "whole") as reader:
+        messages = [(c.topic, t, bytes(raw)) for c, t, raw in reader.messages()]
+    with BagWriter(tmp_path / "cut") as bag:
+        for topic in ("reference", "input"):
+            bag.add_topic(topic, TRAJECTORY)
+        for topic, t, raw in messages[:-1]:
+            bag.write(topic, t, raw)
+    assert messages[-1][0] == "input"
+    for bag in ("whole", "cut"):
+        assert main(["evaluate", "--model", str(workdir / "model.safetensors"), "--dataset", str(tmp_path / bag),
+                     "--json"]) == 0
+        captured = capsys.readouterr()
+        warned = [line for line in captured.err.splitlines() if line.startswith("pgnn-ffw: warning: ")]
+        if bag == "whole":
+            assert warned == [] and len(json.loads(captured.out)["trajectories"]) == 3
+        else:
+            assert warned == [f"pgnn-ffw: warning: {tmp_path / 'cut'}: left out 1 message(s) whose partner is "
+                              "missing (the first: trajectory '2' (stamp 3000000000 ns): no message on 'input' "
+                              "with the same header.stamp): a bag cut short or recovered ends so; the "
+                              "trajectories they held are not in the dataset"]
+            assert len(json.loads(captured.out)["trajectories"]) == 2
+
+
 def test_evaluate_json_is_valid_when_an_input_is_all_zero(workdir, tmp_path, capsys):
     """A trajectory whose f is all zero has no relative error: JSON null, never a bare NaN."""
     _train(workdir, capsys, "--cost", "model", out="model.safetensors")

@@ -2,6 +2,8 @@
 # SPDX-License-Identifier: Apache-2.0
 """Dataset files: CSV and rosbag2 round trips, and validation errors that name the place."""
 
+import re
+
 import numpy as np
 from hypothesis import HealthCheck, given, settings, strategies as st
 import pytest
@@ -102,6 +104,46 @@ def test_a_pairs_message_of_two_joints_or_ragged_points_is_refused_naming_it(tmp
         bag.write("input", 1, message(np.zeros((5, 2))))
     with pytest.raises(DatasetError, match=r"trajectory 'a' .*: point 0 has 2 positions, expected 1 \(one joint\)"):
         read_dataset(tmp_path / "bag")
+
+
+def test_a_pairs_message_whose_partner_is_missing_is_left_out_warned_of_and_a_bag_of_no_pair_refused(
+        tmp_path, small_dataset):
+    """What `pgnn-ffw recover` writes of a pairs bag cut between a trajectory's reference and its input: the
+    whole trajectories read, the cut one is left out with a warning; it refused the whole bag before."""
+    from rosbags.rosbag2 import Reader
+
+    from pgnn_ffw_ros.core.data.bag_format import TRAJECTORY, BagWriter
+
+    write_dataset(small_dataset, tmp_path / "whole", format="mcap")
+    with Reader(tmp_path / "whole") as reader:
+        messages = [(c.topic, t, bytes(raw)) for c, t, raw in reader.messages()]
+    last_input = max(k for k, (topic, _, _) in enumerate(messages) if topic == "input")
+    first_reference = min(k for k, (topic, _, _) in enumerate(messages) if topic == "reference")
+    for name, dropped in (("cut", {last_input}), ("no reference", {first_reference}),
+                          ("no input", {k for k, m in enumerate(messages) if m[0] == "input"})):
+        with BagWriter(tmp_path / name) as bag:
+            for topic in ("reference", "input"):
+                bag.add_topic(topic, TRAJECTORY)
+            for k, (topic, t, raw) in enumerate(messages):
+                if k not in dropped:
+                    bag.write(topic, t, raw)
+    n = len(small_dataset.trajectories)
+    for name, match in (("cut", r"trajectory '.+' \(stamp \d+ ns\): no message on 'input' with the same "
+                                r"header.stamp"),
+                        ("no reference", r"the input message with header.stamp \d+ ns: no reference")):
+        ds = read_dataset(tmp_path / name)
+        assert len(ds.trajectories) == n - 1
+        (warning,) = ds.preprocessing["warnings"]
+        assert re.fullmatch(rf"left out 1 message\(s\) whose partner is missing \(the first: {match}\): a bag cut "
+                            r"short or recovered ends so; the trajectories they held are not in the dataset", warning)
+    written = {tr.trajectory_id: tr for tr in small_dataset.trajectories}
+    for back in read_dataset(tmp_path / "cut").trajectories:  # the others, as they were written
+        np.testing.assert_array_equal(back.r, written[back.trajectory_id].r)
+        np.testing.assert_array_equal(back.f, written[back.trajectory_id].f)
+    assert "warnings" not in read_dataset(tmp_path / "whole").preprocessing
+    with pytest.raises(DatasetError, match="no message on 'input' with the same header.stamp, and no trajectory "
+                                           "has both a reference and an input"):
+        read_dataset(tmp_path / "no input")
 
 
 def test_bag_refuses_to_overwrite(tmp_path, small_dataset):

@@ -509,13 +509,21 @@ def _read_pairs(reader, path: Path, connections) -> Dataset:
     refs, inputs = found[_REFERENCE], found[_INPUT]
     if not refs:
         raise DatasetError(f"{path}: no JointTrajectory messages on topic {_REFERENCE!r}")
+    # A message whose partner is missing (a bag cut short, or recovered, ends so) is left out and warned of;
+    # only a bag in which no trajectory has both is refused.
+    unpaired = [f"trajectory {refs[key].frame_id or str(j)!r} (stamp {key} ns): no message on {_INPUT!r} with "
+                "the same header.stamp" for j, key in enumerate(sorted(refs)) if key not in inputs]
+    extra = sorted(set(inputs) - set(refs))
+    unpaired += [f"the input message with header.stamp {key} ns: no reference" for key in extra]
+    if len(unpaired) == len(refs) + len(extra):
+        raise DatasetError(f"{path}: {unpaired[0]}, and no trajectory has both a reference and an input")
     trajs = []
     for j, key in enumerate(sorted(refs)):
         ref = refs[key]
         tid = ref.frame_id or str(j)
         name = f"{path}: trajectory {tid!r} (stamp {key} ns)"
         if key not in inputs:
-            raise DatasetError(f"{name}: no message on {_INPUT!r} with the same header.stamp")
+            continue
         inp = inputs[key]
         if inp.sec.size != ref.sec.size:
             raise DatasetError(f"{name}: {ref.sec.size} reference points but {inp.sec.size} input points")
@@ -524,11 +532,12 @@ def _read_pairs(reader, path: Path, connections) -> Dataset:
         if off.size:
             raise DatasetError(f"{name}: point {int(off[0])} has a different time_from_start in 'input'")
         trajs.append(Trajectory(tid, t, _single_values(ref, "positions", name), _single_values(inp, "effort", name)))
-    extra = sorted(set(inputs) - set(refs))
-    if extra:
-        raise DatasetError(f"{path}: input message with header.stamp {extra[0]} ns has no reference")
     ds = assemble(trajs, source=str(path), row_of=None, need_input=True, resolution=2e-9)
     ds.preprocessing["layout"] = "pairs"
+    if unpaired:
+        ds.preprocessing["warnings"] = [f"left out {len(unpaired)} message(s) whose partner is missing (the first: "
+                                        f"{unpaired[0]}): a bag cut short or recovered ends so; the trajectories "
+                                        "they held are not in the dataset"]
     return ds
 
 
