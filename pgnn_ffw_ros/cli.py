@@ -173,9 +173,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="put the bag on disk every S seconds, so that a killed recorder loses at most that much "
                         "(pgnn-ffw recover); default: recorder_node's flush_period_sec, 1 s")
 
-    p = sub.add_parser("recover", help="write what a bag that was never closed (a killed recorder's) holds into a "
-                                       "new bag, as `ros2 bag reindex` would recover it")
-    p.add_argument("bag", type=Path, help="the bag directory without metadata.yaml; it is only read")
+    p = sub.add_parser("recover", help="write the whole messages of a bag that was never closed (a killed "
+                                       "recorder's), or that was cut or damaged since, into a new bag")
+    p.add_argument("bag", type=Path, help="the bag directory: one without metadata.yaml, or one with it that does "
+                                          "not read; it is only read")
     p.add_argument("--out", type=Path, default=None, help="the new bag (default: BAG_recovered beside BAG)")
     p.add_argument("--storage", choices=STORAGES, default=None, help="the new bag's storage (default: BAG's)")
 
