@@ -377,14 +377,20 @@ def test_a_closed_bag_cut_short_after_it_was_written_is_recovered_up_to_the_cut(
         assert recovery.lost_bytes > 0
 
 
-def test_a_damaged_page_of_a_sqlite3_bag_loses_only_the_rows_on_it(tmp_path):
-    """A page overwritten with zeros stops SQLite's scan of the table there; each later row is then looked up
-    by its id, so the rows after the damaged page are recovered too, and the lost ones are named."""
+def _closed_db3(tmp_path: Path, n: int) -> Path:
+    """A closed sqlite3 bag of ``n`` messages, ``bag`` in ``tmp_path``."""
     bag = tmp_path / "bag"
     with BagWriter(bag, storage="sqlite3") as writer:
         writer.add_topic("joint_states", JOINT_STATE)
-        for k in range(3000):
+        for k in range(n):
             writer.write("joint_states", 1_000_000_000 + k * 1_000_000, joint_state(k))
+    return bag
+
+
+def test_a_damaged_page_of_a_sqlite3_bag_loses_only_the_rows_on_it(tmp_path):
+    """A page overwritten with zeros stops SQLite's scan of the table there; each later row is then looked up
+    by its id, so the rows after the damaged page are recovered too, and the lost ones are named."""
+    bag = _closed_db3(tmp_path, 3000)
     data = bytearray((bag / "bag.db3").read_bytes())
     page = int.from_bytes(data[16:18], "big")
     at = len(data) // 2 // page * page
@@ -400,6 +406,31 @@ def test_a_damaged_page_of_a_sqlite3_bag_loses_only_the_rows_on_it(tmp_path):
     assert 0 < lost <= page // 40 and got[-1] == expected[-1]  # a page holds fewer rows than a 40th of its bytes
     (line,) = [d for d in recovery.damaged if "message row(s)" in d]
     assert re.search(r"message row\(s\) \d+–\d+, on damaged pages", line)
+
+
+def test_rows_sqlite_no_longer_reaches_are_read_from_the_leaf_pages_that_hold_them(tmp_path):
+    """A zeroed root page of the messages table's b-tree hides every row from SQLite, though the leaf pages
+    that hold them are whole. Those pages are read without SQLite: each row of a message row's shape is
+    taken, byte for byte, so the recovered bag holds every message."""
+    import sqlite3
+
+    bag = _closed_db3(tmp_path, 3000)
+    data = bytearray((bag / "bag.db3").read_bytes())
+    page = int.from_bytes(data[16:18], "big")
+    con = sqlite3.connect(bag / "bag.db3")
+    (root,) = con.execute("SELECT rootpage FROM sqlite_master WHERE name = 'messages'").fetchone()
+    con.close()
+    assert data[(root - 1) * page] == 0x05  # an interior page: the rows are on the leaves below it
+    data[(root - 1) * page:root * page] = bytes(page)
+    (bag / "bag.db3").write_bytes(bytes(data))
+    recovery = recover_bag(bag, tmp_path / "new")
+    assert [(t, raw) for _, t, raw in _messages(tmp_path / "new")] == [
+        (1_000_000_000 + k * 1_000_000, joint_state(k)) for k in range(3000)]
+    assert recovery.counts == {"joint_states": 3000}
+    assert recovery.damaged[0] == (f"{bag / 'bag.db3'}: 3000 message row(s) that SQLite no longer reaches, its "
+                                   "table's b-tree being damaged or cut, were read from the leaf pages that hold "
+                                   "them")
+    assert all("if any" in d for d in recovery.damaged[1:])  # no row is known lost
 
 
 @pytest.fixture(scope="module")

@@ -30,8 +30,10 @@ there is nothing to recover.
   A copy cut short is cut to whole pages and its header's page count set to
   match (SQLite refuses every query of it otherwise).  Where damage stops the
   scan of the messages, the ids after it are looked up one by one until one
-  reads, and the scan goes on from there, so that only the rows on damaged
-  pages are lost; they are named.
+  reads, and the scan goes on from there.  The rows SQLite still cannot reach
+  (the interior pages of the table's b-tree damaged, or cut off) are read
+  from the leaf pages that hold them, without SQLite.  So only the rows on
+  damaged or missing leaf pages are lost; they are named.
 
 What a killed recorder loses is what it had not yet made durable:
 :meth:`BagWriter.sync <pgnn_ffw_ros.core.data.BagWriter.sync>`, which
@@ -421,20 +423,37 @@ def _id_ranges(ids: list[int]) -> str:
     return ", ".join(f"{a}" if a == b else f"{a}–{b}" for a, b in runs)
 
 
-def _sqlite3_rows(con, path: Path, damaged: list[str], *, cut_short: bool) -> Iterator[tuple]:
-    """``(id, topic id, timestamp, data)`` of every message row that reads, in id order.
+@dataclass
+class _Lost:
+    """The message rows of a database that SQLite could not read."""
+
+    ids: list[int] = field(default_factory=list)  # ids that did not read, before the last one that did
+    after: int | None = None  # the rows after this id, if there are any, did not read either
+    cause: Exception | None = None  # SQLite's first error
+
+    def describe(self, path: Path) -> list[str]:
+        """The losses as :attr:`Recovery.damaged` names them."""
+        text = [f"{path}: message row(s) {_id_ranges(self.ids)}, on damaged pages ({self.cause})"] if self.ids else []
+        if self.after is not None:
+            text.append(f"{path}: the message rows after id {self.after}, if any, on damaged or missing pages "
+                        f"({self.cause})")
+        return text
+
+
+def _sqlite3_rows(con, lost: _Lost, *, cut_short: bool) -> Iterator[tuple]:
+    """``(id, topic id, timestamp, data)`` of every message row SQLite reads, in id order; the others in ``lost``.
 
     The rows are read in one scan; where damage stops it, the ids after the
     last row read are looked up one by one, through the table's b-tree, until
     one reads, and the scan goes on from there.  So only the rows on damaged
     pages are lost, and the time taken grows with the damage, not with the
-    table.  The lost rows are named in ``damaged``.  rosbag2 numbers its rows
-    from 1 without gaps, so the look-ups end at the largest id, or, where
-    damage hides it, after ``_UNREADABLE_RUN`` ids in a row that do not read
-    (``_UNREADABLE_RUN_CUT_SHORT`` in a file ``cut_short``).
+    table.  rosbag2 numbers its rows from 1 without gaps, so the look-ups end
+    at the largest id, or, where damage hides it, after ``_UNREADABLE_RUN``
+    ids in a row that do not read (``_UNREADABLE_RUN_CUT_SHORT`` in a file
+    ``cut_short``).
     """
     longest_run = _UNREADABLE_RUN_CUT_SHORT if cut_short else _UNREADABLE_RUN
-    last, bad, cause, top = 0, [], None, None
+    last, bad, top = 0, [], None
     while True:
         try:
             for row in con.execute(f"{_ROW} WHERE id > ? ORDER BY id", (last,)):
@@ -442,8 +461,8 @@ def _sqlite3_rows(con, path: Path, damaged: list[str], *, cut_short: bool) -> It
                 last = row[0]
             break  # the scan reached the table's end
         except _ROW_DAMAGE as exc:
-            if cause is None:
-                cause = exc
+            if lost.cause is None:
+                lost.cause = exc
                 try:
                     (top,) = con.execute("SELECT max(id) FROM messages").fetchone()
                 except _ROW_DAMAGE:
@@ -458,14 +477,109 @@ def _sqlite3_rows(con, path: Path, damaged: list[str], *, cut_short: bool) -> It
             run += 1
         if found is None:  # no row after `last` reads: the rest of the table is lost, or there is none
             if not isinstance(top, int) or probe < top:
-                damaged.append(f"{path}: the message rows after id {last}, if any, on damaged or missing pages "
-                               f"({cause})")
+                lost.after = last
                 bad = [i for i in bad if i <= last]
             break
         yield found
         last = found[0]
-    if bad:
-        damaged.append(f"{path}: message row(s) {_id_ranges(bad)}, on damaged pages ({cause})")
+    lost.ids = bad
+
+
+def _varint(buf, at: int) -> tuple[int, int]:
+    """The SQLite varint at byte ``at`` of ``buf``: its value, and where the next field starts."""
+    value = 0
+    for k in range(8):
+        byte = buf[at + k]
+        value = (value << 7) | (byte & 0x7F)
+        if byte < 0x80:
+            return value, at + k + 1
+    return (value << 8) | buf[at + 8], at + 9
+
+
+#: The bytes of SQLite's integer serial types: 1 to 6, and 8 and 9, the constants 0 and 1, in none.
+_INT_BYTES = {1: 1, 2: 2, 3: 3, 4: 4, 5: 6, 6: 8, 8: 0, 9: 0}
+
+
+def _message_record(payload: bytes) -> tuple[int, int, bytes] | None:
+    """``(topic id, timestamp, data)`` of a record shaped as a rosbag2 message row, else ``None``.
+
+    The row is ``(id, topic_id, timestamp, data)``: the id, an alias of the
+    row id, is stored as NULL, the next two as integers, the data as a blob;
+    the header's sizes must add up to the payload exactly.
+    """
+    size, at = _varint(payload, 0)
+    types = []
+    while at < size and len(types) < 5:
+        t, at = _varint(payload, at)
+        types.append(t)
+    if at != size or len(types) != 4 or types[0] != 0 or types[1] not in _INT_BYTES or \
+            types[2] not in _INT_BYTES or types[3] < 12 or types[3] % 2:
+        return None
+    n_topic, n_stamp, n_data = _INT_BYTES[types[1]], _INT_BYTES[types[2]], (types[3] - 12) // 2
+    if size + n_topic + n_stamp + n_data != len(payload):
+        return None
+    topic, stamp = (int.from_bytes(payload[at:at + n], "big", signed=True) if n else t - 8
+                    for t, at, n in ((types[1], size, n_topic), (types[2], size + n_topic, n_stamp)))
+    return topic, stamp, bytes(payload[size + n_topic + n_stamp:])
+
+
+def _leaf_messages(path: Path, wanted) -> dict[int, tuple[int, int, bytes]]:
+    """The message rows on the table-leaf pages of the database file ``path``, read without SQLite, by row id.
+
+    What SQLite cannot reach when the interior pages of the table's b-tree
+    are damaged or cut off: every page is read, and a row is taken where it
+    has the shape of a message row (:func:`_message_record`), its id is the
+    one its place on the page gives (rosbag2 numbers its rows without gaps),
+    and ``wanted`` accepts it.  A row whose overflow pages are missing or out
+    of the file is not taken.  Rows stay in pages SQLite freed only as copies
+    of ones it moved, which rosbag2, which only appends, does rarely; a row
+    whose id holds two different payloads is not taken.
+    """
+    found: dict[int, tuple[int, int, bytes] | None] = {}
+    with open(path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as data:
+        (page,), reserved = struct.unpack_from(">H", data, 16), data[20]
+        page = 65536 if page == 1 else page
+        usable = page - reserved
+        max_local, min_local = usable - 35, (usable - 12) * 32 // 255 - 23
+        for start in range(0, len(data) - page + 1, page):
+            head = start + (100 if start == 0 else 0)
+            if data[head] != 0x0D:  # a table b-tree's leaf
+                continue
+            (cells,) = struct.unpack_from(">H", data, head + 3)
+            heads = []  # each cell's payload size, row id, and where its payload starts
+            for c in range(min(cells, (page - 8) // 2)):
+                try:
+                    (offset,) = struct.unpack_from(">H", data, head + 8 + 2 * c)
+                    size, at = _varint(data, start + offset)
+                    heads.append((size, *_varint(data, at)))
+                except (IndexError, struct.error):
+                    heads.append((0, -1, 0))
+            # rosbag2 numbers its rows without gaps, so a leaf holds consecutive ids, in order: a cell whose id
+            # is not the page's first plus its place is damaged (or the page is another table's)
+            steps = sorted(rowid - c for c, (_, rowid, _) in enumerate(heads))
+            first = steps[len(steps) // 2] if steps else 0
+            for c, (size, rowid, at) in enumerate(heads):
+                if rowid != first + c or not wanted(rowid):
+                    continue
+                try:
+                    local = size
+                    if size > max_local:
+                        local = min_local + (size - min_local) % (usable - 4)
+                        local = local if local <= max_local else min_local
+                    if at + local + (4 if local < size else 0) > start + page:
+                        continue
+                    payload = bytearray(data[at:at + local])
+                    next_page = struct.unpack_from(">I", data, at + local)[0] if local < size else 0
+                    while len(payload) < size and 0 < next_page <= len(data) // page:
+                        o = (next_page - 1) * page
+                        next_page = struct.unpack_from(">I", data, o)[0]
+                        payload += data[o + 4:o + 4 + min(usable - 4, size - len(payload))]
+                    row = _message_record(bytes(payload)) if len(payload) == size else None
+                except (IndexError, struct.error):
+                    continue
+                if row is not None:
+                    found[rowid] = row if found.get(rowid, row) == row else None
+    return {rowid: row for rowid, row in found.items() if row is not None}
 
 
 def _mend_short_database(copy: Path, path: Path, damaged: list[str]) -> bool:
@@ -494,6 +608,26 @@ def _mend_short_database(copy: Path, path: Path, damaged: list[str]) -> bool:
     return True
 
 
+def _read_past_the_b_tree(copy: Path, path: Path, lost: _Lost, write) -> list[str]:
+    """Write the rows of ``lost`` that the file's leaf pages still hold; the losses that remain, described.
+
+    They are written after the rows SQLite read, in id order among
+    themselves; readers order a bag's messages by time.
+    """
+    wanted = set(lost.ids)
+    found = _leaf_messages(copy, lambda rowid: rowid in wanted or (lost.after is not None and rowid > lost.after))
+    for rowid in sorted(found):
+        write(rowid, *found[rowid])
+    beyond = [rowid for rowid in found if lost.after is not None and rowid > lost.after]
+    if beyond:  # the ids between the last row SQLite read and the last one found here are rows too
+        wanted |= set(range(lost.after + 1, max(beyond)))
+        lost.after = max(beyond)
+    lost.ids = sorted(wanted - set(found))
+    text = [f"{path}: {len(found)} message row(s) that SQLite no longer reaches, its table's b-tree being damaged "
+            "or cut, were read from the leaf pages that hold them"] if found else []
+    return text + lost.describe(path)
+
+
 def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Path) -> None:
     for path in files:
         copy = scratch / path.name
@@ -513,15 +647,22 @@ def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Pat
                 topics = {tid: _add_topic(writer, name, msgtype, recovery, definitions.get(msgtype))
                           for tid, name, msgtype in rows}
                 malformed: list[int] = []
-                for row_id, tid, stamp, data in _sqlite3_rows(con, path, recovery.damaged, cut_short=cut_short):
+
+                def write(row_id: int, tid, stamp, data) -> None:
                     topic = topics.get(tid)
                     if topic is None:
-                        continue
+                        return
                     if not (isinstance(stamp, int) and 0 <= stamp < 1 << 64 and isinstance(data, bytes)):
                         malformed.append(row_id)  # damage inside a page: NULL, text or a number in its place
-                        continue
+                        return
                     writer.write(topic, stamp, data)
                     recovery.counts[topic] += 1
+
+                lost = _Lost()
+                for row in _sqlite3_rows(con, lost, cut_short=cut_short):
+                    write(*row)
+                if lost.cause is not None:
+                    recovery.damaged += _read_past_the_b_tree(copy, path, lost, write)
                 if malformed:
                     recovery.damaged.append(f"{path}: message row(s) {_id_ranges(malformed)}, whose timestamp or "
                                             "data is not what a message has (an integer, bytes)")
