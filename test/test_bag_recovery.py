@@ -427,10 +427,10 @@ def test_rows_sqlite_no_longer_reaches_are_read_from_the_leaf_pages_that_hold_th
     assert [(t, raw) for _, t, raw in _messages(tmp_path / "new")] == [
         (1_000_000_000 + k * 1_000_000, joint_state(k)) for k in range(3000)]
     assert recovery.counts == {"joint_states": 3000}
-    assert recovery.damaged[0] == (f"{bag / 'bag.db3'}: 3000 message row(s) that SQLite no longer reaches, its "
-                                   "table's b-tree being damaged or cut, were read from the leaf pages that hold "
-                                   "them")
-    assert all("if any" in d for d in recovery.damaged[1:])  # no row is known lost
+    note = (f"{bag / 'bag.db3'}: 3000 message row(s) that SQLite no longer reaches, its table's b-tree being "
+            "damaged or cut, were read from the leaf pages that hold them")
+    assert recovery.notes == [note] and f"; {note}" in recovery.summary()
+    assert all("if any" in d for d in recovery.damaged)  # no row is known lost
 
 
 @pytest.fixture(scope="module")

@@ -88,6 +88,9 @@ class Recovery:
     unreadable : str
         For a bag that was closed (it has its ``metadata.yaml``) but does not read: why.  Its
         storage files were walked as those of a bag left open; ``""`` for a bag left open.
+    notes : list of str
+        How messages were got back where the usual way failed (rows of a sqlite3 database read
+        from its pages without SQLite).
     """
 
     out: Path
@@ -96,6 +99,7 @@ class Recovery:
     lost_bytes: int = 0
     damaged: list[str] = field(default_factory=list)
     unreadable: str = ""
+    notes: list[str] = field(default_factory=list)
 
     def summary(self) -> str:
         """One line: how many messages went where, and what was left behind."""
@@ -103,6 +107,8 @@ class Recovery:
         text = f"recovered {total} message(s) into {self.out}: {self.counts}"
         if self.unreadable:
             text += f"; the bag was closed but does not read ({self.unreadable}), so its storage was walked"
+        for note in self.notes:
+            text += f"; {note}"
         if self.lost_bytes:
             text += f"; {self.lost_bytes} byte(s) at the end were a record cut short, and are lost"
         for topic, why in self.skipped.items():
@@ -608,8 +614,8 @@ def _mend_short_database(copy: Path, path: Path, damaged: list[str]) -> bool:
     return True
 
 
-def _read_past_the_b_tree(copy: Path, path: Path, lost: _Lost, write) -> list[str]:
-    """Write the rows of ``lost`` that the file's leaf pages still hold; the losses that remain, described.
+def _read_past_the_b_tree(copy: Path, path: Path, lost: _Lost, write, recovery: Recovery) -> None:
+    """Write the rows of ``lost`` that the file's leaf pages still hold; note them, and name the rest as lost.
 
     They are written after the rows SQLite read, in id order among
     themselves; readers order a bag's messages by time.
@@ -623,9 +629,10 @@ def _read_past_the_b_tree(copy: Path, path: Path, lost: _Lost, write) -> list[st
         wanted |= set(range(lost.after + 1, max(beyond)))
         lost.after = max(beyond)
     lost.ids = sorted(wanted - set(found))
-    text = [f"{path}: {len(found)} message row(s) that SQLite no longer reaches, its table's b-tree being damaged "
-            "or cut, were read from the leaf pages that hold them"] if found else []
-    return text + lost.describe(path)
+    if found:
+        recovery.notes.append(f"{path}: {len(found)} message row(s) that SQLite no longer reaches, its table's "
+                              "b-tree being damaged or cut, were read from the leaf pages that hold them")
+    recovery.damaged += lost.describe(path)
 
 
 def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Path) -> None:
@@ -662,7 +669,7 @@ def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Pat
                 for row in _sqlite3_rows(con, lost, cut_short=cut_short):
                     write(*row)
                 if lost.cause is not None:
-                    recovery.damaged += _read_past_the_b_tree(copy, path, lost, write)
+                    _read_past_the_b_tree(copy, path, lost, write, recovery)
                 if malformed:
                     recovery.damaged.append(f"{path}: message row(s) {_id_ranges(malformed)}, whose timestamp or "
                                             "data is not what a message has (an integer, bytes)")
