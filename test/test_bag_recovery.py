@@ -408,6 +408,31 @@ def test_a_damaged_page_of_a_sqlite3_bag_loses_only_the_rows_on_it(tmp_path):
     assert re.search(r"message row\(s\) \d+–\d+, on damaged pages", line)
 
 
+@pytest.mark.parametrize("page_size", [512, 4096, 65536])
+def test_the_leaf_page_reader_gives_what_sqlite_stored(tmp_path, page_size):
+    """Against SQLite's own encoding: every integer size (the constants 0 and 1 stored in no byte, 1–8 bytes,
+    negative), blobs empty, local and spilled over several overflow pages, and another table beside them."""
+    import sqlite3
+
+    from pgnn_ffw_ros.core.data.bag_recovery import _leaf_messages
+
+    rng = np.random.default_rng(0)
+    stamps = [0, 1, 2, 127, -5, 2**15, 2**23, 2**31, 2**47, 1_797_000_000 * 10**9]
+    rows = [(k + 1, k % 3, stamps[k % len(stamps)], rng.bytes([0, 5, 200, 3000, 70_000][k % 5])) for k in range(40)]
+    path = tmp_path / "db.db3"
+    con = sqlite3.connect(path)
+    con.execute(f"PRAGMA page_size = {page_size}")
+    con.execute("CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT NOT NULL)")
+    con.execute("CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL, timestamp INTEGER NOT "
+                "NULL, data BLOB NOT NULL)")
+    con.executemany("INSERT INTO topics VALUES (?, ?, ?)", [(k, f"t{k}", "x/msg/Y") for k in range(3)])
+    con.executemany("INSERT INTO messages VALUES (?, ?, ?, ?)", rows)
+    con.commit()
+    con.close()
+    assert _leaf_messages(path, lambda rowid: True) == {i: (t, stamp, data) for i, t, stamp, data in rows}
+    assert set(_leaf_messages(path, lambda rowid: rowid % 2 == 0)) == set(range(2, 41, 2))
+
+
 def test_rows_sqlite_no_longer_reaches_are_read_from_the_leaf_pages_that_hold_them(tmp_path):
     """A zeroed root page of the messages table's b-tree hides every row from SQLite, though the leaf pages
     that hold them are whole. Those pages are read without SQLite: each row of a message row's shape is

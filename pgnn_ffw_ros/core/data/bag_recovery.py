@@ -524,9 +524,12 @@ def _message_record(payload: bytes) -> tuple[int, int, bytes] | None:
     n_topic, n_stamp, n_data = _INT_BYTES[types[1]], _INT_BYTES[types[2]], (types[3] - 12) // 2
     if size + n_topic + n_stamp + n_data != len(payload):
         return None
-    topic, stamp = (int.from_bytes(payload[at:at + n], "big", signed=True) if n else t - 8
-                    for t, at, n in ((types[1], size, n_topic), (types[2], size + n_topic, n_stamp)))
-    return topic, stamp, bytes(payload[size + n_topic + n_stamp:])
+
+    def integer(serial_type: int, start: int, n: int) -> int:
+        return int.from_bytes(payload[start:start + n], "big", signed=True) if n else serial_type - 8
+
+    return (integer(types[1], size, n_topic), integer(types[2], size + n_topic, n_stamp),
+            bytes(payload[size + n_topic + n_stamp:]))
 
 
 def _leaf_messages(path: Path, wanted) -> dict[int, tuple[int, int, bytes]]:
