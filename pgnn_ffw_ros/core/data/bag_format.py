@@ -22,7 +22,6 @@ import functools
 import itertools
 import os
 import shutil
-import struct
 import sys
 import zlib
 from pathlib import Path
@@ -31,7 +30,7 @@ import numpy as np
 
 from ..errors import DatasetError
 from ..files import missing_directory
-from .bag_recovery import _OP_CHUNK, recovered_path
+from .bag_recovery import _CHUNK_HEAD, _OP_CHUNK, recovered_path
 from ..trajectory_codec import FIELDS as TRAJECTORY_FIELDS
 from ..trajectory_codec import (CodecError, DecodedTrajectory, UnsupportedEncoding, decode_joint_trajectory,
                                 decoded_from_message, encode_joint_trajectory)
@@ -46,8 +45,6 @@ __all__ = ["read_bag_dataset", "write_pairs_bag", "write_recording_bag", "BagWri
 JOINT_STATE = "sensor_msgs/msg/JointState"
 TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
 STORAGES = ("mcap", "sqlite3")
-#: An MCAP chunk record's head: opcode, record length, first and last log time, records' size, records' CRC-32.
-_CHUNK_HEAD = struct.Struct("<BQQQQI")
 _REFERENCE, _INPUT = "reference", "input"
 
 

@@ -60,6 +60,9 @@ __all__ = ["recover_bag", "recovered_path", "Recovery"]
 
 _MAGIC = b"\x89MCAP0\r\n"
 _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_DATA_END = 0x02, 0x03, 0x04, 0x05, 0x06, 0x0F
+#: An MCAP chunk record's head: opcode, record length, first and last log time, its records' size and CRC-32
+#: (0: not computed).  Its compression's name (a uint32-prefixed string) and its records (uint64-prefixed) follow.
+_CHUNK_HEAD = struct.Struct("<BQQQQI")
 _RECORD_NAMES = {_OP_SCHEMA: "schema", _OP_CHANNEL: "channel", _OP_MESSAGE: "message", _OP_CHUNK: "chunk"}
 _LAST_OPCODE = 0x10  # MCAP's opcodes run from 0x01 to 0x0F; any other byte is not a record
 # A record longer than this in a file that a recorder wrote is not one: its length field is torn.
@@ -189,10 +192,12 @@ class _McapWalk:
         if at + 9 > len(data):
             return None
         op, length = data[at], struct.unpack_from("<Q", data, at + 1)[0]
-        if op == _OP_CHUNK and at + 9 + 40 <= len(data):
-            (n_name,) = struct.unpack_from("<I", data, at + 37)
-            if n_name <= 16 and at + 49 + n_name <= len(data):
-                length = 28 + 4 + n_name + 8 + struct.unpack_from("<Q", data, at + 41 + n_name)[0]
+        name_at = at + _CHUNK_HEAD.size  # where a chunk's compression's name begins, after its length
+        if op == _OP_CHUNK and name_at + 4 <= len(data):
+            (n_name,) = struct.unpack_from("<I", data, name_at)
+            if n_name <= 16 and name_at + 4 + n_name + 8 <= len(data):
+                records = struct.unpack_from("<Q", data, name_at + 4 + n_name)[0]
+                length = name_at + 4 + n_name + 8 + records - (at + 9)
         if not 0 < op < _LAST_OPCODE or length > _MAX_RECORD or at + 9 + length > len(data):
             return None  # a record cut short, or what a torn write or damage left
         return op, length
@@ -205,14 +210,16 @@ class _McapWalk:
         size and, where it has one, their CRC.
         """
         frame = cls._frame(data, at)
-        if frame is None or frame[0] != _OP_CHUNK or at + 49 > len(data):
+        name_at = at + _CHUNK_HEAD.size
+        if frame is None or frame[0] != _OP_CHUNK or name_at + 4 > len(data):
             return False
-        start, end, size, crc, n_name = struct.unpack_from("<QQQII", data, at + 9)
-        name = bytes(data[at + 41:at + 41 + n_name])
+        _, _, start, end, size, crc = _CHUNK_HEAD.unpack_from(data, at)
+        (n_name,) = struct.unpack_from("<I", data, name_at)
+        name = bytes(data[name_at + 4:name_at + 4 + n_name])
         if start > end or name not in (b"", b"zstd", b"lz4"):
             return False
         try:
-            records = _decompress(bytes(data[at + 49 + n_name:at + 9 + frame[1]]), name.decode())
+            records = _decompress(bytes(data[name_at + 4 + n_name + 8:at + 9 + frame[1]]), name.decode())
         except Exception:  # a decompressor's own errors: not a chunk
             return False
         return len(records) == size and (not crc or zlib.crc32(records) == crc)
@@ -249,7 +256,7 @@ class _McapWalk:
             cid, _, log_time = struct.unpack_from("<HIQ", view, 0)
             yield cid, log_time, bytes(view[22:])
         elif op == _OP_CHUNK and not in_chunk:
-            _, _, size, crc = struct.unpack_from("<QQQI", view, 0)
+            _, _, size, crc = struct.unpack_from("<QQQI", view, 0)  # the body: _CHUNK_HEAD after its length
             compression, at = _string(view, 28)
             (n,) = struct.unpack_from("<Q", view, at)
             records = _decompress(bytes(view[at + 8:at + 8 + n]), compression)
