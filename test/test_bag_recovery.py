@@ -429,8 +429,8 @@ def test_the_leaf_page_reader_gives_what_sqlite_stored(tmp_path, page_size):
     con.executemany("INSERT INTO messages VALUES (?, ?, ?, ?)", rows)
     con.commit()
     con.close()
-    assert _leaf_messages(path, lambda rowid: True) == {i: (t, stamp, data) for i, t, stamp, data in rows}
-    assert set(_leaf_messages(path, lambda rowid: rowid % 2 == 0)) == set(range(2, 41, 2))
+    assert list(_leaf_messages(path, lambda rowid: True)) == [(i, (t, stamp, data)) for i, t, stamp, data in rows]
+    assert [rowid for rowid, _ in _leaf_messages(path, lambda rowid: rowid % 2 == 0)] == list(range(2, 41, 2))
 
 
 def test_rows_sqlite_no_longer_reaches_are_read_from_the_leaf_pages_that_hold_them(tmp_path):
@@ -458,6 +458,109 @@ def test_rows_sqlite_no_longer_reaches_are_read_from_the_leaf_pages_that_hold_th
     assert all("if any" in d for d in recovery.damaged)  # no row is known lost
 
 
+def _db3_page(bag: Path, page_type: int, which: str = "middle") -> tuple[bytearray, int, int]:
+    """The file's bytes, its page size and where a page of the messages table of ``page_type`` starts."""
+    import sqlite3
+
+    data = bytearray((bag / "bag.db3").read_bytes())
+    page = int.from_bytes(data[16:18], "big")
+    if which == "root":
+        con = sqlite3.connect(bag / "bag.db3")
+        (root,) = con.execute("SELECT rootpage FROM sqlite_master WHERE name = 'messages'").fetchone()
+        con.close()
+        assert data[(root - 1) * page] == page_type
+        return data, page, (root - 1) * page
+    pages = [k for k in range(len(data) // page) if data[k * page + (100 if k == 0 else 0)] == page_type]
+    return data, page, pages[len(pages) // 2] * page
+
+
+def _ids_in_file_order(bag: Path) -> list[int]:
+    """The timestamps of a sqlite3 bag's messages in the order they were written, as ms after the first."""
+    import sqlite3
+
+    (file,) = bag.glob("*.db3")
+    con = sqlite3.connect(file)
+    stamps = [t for (t,) in con.execute("SELECT timestamp FROM messages ORDER BY id")]
+    con.close()
+    return [(t - 1_000_000_000) // 1_000_000 for t in stamps]
+
+
+def test_rows_read_from_leaf_pages_are_written_in_their_place_among_the_others(tmp_path):
+    """One child pointer of the table's root page damaged: SQLite reaches every row but those under it, which
+    are read from their leaf page. The new bag holds every message in the order written, not those 40 last."""
+    bag = _closed_db3(tmp_path, 3000)
+    data, page, root = _db3_page(bag, 0x05, "root")
+    cells = int.from_bytes(data[root + 3:root + 5], "big")
+    cell = int.from_bytes(data[root + 12 + 2 * (cells // 2):root + 14 + 2 * (cells // 2)], "big")
+    data[root + cell:root + cell + 4] = (0x7FFFFF).to_bytes(4, "big")  # a page far past the file's end
+    (bag / "bag.db3").write_bytes(bytes(data))
+    recovery = recover_bag(bag, tmp_path / "new")
+    assert _ids_in_file_order(tmp_path / "new") == list(range(3000))
+    assert [raw for _, _, raw in _messages(tmp_path / "new")] == [joint_state(k) for k in range(3000)]
+    assert recovery.notes and "40 message row(s) that SQLite no longer reaches" in recovery.notes[0]
+    assert recovery.damaged == []
+
+
+def test_a_cell_sqlite_reads_as_a_row_of_nulls_without_an_error_is_named_as_lost(tmp_path):
+    """A leaf's cell pointer turned to point into the page's free space: SQLite gives a row of id 0 and NULLs
+    there, without an error, and the row that cell held is missing from the table's sequence of ids. It is
+    named as lost; every other row is recovered, in order."""
+    bag = _closed_db3(tmp_path, 3000)
+    data, page, leaf = _db3_page(bag, 0x0D)
+    cells = int.from_bytes(data[leaf + 3:leaf + 5], "big")
+    first_cell = int.from_bytes(data[leaf + 5:leaf + 7], "big") or 65536
+    assert data[leaf + 8 + 2 * cells:leaf + first_cell] == bytes(first_cell - 8 - 2 * cells)  # free: zeros
+    at = leaf + 8 + 2 * (cells // 2)
+    data[at:at + 2] = (first_cell - 16).to_bytes(2, "big")
+    (bag / "bag.db3").write_bytes(bytes(data))
+    recovery = recover_bag(bag, tmp_path / "new")
+    got = _ids_in_file_order(tmp_path / "new")
+    (missing,) = set(range(3000)) - set(got)
+    assert got == [k for k in range(3000) if k != missing]
+    assert recovery.damaged == [f"{bag / 'bag.db3'}: message row(s) {missing + 1}, on damaged pages (SQLite read "
+                                "damaged rows there without an error)"]
+
+
+def _named_as_lost(damaged: list[str], n: int) -> set[int]:
+    """The ids of the rows that :attr:`Recovery.damaged` names as lost, of a table of ``n`` rows."""
+    named = set()
+    for line in damaged:
+        if after := re.search(r"the message rows after id (\d+), if any", line):
+            named |= set(range(int(after.group(1)) + 1, n + 1))
+        elif rows := re.search(r"message row\(s\) ((?:\d+(?:–\d+)?, )*\d+(?:–\d+)?)", line):
+            for part in rows.group(1).split(", "):
+                first, _, last = part.partition("–")
+                named |= set(range(int(first), int(last or first) + 1))
+    return named
+
+
+def test_rows_sqlite_reads_out_of_order_never_start_the_scan_again(tmp_path, monkeypatch):
+    """Bytes inserted into a page (a copy that went wrong) shift the rows after them: SQLite reads rows of id 1
+    and 0 there, then fails. Taking such a row's id as the last one read started the scan again from the
+    table's first row, at every failure, writing the same rows for ever (a bag of gigabytes from one of
+    200 kB). Now each row is written once at most, and the rows lost are named."""
+    bag = _closed_db3(tmp_path, 1500)
+    (bag / "metadata.yaml").unlink()  # a killed recorder's bag
+    data = bytearray((bag / "bag.db3").read_bytes())
+    page = int.from_bytes(data[16:18], "big")
+    data[8 * page + 8:8 * page + 24] = bytes(200)
+    (bag / "bag.db3").write_bytes(bytes(data))
+    written = set()
+    write = BagWriter.write
+
+    def write_once(self, topic, stamp, raw):
+        assert stamp not in written, "a row written twice"
+        written.add(stamp)
+        write(self, topic, stamp, raw)
+
+    monkeypatch.setattr(BagWriter, "write", write_once)
+    recovery = recover_bag(bag, tmp_path / "new")
+    got = _ids_in_file_order(tmp_path / "new")
+    assert 0 < len(got) < 1500 and got == sorted(got)
+    lost = set(range(1, 1501)) - {k + 1 for k in got}
+    assert lost <= _named_as_lost(recovery.damaged, 1500)
+
+
 @pytest.fixture(scope="module")
 def small_mcap(tmp_path_factory) -> bytes:
     return (_closed_mcap(tmp_path_factory.mktemp("small"), 300) / "closed.mcap").read_bytes()
@@ -467,10 +570,10 @@ def small_mcap(tmp_path_factory) -> bytes:
 FLIPS = st.lists(st.tuples(st.floats(0, 1, exclude_max=True), st.integers(0, 255)), min_size=1, max_size=5)
 
 
-def _recover_mangled(root: Path, file_name: str, original: bytes, flips, cut: float, *, exact: bool) -> None:
+def _recover_mangled(root: Path, file_name: str, original: bytes, flips, cut: float, *, exact: bool):
     """``original`` cut to ``cut`` of its length with ``flips`` overwritten, recovered: a new bag of at most the
     300 messages written (``exact``: each of them one that was written, byte for byte, at its time), or a
-    DatasetError that leaves nothing behind."""
+    DatasetError that leaves nothing behind. The recovery and the messages, or None."""
     data = bytearray(original[:max(1, int(len(original) * cut))])
     for where, value in flips:
         data[int(where * len(data))] = value
@@ -480,12 +583,13 @@ def _recover_mangled(root: Path, file_name: str, original: bytes, flips, cut: fl
         recovery = recover_bag(root / "bag", root / "new")
     except DatasetError:
         assert not (root / "new").exists()
-        return
+        return None
     got = _messages(root / "new")
     assert sum(recovery.counts.values()) == len(got) <= 300
     if exact:
         written = {(1_000_000_000 + k * 1_000_000, joint_state(k)) for k in range(300)}
         assert {(t, raw) for _, t, raw in got} <= written
+    return recovery, got
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -510,8 +614,15 @@ def small_db3(tmp_path_factory) -> bytes:
 @given(flips=FLIPS, cut=st.floats(0.05, 1.0))
 def test_a_mangled_sqlite3_database_is_recovered_or_refused_never_a_crash(tmp_path_factory, small_db3, flips, cut):
     """As for MCAP; damage inside a page gave text that is not UTF-8 and a blob read as text, each once an
-    exception of its own."""
-    _recover_mangled(tmp_path_factory.mktemp("mangled_db3"), "bag.db3", small_db3, flips, cut, exact=False)
+    exception of its own. No row is left out unsaid: each row written is recovered or named as lost, but for
+    as many as came back changed (a changed byte in a row's own timestamp or data, which sqlite3 cannot show)."""
+    result = _recover_mangled(tmp_path_factory.mktemp("mangled_db3"), "bag.db3", small_db3, flips, cut, exact=False)
+    if result is not None and not result[0].skipped:  # a topic left out is named as one
+        recovery, got = result
+        written = {k + 1: joint_state(k) for k in range(300)}  # row k + 1 holds message k, at time k + 1
+        whole = {t for _, t, raw in got if written.get(t) == raw}
+        unsaid = set(written) - whole - _named_as_lost(recovery.damaged, 300)
+        assert len(unsaid) <= len(got) - len(whole), (sorted(unsaid), recovery.damaged)
 
 
 @pytest.mark.parametrize("plugin", [StoragePlugin.MCAP, StoragePlugin.SQLITE3])

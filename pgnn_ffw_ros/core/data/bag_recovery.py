@@ -32,8 +32,13 @@ there is nothing to recover.
   scan of the messages, the ids after it are looked up one by one until one
   reads, and the scan goes on from there.  The rows SQLite still cannot reach
   (the interior pages of the table's b-tree damaged, or cut off) are read
-  from the leaf pages that hold them, without SQLite.  So only the rows on
-  damaged or missing leaf pages are lost; they are named.
+  from the leaf pages that hold them, without SQLite, and written in their
+  place among the others.  Damage that SQLite reads without an error (a cell
+  pointer into a page's free space, a page overwritten with a copy of
+  another) shows as rows out of the table's sequence of ids, which rosbag2
+  numbers 1, 2, 3, ...; the count in ``metadata.yaml``, where the bag has
+  it, is the sequence's end.  So only the rows on damaged or missing leaf
+  pages are lost, and each is named.
 
 What a killed recorder loses is what it had not yet made durable:
 :meth:`BagWriter.sync <pgnn_ffw_ros.core.data.BagWriter.sync>`, which
@@ -49,9 +54,12 @@ import sqlite3
 import struct
 import tempfile
 import zlib
+from array import array
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator
+
+import numpy as np
 
 from ..errors import DatasetError
 from ..files import missing_directory
@@ -423,6 +431,9 @@ _ROW_DAMAGE = (sqlite3.DatabaseError, UnicodeDecodeError)
 #: rows under an interior page of the table's b-tree.  In a file cut short, the pages of the last ids went
 #: with its end (rosbag2 only appends), so a shorter run tells.
 _UNREADABLE_RUN, _UNREADABLE_RUN_CUT_SHORT = 100_000, 2_000
+#: The cause of a loss that SQLite did not report: rows out of the table's sequence of ids (1, 2, 3, ...), or
+#: rows in their place whose topic, timestamp or data is not a message's.
+_DAMAGED_ROWS = "SQLite read damaged rows there without an error"
 
 
 def _id_ranges(ids: list[int]) -> str:
@@ -442,18 +453,22 @@ class _Lost:
 
     ids: list[int] = field(default_factory=list)  # ids that did not read, before the last one that did
     after: int | None = None  # the rows after this id, if there are any, did not read either
-    cause: Exception | None = None  # SQLite's first error
+    cause: Exception | str | None = None  # SQLite's first error, or what else showed the damage
+    top: int | None = None  # the largest id, where metadata.yaml counts the file's messages
 
     def describe(self, path: Path) -> list[str]:
         """The losses as :attr:`Recovery.damaged` names them."""
         text = [f"{path}: message row(s) {_id_ranges(self.ids)}, on damaged pages ({self.cause})"] if self.ids else []
-        if self.after is not None:
+        if self.after is not None and self.top is not None and self.top > self.after:
+            text.append(f"{path}: message row(s) {self.after + 1}–{self.top} of the {self.top} its metadata.yaml "
+                        f"counts, on damaged or missing pages ({self.cause})")
+        elif self.after is not None and self.top is None:
             text.append(f"{path}: the message rows after id {self.after}, if any, on damaged or missing pages "
                         f"({self.cause})")
         return text
 
 
-def _sqlite3_rows(con, lost: _Lost, *, cut_short: bool) -> Iterator[tuple]:
+def _sqlite3_rows(con, lost: _Lost, plausible, *, cut_short: bool) -> Iterator[tuple]:
     """``(id, topic id, timestamp, data)`` of every message row SQLite reads, in id order; the others in ``lost``.
 
     The rows are read in one scan; where damage stops it, the ids after the
@@ -461,41 +476,87 @@ def _sqlite3_rows(con, lost: _Lost, *, cut_short: bool) -> Iterator[tuple]:
     one reads, and the scan goes on from there.  So only the rows on damaged
     pages are lost, and the time taken grows with the damage, not with the
     table.  rosbag2 numbers its rows from 1 without gaps, so the look-ups end
-    at the largest id, or, where damage hides it, after ``_UNREADABLE_RUN``
-    ids in a row that do not read (``_UNREADABLE_RUN_CUT_SHORT`` in a file
-    ``cut_short``).
+    at the largest id (the one ``metadata.yaml`` counts, ``lost.top``, where
+    the bag has it), or, where damage hides it, after ``_UNREADABLE_RUN`` ids
+    in a row that do not read (``_UNREADABLE_RUN_CUT_SHORT`` in a file
+    ``cut_short``).  For the same reason a row out of that sequence is a
+    damaged cell or page that SQLite read without noticing (a cell pointer
+    into a page's free space reads as a row of id 0 and NULLs; a page
+    overwritten with another gives that one's rows again): a row is taken
+    where its id is the last one's plus 1, or where the row after it follows
+    it, and the ids skipped are lost.  So is a row in its place that is not
+    ``plausible`` as a message's (its topic, timestamp or data damaged).  Once
+    damage shows, the rows after the last one taken are lost too, if there
+    are any, unless the largest id was taken.  So no row is left out unsaid.
     """
     longest_run = _UNREADABLE_RUN_CUT_SHORT if cut_short else _UNREADABLE_RUN
-    last, bad, top = 0, [], None
+    top = lost.top
+    if top is None:
+        try:
+            (top,) = con.execute("SELECT max(id) FROM messages").fetchone()
+        except _ROW_DAMAGE as exc:
+            lost.cause = exc
+    last = 0
+
+    def top_ahead() -> bool:  # a largest id, near enough to look its rows up, lies after the last row taken
+        return isinstance(top, int) and last < top <= last + longest_run
+
+    def skip_to(rowid: int) -> None:  # the ids between the last row taken and ``rowid`` did not read
+        if rowid > last + 1:
+            lost.ids.extend(range(last + 1, rowid))
+            lost.cause = lost.cause or _DAMAGED_ROWS
+
+    def take(row) -> Iterator[tuple]:
+        nonlocal last
+        skip_to(row[0])
+        if plausible(row):
+            yield row
+        else:
+            lost.ids.append(row[0])
+            lost.cause = lost.cause or _DAMAGED_ROWS
+        last = row[0]
+
+    def the_rest_is_lost() -> None:
+        if top_ahead():
+            skip_to(top + 1)
+        elif lost.cause is not None and not (isinstance(top, int) and last >= top and lost.top is not None):
+            lost.after = last
+
     while True:
+        held = None  # a row after a gap in the ids: taken if the next one follows it
         try:
             for row in con.execute(f"{_ROW} WHERE id > ? ORDER BY id", (last,)):
-                yield row
-                last = row[0]
-            break  # the scan reached the table's end
+                if held is not None and row[0] == held[0] + 1:
+                    yield from take(held)
+                elif held is not None:
+                    lost.cause = lost.cause or _DAMAGED_ROWS
+                held = None
+                if row[0] == last + 1:
+                    yield from take(row)
+                elif row[0] > last + 1:
+                    held = row
+                else:
+                    lost.cause = lost.cause or _DAMAGED_ROWS
         except _ROW_DAMAGE as exc:
-            if lost.cause is None:
-                lost.cause = exc
-                try:
-                    (top,) = con.execute("SELECT max(id) FROM messages").fetchone()
-                except _ROW_DAMAGE:
-                    pass
-        found, probe, run = None, last, 0
-        while found is None and run < longest_run and not (isinstance(top, int) and probe >= top):
+            lost.cause = lost.cause or exc
+        else:  # the scan reached the table's end
+            if held is not None and top_ahead() and held[0] == top:
+                yield from take(held)
+            elif held is not None:
+                lost.cause = lost.cause or _DAMAGED_ROWS
+            the_rest_is_lost()
+            break
+        found, probe = None, last
+        while found is None and probe - last < longest_run and (probe < top if top_ahead() else True):
             probe += 1
             try:
                 found = con.execute(f"{_ROW} WHERE id = ?", (probe,)).fetchone()
             except _ROW_DAMAGE:
-                bad.append(probe)
-            run += 1
+                pass
         if found is None:  # no row after `last` reads: the rest of the table is lost, or there is none
-            if not isinstance(top, int) or probe < top:
-                lost.after = last
-                bad = [i for i in bad if i <= last]
+            the_rest_is_lost()
             break
-        yield found
-        last = found[0]
-    lost.ids = bad
+        yield from take(found)
 
 
 def _varint(buf, at: int) -> tuple[int, int]:
@@ -539,19 +600,18 @@ def _message_record(payload: bytes) -> tuple[int, int, bytes] | None:
             bytes(payload[size + n_topic + n_stamp:]))
 
 
-def _leaf_messages(path: Path, wanted) -> dict[int, tuple[int, int, bytes]]:
-    """The message rows on the table-leaf pages of the database file ``path``, read without SQLite, by row id.
+def _leaf_messages(path: Path, wanted) -> Iterator[tuple[int, tuple[int, int, bytes]]]:
+    """``(row id, (topic id, timestamp, data))`` of the message rows on the table-leaf pages of the file ``path``.
 
     What SQLite cannot reach when the interior pages of the table's b-tree
     are damaged or cut off: every page is read, and a row is taken where it
     has the shape of a message row (:func:`_message_record`), its id is the
     one its place on the page gives (rosbag2 numbers its rows without gaps),
     and ``wanted`` accepts it.  A row whose overflow pages are missing or out
-    of the file is not taken.  Rows stay in pages SQLite freed only as copies
-    of ones it moved, which rosbag2, which only appends, does rarely; a row
-    whose id holds two different payloads is not taken.
+    of the file is not taken.  The rows come in the order of their pages, and
+    an id can come twice: rows stay in pages SQLite freed as copies of ones it
+    moved (rarely: rosbag2 only appends).  :class:`_Spill` settles those.
     """
-    found: dict[int, tuple[int, int, bytes] | None] = {}
     with open(path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as data:
         (page,), reserved = struct.unpack_from(">H", data, 16), data[20]
         page = 65536 if page == 1 else page
@@ -594,8 +654,7 @@ def _leaf_messages(path: Path, wanted) -> dict[int, tuple[int, int, bytes]]:
                 except (IndexError, struct.error):
                     continue
                 if row is not None:
-                    found[rowid] = row if found.get(rowid, row) == row else None
-    return {rowid: row for rowid, row in found.items() if row is not None}
+                    yield rowid, row
 
 
 def _mend_short_database(copy: Path, path: Path, damaged: list[str]) -> bool:
@@ -624,28 +683,122 @@ def _mend_short_database(copy: Path, path: Path, damaged: list[str]) -> bool:
     return True
 
 
-def _read_past_the_b_tree(copy: Path, path: Path, lost: _Lost, write, recovery: Recovery) -> None:
-    """Write the rows of ``lost`` that the file's leaf pages still hold; note them, and name the rest as lost.
+class _Spill:
+    """Message rows held in a scratch file, to be written in id order.
 
-    They are written after the rows SQLite read, in id order among
-    themselves; readers order a bag's messages by time.
+    Once damage is met, the rows SQLite still reads and the rows read from
+    leaf pages come in two orders; they wait here, their bytes on disk and
+    only their ids, topic ids, timestamps and places in memory (41 bytes a
+    row), so that recovering a large bag needs the memory of a small one.
     """
+
+    def __init__(self, directory: Path):
+        self._file = tempfile.TemporaryFile(dir=directory)
+        self._buffer = bytearray()  # written to the file a megabyte at a time
+        self._data_view: mmap.mmap | None = None
+        self._end = 0
+        # per row: id, topic id, timestamp, where its bytes start, how many, and 1 if it was read from a page
+        self._ids, self._topic_ids, self._stamps = array("q"), array("q"), array("q")
+        self._starts, self._sizes, self._from_page = array("Q"), array("Q"), array("b")
+        self._order: np.ndarray | None = None
+
+    def close(self) -> None:
+        if self._data_view is not None:
+            self._data_view.close()
+        self._file.close()
+
+    def add(self, rowid: int, topic_id: int, stamp: int, data: bytes, *, from_page: bool) -> None:
+        """Hold a row: one SQLite read (its topic and timestamp checked), or one from a leaf page."""
+        self._ids.append(rowid)
+        self._topic_ids.append(topic_id)
+        self._stamps.append(stamp)
+        self._starts.append(self._end)
+        self._sizes.append(len(data))
+        self._from_page.append(from_page)
+        self._end += len(data)
+        self._buffer += data
+        if len(self._buffer) >= 1 << 20:
+            self._file.write(self._buffer)
+            self._buffer.clear()
+
+    def _data(self, k: int) -> bytes:
+        start = self._starts[k]
+        return self._data_view[start:start + self._sizes[k]] if self._data_view is not None else b""
+
+    def _settle(self) -> np.ndarray:
+        """The rows to write, in id order: of an id read from pages in copies that differ, none."""
+        if self._order is None:
+            self._file.write(self._buffer)
+            self._file.flush()
+            self._buffer.clear()
+            if self._end:
+                self._data_view = mmap.mmap(self._file.fileno(), 0, access=mmap.ACCESS_READ)
+            ids = np.frombuffer(self._ids, dtype=np.int64).copy()  # the array stays resizable
+            order = np.argsort(ids, kind="stable")
+            ids = ids[order]
+            keep = np.ones(len(ids), dtype=bool)
+            keep[1:] = ids[1:] != ids[:-1]  # the first row of each id
+            for start in np.flatnonzero(keep[:-1] & ~keep[1:]):  # an id held more than once
+                end = start + 1
+                while end < len(ids) and ids[end] == ids[start]:
+                    end += 1
+                copies = {(self._topic_ids[k], self._stamps[k], self._data(k)) for k in order[start:end]}
+                keep[start] = len(copies) == 1
+            self._order = order[keep]
+        return self._order
+
+    def page_ids(self) -> set[int]:
+        """The ids of the rows read from pages that are written."""
+        return {self._ids[k] for k in self._settle() if self._from_page[k]}
+
+    def rows(self) -> Iterator[tuple[int, int, int, bytes]]:
+        """``(id, topic id, timestamp, data)`` of every row to write, in id order."""
+        for k in self._settle():
+            yield self._ids[k], self._topic_ids[k], self._stamps[k], self._data(k)
+
+
+def _read_past_the_b_tree(copy: Path, path: Path, lost: _Lost, plausible, spill: _Spill, recovery: Recovery) -> None:
+    """Add the ``plausible`` rows of ``lost`` that the file's leaf pages hold to ``spill``; note them, name the rest."""
     wanted = set(lost.ids)
-    found = _leaf_messages(copy, lambda rowid: rowid in wanted or (lost.after is not None and rowid > lost.after))
-    for rowid in sorted(found):
-        write(rowid, *found[rowid])
+    for rowid, row in _leaf_messages(copy, lambda rowid: rowid in wanted or (lost.after is not None
+                                                                             and rowid > lost.after)):
+        if plausible((rowid, *row)):
+            spill.add(rowid, *row, from_page=True)
+    found = spill.page_ids()
     beyond = [rowid for rowid in found if lost.after is not None and rowid > lost.after]
     if beyond:  # the ids between the last row SQLite read and the last one found here are rows too
         wanted |= set(range(lost.after + 1, max(beyond)))
         lost.after = max(beyond)
-    lost.ids = sorted(wanted - set(found))
+    lost.ids = sorted(wanted - found)
     if found:
         recovery.notes.append(f"{path}: {len(found)} message row(s) that SQLite no longer reaches, its table's "
                               "b-tree being damaged or cut, were read from the leaf pages that hold them")
     recovery.damaged += lost.describe(path)
 
 
+def _counted_messages(bag: Path) -> dict[str, int]:
+    """The messages ``metadata.yaml`` counts in each storage file of ``bag``, by name; ``{}`` if it does not say.
+
+    A sqlite3 file's rows are numbered from 1 without gaps, so its count is
+    its largest id.  Only the per-file counts (metadata version 5 on) are
+    taken, or the bag's count where it has one file.
+    """
+    import yaml
+
+    try:
+        with open(bag / "metadata.yaml", encoding="utf-8") as fh:
+            info = yaml.safe_load(fh)["rosbag2_bagfile_information"]
+        entries = [(Path(f["path"]).name, f["message_count"]) for f in info.get("files") or []]
+        if not entries and len(info.get("relative_file_paths") or []) == 1:
+            entries = [(Path(info["relative_file_paths"][0]).name, info["message_count"])]
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, LookupError, TypeError, AttributeError):
+        return {}  # a metadata.yaml that is missing or damaged counts nothing
+    return {name: count for name, count in entries if isinstance(name, str) and isinstance(count, int)
+            and not isinstance(count, bool) and count >= 0}
+
+
 def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Path) -> None:
+    counted = _counted_messages(files[0].parent) if (files[0].parent / "metadata.yaml").exists() else {}
     for path in files:
         copy = scratch / path.name
         shutil.copyfile(path, copy)
@@ -654,6 +807,7 @@ def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Pat
             if side.is_file():
                 shutil.copyfile(side, copy.with_name(copy.name + suffix))
         cut_short = _mend_short_database(copy, path, recovery.damaged)
+        spill = None
         try:
             con = sqlite3.connect(copy)
             try:
@@ -663,28 +817,37 @@ def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Pat
                 definitions = _sqlite3_definitions(con)
                 topics = {tid: _add_topic(writer, name, msgtype, recovery, definitions.get(msgtype))
                           for tid, name, msgtype in rows}
-                malformed: list[int] = []
 
-                def write(row_id: int, tid, stamp, data) -> None:
-                    topic = topics.get(tid)
+                def plausible(row) -> bool:  # damage inside a page gives NULL, text or a number in a field's place
+                    _, tid, stamp, data = row
+                    return (isinstance(tid, int) and tid in topics and isinstance(stamp, int) and stamp >= 0
+                            and isinstance(data, bytes))
+
+                def write(row_id: int, tid: int, stamp: int, data: bytes) -> None:
+                    topic = topics[tid]
                     if topic is None:
-                        return
-                    if not (isinstance(stamp, int) and 0 <= stamp < 1 << 64 and isinstance(data, bytes)):
-                        malformed.append(row_id)  # damage inside a page: NULL, text or a number in its place
-                        return
-                    writer.write(topic, stamp, data)
-                    recovery.counts[topic] += 1
+                        return  # a topic left out: Recovery.skipped says why
+                    if spill is not None:
+                        spill.add(row_id, tid, stamp, data, from_page=False)
+                    else:
+                        writer.write(topic, stamp, data)
+                        recovery.counts[topic] += 1
 
-                lost = _Lost()
-                for row in _sqlite3_rows(con, lost, cut_short=cut_short):
+                lost = _Lost(top=counted.get(path.name))
+                for row in _sqlite3_rows(con, lost, plausible, cut_short=cut_short):
+                    if lost.cause is not None and spill is None:
+                        spill = _Spill(scratch)  # rows read from pages may come before this one
                     write(*row)
                 if lost.cause is not None:
-                    _read_past_the_b_tree(copy, path, lost, write, recovery)
-                if malformed:
-                    recovery.damaged.append(f"{path}: message row(s) {_id_ranges(malformed)}, whose timestamp or "
-                                            "data is not what a message has (an integer, bytes)")
+                    spill = spill or _Spill(scratch)
+                    _read_past_the_b_tree(copy, path, lost, plausible, spill, recovery)
+                    pending, spill = spill, None
+                    for row in pending.rows():
+                        write(*row)
             finally:
                 con.close()
+                if spill is not None:
+                    spill.close()
         except (sqlite3.Error, UnicodeDecodeError, ValueError, TypeError) as exc:
             # SQLite's own errors, and what damage inside a page gives: text that is not UTF-8, a wrong type
             raise DatasetError(f"{path}: cannot be read as a rosbag2 sqlite3 database, or it is damaged "
