@@ -414,7 +414,7 @@ def test_the_leaf_page_reader_gives_what_sqlite_stored(tmp_path, page_size):
     negative), blobs empty, local and spilled over several overflow pages, and another table beside them."""
     import sqlite3
 
-    from pgnn_ffw_ros.core.data.bag_recovery import _leaf_messages
+    from pgnn_ffw_ros.core.data.bag_recovery import _leaf_rows
 
     rng = np.random.default_rng(0)
     stamps = [0, 1, 2, 127, -5, 2**15, 2**23, 2**31, 2**47, 1_797_000_000 * 10**9]
@@ -429,8 +429,12 @@ def test_the_leaf_page_reader_gives_what_sqlite_stored(tmp_path, page_size):
     con.executemany("INSERT INTO messages VALUES (?, ?, ?, ?)", rows)
     con.commit()
     con.close()
-    assert list(_leaf_messages(path, lambda rowid: True)) == [(i, (t, stamp, data)) for i, t, stamp, data in rows]
-    assert [rowid for rowid, _ in _leaf_messages(path, lambda rowid: rowid % 2 == 0)] == list(range(2, 41, 2))
+    assert list(_leaf_rows(path, lambda rowid: True)) == [(i, (t, stamp, data)) for i, t, stamp, data in rows]
+    assert [rowid for rowid, _ in _leaf_rows(path, lambda rowid: rowid % 2 == 0)] == list(range(2, 41, 2))
+    data = bytearray(path.read_bytes())
+    data[:100] = bytes(100)  # the header, with the page size, damaged: the size at which pages parse is taken
+    path.write_bytes(bytes(data))
+    assert list(_leaf_rows(path, lambda rowid: True)) == [(i, (t, stamp, data)) for i, t, stamp, data in rows]
 
 
 def test_rows_sqlite_no_longer_reaches_are_read_from_the_leaf_pages_that_hold_them(tmp_path):
@@ -559,6 +563,41 @@ def test_rows_sqlite_reads_out_of_order_never_start_the_scan_again(tmp_path, mon
     assert 0 < len(got) < 1500 and got == sorted(got)
     lost = set(range(1, 1501)) - {k + 1 for k in got}
     assert lost <= _named_as_lost(recovery.damaged, 1500)
+
+
+@pytest.mark.parametrize("page, metadata, source", [
+    ("first", True, "the leaf pages that hold them"), ("first", False, "the leaf pages that hold them"),
+    ("topics", True, "metadata.yaml, which lists one, taken as id 1"), ("topics", False, None)])
+def test_a_bag_whose_schema_or_topics_table_does_not_read_is_recovered_from_its_pages(
+        tmp_path, page, metadata, source):
+    """A page of zeros over the file's first page (its header and schema: SQLite reads nothing) or over the
+    topics table's only page refused the whole bag. The topics are read from their leaf page, or, where it is
+    the one damaged, from metadata.yaml where it lists one topic; the messages from theirs."""
+    import sqlite3
+
+    bag = _closed_db3(tmp_path, 3000)
+    if not metadata:
+        (bag / "metadata.yaml").unlink()
+    con = sqlite3.connect(bag / "bag.db3")
+    (topics,) = con.execute("SELECT rootpage FROM sqlite_master WHERE name = 'topics'").fetchone()
+    con.close()
+    data = bytearray((bag / "bag.db3").read_bytes())
+    size = int.from_bytes(data[16:18], "big")
+    at = 0 if page == "first" else (topics - 1) * size
+    data[at:at + size] = bytes(size)
+    (bag / "bag.db3").write_bytes(bytes(data))
+    if source is None:
+        with pytest.raises(DatasetError, match="cannot be read as a rosbag2 sqlite3 database, or it is damaged"):
+            recover_bag(bag, tmp_path / "new")
+        return
+    recovery = recover_bag(bag, tmp_path / "new")
+    assert [(c, t, raw) for c, t, raw in _messages(tmp_path / "new")] == [
+        ("joint_states", 1_000_000_000 + k * 1_000_000, joint_state(k)) for k in range(3000)]
+    assert any(f"its 1 topic(s) were read from {source}" in note for note in recovery.notes)
+    # without metadata.yaml's count, whether rows followed the last one found cannot be known
+    assert recovery.damaged == ([] if metadata or page == "topics" else [
+        f"{bag / 'bag.db3'}: the message rows after id 3000, if any, on damaged or missing pages (file is not a "
+        "database)"])
 
 
 @pytest.fixture(scope="module")

@@ -37,8 +37,10 @@ there is nothing to recover.
   pointer into a page's free space, a page overwritten with a copy of
   another) shows as rows out of the table's sequence of ids, which rosbag2
   numbers 1, 2, 3, ...; the count in ``metadata.yaml``, where the bag has
-  it, is the sequence's end.  So only the rows on damaged or missing leaf
-  pages are lost, and each is named.
+  it, is the sequence's end.  Where the file's first page (its header and
+  schema) or its topics table is damaged, the topics are read from their
+  leaf page, or from ``metadata.yaml`` where it lists one.  So only the rows
+  on damaged or missing leaf pages are lost, and each is named.
 
 What a killed recorder loses is what it had not yet made durable:
 :meth:`BagWriter.sync <pgnn_ffw_ros.core.data.BagWriter.sync>`, which
@@ -431,6 +433,8 @@ _ROW_DAMAGE = (sqlite3.DatabaseError, UnicodeDecodeError)
 #: rows under an interior page of the table's b-tree.  In a file cut short, the pages of the last ids went
 #: with its end (rosbag2 only appends), so a shorter run tells.
 _UNREADABLE_RUN, _UNREADABLE_RUN_CUT_SHORT = 100_000, 2_000
+#: What SQLite says where it cannot find a table at all: the schema, or the file's first page, damaged.
+_NO_TABLE = ("file is not a database", "malformed database schema", "no such table")
 #: The cause of a loss that SQLite did not report: rows out of the table's sequence of ids (1, 2, 3, ...), or
 #: rows in their place whose topic, timestamp or data is not a message's.
 _DAMAGED_ROWS = "SQLite read damaged rows there without an error"
@@ -491,11 +495,14 @@ def _sqlite3_rows(con, lost: _Lost, plausible, *, cut_short: bool) -> Iterator[t
     """
     longest_run = _UNREADABLE_RUN_CUT_SHORT if cut_short else _UNREADABLE_RUN
     top = lost.top
-    if top is None:
-        try:
-            (top,) = con.execute("SELECT max(id) FROM messages").fetchone()
-        except _ROW_DAMAGE as exc:
-            lost.cause = exc
+    try:
+        (largest,) = con.execute("SELECT max(id) FROM messages").fetchone()
+        top = largest if top is None else top
+    except _ROW_DAMAGE as exc:
+        lost.cause = exc
+        if isinstance(exc, sqlite3.OperationalError) or any(m in str(exc) for m in _NO_TABLE):
+            lost.after = 0  # SQLite cannot find the table: every row is to be read from the leaf pages
+            return
     last = 0
 
     def top_ahead() -> bool:  # a largest id, near enough to look its rows up, lies after the last row taken
@@ -600,21 +607,78 @@ def _message_record(payload: bytes) -> tuple[int, int, bytes] | None:
             bytes(payload[size + n_topic + n_stamp:]))
 
 
-def _leaf_messages(path: Path, wanted) -> Iterator[tuple[int, tuple[int, int, bytes]]]:
-    """``(row id, (topic id, timestamp, data))`` of the message rows on the table-leaf pages of the file ``path``.
+def _topic_record(payload: bytes) -> tuple[str, str] | None:
+    """``(name, type)`` of a record shaped as a rosbag2 topics row, else ``None``.
+
+    The row is ``(id, name, type, serialization_format, ...)``: the id stored
+    as NULL, then text, the type of the form ``package/msg/Name``.  A
+    ``message_definitions`` row, ``(id, type, encoding, ...)``, is not one.
+    """
+    size, at = _varint(payload, 0)
+    types = []
+    while at < size and len(types) < 8:
+        t, at = _varint(payload, at)
+        types.append(t)
+    if at != size or len(types) < 4 or types[0] != 0 or not all(t >= 13 and t % 2 for t in types[1:4]):
+        return None
+    name_end = size + (types[1] - 13) // 2
+    type_end = name_end + (types[2] - 13) // 2
+    if type_end > len(payload):
+        return None
+    try:
+        name, msgtype = payload[size:name_end].decode(), payload[name_end:type_end].decode()
+    except UnicodeDecodeError:
+        return None
+    return (name, msgtype) if name and _TYPE_NAME.fullmatch(msgtype) else None
+
+
+#: A ROS 2 type's name as rosbag2 stores it.
+_TYPE_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*/(msg|srv|action)/[A-Za-z][A-Za-z0-9_]*")
+_PAGE_TYPES = (0x02, 0x05, 0x0A, 0x0D)  # b-tree pages: index interior, table interior, index leaf, table leaf
+
+
+def _page_geometry(data) -> tuple[int, int]:
+    """The database's page size and the bytes it reserves at each page's end: its header's, or the likeliest.
+
+    Where the header is damaged, no bytes are reserved (SQLite's default),
+    and the page size is the largest at which about as many pages begin as
+    b-tree pages do (their first byte a b-tree page's type, the cell count at
+    bytes 3–4 within the page) as at any size.
+    """
+    (page,) = struct.unpack_from(">H", data, 16)
+    page = 65536 if page == 1 else page
+    if 512 <= page <= 65536 and not page & (page - 1) and data[18] in (1, 2) and data[19] in (1, 2):
+        return page, data[20]
+    sample = min(len(data), 1 << 26)  # 64 MB tell as well as the whole file
+
+    def looks_like_pages(size: int) -> int:
+        return sum(1 for start in range(size, sample - size + 1, size) if data[start] in _PAGE_TYPES
+                   and struct.unpack_from(">H", data, start + 3)[0] <= size // 4)
+
+    # every multiple of the page size is also one of each smaller size: of those near the most, the largest
+    counts = {1 << k: looks_like_pages(1 << k) for k in range(9, 17)}
+    return max(size for size, n in counts.items() if n >= 0.75 * max(counts.values())), 0
+
+
+def _leaf_rows(path: Path, wanted, record=None) -> Iterator[tuple[int, tuple]]:
+    """``(row id, record(payload))`` of the rows on the table-leaf pages of the file ``path``.
+
+    ``record`` is :func:`_message_record` by default: ``(row id, (topic id, timestamp, data))`` of the message rows.
 
     What SQLite cannot reach when the interior pages of the table's b-tree
     are damaged or cut off: every page is read, and a row is taken where it
-    has the shape of a message row (:func:`_message_record`), its id is the
-    one its place on the page gives (rosbag2 numbers its rows without gaps),
-    and ``wanted`` accepts it.  A row whose overflow pages are missing or out
+    has the shape ``record`` parses (it gives ``None`` for any other), its id
+    is the one its place on the page gives (rosbag2 numbers its rows without
+    gaps), and ``wanted`` accepts it.  A row whose overflow pages are missing or out
     of the file is not taken.  The rows come in the order of their pages, and
     an id can come twice: rows stay in pages SQLite freed as copies of ones it
     moved (rarely: rosbag2 only appends).  :class:`_Spill` settles those.
     """
+    record = record or _message_record
+    if path.stat().st_size < 1024:
+        return  # not two pages
     with open(path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as data:
-        (page,), reserved = struct.unpack_from(">H", data, 16), data[20]
-        page = 65536 if page == 1 else page
+        page, reserved = _page_geometry(data)
         usable = page - reserved
         max_local, min_local = usable - 35, (usable - 12) * 32 // 255 - 23
         for start in range(0, len(data) - page + 1, page):
@@ -650,7 +714,7 @@ def _leaf_messages(path: Path, wanted) -> Iterator[tuple[int, tuple[int, int, by
                         o = (next_page - 1) * page
                         next_page = struct.unpack_from(">I", data, o)[0]
                         payload += data[o + 4:o + 4 + min(usable - 4, size - len(payload))]
-                    row = _message_record(bytes(payload)) if len(payload) == size else None
+                    row = record(bytes(payload)) if len(payload) == size else None
                 except (IndexError, struct.error):
                     continue
                 if row is not None:
@@ -760,8 +824,8 @@ class _Spill:
 def _read_past_the_b_tree(copy: Path, path: Path, lost: _Lost, plausible, spill: _Spill, recovery: Recovery) -> None:
     """Add the ``plausible`` rows of ``lost`` that the file's leaf pages hold to ``spill``; note them, name the rest."""
     wanted = set(lost.ids)
-    for rowid, row in _leaf_messages(copy, lambda rowid: rowid in wanted or (lost.after is not None
-                                                                             and rowid > lost.after)):
+    after = lost.after
+    for rowid, row in _leaf_rows(copy, lambda rowid: rowid in wanted or (after is not None and rowid > after)):
         if plausible((rowid, *row)):
             spill.add(rowid, *row, from_page=True)
     found = spill.page_ids()
@@ -776,29 +840,63 @@ def _read_past_the_b_tree(copy: Path, path: Path, lost: _Lost, plausible, spill:
     recovery.damaged += lost.describe(path)
 
 
-def _counted_messages(bag: Path) -> dict[str, int]:
-    """The messages ``metadata.yaml`` counts in each storage file of ``bag``, by name; ``{}`` if it does not say.
-
-    A sqlite3 file's rows are numbered from 1 without gaps, so its count is
-    its largest id.  Only the per-file counts (metadata version 5 on) are
-    taken, or the bag's count where it has one file.
-    """
+def _bag_metadata(bag: Path) -> dict:
+    """What ``metadata.yaml`` of ``bag`` says; ``{}`` where it is missing or does not parse."""
     import yaml
 
     try:
         with open(bag / "metadata.yaml", encoding="utf-8") as fh:
             info = yaml.safe_load(fh)["rosbag2_bagfile_information"]
-        entries = [(Path(f["path"]).name, f["message_count"]) for f in info.get("files") or []]
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, LookupError, TypeError):
+        return {}
+    return info if isinstance(info, dict) else {}
+
+
+def _count(value) -> int | None:
+    return value if isinstance(value, int) and not isinstance(value, bool) and value >= 0 else None
+
+
+def _counted_messages(info: dict) -> dict[str, int]:
+    """The messages ``metadata.yaml`` (``info``) counts in each storage file, by name.
+
+    A sqlite3 file's rows are numbered from 1 without gaps, so its count is
+    its largest id.  Only the per-file counts (metadata version 5 on) are
+    taken, or the bag's count where it has one file.
+    """
+    try:
+        entries = [(Path(f["path"]).name, _count(f["message_count"])) for f in info.get("files") or []]
         if not entries and len(info.get("relative_file_paths") or []) == 1:
-            entries = [(Path(info["relative_file_paths"][0]).name, info["message_count"])]
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, LookupError, TypeError, AttributeError):
-        return {}  # a metadata.yaml that is missing or damaged counts nothing
-    return {name: count for name, count in entries if isinstance(name, str) and isinstance(count, int)
-            and not isinstance(count, bool) and count >= 0}
+            entries = [(Path(info["relative_file_paths"][0]).name, _count(info["message_count"]))]
+    except (LookupError, TypeError, AttributeError):
+        return {}  # damaged: it counts nothing
+    return {name: count for name, count in entries if count is not None}
+
+
+def _listed_topics(info: dict) -> list[tuple[str, str]]:
+    """``(name, type)`` of the topics ``metadata.yaml`` (``info``) lists; ``[]`` where it lists none whole."""
+    try:
+        topics = [(t["topic_metadata"]["name"], t["topic_metadata"]["type"])
+                  for t in info.get("topics_with_message_count") or []]
+    except (LookupError, TypeError, AttributeError):
+        return []
+    return topics if all(isinstance(n, str) and isinstance(t, str) and _TYPE_NAME.fullmatch(t)
+                         for n, t in topics) else []
+
+
+def _leaf_topics(path: Path) -> list[tuple[int, str, str]]:
+    """``(id, name, type)`` of the topics rows on the leaf pages of the file ``path``, where SQLite cannot read them.
+
+    An id found twice with different rows is left out.
+    """
+    found: dict[int, tuple[str, str] | None] = {}
+    for rowid, row in _leaf_rows(path, lambda rowid: True, _topic_record):
+        found[rowid] = row if found.get(rowid, row) == row else None
+    return [(rowid, *row) for rowid, row in sorted(found.items()) if row is not None]
 
 
 def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Path) -> None:
-    counted = _counted_messages(files[0].parent) if (files[0].parent / "metadata.yaml").exists() else {}
+    info = _bag_metadata(files[0].parent)
+    counted, listed = _counted_messages(info), _listed_topics(info)
     for path in files:
         copy = scratch / path.name
         shutil.copyfile(path, copy)
@@ -811,10 +909,20 @@ def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Pat
         try:
             con = sqlite3.connect(copy)
             try:
-                rows = con.execute("SELECT id, name, type FROM topics ORDER BY id").fetchall()
-                if not all(isinstance(name, str) and isinstance(msgtype, str) for _, name, msgtype in rows):
-                    raise ValueError("a topic's name or type is not text")
-                definitions = _sqlite3_definitions(con)
+                try:
+                    rows = con.execute("SELECT id, name, type FROM topics ORDER BY id").fetchall()
+                    if not all(isinstance(tid, int) and isinstance(name, str) and isinstance(msgtype, str)
+                               and _TYPE_NAME.fullmatch(msgtype) for tid, name, msgtype in rows):
+                        raise ValueError("a topic's id, name or type is not one")
+                    definitions = _sqlite3_definitions(con)
+                except (sqlite3.Error, UnicodeDecodeError, ValueError) as exc:
+                    rows, definitions, source = _leaf_topics(copy), {}, "the leaf pages that hold them"
+                    if not rows and len(listed) == 1:  # rosbag2 numbers its topics from 1
+                        rows, source = [(1, *listed[0])], "metadata.yaml, which lists one, taken as id 1"
+                    if not rows:
+                        raise
+                    recovery.notes.append(f"{path}: its topics table does not read ({type(exc).__name__}: {exc}); "
+                                          f"its {len(rows)} topic(s) were read from {source}")
                 topics = {tid: _add_topic(writer, name, msgtype, recovery, definitions.get(msgtype))
                           for tid, name, msgtype in rows}
 
