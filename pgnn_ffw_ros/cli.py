@@ -346,6 +346,9 @@ def _cmd_recover(args) -> int:
     print(recovery.summary())
     for what in recovery.damaged:
         print(f"pgnn-ffw: warning: left out, damaged: {what}", file=sys.stderr)
+    for topic, n in recovery.missing.items():
+        print(f"pgnn-ffw: warning: {n} message(s) on {topic} that the bag's metadata.yaml counts are not in the "
+              "new bag", file=sys.stderr)
     return 0
 
 

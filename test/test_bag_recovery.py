@@ -523,6 +523,7 @@ def test_a_cell_sqlite_reads_as_a_row_of_nulls_without_an_error_is_named_as_lost
     assert got == [k for k in range(3000) if k != missing]
     assert recovery.damaged == [f"{bag / 'bag.db3'}: message row(s) {missing + 1}, on damaged pages (SQLite read "
                                 "damaged rows there without an error)"]
+    assert recovery.missing == {"joint_states": 1}  # as metadata.yaml's count tells too
 
 
 def _named_as_lost(damaged: list[str], n: int) -> set[int]:
@@ -598,6 +599,71 @@ def test_a_bag_whose_schema_or_topics_table_does_not_read_is_recovered_from_its_
     assert recovery.damaged == ([] if metadata or page == "topics" else [
         f"{bag / 'bag.db3'}: the message rows after id 3000, if any, on damaged or missing pages (file is not a "
         "database)"])
+
+
+def test_a_closed_mcap_bag_cut_between_two_chunks_is_said_to_lack_what_its_metadata_counts(tmp_path, capsys):
+    """Cut exactly where a chunk begins, the file holds whole records only, so the walk cannot tell the loss;
+    metadata.yaml's count can, and the summary and the command say how many messages the new bag lacks."""
+    from pgnn_ffw_ros.cli import main
+
+    bag = _closed_mcap(tmp_path, 3000)
+    (file,) = bag.glob("*.mcap")
+    data = file.read_bytes()
+    file.write_bytes(data[:_chunks(data)[5]])
+    recovery = recover_bag(bag, tmp_path / "new")
+    assert len(_messages(tmp_path / "new")) == 500 and recovery.lost_bytes == 0 and recovery.damaged == []
+    assert recovery.missing == {"joint_states": 2500}
+    assert "; 2500 message(s) on joint_states that metadata.yaml counts are not in the new bag" in recovery.summary()
+    assert main(["recover", str(bag), "--out", str(tmp_path / "again")]) == 0
+    assert ("warning: 2500 message(s) on joint_states that the bag's metadata.yaml counts are not in the new bag"
+            in capsys.readouterr().err)
+
+
+def test_a_chunk_written_twice_is_recovered_once_and_the_copy_named(tmp_path):
+    """A block of the file written again further on (a chunk copied over the one two places after it) holds
+    a chunk with a valid CRC: its messages are recovered once, and the copy is named, not read twice."""
+    bag = _closed_mcap(tmp_path, 3000)
+    (bag / "metadata.yaml").unlink()  # a killed recorder's file: no summary to say where the chunks are
+    (file,) = bag.glob("*.mcap")
+    data = bytearray(file.read_bytes())
+    a, b = _chunks(data)[2], _chunks(data)[4]
+    size = 9 + int.from_bytes(data[a + 1:a + 9], "little")  # opcode, length and record
+    assert data[b + 1:b + 9] == data[a + 1:a + 9]
+    data[b:b + size] = data[a:a + size]
+    file.write_bytes(bytes(data))
+    recovery = recover_bag(bag, tmp_path / "new")
+    times = [t for _, t, _ in _messages(tmp_path / "new")]
+    assert times == sorted(set(times)) and len(times) == 2900
+    (line,) = recovery.damaged
+    assert f"byte {b}: a chunk of {size} bytes" in line and f"(a copy of the chunk at byte {a}, whose messages were " \
+        "recovered there)" in line
+
+
+def test_message_records_between_the_chunks_of_a_chunked_file_are_named_not_taken(tmp_path):
+    """A writer puts every message in a chunk or none. In a file of chunks, message records between them are
+    bytes that damage copied there (a block of a chunk's records written again), with no CRC to check: taking
+    them gave messages twice, and a torn one at a time no message had. They are named and left out."""
+    bag = _closed_mcap(tmp_path, 1000)
+    (bag / "metadata.yaml").unlink()
+    (file,) = bag.glob("*.mcap")
+    data = file.read_bytes()
+    at = _chunks(data)[3]
+    copied = b"".join(_record(0x05, (1).to_bytes(2, "little") + bytes(4) + (1_000_000_000 + k * 1_000_000).to_bytes(
+        8, "little") * 2 + joint_state(k)) for k in range(250, 260))
+    file.write_bytes(data[:at] + copied + data[at:])
+    recovery = recover_bag(bag, tmp_path / "new")
+    assert [(t, raw) for _, t, raw in _messages(tmp_path / "new")] == [
+        (1_000_000_000 + k * 1_000_000, joint_state(k)) for k in range(1000)]
+    assert recovery.damaged == [f"{file}: 10 message record(s) outside the chunks, from byte {at} on, of a file "
+                                "whose messages are in chunks: bytes that damage copied there, without a CRC to check"]
+
+
+def test_the_message_records_of_a_file_without_chunks_are_recovered(tmp_path):
+    """A writer that does not chunk (MCAP's own, told so) puts every message record at the top level."""
+    records = b"".join(_record(0x05, (1).to_bytes(2, "little") + bytes(4) + (1_000_000_000 + k * 1_000_000).to_bytes(
+        8, "little") * 2 + joint_state(k)) for k in range(50))
+    recovery = recover_bag(_bag_of(tmp_path, "flat", _lz4_mcap(_definitions(), records)), tmp_path / "new")
+    assert recovery.counts == {"/joint_states": 50} and recovery.damaged == []
 
 
 @pytest.fixture(scope="module")

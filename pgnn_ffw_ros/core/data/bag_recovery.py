@@ -25,6 +25,10 @@ there is nothing to recover.
   the one its own fields give, so a damaged record length field loses
   nothing.  A closed file's summary section defines the channels again, for
   the messages after a damaged first chunk, which held their definitions.
+  A chunk of the same times and records as one read before is a copy that
+  damage left, and is named, not read twice; so are message records
+  between the chunks of a file whose messages are in chunks, which have no
+  CRC to check (a writer puts every message in a chunk, or none).
 * **sqlite3**: the database is copied with its journal and opened, so that
   SQLite rolls back the transaction that was open; what was committed stays.
   A copy cut short is cut to whole pages and its header's page count set to
@@ -41,6 +45,10 @@ there is nothing to recover.
   schema) or its topics table is damaged, the topics are read from their
   leaf page, or from ``metadata.yaml`` where it lists one.  So only the rows
   on damaged or missing leaf pages are lost, and each is named.
+
+For a bag that was closed, :attr:`Recovery.missing` gives, per topic, the
+messages its ``metadata.yaml`` counts that the new bag lacks, however they
+were lost.
 
 What a killed recorder loses is what it had not yet made durable:
 :meth:`BagWriter.sync <pgnn_ffw_ros.core.data.BagWriter.sync>`, which
@@ -104,6 +112,9 @@ class Recovery:
     notes : list of str
         How messages were got back where the usual way failed (rows of a sqlite3 database read
         from its pages without SQLite).
+    missing : dict
+        Per topic, the messages that the bag's ``metadata.yaml`` counts and the new bag lacks (a
+        closed bag only): what was lost, however it was.
     """
 
     out: Path
@@ -113,6 +124,7 @@ class Recovery:
     damaged: list[str] = field(default_factory=list)
     unreadable: str = ""
     notes: list[str] = field(default_factory=list)
+    missing: dict[str, int] = field(default_factory=dict)
 
     def summary(self) -> str:
         """One line: how many messages went where, and what was left behind."""
@@ -128,6 +140,8 @@ class Recovery:
             text += f"; not recovered: {topic} ({why})"
         for what in self.damaged:
             text += f"; left out, damaged: {what}"
+        for topic, n in self.missing.items():
+            text += f"; {n} message(s) on {topic} that metadata.yaml counts are not in the new bag"
         return text
 
 
@@ -188,6 +202,7 @@ class _McapWalk:
         self.channels: dict[int, tuple[str, int]] = {}  # id: (topic, schema id)
         self.end = 0  # one past the last whole record, or where bytes that are not records begin
         self.damaged: list[str] = []  # the records left out, described
+        self.chunks: dict[tuple[int, int, int, int], str] = {}  # (start, end, size, CRC) of each chunk read: where
         self.complete = False  # the data section ends as it should: what follows is the summary, not data
         self.size = path.stat().st_size
 
@@ -266,12 +281,17 @@ class _McapWalk:
             cid, _, log_time = struct.unpack_from("<HIQ", view, 0)
             yield cid, log_time, bytes(view[22:])
         elif op == _OP_CHUNK and not in_chunk:
-            _, _, size, crc = struct.unpack_from("<QQQI", view, 0)  # the body: _CHUNK_HEAD after its length
+            start, end, size, crc = struct.unpack_from("<QQQI", view, 0)  # the body: _CHUNK_HEAD after its length
             compression, at = _string(view, 28)
             (n,) = struct.unpack_from("<Q", view, at)
             records = _decompress(bytes(view[at + 8:at + 8 + n]), compression)
             if len(records) != size or (crc and zlib.crc32(records) != crc):
                 raise ValueError(f"{where}: a chunk's records do not match its size or CRC")
+            # a chunk of the same times and records is a copy that damage left (a block written twice)
+            key = (start, end, size, crc or zlib.crc32(records))
+            if key in self.chunks:
+                raise ValueError(f"a copy of the chunk at {self.chunks[key]}, whose messages were recovered there")
+            self.chunks[key] = where.rpartition(": ")[2]
             inner = memoryview(records)
             k = 0
             while k < len(inner):
@@ -345,33 +365,46 @@ class _McapWalk:
                 return
             with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as data:
                 at = 8
-                while at < len(data):
-                    frame = self._frame(data, at)
-                    if frame is None:
-                        resumed = self._next_chunk(data, at + 1)
-                        if resumed is None:
-                            return
-                        self.damaged.append(f"{self.path}: bytes {at}–{resumed - 1}: not records (a damaged "
-                                            f"length or opcode); the walk went on at the chunk at byte {resumed}")
-                        at = resumed
-                        continue
-                    op, length = frame
-                    if op == _OP_DATA_END:
-                        self.end, self.complete = at + 9 + length, True
-                        return
-                    body, given = bytes(data[at + 9:at + 9 + length]), 0
-                    following = at + 9 + length
-                    try:
-                        for message in self._messages_in(op, body, f"{self.path}: byte {at}"):
-                            yield message
-                            given += 1
-                    except Exception as exc:  # struct.error, UnicodeDecodeError, a decompressor's own errors
-                        kept = f", after its first {given} message(s), which were recovered" if given else ""
-                        self.damaged.append(f"{self.path}: byte {at}: {_described(op, body)}{kept} ({exc})")
-                        # its length may be what was damaged: a whole chunk before the end it gives goes on
-                        resumed = self._next_chunk(data, at + 1)
-                        following = following if resumed is None else min(following, resumed)
-                    at = self.end = following
+                # a writer puts every message in a chunk or none (MCAP's own, rosbags, rosbag2): in a file of
+                # chunks, a message record outside them is bytes that damage copied there, without a CRC
+                chunked, stray = self._next_chunk(data, at) is not None, []
+                try:
+                    while at < len(data):
+                        frame = self._frame(data, at)
+                        if frame is None:
+                            resumed = self._next_chunk(data, at + 1)
+                            if resumed is None:
+                                return
+                            self.damaged.append(f"{self.path}: bytes {at}–{resumed - 1}: not records (a damaged "
+                                                f"length or opcode); the walk went on at the chunk at byte {resumed}")
+                            at = resumed
+                            continue
+                        op, length = frame
+                        if op == _OP_DATA_END:
+                            self.end, self.complete = at + 9 + length, True
+                            break
+                        if op == _OP_MESSAGE and chunked:
+                            stray.append(at)
+                            at = self.end = at + 9 + length
+                            continue
+                        body, given = bytes(data[at + 9:at + 9 + length]), 0
+                        following = at + 9 + length
+                        try:
+                            for message in self._messages_in(op, body, f"{self.path}: byte {at}"):
+                                yield message
+                                given += 1
+                        except Exception as exc:  # struct.error, UnicodeDecodeError, a decompressor's own errors
+                            kept = f", after its first {given} message(s), which were recovered" if given else ""
+                            self.damaged.append(f"{self.path}: byte {at}: {_described(op, body)}{kept} ({exc})")
+                            # its length may be what was damaged: a whole chunk before the end it gives goes on
+                            resumed = self._next_chunk(data, at + 1)
+                            following = following if resumed is None else min(following, resumed)
+                        at = self.end = following
+                finally:
+                    if stray:
+                        self.damaged.append(f"{self.path}: {len(stray)} message record(s) outside the chunks, from "
+                                            f"byte {stray[0]} on, of a file whose messages are in chunks: bytes "
+                                            "that damage copied there, without a CRC to check")
 
 
 def _described(op: int, body: bytes) -> str:
@@ -872,6 +905,16 @@ def _counted_messages(info: dict) -> dict[str, int]:
     return {name: count for name, count in entries if count is not None}
 
 
+def _counted_per_topic(info: dict) -> dict[str, int]:
+    """The messages ``metadata.yaml`` (``info``) counts on each topic; ``{}`` where it does not say."""
+    try:
+        entries = [(t["topic_metadata"]["name"], _count(t["message_count"]))
+                   for t in info.get("topics_with_message_count") or []]
+    except (LookupError, TypeError, AttributeError):
+        return {}
+    return {name: n for name, n in entries if isinstance(name, str) and n is not None}
+
+
 def _listed_topics(info: dict) -> list[tuple[str, str]]:
     """``(name, type)`` of the topics ``metadata.yaml`` (``info``) lists; ``[]`` where it lists none whole."""
     try:
@@ -894,8 +937,7 @@ def _leaf_topics(path: Path) -> list[tuple[int, str, str]]:
     return [(rowid, *row) for rowid, row in sorted(found.items()) if row is not None]
 
 
-def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Path) -> None:
-    info = _bag_metadata(files[0].parent)
+def _recover_sqlite3(files: list[Path], writer, recovery: Recovery, scratch: Path, info: dict) -> None:
     counted, listed = _counted_messages(info), _listed_topics(info)
     for path in files:
         copy = scratch / path.name
@@ -1029,13 +1071,14 @@ def recover_bag(path: "str | Path", out: "str | Path", *, storage: str | None = 
     if not out.parent.is_dir():
         raise DatasetError(missing_directory(out))
     recovery = Recovery(out, unreadable=unreadable)
+    info = _bag_metadata(path) if unreadable else {}
     writer = BagWriter(out, storage=storage or kind)
     try:
         if kind == "mcap":
             _recover_mcap(files, writer, recovery)
         else:
             with tempfile.TemporaryDirectory(dir=out.parent, prefix=f".{out.name}.") as scratch:
-                _recover_sqlite3(files, writer, recovery, Path(scratch))
+                _recover_sqlite3(files, writer, recovery, Path(scratch), info)
         if not any(recovery.counts.values()) and not recovery.skipped:
             if recovery.damaged:
                 raise DatasetError(f"{path}: holds no whole message to recover: every record that held one is "
@@ -1046,4 +1089,6 @@ def recover_bag(path: "str | Path", out: "str | Path", *, storage: str | None = 
     except BaseException:
         writer.abort()
         raise
+    recovery.missing = {topic: n - recovery.counts.get(topic, 0) for topic, n in _counted_per_topic(info).items()
+                        if n > recovery.counts.get(topic, 0) and topic not in recovery.skipped}
     return recovery
