@@ -566,6 +566,10 @@ def _sqlite3_rows(con, lost: _Lost, plausible, *, cut_short: bool) -> Iterator[t
         held = None  # a row after a gap in the ids: taken if the next one follows it
         try:
             for row in con.execute(f"{_ROW} WHERE id > ? ORDER BY id", (last,)):
+                if held is None and row[0] == last + 1 and plausible(row):  # an undamaged table: every row
+                    yield row
+                    last = row[0]
+                    continue
                 if held is not None and row[0] == held[0] + 1:
                     yield from take(held)
                 elif held is not None:
