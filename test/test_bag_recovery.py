@@ -431,9 +431,9 @@ def test_the_leaf_page_reader_gives_what_sqlite_stored(tmp_path, page_size):
     con.close()
     assert list(_leaf_rows(path, lambda rowid: True)) == [(i, (t, stamp, data)) for i, t, stamp, data in rows]
     assert [rowid for rowid, _ in _leaf_rows(path, lambda rowid: rowid % 2 == 0)] == list(range(2, 41, 2))
-    data = bytearray(path.read_bytes())
-    data[:100] = bytes(100)  # the header, with the page size, damaged: the size at which pages parse is taken
-    path.write_bytes(bytes(data))
+    file_bytes = bytearray(path.read_bytes())
+    file_bytes[:100] = bytes(100)  # the header, with the page size, damaged: the size at which pages parse is taken
+    path.write_bytes(bytes(file_bytes))
     assert list(_leaf_rows(path, lambda rowid: True)) == [(i, (t, stamp, data)) for i, t, stamp, data in rows]
 
 
@@ -463,7 +463,8 @@ def test_rows_sqlite_no_longer_reaches_are_read_from_the_leaf_pages_that_hold_th
 
 
 def _db3_page(bag: Path, page_type: int, which: str = "middle") -> tuple[bytearray, int, int]:
-    """The file's bytes, its page size and where a page of the messages table of ``page_type`` starts."""
+    """The file's bytes, its page size, and where a page of ``page_type`` starts: the messages table's root, or
+    one in the middle of the file (the messages table's, in a bag of thousands of rows)."""
     import sqlite3
 
     data = bytearray((bag / "bag.db3").read_bytes())
@@ -479,7 +480,7 @@ def _db3_page(bag: Path, page_type: int, which: str = "middle") -> tuple[bytearr
 
 
 def _ids_in_file_order(bag: Path) -> list[int]:
-    """The timestamps of a sqlite3 bag's messages in the order they were written, as ms after the first."""
+    """The index of each message of a sqlite3 bag (its time in ms after the first's), in the order written."""
     import sqlite3
 
     (file,) = bag.glob("*.db3")
@@ -623,7 +624,8 @@ def test_a_chunk_written_twice_is_recovered_once_and_the_copy_named(tmp_path):
     """A block of the file written again further on (a chunk copied over the one two places after it) holds
     a chunk with a valid CRC: its messages are recovered once, and the copy is named, not read twice."""
     bag = _closed_mcap(tmp_path, 3000)
-    (bag / "metadata.yaml").unlink()  # a killed recorder's file: no summary to say where the chunks are
+    # as a bag left open: closed, it reads whole (rosbags reads the copy where the summary puts the lost chunk)
+    (bag / "metadata.yaml").unlink()
     (file,) = bag.glob("*.mcap")
     data = bytearray(file.read_bytes())
     a, b = _chunks(data)[2], _chunks(data)[4]
