@@ -641,6 +641,27 @@ def test_a_chunk_written_twice_is_recovered_once_and_the_copy_named(tmp_path):
         "recovered there)" in line
 
 
+def test_a_closed_bag_whose_chunk_was_written_over_with_another_is_refused_and_recovered(tmp_path):
+    """Closed, the same damage reads whole through rosbags, which finds the chunks by the summary's index and
+    checks only their CRCs: the copy's messages came where the lost chunk's belonged, without an error. The
+    index is now checked against each chunk's own head, so the reader refuses the bag, naming the command; the
+    recovery names the copy, and metadata.yaml's count the 100 messages lost."""
+    bag = _closed_mcap(tmp_path, 3000)
+    (file,) = bag.glob("*.mcap")
+    data = bytearray(file.read_bytes())
+    a, b = _chunks(data)[2], _chunks(data)[4]
+    size = 9 + int.from_bytes(data[a + 1:a + 9], "little")
+    data[b:b + size] = data[a:a + size]
+    file.write_bytes(bytes(data))
+    with pytest.raises(DatasetError, match=rf"the chunk that the summary indexes at byte {b} \(messages logged "
+                                           r"1\.400–1\.499 s\) is not there: a block of the file was written over"
+                                           r".*pgnn-ffw recover"):
+        read_dataset(bag)
+    recovery = recover_bag(bag, tmp_path / "new")
+    assert len(_messages(tmp_path / "new")) == 2900 and recovery.missing == {"joint_states": 100}
+    assert [d for d in recovery.damaged if f"(a copy of the chunk at byte {a}," in d]
+
+
 def test_message_records_between_the_chunks_of_a_chunked_file_are_named_not_taken(tmp_path):
     """A writer puts every message in a chunk or none. In a file of chunks, message records between them are
     bytes that damage copied there (a block of a chunk's records written again), with no CRC to check: taking

@@ -30,7 +30,7 @@ import numpy as np
 
 from ..errors import DatasetError
 from ..files import missing_directory
-from .bag_recovery import _CHUNK_HEAD, _OP_CHUNK, recovered_path
+from .bag_recovery import _CHUNK_HEAD, _OP_CHUNK, _McapWalk, recovered_path
 from ..trajectory_codec import FIELDS as TRAJECTORY_FIELDS
 from ..trajectory_codec import (CodecError, DecodedTrajectory, UnsupportedEncoding, decode_joint_trajectory,
                                 decoded_from_message, encode_joint_trajectory)
@@ -157,6 +157,13 @@ def _open_reader(path: Path, *, hint: bool = True):
     except Exception as exc:  # rosbags raises several unrelated types for unreadable bags
         raise DatasetError(f"{path}: cannot read as rosbag2 ({_failure(exc)})"
                            + (_recover_hint(path, _DAMAGED_AFTER) if hint else "")) from None
+    # rosbags finds an MCAP file's chunks by its summary's index and checks only their CRCs
+    for file in sorted(path.glob("*.mcap")) if path.is_dir() else []:
+        misindexed = _McapWalk(file).misindexed_chunk()
+        if misindexed:
+            reader.close()
+            raise DatasetError(f"{path}: cannot read as rosbag2 ({misindexed})"
+                               + (_recover_hint(path, _DAMAGED_AFTER) if hint else ""))
     return reader
 
 

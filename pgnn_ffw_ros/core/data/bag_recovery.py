@@ -58,6 +58,7 @@ recorder_node calls every ``flush_period_sec``, bounds it.
 from __future__ import annotations
 
 import mmap
+import os
 import re
 import shutil
 import sqlite3
@@ -77,7 +78,8 @@ from ..files import missing_directory
 __all__ = ["recover_bag", "recovered_path", "Recovery"]
 
 _MAGIC = b"\x89MCAP0\r\n"
-_OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_DATA_END = 0x02, 0x03, 0x04, 0x05, 0x06, 0x0F
+_OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_CHUNK_INDEX, _OP_DATA_END = \
+    0x02, 0x03, 0x04, 0x05, 0x06, 0x08, 0x0F
 #: An MCAP chunk record's head: opcode, record length, first and last log time, its records' size and CRC-32
 #: (0: not computed).  Its compression's name (a uint32-prefixed string) and its records (uint64-prefixed) follow.
 _CHUNK_HEAD = struct.Struct("<BQQQQI")
@@ -301,6 +303,31 @@ class _McapWalk:
                 yield from self._messages_in(inner_op, bytes(inner[k + 9:k + 9 + length]), where, in_chunk=True)
                 k += 9 + length
 
+    def _summary(self) -> Iterator[tuple[int, memoryview]]:
+        """``(opcode, body)`` of each record of the summary section a closed MCAP file ends with; none if damaged."""
+        footer = 9 + 20 + len(_MAGIC)  # opcode and length, summary start and its offsets' start, CRC; magic
+        if self.size < 8 + footer:
+            return
+        with open(self.path, "rb") as fh:
+            fh.seek(self.size - footer)
+            tail = fh.read(footer)
+            if tail[0] != _OP_FOOTER or not tail.endswith(_MAGIC):
+                return
+            start, offsets = struct.unpack_from("<QQ", tail, 9)
+            end = offsets or self.size - footer
+            if not 8 <= start <= end <= self.size - footer:
+                return
+            fh.seek(start)
+            summary = memoryview(fh.read(end - start))
+        at = 0
+        while at + 9 <= len(summary):
+            op, length = summary[at], struct.unpack_from("<Q", summary, at + 1)[0]
+            body = summary[at + 9:at + 9 + length]
+            if len(body) < length:
+                return
+            yield op, body
+            at += 9 + length
+
     def summary_definitions(self) -> tuple[dict[int, tuple[str, str, str]], dict[int, tuple[str, int]]]:
         """The schemas and channels of the summary section that a closed MCAP file ends with.
 
@@ -310,26 +337,7 @@ class _McapWalk:
         """
         schemas: dict[int, tuple[str, str, str]] = {}
         channels: dict[int, tuple[str, int]] = {}
-        footer = 9 + 20 + len(_MAGIC)  # opcode and length, summary start and its offsets' start, CRC; magic
-        if self.size < 8 + footer:
-            return schemas, channels
-        with open(self.path, "rb") as fh:
-            fh.seek(self.size - footer)
-            tail = fh.read(footer)
-            if tail[0] != _OP_FOOTER or not tail.endswith(_MAGIC):
-                return schemas, channels
-            start, offsets = struct.unpack_from("<QQ", tail, 9)
-            end = offsets or self.size - footer
-            if not 8 <= start <= end <= self.size - footer:
-                return schemas, channels
-            fh.seek(start)
-            summary = memoryview(fh.read(end - start))
-        at = 0
-        while at + 9 <= len(summary):
-            op, length = summary[at], struct.unpack_from("<Q", summary, at + 1)[0]
-            body = summary[at + 9:at + 9 + length]
-            if len(body) < length:
-                break
+        for op, body in self._summary():
             try:
                 if op == _OP_SCHEMA:
                     (sid,) = struct.unpack_from("<H", body, 0)
@@ -342,8 +350,30 @@ class _McapWalk:
                     channels[cid] = (_string(body, 4)[0], sid)
             except (struct.error, UnicodeDecodeError):
                 pass  # a damaged record of the summary defines nothing
-            at += 9 + length
         return schemas, channels
+
+    def misindexed_chunk(self) -> str | None:
+        """Where the summary's index of a chunk does not match the chunk at the place it gives, or ``None``.
+
+        A reader finds the chunks of a closed file by that index and checks
+        each against its CRC.  A block of the file written over with a copy of
+        another chunk passes that check, so its messages would be read twice,
+        and the ones it replaced not at all, without an error.  The chunk's
+        own head says what it holds: its opcode, its length and the log times
+        of its first and last messages must be the ones indexed.
+        """
+        with open(self.path, "rb") as fh:
+            for op, body in self._summary():
+                if op != _OP_CHUNK_INDEX or len(body) < 32:
+                    continue
+                first, last, offset, length = struct.unpack_from("<QQQQ", body, 0)
+                head = os.pread(fh.fileno(), _CHUNK_HEAD.size, offset) if 8 <= offset < self.size else b""
+                indexed = (_OP_CHUNK, length - 9, first, last)
+                if len(head) < _CHUNK_HEAD.size or _CHUNK_HEAD.unpack(head)[:4] != indexed:
+                    return (f"{self.path}: the chunk that the summary indexes at byte {offset} (messages logged "
+                            f"{first / 1e9:.3f}–{last / 1e9:.3f} s) is not there: a block of the file was written "
+                            "over")
+        return None
 
     def messages(self) -> Iterator[tuple[int, int, bytes]]:
         """``(channel id, log time [ns], serialized message)`` of every whole record, in file order.
