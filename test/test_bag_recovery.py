@@ -654,8 +654,8 @@ def test_a_closed_bag_whose_chunk_was_written_over_with_another_is_refused_and_r
     data[b:b + size] = data[a:a + size]
     file.write_bytes(bytes(data))
     with pytest.raises(DatasetError, match=rf"the chunk that the summary indexes at byte {b} \(messages logged "
-                                           r"1\.400–1\.499 s\) is not there: a block of the file was written over"
-                                           r".*pgnn-ffw recover"):
+                                           r"1\.400–1\.499 s\) is not there: a block of the file was written "
+                                           r"over, or the summary is damaged.*pgnn-ffw recover"):
         read_dataset(bag)
     recovery = recover_bag(bag, tmp_path / "new")
     assert len(_messages(tmp_path / "new")) == 2900 and recovery.missing == {"joint_states": 100}

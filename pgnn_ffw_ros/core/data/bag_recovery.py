@@ -372,7 +372,7 @@ class _McapWalk:
                 if len(head) < _CHUNK_HEAD.size or _CHUNK_HEAD.unpack(head)[:4] != indexed:
                     return (f"{self.path}: the chunk that the summary indexes at byte {offset} (messages logged "
                             f"{first / 1e9:.3f}–{last / 1e9:.3f} s) is not there: a block of the file was written "
-                            "over")
+                            "over, or the summary is damaged")
         return None
 
     def messages(self) -> Iterator[tuple[int, int, bytes]]:
